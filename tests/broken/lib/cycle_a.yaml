@@ -1,0 +1,2 @@
+nkauto: 1
+include: [cycle_b.yaml]

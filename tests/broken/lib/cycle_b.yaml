@@ -1,0 +1,4 @@
+nkauto: 1
+routines: []
+include:
+  - cycle_a.yaml

@@ -1,0 +1,340 @@
+"""nkauto.mission: loading mission files, and one broken file per kind of mistake."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nkauto.errors import MissionError, UserError
+from nkauto.mission import (LEVELS, ControlModel, RoverModel, load_faults, load_mission,
+                            mission_json_schema)
+from nkauto.mission.format import library_json_schema
+from nkauto.yaml_source import LMap
+
+HERE = Path(__file__).parent
+BROKEN = HERE / "broken"
+DATA = HERE / "data"
+
+# file -> (file the error is in, relative to tests/broken; line; column; message fragment)
+BROKEN_CASES = {
+    "yaml_syntax.yaml": (None, 13, 1, "expected ',' or '}': '{' opened at line 12 is not closed"),
+    "tab_indent.yaml": (None, 7, 1, "tab character in indentation; indent with spaces"),
+    "duplicate_key.yaml": (None, 10, 3, "duplicate key 'lander' (first defined at line 6)"),
+    "unknown_key.yaml": (None, 6, 32, "world.lander: unknown key 'radus_m' "
+                                      "(did you mean 'radius_m'?)"),
+    "wrong_type.yaml": (None, 9, 22, "world.tether.budget_m: expected a length, e.g. 0.3 or "
+                                     "'30 cm'; got the text 'thirty metres'"),
+    "wrong_unit.yaml": (None, 6, 42, "world.lander.radius_m: expected a length, e.g. 0.3 or "
+                                     "'30 cm'; 'deg' is an angle"),
+    "missing_required.yaml": (None, 8, 18, "world.rover.start: missing required key "
+                                           "'position_m'"),
+    "bad_level.yaml": (None, 17, 12, "routines[0].level: 'activty' is not one of: actuation, "
+                                     "action, piloting, task, activity, compound_task "
+                                     "(did you mean 'activity'?)"),
+    "misspelt_key.yaml": (None, 17, 5, "routines[0]: unknown key 'levle' "
+                                       "(did you mean 'level'?)"),
+    "include_cycle.yaml": ("lib/cycle_b.yaml", 4, 5,
+                           "include cycle: lib/cycle_a.yaml -> lib/cycle_b.yaml -> "
+                           "lib/cycle_a.yaml"),
+    "include_escape.yaml": (None, 15, 11, "include escapes the mission directory: "
+                                          "'../../outside.yaml'"),
+    "missing_include.yaml": (None, 15, 11, "include file 'lib/nope.yaml' not found"),
+    "python_tag.yaml": (None, 3, 14, "tag '!!python/object/apply:os.system' is not allowed: "
+                                     "mission files are plain data"),
+    "billion_laughs.yaml": (None, 20, 10, "too many alias expansions"),
+    "nonconvex_rock.yaml": (None, 11, 59, "rock polygon is not convex (it turns inward at "
+                                          "vertex 4, (3.5, 3.3))"),
+    "site_in_lander.yaml": (None, 13, 19, "site 'B' at (0.2, -0.1) is inside the lander "
+                                          "(radius 0.5 m around (0, 0))"),
+    "site_outside_terrain.yaml": (None, 13, 21, "site 'far' at (12, 1) is outside the terrain"),
+    "missing_heightmap.yaml": (None, 5, 16, "heightmap file 'terrain/missing.npy' not found"),
+    "bad_version.yaml": (None, 1, 9, "unsupported format version 2"),
+    "empty.yaml": (None, 1, 1, "the file is empty"),
+    "duplicate_routine.yaml": (None, 17, 11, "routine 'reach_site' is defined twice: here and "
+                                             "at tests/broken/lib/routines.yaml:3:11"),
+    "terrain_both.yaml": (None, 6, 5, "world.terrain: 'heightmap' cannot be combined with "
+                                      "'generate'"),
+    "plan_two_calls.yaml": (None, 14, 5, "plan[0]: expected one routine call"),
+}
+
+
+def test_every_broken_file_has_a_case():
+    assert sorted(p.name for p in BROKEN.glob("*.yaml")) == sorted(BROKEN_CASES)
+    assert len(BROKEN_CASES) >= 14
+
+
+@pytest.mark.parametrize("name", sorted(BROKEN_CASES))
+def test_broken_mission(name, monkeypatch):
+    monkeypatch.chdir(HERE.parent)  # marks show paths as given: tests/broken/...
+    where, line, col, fragment = BROKEN_CASES[name]
+    path = f"tests/broken/{name}"
+    with pytest.raises(MissionError) as info:
+        load_mission(path)
+    err = info.value
+    shown = f"tests/broken/{where or name}"
+    assert str(err).startswith(f"{shown}:{line}:{col}: "), str(err)
+    assert fragment in str(err), str(err)
+    assert "\n" not in str(err)
+
+
+def test_missing_mission_file(tmp_path):
+    with pytest.raises(UserError) as info:
+        load_mission(tmp_path / "nope.yaml")
+    assert str(info.value).endswith("nope.yaml: no such file")
+
+
+# ---------------------------------------------------------------------- a valid mission
+
+
+@pytest.fixture(scope="module")
+def minimal():
+    return load_mission(DATA / "minimal.yaml")
+
+
+def test_minimal_si_values(minimal):
+    m = minimal
+    assert m.name == "minimal" and m.seed == 7 and m.description == "smallest useful mission"
+    w = m.world
+    assert w.lander.radius_m == pytest.approx(0.3)  # "30 cm"
+    assert w.lander.tether_anchor_m == (0.3, 0.0)
+    assert w.rover.start_heading_rad == pytest.approx(math.pi / 2)  # heading_deg: 90
+    assert w.rover.max_speed_m_s == pytest.approx(0.005)  # "5 mm/s"
+    assert m.control.heading_tolerance_rad == pytest.approx(math.radians(3))
+    assert m.control.time_limit_s == pytest.approx(7200)  # "2 h"
+    assert m.sites["B"].position_m == (pytest.approx(-1.5), 3.0)  # "-150 cm"
+    assert m.sites["A"].priority == 2 and m.sites["A"].comment == "basalt"
+    assert m.sites["A"].mark.line == 28
+    assert w.tether_budget_m == 30.0 and w.imaging_head_height_m == 1.5
+    assert (w.dt_s, w.gravity_m_s2) == (0.05, 3.71)
+
+
+def test_minimal_terrain_soil_rocks(minimal):
+    w = minimal.world
+    t = w.terrain
+    assert t.heights.shape == (201, 201) and t.resolution_m == 0.1
+    assert t.origin_m == (-10.0, -10.0)
+    assert np.isfinite(t.heights).all()
+    # 2 deg tilt along x: the +x edge is higher than the -x edge on average
+    assert t.heights[:, -1].mean() - t.heights[:, 0].mean() == pytest.approx(
+        20 * math.tan(math.radians(2)), abs=0.1)
+    sand = w.soils[0]
+    assert sand.name == "loose_sand" and len(sand.polygon_m) == 24
+    assert (sand.traction, sand.slip) == (0.35, 0.25)
+    assert (sand.sinkage_rate, sand.max_sinkage_m) == (0.0, 0.0)  # from default_soil
+    assert w.default_soil.traction == 0.7 and w.default_soil.slip == 0.03
+    tri, round_rock = w.rocks[0], w.rocks[1]
+    assert tri.height_m == pytest.approx(0.1)  # "10 cm"
+    assert _area(tri.polygon_m) > 0  # written clockwise, stored counter-clockwise
+    assert len(round_rock.polygon_m) == 12
+    field = w.rocks[2:]
+    assert len(field) == 10
+    for rock in field:
+        assert _area(rock.polygon_m) > 0 and 0.02 <= rock.height_m <= 0.2
+        centre = rock.polygon_m.mean(axis=0)
+        assert np.hypot(*centre) >= w.lander.radius_m + 0.4
+        for site in minimal.sites.values():
+            assert np.hypot(*(centre - site.position_m)) >= 0.4
+
+
+def test_minimal_is_deterministic(minimal):
+    again = load_mission(DATA / "minimal.yaml")
+    assert np.array_equal(again.world.terrain.heights, minimal.world.terrain.heights)
+    for a, b in zip(again.world.rocks, minimal.world.rocks):
+        assert np.array_equal(a.polygon_m, b.polygon_m)
+
+
+def test_minimal_library_plan_plugins_faults(minimal):
+    m = minimal
+    assert list(m.routines) == ["reach_site", "excursion"]
+    reach = m.routines["reach_site"]
+    assert reach.level == "task" and reach.params == {"site": "site", "heading_deg": "angle"}
+    assert reach.source == (DATA / "lib" / "standard.yaml").resolve()
+    assert reach.mark.file.endswith("lib/standard.yaml") and reach.mark.line == 3
+    assert isinstance(reach.tree, LMap) and "sequence" in reach.tree
+    assert m.routines["excursion"].level in LEVELS
+    [strategy] = m.strategies
+    assert (strategy.name, strategy.events, strategy.max_attempts) == (
+        "relocalise", ["off_track", "lost"], 2)
+    [step] = m.plan
+    assert step.routine == "excursion" and step.args == {"sites": ["A", "B"]}
+    assert isinstance(step.args, LMap) and step.mark.line == 36
+    assert m.plugins == {"rover": "pymunk_world", "localiser": "truth_noise",
+                         "planner": "straight_line"}
+    assert isinstance(m.plugin_options["truth_noise"], LMap)
+    assert m.plugin_options["truth_noise"] == {"sigma_m": 0.005}
+    [fault] = m.faults
+    assert (fault.kind, fault.start_s, fault.duration_s) == ("loose_soil", 60.0, None)
+    assert fault.params == {"traction": 0.2} and fault.params.value_marks["traction"].line == 38
+    assert m.files == [(DATA / "minimal.yaml").resolve(), (DATA / "lib/standard.yaml").resolve()]
+    assert m.path == (DATA / "minimal.yaml").resolve()
+
+
+# ---------------------------------------------------------------------- written in tmp_path
+
+BASE = """\
+nkauto: 1
+name: t
+world:
+  terrain: {TERRAIN}
+  lander: {position_m: [0, 0], radius_m: 0.5}
+  imaging_head: {height_m: 1.5}
+  rover: {start: {position_m: [0.9, 0]}}
+  tether: {budget_m: 30}
+plugins: {}
+sites: {A: {position_m: [2, 1]}}
+plan: [{excursion: null}]
+"""
+GENERATED = "{generate: {size_m: [10, 10]}}"
+
+
+def write(tmp_path: Path, text: str, name: str = "m.yaml") -> Path:
+    path = tmp_path / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return path
+
+
+def test_defaults_come_from_the_model(tmp_path):
+    m = load_mission(write(tmp_path, BASE.replace("{TERRAIN}", GENERATED)))
+    r = m.world.rover
+    for f in dataclasses.fields(RoverModel):
+        if f.default is not dataclasses.MISSING:
+            assert getattr(r, f.name) == pytest.approx(f.default), f.name
+    assert m.control == ControlModel()
+    assert m.seed == 0 and m.description == "" and m.routines == {} and m.faults == []
+    assert m.world.lander.tether_anchor_m == (0.0, 0.0)
+    assert m.plan[0].args == {} and m.plugins == {} and m.plugin_options == {}
+
+
+def test_heightmap(tmp_path):
+    heights = np.linspace(0, 1, 80 * 60).reshape(60, 80).astype(np.float32)
+    np.save(tmp_path / "h.npy", heights)
+    terrain = "{heightmap: h.npy, resolution_m: 10 cm}"
+    m = load_mission(write(tmp_path, BASE.replace("{TERRAIN}", terrain)))
+    t = m.world.terrain
+    assert t.heights.dtype == np.float64 and t.heights.shape == (60, 80)
+    assert t.origin_m == (pytest.approx(-3.95), pytest.approx(-2.95))  # centred on 0, 0
+    terrain = "{heightmap: h.npy, resolution_m: 0.5, origin_m: [-1, -1]}"
+    m = load_mission(write(tmp_path, BASE.replace("{TERRAIN}", terrain)))
+    assert m.world.terrain.origin_m == (-1.0, -1.0)
+
+
+@pytest.mark.parametrize("array, fragment", [
+    (np.zeros((4, 4, 2)), "must be a 2-D grid (ny, nx); its shape is (4, 4, 2)"),
+    (np.array([[0.0, np.nan], [0.0, 0.0]] * 20), "non-finite values (NaN or inf), the first "
+                                                 "at row 0, column 1"),
+    (np.array([["a", "b"], ["c", "d"]]), "must hold numbers"),
+    (np.zeros((1, 40)), "at least 2 x 2 cells"),
+    (b"not an npy file", "not a .npy array file"),
+])
+def test_bad_heightmaps(tmp_path, array, fragment):
+    if isinstance(array, bytes):
+        (tmp_path / "h.npy").write_bytes(array)
+    else:
+        np.save(tmp_path / "h.npy", array)
+    path = write(tmp_path, BASE.replace("{TERRAIN}", "{heightmap: h.npy, resolution_m: 0.5}"))
+    with pytest.raises(MissionError) as info:
+        load_mission(path)
+    assert fragment in info.value.message
+    assert (info.value.mark.line, info.value.mark.col) == (4, 24)  # the heightmap value
+
+
+def test_includes_relative_nested_and_shared(tmp_path):
+    lib = "nkauto: 1\ninclude: [common.yaml]\nroutines:\n  - {name: %s, level: task, tree: x}\n"
+    write(tmp_path, lib % "one", "lib/a.yaml")
+    write(tmp_path, lib % "two", "lib/b.yaml")
+    write(tmp_path, "nkauto: 1\nroutines: [{name: shared, level: action, tree: y}]\n",
+          "lib/common.yaml")
+    text = BASE.replace("{TERRAIN}", GENERATED) + "include: [lib/a.yaml, lib/b.yaml]\n"
+    m = load_mission(write(tmp_path, text))
+    assert list(m.routines) == ["shared", "one", "two"]
+    assert [p.name for p in m.files] == ["m.yaml", "a.yaml", "common.yaml", "b.yaml"]
+
+
+def test_include_symlink_escape(tmp_path):
+    outside = write(tmp_path, "nkauto: 1\n", "outside.yaml")
+    (tmp_path / "mission").mkdir()
+    (tmp_path / "mission" / "lib.yaml").symlink_to(outside)
+    text = BASE.replace("{TERRAIN}", GENERATED) + "include: [lib.yaml]\n"
+    with pytest.raises(MissionError, match="include escapes the mission directory"):
+        load_mission(write(tmp_path, text, "mission/m.yaml"))
+
+
+def test_an_include_must_be_a_library(tmp_path):
+    write(tmp_path, "nkauto: 1\nname: nope\n", "lib.yaml")
+    text = BASE.replace("{TERRAIN}", GENERATED) + "include: [lib.yaml]\n"
+    with pytest.raises(MissionError) as info:
+        load_mission(write(tmp_path, text))
+    assert info.value.mark.file.endswith("lib.yaml") and "unknown key 'name'" in str(info.value)
+
+
+@pytest.mark.parametrize("change, fragment", [
+    (("radius_m: 0.5}", "radius_m: 0.5}\n  rock_field: {count: 500, annulus_m: [1, 1.2]}"),
+     "could place only"),
+    (("radius_m: 0.5}", "radius_m: 0.5}\n  rock_field: {count: 2, radius_m: [0.2, 0.1]}"),
+     "expected [min, max] with min <= max"),
+    (("position_m: [0.9, 0]", "position_m: [0.2, 0]"), "the rover start (0.2, 0) is inside"),
+    (("name: t", "name: t\nnkauto: 1"), "duplicate key 'nkauto'"),
+    (("plan: [{excursion: null}]", "plan: []"), "plan: expected at least 1 item"),
+    (("plugins: {}", "plugins: {rover: Pymunk}"), "plugins.rover: 'Pymunk' is not valid"),
+    (("radius_m: 0.5}", "radius_m: 0.5}\n  soil: [{polygon_m: [[0, 0], [1, 1], [1, 0], "
+                        "[0, 1]]}]"), "soil patch polygon crosses itself"),
+    (("radius_m: 0.5}", "radius_m: 0.5}\n  rocks: [{polygon_m: [[0, 0], [1, 1], [2, 2]], "
+                        "height_m: 1}]"), "rock polygon has no area"),
+    (("sites: {A:", "sites: {A-1:"), "sites: 'A-1' is not valid here"),
+])
+def test_more_mistakes(tmp_path, change, fragment):
+    text = BASE.replace("{TERRAIN}", GENERATED).replace(*change)
+    with pytest.raises(MissionError) as info:
+        load_mission(write(tmp_path, text))
+    assert fragment in str(info.value)
+    assert info.value.mark is not None
+
+
+def test_load_faults(tmp_path):
+    path = write(tmp_path, "faults:\n  - {kind: wheel_stall, start_s: 2 min, duration_s: 30, "
+                           "track: left}\n  - {kind: lost}\n", "faults.yaml")
+    stall, lost = load_faults(path)
+    assert (stall.kind, stall.start_s, stall.duration_s) == ("wheel_stall", 120.0, 30.0)
+    assert stall.params == {"track": "left"} and stall.params.value_marks["track"].line == 2
+    assert (lost.start_s, lost.duration_s, lost.params) == (0.0, None, {})
+    path = write(tmp_path, "nkauto: 1\nfaults: []\nroutines: []\n", "bad.yaml")
+    with pytest.raises(MissionError, match="unknown key 'routines'"):
+        load_faults(path)
+
+
+def test_json_schema():
+    schema = mission_json_schema()
+    json.dumps(schema)
+    assert schema["$schema"] == "https://json-schema.org/draft/2020-12/schema"
+    assert set(schema["required"]) == {"nkauto", "name", "world", "plugins", "sites", "plan"}
+    props = schema["properties"]
+    assert props["nkauto"]["enum"] == [1]
+    routine = props["routines"]["items"]
+    assert routine["properties"]["level"]["enum"] == list(LEVELS)
+    assert "type" not in routine["properties"]["tree"]  # free-form, checked by the builder
+    lander = props["world"]["properties"]["lander"]
+    assert "anyOf" in lander["properties"]["radius_m"]
+    assert len(props["world"]["properties"]["terrain"]["oneOf"]) == 2
+    assert props["plan"]["minItems"] == 1
+    assert library_json_schema()["required"] == ["nkauto"]
+
+
+def _area(p: np.ndarray) -> float:
+    x, y = p[:, 0], p[:, 1]
+    return float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y)) / 2
+
+
+def test_json_schema_agrees_with_the_loader():
+    jsonschema = pytest.importorskip("jsonschema")
+    from nkauto.yaml_source import load_yaml, plain
+    validator = jsonschema.Draft202012Validator(mission_json_schema())
+    jsonschema.Draft202012Validator.check_schema(mission_json_schema())
+    assert not list(validator.iter_errors(plain(load_yaml(DATA / "minimal.yaml"))))
+    for name in ("unknown_key.yaml", "wrong_type.yaml", "wrong_unit.yaml", "bad_level.yaml",
+                 "missing_required.yaml", "bad_version.yaml", "terrain_both.yaml"):
+        assert list(validator.iter_errors(plain(load_yaml(BROKEN / name)))), name
