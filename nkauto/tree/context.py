@@ -1,0 +1,154 @@
+"""What a leaf can reach during a run: the rover, the plugins, the clock and the recorder.
+
+Plugin objects are wrapped in :class:`Contained`: an exception raised inside a plugin becomes
+a :class:`PluginFault`, which :class:`Leaf` turns into FAILURE of the calling behaviour,
+logged and recorded with the plugin's name. The run goes on.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from ..types import Fix, IscEvent
+
+log = logging.getLogger("nkauto.run")
+
+
+class PluginFault(Exception):
+    """A plugin raised; carries the plugin's name and what was called."""
+
+    def __init__(self, plugin: str, call: str, exc: BaseException):
+        self.plugin, self.call, self.exc = plugin, call, exc
+        super().__init__(f"plugin '{plugin}' raised in {call}: {type(exc).__name__}: {exc}")
+
+
+class Contained:
+    """Proxy to a plugin-provided object whose method exceptions become :class:`PluginFault`."""
+
+    def __init__(self, obj: Any, plugin: str, role: str):
+        self._obj, self._plugin, self._role = obj, plugin, role
+
+    @property
+    def wrapped(self) -> Any:
+        return self._obj
+
+    @property
+    def plugin_name(self) -> str:
+        return self._plugin
+
+    def __getattr__(self, attr: str) -> Any:
+        value = getattr(self._obj, attr)
+        if not callable(value):
+            return value
+        plugin, role = self._plugin, self._role
+
+        def call(*args: Any, **kwargs: Any) -> Any:
+            try:
+                return value(*args, **kwargs)
+            except PluginFault:
+                raise
+            except Exception as exc:
+                raise PluginFault(plugin, f"{role}.{attr}", exc) from exc
+
+        return call
+
+
+@dataclass
+class RunContext:
+    """Shared services for every behaviour of one run."""
+
+    mission: Any
+    rover: Any
+    localiser: Any
+    planner: Any
+    perception: Any = None
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    record: Callable[[str, str], None] = lambda kind, detail: None
+    sites_reached: dict[str, float] = field(default_factory=dict)  # site -> final error (m)
+    strategies_invoked: list[dict[str, Any]] = field(default_factory=list)
+    plugin_errors: list[dict[str, Any]] = field(default_factory=list)
+    plans: list[Any] = field(default_factory=list)  # every PathPlan made, for the plot
+    isc_events: list[IscEvent] = field(default_factory=list)
+    localisation_dropout: bool = False  # set by the localisation-dropout fault
+    recovery_episode: int = 0  # bumped each time a Recovery node starts afresh
+
+    @property
+    def t_s(self) -> float:
+        return self.rover.time_s
+
+    @property
+    def control(self) -> Any:
+        return self.mission.control
+
+    def take_fix(self) -> Fix:
+        """Ask the localiser for a fix (honouring an injected dropout)."""
+        if self.localisation_dropout:
+            return Fix(self.t_s, ok=False, status="dropout")
+        return self.localiser.fix(self.rover, self.t_s)
+
+    def post_isc_event(self, kind: str, detail: str = "", severity: float = 1.0) -> IscEvent:
+        x, y = float("nan"), float("nan")
+        truth = self.rover.ground_truth()
+        if truth is not None:
+            x, y = truth.x, truth.y
+        event = IscEvent(kind, self.t_s, x, y, severity, detail)
+        self.isc_events.append(event)
+        self.record("isc_event", f"{kind}: {detail}")
+        return event
+
+    def plugin_failed(self, fault: BaseException, behaviour: str) -> None:
+        plugin = getattr(fault, "plugin", "?")
+        text = str(fault)
+        log.warning("%s -> FAILURE of '%s'", text, behaviour)
+        self.plugin_errors.append({"t_s": self.t_s, "plugin": plugin, "behaviour": behaviour,
+                                   "error": text})
+        self.record("plugin_error", f"{behaviour}: {text}")
+
+
+class Leaf(py_trees.behaviour.Behaviour):
+    """Base of every nkauto leaf: typed arguments, a run context, contained failures.
+
+    Subclasses set ``level`` and implement :meth:`step`; ``reads``/``writes`` list the
+    blackboard keys they use (the docstring says what each means). Any exception escaping
+    :meth:`step` (a plugin-contributed leaf may be buggy) is recorded and becomes FAILURE.
+    """
+
+    level: str = "actuation"
+    reads: tuple[str, ...] = ()
+    writes: tuple[str, ...] = ()
+
+    def __init__(self, name: str, args: dict[str, Any], ctx: RunContext):
+        super().__init__(name)
+        self.args = args
+        self.ctx = ctx
+        if self.reads or self.writes:
+            self.bb = self.attach_blackboard_client(name=name)
+            for key in self.reads:
+                self.bb.register_key(key, access=py_trees.common.Access.READ)
+            for key in self.writes:
+                self.bb.register_key(key, access=py_trees.common.Access.WRITE)
+
+    def update(self) -> Status:
+        try:
+            return self.step()
+        except Exception as exc:  # contained: logged, recorded, FAILURE
+            fault = exc if isinstance(exc, PluginFault) else PluginFault(
+                getattr(self, "nk_plugin", type(self).__module__), f"{self.name}.update", exc)
+            self.ctx.plugin_failed(fault, self.name)
+            self.feedback_message = str(fault)
+            return Status.FAILURE
+
+    def step(self) -> Status:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def read(self, key: str, default: Any = None) -> Any:
+        """Blackboard value of ``key`` (absolute, e.g. "/nav/fix"), ``default`` if unset."""
+        try:
+            return self.bb.get(key)
+        except KeyError:
+            return default

@@ -1,0 +1,123 @@
+"""The tree builder and the core composites: levels, expansion, recovery, segment iteration."""
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from nkauto import levels
+from nkauto.plugin_host import create_host
+from nkauto.tree.builder import TreeBuilder
+from nkauto.tree.nodes import PSL_KEY, SEGMENT_KEY, ForEachSegment, Recovery
+from nkauto.types import PathPlan
+from nkauto.report import node_list
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def host():
+    return create_host()
+
+
+def build(mission, host):
+    return TreeBuilder(mission, host.registry("leaf type"), host.registry("strategy")).build()
+
+
+def test_nested_routines_descend_strictly_in_level(nk_mission, host):
+    root = build(nk_mission(ROOT / "missions" / "ring_survey.yaml"), host)
+
+    def walk(node, ceiling):
+        if getattr(node, "nk_kind", None) == "routine":
+            assert levels.rank(node.nk_level) < ceiling, node.name
+            ceiling = levels.rank(node.nk_level)
+        elif getattr(node, "nk_kind", None) == "leaf":
+            assert levels.rank(node.nk_level) <= ceiling, node.name
+        for child in node.children:
+            walk(child, ceiling)
+
+    walk(root, len(levels.LEVELS))
+    visits = [n for n in node_list(root) if n.name.startswith("visit_site(")]
+    assert len(visits) == 20  # for_each expanded once per site of both excursions
+    assert visits[0].name == "visit_site(site=S01)" and visits[-1].name == "visit_site(site=S20)"
+
+
+def test_every_with_recovery_gets_its_own_pool(nk_mission, host):
+    root = build(nk_mission(ROOT / "missions" / "demo.yaml"), host)
+    recoveries = [n for n in node_list(root) if isinstance(n, Recovery)]
+    assert len(recoveries) == 3
+    pools = [r.children[1] for r in recoveries]
+    assert len({id(p) for p in pools}) == 3
+    assert [b.name for b in pools[0].children] == ["relocalise_and_retry", "back_off_and_retry"]
+
+
+class Scripted(py_trees.behaviour.Behaviour):
+    """Returns the statuses of a script, one per tick, then repeats the last."""
+
+    def __init__(self, name, script):
+        super().__init__(name)
+        self.script, self.ticks = list(script), 0
+
+    def update(self):
+        status = self.script[min(self.ticks, len(self.script) - 1)]
+        self.ticks += 1
+        return status
+
+
+def fake_ctx():
+    events = []
+    ctx = SimpleNamespace(isc_events=events, recovery_episode=0, t_s=0.0)
+    ctx.post_isc_event = lambda kind, detail="": events.append(SimpleNamespace(kind=kind, detail=detail))
+    return ctx
+
+
+def tick_until_done(node, limit=50):
+    for _ in range(limit):
+        node.tick_once()
+        if node.status != Status.RUNNING:
+            return node.status
+    raise AssertionError("never finished")
+
+
+def test_recovery_retries_main_after_the_pool_succeeds():
+    main = Scripted("main", [Status.FAILURE, Status.SUCCESS])
+    pool = Scripted("pool", [Status.SUCCESS])
+    node = Recovery("rec", main, pool, attempts=3, ctx=fake_ctx())
+    assert tick_until_done(node) == Status.SUCCESS
+    assert main.ticks == 2 and pool.ticks == 1
+
+
+def test_recovery_gives_up_after_its_attempts_and_when_the_pool_fails():
+    ctx = fake_ctx()
+    main = Scripted("main", [Status.FAILURE])
+    node = Recovery("rec", main, Scripted("pool", [Status.SUCCESS]), attempts=2, ctx=ctx)
+    assert tick_until_done(node) == Status.FAILURE
+    assert main.ticks == 3  # first try + 2 recoveries
+    assert [e.kind for e in ctx.isc_events] == ["failed", "failed"]  # explained failures
+    node = Recovery("rec", Scripted("m", [Status.FAILURE]), Scripted("p", [Status.FAILURE]), 5, fake_ctx())
+    assert tick_until_done(node) == Status.FAILURE
+
+
+def test_for_each_segment_runs_the_child_once_per_segment():
+    py_trees.blackboard.Blackboard.clear()
+    writer = py_trees.blackboard.Client(name="test")
+    writer.register_key(PSL_KEY, access=py_trees.common.Access.WRITE)
+    writer.set(PSL_KEY, PathPlan([(0, 0, 0), (1, 0, 0), (2, 0, 0), (3, 0, 0)]))
+    seen = []
+
+    class Record(py_trees.behaviour.Behaviour):
+        def __init__(self):
+            super().__init__("record")
+            self.bb = self.attach_blackboard_client("record")
+            self.bb.register_key(SEGMENT_KEY, access=py_trees.common.Access.READ)
+
+        def update(self):
+            seen.append(self.bb.get(SEGMENT_KEY))
+            return Status.SUCCESS
+
+    node = ForEachSegment("each", Record())
+    assert tick_until_done(node) == Status.SUCCESS
+    assert seen == [0, 1, 2]
