@@ -1,0 +1,68 @@
+"""Piloting level: one path segment driven under trajectory control (seed §6.1, §6.4)."""
+from __future__ import annotations
+
+from nkauto.api import FIX_KEY, PSL_KEY, SEGMENT_KEY, Leaf, Status, piloting_command, spec
+
+from ._common import fresh_fix, piloting_params
+from .action import MAX_MISSED_FIXES
+
+
+class TrackSegment(Leaf):
+    """Drive the current segment of ``/nav/psl`` (index ``/nav/segment``) to its tolerance zone.
+
+    Each tick: take a fix (writes ``/nav/fix``), then apply the trajectory control law of
+    :func:`nkauto.api.piloting_command`. Beyond the off-track margin it stops at once and
+    posts ISC event ``off_track``; no progress for ``stall_s`` while driving posts
+    ``no_progress`` (stuck); both end in FAILURE so that the ISC pool takes over.
+    """
+
+    level = "piloting"
+    reads = (PSL_KEY, SEGMENT_KEY)
+    writes = (FIX_KEY,)
+
+    def initialise(self) -> None:
+        self._missed = 0
+        self._best = float("inf")
+        self._best_t = self.ctx.t_s
+        self.last_mode = ""
+
+    def step(self) -> Status:
+        fix = fresh_fix(self)
+        rover = self.ctx.rover
+        if not fix.ok:
+            rover.stop()
+            self._missed += 1
+            if self._missed >= MAX_MISSED_FIXES:
+                self.ctx.post_isc_event("lost", f"no fix for {self._missed} ticks on a segment")
+                return Status.FAILURE
+            return Status.RUNNING
+        self._missed = 0
+        a, b = self.read(PSL_KEY).segment(self.read(SEGMENT_KEY))
+        cmd = piloting_command(fix.x, fix.y, fix.yaw, a, b, piloting_params(self.ctx))
+        self.last_mode = cmd.mode
+        if cmd.mode == "done":
+            rover.stop()
+            return Status.SUCCESS
+        if cmd.mode == "off_track":
+            rover.stop()
+            self.ctx.post_isc_event("off_track", f"cross-track {cmd.cross_m:+.3f} m beyond the "
+                                    f"{self.ctx.control.off_track_margin_m:.3f} m margin")
+            return Status.FAILURE
+        if cmd.mode == "reorient" or cmd.remaining_m < self._best - 0.01:
+            self._best, self._best_t = min(self._best, cmd.remaining_m), self.ctx.t_s
+        elif self.ctx.t_s - self._best_t > self.args["stall_s"]:
+            rover.stop()
+            self.ctx.post_isc_event("no_progress", f"less than 1 cm progress in {self.args['stall_s']:g} s")
+            return Status.FAILURE
+        rover.set_track_speeds(cmd.left, cmd.right)
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status == Status.INVALID:
+            self.ctx.rover.stop()
+
+
+def register(registry) -> None:
+    registry.add("track_segment", TrackSegment, level="piloting",
+                 params={"stall_s": spec.Num(unit="s", min=1, default=60.0,
+                                             doc="no progress for this long = stuck")})

@@ -1,0 +1,88 @@
+"""Task level: reach a site along a path segment list, or one instrument operation."""
+from __future__ import annotations
+
+
+from nkauto.api import FIX_KEY, GOAL_KEY, PSL_KEY, SITE, Leaf, Status, spec
+
+from ._common import distance, fresh_fix
+
+
+class PlanPath(Leaf):
+    """Ask the planner for a PSL from the current fix to ``site``; writes ``/nav/psl``,
+    ``/nav/goal_site`` and ``/nav/fix``. FAILURE (ISC event ``no_path``) when it finds none."""
+
+    level = "task"
+    writes = (PSL_KEY, GOAL_KEY, FIX_KEY)
+
+    def step(self) -> Status:
+        fix = fresh_fix(self)
+        if not fix.ok:
+            self.ctx.post_isc_event("lost", f"no fix to plan from: {fix.status}")
+            return Status.FAILURE
+        site = self.ctx.mission.sites[self.args["site"]]
+        plan = self.ctx.planner.plan((fix.x, fix.y, fix.yaw), site.position_m, self.ctx.mission)
+        if plan.status != "ok":
+            self.ctx.post_isc_event("no_path", f"to {site.name}: {plan.status}")
+            return Status.FAILURE
+        self.ctx.plans.append(plan)
+        self.bb.set(PSL_KEY, plan)
+        self.bb.set(GOAL_KEY, site.name)
+        return Status.SUCCESS
+
+
+class CheckAtSite(Leaf):
+    """SUCCESS when the fix is inside the site's tolerance zone; records the site as reached
+    with its true final error (ground truth where the rover interface has one)."""
+
+    level = "task"
+    writes = (FIX_KEY,)
+
+    def step(self) -> Status:
+        fix = fresh_fix(self)
+        site = self.ctx.mission.sites[self.args["site"]]
+        sx, sy = site.position_m
+        if not fix.ok or distance(fix.x, fix.y, sx, sy) > self.args["tolerance_m"]:
+            self.ctx.post_isc_event("not_at_site", f"{site.name}: fix {fix.status}")
+            return Status.FAILURE
+        truth = self.ctx.rover.ground_truth()
+        x, y = (truth.x, truth.y) if truth is not None else (fix.x, fix.y)
+        self.ctx.sites_reached[site.name] = distance(x, y, sx, sy)
+        self.ctx.record("site_reached", f"{site.name} error {distance(x, y, sx, sy):.3f} m")
+        return Status.SUCCESS
+
+
+class Measure(Leaf):
+    """One instrument operation: stand still for ``seconds`` while ``instrument`` measures."""
+
+    level = "task"
+
+    def initialise(self) -> None:
+        self._until = self.ctx.t_s + self.args["seconds"]
+        self.ctx.rover.stop()
+
+    def step(self) -> Status:
+        if self.ctx.t_s < self._until - 1e-9:
+            return Status.RUNNING
+        self.ctx.record("measurement", f"{self.args['instrument']} for {self.args['seconds']:g} s")
+        return Status.SUCCESS
+
+
+class Downlink(Leaf):
+    """Queue a telemetry product for the next contact with ground (recorded as an event)."""
+
+    level = "task"
+
+    def step(self) -> Status:
+        self.ctx.record("downlink", self.args["product"])
+        return Status.SUCCESS
+
+
+def register(registry) -> None:
+    registry.add("plan_path", PlanPath, level="task", params={"site": SITE})
+    registry.add("check_at_site", CheckAtSite, level="task",
+                 params={"site": SITE, "tolerance_m": spec.Num(unit="m", min=0, default=0.08)})
+    registry.add("measure", Measure, level="task",
+                 params={"instrument": spec.Str(), "seconds": spec.Num(unit="s", min=0)})
+    registry.add("downlink", Downlink, level="task", params={"product": spec.Str()})
+
+
