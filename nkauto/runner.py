@@ -1,0 +1,314 @@
+"""The dry run: a mission's tree driving the rover interface on one simulated clock.
+
+The tree is ticked at the control rate (``control.rate_hz``); between ticks the rover
+interface lets time pass (the pymunk world steps at its physics rate). Faults start and
+stop on schedule; safety monitors watch the ground truth; every tick is recorded.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from .errors import MissionError, UserError
+from .plugin_host import PluginHost
+from .control.trajectory import segment_errors
+from .tree.builder import TreeBuilder, check_args
+from .tree.context import Contained, RunContext
+from .tree.nodes import PSL_KEY, SEGMENT_KEY
+from .types import Fix
+
+log = logging.getLogger("nkauto.run")
+
+#: plugin roles of a mission and the registry each is looked up in; None = optional
+ROLES = {"rover": "rover interface", "localiser": "localiser", "planner": "planner", "perception": "perception"}
+REQUIRED_ROLES = ("rover", "localiser", "planner")
+
+
+@dataclass
+class Prepared:
+    """Everything a run needs, checked; nothing simulated yet."""
+
+    mission: Any
+    host: PluginHost
+    faults: list[tuple[Any, Any]]  # (FaultDef, Fault instance)
+    options: dict[str, dict[str, Any]]  # implementation name -> checked options
+
+
+def _plugin_choice(mission: Any, role: str) -> str | None:
+    return mission.plugins.get(role)
+
+
+def prepare(mission: Any, host: PluginHost, extra_faults: Iterable[Any] = ()) -> Prepared:
+    """Check the mission against the installed plugins: implementations, options, routines,
+    faults. Raises :class:`MissionError` (located) on the first problem."""
+    options: dict[str, dict[str, Any]] = {}
+    plugin_marks = getattr(mission, "plugin_marks", {}) or {}
+    for role, kind in ROLES.items():
+        name = _plugin_choice(mission, role)
+        if name is None:
+            if role in REQUIRED_ROLES:
+                raise MissionError(f"plugins: no '{role}' chosen (available: "
+                                   f"{', '.join(host.registry(kind).names()) or 'none'})",
+                                   getattr(mission, "plugins_mark", None))
+            continue
+        entry = host.registry(kind).get(name, plugin_marks.get(role))
+        raw = mission.plugin_options.get(name)
+        options[name] = check_args(f"options of {kind} '{name}'", entry.params, raw,
+                                   getattr(raw, "mark", plugin_marks.get(role)),
+                                   lambda pspec, v, m: pspec.check(v, m))
+    unused = set(mission.plugin_options) - set(options)
+    for name in sorted(unused):
+        raw = mission.plugin_options[name]
+        raise MissionError(f"plugins.options: '{name}' is not one of the chosen plugins "
+                           f"({', '.join(sorted(options))})", getattr(raw, "mark", None))
+    builder = TreeBuilder(mission, host.registry("leaf type"), host.registry("strategy"))
+    builder.check()
+    faults = []
+    registry = host.registry("fault type")
+    for fdef in list(mission.faults) + list(extra_faults):
+        entry = registry.get(fdef.kind, fdef.mark)
+        params = check_args(f"fault '{fdef.kind}'", entry.params, fdef.params, fdef.mark,
+                            lambda pspec, v, m: pspec.check(v, m))
+        faults.append((fdef, entry.factory(fdef.kind, params)))
+    return Prepared(mission, host, faults, options)
+
+
+class TransitionLogger(py_trees.visitors.VisitorBase):
+    """Records every status change of a ticked node (like BehaviorTree.CPP's loggers)."""
+
+    def __init__(self, paths: dict[int, str], sink: Callable[[str, str, str], None]):
+        super().__init__(full=False)
+        self.paths, self.sink = paths, sink
+        self.last: dict[int, Status] = {}
+
+    def run(self, behaviour: py_trees.behaviour.Behaviour) -> None:
+        key = id(behaviour)
+        old = self.last.get(key, Status.INVALID)
+        if behaviour.status != old:
+            self.last[key] = behaviour.status
+            self.sink(self.paths.get(key, behaviour.name), old.value, behaviour.status.value)
+
+
+@dataclass
+class RunResult:
+    summary: dict[str, Any]
+    ctx: RunContext
+    root: py_trees.behaviour.Behaviour
+    driven: np.ndarray  # (N, 2) true positions per tick
+    estimated: np.ndarray  # (N, 2) estimated positions per tick (NaN without a fix)
+    rover: Any  # the rover interface (unwrapped)
+    snapshots: list[tuple[float, str, dict[str, str]]] = field(default_factory=list)
+    events: list[tuple[float, str, str]] = field(default_factory=list)
+
+    @property
+    def world(self) -> Any:
+        return getattr(self.rover, "world", None)
+
+    def reached(self, site: str) -> bool:
+        return site in self.ctx.sites_reached
+
+
+class DryRun:
+    """One seeded simulated run of a prepared mission."""
+
+    def __init__(self, prepared: Prepared, *, seed: int | None = None,
+                 telemetry: Any = None, on_tick: Callable[["DryRun"], None] | None = None,
+                 max_snapshots: int = 12):
+        self.prepared = prepared
+        self.mission = prepared.mission
+        self.seed = self.mission.seed if seed is None else seed
+        self.telemetry = telemetry
+        self.on_tick = on_tick
+        self.max_snapshots = max_snapshots
+        self.tick_count = 0
+        self.events: list[tuple[float, str, str]] = []
+
+    # ------------------------------------------------------------------ set-up
+    def _make(self, role: str, rng: np.random.Generator) -> Any:
+        name = _plugin_choice(self.mission, role)
+        if name is None:
+            return None
+        entry = self.prepared.host.registry(ROLES[role]).get(name)
+        try:
+            obj = entry.factory(self.mission, self.prepared.options[name], rng)
+        except UserError:
+            raise
+        except Exception as exc:
+            raise UserError(f"plugin '{entry.plugin}' could not create {ROLES[role]} '{name}': "
+                            f"{type(exc).__name__}: {exc}") from exc
+        return Contained(obj, entry.plugin, role)
+
+    def _record(self, kind: str, detail: str) -> None:
+        t = self.ctx.rover.time_s if hasattr(self, "ctx") else 0.0
+        self.events.append((t, kind, detail))
+        if self.telemetry is not None:
+            self.telemetry.event(t, kind, detail)
+
+    # ------------------------------------------------------------------ run
+    def run(self) -> RunResult:
+        py_trees.blackboard.Blackboard.clear()
+        seeds = np.random.SeedSequence(self.seed).spawn(4)
+        rover = self._make("rover", np.random.default_rng(seeds[0]))
+        self.ctx = RunContext(mission=self.mission, rover=rover,
+                              localiser=self._make("localiser", np.random.default_rng(seeds[1])),
+                              planner=self._make("planner", np.random.default_rng(seeds[2])),
+                              perception=self._make("perception", np.random.default_rng(seeds[3])),
+                              rng=np.random.default_rng(seeds[3]), record=self._record)
+        ctx = self.ctx
+        builder = TreeBuilder(self.mission, self.prepared.host.registry("leaf type"),
+                              self.prepared.host.registry("strategy"), ctx)
+        root = builder.build()
+        self.root = root
+        self.sites_planned = builder.sites_used
+        from .report.tree_render import node_list, node_paths  # plain-data renderer, no cycle
+
+        paths = node_paths(root)
+        self.paths = paths
+        self.nodes = node_list(root)
+        tree = py_trees.trees.BehaviourTree(root)
+        tree.visitors.append(TransitionLogger(paths, self._transition))
+        bb = py_trees.blackboard.Client(name="runner")
+        for key in ("/nav/fix", PSL_KEY, SEGMENT_KEY):
+            bb.register_key(key, access=py_trees.common.Access.READ)
+        raw_rover = rover.wrapped
+        control = self.mission.control
+        period = 1.0 / control.rate_hz
+        pending = sorted(self.prepared.faults, key=lambda f: f[0].start_s)
+        active: list[tuple[float, Any, Any]] = []
+        injected: list[dict[str, Any]] = []
+        violations: list[dict[str, Any]] = []
+        driven, estimated = [], []
+        self._snap_times: list[tuple[float, str, dict[str, str]]] = []
+        off_track_ticks = 0
+        flagged: set[str] = set()
+        wall0 = time.perf_counter()
+        status = Status.RUNNING
+        while True:
+            t = raw_rover.time_s
+            while pending and pending[0][0].start_s <= t + 1e-9:
+                fdef, fault = pending.pop(0)
+                fault.start(ctx)
+                end = math.inf if fdef.duration_s is None else fdef.start_s + fdef.duration_s
+                active.append((end, fdef, fault))
+                injected.append({"kind": fdef.kind, "start_s": round(t, 3), "duration_s": fdef.duration_s,
+                                 "params": _jsonable(fault.params)})
+                self._record("fault", f"{fdef.kind} started ({fault.describe()})")
+            for item in [a for a in active if a[0] <= t + 1e-9]:
+                item[2].stop(ctx)
+                active.remove(item)
+                self._record("fault", f"{item[1].kind} ended")
+            tree.tick()
+            self.tick_count += 1
+            status = root.status
+            truth = raw_rover.ground_truth()
+            fix = bb.get("/nav/fix") if bb.exists("/nav/fix") else None
+            st = raw_rover.status()
+            driven.append((truth.x, truth.y) if truth is not None else (math.nan, math.nan))
+            estimated.append((fix.x, fix.y) if isinstance(fix, Fix) else (math.nan, math.nan))
+            # ---- safety monitors (ground truth)
+            if st.get("tether_budget_exceeded") and "tether" not in flagged:
+                flagged.add("tether")
+                violations.append({"t_s": t, "kind": "tether_overrun", "detail": f"{st.get('tether_m', 0):.2f} m laid"})
+            if st.get("tipped") and "tip" not in flagged:
+                flagged.add("tip")
+                violations.append({"t_s": t, "kind": "tip_over", "detail": "roll or pitch beyond the limit"})
+            moving = abs(st.get("cmd_left", 0.0)) + abs(st.get("cmd_right", 0.0)) > 1e-9
+            if truth is not None and bb.exists(PSL_KEY) and bb.exists(SEGMENT_KEY) and moving:
+                psl, seg = bb.get(PSL_KEY), bb.get(SEGMENT_KEY)
+                if psl is not None and seg < psl.n_segments:
+                    a, b = psl.segment(seg)
+                    _, cross, _ = segment_errors(truth.x, truth.y, a, b)
+                    off_track_ticks = off_track_ticks + 1 if abs(cross) > 1.2 * control.off_track_margin_m else 0
+                    if off_track_ticks == 3:
+                        violations.append({"t_s": t, "kind": "off_track_not_stopped",
+                                           "detail": f"cross-track {cross:+.3f} m while still driving"})
+            else:
+                off_track_ticks = 0
+            if self.telemetry is not None:
+                tip = root.tip()
+                self.telemetry.write({
+                    "tick": self.tick_count, "t_s": t,
+                    "x": truth.x if truth else None, "y": truth.y if truth else None,
+                    "yaw": truth.yaw if truth else None,
+                    "est_x": fix.x if isinstance(fix, Fix) else None, "est_y": fix.y if isinstance(fix, Fix) else None,
+                    "est_yaw": fix.yaw if isinstance(fix, Fix) else None,
+                    "cmd_left": st.get("cmd_left"), "cmd_right": st.get("cmd_right"),
+                    "tree_status": status.value, "active_node": paths.get(id(tip), "") if tip else "",
+                    "sinkage_m": st.get("sinkage_m"), "tether_m": st.get("tether_m"),
+                    "stuck": int(bool(st.get("stuck")))})
+            if self.on_tick is not None:
+                self.on_tick(self)
+            if status != Status.RUNNING:
+                break
+            if t >= control.time_limit_s:
+                self._record("timeout", f"time limit {control.time_limit_s:g} s reached")
+                break
+            raw_rover.advance(period)
+        self._snapshot("end")
+        raw_rover.stop()
+        wall = time.perf_counter() - wall0
+        sim = raw_rover.time_s
+        st = raw_rover.status()
+        outcome = status.value if status != Status.RUNNING else "TIMEOUT"
+        summary = {
+            "mission": self.mission.name,
+            "seed": self.seed,
+            "outcome": outcome,
+            "success": outcome == Status.SUCCESS.value,
+            "sites_planned": list(self.sites_planned),
+            "sites_reached": [s for s in self.sites_planned if s in ctx.sites_reached],
+            "final_position_error_m": {s: round(e, 4) for s, e in ctx.sites_reached.items()},
+            "sim_time_s": round(sim, 3),
+            "wall_s": round(wall, 3),
+            "realtime_factor": round(sim / wall, 1) if wall > 0 else None,
+            "ticks": self.tick_count,
+            "path_length_m": round(float(st.get("path_length_m", 0.0)), 3),
+            "tether_used_m": round(float(st.get("tether_m", 0.0)), 3),
+            "tether_budget_m": self.mission.world.tether_budget_m,
+            "tether_crossings": int(st.get("tether_crossings", 0)),
+            "faults_injected": injected,
+            "strategies_invoked": list(ctx.strategies_invoked),
+            "isc_events": [{"t_s": round(e.t_s, 2), "kind": e.kind, "detail": e.detail} for e in ctx.isc_events],
+            "plugin_errors": list(ctx.plugin_errors),
+            "safety_violations": violations,
+            "plugins": dict(self.mission.plugins),
+        }
+        return RunResult(summary, ctx, root, np.asarray(driven, dtype=float).reshape(-1, 2),
+                         np.asarray(estimated, dtype=float).reshape(-1, 2), raw_rover,
+                         self._snap_times, self.events)
+
+    # ------------------------------------------------------------------ recording
+    def _transition(self, path: str, old: str, new: str) -> None:
+        t = self.ctx.rover.wrapped.time_s
+        if self.telemetry is not None:
+            self.telemetry.transition(self.tick_count, t, path, old, new)
+        node_level = path.count("/")
+        if new != "RUNNING" or node_level > 3:
+            return
+        self._snapshot(f"{path.rsplit('/', 1)[-1]} started")
+
+    def _snapshot(self, label: str) -> None:
+        t = self.ctx.rover.wrapped.time_s
+        statuses = {self.paths[id(n)]: n.status.value for n in self.nodes}
+        self._snap_times.append((t, label, statuses))
+        if len(self._snap_times) > self.max_snapshots:  # keep the first, the last, thin the middle
+            del self._snap_times[1:-1:2]
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    return value

@@ -1,0 +1,143 @@
+"""nkauto's pytest plugin: fixtures to load missions, inject faults, run and assert outcomes.
+
+Installed with nkauto (entry point ``pytest11``), so any project's tests can use it::
+
+    def test_stuck_in_loose_soil(nk_mission, nk_fault, nk_run):
+        mission = nk_mission("missions/demo.yaml")
+        outcome = nk_run(mission, faults=[nk_fault("loose_soil", center_m=[1.6, 0.4], radius_m=0.4)])
+        assert not outcome.reached("A")
+        outcome.assert_no_safety_violation()
+
+See docs/testing.md.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+import pytest
+
+from .mission.model import FaultDef
+from .plugin_host import PluginHost, create_host
+from .runner import DryRun, RunResult, prepare
+
+
+class Outcome:
+    """A finished dry run with assertions that explain themselves when they fail."""
+
+    def __init__(self, result: RunResult):
+        self.result = result
+        self.summary = result.summary
+        self.ctx = result.ctx
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.result, name)
+
+    @property
+    def final_xy(self) -> tuple[float, float]:
+        x, y = self.result.driven[-1]
+        return float(x), float(y)
+
+    def reached(self, site: str) -> bool:
+        return site in self.ctx.sites_reached
+
+    def strategies(self) -> list[str]:
+        return [s["strategy"] for s in self.ctx.strategies_invoked]
+
+    def isc_kinds(self) -> list[str]:
+        return [e.kind for e in self.ctx.isc_events]
+
+    def events(self, kind: str) -> list[tuple[float, str, str]]:
+        return [e for e in self.result.events if e[1] == kind]
+
+    def assert_reached(self, site: str, within_s: float | None = None, max_error_m: float | None = None) -> None:
+        assert self.reached(site), (f"site {site} not reached; outcome {self.summary['outcome']}, "
+                                    f"ISC events {self.isc_kinds()}")
+        if within_s is not None:
+            t = next(t for t, k, d in self.result.events if k == "site_reached" and d.startswith(site + " "))
+            assert t <= within_s, f"site {site} reached at {t:.0f} s, later than {within_s:.0f} s"
+        if max_error_m is not None:
+            err = self.ctx.sites_reached[site]
+            assert err <= max_error_m, f"site {site} reached with {err:.3f} m error > {max_error_m} m"
+
+    def assert_strategy_ran(self, name: str) -> None:
+        assert name in self.strategies(), f"strategy {name} never ran; ran: {self.strategies()}"
+
+    def assert_no_safety_violation(self) -> None:
+        assert not self.summary["safety_violations"], f"safety violations: {self.summary['safety_violations']}"
+
+    def distance_to(self, xy: Iterable[float]) -> float:
+        x, y = self.final_xy
+        px, py = xy
+        return math.hypot(x - px, y - py)
+
+
+def make_fault(kind: str, start_s: float = 0.0, duration_s: float | None = None, **params: Any) -> FaultDef:
+    """A fault as a test writes it: keyword parameters in the units of the YAML names."""
+    return FaultDef(kind=kind, start_s=float(start_s), duration_s=duration_s, params=dict(params))
+
+
+def run_mission(mission: Any, *, faults: Iterable[FaultDef] = (), seed: int | None = None,
+                host: PluginHost | None = None, time_limit_s: float | None = None,
+                telemetry: Any = None) -> Outcome:
+    """Check and run ``mission`` with extra ``faults``; the outcome of the run."""
+    if time_limit_s is not None:
+        mission.control.time_limit_s = time_limit_s
+    prepared = prepare(mission, host or create_host(), list(faults))
+    return Outcome(DryRun(prepared, seed=seed, telemetry=telemetry).run())
+
+
+@pytest.fixture(scope="session")
+def nk_host() -> PluginHost:
+    """The installed plugins, loaded once per test session."""
+    return create_host()
+
+
+@pytest.fixture
+def nk_mission():
+    """``nk_mission(path)``: a freshly loaded mission (tests may change it before running)."""
+    from .mission import load_mission
+
+    def load(path: str | Path) -> Any:
+        return load_mission(Path(path))
+
+    return load
+
+
+@pytest.fixture
+def nk_mission_text(tmp_path):
+    """``nk_mission_text(yaml_text, files={relpath: text or ndarray})``: a mission written into a
+    temporary directory (with any files it includes or reads) and loaded."""
+    from .mission import load_mission
+
+    def write(text: str, files: dict[str, Any] | None = None, name: str = "mission.yaml") -> Any:
+        for rel, content in (files or {}).items():
+            target = tmp_path / rel
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if isinstance(content, np.ndarray):
+                np.save(target, content)
+            else:
+                target.write_text(content)
+        path = tmp_path / name
+        path.write_text(text)
+        return load_mission(path)
+
+    return write
+
+
+@pytest.fixture
+def nk_fault():
+    """``nk_fault(kind, start_s=0, duration_s=None, **params)``: a fault to inject."""
+    return make_fault
+
+
+@pytest.fixture
+def nk_run(nk_host):
+    """``nk_run(mission, faults=(), seed=None, time_limit_s=None)`` -> :class:`Outcome`."""
+
+    def run(mission: Any, **kwargs: Any) -> Outcome:
+        return run_mission(mission, host=nk_host, **kwargs)
+
+    return run

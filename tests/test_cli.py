@@ -1,0 +1,165 @@
+"""The ``nkauto`` command line: exit codes, one-line located errors, the files it writes."""
+from __future__ import annotations
+
+import json
+import re
+import sqlite3
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from nkauto.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+MISSIONS = ROOT / "missions"
+BROKEN = sorted((ROOT / "tests" / "broken").glob("*.yaml"))
+SEMANTIC = ROOT / "tests" / "broken_semantic"
+
+#: broken_semantic file -> (line, column, message fragment): errors only the tree builder and
+#: the plugin registries can find (the loader's own broken files are in tests/broken)
+SEMANTIC_EXPECTED = {
+    "semantic_bad_fault_param": (55, 48, "fault 'degraded_track' parameter 'track': 'middle' is not one of"),
+    "semantic_leaf_level": (22, 11, "level violation: 'track_segment' is a piloting leaf"),
+    "semantic_missing_arg": (40, 23, "routine 'reach_site' needs argument 'site'"),
+    "semantic_plan_not_compound": (55, 5, "the plan lists compound tasks only"),
+    "semantic_routine_level": (40, 11, "level violation: routine 'visit_site' is an activity routine"),
+    "semantic_strategy_outside_isc": (42, 11, "may be used only in isc.strategies"),
+    "semantic_undeclared_ref": (32, 33, "'$sit' is not a parameter of routine 'reach_site' (did you mean 'site'?)"),
+    "semantic_unknown_fault": (55, 5, "unknown fault type 'loose_sol'"),
+    "semantic_unknown_leaf": (31, 15, "unknown leaf type or routine 'localize' in routine 'reach_site' "
+                                      "(did you mean 'localise'?)"),
+    "semantic_unknown_leaf_param": (41, 23, "'rotate_to' has no parameter 'heading'"),
+    "semantic_unknown_plugin": (12, 65, "unknown planner 'straight_lin' (known: straight_line) "
+                                        "(did you mean 'straight_line'?)"),
+    "semantic_unknown_routine_in_plan": (55, 5, "unknown routine 'excursoin' in the plan (did you mean 'excursion'?)"),
+    "semantic_unknown_site": (55, 28, "unknown site 'Bb' (sites: A, B) (did you mean 'B'?)"),
+    "semantic_wrong_param_unit": (42, 27, "'wait' parameter 'seconds': expected a time"),
+}
+
+
+def run(capsys, *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_every_semantic_broken_file_has_an_expectation():
+    assert sorted(p.stem for p in SEMANTIC.glob("*.yaml")) == sorted(SEMANTIC_EXPECTED)
+
+
+@pytest.mark.parametrize("name", sorted(SEMANTIC_EXPECTED))
+def test_validate_semantic_error_is_located(capsys, monkeypatch, name):
+    monkeypatch.chdir(ROOT)
+    rel = f"tests/broken_semantic/{name}.yaml"
+    code, out, err = run(capsys, "validate", rel)
+    line, col, fragment = SEMANTIC_EXPECTED[name]
+    assert code == 2
+    assert out == ""
+    assert err.count("\n") == 1, err
+    assert err.startswith(f"{rel}:{line}:{col}: "), err
+    assert fragment in err
+
+
+@pytest.mark.parametrize("path", BROKEN, ids=lambda p: p.stem)
+def test_validate_loader_errors_are_one_located_line(capsys, monkeypatch, path):
+    monkeypatch.chdir(ROOT)
+    rel = path.relative_to(ROOT).as_posix()
+    code, out, err = run(capsys, "validate", rel)
+    assert code == 2
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert re.match(r"^tests/broken/[\w/]+\.yaml:\d+:\d+: \S", err), err
+
+
+def test_validate_in_a_fresh_process_prints_no_traceback():
+    for rel in ("tests/broken/billion_laughs.yaml", "tests/broken_semantic/semantic_leaf_level.yaml",
+                "missions/nope.yaml"):
+        proc = subprocess.run([sys.executable, "-m", "nkauto", "validate", rel], cwd=ROOT,
+                              capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 2, proc.stderr
+        assert "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+
+
+@pytest.mark.parametrize("mission", ["demo.yaml", "ring_survey.yaml"])
+def test_shipped_missions_validate(capsys, mission):
+    code, out, err = run(capsys, "validate", str(MISSIONS / mission))
+    assert code == 0, err
+    assert ": ok" in out
+
+
+def test_bad_arguments_exit_2_with_one_line(capsys, tmp_path):
+    code, _, err = run(capsys, "render", str(MISSIONS / "demo.yaml"), "-o", str(tmp_path / "tree.png"))
+    assert code == 2 and ".txt, .dot or .svg" in err
+    assert not (tmp_path / "tree.png").exists()
+    with pytest.raises(SystemExit) as exc:
+        main(["dry-run"])
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.count("\n") == 1
+    code, _, err = run(capsys, "dry-run", str(tmp_path / "missing.yaml"))
+    assert code == 2 and "no such mission file" in err
+
+
+@pytest.mark.parametrize("suffix, needle", [(".txt", "reach_site(site=A)"), (".dot", "digraph"),
+                                            (".svg", "<svg")])
+def test_render_writes_the_tree(capsys, tmp_path, suffix, needle):
+    out_file = tmp_path / f"tree{suffix}"
+    code, out, err = run(capsys, "render", str(MISSIONS / "demo.yaml"), "-o", str(out_file))
+    assert code == 0, err
+    text = out_file.read_text()
+    assert needle in text
+    assert "visit_site" in text and "ISC strategy pool" in text
+
+
+def test_plugins_lists_builtin_plugins_and_their_hooks(capsys):
+    code, out, _ = run(capsys, "plugins", "--json")
+    assert code == 0
+    rows = {r["name"]: r for r in json.loads(out)["plugins"]}
+    assert {"builtin", "sim", "standins"} <= set(rows)
+    assert "nkauto_register_rover_interfaces" in rows["sim"]["hooks"]
+    assert rows["standins"]["provides"]["planner"] == ["straight_line"]
+    assert "track_segment" in rows["builtin"]["provides"]["leaf type"]
+
+
+def test_schema_is_json_schema_of_the_mission_format(capsys):
+    code, out, _ = run(capsys, "schema")
+    schema = json.loads(out)
+    assert code == 0
+    assert schema["$schema"].startswith("https://json-schema.org/")
+    assert {"world", "plan", "routines", "plugins"} <= set(schema["properties"])
+
+
+def test_dry_run_demo_writes_a_complete_report(capsys, tmp_path):
+    report = tmp_path / "demo"
+    code, out, err = run(capsys, "dry-run", str(MISSIONS / "demo.yaml"), "--seed", "7", "--report", str(report))
+    assert code == 0, out + err
+    summary = json.loads((report / "summary.json").read_text())
+    assert summary["outcome"] == "SUCCESS"
+    assert summary["sites_reached"] == summary["sites_planned"] == ["A", "B", "C"]
+    assert all(e < 0.08 for e in summary["final_position_error_m"].values())
+    for key in ("sim_time_s", "wall_s", "ticks", "path_length_m", "tether_used_m", "faults_injected",
+                "strategies_invoked", "safety_violations"):
+        assert key in summary
+    with sqlite3.connect(report / "telemetry.sqlite") as db:
+        ticks = db.execute("SELECT COUNT(*), MAX(t_s) FROM ticks").fetchone()
+        transitions = db.execute("SELECT COUNT(*) FROM transitions").fetchone()[0]
+    assert ticks[0] == summary["ticks"]
+    assert ticks[1] == pytest.approx(summary["sim_time_s"], abs=1.0)
+    assert transitions > 50
+    html = (report / "report.html").read_text()
+    assert "data:image/png;base64," in html and html.count("<svg") >= 2
+    assert (report / "tree.dot").read_text().startswith("digraph")
+    assert (report / "trajectory.png").stat().st_size > 10_000
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")], "temporary files left behind"
+
+
+def test_dry_run_that_fails_midway_leaves_no_report(capsys, tmp_path, monkeypatch):
+    import nkauto.outputs
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(nkauto.outputs, "write_run_report", broken)
+    with pytest.raises(RuntimeError):
+        main(["dry-run", str(MISSIONS / "demo.yaml"), "-q", "--report", str(tmp_path / "r")])
+    assert list(tmp_path.iterdir()) == []
