@@ -6,6 +6,7 @@ and exit status 2; nothing is written in that case.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import logging
 import sys
@@ -16,6 +17,10 @@ from typing import Any, Sequence
 from .errors import UserError
 
 EXIT_USAGE = 2
+
+#: modules adding their own subcommands: each has ``register(subparsers, bench_subparsers,
+#: parser_class)`` and sets ``func`` (taking the parsed args, returning the exit status)
+COMMAND_MODULES: tuple[str, ...] = ()
 
 
 class _Parser(argparse.ArgumentParser):
@@ -103,7 +108,7 @@ class _Progress:
         if self.live:
             from .report import snapshot_statuses, tree_to_text
 
-            tree = tree_to_text(run.root, snapshot_statuses(run.root))
+            tree = tree_to_text(run.root, snapshot_statuses(run.root), active_only=True)
             print(f"\x1b[H\x1b[J{tree}\n t={ctx.t_s:.0f} s  sites {self.reached}/{len(run.sites_planned)}",
                   file=self.stream, flush=True)
         elif self.tty:
@@ -228,7 +233,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--mission", default=None, help="mission for the dry-run part (default: ring_survey)")
     b.add_argument("--steps", type=int, default=20000, help="physics steps per measurement")
     b.add_argument("--repeats", type=int, default=3)
-    p.set_defaults(func=cmd_bench)
+    b.set_defaults(func=cmd_bench)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub, bsub, _Parser)
     return parser
 
 
@@ -244,6 +251,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `nkauto plugins | head`
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -552,3 +552,15 @@ def test_report_html_without_png_or_snapshots(tmp_path):
         write_report_html(tmp_path / "s.html", title="t", summary={}, snapshots=[], root=root,
                           trajectory_png=tmp_path / "missing.png")
     assert not (tmp_path / "s.html").exists() and tmp_leftovers(tmp_path) == []
+
+
+def test_active_only_text_folds_subtrees_that_are_not_running():
+    done = py_trees.composites.Sequence("done", memory=True, children=[py_trees.behaviours.Success("hidden_leaf")])
+    busy = py_trees.composites.Sequence("busy", memory=True, children=[py_trees.behaviours.Running("working")])
+    root = py_trees.composites.Sequence("root", memory=True, children=[done, busy])
+    root.tick_once()
+    statuses = snapshot_statuses(root)
+    text = tree_to_text(root, statuses, active_only=True)
+    assert "done" in text and "working" in text
+    assert "hidden_leaf" not in text
+    assert "hidden_leaf" in tree_to_text(root, statuses)

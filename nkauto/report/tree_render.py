@@ -219,9 +219,13 @@ def _lookup(statuses: Mapping[str, Any] | None, path: str) -> str | None:
 
 # -- text ------------------------------------------------------------------------------------
 def tree_to_text(
-    root: Any, statuses: Mapping[str, Any] | None = None, unicode: bool = True
+    root: Any, statuses: Mapping[str, Any] | None = None, unicode: bool = True,
+    active_only: bool = False,
 ) -> str:
     """Indented tree, one node a line: ``<shape> name [status] (level, kind)``.
+
+    ``active_only`` (with statuses) folds every subtree that is not RUNNING, leaving the
+    active branch and its siblings: what a live view needs to fit on a terminal.
 
     With ``statuses=None`` only the structure is shown; with a map, each node shows its status
     glyph (✔ success, ✘ failure, ● running, − invalid/unknown; ``+ x * -`` when
@@ -230,7 +234,14 @@ def tree_to_text(
     symbols = _UNICODE_SYMBOLS if unicode else _ASCII_SYMBOLS
     glyphs = _UNICODE_GLYPHS if unicode else _ASCII_GLYPHS
     lines = []
+    hidden_below: int | None = None
     for node in _walk(root):
+        if hidden_below is not None:
+            if node.depth > hidden_below:
+                continue
+            hidden_below = None
+        if active_only and statuses is not None and _lookup(statuses, node.path) != "RUNNING":
+            hidden_below = node.depth  # show the node, fold what is below it
         text = f"{'    ' * node.depth}{symbols[node.kind]} {node.behaviour.name}"
         if statuses is not None:
             text += f" [{glyphs[_lookup(statuses, node.path) or 'INVALID']}]"
