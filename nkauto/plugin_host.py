@@ -38,6 +38,7 @@ class PluginHost:
     pm: pluggy.PluginManager
     registries: dict[str, Registry]
     load_errors: list[str] = field(default_factory=list)
+    versions: dict[str, str] = field(default_factory=dict)  # plugin name -> distribution version
 
     def registry(self, kind: str) -> Registry:
         return self.registries[kind]
@@ -47,8 +48,7 @@ class PluginHost:
         rows = []
         for name, plugin in sorted(self.pm.list_name_plugin(), key=lambda np: np[0]):
             hooks = sorted(h.name for h in self.pm.get_hookcallers(plugin) or [])
-            dist = self.pm.list_plugin_distinfo()
-            version = next((d.version for p, d in dist if p is plugin), "")
+            version = self.versions.get(name, "")
             provides = {kind: [e.name for e in reg.entries.values() if e.plugin == name]
                         for kind, reg in self.registries.items()}
             rows.append({"name": name, "version": version, "hooks": hooks,
@@ -64,12 +64,15 @@ def create_host(extra_plugins: Iterable[tuple[str, object]] = (), *, discover: b
     pm = pluggy.PluginManager(ENTRY_POINT_GROUP)
     pm.add_hookspecs(hookspecs)
     load_errors: list[str] = []
+    versions: dict[str, str] = {}
     if discover:
         for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
             if pm.has_plugin(ep.name):
                 continue
             try:
                 pm.register(ep.load(), name=ep.name)
+                if ep.dist is not None:
+                    versions[ep.name] = f"{ep.dist.name} {ep.dist.version}"
             except Exception as exc:  # a broken plugin must not stop the others
                 msg = f"plugin '{ep.name}' failed to load: {type(exc).__name__}: {exc}"
                 log.warning(msg)
@@ -88,4 +91,4 @@ def create_host(extra_plugins: Iterable[tuple[str, object]] = (), *, discover: b
                 log.warning(msg)
                 load_errors.append(msg)
         registry.current_plugin = "?"
-    return PluginHost(pm, registries, load_errors)
+    return PluginHost(pm, registries, load_errors, versions)
