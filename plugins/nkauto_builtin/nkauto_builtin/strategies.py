@@ -43,7 +43,7 @@ class Relocalise(Leaf):
             self.bb.set(FIX_KEY, Fix(self.ctx.t_s, float(mean[0]), float(mean[1]), yaw,
                                      covariance=cov / len(self._fixes), source="relocalise"))
             return Status.SUCCESS
-        return Status.FAILURE if self._tries >= 3 * self.args["fixes"] else Status.RUNNING
+        return Status.FAILURE if self._tries >= 10 * self.args["fixes"] else Status.RUNNING
 
 
 class BackOff(Leaf):
