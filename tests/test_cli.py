@@ -22,7 +22,7 @@ SEMANTIC = ROOT / "tests" / "broken_semantic"
 SEMANTIC_EXPECTED = {
     "semantic_bad_fault_param": (55, 48, "fault 'degraded_track' parameter 'track': 'middle' is not one of"),
     "semantic_leaf_level": (22, 11, "level violation: 'track_segment' is a piloting leaf"),
-    "semantic_missing_arg": (40, 23, "routine 'reach_site' needs argument 'site'"),
+    "semantic_missing_arg": (40, 23, "routine 'reach_site' needs parameter 'site'"),
     "semantic_plan_not_compound": (55, 5, "the plan lists compound tasks only"),
     "semantic_routine_level": (40, 11, "level violation: routine 'visit_site' is an activity routine"),
     "semantic_strategy_outside_isc": (42, 11, "may be used only in isc.strategies"),

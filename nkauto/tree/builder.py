@@ -321,24 +321,17 @@ class TreeBuilder:
         return node
 
     def _call_args(self, routine: Any, value: Any, vmark: Mark | None, scope: Scope) -> dict[str, tuple[Any, Any]]:
-        """Check a routine call's arguments against its declared parameters."""
-        if value is not None and not isinstance(value, dict):
-            raise MissionError(f"arguments of routine '{routine.name}' must be a mapping", vmark)
-        raw = value or {}
-        for key in raw:
-            if key not in routine.params:
-                known = ", ".join(routine.params) or "none"
-                raise MissionError(f"routine '{routine.name}' has no parameter '{key}' (parameters: {known})",
-                                   _key_mark(raw, key), did_you_mean(key, routine.params))
-        located: dict[str, tuple[Any, Any]] = {}
-        for pname, ptype in routine.params.items():
-            if pname not in raw:
-                raise MissionError(f"routine '{routine.name}' needs argument '{pname}' ({ptype})", vmark)
-            resolved, rmark = self._resolve(raw[pname], scope, _mark(raw, pname) or vmark)
-            if scope.building or not self._declared_ref(raw[pname], scope, rmark):
-                self._check_value(PARAM_TYPES.get(ptype), resolved, rmark)
-            located[pname] = (resolved, rmark)
-        return located
+        """Check a routine call's arguments against its declared parameters; returns each
+        argument as (value with ``$refs`` substituted, mark of where it was written)."""
+
+        def located(pspec: Any, raw: Any, mark: Mark | None) -> tuple[Any, Any]:
+            resolved, rmark = self._resolve(raw, scope, mark)
+            if scope.building or not _is_ref(raw):
+                self._check_value(pspec, resolved, rmark)
+            return resolved, rmark
+
+        params = {name: PARAM_TYPES[ptype] for name, ptype in routine.params.items()}
+        return check_args(f"routine '{routine.name}'", params, value, vmark, located)
 
     def _instantiate(self, routine: Any, located: dict[str, tuple[Any, Any]], outer: Scope) -> Any:
         scope = Scope(routine.level, f"routine '{routine.name}'", routine.params, located,
