@@ -5,10 +5,7 @@ import math
 
 from nkauto.api import FIX_KEY, PSL_KEY, SEGMENT_KEY, Leaf, Status, rotation_command, spec, track_speeds, wrap_angle
 
-from ._common import distance, fresh_fix, piloting_params
-
-#: fixes in a row without a pose before an action gives up and reports the rover lost
-MAX_MISSED_FIXES = 5
+from ._common import DrivingLeaf, distance, fresh_fix, piloting_params
 
 
 class Localise(Leaf):
@@ -25,28 +22,18 @@ class Localise(Leaf):
         return Status.SUCCESS
 
 
-class _Rotate(Leaf):
+class _Rotate(DrivingLeaf):
     """Turn on the spot until the heading is within tolerance of the target heading."""
 
     level = "action"
-    writes = (FIX_KEY,)
 
     def target_yaw(self, fix) -> float:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def initialise(self) -> None:
-        self._missed = 0
-
     def step(self) -> Status:
-        fix = fresh_fix(self)
-        if not fix.ok:
-            self.ctx.rover.stop()
-            self._missed += 1
-            if self._missed >= MAX_MISSED_FIXES:
-                self.ctx.post_isc_event("lost", f"no fix for {self._missed} ticks while rotating")
-                return Status.FAILURE
-            return Status.RUNNING
-        self._missed = 0
+        fix, status = self.fix_or_status("while rotating")
+        if fix is None:
+            return status
         params = piloting_params(self.ctx)
         left, right, err = rotation_command(fix.yaw, self.target_yaw(fix), params)
         if abs(err) <= params.heading_tolerance_rad:
@@ -54,10 +41,6 @@ class _Rotate(Leaf):
             return Status.SUCCESS
         self.ctx.rover.set_track_speeds(left, right)
         return Status.RUNNING
-
-    def terminate(self, new_status: Status) -> None:
-        if new_status == Status.INVALID:
-            self.ctx.rover.stop()
 
 
 class RotateTo(_Rotate):
@@ -83,26 +66,19 @@ class FaceSegmentEnd(_Rotate):
         return math.atan2(by - fix.y, bx - fix.x)
 
 
-class Translate(Leaf):
+class Translate(DrivingLeaf):
     """Drive straight ahead (negative: backwards) by ``distance_m``, holding the start heading."""
 
     level = "action"
-    writes = (FIX_KEY,)
 
     def initialise(self) -> None:
+        super().initialise()
         self._start = None
-        self._missed = 0
 
     def step(self) -> Status:
-        fix = fresh_fix(self)
-        if not fix.ok:
-            self.ctx.rover.stop()
-            self._missed += 1
-            if self._missed >= MAX_MISSED_FIXES:
-                self.ctx.post_isc_event("lost", "no fix while translating")
-                return Status.FAILURE
-            return Status.RUNNING
-        self._missed = 0
+        fix, status = self.fix_or_status("while translating")
+        if fix is None:
+            return status
         if self._start is None:
             self._start = (fix.x, fix.y, fix.yaw)
         x0, y0, yaw0 = self._start
@@ -117,10 +93,6 @@ class Translate(Leaf):
         omega = 2.0 * rover.max_speed_m_s * wrap_angle(yaw0 - fix.yaw) / 0.1
         rover.set_track_speeds(*track_speeds(v, omega, rover.track_separation_m, rover.max_speed_m_s))
         return Status.RUNNING
-
-    def terminate(self, new_status: Status) -> None:
-        if new_status == Status.INVALID:
-            self.ctx.rover.stop()
 
 
 class PointPtuAtRover(Leaf):

@@ -1,13 +1,12 @@
 """Piloting level: one path segment driven under trajectory control (seed §6.1, §6.4)."""
 from __future__ import annotations
 
-from nkauto.api import FIX_KEY, PSL_KEY, SEGMENT_KEY, Leaf, Status, piloting_command, spec
+from nkauto.api import PSL_KEY, SEGMENT_KEY, Status, piloting_command, spec
 
-from ._common import fresh_fix, piloting_params
-from .action import MAX_MISSED_FIXES
+from ._common import DrivingLeaf, piloting_params
 
 
-class TrackSegment(Leaf):
+class TrackSegment(DrivingLeaf):
     """Drive the current segment of ``/nav/psl`` (index ``/nav/segment``) to its tolerance zone.
 
     Each tick: take a fix (writes ``/nav/fix``), then apply the trajectory control law of
@@ -18,25 +17,18 @@ class TrackSegment(Leaf):
 
     level = "piloting"
     reads = (PSL_KEY, SEGMENT_KEY)
-    writes = (FIX_KEY,)
 
     def initialise(self) -> None:
-        self._missed = 0
+        super().initialise()
         self._best = float("inf")
         self._best_t = self.ctx.t_s
         self.last_mode = ""
 
     def step(self) -> Status:
-        fix = fresh_fix(self)
+        fix, status = self.fix_or_status("on a segment")
+        if fix is None:
+            return status
         rover = self.ctx.rover
-        if not fix.ok:
-            rover.stop()
-            self._missed += 1
-            if self._missed >= MAX_MISSED_FIXES:
-                self.ctx.post_isc_event("lost", f"no fix for {self._missed} ticks on a segment")
-                return Status.FAILURE
-            return Status.RUNNING
-        self._missed = 0
         a, b = self.read(PSL_KEY).segment(self.read(SEGMENT_KEY))
         cmd = piloting_command(fix.x, fix.y, fix.yaw, a, b, piloting_params(self.ctx))
         self.last_mode = cmd.mode
@@ -56,10 +48,6 @@ class TrackSegment(Leaf):
             return Status.FAILURE
         rover.set_track_speeds(cmd.left, cmd.right)
         return Status.RUNNING
-
-    def terminate(self, new_status: Status) -> None:
-        if new_status == Status.INVALID:
-            self.ctx.rover.stop()
 
 
 def register(registry) -> None:

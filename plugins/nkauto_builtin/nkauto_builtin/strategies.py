@@ -7,6 +7,8 @@ import numpy as np
 
 from nkauto.api import FIX_KEY, Fix, Leaf, Status, spec, track_speeds, wrap_angle
 
+from ._common import DrivingLeaf
+
 
 class StopRover(Leaf):
     """Make the rover safe: stop both tracks."""
@@ -46,22 +48,22 @@ class Relocalise(Leaf):
         return Status.FAILURE if self._tries >= 10 * self.args["fixes"] else Status.RUNNING
 
 
-class BackOff(Leaf):
+class BackOff(DrivingLeaf):
     """Reverse straight for ``distance_m`` (odometry-free: measured by fixes), e.g. out of a
     sinkage hole or away from a rock under the cab. FAILURE if the rover cannot move."""
 
     level = "piloting"
 
     def initialise(self) -> None:
+        super().initialise()
         self._start = None
         self._t0 = self.ctx.t_s
 
     def step(self) -> Status:
-        fix = self.ctx.take_fix()
+        fix, status = self.fix_or_status("while backing off")
+        if fix is None:
+            return status
         rover = self.ctx.rover
-        if not fix.ok:
-            rover.stop()
-            return Status.RUNNING
         if self._start is None:
             self._start = fix
         moved = math.hypot(fix.x - self._start.x, fix.y - self._start.y)
@@ -76,10 +78,6 @@ class BackOff(Leaf):
         rover.set_track_speeds(*track_speeds(-rover.max_speed_m_s, omega, rover.track_separation_m,
                                              rover.max_speed_m_s))
         return Status.RUNNING
-
-    def terminate(self, new_status: Status) -> None:
-        if new_status == Status.INVALID:
-            self.ctx.rover.stop()
 
 
 def register(registry) -> None:
