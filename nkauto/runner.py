@@ -29,6 +29,8 @@ log = logging.getLogger("nkauto.run")
 #: plugin roles of a mission and the registry each is looked up in; None = optional
 ROLES = {"rover": "rover interface", "localiser": "localiser", "planner": "planner", "perception": "perception"}
 REQUIRED_ROLES = ("rover", "localiser", "planner")
+#: the report snapshots the tree when a routine of these levels (or an ISC strategy) starts
+SNAPSHOT_LEVELS = ("task", "activity")
 
 
 @dataclass
@@ -172,6 +174,8 @@ class DryRun:
         paths = node_paths(root)
         self.paths = paths
         self.nodes = node_list(root)
+        self.by_path = {paths[id(n)]: n for n in self.nodes}
+        self._pending_labels: list[str] = []
         tree = py_trees.trees.BehaviourTree(root)
         tree.visitors.append(TransitionLogger(paths, self._transition))
         bb = py_trees.blackboard.Client(name="runner")
@@ -207,6 +211,9 @@ class DryRun:
             tree.tick()
             self.tick_count += 1
             status = root.status
+            if self._pending_labels:  # after the tick, so every status in it is settled
+                self._snapshot(", ".join(self._pending_labels))
+                self._pending_labels.clear()
             truth = raw_rover.ground_truth()
             fix = bb.get("/nav/fix") if bb.exists("/nav/fix") else None
             st = raw_rover.status()
@@ -289,10 +296,12 @@ class DryRun:
         t = self.ctx.rover.wrapped.time_s
         if self.telemetry is not None:
             self.telemetry.transition(self.tick_count, t, path, old, new)
-        node_level = path.count("/")
-        if new != "RUNNING" or node_level > 3:
+        if new != "RUNNING":
             return
-        self._snapshot(f"{path.rsplit('/', 1)[-1]} started")
+        node = self.by_path.get(path)
+        kind, level = getattr(node, "nk_kind", None), getattr(node, "nk_level", None)
+        if (kind == "routine" and level in SNAPSHOT_LEVELS) or kind == "strategy":
+            self._pending_labels.append(f"{node.name} started")
 
     def _snapshot(self, label: str) -> None:
         t = self.ctx.rover.wrapped.time_s
