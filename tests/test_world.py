@@ -154,6 +154,17 @@ def test_slope_steeper_than_traction_slides_downhill():
     assert w.velocity()[0] < 0
 
 
+def test_slide_threshold_is_tan_angle_equals_traction():
+    # grip = traction + rolling resistance 0.02. tan = 0.45 > 0.42 > sin = 0.41: slides only if
+    # the normal load is m g cos(angle)
+    w = make_world(gradient=(0.45, 0.0), default_soil=soil(traction=0.40), start=(5.0, 5.0))
+    drive(w, 0, 0, 4.0)
+    assert w.pose()[0] < 5.0 - 0.1
+    w = make_world(gradient=(0.45, 0.0), default_soil=soil(traction=0.44), start=(5.0, 5.0))
+    drive(w, 0, 0, 4.0)
+    assert w.pose()[0] == pytest.approx(5.0, abs=1e-9)
+
+
 def test_side_slope_slides_sideways_when_lateral_grip_is_exceeded():
     # heading +x on a slope rising in +y: lateral friction 0.7*0.6 = 0.42 < 0.5
     w = make_world(gradient=(0.0, 0.5), default_soil=soil(traction=0.6), start=(5.0, 5.0))
@@ -404,6 +415,57 @@ def test_same_inputs_give_bit_identical_runs():
     assert run() == run()
 
 
+def test_parked_fast_path_gives_the_same_results_as_stepping():
+    def run(fast):
+        m = make_test_world_model(rocks=0, gradient=(0.1, 0.05), start=(3.0, 3.0))
+        m.rocks = [rock(3.4, 2.985, 3.45, 3.015, 0.05)]
+        w = World(m, WorldParams(rest_fast_path=fast))
+        out = []
+        for left, right in [(V, V), (0.9 * V, V), (V, 0.9 * V), (-V, V), (V, -V)] * 3:
+            drive(w, left, right, 20.0)
+            drive(w, 0, 0, 30.0)  # park
+            out.append((w.time_s, w.stuck, w.cab_contact, w.tether_laid_m, *w.pose()))
+        return out
+
+    fast, slow = run(True), run(False)
+    for f, s in zip(fast, slow):
+        assert f[:3] == s[:3]
+        # the load filter is advanced in closed form while parked (last-bit differences, which
+        # the stick-slip on the rock amplifies to ~1e-6)
+        assert f[3:] == pytest.approx(s[3:], abs=1e-5)
+    assert any(f[2] for f in fast)  # the cab met the rock on the way
+
+
+def test_results_barely_depend_on_dt():
+    def run(dt):
+        out = []
+        w = World(make_test_world_model(rocks=0, dt_s=dt))
+        w.set_track_speeds(V, V)
+        w.step(int(round(100 / dt)))
+        out.append(w.pose()[0])
+        w.set_track_speeds(-V, V)
+        w.step(int(round(20 / dt)))
+        out.append(w.velocity()[2])
+        loose = soil("l", box(1.3, -1, 3, 1), **LOOSE)
+        w = World(make_test_world_model(rocks=0, dt_s=dt, soils=[loose]))
+        w.set_track_speeds(V, V)
+        w.step(int(round(300 / dt)))
+        out.append(w.pose()[0])
+        return out
+
+    fine, coarse = run(0.01), run(0.1)
+    assert coarse[0] == pytest.approx(fine[0], abs=0.001)
+    assert coarse[1] == pytest.approx(fine[1], rel=0.01)
+    assert coarse[2] == pytest.approx(fine[2], abs=0.01)
+
+
+def test_driving_across_a_side_slope_creeps_downhill_a_little():
+    w = make_world(gradient=(0.0, 0.2), start=(5.0, 5.0))
+    drive(w, V, V, 100.0)
+    x, y, _ = w.pose()
+    assert -0.1 * (x - 5.0) < y - 5.0 < -0.005 * (x - 5.0)
+
+
 def test_step_errors_are_raised_not_swallowed():
     w = make_world()
     w._soil_now = None  # corrupt the state the step reads
@@ -413,7 +475,7 @@ def test_step_errors_are_raised_not_swallowed():
 
 def test_bench_reports_world_and_bare_rates():
     r = physics_steps_per_s(make_test_world_model(rocks=20), 200)
-    assert r["world_steps_per_s"] > 0 and r["bare_pymunk_steps_per_s"] > r["world_steps_per_s"]
+    assert r["world_steps_per_s"] > 0 and r["bare_steps_per_s"] > r["world_steps_per_s"]
     assert r["rocks"]["obstacle"] + r["rocks"]["step"] + r["rocks"]["low"] == 20
 
 

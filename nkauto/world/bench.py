@@ -43,7 +43,7 @@ def _time_bare(world_model: WorldModel, n_steps: int, turn: float) -> float:
 
 
 def physics_steps_per_s(
-    world_model: WorldModel, n_steps: int = 20000, repeats: int = 3, turn: float = 0.95
+    world_model: WorldModel, n_steps: int = 20000, repeats: int = 1, turn: float = 0.95
 ) -> dict:
     """Median steps/s of ``World.step`` and of the bare space over ``repeats`` fresh worlds.
 
@@ -65,7 +65,7 @@ def physics_steps_per_s(
         "rocks": dict(w.rock_counts),
         "world_steps_per_s": world_rate,
         "world_steps_per_s_all": world_rates,
-        "bare_pymunk_steps_per_s": bare_rate,
+        "bare_steps_per_s": bare_rate,
         "bare_over_world": bare_rate / world_rate,
         "world_us_per_step": 1e6 / world_rate,
         "bare_us_per_step": 1e6 / bare_rate,
@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     n = int(argv[0]) if argv else 20000
     rocks = int(argv[1]) if len(argv) > 1 else 200
-    out = physics_steps_per_s(make_test_world_model(rocks=rocks), n)
+    out = physics_steps_per_s(make_test_world_model(rocks=rocks), n, repeats=3)
     print(json.dumps(out, indent=2))
 
 

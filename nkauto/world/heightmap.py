@@ -19,7 +19,7 @@ class Heightmap:
     """Bilinear height field: ``heights[j, i]`` is the height at x = ox + i*res, y = oy + j*res."""
 
     def __init__(self, heights: np.ndarray, resolution_m: float, origin_m: tuple[float, float]):
-        h = np.ascontiguousarray(heights, dtype=np.float64)
+        h = np.array(heights, dtype=np.float64, order="C", copy=True)  # ours: read-only, contiguous
         if h.ndim != 2 or h.shape[0] < 2 or h.shape[1] < 2:
             raise ValueError(f"heights must be a 2-D grid of at least 2x2 cells, got shape {h.shape}")
         if not np.all(np.isfinite(h)):

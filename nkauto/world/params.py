@@ -30,6 +30,7 @@ class WorldParams:
     solver_iterations: int = 8  # projected Gauss-Seidel iterations per step (early exit)
     solver_tol_m_s: float = 1e-9  # velocity change below which the solver stops
     contact_friction: float = 0.4  # pymunk friction of rover against rocks and lander
+    rest_fast_path: bool = True  # a parked rover's steps only advance the clock (same results)
     # Bookkeeping
     terrain_update_m: float = 0.01  # re-sample soil and attitude after this much motion
     terrain_update_rad: float = 0.02  # ... or this much rotation

@@ -15,7 +15,8 @@ lateral, yaw rate) with impulses that are each bounded by a Coulomb limit for th
 * turning scrub: ``om`` driven to 0 with ``|impulse| <= mu_lat * N * Lc / 4 * dt`` - the moment of
   lateral friction along two tracks of contact length ``Lc`` turning about their centres.
 
-A projected Gauss-Seidel loop (warm-started from the last step, early exit) finds the impulses. It is
+A projected Gauss-Seidel loop (the two track rows updated together, so left and right are treated
+alike; warm-started from the last step; early exit) finds the impulses. It is
 stable for any dt because every impulse is bounded and drives a velocity towards a target; with a
 2.5 kg rover the traction impulse per step dwarfs its momentum, so the result is quasi-static:
 the tracks reach their target unless the resistances exceed traction, and then they slip.
@@ -91,9 +92,7 @@ class TrackSolver:
         self._tol = p.solver_tol_m_s / max(self._m_inv, half_track * self._i_inv)
         self._tol_scrub = p.solver_tol_m_s * moment / half_track
         self._lam = (0.0, 0.0, 0.0, 0.0)  # warm start: resistance, scrub, left, right
-
-    def reset(self) -> None:
-        self._lam = (0.0, 0.0, 0.0, 0.0)
+        self.unchanged = False
 
     def solve(self, u, w, om, tl, tr, bl, br, bu, bw, bom, gw=0.0, gom=0.0):
         """New (u, w, om) and the traction ratios (rho_left, rho_right) used.
@@ -154,7 +153,9 @@ class TrackSolver:
             om += (d4 - d3) * ht * ii
             if abs(d0) < tol and abs(d2) < tol2 and abs(d3) < tol and abs(d4) < tol:
                 break
-        self._lam = (l0, l2, l3, l4)
+        lam = (l0, l2, l3, l4)
+        self.unchanged = lam == self._lam  # same impulses as last step: a fixed point
+        self._lam = lam
         rl = abs(l3) / bl if bl > 0.0 else 1.0
         rr = abs(l4) / br if br > 0.0 else 1.0
         return u, w, om, rl, rr

@@ -16,6 +16,11 @@ class StuckMonitor:
         self._ratio = float(progress_ratio)
         self.stuck = False
 
+    @property
+    def window_len(self) -> int:
+        """Samples kept (the window plus its start)."""
+        return self._hist.maxlen
+
     def sample(self, commanded_m: float, achieved_m: float) -> None:
         """Record cumulative commanded and achieved track travel; update ``stuck``."""
         h = self._hist

@@ -32,6 +32,8 @@ from .stuck import StuckMonitor
 from .tether import Tether
 
 _TWO_PI = 2.0 * math.pi
+_REST_V = 1e-12  # m/s, rad/s: below this a parked rover counts as at rest (1e-7 m a day)
+_REST_D = 1e-13  # m, rad per step
 
 
 def _wrap(a: float) -> float:
@@ -69,6 +71,7 @@ class World:
         self._ht = (r.width_m - r.track_width_m) / 2  # half the distance between track centre lines
         self._contact_len = r.length_m * p.contact_length_ratio
         self._hl = self._contact_len / 2
+        self._cab_lever = r.length_m * p.cab_length_ratio / 4  # mean lever of cab friction in yaw
         self._solver = TrackSolver(r.mass_kg, self.body.moment, self._ht, p)
         self._mass = r.mass_kg
         self._g = float(model.gravity_m_s2)
@@ -101,6 +104,10 @@ class World:
         self.path_length_m = 0.0
         self._achieved_m = 0.0  # achieved track travel (mean |left|, |right|)
         self._cab_rock_f = 0.0
+        self._last_rl = self._last_rr = 0.0  # traction ratios of the last solve
+        self._rest_candidate = False
+        self._at_rest = False
+        self._fast_rest = bool(p.rest_fast_path)
         self._error: BaseException | None = None
         x, y = self.body.position
         self._px, self._py, self._pth = x, y, self.body.angle
@@ -118,12 +125,15 @@ class World:
                 raise ValueError(f"track speed must be finite, got {v}")
             out.append(max(-vmax, min(vmax, v)))
         self._cmd_l, self._cmd_r = out
+        if out[0] or out[1]:
+            self._at_rest = False
 
     def set_track_factor(self, side: str, factor: float) -> None:
         """Degrade one track: ``factor`` (0..1) multiplies its effective speed (fault injection)."""
         factor = float(factor)
         if not 0.0 <= factor <= 1.0:
             raise ValueError(f"track factor must be in [0, 1], got {factor}")
+        self._at_rest = False
         if side == "left":
             self._factor_l = factor
         elif side == "right":
@@ -133,9 +143,11 @@ class World:
 
     def add_soil_patch(self, soil: SoilPatchModel) -> int:
         """Lay a soil patch over the others (fault injection); returns a handle for removal."""
+        self._at_rest = False
         return self._soil.add(soil)
 
     def remove_soil_patch(self, handle: int) -> None:
+        self._at_rest = False
         self._soil.remove(handle)
 
     def soil_at(self, x: float, y: float) -> SoilPatchModel:
@@ -143,15 +155,40 @@ class World:
 
     # -- stepping -------------------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
-        """Advance ``n`` physics steps of ``dt_s``."""
+        """Advance ``n`` physics steps of ``dt_s``.
+
+        A parked rover (zero command, and the last step left it exactly at rest) is a fixed
+        point of the physics: those steps only advance the clock (see ``_rest``).
+        """
         space_step = self.space.step
+        body = self.body
         dt = self.dt
-        for _ in range(n):
+        k = 0
+        while k < n:
+            if self._at_rest:
+                self._rest(n - k)
+                return
             space_step(dt)
             self._steps += 1
+            k += 1
             if self._error is not None:
                 err, self._error = self._error, None
                 raise err
+            if self._rest_candidate and self._fast_rest:  # ... and pymunk's contacts left it at rest too
+                vx, vy = body.velocity
+                self._at_rest = abs(vx) < _REST_V and abs(vy) < _REST_V and abs(body.angular_velocity) < _REST_V
+
+    def _rest(self, n: int) -> None:
+        """Advance ``n`` steps of a rover at rest: the clock, the stuck window, the load filter."""
+        first = self._steps + 1
+        self._steps += n
+        every = self._stuck_every
+        samples = self._steps // every - (first - 1) // every
+        for _ in range(min(samples, self._stuck.window_len)):
+            self._stuck.sample(self.odometry_m, self._achieved_m)
+        decay = (1.0 - self._alpha) ** n
+        self._rho_l = self._last_rl + (self._rho_l - self._last_rl) * decay
+        self._rho_r = self._last_rr + (self._rho_r - self._last_rr) * decay
 
     @property
     def time_s(self) -> float:
@@ -276,7 +313,9 @@ class World:
         achieved = 0.5 * (abs(trav_l) + abs(trav_r))
         self._achieved_m += achieved
         soil = self._soil_now
-        z = self.sinkage_m = next_sinkage(self.sinkage_m, soil, slipped, achieved, p.sinkage_decay_per_m)
+        z = self.sinkage_m
+        if z or soil.sinkage_rate:
+            z = self.sinkage_m = next_sinkage(z, soil, slipped, achieved, p.sinkage_decay_per_m)
 
         # 2. terrain and soil under the rover
         ddx = x - self._cx
@@ -315,7 +354,7 @@ class World:
             cab = mu_cab * n_cab
             bu = ((p.rolling_resistance + k_sink) * n_tr + cab) * dt
             bw = ((mu_lat + k_sink) * n_tr + cab) * dt
-            bom = (mu_lat + k_sink) * n_tr * self._contact_len * 0.25 * dt
+            bom = ((mu_lat + k_sink) * n_tr * self._contact_len * 0.25 + cab * self._cab_lever) * dt
 
         surf_l = self._cmd_l * self._factor_l
         surf_r = self._cmd_r * self._factor_r
@@ -349,6 +388,8 @@ class World:
         a = self._alpha
         self._rho_l += a * (rl - self._rho_l)
         self._rho_r += a * (rr - self._rho_r)
+        self._last_rl = rl
+        self._last_rr = rr
         self._surf_l = surf_l
         self._surf_r = surf_r
 
@@ -373,6 +414,12 @@ class World:
 
         body.velocity = (u * c - w * s, u * s + w * c)
         body.angular_velocity = om
+        # parked: nothing commanded, nothing moved, nothing will (World.step may skip ahead)
+        self._rest_candidate = (
+            self._cmd_l == 0.0 and self._cmd_r == 0.0 and self._solver.unchanged
+            and abs(u) < _REST_V and abs(w) < _REST_V and abs(om) < _REST_V
+            and abs(dx) < _REST_D and abs(dy) < _REST_D and abs(dth) < _REST_D
+        )
 
         # bookkeeping of the command
         self.odometry_m += 0.5 * (abs(self._cmd_l) + abs(self._cmd_r)) * dt
