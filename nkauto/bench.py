@@ -61,7 +61,7 @@ def run_bench(args: Any) -> int:
             ("world step (our per-step Python + pymunk)", f"{r['world_steps_per_s']:,.0f} steps/s",
              f"{r['physics_realtime_factor']:,.0f}x real time at dt {r['dt_s']} s"),
             ("bare pymunk Space.step (baseline)", f"{r['bare_pymunk_steps_per_s']:,.0f} steps/s",
-             f"ours = {r['world_vs_bare']:.2f}x the baseline"),
+             f"the baseline is {1 / r['world_vs_bare']:.1f}x faster: our per-step Python dominates"),
             (f"dry run {r['mission']} ({r['outcome']}, sites {r['sites']})",
              f"{r['dry_run_realtime_factor']:,.0f}x real time",
              f"{r['sim_time_s']:,.0f} s simulated in {r['wall_s']:.1f} s wall, {r['ticks']} ticks"),

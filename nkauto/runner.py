@@ -176,8 +176,9 @@ class DryRun:
         self.nodes = node_list(root)
         self.by_path = {paths[id(n)]: n for n in self.nodes}
         self._pending_labels: list[str] = []
-        tree = py_trees.trees.BehaviourTree(root)
-        tree.visitors.append(TransitionLogger(paths, self._transition))
+        # tick the root ourselves: py_trees' BehaviourTree.tick also walks the whole tree after
+        # every tick (for "full" visitors), which costs O(tree size) per tick for nothing here
+        transitions = TransitionLogger(paths, self._transition)
         bb = py_trees.blackboard.Client(name="runner")
         for key in ("/nav/fix", PSL_KEY, SEGMENT_KEY):
             bb.register_key(key, access=py_trees.common.Access.READ)
@@ -208,7 +209,8 @@ class DryRun:
                 item[2].stop(ctx)
                 active.remove(item)
                 self._record("fault", f"{item[1].kind} ended")
-            tree.tick()
+            for node in root.tick():
+                transitions.run(node)
             self.tick_count += 1
             status = root.status
             if self._pending_labels:  # after the tick, so every status in it is settled
