@@ -235,6 +235,9 @@ def write_report_html(
     for k, (heading, body) in enumerate(extra_sections):
         parts.append(f'<section id="extra-{k}"><h2>{_e(heading)}</h2>{_section_body(body)}'
                      "</section>")
+    # the root sits centred over a wide tree: open each tree view on it, not on its left edge
+    parts.append("<script>for (const el of document.querySelectorAll('.tree-scroll'))"
+                 " el.scrollLeft = (el.scrollWidth - el.clientWidth) / 2;</script>")
     parts.append("</main></body></html>\n")
 
     tmp = temp_sibling(path)
