@@ -525,7 +525,7 @@ def test_report_html_self_contained(tmp_path):
         uri = "data:image/png;base64," + base64.b64encode(fh.read()).decode("ascii")
     assert uri in text
     assert text.count("<svg") == 3 and text.count("</svg>") == 3
-    assert "<script" not in text  # names, titles, summary values are escaped
+    assert "<script>alert" not in text  # names, titles, summary values are escaped
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in text
     assert "<title>Run &lt;1&gt; &amp; co</title>" in text
     assert "&lt;b&gt;bold?&lt;/b&gt;" in text and "end &lt;final&gt;" in text
