@@ -108,6 +108,7 @@ class RunResult:
     rover: Any  # the rover interface (unwrapped)
     snapshots: list[tuple[float, str, dict[str, str]]] = field(default_factory=list)
     events: list[tuple[float, str, str]] = field(default_factory=list)
+    coverage: dict[str, set[str]] = field(default_factory=dict)  # node path -> statuses it took
 
     @property
     def world(self) -> Any:
@@ -131,6 +132,7 @@ class DryRun:
         self.max_snapshots = max_snapshots
         self.tick_count = 0
         self.events: list[tuple[float, str, str]] = []
+        self.coverage: dict[str, set[str]] = {}  # node path -> every status it took
 
     # ------------------------------------------------------------------ set-up
     def _make(self, role: str, rng: np.random.Generator) -> Any:
@@ -291,10 +293,12 @@ class DryRun:
         }
         return RunResult(summary, ctx, root, np.asarray(driven, dtype=float).reshape(-1, 2),
                          np.asarray(estimated, dtype=float).reshape(-1, 2), raw_rover,
-                         self._snap_times, self.events)
+                         self._snap_times, self.events,
+                         {path: self.coverage.get(path, set()) for path in self.by_path})
 
     # ------------------------------------------------------------------ recording
     def _transition(self, path: str, old: str, new: str) -> None:
+        self.coverage.setdefault(path, set()).add(new)
         t = self.ctx.rover.wrapped.time_s
         if self.telemetry is not None:
             self.telemetry.transition(self.tick_count, t, path, old, new)

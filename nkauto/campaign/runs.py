@@ -1,0 +1,90 @@
+"""One campaign run: a seed and at most one fault from the campaign's fault file.
+
+Run ``i`` injects fault entry ``i mod K`` of the K entries (so every kind gets the same
+share), its start time jittered by the run's seed; with no fault file every run is a
+clean run that differs only by seed. A run is described by plain data, so it can be
+shipped to another process or a Dask worker and gives the same result wherever it runs.
+"""
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: relative jitter of a fault's start time between runs
+START_JITTER = 0.25
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    index: int
+    seed: int
+    fault_index: int | None  # entry of the fault file, None = no fault
+    fault_kind: str  # "none" for a clean run
+    start_scale: float  # multiplies the entry's start_s
+
+
+def plan_runs(n_runs: int, seed: int, fault_kinds: list[str]) -> list[RunSpec]:
+    """The campaign's runs, a pure function of (n_runs, seed, fault kinds)."""
+    seeds = np.random.SeedSequence(seed).generate_state(n_runs, dtype=np.uint32)
+    specs = []
+    for i in range(n_runs):
+        rng = np.random.default_rng(int(seeds[i]))
+        k = i % len(fault_kinds) if fault_kinds else None
+        specs.append(RunSpec(i, int(seeds[i]), k, fault_kinds[k] if k is not None else "none",
+                             float(1.0 + rng.uniform(-START_JITTER, START_JITTER))))
+    return specs
+
+
+def _time_to_recover(summary: dict[str, Any], events: list[tuple[float, str, str]]) -> float | None:
+    """Seconds from the first ISC event after the fault to the next site reached (None when
+    nothing needed recovering, or nothing was reached after it)."""
+    starts = [f["start_s"] for f in summary["faults_injected"]]
+    if not starts:
+        return None
+    isc = [t for t, kind, _ in events if kind == "isc_event" and t >= starts[0]]
+    if not isc:
+        return None
+    reached = [t for t, kind, _ in events if kind == "site_reached" and t >= isc[0]]
+    return round(reached[0] - isc[0], 2) if reached else None
+
+
+def coverage_key(path: str) -> str:
+    """A node's name without arguments or sibling index: what coverage is counted by."""
+    name = path.rsplit("/", 1)[-1].split("#")[0]
+    return name.split("(")[0]
+
+
+def run_one(mission_path: str, faults_path: str | None, spec: RunSpec) -> dict[str, Any]:
+    """Execute one run (in whatever process) and return its result as plain data."""
+    from ..mission import load_faults, load_mission
+    from ..plugin_host import create_host
+    from ..runner import DryRun, prepare
+
+    t0 = time.perf_counter()
+    mission = load_mission(Path(mission_path))
+    faults = []
+    if faults_path is not None and spec.fault_index is not None:
+        fault = copy.copy(load_faults(Path(faults_path))[spec.fault_index])
+        fault.start_s = fault.start_s * spec.start_scale
+        faults.append(fault)
+    result = DryRun(prepare(mission, create_host(), faults), seed=spec.seed).run()
+    s = result.summary
+    coverage: dict[str, set[str]] = {}
+    for path, statuses in result.coverage.items():
+        coverage.setdefault(coverage_key(path), set()).update(statuses)
+    return {
+        "index": spec.index, "seed": spec.seed, "fault_kind": spec.fault_kind,
+        "outcome": s["outcome"], "success": bool(s["success"]),
+        "sites_reached": len(s["sites_reached"]), "sites_planned": len(s["sites_planned"]),
+        "sim_time_s": s["sim_time_s"], "wall_s": round(time.perf_counter() - t0, 3),
+        "recover_s": _time_to_recover(s, result.events),
+        "strategies": [x["strategy"] for x in s["strategies_invoked"]],
+        "violations": [v["kind"] for v in s["safety_violations"]],
+        "plugin_errors": len(s["plugin_errors"]),
+        "coverage": {k: sorted(v) for k, v in sorted(coverage.items())},
+    }

@@ -1,0 +1,93 @@
+"""Campaigns: deterministic whatever the workers, resumable after a kill, Dask-capable."""
+from __future__ import annotations
+
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from nkauto.campaign import plan_runs
+from nkauto.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+MISSION = str(ROOT / "tests" / "data" / "semantic_base.yaml")
+FAULTS = str(ROOT / "tests" / "data" / "campaign_faults.yaml")
+
+
+def campaign(capsys, out: Path, *extra: str, runs: int = 6) -> list[str]:
+    code = main(["campaign", MISSION, "--faults", FAULTS, "--runs", str(runs), "--seed", "5",
+                 "--out", str(out), "-q", *extra])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    return captured.out.splitlines()[1:]  # all but the line with the wall time
+
+
+def test_runs_are_planned_deterministically_with_equal_shares():
+    a = plan_runs(9, 5, ["x", "y", "z"])
+    assert a == plan_runs(9, 5, ["x", "y", "z"])
+    assert [s.fault_kind for s in a].count("y") == 3
+    assert a != plan_runs(9, 6, ["x", "y", "z"])
+
+
+def test_same_summary_with_one_or_two_workers(capsys, tmp_path):
+    one = campaign(capsys, tmp_path / "one")
+    two = campaign(capsys, tmp_path / "two", "--workers", "2")
+    assert one == two
+    assert one[-3:][0] == "runs: 6"
+    assert one[-2].startswith("success: ") and one[-1].startswith("safety violations: ")
+    kinds = {line.split()[0] for line in one if line.split() and line.split()[0] in
+             ("degraded_track", "localisation_dropout", "loose_soil")}
+    assert kinds == {"degraded_track", "localisation_dropout", "loose_soil"}
+    assert (tmp_path / "one" / "campaign.html").read_text().count("loose_soil") >= 1
+    assert (tmp_path / "one" / "success.png").stat().st_size > 5000
+
+
+def test_a_killed_campaign_resumes_to_the_same_result(capsys, tmp_path):
+    reference = campaign(capsys, tmp_path / "reference")
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "nkauto", "campaign", MISSION, "--faults", FAULTS,
+                             "--runs", "6", "--seed", "5", "--out", str(out), "-q"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    db = out / "campaign.sqlite"
+    deadline = time.time() + 60
+    done = 0
+    while time.time() < deadline and proc.poll() is None:
+        if db.exists():
+            try:
+                with sqlite3.connect(db) as conn:
+                    done = conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+            except sqlite3.OperationalError:
+                done = 0
+            if done >= 2:
+                break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert 2 <= done < 6, "the campaign should have been killed midway"
+    resumed = campaign(capsys, out, "--resume")
+    assert resumed == reference
+
+
+def test_campaign_arguments_are_checked(capsys, tmp_path):
+    assert main(["campaign", MISSION, "--runs", "0"]) == 2
+    assert main(["campaign", MISSION, "--runs", "1", "--resume", "--out", str(tmp_path / "none")]) == 2
+    campaign(capsys, tmp_path / "c", runs=1)
+    assert main(["campaign", MISSION, "--faults", FAULTS, "--runs", "1", "--seed", "5",
+                 "--out", str(tmp_path / "c"), "-q"]) == 2  # exists, no --resume
+    assert main(["campaign", MISSION, "--runs", "2", "--seed", "5", "--resume",
+                 "--out", str(tmp_path / "c"), "-q"]) == 2  # another campaign's file
+    err = capsys.readouterr().err
+    assert "use --resume" in err and "holds another campaign" in err
+
+
+def test_the_same_campaign_on_a_dask_local_cluster(capsys, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    reference = campaign(capsys, tmp_path / "local", runs=3)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        on_dask = campaign(capsys, tmp_path / "dask", "--scheduler", cluster.scheduler_address, runs=3)
+    assert on_dask == reference
