@@ -17,8 +17,9 @@ import py_trees
 from py_trees.common import Status
 
 from .errors import MissionError, UserError
+from .fault_schedule import FaultSchedule
 from .plugin_host import PluginHost
-from .control.trajectory import segment_errors
+from .safety import SafetyMonitor
 from .tree.builder import TreeBuilder, check_args
 from .tree.context import Contained, RunContext
 from .tree.nodes import PSL_KEY, SEGMENT_KEY
@@ -187,30 +188,14 @@ class DryRun:
         raw_rover = rover.wrapped
         control = self.mission.control
         period = 1.0 / control.rate_hz
-        pending = sorted(self.prepared.faults, key=lambda f: f[0].start_s)
-        active: list[tuple[float, Any, Any]] = []
-        injected: list[dict[str, Any]] = []
-        violations: list[dict[str, Any]] = []
+        schedule = FaultSchedule(self.prepared.faults, self._record)
+        safety = SafetyMonitor(control.off_track_margin_m)
         driven, estimated = [], []
         self._snap_times: list[tuple[float, str, dict[str, str]]] = []
-        off_track_ticks = 0
-        flagged: set[str] = set()
         wall0 = time.perf_counter()
-        status = Status.RUNNING
         while True:
             t = raw_rover.time_s
-            while pending and pending[0][0].start_s <= t + 1e-9:
-                fdef, fault = pending.pop(0)
-                fault.start(ctx)
-                end = math.inf if fdef.duration_s is None else fdef.start_s + fdef.duration_s
-                active.append((end, fdef, fault))
-                injected.append({"kind": fdef.kind, "start_s": round(t, 3), "duration_s": fdef.duration_s,
-                                 "params": _jsonable(fault.params)})
-                self._record("fault", f"{fdef.kind} started ({fault.describe()})")
-            for item in [a for a in active if a[0] <= t + 1e-9]:
-                item[2].stop(ctx)
-                active.remove(item)
-                self._record("fault", f"{item[1].kind} ended")
+            schedule.update(t, ctx)
             for node in root.tick():
                 transitions.run(node)
             self.tick_count += 1
@@ -220,40 +205,13 @@ class DryRun:
                 self._pending_labels.clear()
             truth = raw_rover.ground_truth()
             fix = bb.get("/nav/fix") if bb.exists("/nav/fix") else None
+            fix = fix if isinstance(fix, Fix) else None
             st = raw_rover.status()
             driven.append((truth.x, truth.y) if truth is not None else (math.nan, math.nan))
-            estimated.append((fix.x, fix.y) if isinstance(fix, Fix) else (math.nan, math.nan))
-            # ---- safety monitors (ground truth)
-            if st.get("tether_budget_exceeded") and "tether" not in flagged:
-                flagged.add("tether")
-                violations.append({"t_s": t, "kind": "tether_overrun", "detail": f"{st.get('tether_m', 0):.2f} m laid"})
-            if st.get("tipped") and "tip" not in flagged:
-                flagged.add("tip")
-                violations.append({"t_s": t, "kind": "tip_over", "detail": "roll or pitch beyond the limit"})
-            moving = abs(st.get("cmd_left", 0.0)) + abs(st.get("cmd_right", 0.0)) > 1e-9
-            if truth is not None and bb.exists(PSL_KEY) and bb.exists(SEGMENT_KEY) and moving:
-                psl, seg = bb.get(PSL_KEY), bb.get(SEGMENT_KEY)
-                if psl is not None and seg < psl.n_segments:
-                    a, b = psl.segment(seg)
-                    _, cross, _ = segment_errors(truth.x, truth.y, a, b)
-                    off_track_ticks = off_track_ticks + 1 if abs(cross) > 1.2 * control.off_track_margin_m else 0
-                    if off_track_ticks == 3:
-                        violations.append({"t_s": t, "kind": "off_track_not_stopped",
-                                           "detail": f"cross-track {cross:+.3f} m while still driving"})
-            else:
-                off_track_ticks = 0
+            estimated.append((fix.x, fix.y) if fix is not None else (math.nan, math.nan))
+            safety.observe(t, truth, st, _current_segment(bb))
             if self.telemetry is not None:
-                tip = root.tip()
-                self.telemetry.write({
-                    "tick": self.tick_count, "t_s": t,
-                    "x": truth.x if truth else None, "y": truth.y if truth else None,
-                    "yaw": truth.yaw if truth else None,
-                    "est_x": fix.x if isinstance(fix, Fix) else None, "est_y": fix.y if isinstance(fix, Fix) else None,
-                    "est_yaw": fix.yaw if isinstance(fix, Fix) else None,
-                    "cmd_left": st.get("cmd_left"), "cmd_right": st.get("cmd_right"),
-                    "tree_status": status.value, "active_node": paths.get(id(tip), "") if tip else "",
-                    "sinkage_m": st.get("sinkage_m"), "tether_m": st.get("tether_m"),
-                    "stuck": int(bool(st.get("stuck")))})
+                self.telemetry.write(self._telemetry_row(t, truth, fix, st, status))
             if self.on_tick is not None:
                 self.on_tick(self)
             if status != Status.RUNNING:
@@ -264,11 +222,34 @@ class DryRun:
             raw_rover.advance(period)
         self._snapshot("end")
         raw_rover.stop()
-        wall = time.perf_counter() - wall0
-        sim = raw_rover.time_s
-        st = raw_rover.status()
+        summary = self._summary(status, time.perf_counter() - wall0, schedule.injected, safety.violations)
+        return RunResult(summary, ctx, root, np.asarray(driven, dtype=float).reshape(-1, 2),
+                         np.asarray(estimated, dtype=float).reshape(-1, 2), raw_rover,
+                         self._snap_times, self.events,
+                         {path: self.coverage.get(path, set()) for path in self.by_path})
+
+    # ------------------------------------------------------------------ recording
+    def _telemetry_row(self, t: float, truth: Any, fix: Fix | None, st: dict[str, Any],
+                       status: Status) -> dict[str, Any]:
+        tip = self.root.tip()
+        return {
+            "tick": self.tick_count, "t_s": t,
+            "x": truth.x if truth else None, "y": truth.y if truth else None,
+            "yaw": truth.yaw if truth else None,
+            "est_x": fix.x if fix else None, "est_y": fix.y if fix else None,
+            "est_yaw": fix.yaw if fix else None,
+            "cmd_left": st.get("cmd_left"), "cmd_right": st.get("cmd_right"),
+            "tree_status": status.value, "active_node": self.paths.get(id(tip), "") if tip else "",
+            "sinkage_m": st.get("sinkage_m"), "tether_m": st.get("tether_m"),
+            "stuck": int(bool(st.get("stuck")))}
+
+    def _summary(self, status: Status, wall: float, injected: list[dict[str, Any]],
+                 violations: list[dict[str, Any]]) -> dict[str, Any]:
+        """What summary.json holds."""
+        ctx, rover = self.ctx, self.ctx.rover.wrapped
+        sim, st = rover.time_s, rover.status()
         outcome = status.value if status != Status.RUNNING else "TIMEOUT"
-        summary = {
+        return {
             "mission": self.mission.name,
             "seed": self.seed,
             "outcome": outcome,
@@ -291,12 +272,7 @@ class DryRun:
             "safety_violations": violations,
             "plugins": dict(self.mission.plugins),
         }
-        return RunResult(summary, ctx, root, np.asarray(driven, dtype=float).reshape(-1, 2),
-                         np.asarray(estimated, dtype=float).reshape(-1, 2), raw_rover,
-                         self._snap_times, self.events,
-                         {path: self.coverage.get(path, set()) for path in self.by_path})
 
-    # ------------------------------------------------------------------ recording
     def _transition(self, path: str, old: str, new: str) -> None:
         self.coverage.setdefault(path, set()).add(new)
         t = self.ctx.rover.wrapped.time_s
@@ -317,13 +293,10 @@ class DryRun:
             del self._snap_times[1:-1:2]
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    return value
+
+def _current_segment(bb: Any) -> Any:
+    """The segment being driven, from the blackboard, or None."""
+    if not (bb.exists(PSL_KEY) and bb.exists(SEGMENT_KEY)):
+        return None
+    psl, seg = bb.get(PSL_KEY), bb.get(SEGMENT_KEY)
+    return psl.segment(seg) if psl is not None and seg < psl.n_segments else None
