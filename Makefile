@@ -4,7 +4,7 @@
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
-PLUGINS := plugins/nkauto_builtin plugins/nkauto_sim plugins/nkauto_standins
+PLUGINS := plugins/nkauto_builtin plugins/nkauto_sim plugins/nkauto_standins plugins/nkauto_planning
 STAMP  := $(VENV)/.installed
 
 .PHONY: demo test ring bench clean

@@ -40,7 +40,7 @@ control:
 plugins:
   rover: pymunk_world
   localiser: truth_noise      # test double until the vision plugin lands
-  planner: straight_line      # test double until the planning plugin lands
+  planner: hierarchical_astar  # nkauto_planning: corridor + refinement + validated PSL
   options:
     truth_noise: {sigma_m: 0.004, sigma_deg: 0.3}
 

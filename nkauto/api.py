@@ -21,6 +21,8 @@ from .tree.context import Leaf, PluginFault, RunContext
 from .tree.nodes import PSL_KEY, SEGMENT_KEY
 from .types import Fix, IscEvent, PathPlan
 from .world import World
+from .ground.planner import GroundPlanner, PlannerOptions
+from .ground.tcm import DEFAULT_WEIGHTS, WEIGHT_NAMES, add_tether_band
 
 hookimpl = pluggy.HookimplMarker("nkauto")
 
@@ -88,4 +90,5 @@ __all__ = [
     "PathPlan", "PilotingCommand", "PilotingParams", "PluginFault", "RoverInterface", "RunContext",
     "SEGMENT_KEY", "SITE", "SITES", "SoilPatchModel", "World", "WorldModel", "Status", "UserError", "hookimpl", "piloting_command",
     "rotation_command", "segment_errors", "sim_world", "spec", "track_speeds", "wrap_angle",
+    "GroundPlanner", "PlannerOptions", "DEFAULT_WEIGHTS", "WEIGHT_NAMES", "add_tether_band",
 ]

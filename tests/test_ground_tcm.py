@@ -1,0 +1,140 @@
+"""Travel cost map and ROG classes from known terrain."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from nkauto.errors import UserError
+from nkauto.ground.dem import DEM, dem_from_world, load_dem, save_dem
+from nkauto.ground.tcm import GREEN, ORANGE, RED, UNSEEN, TCMConfig, build_tcm, parse_weights, viewshed
+from nkauto.mission.model import RockModel
+from nkauto.world.testworld import box, make_test_world_model, soil
+
+
+def plane(slope_deg, n=80, res=0.05):
+    x = np.arange(n) * res
+    return DEM(np.tan(math.radians(slope_deg)) * np.broadcast_to(x, (n, n)).copy(), res, (0.0, 0.0))
+
+
+@pytest.mark.parametrize("slope,zone", [(5, GREEN), (20, ORANGE), (32, RED)])
+def test_rog_class_of_a_plane(slope, zone):
+    t = build_tcm(plane(slope), TCMConfig(max_slope_deg=25, risky_slope_deg=15))
+    assert abs(t.slope_deg[40, 40] - slope) < 0.5
+    assert t.rog[40, 40] == zone
+    assert math.isfinite(t.cost[40, 40]) == (zone != RED)
+
+
+@pytest.mark.parametrize("height,zone", [(0.02, GREEN), (0.05, ORANGE), (0.2, RED)])
+def test_rog_class_next_to_a_step(height, zone):
+    d = plane(0)
+    d.heights[:, 40:] += height  # a step along x = 2 m
+    t = build_tcm(d, TCMConfig(clearance_m=0.03, obstacle_height_m=0.08))
+    assert t.step_m[40, 40] == pytest.approx(height, abs=0.025)
+    assert t.rog[40, 39] == zone
+    if zone == RED:  # inflated by half the width plus the margin: 0.1 m = 2 cells
+        assert t.rog[40, 38] == RED and t.rog[40, 36] == ORANGE
+        assert t.rog[40, 30] == GREEN
+
+
+def test_unseen_cells_are_forbidden_with_a_band():
+    d = plane(0)
+    d.heights[30:50, 30:50] = np.nan
+    t = build_tcm(d)
+    assert t.rog[40, 40] == UNSEEN and not math.isfinite(t.cost[40, 40])
+    assert t.rog[40, 29] == RED  # within half a width of unseen ground
+    assert t.rog[40, 10] == GREEN
+
+
+def test_localisation_error_inflates_far_obstacles_more():
+    n, res = 400, 0.05
+    d = DEM(np.zeros((n, n)), res, (0.0, 0.0), imaging_head=(0.0, 10.0, 1.5))
+    for j in (200,):
+        for i in (40, 360):  # a tall rock 2 m and 18 m from the head
+            d.heights[j - 2:j + 3, i - 2:i + 3] = 0.3
+    t = build_tcm(d, TCMConfig(loc_err_k=4.5e-4))
+    near = (t.rog[200, :120] == RED).sum()
+    far = (t.rog[200, 280:] == RED).sum()
+    assert far > near + 4  # 0.15 m more error at 18 m: at least 3 cells each side
+
+
+def test_rock_shadow_is_occluded_and_costs_more():
+    n, res = 300, 0.05
+    h = np.zeros((n, n))
+    h[150, 100:103] = 0.5  # a 0.5 m rock 5 m east of the head
+    d = DEM(h, res, (0.0, 0.0), imaging_head=(0.0, 7.5, 1.5))
+    sh = viewshed(h, res, (0.0, 0.0), (0.0, 7.5, 1.5))
+    assert sh[150, 110] and sh[150, 130]  # behind the rock (its shadow is ~2.5 m long)
+    assert not sh[150, 90] and not sh[100, 130]
+    t = build_tcm(d)
+    assert t.occluded[150, 120] and t.rog[150, 120] == ORANGE
+    assert t.terms["uncertainty"][150, 120] > t.terms["uncertainty"][140, 120] + 1.0
+
+
+def test_loose_soil_raises_stuck_cost_and_rocks_become_red():
+    wm = make_test_world_model(rocks=0, size_m=6, resolution_m=0.1,
+                               soils=[soil("sand", box(1, 1, 2, 2), traction=0.3, slip=0.3, sinkage_rate=0.25,
+                                           max_sinkage_m=0.05)])
+    wm.rocks.append(RockModel(box(-2.1, -2.1, -1.9, -1.9), 0.2))
+    d = dem_from_world(wm, 0.05)
+    t = build_tcm(d, TCMConfig.from_rover(wm.rover))
+    js, is_ = d.cell(1.5, 1.5)
+    jf, if_ = d.cell(-1.0, 1.5)
+    assert t.terms["stuck"][js, is_] > 1.0 and t.terms["stuck"][jf, if_] == 0.0
+    assert t.cost[js, is_] > t.cost[jf, if_] + 2.0
+    assert t.rog[js, is_] == ORANGE
+    assert t.rog[d.cell(-2.0, -2.0)] == RED
+    assert d.keepout[d.cell(0.0, 0.0)] and t.rog[d.cell(0.0, 0.0)] == RED  # the lander
+
+
+def test_weights_parse_and_reject():
+    w = parse_weights("tip=2,time=0")
+    assert w["tip"] == 2.0 and w["time"] == 0.0 and w["stuck"] > 0
+    with pytest.raises(UserError, match="unknown weight 'tipp'"):
+        parse_weights("tipp=1")
+    with pytest.raises(UserError, match=">= 0"):
+        parse_weights("tip=-1")
+
+
+def test_dem_yaml_round_trip_and_errors(tmp_path):
+    d = plane(3)
+    d.soil = np.zeros(d.shape, dtype=np.int16)
+    d.soil[:10, :10] = 1
+    d.soil_classes = [{"name": "firm", "traction": 0.7, "slip": 0.03, "sinkage_rate": 0.0, "max_sinkage_m": 0.0},
+                      {"name": "sand", "traction": 0.3, "slip": 0.3, "sinkage_rate": 0.25, "max_sinkage_m": 0.05}]
+    path = save_dem(d, tmp_path / "DEM.yaml")
+    back = load_dem(path)
+    assert np.allclose(back.heights, d.heights) and back.resolution == d.resolution
+    assert back.soil_classes[1]["name"] == "sand" and back.soil[0, 0] == 1
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("heights: missing.npy\nresolution: 0.05\norigin: [0, 0]\n")
+    with pytest.raises(UserError, match="no such file"):
+        load_dem(bad)
+    bad.write_text("heights: DEM_heights.npy\nresolution: -1\norigin: [0, 0]\n")
+    with pytest.raises(UserError, match="resolution"):
+        load_dem(bad)
+    bad.write_text("heights: DEM_heights.npy\nresolution: 0.05\norigin: [0]\n")
+    with pytest.raises(UserError, match="origin"):
+        load_dem(bad)
+
+
+def test_ground_code_keeps_its_import_boundaries():
+    import ast
+    from pathlib import Path
+
+    import nkauto.ground as ground
+
+    allowed = {"nkauto.world", "nkauto.mission.model", "nkauto.errors", "nkauto.types", "nkauto.spec"}
+    for path in Path(ground.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level >= 1:
+                mod = node.module or ""
+                if node.level == 1:
+                    continue  # nkauto.ground itself
+                target = "nkauto." + mod if node.level == 2 else mod
+                assert any(target == a or target.startswith(a + ".") for a in allowed), (path.name, target)
+            elif isinstance(node, (ast.Import, ast.ImportFrom)):
+                names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
+                for n in names:
+                    assert not n.startswith("nkauto") or any(n == a or n.startswith(a + ".") for a in allowed | {"nkauto.ground"}), (path.name, n)
