@@ -10,6 +10,7 @@ from typing import Any, Protocol, runtime_checkable
 import pluggy
 from py_trees.common import Status
 
+from . import camera  # the Imaging Head camera model (nkauto.camera)
 from . import spec
 from .control.trajectory import (PilotingCommand, PilotingParams, piloting_command, rotation_command,
                                  segment_errors, track_speeds, wrap_angle)
@@ -86,7 +87,7 @@ def sim_world(ctx: RunContext) -> Any:
 
 
 __all__ = [
-    "Fault", "Fix", "FIX_KEY", "GOAL_KEY", "IscEvent", "LEVELS", "Leaf", "MissionError", "PSL_KEY",
+    "camera", "Fault", "Fix", "FIX_KEY", "GOAL_KEY", "IscEvent", "LEVELS", "Leaf", "MissionError", "PSL_KEY",
     "PathPlan", "PilotingCommand", "PilotingParams", "PluginFault", "RoverInterface", "RunContext",
     "SEGMENT_KEY", "SITE", "SITES", "SoilPatchModel", "World", "WorldModel", "Status", "UserError", "hookimpl", "piloting_command",
     "rotation_command", "segment_errors", "sim_world", "spec", "track_speeds", "wrap_angle",

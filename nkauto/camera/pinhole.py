@@ -1,0 +1,102 @@
+"""Pinhole camera with OpenCV's lens-distortion model and conventions.
+
+``X_cam = R X_scs + t``; normalised coordinates ``x' = X/Z, y' = Y/Z``; distortion
+``(k1, k2, p1, p2, k3)`` exactly as ``cv2.projectPoints``; pixels ``u = fx x'' + cx``.
+Pixel centres are at integer coordinates (OpenCV's convention).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+
+def distort(xn: np.ndarray, yn: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV's radial + tangential model on normalised coordinates (any shapes)."""
+    k1, k2, p1, p2, k3 = dist
+    r2 = xn * xn + yn * yn
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xy = xn * yn
+    xd = xn * radial + 2.0 * p1 * xy + p2 * (r2 + 2.0 * xn * xn)
+    yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xy
+    return xd, yd
+
+
+@dataclass
+class Camera:
+    """One camera: intrinsics ``K`` (3x3), ``dist`` (5), pose in the SCS (``R``, ``t``)."""
+
+    K: np.ndarray
+    dist: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    image_size: tuple[int, int]  # (width, height)
+    name: str = ""
+    _rays: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self):
+        self.K = np.asarray(self.K, dtype=float).reshape(3, 3)
+        self.dist = np.asarray(self.dist, dtype=float).reshape(5)
+        self.R = np.asarray(self.R, dtype=float).reshape(3, 3)
+        self.t = np.asarray(self.t, dtype=float).reshape(3)
+        self.image_size = (int(self.image_size[0]), int(self.image_size[1]))
+
+    @property
+    def centre_scs(self) -> np.ndarray:
+        """Optical centre in the SCS."""
+        return -self.R.T @ self.t
+
+    @property
+    def P(self) -> np.ndarray:
+        """3x4 projection of normalised (undistorted) coordinates: ``[R | t]``."""
+        return np.hstack([self.R, self.t[:, None]])
+
+    def to_camera(self, X_scs: np.ndarray) -> np.ndarray:
+        return np.asarray(X_scs, dtype=float) @ self.R.T + self.t
+
+    def project_camera(self, Xc: np.ndarray) -> np.ndarray:
+        """Camera-frame points (..., 3) -> pixels (..., 2), with distortion."""
+        z = Xc[..., 2]
+        xd, yd = distort(Xc[..., 0] / z, Xc[..., 1] / z, self.dist)
+        K = self.K
+        return np.stack([K[0, 0] * xd + K[0, 1] * yd + K[0, 2], K[1, 1] * yd + K[1, 2]], axis=-1)
+
+    def project(self, X_scs: np.ndarray) -> np.ndarray:
+        """SCS points (..., 3) -> pixels (..., 2)."""
+        return self.project_camera(self.to_camera(X_scs))
+
+    def normalise(self, uv: np.ndarray) -> np.ndarray:
+        """Pixels (n, 2) -> undistorted normalised coordinates (n, 2) (iterative, OpenCV)."""
+        pts = np.asarray(uv, dtype=np.float64).reshape(-1, 1, 2)
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-12)
+        out = cv2.undistortPoints(pts, self.K, self.dist, criteria=crit)
+        return out.reshape(-1, 2)
+
+    def rays(self, x0: int = 0, y0: int = 0, w: int | None = None, h: int | None = None) -> np.ndarray:
+        """Ray directions (h, w, 3), z = 1, in the camera frame for a pixel window (the whole
+        image's rays are computed once and sliced)."""
+        W, H = self.image_size
+        w = W - x0 if w is None else w
+        h = H - y0 if h is None else h
+        if "full" not in self._rays:
+            u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+            xy = self.normalise(np.stack([u.ravel(), v.ravel()], axis=1)).reshape(H, W, 2)
+            self._rays["full"] = np.concatenate([xy, np.ones((H, W, 1))], axis=2).astype(np.float32)
+        full = self._rays["full"]
+        if x0 >= 0 and y0 >= 0 and x0 + w <= W and y0 + h <= H:
+            return full[y0:y0 + h, x0:x0 + w]
+        u, v = np.meshgrid(np.arange(x0, x0 + w, dtype=np.float64), np.arange(y0, y0 + h, dtype=np.float64))
+        xy = self.normalise(np.stack([u.ravel(), v.ravel()], axis=1)).reshape(h, w, 2)
+        return np.concatenate([xy, np.ones((h, w, 1))], axis=2).astype(np.float32)
+
+    def in_image(self, uv: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        W, H = self.image_size
+        uv = np.asarray(uv)
+        return (uv[..., 0] >= margin) & (uv[..., 0] <= W - 1 - margin) & \
+            (uv[..., 1] >= margin) & (uv[..., 1] <= H - 1 - margin)
+
+
+def intrinsics(f_px: float, image_size: tuple[int, int]) -> np.ndarray:
+    w, h = image_size
+    return np.array([[f_px, 0.0, (w - 1) / 2.0], [0.0, f_px, (h - 1) / 2.0], [0.0, 0.0, 1.0]])

@@ -1,0 +1,49 @@
+"""nkauto vision plugin: perceptions ``active_marker`` and ``passive_feature`` and the
+``stereo_pose`` localiser (seed §6.5-6.6). See docs/vision.md.
+
+Pure algorithms live in :mod:`.pose` (triangulation, linear guess, Gauss-Newton) and
+:mod:`.detect` (difference image analysis, motion fragments); :mod:`.passive` fits the rover's
+silhouette edges; :mod:`.localiser` wires them to the mission's rover interface.
+"""
+from __future__ import annotations
+
+from nkauto.api import hookimpl, spec
+
+from .localiser import ActiveMarkerPerception, StereoPoseEstimator, StereoPoseLocaliser
+
+
+def make_perception(name: str, options: dict | None = None):
+    options = options or {}
+    if name == "active_marker":
+        return ActiveMarkerPerception(gate_m=options.get("gate_m", 0.03))
+    if name == "passive_feature":
+        from .passive import PassiveFeaturePerception
+        return PassiveFeaturePerception()
+    raise ValueError(f"unknown perception '{name}' (known: active_marker, passive_feature)")
+
+
+_LOC_PARAMS = {
+    "perception": spec.Enum(["active_marker", "passive_feature"], default=None,
+                            doc="feature extraction (default: the mission's plugins.perception, else active_marker)"),
+    "inclinometer": spec.Bool(default=True, doc="fuse the rover's inclinometer roll and pitch"),
+    "follow_ptu": spec.Bool(default=True, doc="point the PTU at the predicted rover before each fix"),
+    "noise_dn": spec.Num(min=0, default=8.0, doc="pixel noise of the simulated cameras (grey levels)"),
+    "gate_m": spec.Num(unit="m", min=0.001, default=0.03, doc="search gate around the predicted marker constellation"),
+    "fallback_passive": spec.Bool(default=False, doc="when the active markers fail or are out of range, "
+                                  "try passive features on the same images"),
+    "min_snr": spec.Num(min=0.1, default=2.0, doc="marker SNR below which the active markers are out of range"),
+}
+
+
+@hookimpl
+def nkauto_register_perceptions(registry):
+    registry.add("active_marker", lambda mission, options, rng: make_perception("active_marker", options),
+                 doc="active LED markers: flashing sequence, difference images, sub-pixel centroids")
+    registry.add("passive_feature", lambda mission, options, rng: make_perception("passive_feature", options),
+                 doc="passive features: the rover's silhouette edges fitted in both cameras")
+
+
+@hookimpl
+def nkauto_register_localisers(registry):
+    registry.add("stereo_pose", StereoPoseLocaliser, params=_LOC_PARAMS,
+                 doc="Imaging Head stereo model-based pose estimation (seed 6.6)")

@@ -1,0 +1,105 @@
+"""SEQ_DIR format round trip and `nkauto localise` (JSON output, exit 2 on bad input)."""
+from __future__ import annotations
+
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from nkauto import camera as cm
+from nkauto import vision_cli as V
+from nkauto.cli import main
+
+
+@pytest.fixture(scope="module")
+def seqdir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("seq") / "seq1"
+    rig = cm.stereo_rig()
+    scene = cm.SceneRenderer(V._terrain(1), 0.05, (-10.0, -10.0), [], seed=1)
+    rng = np.random.default_rng(4)
+    sc = V._Scenario(cm, scene, rig, 1.6, rng)
+    frames = cm.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng)
+    cm.save_seqdir(cm.SeqData(rig, cm.default_markers(), frames), root)
+    return root, sc, frames
+
+
+def test_round_trip(seqdir):
+    root, sc, frames = seqdir
+    seq = cm.load_seqdir(root)
+    assert len(seq.frames) == 10
+    assert all(np.array_equal(a.image, b.image) for a, b in zip(seq.frames, frames))
+    assert np.allclose(seq.rig.left.K, cm.stereo_rig().left.K) and np.allclose(seq.markers, cm.default_markers())
+    assert [f.leds_on for f in seq.frames] == [f.leds_on for f in frames]
+
+
+def test_cli_localise_prints_the_pose_as_json(seqdir, capsys):
+    root, sc, _ = seqdir
+    assert main(["localise", str(root)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "ok"
+    assert np.linalg.norm(np.array(out["position_m"]) - sc.p_true) < 0.005
+    R = np.array(out["R"])
+    assert math.degrees(cm.rotation_angle(R, sc.R_true)) < 1.0
+    assert np.allclose(cm.euler_zxz_to_R(*np.radians(out["euler_zxz_deg"])), R, atol=1e-6)
+    assert out["markers_used"] == [0, 1, 2, 3] and out["residual_px"] < 1.0
+    assert np.array(out["covariance"]).shape == (6, 6)
+
+
+def _copy(root, tmp_path):
+    import shutil
+
+    dst = tmp_path / "bad"
+    shutil.copytree(root, dst)
+    return dst
+
+
+def _edit_rig(path, fn):
+    d = yaml.safe_load((path / "rig.yaml").read_text())
+    fn(d)
+    (path / "rig.yaml").write_text(yaml.safe_dump(d))
+
+
+@pytest.mark.parametrize("case, expect", [
+    ("missing_dir", "no such sequence directory"),
+    ("missing_file", "no such image file"),
+    ("bad_k_shape", "left.K: expected shape [3, 3]"),
+    ("not_rotation", "not a rotation matrix"),
+    ("unreadable", "unreadable image"),
+    ("wrong_size", "rig.yaml says"),
+    ("no_markers", "markers.yaml"),
+])
+def test_bad_input_is_one_line_and_exit_2(seqdir, tmp_path, capsys, case, expect):
+    root, _, _ = seqdir
+    d = tmp_path / "nothing" if case == "missing_dir" else _copy(root, tmp_path)
+    if case == "missing_file":
+        next(d.glob("left_00*.png")).unlink()
+    elif case == "bad_k_shape":
+        _edit_rig(d, lambda r: r["left"].__setitem__("K", [[1, 0], [0, 1]]))
+    elif case == "not_rotation":
+        _edit_rig(d, lambda r: r["right"].__setitem__("R", [[1, 0, 0], [0, 2, 0], [0, 0, 1]]))
+    elif case == "unreadable":
+        next(d.glob("right_05*.png")).write_bytes(b"not a png")
+    elif case == "wrong_size":
+        f = next(d.glob("left_01*.png"))
+        cv2.imwrite(str(f), np.zeros((10, 10), np.uint8))
+    elif case == "no_markers":
+        (d / "markers.yaml").write_text("markers: []\n")
+    assert main(["localise", str(d)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and expect in err, err
+
+
+def test_prediction_and_gravity_entries_round_trip(seqdir, tmp_path, capsys):
+    root, sc, frames = seqdir
+    seq = cm.load_seqdir(root)
+    seq.extra["v_pred"] = sc.v_pred
+    seq.gravity = sc.gravity
+    d = cm.save_seqdir(seq, tmp_path / "with_pred")
+    back = cm.load_seqdir(d)
+    assert np.allclose(back.extra["v_pred"], sc.v_pred) and np.allclose(back.gravity["up_scs"], sc.gravity["up_scs"])
+    assert main(["localise", str(d), "--compact"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "ok" and np.linalg.norm(np.array(out["position_m"]) - sc.p_true) < 0.005
