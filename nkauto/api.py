@@ -12,18 +12,24 @@ from py_trees.common import Status
 
 from . import camera  # the Imaging Head camera model (nkauto.camera)
 from . import spec
+from .control.detour import detour
 from .control.trajectory import (PilotingCommand, PilotingParams, piloting_command, rotation_command,
                                  segment_errors, track_speeds, wrap_angle)
 from .errors import MissionError, UserError
-from .levels import LEVELS
-from .mission.model import SoilPatchModel, WorldModel
-from .tree.builder import SITE, SITES
-from .tree.context import Leaf, PluginFault, RunContext
-from .tree.nodes import PSL_KEY, SEGMENT_KEY
-from .types import Fix, IscEvent, PathPlan
-from .world import World
 from .ground.planner import GroundPlanner, PlannerOptions
 from .ground.tcm import DEFAULT_WEIGHTS, WEIGHT_NAMES, add_tether_band
+from .isc import CATEGORIES as ISC_CATEGORIES
+from .isc import Evidence, Hypothesis, Link, WindowFeatures
+from .isc import severity as propagated_severity
+from .isc.propagation import cross_track_growth
+from .levels import LEVELS
+from .mission.model import RockModel, SoilPatchModel, WorldModel
+from .tree.builder import SITE, SITES
+from .tree.context import Leaf, PluginFault, RunContext
+from .tree.nodes import PSL_KEY, SEGMENT_KEY, remaining_error
+from .tree.supervision import DEFAULT_MAX_MISSED, rotate_fix
+from .types import Fix, IscEvent, PathPlan
+from .world import World
 
 hookimpl = pluggy.HookimplMarker("nkauto")
 
@@ -92,4 +98,7 @@ __all__ = [
     "SEGMENT_KEY", "SITE", "SITES", "SoilPatchModel", "World", "WorldModel", "Status", "UserError", "hookimpl", "piloting_command",
     "rotation_command", "segment_errors", "sim_world", "spec", "track_speeds", "wrap_angle",
     "GroundPlanner", "PlannerOptions", "DEFAULT_WEIGHTS", "WEIGHT_NAMES", "add_tether_band",
+    "ISC_CATEGORIES", "Evidence", "Hypothesis", "Link", "WindowFeatures", "propagated_severity",
+    "cross_track_growth", "detour", "DEFAULT_MAX_MISSED", "rotate_fix", "remaining_error", "RockModel",
 ]
+

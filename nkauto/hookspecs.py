@@ -60,3 +60,14 @@ def nkauto_register_strategies(registry):
 @hookspec
 def nkauto_register_fault_types(registry):
     """Add fault kinds usable in ``faults:``: ``factory(fault_def, params) -> Fault``."""
+
+
+@hookspec
+def nkauto_register_hypotheses(registry):
+    """Add ISC fault hypotheses: ``registry.add(kind, factory, doc=...)`` where ``factory()``
+    returns an object with ``category`` (systematic, unmodelled, unpredictable or measurement),
+    ``alarm`` (a severity, or None: at that severity the driving leaves stop with ISC event
+    ``discrepancy``, provided the pool has a strategy for the hypothesis; with
+    ``alarm_needs_verified`` only once it is verified) and ``evaluate(window, ctx)`` -> ``nkauto.api.Evidence`` or None
+    (this window cannot tell). ``window`` is a :class:`nkauto.api.WindowFeatures`.
+    Strategies name hypothesis kinds in their ``hypotheses`` guard."""

@@ -28,6 +28,7 @@ REGISTRY_HOOKS: dict[str, str] = {
     "terrain model": "nkauto_register_terrain_models",
     "strategy": "nkauto_register_strategies",
     "fault type": "nkauto_register_fault_types",
+    "hypothesis": "nkauto_register_hypotheses",
 }
 
 

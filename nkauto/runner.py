@@ -71,7 +71,8 @@ def prepare(mission: Any, host: PluginHost, extra_faults: Iterable[Any] = ()) ->
         raw = mission.plugin_options[name]
         raise MissionError(f"plugins.options: '{name}' is not one of the chosen plugins "
                            f"({', '.join(sorted(options))})", getattr(raw, "mark", None))
-    builder = TreeBuilder(mission, host.registry("leaf type"), host.registry("strategy"))
+    builder = TreeBuilder(mission, host.registry("leaf type"), host.registry("strategy"),
+                          hypotheses=host.registry("hypothesis"))
     builder.check()
     faults = []
     registry = host.registry("fault type")
@@ -150,6 +151,15 @@ class DryRun:
                             f"{type(exc).__name__}: {exc}") from exc
         return Contained(obj, entry.plugin, role)
 
+    def _hypothesis_tests(self) -> dict[str, Any]:
+        tests = {}
+        for name, entry in self.prepared.host.registry("hypothesis").entries.items():
+            try:
+                tests[name] = Contained(entry.factory(), entry.plugin, "hypothesis")
+            except Exception as exc:
+                log.warning("plugin '%s' could not create hypothesis '%s': %s", entry.plugin, name, exc)
+        return tests
+
     def _record(self, kind: str, detail: str) -> None:
         t = self.ctx.rover.time_s if hasattr(self, "ctx") else 0.0
         self.events.append((t, kind, detail))
@@ -165,7 +175,8 @@ class DryRun:
                               localiser=self._make("localiser", np.random.default_rng(seeds[1])),
                               planner=self._make("planner", np.random.default_rng(seeds[2])),
                               perception=self._make("perception", np.random.default_rng(seeds[3])),
-                              rng=np.random.default_rng(seeds[3]), record=self._record)
+                              rng=np.random.default_rng(seeds[3]), record=self._record,
+                              hypothesis_tests=self._hypothesis_tests())
         ctx = self.ctx
         builder = TreeBuilder(self.mission, self.prepared.host.registry("leaf type"),
                               self.prepared.host.registry("strategy"), ctx)
@@ -196,6 +207,8 @@ class DryRun:
         while True:
             t = raw_rover.time_s
             schedule.update(t, ctx)
+            for hook in ctx.tick_hooks:
+                hook(ctx)
             for node in root.tick():
                 transitions.run(node)
             self.tick_count += 1
@@ -269,6 +282,8 @@ class DryRun:
             "strategies_invoked": list(ctx.strategies_invoked),
             "isc_events": [{"t_s": round(e.t_s, 2), "kind": e.kind, "detail": e.detail} for e in ctx.isc_events],
             "plugin_errors": list(ctx.plugin_errors),
+            "isc_hypotheses": ctx.isc.summary(),
+            "operator_requests": list(ctx.isc.requests),
             "safety_violations": violations,
             "plugins": dict(self.mission.plugins),
         }

@@ -28,6 +28,7 @@ SEMANTIC_EXPECTED = {
     "semantic_strategy_outside_isc": (42, 11, "may be used only in isc.strategies"),
     "semantic_undeclared_ref": (32, 33, "'$sit' is not a parameter of routine 'reach_site' (did you mean 'site'?)"),
     "semantic_unknown_fault": (55, 5, "unknown fault type 'loose_sol'"),
+    "semantic_unknown_hypothesis": (53, 20, "isc strategy 'relocalise_and_retry': unknown fault hypothesis 'sinkge'"),
     "semantic_unknown_leaf": (31, 15, "unknown leaf type or routine 'localize' in routine 'reach_site' "
                                       "(did you mean 'localise'?)"),
     "semantic_unknown_leaf_param": (41, 23, "'rotate_to' has no parameter 'heading'"),

@@ -338,3 +338,22 @@ def test_json_schema_agrees_with_the_loader():
     for name in ("unknown_key.yaml", "wrong_type.yaml", "wrong_unit.yaml", "bad_level.yaml",
                  "missing_required.yaml", "bad_version.yaml", "terrain_both.yaml"):
         assert list(validator.iter_errors(plain(load_yaml(BROKEN / name)))), name
+
+
+def test_strategy_guard_fields_are_loaded_and_checked(tmp_path):
+    from nkauto.errors import MissionError
+    from nkauto.mission import load_mission
+
+    base = (Path(__file__).parent / "data" / "semantic_base.yaml").read_text()
+    good = base.replace("      max_attempts: 2\n", "      max_attempts: 2\n      category: measurement\n"
+                        "      hypotheses: [fix_outliers]\n      min_severity: 0.5\n      max_remaining_m: 2 m\n"
+                        "      cost: 20\n", 1)
+    (tmp_path / "good.yaml").write_text(good)
+    s = load_mission(tmp_path / "good.yaml").strategies[0]
+    assert (s.category, s.hypotheses, s.min_severity, s.max_remaining_m, s.cost) == \
+        ("measurement", ["fix_outliers"], 0.5, 2.0, 20.0)
+    bad = good.replace("category: measurement", "category: measurment")
+    (tmp_path / "bad.yaml").write_text(bad)
+    with pytest.raises(MissionError) as err:
+        load_mission(tmp_path / "bad.yaml")
+    assert "measurment" in str(err.value) and err.value.mark is not None

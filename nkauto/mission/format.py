@@ -246,9 +246,18 @@ _STRATEGY = Obj({
     "name": Str(IDENT, pattern_doc=_IDENT_DOC, doc="strategy name"),
     "events": ListOf(Str(IDENT, pattern_doc=_IDENT_DOC), default=[],
                      doc="ISC event kinds it handles (empty: any)"),
-    "max_attempts": Int(min=1, default=1, doc="tries per mission"),
+    "doc": Str(default="", doc="what the strategy does"),
+    "max_attempts": Int(min=1, default=1, doc="tries per recovery episode"),
+    "category": Enum(["systematic", "unmodelled", "unpredictable", "measurement"], default=None,
+                     doc="fault category an active hypothesis must have (default: any, no hypothesis needed)"),
+    "hypotheses": ListOf(Str(IDENT, pattern_doc=_IDENT_DOC), default=[],
+                         doc="hypothesis kinds it handles (default: any of the category)"),
+    "min_severity": Num(min=0, default=0, doc="least severity of the matching hypothesis"),
+    "max_remaining_m": Num("m", gt=0, default=None,
+                           doc="applies only while the remaining error to the goal is below this"),
+    "cost": Num(min=0, default=1, doc="operating cost (docs/isc.md: the pool tries the cheapest fitted first)"),
     "tree": Raw(doc="behaviour-tree node (checked by the tree builder)"),
-}, required=("name", "tree"), doc="an intelligent-system-control recovery strategy")
+}, required=("name", "tree"), doc="an in-situ classification (ISC) recovery strategy")
 
 _ISC = Obj({"strategies": ListOf(_STRATEGY, default=[], doc="tried in order")}, default={},
            doc="intelligent system control: recovery strategies")

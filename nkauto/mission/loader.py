@@ -162,9 +162,12 @@ class _Library:
                 raise MissionError(f"ISC strategy '{name}' is defined twice: here and at "
                                    f"{self.strategy_marks[name]}", mark_of(s, "name"))
             self.strategy_marks[name] = mark_of(s, "name")
+            hyps = s["hypotheses"]
             self.strategies.append(StrategyDef(
                 name=name, events=list(s["events"]), max_attempts=s["max_attempts"],
-                tree=s["tree"], mark=item_mark))
+                tree=s["tree"], mark=item_mark, category=s["category"], hypotheses=list(hyps),
+                min_severity=s["min_severity"], max_remaining_m=s["max_remaining_m"], cost=s["cost"],
+                hypothesis_marks=[mark_of(hyps, i) or item_mark for i in range(len(hyps))]))
 
 
 def _items(lst: Any) -> list[tuple[Mark | None, Any]]:

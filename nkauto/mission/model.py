@@ -115,6 +115,12 @@ class StrategyDef:
     max_attempts: int
     tree: Any  # located YAML node
     mark: Mark | None = None
+    category: str | None = None  # fault category an active hypothesis must have (None: any)
+    hypotheses: list[str] = field(default_factory=list)  # hypothesis kinds it handles (empty: any)
+    min_severity: float = 0.0  # the matching hypothesis must be at least this severe
+    max_remaining_m: float | None = None  # applies only while the remaining error is below this
+    cost: float = 1.0  # operating cost; the pool tries fitted strategies cheapest first
+    hypothesis_marks: list[Any] = field(default_factory=list)  # where each hypothesis name is written
 
 
 @dataclass

@@ -25,7 +25,7 @@ from .. import levels, spec
 from ..errors import Mark, MissionError, did_you_mean
 from ..registry import Registry
 from .context import RunContext
-from .nodes import ForEachSegment, Recovery, SimTimeout, StrategyGuard
+from .nodes import ForEachSegment, Recovery, SimTimeout, StrategyGuard, StrategyPool
 
 COMPOSITES = ("sequence", "selector", "parallel")
 DECORATORS = ("retry", "repeat", "inverter", "timeout", "with_recovery", "for_each_segment", "for_each")
@@ -87,10 +87,12 @@ class Scope:
 class TreeBuilder:
     """Checks a mission's routine library and builds the behaviour tree of its plan."""
 
-    def __init__(self, mission: Any, leaves: Registry, strategies: Registry, ctx: RunContext | None = None):
+    def __init__(self, mission: Any, leaves: Registry, strategies: Registry, ctx: RunContext | None = None,
+                 hypotheses: Registry | None = None):
         self.mission = mission
         self.leaves = leaves
         self.strategies = strategies
+        self.hypotheses = hypotheses
         self.ctx = ctx
         self.sites_used: list[str] = []  # sites named by leaves of the built tree, in order
         self._collect_sites = False
@@ -108,6 +110,13 @@ class TreeBuilder:
         for strategy in self.mission.strategies:
             self._node(strategy.tree, Scope(STRATEGY_LEVEL, f"isc strategy '{strategy.name}'", {}, None,
                                             in_isc=True), strategy.mark)
+            if self.hypotheses is not None:
+                for kind, kmark in zip(strategy.hypotheses, strategy.hypothesis_marks or
+                                       [strategy.mark] * len(strategy.hypotheses)):
+                    if kind not in self.hypotheses:
+                        known = ", ".join(self.hypotheses.names()) or "none installed"
+                        raise MissionError(f"isc strategy '{strategy.name}': unknown fault hypothesis '{kind}' "
+                                           f"(known: {known})", kmark, did_you_mean(kind, self.hypotheses.entries))
         for step in self.mission.plan:
             self._plan_step(step, build=False)
 
@@ -133,13 +142,15 @@ class TreeBuilder:
         for strategy in self.mission.strategies:
             scope = Scope(STRATEGY_LEVEL, f"isc strategy '{strategy.name}'", {}, {}, in_isc=True)
             guard = StrategyGuard(f"fits {strategy.name}?", strategy.name, strategy.events,
-                                  strategy.max_attempts, self.ctx)
+                                  strategy.max_attempts, self.ctx, category=strategy.category,
+                                  hypotheses=strategy.hypotheses, min_severity=strategy.min_severity,
+                                  max_remaining_m=strategy.max_remaining_m, cost=strategy.cost)
             guard.nk_kind, guard.nk_level = "guard", None
             body = self._node(strategy.tree, scope, strategy.mark)
             branch = py_trees.composites.Sequence(strategy.name, memory=True, children=[guard, body])
             branch.nk_kind, branch.nk_level = "strategy", None
             branches.append(branch)
-        pool = py_trees.composites.Selector("ISC strategy pool", memory=True, children=branches)
+        pool = StrategyPool("ISC strategy pool", branches, [s.cost for s in self.mission.strategies], self.ctx)
         pool.nk_kind, pool.nk_level = "isc_pool", None
         return pool
 

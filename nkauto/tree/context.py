@@ -7,6 +7,7 @@ logged and recorded with the plugin's name. The run goes on.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -15,6 +16,7 @@ import py_trees
 from py_trees.common import Status
 
 from ..types import Fix, IscEvent
+from .supervision import IscSupervisor, rotate_fix
 
 log = logging.getLogger("nkauto.run")
 
@@ -76,6 +78,29 @@ class RunContext:
     isc_events: list[IscEvent] = field(default_factory=list)
     localisation_dropout: bool = False  # set by the localisation-dropout fault
     recovery_episode: int = 0  # bumped each time a Recovery node starts afresh
+    # ---- in-situ classification (docs/isc.md)
+    hypothesis_tests: dict[str, Any] = field(default_factory=dict)  # kind -> test (plugins)
+    image_faults: dict[str, dict[str, Any]] = field(default_factory=dict)  # for the localiser to honour
+    ptu_offset_rad: float = 0.0  # fault: fixes rotated about the Imaging Head
+    localiser_raises: bool = False  # fault: the localiser plugin raises
+    link_one_way_s: float = 600.0  # nominal one-way delay of the ground link
+    operator: Any = None  # answers operator requests (ground): callable(request, ctx) -> dict
+    tick_hooks: list[Callable[["RunContext"], None]] = field(default_factory=list)  # called every tick
+    _isc: Any = None
+
+    def __post_init__(self) -> None:
+        obj = getattr(self.localiser, "wrapped", self.localiser)
+        bind = getattr(obj, "bind_image_faults", None)
+        if callable(bind):
+            bind(self.image_faults)
+
+    @property
+    def isc(self) -> IscSupervisor:
+        """The run's ISC state: predictor-corrector, hypotheses, adaptations, link."""
+        if self._isc is None:
+            self._isc = IscSupervisor.create(self.mission, self.rover, self.hypothesis_tests,
+                                             0.005, math.radians(0.4), self.link_one_way_s)
+        return self._isc
 
     @property
     def t_s(self) -> float:
@@ -86,10 +111,29 @@ class RunContext:
         return self.mission.control
 
     def take_fix(self) -> Fix:
-        """Ask the localiser for a fix (honouring an injected dropout)."""
+        """Ask the localiser for a fix (honouring injected lander-side faults), correct it for
+        what ISC knows (a PTU offset) and feed it to the predictor-corrector, which may replace
+        a rejected outlier by its prediction."""
         if self.localisation_dropout:
-            return Fix(self.t_s, ok=False, status="dropout")
-        return self.localiser.fix(self.rover, self.t_s)
+            fix = Fix(self.t_s, ok=False, status="dropout")
+        elif self.localiser_raises:
+            raise PluginFault(getattr(self.localiser, "plugin_name", "localiser"), "localiser.fix",
+                              RuntimeError("injected fault: the localiser raises"))
+        else:
+            fix = self.localiser.fix(self.rover, self.t_s)
+        if self.ptu_offset_rad and fix.ok:
+            fix = rotate_fix(fix, self.ptu_offset_rad, tuple(self.mission.world.lander.position_m))
+        fix = self.isc.correct_fix(fix)
+        return self.isc.observe(self, fix)
+
+    def drive(self, left_m_s: float, right_m_s: float) -> None:
+        """Command the tracks through the ISC adaptations (lower speed, track-speed
+        compensation). Every driving leaf uses this instead of ``rover.set_track_speeds``."""
+        left, right = self.isc.shape_command(left_m_s, right_m_s, self.rover.max_speed_m_s)
+        self.rover.set_track_speeds(left, right)
+
+    def stop(self) -> None:
+        self.rover.stop()
 
     def post_isc_event(self, kind: str, detail: str = "", severity: float = 1.0) -> IscEvent:
         x, y = float("nan"), float("nan")
@@ -99,6 +143,7 @@ class RunContext:
         event = IscEvent(kind, self.t_s, x, y, severity, detail)
         self.isc_events.append(event)
         self.record("isc_event", f"{kind}: {detail}")
+        self.isc.classify(self)  # classify now: the pool's guards read the hypotheses
         return event
 
     def plugin_failed(self, fault: BaseException, behaviour: str) -> None:

@@ -6,6 +6,7 @@ iteration over the segments of a path segment list, and a timeout on *simulated*
 """
 from __future__ import annotations
 
+import math
 import typing
 
 import py_trees
@@ -82,15 +83,26 @@ class Recovery(py_trees.composites.Composite):
 
 
 class StrategyGuard(py_trees.behaviour.Behaviour):
-    """Applicability guard of one ISC strategy: SUCCESS when the latest ISC event fits.
+    """Applicability guard of one ISC strategy: SUCCESS when it fits the situation.
 
-    Fits when the event kind is among ``events`` (empty = any) and the strategy has been
-    tried fewer than ``max_attempts`` times in this recovery episode. Records the invocation.
+    Fits when all hold:
+
+    - the latest ISC event's kind is among ``events`` (empty = any);
+    - with a ``category`` (or ``hypotheses``): an active fault hypothesis of that category
+      (and of one of those kinds) with at least ``min_severity``;
+    - with ``max_remaining_m``: the remaining error (last fix to the goal) is below it;
+    - the strategy has run fewer than ``max_attempts`` times in this recovery episode.
+
+    Records the invocation (strategy, event, hypothesis, cost) in ``ctx.strategies_invoked``.
     """
 
-    def __init__(self, name: str, strategy: str, events: list[str], max_attempts: int, ctx: RunContext):
+    def __init__(self, name: str, strategy: str, events: list[str], max_attempts: int, ctx: RunContext,
+                 category: str | None = None, hypotheses: list[str] | None = None, min_severity: float = 0.0,
+                 max_remaining_m: float | None = None, cost: float = 1.0):
         super().__init__(name)
         self.strategy, self.events, self.max_attempts, self.ctx = strategy, events, max_attempts, ctx
+        self.category, self.hypotheses = category, list(hypotheses or [])
+        self.min_severity, self.max_remaining_m, self.cost = min_severity, max_remaining_m, cost
         self._episode = -1
         self._used = 0
 
@@ -100,15 +112,93 @@ class StrategyGuard(py_trees.behaviour.Behaviour):
         event = self.ctx.isc_events[-1]
         if self.events and event.kind not in self.events:
             return Status.FAILURE
+        refute_last_try(self.ctx, event)
+        hypothesis = None
+        if self.category or self.hypotheses:
+            hypothesis = self.ctx.isc.matching(self.category, self.hypotheses, self.min_severity)
+            if hypothesis is None:
+                return Status.FAILURE
+        remaining = remaining_error(self.ctx)
+        if self.max_remaining_m is not None and remaining > self.max_remaining_m:
+            return Status.FAILURE
         if self._episode != self.ctx.recovery_episode:
             self._episode, self._used = self.ctx.recovery_episode, 0
         if self._used >= self.max_attempts:
             return Status.FAILURE
         self._used += 1
-        self.ctx.strategies_invoked.append({"t_s": self.ctx.t_s, "strategy": self.strategy,
-                                            "event": event.kind})
-        self.ctx.record("strategy", f"{self.strategy} for {event.kind}")
+        record = {"t_s": self.ctx.t_s, "strategy": self.strategy, "event": event.kind,
+                  "cost": round(effective_cost(self.cost, remaining, self.ctx), 3)}
+        record["episode"] = self.ctx.recovery_episode
+        if hypothesis is not None:
+            record["hypothesis"] = hypothesis.kind
+            record["category"] = hypothesis.category
+            record["severity"] = round(hypothesis.severity, 3)
+        self.ctx.strategies_invoked.append(record)
+        self.ctx.isc.predictor.clear_progress()
+        self.ctx.isc.alarm = None
+        self.ctx.record("strategy", f"{self.strategy} for {event.kind}"
+                        + (f" ({hypothesis.kind}, severity {hypothesis.severity:.2f})" if hypothesis else ""))
         return Status.SUCCESS
+
+
+def refute_last_try(ctx: RunContext, event: typing.Any) -> None:
+    """Verify or drop over several attempts (seed §6.2): when the same ISC event comes back in
+    the same recovery episode after a strategy acted on a hypothesis, that hypothesis did not
+    explain the problem - it is dropped, and the next candidate gets its turn."""
+    if not ctx.strategies_invoked:
+        return
+    last = ctx.strategies_invoked[-1]
+    if (last.get("episode") == ctx.recovery_episode and last.get("hypothesis") and last["event"] == event.kind
+            and last["t_s"] < event.t_s and not last.get("refuted")):
+        last["refuted"] = True
+        ctx.isc.tracker.drop(last["hypothesis"], ctx.t_s)
+        ctx.record("hypothesis", f"{last['hypothesis']} refuted: {event.kind} again after {last['strategy']}")
+
+
+def remaining_error(ctx: RunContext) -> float:
+    """Distance from the last accepted pose to the current goal (inf when unknown)."""
+    pose, goal = ctx.isc.predictor.pose, ctx.isc.goal_xy
+    if pose is None or goal is None:
+        return math.inf
+    return math.hypot(goal[0] - pose[0], goal[1] - pose[1])
+
+
+def effective_cost(cost: float, remaining_m: float, ctx: RunContext) -> float:
+    """The seed's rule (§6.3): a strategy's operating cost relative to what may be spent now,
+    proportional to the quality sought (1 / tolerance) and inversely proportional to the
+    remaining control error. ``cost / budget`` with ``budget = (tolerance_ref / tolerance) /
+    max(remaining, tolerance)``; below 1 the strategy is affordable."""
+    tol = max(ctx.control.tolerance_m, 1e-3)
+    quality = 0.04 / tol  # 1 for the usual 4 cm tolerance
+    e = remaining_m if math.isfinite(remaining_m) else 10.0
+    budget = 100.0 * quality / max(e, tol)
+    return cost / budget
+
+
+class StrategyPool(py_trees.composites.Selector):
+    """The ISC pool: tries its guard -> strategy branches, the first fitted one wins.
+
+    Each time the pool starts, the branches are ordered by affordability first (effective cost
+    below 1, :func:`effective_cost`), then by declared ``cost``, then by their order in the YAML;
+    the order is recorded. A selector with memory: a running strategy keeps running.
+    """
+
+    def __init__(self, name: str, children: list[py_trees.behaviour.Behaviour], costs: list[float],
+                 ctx: RunContext):
+        super().__init__(name, memory=True, children=children)
+        self.costs = {id(c): (cost, i) for i, (c, cost) in enumerate(zip(children, costs))}
+        self.ctx = ctx
+
+    def tick(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:
+        if self.status != Status.RUNNING and self.ctx is not None:
+            remaining = remaining_error(self.ctx)
+
+            def key(child: py_trees.behaviour.Behaviour) -> tuple[bool, float, int]:
+                cost, index = self.costs[id(child)]
+                return effective_cost(cost, remaining, self.ctx) > 1.0, cost, index
+
+            self.children.sort(key=key)
+        yield from super().tick()
 
 
 class ForEachSegment(py_trees.decorators.Decorator):

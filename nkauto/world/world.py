@@ -20,7 +20,7 @@ import math
 import numpy as np
 import pymunk
 
-from ..mission.model import SoilPatchModel, WorldModel
+from ..mission.model import RockModel, SoilPatchModel, WorldModel
 from .attitude import Pose3D, footprint_attitude
 from .heightmap import Heightmap
 from .params import WorldParams
@@ -149,6 +149,33 @@ class World:
     def remove_soil_patch(self, handle: int) -> None:
         self._at_rest = False
         self._soil.remove(handle)
+
+    def add_rock(self, rock: RockModel) -> str:
+        """Add a rock at run time (fault injection, e.g. a rock under the payload cab); returns
+        what it is to the rover: "obstacle", "step" (the cab can sit on it) or "low" (ignored)."""
+        from .rocks import LOW, OBSTACLE, classify
+        from .rover import CAT_CAB, CAT_OBSTACLE, CAT_STEP, CAT_TRACK, COLL_STEP_ROCK
+
+        kind = classify(rock.height_m, self._rover)
+        self.rock_counts[kind] = self.rock_counts.get(kind, 0) + 1
+        if kind == LOW:
+            return kind
+        poly = np.asarray(rock.polygon_m, dtype=np.float64)
+        shape = pymunk.Poly(self.space.static_body, [tuple(map(float, v)) for v in poly])
+        shape.friction = self.params.contact_friction
+        shape.elasticity = 0.0
+        if kind == OBSTACLE:
+            shape.filter = pymunk.ShapeFilter(categories=CAT_OBSTACLE, mask=CAT_TRACK | CAT_CAB)
+        else:
+            shape.filter = pymunk.ShapeFilter(categories=CAT_STEP, mask=CAT_CAB)
+            ctype = max(self._step_rocks, default=COLL_STEP_ROCK - 1) + 1
+            shape.collision_type = ctype
+            self._step_rocks[ctype] = float(rock.height_m)
+            self.space.on_collision(COLL_CAB, ctype, pre_solve=self._on_cab_rock,
+                                    data=[float(rock.height_m), None, 0.0, 0.0, 0.0])
+        self.space.add(shape)
+        self._at_rest = False
+        return kind
 
     def soil_at(self, x: float, y: float) -> SoilPatchModel:
         return self._soil.at(x, y)

@@ -1,14 +1,14 @@
 """nkauto's built-in behaviours, registered through the same hooks a third-party plugin uses.
 
 - leaf types of every control level (:mod:`.actuation`, :mod:`.action`, :mod:`.piloting`, :mod:`.task`);
-- the minimal ISC strategy steps (:mod:`.strategies`);
+- the ISC strategy steps (:mod:`.strategies`) and fault hypotheses (:mod:`.hypotheses`);
 - fault types that act on the lander side rather than on physics (:mod:`.faults`).
 """
 from __future__ import annotations
 
 from nkauto.api import hookimpl
 
-from . import action, actuation, faults, piloting, strategies, task
+from . import action, actuation, faults, hypotheses, piloting, strategies, task
 
 
 @hookimpl
@@ -25,3 +25,8 @@ def nkauto_register_strategies(registry):
 @hookimpl
 def nkauto_register_fault_types(registry):
     faults.register(registry)
+
+
+@hookimpl
+def nkauto_register_hypotheses(registry):
+    hypotheses.register(registry)

@@ -3,10 +3,11 @@ from __future__ import annotations
 
 import math
 
-from nkauto.api import FIX_KEY, Fix, Leaf, PilotingParams, RunContext, Status
+from nkauto.api import DEFAULT_MAX_MISSED, FIX_KEY, Fix, Leaf, PilotingParams, RunContext, Status
 
 #: fixes in a row without a pose before a driving leaf gives up and reports the rover lost
-MAX_MISSED_FIXES = 5
+#: (the default; the ``adapt_parameters`` strategy step may raise it: ``ctx.isc.adapt.max_missed_fixes``)
+MAX_MISSED_FIXES = DEFAULT_MAX_MISSED
 
 
 def piloting_params(ctx: RunContext) -> PilotingParams:
@@ -31,10 +32,17 @@ def distance(ax: float, ay: float, bx: float, by: float) -> float:
 
 class DrivingLeaf(Leaf):
     """A leaf that moves the rover under feedback: a fresh fix every tick, the rover stopped
-    while there is none (ISC event ``lost`` after :data:`MAX_MISSED_FIXES`), and the tracks
-    stopped when the leaf is halted. Writes ``/nav/fix``."""
+    while there is none (ISC event ``lost`` after ``ctx.isc.adapt.max_missed_fixes``, 5 by
+    default), and the tracks stopped when the leaf is halted. Writes ``/nav/fix``.
+
+    It also obeys the predictor-corrector: when a hypothesis raises an alarm (e.g. the fixes
+    jumped the way a PTU offset makes them), the rover stops, ISC event ``discrepancy`` is
+    posted and the leaf fails so that the pool decides. Leaves drive with ``ctx.drive``, which
+    applies the adaptations (track-speed compensation, lower speed)."""
 
     writes = (FIX_KEY,)
+    #: strategy steps set this False: they are the ISC's own reaction and must not be interrupted
+    obeys_alarms = True
 
     def initialise(self) -> None:
         self._missed = 0
@@ -42,16 +50,38 @@ class DrivingLeaf(Leaf):
     def fix_or_status(self, doing: str) -> tuple[Fix | None, Status]:
         """(fix, RUNNING) with a pose; (None, RUNNING) while waiting; (None, FAILURE) when lost."""
         fix = fresh_fix(self)
+        if self.obeys_alarms and self.ctx.isc.alarm is not None:
+            kind = self.ctx.isc.take_alarm()
+            self.ctx.stop()
+            self.ctx.post_isc_event("discrepancy", f"predictor-corrector: {kind} {doing}")
+            return None, Status.FAILURE
         if fix.ok:
             self._missed = 0
             return fix, Status.RUNNING
-        self.ctx.rover.stop()
+        self.ctx.stop()
         self._missed += 1
-        if self._missed >= MAX_MISSED_FIXES:
-            self.ctx.post_isc_event("lost", f"no fix for {self._missed} ticks {doing}")
+        if self._missed >= self.ctx.isc.adapt.max_missed_fixes:
+            self.ctx.post_isc_event("lost", f"no fix for {self._missed} ticks {doing}: {fix.status}")
             return None, Status.FAILURE
         return None, Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
         if new_status == Status.INVALID:
-            self.ctx.rover.stop()
+            self.ctx.stop()
+
+
+def patient_fix(leaf) -> tuple[Fix, bool]:
+    """For one-shot leaves (localise, plan_path, check_at_site): (fix, waiting). While the
+    patience for missing fixes has been raised above the default, a missing fix keeps the
+    leaf RUNNING (rover stopped) until that many ticks passed."""
+    fix = fresh_fix(leaf)
+    patience = leaf.ctx.isc.adapt.max_missed_fixes
+    if fix.ok or patience <= MAX_MISSED_FIXES:
+        leaf._waited = 0
+        return fix, False
+    leaf.ctx.stop()
+    leaf._waited = getattr(leaf, "_waited", 0) + 1
+    if leaf._waited < patience:
+        return fix, True
+    leaf._waited = 0
+    return fix, False

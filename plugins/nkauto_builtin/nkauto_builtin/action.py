@@ -5,7 +5,7 @@ import math
 
 from nkauto.api import FIX_KEY, PSL_KEY, SEGMENT_KEY, Leaf, Status, rotation_command, spec, track_speeds, wrap_angle
 
-from ._common import DrivingLeaf, distance, fresh_fix, piloting_params
+from ._common import DrivingLeaf, distance, patient_fix, piloting_params
 
 
 class Localise(Leaf):
@@ -15,7 +15,9 @@ class Localise(Leaf):
     writes = (FIX_KEY,)
 
     def step(self) -> Status:
-        fix = fresh_fix(self)
+        fix, waiting = patient_fix(self)
+        if waiting:
+            return Status.RUNNING
         if not fix.ok:
             self.ctx.post_isc_event("lost", f"no fix: {fix.status}")
             return Status.FAILURE
@@ -37,9 +39,9 @@ class _Rotate(DrivingLeaf):
         params = piloting_params(self.ctx)
         left, right, err = rotation_command(fix.yaw, self.target_yaw(fix), params)
         if abs(err) <= params.heading_tolerance_rad:
-            self.ctx.rover.stop()
+            self.ctx.stop()
             return Status.SUCCESS
-        self.ctx.rover.set_track_speeds(left, right)
+        self.ctx.drive(left, right)
         return Status.RUNNING
 
 
@@ -86,12 +88,12 @@ class Translate(DrivingLeaf):
         done = (fix.x - x0) * math.cos(yaw0) + (fix.y - y0) * math.sin(yaw0)
         remaining = abs(goal) - math.copysign(1.0, goal) * done
         if remaining <= self.ctx.control.tolerance_m / 2:
-            self.ctx.rover.stop()
+            self.ctx.stop()
             return Status.SUCCESS
         rover = self.ctx.rover
         v = math.copysign(min(rover.max_speed_m_s, max(remaining, 0.2 * rover.max_speed_m_s)), goal)
         omega = 2.0 * rover.max_speed_m_s * wrap_angle(yaw0 - fix.yaw) / 0.1
-        rover.set_track_speeds(*track_speeds(v, omega, rover.track_separation_m, rover.max_speed_m_s))
+        self.ctx.drive(*track_speeds(v, omega, rover.track_separation_m, rover.max_speed_m_s))
         return Status.RUNNING
 
 

@@ -10,7 +10,7 @@ class SetTracks(Leaf):
     level = "actuation"
 
     def step(self) -> Status:
-        self.ctx.rover.set_track_speeds(self.args["left_m_s"], self.args["right_m_s"])
+        self.ctx.drive(self.args["left_m_s"], self.args["right_m_s"])
         return Status.SUCCESS
 
 

@@ -30,24 +30,38 @@ class TrackSegment(DrivingLeaf):
             return status
         rover = self.ctx.rover
         a, b = self.read(PSL_KEY).segment(self.read(SEGMENT_KEY))
-        cmd = piloting_command(fix.x, fix.y, fix.yaw, a, b, piloting_params(self.ctx))
+        self.ctx.isc.segment = (a, b)
+        params = piloting_params(self.ctx)
+        cmd = piloting_command(fix.x, fix.y, fix.yaw, a, b, params)
+        x, y, yaw = self.ctx.isc.control_pose(fix)  # with tendency supervision: where the drift leads
+        if cmd.mode not in ("done", "off_track") and (x, y) != (fix.x, fix.y):
+            ahead = piloting_command(x, y, yaw, a, b, params)
+            if ahead.mode not in ("done", "off_track"):  # margins and the end are judged on the fix
+                cmd = ahead
+        self.ctx.isc.segment_remaining_m = cmd.remaining_m
         self.last_mode = cmd.mode
         if cmd.mode == "done":
-            rover.stop()
+            self.ctx.stop()
+            if fix.source.endswith("(suspect)"):  # a gross fix the next one has to confirm
+                return Status.RUNNING
             return Status.SUCCESS
         if cmd.mode == "off_track":
-            rover.stop()
+            self.ctx.stop()
             self.ctx.post_isc_event("off_track", f"cross-track {cmd.cross_m:+.3f} m beyond the "
                                     f"{self.ctx.control.off_track_margin_m:.3f} m margin")
             return Status.FAILURE
         if cmd.mode == "reorient" or cmd.remaining_m < self._best - 0.01:
             self._best, self._best_t = min(self._best, cmd.remaining_m), self.ctx.t_s
         elif self.ctx.t_s - self._best_t > self.args["stall_s"]:
-            rover.stop()
+            self.ctx.stop()
             self.ctx.post_isc_event("no_progress", f"less than 1 cm progress in {self.args['stall_s']:g} s")
             return Status.FAILURE
-        rover.set_track_speeds(cmd.left, cmd.right)
+        self.ctx.drive(cmd.left, cmd.right)
         return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        super().terminate(new_status)
+        self.ctx.isc.segment = None
 
 
 def register(registry) -> None:

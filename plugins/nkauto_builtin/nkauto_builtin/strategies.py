@@ -1,13 +1,19 @@
-"""Minimal ISC strategy steps (seed §6.3); the full pool is built from these in YAML."""
+"""ISC strategy steps (seed §6.3); the pool in ``missions/lib/standard.yaml`` is built from these.
+
+Every step keeps the boundary conditions: it stops the rover before it reconfigures or waits,
+it drives only short distances (back off, wiggle) under fixes, and it never lays more tether
+than it reels back. See docs/isc.md for which strategy uses which step.
+"""
 from __future__ import annotations
 
 import math
 
 import numpy as np
 
-from nkauto.api import FIX_KEY, Fix, Leaf, Status, spec, track_speeds, wrap_angle
+from nkauto.api import FIX_KEY, Fix, Leaf, PluginFault, Status, spec, track_speeds, wrap_angle
 
-from ._common import DrivingLeaf
+from ._common import DrivingLeaf, fresh_fix, piloting_params
+from nkauto.api import rotation_command
 
 
 class StopRover(Leaf):
@@ -16,13 +22,15 @@ class StopRover(Leaf):
     level = "action"
 
     def step(self) -> Status:
-        self.ctx.rover.stop()
+        self.ctx.stop()
         return Status.SUCCESS
 
 
 class Relocalise(Leaf):
     """Off-line localisation: stand still and average ``fixes`` fixes (one per tick) into
-    ``/nav/fix``, with a covariance that shrinks with the number averaged."""
+    ``/nav/fix``, with a covariance that shrinks with the number averaged. With ``robust``,
+    the median is used and fixes far from it are discarded (gross outliers, e.g. Imaging Head
+    vibration); finding such outliers switches on the predictor-corrector's outlier gating."""
 
     level = "action"
     writes = (FIX_KEY,)
@@ -30,22 +38,38 @@ class Relocalise(Leaf):
     def initialise(self) -> None:
         self._fixes: list[Fix] = []
         self._tries = 0
-        self.ctx.rover.stop()
+        self.ctx.stop()
 
     def step(self) -> Status:
         self._tries += 1
         fix = self.ctx.take_fix()
-        if fix.ok:
+        if fix.ok and not fix.source.startswith("predicted"):
             self._fixes.append(fix)
-        if len(self._fixes) >= self.args["fixes"]:
-            xs = np.array([[f.x, f.y] for f in self._fixes])
-            yaw = math.atan2(sum(math.sin(f.yaw) for f in self._fixes), sum(math.cos(f.yaw) for f in self._fixes))
-            cov = np.cov(np.column_stack([xs, [wrap_angle(f.yaw - yaw) for f in self._fixes]]).T)
+        n = self.args["fixes"]
+        if len(self._fixes) >= n:
+            fixes = self._fixes
+            xs = np.array([[f.x, f.y] for f in fixes])
+            if self.args["robust"]:
+                med = np.median(xs, axis=0)
+                dev = np.hypot(*(xs - med).T)
+                mad = max(float(np.median(dev)), 1e-3)
+                keep = dev <= 5.0 * mad + 0.01
+                if not keep.all():
+                    self.ctx.isc.predictor.gate = True
+                    self.ctx.record("isc", f"relocalise: {int((~keep).sum())} of {len(fixes)} fixes were gross "
+                                    "outliers; outlier gating on")
+                fixes = [f for f, k in zip(fixes, keep) if k]
+                xs = xs[keep]
+            yaw = math.atan2(sum(math.sin(f.yaw) for f in fixes), sum(math.cos(f.yaw) for f in fixes))
+            cov = np.cov(np.column_stack([xs, [wrap_angle(f.yaw - yaw) for f in fixes]]).T) if len(fixes) > 1 \
+                else np.eye(3) * 1e-4
             mean = xs.mean(axis=0)
-            self.bb.set(FIX_KEY, Fix(self.ctx.t_s, float(mean[0]), float(mean[1]), yaw,
-                                     covariance=cov / len(self._fixes), source="relocalise"))
+            best = Fix(self.ctx.t_s, float(mean[0]), float(mean[1]), yaw, covariance=cov / len(fixes),
+                       source="relocalise")
+            self.bb.set(FIX_KEY, best)
+            self.ctx.isc.predictor.rebase(self.ctx.t_s, (best.x, best.y, best.yaw))
             return Status.SUCCESS
-        return Status.FAILURE if self._tries >= 10 * self.args["fixes"] else Status.RUNNING
+        return Status.FAILURE if self._tries >= self.args["max_tries_factor"] * n else Status.RUNNING
 
 
 class BackOff(DrivingLeaf):
@@ -53,6 +77,7 @@ class BackOff(DrivingLeaf):
     sinkage hole or away from a rock under the cab. FAILURE if the rover cannot move."""
 
     level = "piloting"
+    obeys_alarms = False
 
     def initialise(self) -> None:
         super().initialise()
@@ -68,21 +93,265 @@ class BackOff(DrivingLeaf):
             self._start = fix
         moved = math.hypot(fix.x - self._start.x, fix.y - self._start.y)
         if moved >= self.args["distance_m"]:
-            rover.stop()
+            self.ctx.stop()
             return Status.SUCCESS
-        limit = 3.0 * self.args["distance_m"] / rover.max_speed_m_s
+        limit = self.args["time_factor"] * self.args["distance_m"] / rover.max_speed_m_s
         if self.ctx.t_s - self._t0 > limit:
-            rover.stop()
+            self.ctx.stop()
             return Status.FAILURE
         omega = 2.0 * rover.max_speed_m_s * wrap_angle(self._start.yaw - fix.yaw) / 0.1
-        rover.set_track_speeds(*track_speeds(-rover.max_speed_m_s, omega, rover.track_separation_m,
-                                             rover.max_speed_m_s))
+        self.ctx.drive(*track_speeds(-rover.max_speed_m_s, omega, rover.track_separation_m, rover.max_speed_m_s))
         return Status.RUNNING
+
+
+class Wiggle(DrivingLeaf):
+    """Wiggle free: turn on the spot alternately ``angle_deg`` left and right of the heading it
+    started with, ``cycles`` times, then back to it. Turning the payload cab off a narrow rock
+    frees it; the turns stay on the spot, so no tether is laid."""
+
+    level = "piloting"
+    obeys_alarms = False
+
+    def initialise(self) -> None:
+        super().initialise()
+        self._yaw0 = None
+        self._targets: list[float] = []
+        self._t0 = self.ctx.t_s
+
+    def step(self) -> Status:
+        fix, status = self.fix_or_status("while wiggling")
+        if fix is None:
+            return status
+        if self._yaw0 is None:
+            a = self.args["angle_deg"]
+            self._yaw0 = fix.yaw
+            self._targets = [self._yaw0 + s * a for _ in range(self.args["cycles"]) for s in (1, -1)] + [self._yaw0]
+        params = piloting_params(self.ctx)
+        left, right, err = rotation_command(fix.yaw, self._targets[0], params)
+        if abs(err) <= max(params.heading_tolerance_rad, math.radians(4)) or \
+                self.ctx.t_s - self._t0 > 90.0:
+            self._targets.pop(0)
+            self._t0 = self.ctx.t_s
+            if not self._targets:
+                self.ctx.stop()
+                return Status.SUCCESS
+            return Status.RUNNING
+        self.ctx.drive(left, right)
+        return Status.RUNNING
+
+
+class AvoidHere(Leaf):
+    """Re-route round the disturbance: mark a circle of ``radius_m`` centred ``ahead_m`` ahead
+    of the rover's last pose as an avoid zone. Every later PSL goes round it (a planner-agnostic
+    detour, :func:`nkauto.api.detour`)."""
+
+    level = "action"
+
+    def step(self) -> Status:
+        pose = self.ctx.isc.predictor.pose
+        if pose is None:
+            return Status.FAILURE
+        x, y, yaw = pose
+        ahead = self.args["ahead_m"]
+        zone = (x + ahead * math.cos(yaw), y + ahead * math.sin(yaw), self.args["radius_m"])
+        self.ctx.isc.avoid_zones.append(zone)
+        self.ctx.record("isc", f"avoid zone ({zone[0]:.2f}, {zone[1]:.2f}) r {zone[2]:.2f} m")
+        return Status.SUCCESS
+
+
+class AdaptParameters(Leaf):
+    """Adaptation of system parameters: track-speed compensation of an asymmetry (from the
+    predictor's least-squares track factors), a lower speed (overshoot avoidance, less slip),
+    more patience for missing fixes (the rover waits, stopped, instead of failing)."""
+
+    level = "action"
+
+    def step(self) -> Status:
+        adapt = self.ctx.isc.adapt
+        if self.args["compensate_tracks"]:
+            fl, fr = self.ctx.isc.predictor.factors()
+            adapt.track_factors = (min(max(fl, 0.2), 1.0), min(max(fr, 0.2), 1.0))
+            self.ctx.record("isc", f"track-speed compensation: factors {fl:.2f} / {fr:.2f}")
+        if self.args["speed_scale"] < 1.0:
+            adapt.speed_scale = min(adapt.speed_scale, self.args["speed_scale"])
+        if self.args["max_missed_fixes"] > adapt.max_missed_fixes:
+            adapt.max_missed_fixes = self.args["max_missed_fixes"]
+        return Status.SUCCESS
+
+
+class SuperviseTendency(Leaf):
+    """On-line supervision of the motion tendency: from now on the trajectory control acts on the
+    pose that the predictor's filtered drift (slip, sliding on a slope) will carry the rover to
+    within ``horizon_s``, so it steers against the drift before the drift shows as an error."""
+
+    level = "action"
+
+    def step(self) -> Status:
+        self.ctx.isc.adapt.tendency_horizon_s = max(self.ctx.isc.adapt.tendency_horizon_s, self.args["horizon_s"])
+        if self.args["speed_scale"] < 1.0:
+            self.ctx.isc.adapt.speed_scale = min(self.ctx.isc.adapt.speed_scale, self.args["speed_scale"])
+        return Status.SUCCESS
+
+
+class ReconfigureView(Leaf):
+    """Reconfigure the system to see the markers better: all LEDs on, the payload-cab levers
+    raised to ``cab_levers_deg`` (tilts the marker plate towards the Imaging Head), the PTU
+    pointed at the last pose; then SUCCESS once a fix is back (FAILURE after ``wait_s``)."""
+
+    level = "action"
+    writes = (FIX_KEY,)
+
+    def initialise(self) -> None:
+        ctx = self.ctx
+        ctx.stop()
+        for led in range(4):
+            ctx.rover.set_led(led, True)
+        ctx.rover.set_cab_levers(self.args["cab_levers_deg"])
+        pose = ctx.isc.predictor.pose
+        if pose is not None:
+            lander = ctx.mission.world.lander.position_m
+            dx, dy = pose[0] - lander[0], pose[1] - lander[1]
+            ctx.rover.set_ptu(math.atan2(dy, dx), -math.atan2(ctx.mission.world.imaging_head_height_m,
+                                                              max(math.hypot(dx, dy), 1e-6)))
+        self._t0 = ctx.t_s
+
+    def step(self) -> Status:
+        fix = fresh_fix(self)
+        if fix.ok:
+            return Status.SUCCESS
+        return Status.FAILURE if self.ctx.t_s - self._t0 >= self.args["wait_s"] else Status.RUNNING
+
+
+class RestartLocaliser(Leaf):
+    """Make safe and restart the localisation chain after its plugin failed: stop, call the
+    localiser's ``reset()`` if it has one, then poll once a tick until ``good_fixes`` fixes in a
+    row come back (FAILURE after ``max_wait_s``)."""
+
+    level = "action"
+    writes = (FIX_KEY,)
+
+    def initialise(self) -> None:
+        self.ctx.stop()
+        self._t0 = self.ctx.t_s
+        self._good = 0
+        self._reset = False
+
+    def step(self) -> Status:
+        if not self._reset:
+            self._reset = True
+            reset = getattr(self.ctx.localiser, "reset", None)
+            if callable(reset):
+                try:
+                    reset()
+                except PluginFault:
+                    pass
+        try:
+            fix = fresh_fix(self)
+        except PluginFault:
+            fix = None
+        self._good = self._good + 1 if fix is not None and fix.ok else 0
+        if self._good >= self.args["good_fixes"]:
+            return Status.SUCCESS
+        return Status.FAILURE if self.ctx.t_s - self._t0 >= self.args["max_wait_s"] else Status.RUNNING
+
+
+class AskOperator(Leaf):
+    """Operator in the loop (seed §6.3: a final decision-maker for risky ambiguities).
+
+    The rover is made safe (stopped) and a request naming the most severe active hypothesis and
+    its estimate goes down the link (``ctx.isc.link``: one-way delay, extra delay, blackouts, on
+    the simulated clock). The answer arrives a round trip plus ``think_s`` later; the step waits
+    for it (RUNNING, rover stopped), then acts on it: ``apply_fix_rotation`` (a PTU offset
+    confirmed by the ground's calibration), ``resume`` or ``abort`` (FAILURE). No answer within
+    ``timeout_s``: FAILURE, the rover stays safe. The ground is ``ctx.operator`` (a callable
+    ``(request, ctx) -> answer``); the dry run's default is :func:`simulated_operator`.
+    """
+
+    level = "action"
+
+    def initialise(self) -> None:
+        ctx = self.ctx
+        ctx.stop()
+        hyps = sorted(ctx.isc.tracker.active(), key=lambda h: -h.severity)
+        h = hyps[0] if hyps else None
+        self.request = {"t_sent_s": round(ctx.t_s, 1), "hypothesis": h.kind if h else None,
+                        "estimate": dict(h.estimate) if h else {}, "question": self.args["question"],
+                        "event": ctx.isc_events[-1].kind if ctx.isc_events else None}
+        ctx.isc.requests.append(self.request)
+        ctx.record("operator", f"request sent: {self.request['hypothesis']} ({self.args['question']})")
+        self._answer = None
+
+    def step(self) -> Status:
+        ctx = self.ctx
+        ctx.stop()
+        arrival = ctx.isc.link.round_trip(self.request["t_sent_s"], self.args["think_s"])
+        if ctx.t_s - self.request["t_sent_s"] >= self.args["timeout_s"] and ctx.t_s < arrival:
+            self.request["answer"] = "timeout"
+            ctx.record("operator", "no answer in time; rover stays safe")
+            return Status.FAILURE
+        if ctx.t_s < arrival:
+            return Status.RUNNING
+        operator = ctx.operator or simulated_operator
+        answer = operator(self.request, ctx)
+        self.request["answer"] = answer
+        self.request["t_answer_s"] = round(ctx.t_s, 1)
+        ctx.record("operator", f"answer after {ctx.t_s - self.request['t_sent_s']:.0f} s: {answer}")
+        action = answer.get("action")
+        if action == "apply_fix_rotation":
+            ctx.isc.adapt.fix_rotation_rad -= answer["angle_rad"]
+            ctx.isc.tracker.confirm("ptu_offset", ctx.t_s, angle_rad=answer["angle_rad"])
+            ctx.isc.predictor.pose = None  # the next (corrected) fix starts the prediction afresh
+            ctx.isc.tracker.drop("ptu_offset", ctx.t_s)
+            ctx.isc.alarms_raised.discard("ptu_offset")
+            return Status.SUCCESS
+        if action == "resume":
+            return Status.SUCCESS
+        return Status.FAILURE
+
+
+def simulated_operator(request: dict, ctx) -> dict:
+    """The dry run's stand-in for the ground: for a suspected PTU offset it answers with the
+    Imaging Head calibration the ground would get from terrain images (seed §3) - in simulation
+    the injected offset not yet corrected, to 0.05 deg; otherwise it tells the rover to resume."""
+    if request.get("hypothesis") == "ptu_offset":
+        residual = ctx.ptu_offset_rad + ctx.isc.adapt.fix_rotation_rad
+        if abs(residual) > math.radians(0.05):
+            return {"action": "apply_fix_rotation", "angle_rad": residual,
+                    "onboard_estimate_rad": request.get("estimate", {}).get("angle_rad")}
+    return {"action": "resume"}
 
 
 def register(registry) -> None:
     registry.add("stop_rover", StopRover, level="action")
     registry.add("relocalise", Relocalise, level="action",
-                 params={"fixes": spec.Int(min=1, max=100, default=5)})
+                 params={"fixes": spec.Int(min=1, max=100, default=5),
+                         "robust": spec.Bool(default=False, doc="median, gross outliers discarded"),
+                         "max_tries_factor": spec.Int(min=1, max=100, default=10,
+                                                      doc="give up after fixes x this many ticks")})
     registry.add("back_off", BackOff, level="piloting",
-                 params={"distance_m": spec.Num(unit="m", min=0.01, default=0.15)})
+                 params={"distance_m": spec.Num(unit="m", min=0.01, default=0.15),
+                         "time_factor": spec.Num(min=1, default=3.0,
+                                                 doc="give up after this many times the nominal time")})
+    registry.add("wiggle", Wiggle, level="piloting",
+                 params={"angle_deg": spec.Num(unit="deg", min=1, max=90, default=20),
+                         "cycles": spec.Int(min=1, max=10, default=2)})
+    registry.add("avoid_here", AvoidHere, level="action",
+                 params={"radius_m": spec.Num(unit="m", min=0.05, default=0.6),
+                         "ahead_m": spec.Num(unit="m", default=0.2)})
+    registry.add("adapt_parameters", AdaptParameters, level="action",
+                 params={"compensate_tracks": spec.Bool(default=False),
+                         "speed_scale": spec.Num(min=0.1, max=1, default=1.0),
+                         "max_missed_fixes": spec.Int(min=1, max=10000, default=5)})
+    registry.add("supervise_tendency", SuperviseTendency, level="action",
+                 params={"horizon_s": spec.Num(unit="s", min=0, default=30.0),
+                         "speed_scale": spec.Num(min=0.1, max=1, default=1.0)})
+    registry.add("reconfigure_view", ReconfigureView, level="action",
+                 params={"cab_levers_deg": spec.Num(unit="deg", min=-90, max=90, default=20),
+                         "wait_s": spec.Num(unit="s", min=1, default=30)})
+    registry.add("restart_localiser", RestartLocaliser, level="action",
+                 params={"max_wait_s": spec.Num(unit="s", min=1, default=900),
+                         "good_fixes": spec.Int(min=1, default=3)})
+    registry.add("ask_operator", AskOperator, level="action",
+                 params={"question": spec.Str(default="confirm the fault hypothesis"),
+                         "think_s": spec.Num(unit="s", min=0, default=60),
+                         "timeout_s": spec.Num(unit="s", min=1, default=7200)})

@@ -2,9 +2,9 @@
 from __future__ import annotations
 
 
-from nkauto.api import FIX_KEY, GOAL_KEY, PSL_KEY, SITE, Leaf, Status, spec
+from nkauto.api import FIX_KEY, GOAL_KEY, PSL_KEY, SITE, Leaf, PathPlan, Status, detour, spec
 
-from ._common import distance, fresh_fix
+from ._common import distance, patient_fix
 
 
 class PlanPath(Leaf):
@@ -15,15 +15,25 @@ class PlanPath(Leaf):
     writes = (PSL_KEY, GOAL_KEY, FIX_KEY)
 
     def step(self) -> Status:
-        fix = fresh_fix(self)
+        fix, waiting = patient_fix(self)
+        if waiting:
+            return Status.RUNNING
+        if fix.ok and fix.source.endswith("(suspect)"):
+            return Status.RUNNING  # never plan from a gross fix the next one has not confirmed
         if not fix.ok:
             self.ctx.post_isc_event("lost", f"no fix to plan from: {fix.status}")
             return Status.FAILURE
         site = self.ctx.mission.sites[self.args["site"]]
+        self.ctx.isc.goal_xy = tuple(site.position_m)
         plan = self.ctx.planner.plan((fix.x, fix.y, fix.yaw), site.position_m, self.ctx.mission)
         if plan.status != "ok":
             self.ctx.post_isc_event("no_path", f"to {site.name}: {plan.status}")
             return Status.FAILURE
+        if self.ctx.isc.avoid_zones:  # ISC re-routing: a planner-agnostic detour round avoid zones
+            waypoints = detour(plan.waypoints, self.ctx.isc.avoid_zones)
+            if len(waypoints) != len(plan.waypoints):
+                plan = PathPlan(waypoints, status=plan.status, cost=plan.cost, planner=plan.planner,
+                                info={**plan.info, "detour_zones": len(self.ctx.isc.avoid_zones)})
         self.ctx.plans.append(plan)
         self.bb.set(PSL_KEY, plan)
         self.bb.set(GOAL_KEY, site.name)
@@ -38,10 +48,13 @@ class CheckAtSite(Leaf):
     writes = (FIX_KEY,)
 
     def step(self) -> Status:
-        fix = fresh_fix(self)
+        fix, waiting = patient_fix(self)
+        if waiting:
+            return Status.RUNNING
         site = self.ctx.mission.sites[self.args["site"]]
         sx, sy = site.position_m
-        if not fix.ok or distance(fix.x, fix.y, sx, sy) > self.args["tolerance_m"]:
+        suspect = fix.source.endswith("(suspect)")  # a gross fix not yet confirmed
+        if not fix.ok or suspect or distance(fix.x, fix.y, sx, sy) > self.args["tolerance_m"]:
             self.ctx.post_isc_event("not_at_site", f"{site.name}: fix {fix.status}")
             return Status.FAILURE
         truth = self.ctx.rover.ground_truth()
@@ -58,7 +71,7 @@ class Measure(Leaf):
 
     def initialise(self) -> None:
         self._until = self.ctx.t_s + self.args["seconds"]
-        self.ctx.rover.stop()
+        self.ctx.stop()
 
     def step(self) -> Status:
         if self.ctx.t_s < self._until - 1e-9:

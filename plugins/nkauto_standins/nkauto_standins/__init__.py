@@ -17,19 +17,51 @@ from nkauto.api import Fix, PathPlan, hookimpl, spec
 
 
 class TruthNoiseLocaliser:
-    """TEST DOUBLE: ground truth + Gaussian noise (sigma_m per axis, sigma_deg on yaw)."""
+    """TEST DOUBLE: ground truth + Gaussian noise (sigma_m per axis, sigma_deg on yaw).
+
+    It honours the image faults recorded in ``image_faults`` (bound by the run context) with a
+    deliberately simple model - the stand-in's, not the vision pipeline's:
+
+    - ``dead_led``: one of the four markers is dark, the three left give an ambiguous pose:
+      no fix (status "3 markers") unless the payload-cab levers are raised >= 10 deg, which tilts
+      the marker plate towards the Imaging Head so that three markers give a unique pose
+      (noise x 1.5);
+    - ``ih_vibration``: a share ``rate`` of the fixes is blurred into a gross outlier of
+      ``size_m`` in a random direction (flagged: status "blurred", still ``ok``);
+    - ``illumination_change``: no fix (status "illumination") for ``dark_s`` of every
+      ``period_s``, counted from the fault's start.
+    """
 
     def __init__(self, sigma_m: float, sigma_rad: float, rng: np.random.Generator):
         self.sigma_m, self.sigma_rad, self.rng = sigma_m, sigma_rad, rng
+        self.image_faults: dict = {}
+
+    def bind_image_faults(self, faults: dict) -> None:
+        self.image_faults = faults
 
     def fix(self, rover, t_s: float) -> Fix:
         truth = rover.ground_truth()
         if truth is None:
             return Fix(t_s, ok=False, status="no ground truth (truth_noise is a simulation test double)")
         n = self.rng.normal(size=3)
-        cov = np.diag([self.sigma_m ** 2, self.sigma_m ** 2, self.sigma_rad ** 2])
-        return Fix(t_s, truth.x + self.sigma_m * n[0], truth.y + self.sigma_m * n[1],
-                   truth.yaw + self.sigma_rad * n[2], covariance=cov, source="truth_noise")
+        sigma_m, status = self.sigma_m, "ok"
+        faults = self.image_faults
+        if faults:
+            light = faults.get("illumination_change")
+            if light is not None and (t_s - light["t_start_s"]) % light["period_s"] < light["dark_s"]:
+                return Fix(t_s, ok=False, status="illumination: markers not detected")
+            if "dead_led" in faults:
+                if getattr(rover, "cab_levers_rad", 0.0) < math.radians(10.0):
+                    return Fix(t_s, ok=False, status="3 markers: ambiguous pose")
+                sigma_m *= 1.5
+        x, y = truth.x + sigma_m * n[0], truth.y + sigma_m * n[1]
+        shake = faults.get("ih_vibration") if faults else None
+        if shake is not None and self.rng.random() < shake["rate"]:
+            a = self.rng.uniform(0.0, 2.0 * math.pi)
+            x, y, status = x + shake["size_m"] * math.cos(a), y + shake["size_m"] * math.sin(a), "blurred"
+        cov = np.diag([sigma_m ** 2, sigma_m ** 2, self.sigma_rad ** 2])
+        return Fix(t_s, x, y, truth.yaw + self.sigma_rad * n[2], status=status, covariance=cov,
+                   source="truth_noise")
 
 
 class StraightLinePlanner:

@@ -1,0 +1,300 @@
+"""The ISC fault catalogue: for every fault kind, (a) the fault has its effect, (b) the matching
+strategy of the standard pool recovers (site reached, no safety violation), and (c) without
+that strategy in the pool the same run fails.
+
+All runs use one short mission (a 3 m leg) that includes the real ``missions/lib/standard.yaml``,
+so the pool under test is the shipped one. Seeds are fixed; assertions are on simulated time.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+STANDARD = (ROOT / "missions" / "lib" / "standard.yaml").read_text()
+
+MISSION = """
+nkauto: 1
+name: isc_fault_test
+seed: 1
+include: [lib/standard.yaml]
+world:
+  terrain:
+    generate: {{size_m: [10, 8], resolution_m: 0.1, relief_m: 0.0, slope_deg: [0, {slope_deg}]}}
+  lander: {{position_m: [-3, 0], radius_m: 0.5, tether_anchor_m: [-2.5, 0]}}
+  imaging_head: {{height_m: 1.5}}
+  rover: {{start: {{position_m: [-1.5, 0.0], heading_deg: 0}}}}
+  tether: {{budget_m: 30}}
+control: {{rate_hz: 1, on_track_margin_m: 0.05, off_track_margin_m: 0.25, tolerance_m: 0.04,
+          time_limit_s: 4000}}
+plugins:
+  rover: pymunk_world
+  localiser: truth_noise
+  planner: straight_line
+  options: {{truth_noise: {{sigma_m: 0.003, sigma_deg: 0.3}}, straight_line: {{max_segment_m: 5}}}}
+sites:
+  GOAL: {{position_m: [1.5, 0.0]}}
+routines:
+  - name: go
+    level: compound_task
+    params: {{site: site}}
+    tree: {{reach_site: {{site: $site}}}}
+plan:
+  - go: {{site: GOAL}}
+"""
+
+
+@pytest.fixture
+def isc_mission(nk_mission_text):
+    """``isc_mission(without=(), slope_deg=0)``: the test mission with the standard pool, less
+    the strategies named in ``without``."""
+
+    def make(without: tuple[str, ...] = (), slope_deg: float = 0.0):
+        mission = nk_mission_text(MISSION.format(slope_deg=slope_deg), files={"lib/standard.yaml": STANDARD})
+        names = [s.name for s in mission.strategies]
+        for name in without:
+            assert name in names, f"{name} is not in the standard pool"
+        mission.strategies = [s for s in mission.strategies if s.name not in without]
+        return mission
+
+    return make
+
+
+def recovered(outcome, strategy: str, max_error_m: float = 0.08) -> None:
+    outcome.assert_reached("GOAL", max_error_m=max_error_m)
+    outcome.assert_strategy_ran(strategy)
+    outcome.assert_no_safety_violation()
+
+
+def failed(outcome, max_error_m: float = 0.08) -> None:
+    ok = outcome.reached("GOAL") and outcome.ctx.sites_reached["GOAL"] <= max_error_m
+    assert not ok, f"the run succeeded without the strategy: {outcome.strategies()}"
+    outcome.assert_no_safety_violation()  # failing safely: stopped, not driven off
+
+
+def test_clean_run_needs_no_strategy(isc_mission, nk_run):
+    clean = nk_run(isc_mission(), seed=1)
+    clean.assert_reached("GOAL", max_error_m=0.06)
+    assert clean.strategies() == [] and clean.isc_kinds() == []
+
+
+# ----------------------------------------------------------------------------- systematic
+
+
+def test_degraded_track_is_compensated(isc_mission, nk_fault, nk_run):
+    fault = nk_fault("degraded_track", track="left", factor=0.5)
+    fixed = nk_run(isc_mission(), seed=1, faults=[fault])
+    recovered(fixed, "compensate_tracks")
+    h = next(h for h in fixed.summary["isc_hypotheses"] if h["kind"] == "track_asymmetry")
+    assert h["verified"] and h["estimate"]["fl"] < 0.6 and h["estimate"]["fr"] > 0.75  # least squares
+    t_fix = fixed.ctx.strategies_invoked[0]["t_s"]
+    after = fixed.driven[int(t_fix) + 60:]
+    without = nk_run(isc_mission(without=("compensate_tracks",)), seed=1, faults=[fault])
+    # (a) the asymmetry throws the rover about its track; (b) compensated it drives straight and sooner
+    assert np.abs(without.driven[:, 1]).max() > 0.12
+    assert np.abs(after[:, 1]).max() < 0.09
+    fixed.assert_reached("GOAL", within_s=1380)
+    # (c) without the compensation the site is not reached within that limit
+    with pytest.raises(AssertionError):
+        without.assert_reached("GOAL", within_s=1380)
+
+
+def test_ptu_offset_goes_to_the_operator(isc_mission, nk_fault, nk_run):
+    fault = nk_fault("ptu_offset", start_s=200, offset_deg=2.0)
+    fixed = nk_run(isc_mission(), seed=1, faults=[fault])
+    recovered(fixed, "ask_operator")
+    req = fixed.summary["operator_requests"][0]
+    assert req["hypothesis"] == "ptu_offset"
+    assert abs(req["estimate"]["angle_rad"] - math.radians(2.0)) < math.radians(0.5)  # estimated on board
+    assert req["t_answer_s"] - req["t_sent_s"] >= 2 * 600  # waited a round trip of the link
+    # (a)+(c) without the operator the rotated fixes lead the rover 16 cm beside the site
+    without = nk_run(isc_mission(without=("ask_operator",)), seed=1, faults=[fault])
+    assert without.reached("GOAL") and without.ctx.sites_reached["GOAL"] > 0.12
+    failed(without)
+
+
+def test_link_blackout_delays_the_operators_answer(isc_mission, nk_fault, nk_run):
+    faults = [nk_fault("ptu_offset", start_s=200, offset_deg=2.0),
+              nk_fault("link_blackout", start_s=100, duration_s=1500)]
+    fixed = nk_run(isc_mission(), seed=1, faults=faults)
+    recovered(fixed, "ask_operator")
+    req = fixed.summary["operator_requests"][0]
+    # (a) the request waited for the link (up at 1600 s), then the round trip
+    assert req["t_answer_s"] >= 1600 + 2 * 600
+    # the rover stayed stopped while it waited
+    i0, i1 = int(req["t_sent_s"]) + 1, int(req["t_answer_s"]) - 1
+    assert np.hypot(*(fixed.driven[i1] - fixed.driven[i0])) < 0.002
+    without = nk_run(isc_mission(without=("ask_operator",)), seed=1, faults=faults)
+    failed(without)
+
+
+def test_link_delay_adds_to_the_round_trip(isc_mission, nk_fault, nk_run):
+    faults = [nk_fault("ptu_offset", start_s=200, offset_deg=2.0), nk_fault("link_delay", start_s=0, extra_s=900)]
+    fixed = nk_run(isc_mission(), seed=1, faults=faults)
+    recovered(fixed, "ask_operator")
+    req = fixed.summary["operator_requests"][0]
+    assert req["t_answer_s"] - req["t_sent_s"] >= 2 * (600 + 900)
+    failed(nk_run(isc_mission(without=("ask_operator",)), seed=1, faults=faults))
+
+
+# ----------------------------------------------------------------------------- unmodelled
+
+
+def test_slip_on_a_side_slope_is_supervised(isc_mission, nk_fault, nk_run):
+    fault = nk_fault("slip_patch", center_m=[0.0, 0.0], radius_m=2.0, severity=0.7)
+    clean = nk_run(isc_mission(slope_deg=12.0), seed=1)
+    clean.assert_reached("GOAL")
+    assert "off_track" not in clean.isc_kinds()
+    fixed = nk_run(isc_mission(slope_deg=12.0), seed=1, faults=[fault])
+    assert fixed.isc_kinds()[0] == "off_track"  # (a) the rover slides off its track
+    recovered(fixed, "supervise_tendency")
+    # (b) steering against the predicted drift, it holds its track from then on
+    assert fixed.isc_kinds().count("off_track") == 1
+    # (c) without the tendency supervision it slides off the track again
+    without = nk_run(isc_mission(without=("supervise_tendency",), slope_deg=12.0), seed=1, faults=[fault])
+    assert without.isc_kinds().count("off_track") >= 2
+    without.assert_no_safety_violation()
+
+
+# ----------------------------------------------------------------------------- unpredictable
+
+
+def test_loose_soil_backs_off_and_reroutes(isc_mission, nk_fault, nk_run):
+    fault = nk_fault("loose_soil", ahead_m=0.5, radius_m=0.4, severity=0.36)
+    fixed = nk_run(isc_mission(), seed=1, faults=[fault])
+    recovered(fixed, "back_off_and_reroute")
+    assert "discrepancy" in fixed.isc_kinds()  # the predictor stopped it while it bogged down
+    assert len(fixed.ctx.plans[-1].waypoints) > 2  # went round the patch
+    fixed.assert_reached("GOAL", within_s=1800)
+    # (a)+(c) without it the rover digs in and the rock hypothesis' wiggle frees it only later
+    without = nk_run(isc_mission(without=("back_off_and_reroute",)), seed=1, faults=[fault])
+    assert "discrepancy" in without.isc_kinds()
+    with pytest.raises(AssertionError):
+        without.assert_reached("GOAL", within_s=1800)
+    without.assert_no_safety_violation()
+
+
+def test_cab_on_rock_backs_off_or_wiggles_free(isc_mission, nk_fault, nk_run):
+    fault = nk_fault("cab_on_rock", ahead_m=0.5, radius_m=0.03, height_m=0.06)
+    # soft soil or a rock? the fixes cannot tell; the cheaper candidate (back off) goes first
+    fixed = nk_run(isc_mission(), seed=1, faults=[fault])
+    recovered(fixed, "back_off_and_reroute")
+    # without it, the rock hypothesis' strategy frees the cab by wiggling
+    wiggled = nk_run(isc_mission(without=("back_off_and_reroute",)), seed=1, faults=[fault])
+    recovered(wiggled, "wiggle_free")
+    # (a)+(c) with neither, the rover stays stuck with its cab on the rock
+    stuck = nk_run(isc_mission(without=("back_off_and_reroute", "wiggle_free")), seed=1, faults=[fault])
+    assert "discrepancy" in stuck.isc_kinds() or "no_progress" in stuck.isc_kinds()
+    failed(stuck)
+
+
+# ----------------------------------------------------------------------------- measurement chain
+
+
+def test_ih_vibration_outliers_need_precise_relocalisation(isc_mission, nk_fault, nk_run):
+    fault = nk_fault("ih_vibration", rate=0.1, size_m=0.4)
+    fixed = nk_run(isc_mission(), seed=1, faults=[fault])
+    assert "off_track" in fixed.isc_kinds()  # (a) a gross outlier looks like an off-track rover
+    recovered(fixed, "precise_relocalise")
+    assert fixed.ctx.isc.predictor.fixes_rejected > 0  # then gated by the predictor-corrector
+    failed(nk_run(isc_mission(without=("precise_relocalise",)), seed=1, faults=[fault]))
+
+
+def test_dead_led_needs_the_cab_levers(isc_mission, nk_fault, nk_run):
+    fault = nk_fault("dead_led", start_s=100, led=1)
+    fixed = nk_run(isc_mission(), seed=1, faults=[fault])
+    assert "lost" in fixed.isc_kinds()  # (a) three markers: no fix
+    recovered(fixed, "reconfigure_for_visibility")
+    failed(nk_run(isc_mission(without=("reconfigure_for_visibility",)), seed=1, faults=[fault]))
+
+
+def test_illumination_change_is_waited_out(isc_mission, nk_fault, nk_run):
+    fault = nk_fault("illumination_change", start_s=100, period_s=60, dark_s=30)
+    fixed = nk_run(isc_mission(), seed=1, faults=[fault])
+    assert "lost" in fixed.isc_kinds()
+    recovered(fixed, "tolerate_dropouts")
+    failed(nk_run(isc_mission(without=("tolerate_dropouts",)), seed=1, faults=[fault]))
+
+
+def test_localisation_dropout_relocalises(isc_mission, nk_fault, nk_run):
+    fault = nk_fault("localisation_dropout", start_s=200, duration_s=30)
+    fixed = nk_run(isc_mission(), seed=1, faults=[fault])
+    assert "lost" in fixed.isc_kinds()
+    recovered(fixed, "relocalise_and_retry")
+    failed(nk_run(isc_mission(without=("relocalise_and_retry",)), seed=1, faults=[fault]))
+
+
+def test_plugin_that_raises_is_restarted(isc_mission, nk_fault, nk_run):
+    fault = nk_fault("plugin_raises", start_s=200, duration_s=120)
+    fixed = nk_run(isc_mission(), seed=1, faults=[fault])
+    assert fixed.summary["plugin_errors"]  # (a) contained and recorded
+    recovered(fixed, "restart_localiser")
+    failed(nk_run(isc_mission(without=("restart_localiser",)), seed=1, faults=[fault]))
+
+
+def test_every_fault_kind_of_the_catalogue_has_a_test():
+    from nkauto.mission import load_faults
+
+    kinds = {f.kind for f in load_faults(ROOT / "missions" / "faults" / "catalogue.yaml")}
+    source = Path(__file__).read_text()
+    assert len(kinds) == 12
+    for kind in kinds:
+        assert f'nk_fault("{kind}"' in source, kind
+
+
+def test_every_builtin_strategy_is_in_the_standard_pool_and_tested():
+    source = Path(__file__).read_text()
+    import yaml
+
+    pool = [s["name"] for s in yaml.safe_load(STANDARD)["isc"]["strategies"]]
+    for name in pool:
+        if name == "back_off_and_retry":  # the generic fallback, exercised in tests/test_faults.py
+            continue
+        assert f'"{name}"' in source, name
+
+
+def test_a_plugin_adds_a_hypothesis_and_a_strategy_used_by_name(isc_mission, nk_fault):
+    import types
+
+    from nkauto.api import Evidence, Leaf, Status, hookimpl
+    from nkauto.plugin_host import create_host
+    from nkauto.mission.model import StrategyDef
+    from nkauto.testing import run_mission
+
+    class Blind:
+        """Every lost fix is the Imaging Head's lens cap (a plugin's hypothesis)."""
+
+        category, alarm = "measurement", None
+
+        def evaluate(self, window, ctx):
+            return Evidence(window.missing > 0, 1.0) if window.steps else None
+
+    class WaitItOut(Leaf):
+        """A plugin's strategy step: stand still for a minute."""
+
+        level = "action"
+
+        def initialise(self):
+            self.until = self.ctx.t_s + 60
+
+        def step(self):
+            self.ctx.stop()
+            return Status.SUCCESS if self.ctx.t_s >= self.until else Status.RUNNING
+
+    plugin = types.SimpleNamespace(
+        nkauto_register_hypotheses=hookimpl(lambda registry: registry.add("lens_cap", Blind)),
+        nkauto_register_strategies=hookimpl(lambda registry: registry.add("wait_it_out", WaitItOut, level="action")))
+    host = create_host([("lenscap", plugin)])
+    assert host.registry("hypothesis").get("lens_cap").plugin == "lenscap"
+    mission = isc_mission(without=("relocalise_and_retry",))
+    mission.strategies.insert(0, StrategyDef(name="lens_cap_off", events=["lost"], max_attempts=2,
+                                             tree={"wait_it_out": None}, category="measurement",
+                                             hypotheses=["lens_cap"], cost=1))
+    outcome = run_mission(mission, host=host, seed=1,
+                          faults=[nk_fault("localisation_dropout", start_s=200, duration_s=30)])
+    outcome.assert_strategy_ran("lens_cap_off")
+    assert outcome.ctx.strategies_invoked[0]["hypothesis"] == "lens_cap"
+    outcome.assert_reached("GOAL")
