@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from . import report
+from .fault_schedule import jsonable
 from .runner import RunResult
 
 
@@ -87,8 +88,6 @@ def write_run_report(result: RunResult, mission: Any, out: ReportDir) -> None:
 
 
 def _json_default(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    return str(value)
+    """json.dumps fallback: numpy values as plain JSON, anything else as its text."""
+    plain = jsonable(value)
+    return str(value) if plain is value else plain

@@ -56,12 +56,7 @@ def plot_plan(tcm: TCM, result, path: str | Path, planner=None, title: str = "")
     axes[1].legend(loc="upper left", fontsize=8)
     fig.suptitle(title or f"{result.mode} plan: {result.status}, cost {result.cost:.2f}, {result.length_m:.2f} m, "
                  f"{result.plan_ms:.0f} ms")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_ring(tcm: TCM, sites, order, legs_xy: list[np.ndarray], path: str | Path, title: str = "") -> Path:
@@ -83,6 +78,13 @@ def plot_ring(tcm: TCM, sites, order, legs_xy: list[np.ndarray], path: str | Pat
         ax.annotate(f"{s.name}" + (f" #{rank[s.name]}" if visited else " (skipped)"), (s.x, s.y),
                     textcoords="offset points", xytext=(6, 6), fontsize=7)
     ax.set_title(title or f"ring plan: {len(order.order)} sites, tether {order.used_m:.1f} of {order.budget_m:.0f} m")
+    return _save(fig, path)
+
+
+def _save(fig, path: str | Path) -> Path:
+    """Lay out, write the PNG (creating its folder) and free the figure."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
