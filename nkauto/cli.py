@@ -20,7 +20,9 @@ EXIT_USAGE = 2
 
 #: modules adding their own subcommands: each has ``register(subparsers, bench_subparsers,
 #: parser_class)`` and sets ``func`` (taking the parsed args, returning the exit status)
-COMMAND_MODULES: tuple[str, ...] = ("nkauto.campaign.cli", "nkauto.ground.cli", "nkauto.vision_cli")
+COMMAND_MODULES: tuple[str, ...] = ("nkauto.campaign.cli", "nkauto.ground.cli", "nkauto.ground.calib_cli",
+                                     "nkauto.ground.terrain_cli", "nkauto.vision_cli", "nkauto.qualify.cli",
+                                     "nkauto.link.cli", "nkauto.mission_ui.cli")
 
 
 class _Parser(argparse.ArgumentParser):
