@@ -27,7 +27,7 @@ from .mission.model import RockModel, SoilPatchModel, WorldModel
 from .tree.builder import SITE, SITES
 from .tree.context import Leaf, PluginFault, RunContext
 from .tree.nodes import PSL_KEY, SEGMENT_KEY, remaining_error
-from .tree.supervision import DEFAULT_MAX_MISSED, rotate_fix
+from .tree.supervision import DEFAULT_MAX_MISSED, PREDICTED_SOURCE, SUSPECT_SUFFIX, rotate_fix
 from .types import Fix, IscEvent, PathPlan
 from .world import World
 
@@ -99,6 +99,6 @@ __all__ = [
     "rotation_command", "segment_errors", "sim_world", "spec", "track_speeds", "wrap_angle",
     "GroundPlanner", "PlannerOptions", "DEFAULT_WEIGHTS", "WEIGHT_NAMES", "add_tether_band",
     "ISC_CATEGORIES", "Evidence", "Hypothesis", "Link", "WindowFeatures", "propagated_severity",
-    "cross_track_growth", "detour", "DEFAULT_MAX_MISSED", "rotate_fix", "remaining_error", "RockModel",
+    "cross_track_growth", "detour", "DEFAULT_MAX_MISSED", "PREDICTED_SOURCE", "SUSPECT_SUFFIX", "rotate_fix", "remaining_error", "RockModel",
 ]
 

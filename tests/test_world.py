@@ -282,6 +282,19 @@ def test_medium_rock_under_the_cab_gets_the_rover_stuck():
     assert free.pose()[0] > 1.9
 
 
+def test_raised_cab_levers_free_the_cab_from_the_rock():
+    w = make_world([rock(1.4, -0.015, 1.45, 0.015, 0.05)])  # the same rock: 2 cm above the clearance
+    drive(w, V, V, 200.0)
+    assert w.stuck and w.cab_contact
+    stuck_at = w.pose()[0]
+    w.set_cab_levers(math.radians(5))  # 0.08 m x sin 5 deg = 0.7 cm: not enough
+    drive(w, V, V, 60.0)
+    assert w.cab_contact and w.pose()[0] - stuck_at < 0.002
+    w.set_cab_levers(math.radians(30))  # 4 cm: the cab clears the rock and the tracks drive on
+    drive(w, V, V, 100.0)
+    assert not w.cab_contact and w.pose()[0] > 1.4 + 0.3
+
+
 def test_tall_rock_blocks_before_it():
     w = make_world([rock(1.4, -0.1, 1.5, 0.1, 0.15)])
     drive(w, V, V, 200.0)

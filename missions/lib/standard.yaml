@@ -142,8 +142,10 @@ isc:
         sequence:
           - stop_rover
           - avoid_here: {radius_m: 0.25, ahead_m: 0.1}
+          - set_cab_levers: {angle_deg: 30}      # lift the cab off the rock ...
           - wiggle: {angle_deg: 20, cycles: 2}
           - back_off: {distance_m: 0.1}
+          - set_cab_levers: {angle_deg: 0}       # ... and lower it once clear
     - name: back_off_and_reroute
       doc: overcome a local obstacle - soft soil - back out of the hole and go round it
       events: [discrepancy, no_progress, timeout]
@@ -167,7 +169,7 @@ isc:
       tree:
         sequence:
           - stop_rover
-          - relocalise: {fixes: 15, robust: true}
+          - relocalise: {fixes: 15, robust: true, gate: true}
     - name: reconfigure_for_visibility
       doc: reconfigure the rover kinematics to make the markers visible - cab levers, LEDs, PTU
       events: [lost, not_at_site, failed]

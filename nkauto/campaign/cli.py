@@ -57,3 +57,7 @@ def register(subparsers: Any, bench_subparsers: Any, parser_class: Any) -> None:
     p.add_argument("--out", metavar="DIR", help="default: out/campaign-MISSION")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_campaign)
+
+    from .bench import register as register_bench
+
+    register_bench(bench_subparsers)

@@ -5,6 +5,7 @@ from the stored rows sorted by run index, so it does not depend on the number of
 """
 from __future__ import annotations
 
+import itertools
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -21,6 +22,9 @@ def _local(mission: str, faults: str | None, specs: list[RunSpec], workers: int,
         for spec in specs:
             on_result(run_one(mission, faults, spec))
         return
+    from ..plugin_host import create_host
+
+    create_host()  # import the plugins once here: forked workers inherit them instead of each importing
     with ProcessPoolExecutor(max_workers=workers) as pool:
         futures = [pool.submit(run_one, mission, faults, spec) for spec in specs]
         for future in as_completed(futures):
@@ -38,9 +42,17 @@ def _dask(address: str, mission: str, faults: str | None, specs: list[RunSpec],
     except OSError as exc:
         raise UserError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     try:
-        futures = [client.submit(run_one, mission, faults, spec, pure=False) for spec in specs]
-        for future in dask_completed(futures):
+        # keep one run per worker thread in flight: the scheduler would otherwise pre-assign
+        # queued runs to workers, and a worker left with two long runs at the end idles the others
+        slots = max(1, sum(client.nthreads().values()))
+        pending = iter(specs)
+        running = dask_completed([client.submit(run_one, mission, faults, spec, pure=False)
+                                  for spec in itertools.islice(pending, slots)])
+        for future in running:
             on_result(future.result())
+            spec = next(pending, None)
+            if spec is not None:
+                running.add(client.submit(run_one, mission, faults, spec, pure=False))
     finally:
         client.close()
 

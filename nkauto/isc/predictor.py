@@ -91,11 +91,14 @@ class Predictor:
         self.last_window: WindowFeatures | None = None
         self.fixes_rejected = 0
         self._rejected_in_row = 0
+        self._moved = False  # a motion command since the last accepted pose (standing still predicts well)
 
     # ------------------------------------------------------------------ inputs
     def command(self, t: float, left: float, right: float) -> None:
         """The track command now in force (from ``t``)."""
         self.cmd, self.t_cmd = (left, right), t
+        if abs(left) + abs(right) > 1e-9:
+            self._moved = True
 
     def factors(self) -> tuple[float, float]:
         return self.rls.factors()
@@ -123,7 +126,7 @@ class Predictor:
             w.statuses[status] += 1
             return "missing", None
         w.fixes += 1
-        if self.pose is None or t - self.t_pose > 30.0:
+        if self.pose is None or (t - self.t_pose > 30.0 and self._moved):  # too long a prediction
             self._accept(t, pose, None)
             return "first", pose
         pred = self.predict(t)
@@ -148,7 +151,7 @@ class Predictor:
                 self._rejected_in_row += 1
                 self.fixes_rejected += 1
                 w.outliers += 1
-                self.pose, self.t_pose = pred, t
+                self.pose, self.t_pose, self._moved = pred, t, False
                 return "outlier", pred
             if self._rejected_in_row >= 3:  # the prediction, not the fixes, went astray: follow them
                 self._rejected_in_row = 0
@@ -203,7 +206,7 @@ class Predictor:
                 self._got_along += along * math.copysign(1.0, cmd_along)
                 # lateral drift filtered over ~20 steps (translating only)
                 self.lateral += 0.05 * (cross / dt - self.lateral)
-        self.pose, self.t_pose = pose, t
+        self.pose, self.t_pose, self._moved = pose, t, False
 
     # ------------------------------------------------------------------ windows
     def due(self) -> bool:
@@ -246,5 +249,5 @@ class Predictor:
 
     def rebase(self, t: float, pose: tuple[float, float, float]) -> None:
         """Take ``pose`` as the state now (e.g. after a correction of the fixes)."""
-        self.pose, self.t_pose = pose, t
+        self.pose, self.t_pose, self._moved = pose, t, False
         self._suspect = None

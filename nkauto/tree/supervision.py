@@ -15,6 +15,10 @@ from ..isc import Evidence, HypothesisTracker, Link, Predictor
 
 #: fixes in a row without a pose before a driving leaf gives up (default patience)
 DEFAULT_MAX_MISSED = 5
+#: ``Fix.source`` marks of what the predictor-corrector made of a fix: a gross fix awaiting the
+#: next one's verdict gets the suffix; a rejected outlier is replaced by the prediction
+SUSPECT_SUFFIX = " (suspect)"
+PREDICTED_SOURCE = "predicted (outlier rejected)"
 
 
 @dataclass
@@ -74,10 +78,10 @@ class IscSupervisor:
         verdict, pose = p.observe(ctx.t_s, (fix.x, fix.y, fix.yaw) if fix.ok else None, fix.status)
         if verdict == "suspect":  # gross, not yet confirmed by the next fix: flagged
             fix = type(fix)(fix.t_s, fix.x, fix.y, fix.yaw, ok=fix.ok, status=fix.status,
-                            covariance=fix.covariance, source=fix.source + " (suspect)")
+                            covariance=fix.covariance, source=fix.source + SUSPECT_SUFFIX)
         if verdict == "outlier" and pose is not None:
             fix = type(fix)(fix.t_s, pose[0], pose[1], pose[2], covariance=fix.covariance,
-                            source="predicted (outlier rejected)")
+                            source=PREDICTED_SOURCE)
         if p.due():
             self.classify(ctx)
         return fix

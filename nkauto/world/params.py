@@ -25,6 +25,7 @@ class WorldParams:
     cab_height_ramp_m: float = 0.01  # rock height above clearance at which the cab takes the full share
     cab_depth_ramp_m: float = 0.01  # overlap depth (plan view) at which the cab takes the full share
     cab_length_ratio: float = 0.9  # cab length / rover length
+    cab_lever_m: float = 0.08  # payload-cab lever length: raising the levers by a lifts the cab by this x sin(a)
     slip_velocity_floor_m_s: float = 1e-5  # sliding velocity below which friction is taken as rigid
     # Solver
     solver_iterations: int = 8  # projected Gauss-Seidel iterations per step (early exit)

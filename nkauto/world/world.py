@@ -65,7 +65,7 @@ class World:
         add_lander(space, model.lander, p.contact_friction)
         for ctype, height in self._step_rocks.items():
             # data: [height, x, y, angle, load share] - the share is reused while the rover stands still
-            space.on_collision(COLL_CAB, ctype, pre_solve=self._on_cab_rock, data=[height, None, 0.0, 0.0, 0.0])
+            space.on_collision(COLL_CAB, ctype, pre_solve=self._on_cab_rock, data=[height, None, 0.0, 0.0, 0.0, 0.0])
 
         # constants of the hot loop
         self._ht = (r.width_m - r.track_width_m) / 2  # half the distance between track centre lines
@@ -104,6 +104,7 @@ class World:
         self.path_length_m = 0.0
         self._achieved_m = 0.0  # achieved track travel (mean |left|, |right|)
         self._cab_rock_f = 0.0
+        self._cab_lift_m = 0.0  # payload cab raised on its levers (adds to the clearance)
         self._last_rl = self._last_rr = 0.0  # traction ratios of the last solve
         self._rest_candidate = False
         self._at_rest = False
@@ -127,6 +128,17 @@ class World:
         self._cmd_l, self._cmd_r = out
         if out[0] or out[1]:
             self._at_rest = False
+
+    def set_cab_levers(self, angle_rad: float) -> None:
+        """Raise (angle > 0) or lower the payload-cab levers: the cab rises by
+        ``cab_lever_m * sin(angle)`` above its clearance, which can free it from a rock."""
+        self._cab_lift_m = max(0.0, self.params.cab_lever_m * math.sin(angle_rad))
+        self._at_rest = False
+
+    @property
+    def cab_clearance_m(self) -> float:
+        """The cab's height above the ground now (clearance plus the lever lift)."""
+        return self._rover.clearance_m + self._cab_lift_m
 
     def set_track_factor(self, side: str, factor: float) -> None:
         """Degrade one track: ``factor`` (0..1) multiplies its effective speed (fault injection)."""
@@ -172,7 +184,7 @@ class World:
             shape.collision_type = ctype
             self._step_rocks[ctype] = float(rock.height_m)
             self.space.on_collision(COLL_CAB, ctype, pre_solve=self._on_cab_rock,
-                                    data=[float(rock.height_m), None, 0.0, 0.0, 0.0])
+                                    data=[float(rock.height_m), None, 0.0, 0.0, 0.0, 0.0])
         self.space.add(shape)
         self._at_rest = False
         return kind
@@ -279,15 +291,16 @@ class World:
         arb.process_collision = False
         x, y = self.body.position
         th = self.body.angle
-        if x == rec[1] and y == rec[2] and th == rec[3]:
+        lift = self._cab_lift_m
+        if x == rec[1] and y == rec[2] and th == rec[3] and lift == rec[5]:
             f = rec[4]  # the rover has not moved: same overlap as last step
         else:
             p = self.params
             depth = -min(pt.distance for pt in arb.contact_point_set.points)
-            fh = (rec[0] - self._rover.clearance_m) / p.cab_height_ramp_m
+            fh = (rec[0] - self._rover.clearance_m - lift) / p.cab_height_ramp_m
             fd = depth / p.cab_depth_ramp_m
-            f = p.cab_load_max * min(1.0, fh) * max(0.0, min(1.0, fd))
-            rec[1:] = x, y, th, f
+            f = p.cab_load_max * max(0.0, min(1.0, fh)) * max(0.0, min(1.0, fd))
+            rec[1:] = x, y, th, f, lift
         if f > self._cab_rock_f:
             self._cab_rock_f = f
 
@@ -360,7 +373,7 @@ class World:
         f_cab = self._cab_rock_f
         self._cab_rock_f = 0.0
         mu_cab = p.cab_friction
-        clearance = self._rover.clearance_m
+        clearance = self.cab_clearance_m
         if z > clearance:  # sunk past the clearance: the belly rests on the soil
             fb = p.cab_load_max * min(1.0, (z - clearance) / p.cab_height_ramp_m)
             if fb > f_cab:

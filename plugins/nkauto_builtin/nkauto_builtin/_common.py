@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import math
 
-from nkauto.api import DEFAULT_MAX_MISSED, FIX_KEY, Fix, Leaf, PilotingParams, RunContext, Status
+from nkauto.api import (DEFAULT_MAX_MISSED, FIX_KEY, PREDICTED_SOURCE, SUSPECT_SUFFIX, Fix, Leaf, PilotingParams,
+                        RunContext, Status)
 
 #: fixes in a row without a pose before a driving leaf gives up and reports the rover lost
 #: (the default; the ``adapt_parameters`` strategy step may raise it: ``ctx.isc.adapt.max_missed_fixes``)
@@ -24,6 +25,14 @@ def fresh_fix(leaf) -> Fix:
     if fix.ok:
         leaf.bb.set(FIX_KEY, fix)
     return fix
+
+
+def unconfirmed(fix: Fix) -> bool:
+    """A gross fix the predictor-corrector has not confirmed yet (``suspect``), or its
+    prediction standing in for a rejected outlier. Once outlier gating is on (the
+    ``precise_relocalise`` strategy verified outliers) driving leaves hold still on such a fix
+    instead of driving on it: a real drift would otherwise go on unseen for several ticks."""
+    return fix.source.endswith(SUSPECT_SUFFIX) or fix.source == PREDICTED_SOURCE
 
 
 def distance(ax: float, ay: float, bx: float, by: float) -> float:
@@ -55,13 +64,14 @@ class DrivingLeaf(Leaf):
             self.ctx.stop()
             self.ctx.post_isc_event("discrepancy", f"predictor-corrector: {kind} {doing}")
             return None, Status.FAILURE
-        if fix.ok:
+        if fix.ok and not (self.ctx.isc.predictor.gate and unconfirmed(fix)):
             self._missed = 0
             return fix, Status.RUNNING
-        self.ctx.stop()
+        self.ctx.stop()  # no pose, or (outlier gating on) one the next fix must confirm
         self._missed += 1
         if self._missed >= self.ctx.isc.adapt.max_missed_fixes:
-            self.ctx.post_isc_event("lost", f"no fix for {self._missed} ticks {doing}: {fix.status}")
+            why = fix.source if fix.ok else fix.status
+            self.ctx.post_isc_event("lost", f"no usable fix for {self._missed} ticks {doing}: {why}")
             return None, Status.FAILURE
         return None, Status.RUNNING
 

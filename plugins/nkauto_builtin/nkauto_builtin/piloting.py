@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from nkauto.api import PSL_KEY, SEGMENT_KEY, Status, piloting_command, spec
 
-from ._common import DrivingLeaf, piloting_params
+from ._common import DrivingLeaf, piloting_params, unconfirmed
 
 
 class TrackSegment(DrivingLeaf):
@@ -42,7 +42,7 @@ class TrackSegment(DrivingLeaf):
         self.last_mode = cmd.mode
         if cmd.mode == "done":
             self.ctx.stop()
-            if fix.source.endswith("(suspect)"):  # a gross fix the next one has to confirm
+            if unconfirmed(fix):  # a gross fix the next one has to confirm
                 return Status.RUNNING
             return Status.SUCCESS
         if cmd.mode == "off_track":

@@ -30,7 +30,8 @@ class Relocalise(Leaf):
     """Off-line localisation: stand still and average ``fixes`` fixes (one per tick) into
     ``/nav/fix``, with a covariance that shrinks with the number averaged. With ``robust``,
     the median is used and fixes far from it are discarded (gross outliers, e.g. Imaging Head
-    vibration); finding such outliers switches on the predictor-corrector's outlier gating."""
+    vibration); finding such outliers, or ``gate`` (the pool runs this step because outliers
+    were verified), switches on the predictor-corrector's outlier gating."""
 
     level = "action"
     writes = (FIX_KEY,)
@@ -54,7 +55,7 @@ class Relocalise(Leaf):
                 dev = np.hypot(*(xs - med).T)
                 mad = max(float(np.median(dev)), 1e-3)
                 keep = dev <= 5.0 * mad + 0.01
-                if not keep.all():
+                if not keep.all() or (self.args["gate"] and not self.ctx.isc.predictor.gate):
                     self.ctx.isc.predictor.gate = True
                     self.ctx.record("isc", f"relocalise: {int((~keep).sum())} of {len(fixes)} fixes were gross "
                                     "outliers; outlier gating on")
@@ -326,6 +327,8 @@ def register(registry) -> None:
     registry.add("relocalise", Relocalise, level="action",
                  params={"fixes": spec.Int(min=1, max=100, default=5),
                          "robust": spec.Bool(default=False, doc="median, gross outliers discarded"),
+                         "gate": spec.Bool(default=False, doc="switch on outlier gating even if none of these "
+                                                               "fixes was an outlier"),
                          "max_tries_factor": spec.Int(min=1, max=100, default=10,
                                                       doc="give up after fixes x this many ticks")})
     registry.add("back_off", BackOff, level="piloting",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from nkauto.api import FIX_KEY, GOAL_KEY, PSL_KEY, SITE, Leaf, PathPlan, Status, detour, spec
 
-from ._common import distance, patient_fix
+from ._common import distance, patient_fix, unconfirmed
 
 
 class PlanPath(Leaf):
@@ -18,7 +18,7 @@ class PlanPath(Leaf):
         fix, waiting = patient_fix(self)
         if waiting:
             return Status.RUNNING
-        if fix.ok and fix.source.endswith("(suspect)"):
+        if fix.ok and unconfirmed(fix):
             return Status.RUNNING  # never plan from a gross fix the next one has not confirmed
         if not fix.ok:
             self.ctx.post_isc_event("lost", f"no fix to plan from: {fix.status}")
@@ -53,7 +53,7 @@ class CheckAtSite(Leaf):
             return Status.RUNNING
         site = self.ctx.mission.sites[self.args["site"]]
         sx, sy = site.position_m
-        suspect = fix.source.endswith("(suspect)")  # a gross fix not yet confirmed
+        suspect = unconfirmed(fix)  # a gross fix not yet confirmed
         if not fix.ok or suspect or distance(fix.x, fix.y, sx, sy) > self.args["tolerance_m"]:
             self.ctx.post_isc_event("not_at_site", f"{site.name}: fix {fix.status}")
             return Status.FAILURE

@@ -50,6 +50,7 @@ class SimRover:
 
     def set_cab_levers(self, angle_rad: float) -> None:
         self.cab_levers_rad = angle_rad
+        self.world.set_cab_levers(angle_rad)
 
     def advance(self, duration_s: float) -> None:
         self.world.step(max(1, int(round(duration_s / self._dt))))
