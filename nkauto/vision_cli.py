@@ -245,7 +245,48 @@ def bench_localisation(args: argparse.Namespace) -> int:
           f"(same optimum: max position difference {goals.get('jac_diff_m', 0.0) * 1e9:.1f} nm)")
     if args.faults:
         _bench_faults(args, cm, scene, base_rig, markers, est_incl, rng, est_pf if args.passive else None)
+    if args.stacked:
+        _bench_stacked(args, cm, scene, base_rig, markers, est, rng)
     return 0
+
+
+def _bench_stacked(args, cm, scene, rig, markers, est, rng) -> None:
+    """Off-line maximum precision at the nominal noise: the rover stands still while K flashing
+    sequences are taken and averaged (detect_markers stacks them), against solvePnP IPPE on the
+    same stacked centroids."""
+    import cv2
+
+    rig = cm.with_noise(rig, args.stack_noise)
+    rows = [("dist m", "noise DN", "sequences", "trials", "AM ok %", "AM pos med mm", "IPPE pos med mm",
+             "(a)/(b)", "s/fix incl. rendering")]
+    for item in args.stacked.split(","):
+        d_text, k_text = item.split(":")
+        d, k = float(d_text), int(k_text)
+        am, ippe, t_fix = [], [], []
+        for _ in range(args.stack_trials):
+            sc = _Scenario(cm, scene, rig, d, rng)
+            t0 = time.perf_counter()
+            frames = [f for _ in range(k) for f in cm.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng)]
+            loc = est.localise(frames, rig, markers, v_pred=sc.v_pred)
+            t_fix.append(time.perf_counter() - t0)
+            am.append(sc.errors(loc.pose.R, loc.pose.p)[0] * 1e3 if loc.ok else None)
+            cl = loc.detection.centroids.get("left", {}) if loc.detection else {}
+            ids = sorted(cl)
+            if loc.ok and len(ids) >= 4:
+                ok, rv, tv = cv2.solvePnP(markers[ids], np.array([cl[i] for i in ids]), rig.left.K, rig.left.dist,
+                                          flags=cv2.SOLVEPNP_IPPE)
+                Rc = cv2.Rodrigues(rv)[0]
+                ippe.append(sc.errors(rig.left.R.T @ Rc, rig.left.R.T @ (tv.ravel() - rig.left.t))[0] * 1e3)
+        good = [e for e in am if e is not None]
+        ma = statistics.median(good) if good else float("nan")
+        mb = statistics.median(ippe) if ippe else float("nan")
+        rows.append((f"{d:g}", f"{args.stack_noise:g}", str(k), str(args.stack_trials),
+                     f"{100 * len(good) / args.stack_trials:.0f}", f"{ma:.2f}", f"{mb:.2f}",
+                     f"{ma / mb:.2f}" if good and ippe else "-", f"{statistics.median(t_fix):.2f}"))
+        print(f"  stacked: {d:g} m, {k} sequences done", file=sys.stderr)
+    print()
+    print("off-line maximum precision: K flashing sequences of a standing rover averaged")
+    print(_table(rows))
 
 
 def _bench_faults(args, cm, scene, rig, markers, est, rng, est_pf=None) -> None:
@@ -318,4 +359,9 @@ def register(subparsers, bench_subparsers, parser_class) -> None:
     b.add_argument("--no-passive", dest="passive", action="store_false", help="skip (d) passive features")
     b.add_argument("--no-faults", dest="faults", action="store_false", help="skip the injected-fault table")
     b.add_argument("--fault-trials", type=int, default=10)
+    b.add_argument("--stacked", metavar="D:K,...", default="",
+                   help="also the off-line maximum-precision table: at distance D (m) average K sequences, "
+                        "e.g. 5:8,7.5:25 (slow: K renderings per fix)")
+    b.add_argument("--stack-noise", type=float, default=8.0, help="pixel noise of the stacked table (DN)")
+    b.add_argument("--stack-trials", type=int, default=6)
     b.set_defaults(func=bench_localisation)

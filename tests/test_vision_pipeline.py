@@ -57,6 +57,22 @@ def test_each_injected_image_fault_is_flagged(parts, fault):
         assert not loc.ok and loc.status.startswith("flagged"), (fault, loc.status)
 
 
+def test_stacked_sequences_give_a_fix_where_one_sequence_cannot(parts):
+    """Off-line maximum precision: at 5 m the nominal camera's marker SNR is about 2 (no fix);
+    averaging 8 sequences of the standing rover raises it by sqrt(8)."""
+    cls, am, scene, rig, markers = parts
+    est = cls.estimator_for(am, inclinometer=False)
+    rng = np.random.default_rng(4)
+    sc = V._Scenario(cm, scene, rig, 5.0, rng)
+    sequences = [cm.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng) for _ in range(8)]
+    single = est.localise(sequences[0], rig, markers, v_pred=sc.v_pred)
+    assert not single.ok and single.status.startswith("flagged")
+    stacked = est.localise([f for seq in sequences for f in seq], rig, markers, v_pred=sc.v_pred)
+    assert stacked.ok, stacked.status
+    assert stacked.detection.quality["stacked"] == {"left": 8, "right": 8}
+    assert sc.errors(stacked.pose.R, stacked.pose.p)[0] < 0.01
+
+
 def test_beyond_the_marker_range_never_a_confident_wrong_pose(parts):
     cls, am, scene, rig, markers = parts
     est = cls.estimator_for(am, inclinometer=False)

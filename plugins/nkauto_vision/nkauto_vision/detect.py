@@ -74,6 +74,16 @@ def image_shift(r: np.ndarray, a: np.ndarray, sigma: float = 1.5) -> tuple[float
     return ShiftEstimator(r, sigma)(a)
 
 
+def _stack(frames: list[Any], sy: slice, sx: slice) -> np.ndarray:
+    """The mean of the frames' crops (float32): one frame, or several of a standing rover."""
+    if len(frames) == 1:
+        return frames[0].image[sy, sx].astype(np.float32)
+    acc = np.zeros((sy.stop - sy.start, sx.stop - sx.start), np.float32)
+    for f in frames:
+        acc += f.image[sy, sx]
+    return acc / np.float32(len(frames))
+
+
 def _robust_sigma(a: np.ndarray) -> float:
     step = max(1, int(math.sqrt(a.size / 4000)))
     sub = a[::step, ::step]
@@ -108,7 +118,11 @@ def detect_markers(frames: list[Any], n_leds: int, roi: dict[str, Any] | None = 
 
     ``expected[camera][led]``: predicted centroid (full-image pixels); when given, a marker is
     searched within ``gate_px`` of it (model-based) with a lower threshold; otherwise anywhere
-    in the ROI."""
+    in the ROI.
+
+    ``frames`` may hold several flashing sequences taken while the rover stood still (the
+    off-line maximum-precision mode): the images of each kind (reference, LED i) are averaged
+    before the difference, so the marker SNR grows with the square root of their number."""
     det = Detection()
     for cam in ("left", "right"):
         cf = [f for f in frames if f.camera == cam]
@@ -127,7 +141,9 @@ def detect_markers(frames: list[Any], n_leds: int, roi: dict[str, Any] | None = 
             continue
         sy, sx, org = cl
         det.roi[cam] = (org[0], org[1], sx.stop - sx.start, sy.stop - sy.start)
-        r = ref.image[sy, sx].astype(np.float32)
+        r = _stack(refs, sy, sx)
+        if len(refs) > 1:
+            det.quality.setdefault("stacked", {})[cam] = len(refs)
         med_r = float(np.median(r[::4, ::4]))
         det.centroids[cam], det.snr[cam] = {}, {}
         maps = {}
@@ -137,10 +153,10 @@ def detect_markers(frames: list[Any], n_leds: int, roi: dict[str, Any] | None = 
             if not fl:
                 continue
             f = fl[0]
-            if f.origin != ref.origin or f.image.shape != ref.image.shape:
+            if any(g.origin != ref.origin or g.image.shape != ref.image.shape for g in fl):
                 det.flag(f"{cam} frames of different windows")
                 continue
-            a = f.image[sy, sx].astype(np.float32)
+            a = _stack(fl, sy, sx)
             # image quality and similarity across the sequence
             gain = float(np.median(a[::4, ::4])) / max(med_r, 1e-6)
             det.quality.setdefault("gain", {}).setdefault(cam, {})[led] = gain
