@@ -54,6 +54,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
     print(f"{args.mission}: ok — {len(m.routines)} routines, {len(m.sites)} sites, "
           f"{len(m.plan)} plan step(s), {len(prepared.faults)} fault(s), "
           f"{len(m.strategies)} ISC strateg{'y' if len(m.strategies) == 1 else 'ies'}")
+    from .qualify.run import stale_summary  # a warning only: validate still exits 0
+
+    print(stale_summary(m, prepared.host))
     return 0
 
 

@@ -1,6 +1,51 @@
-"""Command-line entry points of this part (registered by nkauto.cli through COMMAND_MODULES)."""
+"""``nkauto qualify MISSION [--terrain FILE] [--force] [--seed N]`` (registered by nkauto.cli)."""
 from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+
+def cmd_qualify(args) -> int:
+    from ..errors import UserError
+    from ..mission import load_mission
+    from ..plugin_host import create_host
+    from ..runner import prepare
+    from .records import save_records
+    from .run import qualify_mission, report_table
+
+    if args.jobs < 1:
+        raise UserError(f"--jobs must be at least 1, got {args.jobs}")
+    path = Path(args.mission)
+    if not path.is_file():
+        raise UserError(f"{args.mission}: no such mission file")
+    host = create_host()
+    mission = prepare(load_mission(path), host).mission
+    progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    t0 = time.perf_counter()
+    rows, doc = qualify_mission(mission, host, terrain_path=args.terrain, seed=args.seed, force=args.force,
+                                jobs=args.jobs, progress=progress)
+    wall = time.perf_counter() - t0
+    out = save_records(path, doc)
+    print(f"{args.mission}: qualification of {len(rows)} routines, bottom up "
+          f"(seed {mission.seed if args.seed is None else args.seed}, terrain {doc['terrain']['source']}, "
+          f"slope {doc['worst_case']['slope_deg']} deg, loosest soil {doc['worst_case']['soil']['name']} "
+          f"traction {doc['worst_case']['soil']['traction']:g}, far range {doc['worst_case']['far_range_m']} m)")
+    print(report_table(rows))
+    ok = sum(r.qualified for r in rows)
+    print(f"{ok}/{len(rows)} routines qualified in {wall:.1f} s wall; records: {out}")
+    planned = {step.routine for step in mission.plan}
+    return 0 if all(r.qualified for r in rows if r.routine in planned) else 1
 
 
 def register(subparsers, bench_subparsers, parser_class) -> None:
-    """Add this part's subcommands (none yet)."""
+    """Add ``nkauto qualify``."""
+    p = subparsers.add_parser("qualify", help="qualify a mission's routines bottom up in worst-case scenarios")
+    p.add_argument("mission")
+    p.add_argument("--terrain", metavar="FILE", help="test terrain: a DEM.yaml or a .npy heightmap (5 cm cells, "
+                   "centred on the lander); default: a generated one")
+    p.add_argument("--seed", type=int, help="random seed (default: the mission's)")
+    p.add_argument("--force", action="store_true", help="re-run routines whose record still stands")
+    p.add_argument("-j", "--jobs", type=int, default=1, help="run a routine's scenarios in this many processes")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=cmd_qualify)

@@ -1,0 +1,122 @@
+"""Qualification records: one YAML file per mission, beside it, at
+``<mission dir>/.qualification/<mission stem>.yaml``.
+
+The file holds a ``context`` digest (what the worst-case scenarios were derived from: plugins and
+their options, control settings, rover, the worst soil and slope) and, per routine: its hash, its
+level, whether it qualified, the scenarios passed and failed with their key figures, when (UTC,
+ISO 8601) and with which nkauto version. A record stands only while the routine's hash and the
+context are unchanged; a routine whose record does not stand, or one of whose callees is stale,
+is *stale*. Files are written atomically (a temporary file, then ``os.replace``).
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ..errors import UserError
+from .graph import RoutineGraph
+
+FORMAT = 1
+RECORD_DIR = ".qualification"
+
+_HOST: Any = None
+
+
+def _host(host: Any = None) -> Any:
+    global _HOST
+    if host is not None:
+        return host
+    if _HOST is None:
+        from ..plugin_host import create_host
+
+        _HOST = create_host()
+    return _HOST
+
+
+def records_path(mission_path: str | Path) -> Path:
+    """Where the records of the mission at ``mission_path`` live."""
+    p = Path(mission_path)
+    return p.parent / RECORD_DIR / f"{p.stem}.yaml"
+
+
+def load_records(mission_path: str | Path) -> dict[str, Any]:
+    """The records of a mission (``{}`` when it was never qualified). A damaged file is a
+    :class:`UserError`."""
+    path = records_path(mission_path)
+    if not path.is_file():
+        return {}
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise UserError(f"{path}: qualification records are not valid YAML ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("nkauto_qualification") != FORMAT or \
+            not isinstance(doc.get("routines", {}), dict):
+        raise UserError(f"{path}: not a qualification record file (format {FORMAT})")
+    doc.setdefault("routines", {})
+    return doc
+
+
+def save_records(mission_path: str | Path, doc: dict[str, Any]) -> Path:
+    """Write ``doc`` atomically beside the mission; returns the path."""
+    path = records_path(mission_path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=110)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; records are ordinary files
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def standing(graph: RoutineGraph, records: dict[str, Any], context: str | None) -> dict[str, str]:
+    """Routine -> why it is stale, for every routine whose qualification does not stand
+    (missing, changed, failed, another context, or a stale callee)."""
+    recs = records.get("routines", {}) if records else {}
+    same_context = context is None or records.get("context") == context
+    why: dict[str, str] = {}
+    for name in graph.order():
+        node, rec = graph.nodes[name], recs.get(name)
+        if rec is None:
+            why[name] = "no record"
+        elif rec.get("hash") != node.hash:
+            why[name] = "changed since qualified"
+        elif not same_context:
+            why[name] = "mission limits or plugins changed"
+        elif not rec.get("qualified"):
+            why[name] = "did not qualify"
+        else:
+            stale_callees = [c for c in node.calls if c in why]
+            if stale_callees:
+                why[name] = f"uses stale {', '.join(stale_callees)}"
+    return why
+
+
+def stale_routines(mission_model: Any, records: dict[str, Any], host: Any = None) -> list[str]:
+    """The routines of ``mission_model`` whose qualification does not stand, bottom up."""
+    from .scenarios import context_digest
+
+    graph = RoutineGraph(mission_model, _host(host))
+    why = standing(graph, records, context_digest(mission_model))
+    return [n for n in graph.order() if n in why]
+
+
+def uplink_check(mission_model: Any, records: dict[str, Any], host: Any = None) -> list[str]:
+    """The compound tasks of the mission's plan that are NOT qualified (empty: OK to uplink)."""
+    stale = set(stale_routines(mission_model, records, host))
+    out: list[str] = []
+    for step in mission_model.plan:
+        if step.routine in stale and step.routine not in out:
+            out.append(step.routine)
+    return out
