@@ -1,0 +1,446 @@
+"""The Imaging Head's stereo panorama: acquisition in simulation and the PANORAMA_DIR format.
+
+A panorama is ``rings`` (tilt) x ``segments`` (pan) stereo pairs with overlap between
+neighbouring segments and between the two rings (the calibration of the pan and tilt axes
+needs both, seed 3.4.3). Images are rendered from a textured heightmap through a *true* rig and
+PTU that were disturbed "after landing"; the panorama carries the *nominal* rig and PTU, which
+is all the ground station knows before calibration. The PTU does not reach the commanded grid
+exactly: each view records the angles it reports (encoder read-back), which deviate from the
+grid by ``angle_jitter_deg`` (seed 3.4.5).
+
+Directory format (see docs/calibration.md)::
+
+    panorama.yaml   format: nkauto-panorama/1
+                    rig: rig.yaml                   # nominal rig, SEQ_DIR rig format
+                    ptu: {pan_offset_deg: 0, tilt_offset_deg: 0, axis_skew_deg: 0,
+                          mount_roll_deg: 0, mount_pitch_deg: 0}   # nominal PTU
+                    head_position_m: [x, y, z]      # PTU centre (SCS origin) in the world
+                    views: [{ring: 0, segment: 0, pan_deg: .., tilt_deg: ..,
+                             left: r0_s00_left.png, right: r0_s00_right.png}, ...]
+    rig.yaml        the nominal rig
+    *.png           16-bit grey images (12-bit DN)
+    truth.yaml      optional, for benchmarks: rig: truth_rig.yaml, ptu: {...},
+                    heights: truth_heights.npy, resolution_m: r, origin_m: [x0, y0]
+"""
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import cv2
+import numpy as np
+import yaml
+from scipy.ndimage import gaussian_filter
+
+from ..camera import PTU, Camera, SceneRenderer, StereoRig, expose, read_rig, stereo_rig
+from ..camera.frames import is_rotation
+from ..camera.seqdir import _array
+from ..camera.raycast import DetailTexture, render_terrain
+from ..errors import Mark, MissionError, UserError
+from ..yaml_source import load_yaml, mark_of
+
+FORMAT = "nkauto-panorama/1"
+CALIBRATION_FORMAT = "nkauto-calibration/1"
+PTU_FIELDS = ("pan_offset", "tilt_offset", "axis_skew", "mount_roll", "mount_pitch")
+
+#: panorama camera: 512 x 512 px, f = 1250 px keeps the seed head's 23.2 deg field of view
+#: (half the seed's 1024 px / 2500 px sensor, so that a panorama renders in seconds)
+PANO_F_PX = 1250.0
+PANO_IMAGE_SIZE = (512, 512)
+
+
+@dataclass
+class View:
+    """One stereo pair of the panorama."""
+
+    ring: int
+    segment: int
+    pan_rad: float                 # PTU angles of this pair (as the PTU reports them)
+    tilt_rad: float
+    left: np.ndarray               # uint16 images (12-bit DN), shape (H, W)
+    right: np.ndarray
+
+    def image(self, which: str) -> np.ndarray:
+        return self.left if which == "left" else self.right
+
+
+@dataclass
+class Panorama:
+    rig: StereoRig                 # the NOMINAL rig (what ground believes before calibration)
+    ptu: PTU                       # the nominal PTU (zero misalignment)
+    head_position_m: np.ndarray    # world (lander-fixed) position of the PTU centre, shape (3,)
+    views: list[View]
+    truth: dict | None = None      # {"rig", "ptu", "heights", "resolution_m", "origin_m"}
+    path: Path | None = None
+    _index: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def view(self, ring: int, segment: int) -> View:
+        if not self._index:
+            self._index.update({(v.ring, v.segment): v for v in self.views})
+        try:
+            return self._index[(ring, segment)]
+        except KeyError:
+            raise KeyError(f"no view ring {ring} segment {segment}") from None
+
+    @property
+    def rings(self) -> list[int]:
+        return sorted({v.ring for v in self.views})
+
+    @property
+    def segments(self) -> list[int]:
+        return sorted({v.segment for v in self.views})
+
+    def has(self, ring: int, segment: int) -> bool:
+        try:
+            self.view(ring, segment)
+            return True
+        except KeyError:
+            return False
+
+
+def camera_pose_world(rig: StereoRig, ptu: PTU, head_position_m, pan_rad: float, tilt_rad: float,
+                      which: str) -> tuple[np.ndarray, np.ndarray]:
+    """(R_world_cam, C_world): camera-to-world rotation (columns = camera axes in the world) and
+    the optical centre in the world, for PTU angles (pan, tilt)."""
+    cam = rig.cameras[which]
+    R_ws = ptu.R_world_scs(pan_rad, tilt_rad)
+    return R_ws @ cam.R.T, np.asarray(head_position_m, float) + R_ws @ cam.centre_scs
+
+
+# -- terrains ---------------------------------------------------------------------------------
+def panorama_terrain(kind: str = "relief", seed: int = 0, size_m: float = 32.0,
+                     resolution_m: float = 0.04) -> tuple[np.ndarray, float, tuple[float, float]]:
+    """A square heightmap centred on the lander: ``relief`` (hummocks of ~0.12 m RMS over 2.5 m
+    plus 2.5 cm over 1 m) or ``planar`` (a plane with 1 mm roughness and a 1 % slope: the
+    degenerate case of seed 3.3.1). Returns (heights, resolution_m, origin_m)."""
+    n = int(round(size_m / resolution_m)) + 1
+    rng = np.random.default_rng(seed + 7919)
+    xs = (np.arange(n) - (n - 1) / 2) * resolution_m
+    xx, yy = np.meshgrid(xs, xs)
+    if kind == "relief":
+        h = gaussian_filter(rng.standard_normal((n, n)), 2.5 / resolution_m / 4, mode="wrap")
+        h *= 0.12 / h.std()
+        d = gaussian_filter(rng.standard_normal((n, n)), 1.0 / resolution_m / 4, mode="wrap")
+        h += d * (0.025 / d.std())
+    elif kind == "planar":
+        h = gaussian_filter(rng.standard_normal((n, n)), 1.0, mode="wrap")
+        h *= 0.001 / h.std()
+    else:
+        raise UserError(f"terrain kind must be 'relief' or 'planar', got {kind!r}")
+    h = h + 0.01 * xx
+    h -= h[n // 2, n // 2]
+    return h.astype(np.float32), resolution_m, (float(xs[0]), float(xs[0]))
+
+
+# -- the disturbed head ------------------------------------------------------------------------
+def _small_rotation(rng: np.random.Generator, angle_rad: float) -> np.ndarray:
+    axis = rng.standard_normal(3)
+    axis /= np.linalg.norm(axis)
+    R, _ = cv2.Rodrigues(axis * angle_rad)
+    return R
+
+
+def perturbed_rig_and_ptu(seed: int = 0, rotation_deg: float = 0.5, translation_mm: float = 3.0,
+                          axis_deg: float = 0.4, mount_deg: float = 0.0,
+                          f_px: float = PANO_F_PX, image_size: tuple[int, int] = PANO_IMAGE_SIZE
+                          ) -> tuple[StereoRig, PTU, StereoRig]:
+    """The head "after landing": (rig_true, ptu_true, rig_nominal).
+
+    Each camera is turned by ``rotation_deg`` about a random axis and moved by ``translation_mm``
+    in the tilt stage's frame (so the inter-camera pose and both axes, seen from the cameras,
+    change); the PTU gets a tilt-encoder offset and an axis skew of about ``axis_deg``. The pan
+    axis defines the lander's vertical and its zero the lander's x (the world frame that the
+    terrain model is built in), so ``mount_deg`` (pan axis tilt) and the pan offset default to 0:
+    images of the terrain alone cannot see them (the lander's inclinometer does).
+    """
+    rng = np.random.default_rng(seed + 104729)
+    nominal = stereo_rig(f_px=f_px, image_size=image_size)
+    cams = {}
+    for name, cam in nominal.cameras.items():
+        dR = _small_rotation(rng, math.radians(rotation_deg))
+        R = dR @ cam.R                          # camera turned in its mount
+        c = cam.centre_scs + rng.normal(0.0, translation_mm * 1e-3 / math.sqrt(3.0), 3)
+        cams[name] = Camera(cam.K, cam.dist, R, -R @ c, cam.image_size, name)
+    rig_true = StereoRig(cams["left"], cams["right"], nominal.photometry)
+    sgn = rng.choice([-1.0, 1.0], 2)
+    ptu_true = PTU(pan_offset_rad=0.0,
+                   tilt_offset_rad=math.radians(axis_deg * sgn[0] * rng.uniform(0.8, 1.5)),
+                   axis_skew_rad=math.radians(axis_deg * sgn[1] * rng.uniform(0.8, 1.5)),
+                   mount_roll_rad=math.radians(mount_deg) * rng.uniform(-1, 1),
+                   mount_pitch_rad=math.radians(mount_deg) * rng.uniform(-1, 1))
+    return rig_true, ptu_true, nominal
+
+
+# -- acquisition -------------------------------------------------------------------------------
+def acquire_panorama(heights: np.ndarray, resolution_m: float, origin_m: Sequence[float], *, rings: int = 2,
+                     segments: int = 6, pan_start_deg: float = -37.5, pan_step_deg: float = 15.0,
+                     tilt_deg: Sequence[float] = (-35.0, -21.0), head_position_m=(0.0, 0.0, 1.5),
+                     rig_true: StereoRig | None = None, ptu_true: PTU | None = None,
+                     rig_nominal: StereoRig | None = None, noise_dn: float = 2.0,
+                     angle_jitter_deg: float = 0.3, image_size: tuple[int, int] = PANO_IMAGE_SIZE,
+                     f_px: float = PANO_F_PX, psf_sigma_px: float = 0.7, seed: int = 0,
+                     texture_seed: int | None = None, detail_texture: bool = True) -> Panorama:
+    """Render a panorama: ring r at ``tilt_deg[r]``, segment s at ``pan_start + s * pan_step``
+    (degrees), each pair at the angles the PTU actually reached (grid + N(0, angle_jitter_deg)),
+    which are the angles recorded. Without ``rig_true``/``ptu_true`` the head is disturbed with
+    :func:`perturbed_rig_and_ptu` (``seed``)."""
+    if rings < 1 or segments < 1 or len(tilt_deg) < rings:
+        raise UserError(f"panorama: need rings >= 1, segments >= 1 and a tilt per ring (got {rings}, "
+                        f"{segments}, {list(tilt_deg)})")
+    if rig_true is None or ptu_true is None:
+        rt, pt, rn = perturbed_rig_and_ptu(seed, f_px=f_px, image_size=image_size)
+        rig_true = rig_true or rt
+        ptu_true = ptu_true or pt
+        rig_nominal = rig_nominal or rn
+    rig_nominal = rig_nominal or stereo_rig(f_px=f_px, image_size=image_size)
+    tseed = seed if texture_seed is None else texture_seed
+    scene = SceneRenderer(heights, resolution_m, origin_m, seed=tseed)
+    detail = DetailTexture(tseed) if detail_texture else None
+    rng = np.random.default_rng(seed)
+    P_h = np.asarray(head_position_m, float)
+    level = rig_true.photometry.background_dn
+    views = []
+    for r in range(rings):
+        for s in range(segments):
+            pan = math.radians(pan_start_deg + s * pan_step_deg + rng.normal(0.0, angle_jitter_deg))
+            tilt = math.radians(tilt_deg[r] + rng.normal(0.0, angle_jitter_deg))
+            R_ws = ptu_true.R_world_scs(pan, tilt)
+            imgs = {}
+            for which in ("left", "right"):
+                img = render_terrain(scene, rig_true.cameras[which], R_ws, P_h, level, detail=detail)
+                if psf_sigma_px > 0:
+                    img = cv2.GaussianBlur(img, (0, 0), psf_sigma_px)
+                imgs[which] = expose(img, rng, noise_dn, rig_true.photometry.saturation_dn, bloom=False)
+            views.append(View(r, s, pan, tilt, imgs["left"], imgs["right"]))
+    truth = {"rig": rig_true, "ptu": ptu_true, "heights": np.asarray(heights, np.float32),
+             "resolution_m": float(resolution_m), "origin_m": (float(origin_m[0]), float(origin_m[1]))}
+    return Panorama(rig_nominal, PTU(), P_h, views, truth)
+
+
+# -- files -------------------------------------------------------------------------------------
+def _rig_dict(rig: StereoRig) -> dict[str, Any]:
+    W, H = rig.image_size
+    return {"image_size": [W, H],
+            **{n: {"K": c.K.tolist(), "dist": c.dist.tolist(), "R": c.R.tolist(), "t": c.t.tolist()}
+               for n, c in rig.cameras.items()}}
+
+
+def ptu_dict(ptu: PTU) -> dict[str, float]:
+    return {f"{k}_deg": math.degrees(getattr(ptu, f"{k}_rad")) for k in PTU_FIELDS}
+
+
+def _dump(path: Path, doc: Any) -> None:
+    path.write_text(yaml.safe_dump(doc, default_flow_style=None, sort_keys=False))
+
+
+def save_panorama(pano: Panorama, directory: str | Path) -> Path:
+    """Write ``pano`` as a PANORAMA_DIR (atomically: a temporary folder renamed into place; an
+    existing panorama there is replaced)."""
+    root = Path(directory)
+    root.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
+    try:
+        _dump(tmp / "rig.yaml", _rig_dict(pano.rig))
+        rows = []
+        for v in pano.views:
+            names = {w: f"r{v.ring}_s{v.segment:02d}_{w}.png" for w in ("left", "right")}
+            for w, name in names.items():
+                if not cv2.imwrite(str(tmp / name), np.asarray(v.image(w), np.uint16)):
+                    raise UserError(f"{root / name}: could not write the image")
+            rows.append({"ring": v.ring, "segment": v.segment, "pan_deg": math.degrees(v.pan_rad),
+                         "tilt_deg": math.degrees(v.tilt_rad), **names})
+        _dump(tmp / "panorama.yaml", {"format": FORMAT, "rig": "rig.yaml", "ptu": ptu_dict(pano.ptu),
+                                      "head_position_m": np.asarray(pano.head_position_m, float).tolist(),
+                                      "views": rows})
+        if pano.truth is not None:
+            t = pano.truth
+            _dump(tmp / "truth_rig.yaml", _rig_dict(t["rig"]))
+            np.save(tmp / "truth_heights.npy", np.asarray(t["heights"], np.float32))
+            _dump(tmp / "truth.yaml", {"rig": "truth_rig.yaml", "ptu": ptu_dict(t["ptu"]),
+                                       "heights": "truth_heights.npy", "resolution_m": float(t["resolution_m"]),
+                                       "origin_m": [float(t["origin_m"][0]), float(t["origin_m"][1])]})
+        if root.exists():
+            old = root.with_name(f".{root.name}.old")
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(root, old)
+            os.replace(tmp, root)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, root)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return root
+
+
+def _err(msg: str, mark: Mark | None) -> MissionError:
+    return MissionError(msg, mark)
+
+
+def _number(container, key, where_mark) -> float:
+    v = container.get(key) if isinstance(container, dict) else None
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+        raise _err(f"'{key}' must be a finite number, got {v!r}", mark_of(container, key) or where_mark)
+    return float(v)
+
+
+def _read_ptu(d: Any, mark: Mark | None) -> PTU:
+    if not isinstance(d, dict):
+        raise _err("'ptu' must be a mapping of " + ", ".join(f"{k}_deg" for k in PTU_FIELDS), mark)
+    unknown = set(d) - {f"{k}_deg" for k in PTU_FIELDS}
+    if unknown:
+        k = sorted(unknown)[0]
+        raise _err(f"'ptu' has an unknown key '{k}' (known: {', '.join(f'{k}_deg' for k in PTU_FIELDS)})",
+                   mark_of(d, k) or mark)
+    return PTU(**{f"{k}_rad": math.radians(_number(d, f"{k}_deg", mark)) if f"{k}_deg" in d else 0.0
+                  for k in PTU_FIELDS})
+
+
+def _image(path: Path, size: tuple[int, int]) -> np.ndarray:
+    if not path.is_file():
+        raise UserError(f"{path}: no such image file")
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise UserError(f"{path}: unreadable image")
+    if img.ndim != 2 or img.dtype not in (np.uint8, np.uint16):
+        raise UserError(f"{path}: expected an 8- or 16-bit grey image, got {img.dtype} with shape {img.shape}")
+    W, H = size
+    if img.shape != (H, W):
+        raise UserError(f"{path}: image is {img.shape[1]}x{img.shape[0]}, the rig says {W}x{H}")
+    return img.astype(np.uint16)
+
+
+def _rig_file(root: Path, name: Any, mark: Mark | None) -> StereoRig:
+    if not isinstance(name, str) or not name:
+        raise _err("'rig' must name a rig file (SEQ_DIR rig.yaml format)", mark)
+    return read_rig(root / name)
+
+
+def load_panorama(directory: str | Path) -> Panorama:
+    """Read and check a PANORAMA_DIR; every problem is a :class:`UserError` naming the file
+    (with line:col in YAML files)."""
+    root = Path(directory)
+    if not root.is_dir():
+        raise UserError(f"{directory}: no such panorama directory")
+    f = root / "panorama.yaml"
+    d = load_yaml(f)
+    fm = getattr(d, "mark", None) or Mark(str(f), 1, 1)
+    if not isinstance(d, dict):
+        raise _err("expected a mapping with format, rig, ptu, head_position_m, views", fm)
+    if d.get("format") != FORMAT:
+        raise _err(f"'format' must be {FORMAT!r}, got {d.get('format')!r}", mark_of(d, "format") or fm)
+    rig = _rig_file(root, d.get("rig"), mark_of(d, "rig") or fm)
+    ptu = _read_ptu(d.get("ptu", {}), mark_of(d, "ptu") or fm)
+    hp = d.get("head_position_m")
+    if not (isinstance(hp, list) and len(hp) == 3 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                          and math.isfinite(x) for x in hp)):
+        raise _err(f"'head_position_m' must be [x, y, z] in metres, got {hp!r}", mark_of(d, "head_position_m") or fm)
+    rows = d.get("views")
+    if not isinstance(rows, list) or not rows:
+        raise _err("'views' must be a non-empty list of {ring, segment, pan_deg, tilt_deg, left, right}",
+                   mark_of(d, "views") or fm)
+    views, seen = [], set()
+    for k, row in enumerate(rows):
+        m = mark_of(rows, k) or fm
+        if not isinstance(row, dict):
+            raise _err(f"views[{k}] must be a mapping", m)
+        missing = [key for key in ("ring", "segment", "pan_deg", "tilt_deg", "left", "right") if key not in row]
+        if missing:
+            raise _err(f"views[{k}] lacks {', '.join(missing)}", m)
+        for key in ("ring", "segment"):
+            if isinstance(row[key], bool) or not isinstance(row[key], int) or row[key] < 0:
+                raise _err(f"views[{k}].{key} must be an integer >= 0, got {row[key]!r}", mark_of(row, key))
+        if (row["ring"], row["segment"]) in seen:
+            raise _err(f"views[{k}]: ring {row['ring']} segment {row['segment']} appears twice", m)
+        seen.add((row["ring"], row["segment"]))
+        pan, tilt = (math.radians(_number(row, key, m)) for key in ("pan_deg", "tilt_deg"))
+        imgs = {}
+        for w in ("left", "right"):
+            if not isinstance(row[w], str) or not row[w]:
+                raise _err(f"views[{k}].{w} must be an image file name", mark_of(row, w))
+            imgs[w] = _image(root / row[w], rig.image_size)
+        views.append(View(int(row["ring"]), int(row["segment"]), pan, tilt, imgs["left"], imgs["right"]))
+    truth = None
+    tf = root / "truth.yaml"
+    if tf.is_file():
+        t = load_yaml(tf)
+        tm = getattr(t, "mark", None) or Mark(str(tf), 1, 1)
+        if not isinstance(t, dict) or not {"rig", "ptu", "heights", "resolution_m", "origin_m"} <= set(t):
+            raise _err("expected rig, ptu, heights, resolution_m, origin_m", tm)
+        hf = root / str(t["heights"])
+        try:
+            heights = np.load(hf, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise UserError(f"{hf}: cannot read heights ({exc})") from None
+        o = t["origin_m"]
+        if not (isinstance(o, list) and len(o) == 2):
+            raise _err("'origin_m' must be [x0, y0]", mark_of(t, "origin_m"))
+        truth = {"rig": _rig_file(root, t["rig"], mark_of(t, "rig")), "ptu": _read_ptu(t["ptu"], mark_of(t, "ptu")),
+                 "heights": heights, "resolution_m": _number(t, "resolution_m", tm),
+                 "origin_m": (float(o[0]), float(o[1]))}
+    return Panorama(rig, ptu, np.asarray(hp, float), views, truth, root)
+
+
+# -- calibration files -------------------------------------------------------------------------
+def save_calibration(rig: StereoRig, ptu: PTU, path: str | Path, extra: dict | None = None) -> Path:
+    """Write a calibrated head (rig in the SEQ_DIR rig format + PTU) atomically; ``extra`` is
+    stored under ``report`` (ignored on reading)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    doc = {"format": CALIBRATION_FORMAT, "rig": _rig_dict(rig), "ptu": ptu_dict(ptu)}
+    if extra:
+        doc["report"] = extra
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(yaml.safe_dump(doc, default_flow_style=None, sort_keys=False))
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return p
+
+
+def load_calibration(path: str | Path) -> tuple[StereoRig, PTU]:
+    """Read what ``nkauto calibrate`` wrote: (rig, ptu)."""
+    p = Path(path)
+    d = load_yaml(p)
+    fm = getattr(d, "mark", None) or Mark(str(p), 1, 1)
+    if not isinstance(d, dict) or d.get("format") != CALIBRATION_FORMAT:
+        raise _err(f"'format' must be {CALIBRATION_FORMAT!r}", mark_of(d, "format") if isinstance(d, dict) else fm)
+    r = d.get("rig")
+    if not isinstance(r, dict):
+        raise _err("'rig' must be a mapping (SEQ_DIR rig format)", mark_of(d, "rig") or fm)
+    rig = _rig_from_mapping(r, f"{p}: rig")
+    return rig, _read_ptu(d.get("ptu", {}), mark_of(d, "ptu") or fm)
+
+
+def _rig_from_mapping(r: dict, where: str) -> StereoRig:
+    """A rig from an inline mapping in the SEQ_DIR rig format (same checks as ``read_rig``)."""
+    size = _array(r.get("image_size"), (2,), f"{where}.image_size")
+    if np.any(size < 1) or np.any(size != np.round(size)):
+        raise UserError(f"{where}.image_size must be two positive integers")
+    cams = {}
+    for name in ("left", "right"):
+        c = r.get(name)
+        if not isinstance(c, dict):
+            raise UserError(f"{where}: missing camera '{name}'")
+        K = _array(c.get("K"), (3, 3), f"{where}.{name}.K")
+        R = _array(c.get("R"), (3, 3), f"{where}.{name}.R")
+        if not is_rotation(R, 1e-5):
+            raise UserError(f"{where}.{name}.R is not a rotation matrix (R R^T != I or det != 1)")
+        if K[0, 0] <= 0 or K[1, 1] <= 0:
+            raise UserError(f"{where}.{name}.K must have positive focal lengths")
+        cams[name] = Camera(K, _array(c.get("dist", [0] * 5), (5,), f"{where}.{name}.dist"), R,
+                            _array(c.get("t"), (3,), f"{where}.{name}.t"), (int(size[0]), int(size[1])), name)
+    return StereoRig(cams["left"], cams["right"])
+
+
+__all__ = ["FORMAT", "PANO_F_PX", "PANO_IMAGE_SIZE", "Panorama", "View", "acquire_panorama", "camera_pose_world",
+           "load_calibration", "load_panorama", "panorama_terrain", "perturbed_rig_and_ptu", "ptu_dict",
+           "save_calibration", "save_panorama"]
