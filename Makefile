@@ -4,7 +4,7 @@
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
-PLUGINS := plugins/nkauto_builtin plugins/nkauto_sim plugins/nkauto_standins plugins/nkauto_planning plugins/nkauto_vision
+PLUGINS := plugins/nkauto_builtin plugins/nkauto_sim plugins/nkauto_standins plugins/nkauto_planning plugins/nkauto_vision plugins/nkauto_terrain
 STAMP  := $(VENV)/.installed
 
 .PHONY: demo test ring bench clean

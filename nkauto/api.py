@@ -16,6 +16,7 @@ from .control.detour import detour
 from .control.trajectory import (PilotingCommand, PilotingParams, piloting_command, rotation_command,
                                  segment_errors, track_speeds, wrap_angle)
 from .errors import MissionError, UserError
+from .ground.dem_build import SeedTerrainModel, SgbmGridTerrainModel, TerrainResult, terrain_options
 from .ground.planner import GroundPlanner, PlannerOptions
 from .ground.tcm import DEFAULT_WEIGHTS, WEIGHT_NAMES, add_tether_band
 from .isc import CATEGORIES as ISC_CATEGORIES
@@ -100,5 +101,6 @@ __all__ = [
     "GroundPlanner", "PlannerOptions", "DEFAULT_WEIGHTS", "WEIGHT_NAMES", "add_tether_band",
     "ISC_CATEGORIES", "Evidence", "Hypothesis", "Link", "WindowFeatures", "propagated_severity",
     "cross_track_growth", "detour", "DEFAULT_MAX_MISSED", "PREDICTED_SOURCE", "SUSPECT_SUFFIX", "rotate_fix", "remaining_error", "RockModel",
+    "SeedTerrainModel", "SgbmGridTerrainModel", "TerrainResult", "terrain_options",
 ]
 

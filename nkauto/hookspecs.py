@@ -49,7 +49,12 @@ def nkauto_register_planners(registry):
 
 @hookspec
 def nkauto_register_terrain_models(registry):
-    """Add ground terrain-modelling methods (stereo panorama -> DEM)."""
+    """Add ground terrain-modelling methods (stereo panorama -> DEM): ``registry.add(name, factory)``
+    with ``factory(options: dict | None) -> model`` (options override the TerrainOptions /
+    MatchOptions / DEMOptions fields; unknown names raise UserError) and ``model.build(panorama,
+    rig, ptu, resolution_m, progress=None, extent=None, texture=True)`` returning a
+    :class:`nkauto.api.TerrainResult` (DEM with NaN = unseen, the unseen mask, timings, method).
+    ``nkauto terrain --method NAME`` picks one; see docs/terrain.md."""
 
 
 @hookspec

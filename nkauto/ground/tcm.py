@@ -161,7 +161,8 @@ def viewshed(h: np.ndarray, res: float, origin: tuple[float, float], head: tuple
     slope[~inside] = -np.inf
     prev = np.maximum.accumulate(slope, axis=1)
     prev = np.concatenate([np.full((nth, 1), -np.inf, np.float32), prev[:, :-1]], axis=1)
-    shadow_p = (prev - slope) * r[None, :] > tol_m
+    with np.errstate(invalid="ignore"):  # -inf - -inf outside the map or at unseen (NaN) cells: not a shadow
+        shadow_p = (prev - slope) * r[None, :] > tol_m
     jj, ii = np.mgrid[0:ny, 0:nx]
     dx = ox + ii * res - hx
     dy = oy + jj * res - hy

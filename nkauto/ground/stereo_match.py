@@ -1,0 +1,373 @@
+"""Dense stereo on a rectified pair: the seed's matcher (§4.1, after its ref. [15]).
+
+1. **Normalised cross correlation** of a small window along the scan line, for every disparity of
+   a band known from the geometry (per row: ``[d_lo(y), d_hi(y)]``): a volume (disparities x
+   rows x columns) built with box filters, one disparity slice at a time.
+2. **Dynamic programming** per scan line (all lines at once, a loop over columns): the path of
+   least ``sum(1 - NCC)`` through the disparity-space image under the **ordering constraint**:
+   from one pixel to the next the disparity may stay (free), change by one (``p1``, slanted
+   surfaces), fall by two or more (``p2``: a depth edge, right-occluded pixels skipped); it may
+   never rise by more than one (that would reverse the order of the right image's pixels, so a
+   left-occluded run shows as a ramp that step 4 removes).
+3. The same on the mirrored pair gives the **right-to-left** map (the right image as reference);
+   the NCC volume is re-indexed, not recomputed.
+4. **Bidirectional uniqueness**: a left pixel keeps its match only if the right pixel it matches
+   matches it back (``|d_LR(x) - d_RL(x - d_LR(x))| <= lr_tol``); the others are **occluded**
+   (or mismatched) and get NaN, as do weak matches (NCC below ``min_ncc``), pixels whose window
+   straddles a depth edge (the integer disparities in ``edge_window`` around them span more than
+   ``edge_tol``: windows there "fatten" the nearer surface) and small islands of disparity
+   (``cv2.filterSpeckles``, fewer than ``speckle_px`` pixels).
+5. **Sub-pixel**: a parabola through the NCC at ``d - 1, d, d + 1``.
+
+Disparities are ``d = u_left - u_right`` in pixels (float32, NaN = no match).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+INVALID_COST = np.float32(2.0)  # 1 - NCC of a pixel whose partner lies outside the other image
+
+
+@dataclass
+class MatchOptions:
+    """Matcher settings (pixels of the rectified images)."""
+
+    window: tuple[int, int] = (15, 3)  # NCC window (width, height), odd: wide and short, as the ground's
+    #                                   disparity changes fastest down the image
+    p1: float = 0.08          # disparity change of one pixel between neighbours
+    p2: float = 0.8           # a fall of two pixels or more (depth edge)
+    lr_tol: float = 1.0       # bidirectional check tolerance
+    ramp_px: int = 3          # this many consecutive unit rises of the DP path = a left-occluded stretch
+    min_ncc: float = 0.3      # weaker best matches are rejected
+    eps: float = 1e-3         # variance floor of textureless windows (in units of the image variance)
+    edge_tol: int | None = 3  # reject a pixel near a depth edge: integer disparities in the
+    edge_window: tuple[int, int] = (15, 5)  # ... window around it (the NCC window + a row) spanning more
+    speckle_px: int = 100     # remove islands of fewer pixels than this (disparity steps > 1 px) ...
+    coarse_band: int = 32     # a wider band is first searched at half resolution (coarse to fine) ...
+    coarse_margin: int = 4    # ... and narrowed per row to what the coarse map found, +- this
+
+
+@dataclass
+class DisparityResult:
+    left: np.ndarray                  # (H, W) float32 LR disparity, NaN = occluded / rejected
+    right: np.ndarray                 # (H, W) float32 RL disparity (indexed by right pixels)
+    occluded_left: np.ndarray         # bool: failed the bidirectional check
+    raw_left: np.ndarray              # integer DP disparity before the checks (int16)
+    timings: dict[str, float] = field(default_factory=dict)
+    ncc_left: np.ndarray | None = None  # NCC at the chosen disparity (a confidence), (H, W) float32
+
+    @property
+    def density(self) -> float:
+        return float(np.isfinite(self.left).mean())
+
+
+def _box(img: np.ndarray, win) -> np.ndarray:
+    return cv2.boxFilter(img, cv2.CV_32F, tuple(win), normalize=True, borderType=cv2.BORDER_REFLECT)
+
+
+def _band(d_min, n_disp: int, H: int) -> np.ndarray:
+    """Per-row first disparity (H,) int from a scalar or per-row ``d_min``."""
+    d0 = np.broadcast_to(np.asarray(d_min, dtype=np.int64), (H,)).copy()
+    return d0
+
+
+def ncc_volume(left: np.ndarray, right: np.ndarray, d_min, n_disp: int, window=(15, 3),
+               eps: float = 1e-3, valid_left: np.ndarray | None = None,
+               valid_right: np.ndarray | None = None) -> np.ndarray:
+    """NCC of the ``window`` around left (y, x) and right (y, x - d), ``d = d_min[y] + k``
+    (``d_min`` a scalar or one value per row: the band follows the ground's disparity down the
+    image), as an array (n_disp, H, W); -1 where the partner is off the image or either window
+    touches an invalid pixel."""
+    L = np.asarray(left, np.float32)
+    R = np.asarray(right, np.float32)
+    mu, sd = float(L.mean()), float(L.std()) + 1e-6
+    L = (L - mu) / sd
+    R = (R - mu) / sd
+    H, W = L.shape
+    d0 = _band(d_min, n_disp, H)
+    mL, mR = _box(L, window), _box(R, window)
+    vL = np.maximum(_box(L * L, window) - mL * mL, 0) + eps
+    vR = np.maximum(_box(R * R, window) - mR * mR, 0) + eps
+    sL, sR = np.sqrt(vL), np.sqrt(vR)
+    okL = np.ones((H, W), bool) if valid_left is None else cv2.erode(
+        valid_left.astype(np.uint8), np.ones(window[::-1], np.uint8)).astype(bool)
+    okR = np.ones((H, W), bool) if valid_right is None else cv2.erode(
+        valid_right.astype(np.uint8), np.ones(window[::-1], np.uint8)).astype(bool)
+    vol = np.full((n_disp, H, W), -1.0, np.float32)
+    r, ry = window[0] // 2, window[1] // 2
+    rows_all = np.arange(H)
+    for d in range(int(d0.min()), int(d0.max()) + n_disp):
+        rows = rows_all[(d >= d0) & (d < d0 + n_disp)]
+        if len(rows) == 0:
+            continue
+        x0, x1 = max(d, 0), min(W, W + d)  # left columns whose partner x - d is on the right image
+        if x1 - x0 <= 2 * r:
+            continue
+        ya, yb = int(rows[0]), int(rows[-1]) + 1
+        pa, pb = max(0, ya - ry), min(H, yb + ry)  # the block plus the window's half height
+        Rs = np.zeros((pb - pa, W), np.float32)
+        Rs[:, x0:x1] = R[pa:pb, x0 - d:x1 - d]
+        cross = _box(L[pa:pb] * Rs, window)[ya - pa:yb - pa]
+        xs = slice(x0 + r, x1 - r)  # both windows wholly inside
+        ps = slice(x0 + r - d, x1 - r - d)
+        ys = slice(ya, yb)
+        val = (cross[:, xs] - mL[ys, xs] * mR[ys, ps]) / (sL[ys, xs] * sR[ys, ps])
+        val[~(okL[ys, xs] & okR[ys, ps])] = -1.0
+        sel = rows - ya
+        vol[d - d0[rows], rows, xs] = val[sel]
+    return vol
+
+
+def _right_volume(vol: np.ndarray, d_min) -> np.ndarray:
+    """Re-index a left-referenced volume (D, H, W) by right pixels: ``V_R[k, y, xr] = V_L[k, y, xr + d]``,
+    ``d = d_min[y] + k``; -1 where ``xr + d`` is off the image."""
+    D, H, W = vol.shape
+    d0 = _band(d_min, D, H)
+    out = np.empty_like(vol)
+    xr = np.arange(W)[None, :]
+    for k in range(D):
+        xl = xr + (d0 + k)[:, None]  # (H, W)
+        g = np.take_along_axis(vol[k], np.clip(xl, 0, W - 1), axis=1)
+        out[k] = np.where((xl >= 0) & (xl < W), g, np.float32(-1.0))
+    return out
+
+
+def dp_scanlines(cost: np.ndarray, p1: float, p2: float) -> np.ndarray:
+    """Least-cost disparity index per pixel, (D, H, W) costs -> (H, W) int16, all scan lines at once.
+
+    Transitions from column x-1 to x (index k = disparity - d_min): same k free; k +- 1 costs
+    ``p1``; a fall of two or more costs ``p2``; a rise of two or more is forbidden (ordering)."""
+    D, H, W = cost.shape
+    p1 = np.float32(p1)
+    p2 = np.float32(p2)
+    inf = np.float32(1e9)
+    # accumulated costs (no renormalisation needed: they grow by < 3 per column, float32 keeps
+    # ~1e-4 at W ~ 10^3) and, per column, the suffix minima of the previous one (for the jumps)
+    E = np.empty((W, D, H), np.float32)
+    S = np.full((W, D + 2, H), inf, np.float32)  # S[x, k] = min over k' >= k of E[x-1, k'], padded
+    E[0] = cost[:, :, 0]
+    best = np.empty((D, H), np.float32)
+    for x in range(1, W):
+        Ep = E[x - 1]
+        np.copyto(best, Ep)
+        np.minimum(best[1:], Ep[:-1] + p1, out=best[1:])       # rise by one
+        np.minimum(best[:-1], Ep[1:] + p1, out=best[:-1])      # fall by one
+        if D > 2:
+            np.minimum.accumulate(Ep[::-1], axis=0, out=S[x, D - 1::-1])  # min over k' >= k
+            np.minimum(best[:-2], S[x, 2:D] + p2, out=best[:-2])  # fall by two or more
+        np.add(cost[:, :, x], best, out=E[x])
+    out = np.empty((H, W), np.int16)
+    k = np.argmin(E[W - 1], axis=0)
+    out[:, W - 1] = k
+    cols = np.arange(H)
+    for x in range(W - 1, 0, -1):
+        Ep = E[x - 1]
+        stay = Ep[k, cols]
+        up = np.where(k > 0, Ep[np.maximum(k - 1, 0), cols] + p1, inf)          # came from k - 1
+        down = np.where(k < D - 1, Ep[np.minimum(k + 1, D - 1), cols] + p1, inf)  # came from k + 1
+        jump = S[x, k + 2, cols] + p2                                           # from some k' >= k + 2
+        kn = np.where(up < stay, k - 1, k)
+        bst = np.minimum(stay, up)
+        kn = np.where(down < bst, k + 1, kn)
+        bst = np.minimum(bst, down)
+        j = np.flatnonzero(jump < bst)
+        if len(j):
+            sub = Ep[:, j]
+            sub = np.where(np.arange(D)[:, None] >= (k[j] + 2)[None, :], sub, inf)
+            kn[j] = np.argmin(sub, axis=0)
+        k = kn
+        out[:, x - 1] = k
+    return out
+
+
+def _subpixel(vol: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Parabola through the NCC at k-1, k, k+1: (offset in [-0.5, 0.5], NCC at k), both (H, W)."""
+    D = vol.shape[0]
+    k = k.astype(np.intp)[None]
+    c0 = np.take_along_axis(vol, k, axis=0)[0]
+    cm = np.take_along_axis(vol, np.maximum(k - 1, 0), axis=0)[0]
+    cp = np.take_along_axis(vol, np.minimum(k + 1, D - 1), axis=0)[0]
+    den = cm - 2.0 * c0 + cp
+    inner = (k[0] > 0) & (k[0] < D - 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        off = np.where((den < -1e-6) & inner, 0.5 * (cm - cp) / den, 0.0)
+    return np.clip(off, -0.5, 0.5).astype(np.float32), c0
+
+
+def lr_check(dL: np.ndarray, dR: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Bidirectional uniqueness: left pixel x keeps its match only if the right pixel it lands
+    on, ``x - dL(x)``, has a right-to-left disparity within ``tol`` of ``dL(x)`` (and likewise
+    for right pixels). Returns the (left, right) masks of consistent pixels."""
+    H, W = dL.shape
+    xs = np.arange(W, dtype=np.float32)[None, :]
+    out = []
+    for a, b, sign in ((dL, dR, -1.0), (dR, dL, 1.0)):
+        x2 = np.rint(xs + sign * np.nan_to_num(a, nan=1e6)).astype(np.int64)
+        inside = (x2 >= 0) & (x2 < W) & np.isfinite(a)
+        back = np.take_along_axis(b, np.clip(x2, 0, W - 1), axis=1)
+        with np.errstate(invalid="ignore"):
+            out.append(inside & (np.abs(back - a) <= tol))
+    return out[0], out[1]
+
+
+def _ramps(k: np.ndarray, min_run: int) -> np.ndarray:
+    """Pixels on runs of ``min_run`` or more consecutive unit rises of the DP disparity: the
+    path's signature of a left-occluded stretch (every pixel of it claims the same partner)."""
+    H, W = k.shape
+    rise = np.zeros((H, W), bool)
+    rise[:, 1:] = np.diff(k.astype(np.int32), axis=1) == 1
+    run = np.zeros((H, W), np.int32)   # consecutive rises ending at x
+    for x in range(1, W):
+        run[:, x] = np.where(rise[:, x], run[:, x - 1] + 1, 0)
+    total = run.copy()                 # length of the whole run each rise belongs to
+    for x in range(W - 2, -1, -1):
+        cont = rise[:, x] & rise[:, x + 1]
+        total[:, x] = np.where(cont, total[:, x + 1], total[:, x])
+    out = rise & (total >= min_run)
+    out[:, :-1] |= out[:, 1:] & ~rise[:, :-1]  # and the pixel each run rises from
+    return out
+
+
+def _smooth_window(k: np.ndarray, window, tol: int) -> np.ndarray:
+    """Pixels whose matching window holds integer disparities spanning at most ``tol``."""
+    kf = k.astype(np.float32)
+    se = np.ones((int(window[1]), int(window[0])), np.uint8)
+    return (cv2.dilate(kf, se) - cv2.erode(kf, se)) <= tol
+
+
+def _despeckle(d: np.ndarray, size: int) -> np.ndarray:
+    """``cv2.filterSpeckles``: NaN out connected regions (steps <= 1 px) of fewer than ``size`` pixels."""
+    if size <= 0:
+        return d
+    nodata = -32000
+    d16 = np.where(np.isfinite(d), np.clip(d * 16.0, -30000, 30000), nodata).astype(np.int16)
+    cv2.filterSpeckles(d16, nodata, int(size), 16)
+    return np.where(d16 == nodata, np.nan, d).astype(np.float32)
+
+
+def _coarse_band(left, right, d0, d1, o: MatchOptions, valid_left, valid_right):
+    """Narrow a per-row band with a match at half resolution: per row, the span of the coarse
+    disparities found in the rows around it (x2), +- ``coarse_margin``, inside the given band."""
+    def half(img):
+        return cv2.pyrDown(np.asarray(img, np.float32))
+
+    def half_mask(m):
+        return None if m is None else cv2.resize(m.astype(np.uint8), None, fx=0.5, fy=0.5,
+                                                 interpolation=cv2.INTER_NEAREST).astype(bool)
+    L2, R2 = half(left), half(right)
+    H2 = L2.shape[0]
+    H = len(d0)
+    rows = np.minimum(np.arange(H2) * 2, H - 1)
+    rows1 = np.minimum(rows + 1, H - 1)
+    lo2 = np.floor(np.minimum(d0[rows], d0[rows1]) / 2).astype(int) - 1
+    hi2 = np.ceil(np.maximum(d1[rows], d1[rows1]) / 2).astype(int) + 1
+    c = match(L2, R2, lo2, hi2, o, half_mask(valid_left), half_mask(valid_right)).left
+    c = np.where(np.isfinite(c), 2.0 * c, np.nan)
+    cmin = np.full(H2, np.nan)
+    cmax = np.full(H2, np.nan)
+    for y in range(H2):
+        block = c[max(0, y - 1):y + 2]
+        v = block[np.isfinite(block)]
+        if v.size >= 8:
+            cmin[y], cmax[y] = np.percentile(v, [0.5, 99.5])
+    yc = np.minimum(np.arange(H) // 2, H2 - 1)
+    lo, hi = cmin[yc], cmax[yc]
+    ok = np.isfinite(lo)
+    n0 = np.where(ok, np.maximum(d0, np.floor(np.nan_to_num(lo)).astype(int) - o.coarse_margin), d0)
+    n1 = np.where(ok, np.minimum(d1, np.ceil(np.nan_to_num(hi)).astype(int) + o.coarse_margin), d1)
+    bad = n1 - n0 < 2
+    return np.where(bad, d0, n0), np.where(bad, d1, n1)
+
+
+def match(left: np.ndarray, right: np.ndarray, d_lo, d_hi, options: MatchOptions | None = None,
+          valid_left: np.ndarray | None = None, valid_right: np.ndarray | None = None) -> DisparityResult:
+    """LR and RL disparity maps of a rectified pair over the band [d_lo, d_hi] (scalars, or one
+    pair per row, see :meth:`~nkauto.ground.rectify.RectifiedPair.disparity_band`)."""
+    o = options or MatchOptions()
+    t0 = time.perf_counter()
+    H = np.asarray(left).shape[0]
+    d0 = _band(d_lo, 1, H)
+    d1 = _band(d_hi, 1, H)
+    if int(np.max(d1 - d0)) + 1 > o.coarse_band and min(np.asarray(left).shape) >= 64:
+        d0, d1 = _coarse_band(left, right, d0, d1, o, valid_left, valid_right)
+    n = int(np.max(d1 - d0)) + 1
+    volL = ncc_volume(left, right, d0, n, o.window, o.eps, valid_left, valid_right)
+    volR = _right_volume(volL, d0)
+    t1 = time.perf_counter()
+    # both directions in one pass: the right-referenced scan lines are mirrored (so that the same
+    # ordering rule applies) and stacked under the left ones
+    both = dp_scanlines(np.concatenate([1.0 - volL, (1.0 - volR)[:, :, ::-1]], axis=1), o.p1, o.p2)
+    kL, kR = both[:H], both[H:, ::-1]
+    rampL, rampR = _ramps(both[:H], o.ramp_px), _ramps(both[H:], o.ramp_px)[:, ::-1]
+    t2 = time.perf_counter()
+    offL, nccL = _subpixel(volL, kL)
+    offR, nccR = _subpixel(volR, kR)
+    dL = (d0[:, None] + kL + offL).astype(np.float32)
+    dR = (d0[:, None] + kR + offR).astype(np.float32)
+    consistent, consistentR = lr_check(dL, dR, o.lr_tol)
+    consistent &= ~rampL
+    consistentR &= ~rampR
+    okL = consistent & (nccL >= o.min_ncc)
+    okR = consistentR & (nccR >= o.min_ncc)
+    if valid_left is not None:
+        okL &= valid_left
+    if valid_right is not None:
+        okR &= valid_right
+    if o.edge_tol is not None:
+        okL &= _smooth_window(kL, o.edge_window, o.edge_tol)
+        okR &= _smooth_window(kR, o.edge_window, o.edge_tol)
+    outL = _despeckle(np.where(okL, dL, np.nan).astype(np.float32), o.speckle_px)
+    outR = _despeckle(np.where(okR, dR, np.nan).astype(np.float32), o.speckle_px)
+    t3 = time.perf_counter()
+    return DisparityResult(outL, outR,
+                           ~consistent, (d0[:, None] + kL).astype(np.int16),
+                           {"ncc_s": t1 - t0, "dp_s": t2 - t1, "checks_s": t3 - t2}, nccL.astype(np.float32))
+
+
+# -- OpenCV matchers on the same pairs (benchmark references and the "sgbm" terrain model) -------------
+def _to8(img: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    return np.clip((np.asarray(img, np.float32) - lo) * (255.0 / max(hi - lo, 1e-6)), 0, 255).astype(np.uint8)
+
+
+def _opencv_run(matcher, left, right, m0: int, n: int) -> np.ndarray:
+    """Run an OpenCV matcher on 8-bit copies; both images are padded on the left so that the
+    columns OpenCV leaves unmatched (x < minDisparity + numDisparities) fall in the padding."""
+    lo, hi = np.percentile(left, [0.5, 99.5])
+    a, b = _to8(left, lo, hi), _to8(right, lo, hi)
+    pad = max(0, m0 + n)
+    a = cv2.copyMakeBorder(a, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0)
+    b = cv2.copyMakeBorder(b, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0)
+    d = matcher.compute(a, b).astype(np.float32)[:, pad:] / 16.0
+    return np.where(d >= m0, d, np.nan).astype(np.float32)
+
+
+def _band_shift(d_min: int, d_max: int) -> tuple[int, int]:
+    n = int(np.ceil((d_max - d_min + 1) / 16.0)) * 16
+    return int(d_min), n
+
+
+def opencv_bm(left, right, d_min: int, d_max: int, block: int = 11) -> np.ndarray:
+    """cv2.StereoBM over the same band (its own uniqueness and texture checks), NaN = no match."""
+    m0, n = _band_shift(d_min, d_max)
+    bm = cv2.StereoBM_create(numDisparities=n, blockSize=block)
+    bm.setMinDisparity(m0)
+    bm.setUniquenessRatio(10)
+    bm.setTextureThreshold(10)
+    bm.setSpeckleWindowSize(50)
+    bm.setSpeckleRange(2)
+    bm.setDisp12MaxDiff(1)
+    return _opencv_run(bm, left, right, m0, n)
+
+
+def opencv_sgbm(left, right, d_min: int, d_max: int, block: int = 5) -> np.ndarray:
+    """cv2.StereoSGBM (3-way) over the same band, left-right checked, NaN = no match."""
+    m0, n = _band_shift(d_min, d_max)
+    sg = cv2.StereoSGBM_create(minDisparity=m0, numDisparities=n, blockSize=block,
+                               P1=8 * block * block, P2=32 * block * block, disp12MaxDiff=1,
+                               uniquenessRatio=10, speckleWindowSize=50, speckleRange=2,
+                               mode=cv2.StereoSGBM_MODE_SGBM_3WAY)
+    return _opencv_run(sg, left, right, m0, n)
