@@ -22,7 +22,7 @@ EXIT_USAGE = 2
 #: parser_class)`` and sets ``func`` (taking the parsed args, returning the exit status)
 COMMAND_MODULES: tuple[str, ...] = ("nkauto.campaign.cli", "nkauto.ground.cli", "nkauto.ground.calib_cli",
                                      "nkauto.ground.terrain_cli", "nkauto.vision_cli", "nkauto.qualify.cli",
-                                     "nkauto.link.cli", "nkauto.mission_ui.cli")
+                                     "nkauto.link.cli", "nkauto.mission_ui.cli", "nkauto.ops.cli")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -125,13 +125,16 @@ class DryRun:
 
     def __init__(self, prepared: Prepared, *, seed: int | None = None,
                  telemetry: Any = None, on_tick: Callable[["DryRun"], None] | None = None,
-                 max_snapshots: int = 12):
+                 max_snapshots: int = 12, wrap_component: Callable[[str, Any], Any] | None = None):
         self.prepared = prepared
         self.mission = prepared.mission
         self.seed = self.mission.seed if seed is None else seed
         self.telemetry = telemetry
         self.on_tick = on_tick
         self.max_snapshots = max_snapshots
+        #: ``wrap_component(role, obj) -> obj``: lets a caller put its own layer round the rover,
+        #: localiser, planner or perception the run makes (e.g. paths uplinked by the ground)
+        self.wrap_component = wrap_component
         self.tick_count = 0
         self.events: list[tuple[float, str, str]] = []
         self.coverage: dict[str, set[str]] = {}  # node path -> every status it took
@@ -149,7 +152,8 @@ class DryRun:
         except Exception as exc:
             raise UserError(f"plugin '{entry.plugin}' could not create {ROLES[role]} '{name}': "
                             f"{type(exc).__name__}: {exc}") from exc
-        return Contained(obj, entry.plugin, role)
+        obj = Contained(obj, entry.plugin, role)
+        return obj if self.wrap_component is None else self.wrap_component(role, obj)
 
     def _hypothesis_tests(self) -> dict[str, Any]:
         tests = {}

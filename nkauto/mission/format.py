@@ -16,7 +16,7 @@ from ..spec import IDENT, Enum, Int, ListOf, MapOf, Num, Obj, OneOf, Raw, Spec, 
 from ..spec import _got, _join
 from ..errors import Mark
 from ..yaml_source import LMap, key_mark_of, mark_of
-from .model import ControlModel, RoverModel, WorldModel
+from .model import ControlModel, LinkOpsModel, OperationsModel, PanoramaOpsModel, RoverModel, WorldModel
 
 __all__ = [
     "FORMAT_VERSION", "LEVELS", "PARAM_TYPES", "MISSION_SPEC", "LIBRARY_SPEC", "FAULTS_SPEC",
@@ -274,6 +274,60 @@ _INCLUDE = ListOf(Str(doc="path relative to this file"), default=[],
                   doc="routine libraries, relative to this file")
 _ROUTINES = ListOf(_ROUTINE, default=[], doc="routines")
 
+
+# ---------------------------------------------------------------------- operations (nkauto sol-ops)
+
+_BLACKOUT = Obj({
+    "start_s": Num("s", min=0, doc="start, from the beginning of the sol"),
+    "end_s": Num("s", gt=0, doc="end"),
+}, required=("start_s", "end_s"), doc="an unplanned outage of both directions")
+
+_OPERATIONS = Obj({
+    "link": Obj({
+        "delay_s": Num("s", min=0, max=1200, default=_d(LinkOpsModel, "delay_s"),
+                       doc="one-way light time (at most 20 min)"),
+        "uplink_bit_s": Num(gt=0, default=_d(LinkOpsModel, "uplink_bit_s"), doc="uplink rate, bit/s"),
+        "downlink_bit_s": Num(gt=0, default=_d(LinkOpsModel, "downlink_bit_s"), doc="downlink rate, bit/s"),
+        "loss": Num(min=0, max=0.5, default=_d(LinkOpsModel, "loss"),
+                    doc="probability that a frame is lost, both directions"),
+        "blackouts": ListOf(_BLACKOUT, default=[], doc="outages during which every frame sent is lost"),
+        "contacts": ListOf(Obj({
+            "start_s": Num("s", min=0, doc="start of the pass, from the beginning of the sol"),
+            "end_s": Num("s", gt=0, doc="end of the pass"),
+        }, required=("start_s", "end_s"), doc="a planned pass"), min_len=1, default=None,
+            doc="planned passes, in time order; outside them both radios hold their queues "
+                "(default: always in contact)"),
+    }, default={}, doc="the space link between ground and lander"),
+    "panorama": Obj({
+        "rings": Int(min=1, max=4, default=_d(PanoramaOpsModel, "rings"), doc="tilt rings"),
+        "segments": Int(min=2, max=24, default=_d(PanoramaOpsModel, "segments"), doc="pan segments per ring"),
+        "image_px": ListOf(Int(min=64, max=1024), min_len=2, max_len=2, default=[512, 512],
+                           doc="[width, height] of each image (the field of view stays 23.2 deg)"),
+        "tilt_deg": ListOf(Num("deg", min=-89, max=0), min_len=1, default=[-40.0, -26.0],
+                           doc="tilt of each ring (at least one per ring)"),
+        "pan_start_deg": Num("deg", min=-180, max=180, default=-37.5, doc="pan of the first segment"),
+        "pan_step_deg": Num("deg", gt=0, max=30, default=15.0, doc="pan between neighbouring segments"),
+        "capture_s": Num("s", min=0, default=_d(PanoramaOpsModel, "capture_s"),
+                         doc="time per stereo pair (PTU move, exposure, storage)"),
+    }, default={}, doc="the Imaging Head's stereo panorama at the start of the sol"),
+    "terrain": Obj({
+        "method": Str(IDENT, pattern_doc=f"a terrain model name ({_IDENT_DOC})",
+                      default=_d(OperationsModel, "terrain_method"),
+                      doc="terrain model (plugin registry 'terrain model') that builds the DEM from the "
+                          "panorama, or true_dem for the simulated world's own terrain"),
+        "resolution_m": Num("m", gt=0, max=0.5, default=_d(OperationsModel, "terrain_resolution_m"),
+                            doc="DEM cell size"),
+    }, default={}, doc="the ground's terrain model"),
+    "telemetry": Obj({
+        "housekeeping_s": Num("s", gt=0, default=_d(OperationsModel, "housekeeping_s"),
+                              doc="period of the housekeeping reports (events go down when they happen)"),
+    }, default={}, doc="telemetry from the lander"),
+    "ground": Obj({
+        "processing_s": Num("s", min=0, default=_d(OperationsModel, "ground_processing_s"),
+                            doc="time the ground takes from the last panorama file to the uplink"),
+    }, default={}, doc="the ground station"),
+}, default=None, doc="a sol of operations over the space link (nkauto sol-ops; docs/operations.md)")
+
 MISSION_SPEC = Obj({
     "nkauto": _VERSION,
     "name": Str(r"\S(?:.*\S)?", pattern_doc="a non-empty name", doc="mission name"),
@@ -289,6 +343,7 @@ MISSION_SPEC = Obj({
     "plan": ListOf(_Call(doc="one compound-task call: routine name -> arguments"), min_len=1,
                    doc="compound-task calls, run in order"),
     "faults": ListOf(_FAULT, default=[], doc="injected faults"),
+    "operations": _OPERATIONS,
 }, required=("nkauto", "name", "world", "plugins", "sites", "plan"),
     doc="An nkauto mission file (format 1).")
 

@@ -21,9 +21,9 @@ import numpy as np
 from ..errors import Mark, MissionError
 from ..yaml_source import LList, LMap, key_mark_of, load_yaml, mark_of
 from .format import FAULTS_SPEC, FORMAT_VERSION, LIBRARY_SPEC, MISSION_SPEC
-from .model import (ControlModel, FaultDef, LanderModel, Mission, PlanStep, RockModel,
-                    RoutineDef, RoverModel, SiteModel, SoilPatchModel, StrategyDef, TerrainModel,
-                    WorldModel)
+from .model import (ControlModel, FaultDef, LanderModel, LinkOpsModel, Mission, OperationsModel,
+                    PanoramaOpsModel, PlanStep, RockModel, RoutineDef, RoverModel, SiteModel,
+                    SoilPatchModel, StrategyDef, TerrainModel, WorldModel)
 
 __all__ = ["load_mission", "load_faults"]
 
@@ -71,6 +71,7 @@ def load_mission(path: str | Path) -> Mission:
         files=library.files,
         plugin_marks={k: plugins_spec.value_marks.get(k) for k in plugins},
         plugins_mark=plugins_spec.mark,
+        operations=_operations(m["operations"]),
     )
 
 
@@ -530,6 +531,42 @@ def _sites(sites: LMap, world: WorldModel) -> dict[str, SiteModel]:
         out[name] = SiteModel(name=name, position_m=pos, priority=s["priority"],
                               comment=s["comment"], mark=key_mark_of(sites, name))
     return out
+
+
+def _operations(o: LMap | None) -> OperationsModel | None:
+    """The ``operations:`` section (nkauto sol-ops), with its cross-field checks."""
+    if o is None:
+        return None
+    link, pano = o["link"], o["panorama"]
+    blackouts = []
+    for mark, b in _items(link["blackouts"]):
+        if b["end_s"] <= b["start_s"]:
+            raise MissionError(f"operations.link.blackouts: end_s ({b['end_s']:g} s) must be after start_s "
+                               f"({b['start_s']:g} s)", mark)
+        blackouts.append((b["start_s"], b["end_s"]))
+    contacts = None
+    if link["contacts"] is not None:
+        contacts = []
+        for mark, c in _items(link["contacts"]):
+            if c["end_s"] <= c["start_s"] or (contacts and c["start_s"] < contacts[-1][1]):
+                raise MissionError("operations.link.contacts: passes must end after they start and follow each "
+                                   f"other in time order ({c['start_s']:g}-{c['end_s']:g} s)", mark)
+            contacts.append((c["start_s"], c["end_s"]))
+    tilts = list(pano["tilt_deg"])
+    if len(tilts) < pano["rings"]:
+        raise MissionError(f"operations.panorama.tilt_deg: {pano['rings']} rings need {pano['rings']} tilts; "
+                           f"got {len(tilts)}", pano.value_marks.get("tilt_deg") or pano.mark)
+    return OperationsModel(
+        link=LinkOpsModel(delay_s=link["delay_s"], uplink_bit_s=link["uplink_bit_s"],
+                          downlink_bit_s=link["downlink_bit_s"], loss=link["loss"], blackouts=blackouts,
+                          contacts=contacts),
+        panorama=PanoramaOpsModel(rings=pano["rings"], segments=pano["segments"],
+                                  image_px=(int(pano["image_px"][0]), int(pano["image_px"][1])),
+                                  tilt_rad=tilts[:pano["rings"]], pan_start_rad=pano["pan_start_deg"],
+                                  pan_step_rad=pano["pan_step_deg"], capture_s=pano["capture_s"]),
+        terrain_method=o["terrain"]["method"], terrain_resolution_m=o["terrain"]["resolution_m"],
+        housekeeping_s=o["telemetry"]["housekeeping_s"], ground_processing_s=o["ground"]["processing_s"],
+        method_mark=o["terrain"].value_marks.get("method") or o["terrain"].mark)
 
 
 def _faults(faults: LList) -> list[FaultDef]:

@@ -7,6 +7,7 @@ which leaf types and routines exist (they come from plugins).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -140,6 +141,44 @@ class PlanStep:
 
 
 @dataclass
+class LinkOpsModel:
+    """The space link of an operations scenario (one-way delay, rates, loss, outages)."""
+
+    delay_s: float = 600.0  # one-way light time, at most 20 min
+    uplink_bit_s: float = 2000.0
+    downlink_bit_s: float = 32000.0
+    loss: float = 0.0  # frame loss probability, both directions
+    blackouts: list[tuple[float, float]] = field(default_factory=list)  # (start_s, end_s), both directions
+    contacts: list[tuple[float, float]] | None = None  # planned passes (start_s, end_s); None: always in contact
+
+
+@dataclass
+class PanoramaOpsModel:
+    """The Imaging Head's stereo panorama taken at the start of the sol."""
+
+    rings: int = 2
+    segments: int = 6
+    image_px: tuple[int, int] = (512, 512)
+    tilt_rad: list[float] = field(default_factory=lambda: [math.radians(-40.0), math.radians(-26.0)])  # per ring
+    pan_start_rad: float = math.radians(-37.5)
+    pan_step_rad: float = math.radians(15.0)
+    capture_s: float = 30.0  # PTU move + exposure + storage per stereo pair
+
+
+@dataclass
+class OperationsModel:
+    """A sol of operations (``nkauto sol-ops``): link, panorama, terrain, telemetry, ground."""
+
+    link: LinkOpsModel = field(default_factory=LinkOpsModel)
+    panorama: PanoramaOpsModel = field(default_factory=PanoramaOpsModel)
+    terrain_method: str = "seed_ncc_dp"  # a "terrain model" of the plugin host, or "true_dem"
+    terrain_resolution_m: float = 0.05
+    housekeeping_s: float = 600.0  # period of the housekeeping reports
+    ground_processing_s: float = 3600.0  # calibration, DEM, planning, qualification, review
+    method_mark: Mark | None = None  # where terrain.method is written (the registry checks it later)
+
+
+@dataclass
 class Mission:
     path: Path
     name: str
@@ -157,3 +196,4 @@ class Mission:
     files: list[Path] = field(default_factory=list)  # the mission file and every include
     plugin_marks: dict[str, Mark] = field(default_factory=dict)  # role -> where its choice is written
     plugins_mark: Mark | None = None
+    operations: OperationsModel | None = None  # only scenarios of nkauto sol-ops have one

@@ -86,6 +86,7 @@ class RunContext:
     link_one_way_s: float = 600.0  # nominal one-way delay of the ground link
     operator: Any = None  # answers operator requests (ground): callable(request, ctx) -> dict
     tick_hooks: list[Callable[["RunContext"], None]] = field(default_factory=list)  # called every tick
+    space_link: Any = None  # the simulated space link (nkauto sol-ops): .ask(request) -> exchange with .answer
     _isc: Any = None
 
     def __post_init__(self) -> None:

@@ -265,7 +265,10 @@ class AskOperator(Leaf):
     for it (RUNNING, rover stopped), then acts on it: ``apply_fix_rotation`` (a PTU offset
     confirmed by the ground's calibration), ``resume`` or ``abort`` (FAILURE). No answer within
     ``timeout_s``: FAILURE, the rover stays safe. The ground is ``ctx.operator`` (a callable
-    ``(request, ctx) -> answer``); the dry run's default is :func:`simulated_operator`.
+    ``(request, ctx) -> answer``); the dry run's default is :func:`simulated_operator`. When the run
+    has ``ctx.space_link`` (``nkauto sol-ops``) the request really crosses the simulated space link
+    instead (``ctx.space_link.ask(request)``, then the exchange's ``answer`` is polled) and the
+    ground station's operator answers it there.
     """
 
     level = "action"
@@ -281,19 +284,29 @@ class AskOperator(Leaf):
         ctx.isc.requests.append(self.request)
         ctx.record("operator", f"request sent: {self.request['hypothesis']} ({self.args['question']})")
         self._answer = None
+        # over the simulated space link when the run has one (nkauto sol-ops): the request goes down
+        # as PUS 131,1 and the answer comes back as a telecommand, with the link's delay and losses
+        link = getattr(ctx, "space_link", None)
+        self._ex = link.ask(self.request) if link is not None else None
 
     def step(self) -> Status:
         ctx = self.ctx
         ctx.stop()
-        arrival = ctx.isc.link.round_trip(self.request["t_sent_s"], self.args["think_s"])
-        if ctx.t_s - self.request["t_sent_s"] >= self.args["timeout_s"] and ctx.t_s < arrival:
+        if self._ex is not None:
+            arrived = self._ex.answer is not None
+        else:
+            arrived = ctx.t_s >= ctx.isc.link.round_trip(self.request["t_sent_s"], self.args["think_s"])
+        if ctx.t_s - self.request["t_sent_s"] >= self.args["timeout_s"] and not arrived:
             self.request["answer"] = "timeout"
             ctx.record("operator", "no answer in time; rover stays safe")
             return Status.FAILURE
-        if ctx.t_s < arrival:
+        if not arrived:
             return Status.RUNNING
-        operator = ctx.operator or simulated_operator
-        answer = operator(self.request, ctx)
+        if self._ex is not None:
+            answer = dict(self._ex.answer)
+        else:
+            operator = ctx.operator or simulated_operator
+            answer = operator(self.request, ctx)
         self.request["answer"] = answer
         self.request["t_answer_s"] = round(ctx.t_s, 1)
         ctx.record("operator", f"answer after {ctx.t_s - self.request['t_sent_s']:.0f} s: {answer}")

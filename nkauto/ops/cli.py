@@ -1,0 +1,59 @@
+"""``nkauto sol-ops MISSION [--seed S] [--report DIR] [--quiet]``: one sol of operations."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def cmd_sol_ops(args) -> int:
+    from ..errors import UserError
+    from ..mission import load_mission
+    from ..outputs import ReportDir
+    from ..plugin_host import create_host
+    from ..runner import prepare
+    from .scenario import SolOps, summary_lines
+
+    path = Path(args.mission)
+    if not path.is_file():
+        raise UserError(f"{args.mission}: no such mission file")
+    host = create_host()
+    mission = prepare(load_mission(path), host).mission
+    progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    sol = SolOps(mission, host, seed=args.seed, progress=progress)
+    out = ReportDir(args.report) if args.report else None
+    try:
+        result = sol.run(out)
+        if out is not None:
+            _replace_subdirs(out)
+            out.commit()
+    except BaseException:
+        if out is not None:
+            out.abort()
+        raise
+    for line in summary_lines(result.summary):
+        print(line)
+    if args.report:
+        print(f"report: {Path(args.report) / 'summary.json'}, {Path(args.report) / 'timeline.png'}")
+    return 0 if result.ok else 1
+
+
+def _replace_subdirs(out) -> None:
+    """ReportDir.commit moves items into place one by one, and a folder cannot replace a non-empty
+    one: remove the previous report's ground/ and run/ first (the new ones are complete by now)."""
+    import shutil
+
+    for item in out.tmp.iterdir():
+        old = out.target / item.name
+        if item.is_dir() and old.is_dir():
+            shutil.rmtree(old)
+
+
+def register(subparsers, bench_subparsers, parser_class) -> None:
+    """Add ``nkauto sol-ops``."""
+    p = subparsers.add_parser("sol-ops", help="one sol end to end over the space link: panorama down, ground "
+                                              "planning and qualification, uplink, autonomous execution, telemetry")
+    p.add_argument("mission", help="a mission with an operations: section (e.g. missions/sol_ops.yaml)")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default: the mission's)")
+    p.add_argument("--report", metavar="DIR", help="write summary.json, timeline.png, ground/ and run/ here")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
+    p.set_defaults(func=cmd_sol_ops)
