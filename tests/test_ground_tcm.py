@@ -125,7 +125,10 @@ def test_ground_code_keeps_its_import_boundaries():
 
     import nkauto.ground as ground
 
-    allowed = {"nkauto.world", "nkauto.mission.model", "nkauto.errors", "nkauto.types", "nkauto.spec"}
+    # the shared camera model and YAML reader, and the plugin host (terrain models are plugins);
+    # never the lander side (runner, tree, isc, control, plugins) nor the CLI
+    allowed = {"nkauto.world", "nkauto.mission.model", "nkauto.errors", "nkauto.types", "nkauto.spec",
+               "nkauto.camera", "nkauto.yaml_source", "nkauto.plugin_host"}
     for path in Path(ground.__file__).parent.glob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ImportFrom) and node.level >= 1:

@@ -60,28 +60,33 @@ def _array(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
     return a
 
 
-def read_rig(path: Path) -> StereoRig:
-    d = _yaml(path)
+def rig_from_mapping(d: Any, where: str) -> StereoRig:
+    """A rig from a mapping in the SEQ_DIR rig format (image_size, left, right, photometry);
+    every problem is a :class:`UserError` naming ``where`` (a file, or a file and a key)."""
     if not isinstance(d, dict):
-        raise UserError(f"{path}: expected a mapping with image_size, left, right")
-    size = _array(d.get("image_size"), (2,), f"{path}: image_size")
+        raise UserError(f"{where}: expected a mapping with image_size, left, right")
+    size = _array(d.get("image_size"), (2,), f"{where}: image_size")
     if np.any(size < 1) or np.any(size != np.round(size)):
-        raise UserError(f"{path}: image_size must be two positive integers")
+        raise UserError(f"{where}: image_size must be two positive integers")
     cams = {}
     for name in ("left", "right"):
         c = d.get(name)
         if not isinstance(c, dict):
-            raise UserError(f"{path}: missing camera '{name}'")
-        K = _array(c.get("K"), (3, 3), f"{path}: {name}.K")
-        R = _array(c.get("R"), (3, 3), f"{path}: {name}.R")
+            raise UserError(f"{where}: missing camera '{name}'")
+        K = _array(c.get("K"), (3, 3), f"{where}: {name}.K")
+        R = _array(c.get("R"), (3, 3), f"{where}: {name}.R")
         if not is_rotation(R, 1e-5):
-            raise UserError(f"{path}: {name}.R is not a rotation matrix (R R^T != I or det != 1)")
+            raise UserError(f"{where}: {name}.R is not a rotation matrix (R R^T != I or det != 1)")
         if K[0, 0] <= 0 or K[1, 1] <= 0:
-            raise UserError(f"{path}: {name}.K must have positive focal lengths")
-        cams[name] = Camera(K, _array(c.get("dist", [0] * 5), (5,), f"{path}: {name}.dist"), R,
-                            _array(c.get("t"), (3,), f"{path}: {name}.t"), (int(size[0]), int(size[1])), name)
+            raise UserError(f"{where}: {name}.K must have positive focal lengths")
+        cams[name] = Camera(K, _array(c.get("dist", [0] * 5), (5,), f"{where}: {name}.dist"), R,
+                            _array(c.get("t"), (3,), f"{where}: {name}.t"), (int(size[0]), int(size[1])), name)
     ph = Photometry(**d["photometry"]) if isinstance(d.get("photometry"), dict) else Photometry()
     return StereoRig(cams["left"], cams["right"], ph)
+
+
+def read_rig(path: Path) -> StereoRig:
+    return rig_from_mapping(_yaml(path), str(path))
 
 
 def load_seqdir(path: str | Path) -> SeqData:

@@ -38,8 +38,7 @@ import yaml
 from scipy.ndimage import gaussian_filter
 
 from ..camera import PTU, Camera, SceneRenderer, StereoRig, expose, read_rig, stereo_rig
-from ..camera.frames import is_rotation
-from ..camera.seqdir import _array
+from ..camera.seqdir import rig_from_mapping
 from ..camera.raycast import DetailTexture, render_terrain
 from ..errors import Mark, MissionError, UserError
 from ..yaml_source import load_yaml, mark_of
@@ -416,29 +415,8 @@ def load_calibration(path: str | Path) -> tuple[StereoRig, PTU]:
     r = d.get("rig")
     if not isinstance(r, dict):
         raise _err("'rig' must be a mapping (SEQ_DIR rig format)", mark_of(d, "rig") or fm)
-    rig = _rig_from_mapping(r, f"{p}: rig")
+    rig = rig_from_mapping(r, f"{p}: rig")
     return rig, _read_ptu(d.get("ptu", {}), mark_of(d, "ptu") or fm)
-
-
-def _rig_from_mapping(r: dict, where: str) -> StereoRig:
-    """A rig from an inline mapping in the SEQ_DIR rig format (same checks as ``read_rig``)."""
-    size = _array(r.get("image_size"), (2,), f"{where}.image_size")
-    if np.any(size < 1) or np.any(size != np.round(size)):
-        raise UserError(f"{where}.image_size must be two positive integers")
-    cams = {}
-    for name in ("left", "right"):
-        c = r.get(name)
-        if not isinstance(c, dict):
-            raise UserError(f"{where}: missing camera '{name}'")
-        K = _array(c.get("K"), (3, 3), f"{where}.{name}.K")
-        R = _array(c.get("R"), (3, 3), f"{where}.{name}.R")
-        if not is_rotation(R, 1e-5):
-            raise UserError(f"{where}.{name}.R is not a rotation matrix (R R^T != I or det != 1)")
-        if K[0, 0] <= 0 or K[1, 1] <= 0:
-            raise UserError(f"{where}.{name}.K must have positive focal lengths")
-        cams[name] = Camera(K, _array(c.get("dist", [0] * 5), (5,), f"{where}.{name}.dist"), R,
-                            _array(c.get("t"), (3,), f"{where}.{name}.t"), (int(size[0]), int(size[1])), name)
-    return StereoRig(cams["left"], cams["right"])
 
 
 __all__ = ["FORMAT", "PANO_F_PX", "PANO_IMAGE_SIZE", "Panorama", "View", "acquire_panorama", "camera_pose_world",

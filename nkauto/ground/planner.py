@@ -17,7 +17,7 @@ from ..mission.model import WorldModel
 from . import astar, psl
 from .dem import DEM, dem_from_world
 from .refine import Lattice, Operator, default_operators, lattice_astar, line_cost
-from .tcm import RED, ROG_NAMES, UNSEEN, TCMConfig, build_tcm
+from .tcm import ROG_NAMES, UNSEEN, TCMConfig, build_tcm
 
 
 @dataclass
@@ -169,7 +169,7 @@ class GroundPlanner:
         z = int(self.tcm.rog[j, i])
         if z == UNSEEN:
             return f"{what} ({x:.2f}, {y:.2f}) is in an unseen cell"
-        if not math.isfinite(cost[j, i]) or z == RED:
+        if not math.isfinite(cost[j, i]):  # red cells are infinite in the TCM (a start may escape its inflation)
             return f"{what} ({x:.2f}, {y:.2f}) is in a red (forbidden) cell"
         return None
 
