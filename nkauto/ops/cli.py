@@ -6,18 +6,12 @@ from pathlib import Path
 
 
 def cmd_sol_ops(args) -> int:
-    from ..errors import UserError
-    from ..mission import load_mission
+    from ..cli import _load
     from ..outputs import ReportDir
-    from ..plugin_host import create_host
-    from ..runner import prepare
     from .scenario import SolOps, summary_lines
 
-    path = Path(args.mission)
-    if not path.is_file():
-        raise UserError(f"{args.mission}: no such mission file")
-    host = create_host()
-    mission = prepare(load_mission(path), host).mission
+    prepared = _load(args.mission)
+    host, mission = prepared.host, prepared.mission
     progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     sol = SolOps(mission, host, seed=args.seed, progress=progress)
     out = ReportDir(args.report) if args.report else None

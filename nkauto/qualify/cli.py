@@ -7,26 +7,21 @@ from pathlib import Path
 
 
 def cmd_qualify(args) -> int:
+    from ..cli import _load
     from ..errors import UserError
-    from ..mission import load_mission
-    from ..plugin_host import create_host
-    from ..runner import prepare
     from .records import save_records
     from .run import qualify_mission, report_table
 
     if args.jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {args.jobs}")
-    path = Path(args.mission)
-    if not path.is_file():
-        raise UserError(f"{args.mission}: no such mission file")
-    host = create_host()
-    mission = prepare(load_mission(path), host).mission
+    prepared = _load(args.mission)
+    host, mission = prepared.host, prepared.mission
     progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     t0 = time.perf_counter()
     rows, doc = qualify_mission(mission, host, terrain_path=args.terrain, seed=args.seed, force=args.force,
                                 jobs=args.jobs, progress=progress)
     wall = time.perf_counter() - t0
-    out = save_records(path, doc)
+    out = save_records(Path(args.mission), doc)
     print(f"{args.mission}: qualification of {len(rows)} routines, bottom up "
           f"(seed {mission.seed if args.seed is None else args.seed}, terrain {doc['terrain']['source']}, "
           f"slope {doc['worst_case']['slope_deg']} deg, loosest soil {doc['worst_case']['soil']['name']} "
