@@ -22,7 +22,6 @@ from .plugin_host import PluginHost
 from .safety import SafetyMonitor
 from .tree.builder import TreeBuilder, check_args
 from .tree.context import Contained, RunContext
-from .tree.nodes import PSL_KEY, SEGMENT_KEY
 from .types import Fix
 
 log = logging.getLogger("nkauto.run")
@@ -198,8 +197,7 @@ class DryRun:
         # every tick (for "full" visitors), which costs O(tree size) per tick for nothing here
         transitions = TransitionLogger(paths, self._transition)
         bb = py_trees.blackboard.Client(name="runner")
-        for key in ("/nav/fix", PSL_KEY, SEGMENT_KEY):
-            bb.register_key(key, access=py_trees.common.Access.READ)
+        bb.register_key("/nav/fix", access=py_trees.common.Access.READ)
         raw_rover = rover.wrapped
         control = self.mission.control
         period = 1.0 / control.rate_hz
@@ -226,7 +224,7 @@ class DryRun:
             st = raw_rover.status()
             driven.append((truth.x, truth.y) if truth is not None else (math.nan, math.nan))
             estimated.append((fix.x, fix.y) if fix is not None else (math.nan, math.nan))
-            safety.observe(t, truth, st, _current_segment(bb))
+            safety.observe(t, truth, st, ctx.isc.segment)
             if self.telemetry is not None:
                 self.telemetry.write(self._telemetry_row(t, truth, fix, st, status))
             if self.on_tick is not None:
@@ -310,12 +308,3 @@ class DryRun:
         self._snap_times.append((t, label, statuses))
         if len(self._snap_times) > self.max_snapshots:  # keep the first, the last, thin the middle
             del self._snap_times[1:-1:2]
-
-
-
-def _current_segment(bb: Any) -> Any:
-    """The segment being driven, from the blackboard, or None."""
-    if not (bb.exists(PSL_KEY) and bb.exists(SEGMENT_KEY)):
-        return None
-    psl, seg = bb.get(PSL_KEY), bb.get(SEGMENT_KEY)
-    return psl.segment(seg) if psl is not None and seg < psl.n_segments else None

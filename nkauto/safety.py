@@ -3,7 +3,10 @@
 - tether overrun: more tether laid than the budget;
 - tip-over: roll or pitch beyond the rover's limit;
 - off-track margin breached without stopping: the rover still driving for 3 ticks while
-  more than 1.2 x the off-track margin away from its segment.
+  more than 1.2 x the off-track margin away from the segment it is tracking
+  (``ctx.isc.segment``, which a segment-tracking leaf such as ``track_segment`` sets while it
+  runs); a strategy's own short moves (backing off, wiggling) follow no segment and are bounded
+  by their distance and time limits instead.
 """
 from __future__ import annotations
 
