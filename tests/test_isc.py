@@ -79,6 +79,19 @@ def test_lateral_drift_is_filtered():
     assert pred.lateral == pytest.approx(-0.001, abs=0.0002)
 
 
+def test_a_long_stand_still_is_still_predicted_but_a_long_drive_is_not():
+    still = Predictor(B, V, sigma_m=0.001, sigma_rad=math.radians(0.1))
+    still.observe(0.0, (1.0, 0.0, 0.0))
+    still.command(0.0, 0.0, 0.0)
+    # 60 s standing (a precise relocalisation, say): a gross fix is judged against the prediction
+    assert still.observe(60.0, (1.4, 0.0, 0.0))[0] == "suspect"
+    drove = Predictor(B, V, sigma_m=0.001, sigma_rad=math.radians(0.1))
+    drove.observe(0.0, (1.0, 0.0, 0.0))
+    drove.command(0.0, V, V)
+    # 60 s of driving without a fix: too long a prediction to judge by, the fix starts afresh
+    assert drove.observe(60.0, (1.4, 0.0, 0.0))[0] == "first"
+
+
 def test_outlier_and_jump_are_told_apart():
     pred = Predictor(B, V, sigma_m=0.002, sigma_rad=0.005, ih_xy=(-3.0, 0.0))
     pose = (0.0, 0.0, 0.0)
