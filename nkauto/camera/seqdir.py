@@ -60,6 +60,22 @@ def _array(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
     return a
 
 
+def read_grey_image(path: Path, size: tuple[int, int], size_source: str) -> np.ndarray:
+    """An 8- or 16-bit grey image of ``size`` (W, H); a :class:`UserError` naming the file
+    otherwise (``size_source`` says where the expected size came from)."""
+    if not path.is_file():
+        raise UserError(f"{path}: no such image file")
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise UserError(f"{path}: unreadable image")
+    if img.ndim != 2 or img.dtype not in (np.uint8, np.uint16):
+        raise UserError(f"{path}: expected an 8- or 16-bit grey image, got {img.dtype} with shape {img.shape}")
+    W, H = size
+    if img.shape != (H, W):
+        raise UserError(f"{path}: image is {img.shape[1]}x{img.shape[0]}, {size_source} says {W}x{H}")
+    return img
+
+
 def rig_from_mapping(d: Any, where: str) -> StereoRig:
     """A rig from a mapping in the SEQ_DIR rig format (image_size, left, right, photometry);
     every problem is a :class:`UserError` naming ``where`` (a file, or a file and a key)."""
@@ -103,7 +119,6 @@ def load_seqdir(path: str | Path) -> SeqData:
     if not isinstance(fd, dict) or not isinstance(fd.get("frames"), list) or not fd["frames"]:
         raise UserError(f"{root / 'frames.yaml'}: expected 'frames:' a list of {{file, camera, leds_on}}")
     frames = []
-    W, H = rig.image_size
     for k, f in enumerate(fd["frames"]):
         where = f"{root / 'frames.yaml'}: frames[{k}]"
         if not isinstance(f, dict) or not {"file", "camera", "leds_on"} <= set(f):
@@ -113,16 +128,7 @@ def load_seqdir(path: str | Path) -> SeqData:
         leds = f["leds_on"] or []
         if not isinstance(leds, list) or not all(isinstance(i, int) and 0 <= i < len(markers) for i in leds):
             raise UserError(f"{where}: leds_on must list LED ids 0..{len(markers) - 1}")
-        file = root / str(f["file"])
-        if not file.is_file():
-            raise UserError(f"{file}: no such image file")
-        img = cv2.imread(str(file), cv2.IMREAD_UNCHANGED)
-        if img is None:
-            raise UserError(f"{file}: unreadable image")
-        if img.ndim != 2 or img.dtype not in (np.uint8, np.uint16):
-            raise UserError(f"{file}: expected an 8- or 16-bit grey image, got {img.dtype} with shape {img.shape}")
-        if img.shape != (H, W):
-            raise UserError(f"{file}: image is {img.shape[1]}x{img.shape[0]}, rig.yaml says {W}x{H}")
+        img = read_grey_image(root / str(f["file"]), rig.image_size, "rig.yaml")
         frames.append(Frame(f["camera"], tuple(leds), img, (0, 0), str(f["file"])))
     for cam in ("left", "right"):
         if not any(fr.camera == cam and not fr.leds_on for fr in frames):

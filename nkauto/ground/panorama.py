@@ -38,7 +38,7 @@ import yaml
 from scipy.ndimage import gaussian_filter
 
 from ..camera import PTU, Camera, SceneRenderer, StereoRig, expose, read_rig, stereo_rig
-from ..camera.seqdir import rig_from_mapping
+from ..camera.seqdir import read_grey_image, rig_from_mapping
 from ..camera.raycast import DetailTexture, render_terrain
 from ..errors import Mark, MissionError, UserError
 from ..yaml_source import load_yaml, mark_of
@@ -300,20 +300,6 @@ def _read_ptu(d: Any, mark: Mark | None) -> PTU:
                   for k in PTU_FIELDS})
 
 
-def _image(path: Path, size: tuple[int, int]) -> np.ndarray:
-    if not path.is_file():
-        raise UserError(f"{path}: no such image file")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise UserError(f"{path}: unreadable image")
-    if img.ndim != 2 or img.dtype not in (np.uint8, np.uint16):
-        raise UserError(f"{path}: expected an 8- or 16-bit grey image, got {img.dtype} with shape {img.shape}")
-    W, H = size
-    if img.shape != (H, W):
-        raise UserError(f"{path}: image is {img.shape[1]}x{img.shape[0]}, the rig says {W}x{H}")
-    return img.astype(np.uint16)
-
-
 def _rig_file(root: Path, name: Any, mark: Mark | None) -> StereoRig:
     if not isinstance(name, str) or not name:
         raise _err("'rig' must name a rig file (SEQ_DIR rig.yaml format)", mark)
@@ -362,7 +348,7 @@ def load_panorama(directory: str | Path) -> Panorama:
         for w in ("left", "right"):
             if not isinstance(row[w], str) or not row[w]:
                 raise _err(f"views[{k}].{w} must be an image file name", mark_of(row, w))
-            imgs[w] = _image(root / row[w], rig.image_size)
+            imgs[w] = read_grey_image(root / row[w], rig.image_size, "the rig").astype(np.uint16)
         views.append(View(int(row["ring"]), int(row["segment"]), pan, tilt, imgs["left"], imgs["right"]))
     truth = None
     tf = root / "truth.yaml"
