@@ -122,7 +122,6 @@ def bench_localisation(args: argparse.Namespace) -> int:
     est_incl = cls.estimator_for(am, inclinometer=True)
     est_pf = cls.estimator_for(pf, inclinometer=True)
     pose_mod = cls.pose_module()
-    import cv2
 
     rng = np.random.default_rng(args.seed)
     scene = cm.SceneRenderer(_terrain(args.seed), 0.05, (-10.0, -10.0), [], seed=args.seed)
@@ -160,11 +159,9 @@ def bench_localisation(args: argparse.Namespace) -> int:
                 ids = sorted(cl)
                 if len(ids) >= 4 and not loc.detection.flags:
                     t0 = time.perf_counter()
-                    ok, rv, tv = cv2.solvePnP(markers[ids], np.array([cl[i] for i in ids]), rig.left.K, rig.left.dist,
-                                              flags=cv2.SOLVEPNP_IPPE)
+                    R_b, p_b = _ippe_left(rig, markers, cl)
                     ms["b"].append((time.perf_counter() - t0) * 1e3)
-                    Rc = cv2.Rodrigues(rv)[0]
-                    res["b"].append(sc.errors(rig.left.R.T @ Rc, rig.left.R.T @ (tv.ravel() - rig.left.t)))
+                    res["b"].append(sc.errors(R_b, p_b))
                 else:
                     res["b"].append(None)
                 for cam in ("left", "right") if loc.ok else ():
@@ -250,12 +247,21 @@ def bench_localisation(args: argparse.Namespace) -> int:
     return 0
 
 
+def _ippe_left(rig, markers, centroids: dict[int, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Baseline (b): OpenCV solvePnP IPPE on the left camera's centroids, as an SCS pose (R, p)."""
+    import cv2
+
+    ids = sorted(centroids)
+    _, rv, tv = cv2.solvePnP(markers[ids], np.array([centroids[i] for i in ids]), rig.left.K, rig.left.dist,
+                             flags=cv2.SOLVEPNP_IPPE)
+    Rc = cv2.Rodrigues(rv)[0]
+    return rig.left.R.T @ Rc, rig.left.R.T @ (tv.ravel() - rig.left.t)
+
+
 def _bench_stacked(args, cm, scene, rig, markers, est, rng) -> None:
     """Off-line maximum precision at the nominal noise: the rover stands still while K flashing
     sequences are taken and averaged (detect_markers stacks them), against solvePnP IPPE on the
     same stacked centroids."""
-    import cv2
-
     rig = cm.with_noise(rig, args.stack_noise)
     rows = [("dist m", "noise DN", "sequences", "trials", "AM ok %", "AM pos med mm", "IPPE pos med mm",
              "(a)/(b)", "s/fix incl. rendering")]
@@ -273,10 +279,7 @@ def _bench_stacked(args, cm, scene, rig, markers, est, rng) -> None:
             cl = loc.detection.centroids.get("left", {}) if loc.detection else {}
             ids = sorted(cl)
             if loc.ok and len(ids) >= 4:
-                ok, rv, tv = cv2.solvePnP(markers[ids], np.array([cl[i] for i in ids]), rig.left.K, rig.left.dist,
-                                          flags=cv2.SOLVEPNP_IPPE)
-                Rc = cv2.Rodrigues(rv)[0]
-                ippe.append(sc.errors(rig.left.R.T @ Rc, rig.left.R.T @ (tv.ravel() - rig.left.t))[0] * 1e3)
+                ippe.append(sc.errors(*_ippe_left(rig, markers, cl))[0] * 1e3)
         good = [e for e in am if e is not None]
         ma = statistics.median(good) if good else float("nan")
         mb = statistics.median(ippe) if ippe else float("nan")
