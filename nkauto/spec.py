@@ -38,8 +38,8 @@ import math
 import re
 from typing import Any, Iterable, Mapping, Sequence
 
-from .errors import Mark, MissionError, did_you_mean
-from .yaml_source import LList, LMap, key_mark_of, mark_of, plain
+from nkauto.errors import Mark, MissionError, did_you_mean
+from nkauto.yaml_source import LList, LMap, key_mark_of, mark_of, plain
 
 __all__ = [
     "Spec", "Num", "Int", "Bool", "Str", "Enum", "Vec2", "ListOf", "MapOf", "Obj", "OneOf",
@@ -635,3 +635,34 @@ class Raw(Spec):
         elif self.kind == "list":
             schema["type"] = "array"
         return self._annotate(schema)
+
+
+def check_args(what: str, params: dict[str, Any], raw: Any, mark: Mark | None,
+               check_value: Any, skip: Any = None) -> dict[str, Any]:
+    """Check a mapping of arguments against parameter specs: unknown names (with a
+    did-you-mean), missing required ones, each value by ``check_value(spec, value, mark)``.
+    Values for which ``skip(value, mark)`` is true are left unchecked. Returns converted values
+    with defaults filled in."""
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise MissionError(f"arguments of {what} must be a mapping of parameter: value", mark)
+    for key in raw:
+        if key not in params:
+            known = ", ".join(params) or "none"
+            raise MissionError(f"{what} has no parameter '{key}' (parameters: {known})",
+                               key_mark_of(raw, key), did_you_mean(key, params))
+    args: dict[str, Any] = {}
+    for pname, pspec in params.items():
+        if pname not in raw:
+            if isinstance(pspec, str) or not pspec.has_default:
+                raise MissionError(f"{what} needs parameter '{pname}'", mark)
+            args[pname] = pspec.default_value(mark)
+        elif skip is None or not skip(raw[pname], mark_of(raw, pname) or mark):
+            try:
+                args[pname] = check_value(pspec, raw[pname], mark_of(raw, pname) or mark)
+            except MissionError as err:
+                if not err.message.startswith(what):
+                    err.message = f"{what} parameter '{pname}': {err.message}"
+                raise
+    return args

@@ -19,9 +19,10 @@ from typing import Any, Iterable
 import numpy as np
 import pytest
 
-from .mission.model import FaultDef
-from .plugin_host import PluginHost, create_host
-from .runner import DryRun, RunResult, prepare
+from nkauto.mission.model import FaultDef
+from nkauto.host.host import PluginHost, create_host
+from nkauto.run.dry_run import DryRun, RunResult
+from nkauto.run.prepare import prepare
 
 
 class Outcome:
@@ -98,7 +99,7 @@ def nk_host() -> PluginHost:
 @pytest.fixture
 def nk_mission():
     """``nk_mission(path)``: a freshly loaded mission (tests may change it before running)."""
-    from .mission import load_mission
+    from nkauto.mission import load_mission
 
     def load(path: str | Path) -> Any:
         return load_mission(Path(path))
@@ -110,7 +111,7 @@ def nk_mission():
 def nk_mission_text(tmp_path):
     """``nk_mission_text(yaml_text, files={relpath: text or ndarray})``: a mission written into a
     temporary directory (with any files it includes or reads) and loaded."""
-    from .mission import load_mission
+    from nkauto.mission import load_mission
 
     def write(text: str, files: dict[str, Any] | None = None, name: str = "mission.yaml") -> Any:
         for rel, content in (files or {}).items():

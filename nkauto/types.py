@@ -7,6 +7,12 @@ from typing import Any
 import numpy as np
 
 
+#: ``Fix.source`` marks of what the predictor-corrector made of a fix: a gross fix awaiting the
+#: next one's verdict gets the suffix; a rejected outlier is replaced by the prediction
+SUSPECT_SUFFIX = " (suspect)"
+PREDICTED_SOURCE = "predicted (outlier rejected)"
+
+
 @dataclass
 class Fix:
     """A localisation fix of the rover (OCS origin) in the world frame.
@@ -22,6 +28,12 @@ class Fix:
     status: str = "ok"
     covariance: np.ndarray | None = None  # 3x3 over (x, y, yaw)
     source: str = ""
+
+    @property
+    def unconfirmed(self) -> bool:
+        """True for a fix the predictor-corrector doubts: a gross jump awaiting the next fix's
+        verdict, or the prediction standing in for a rejected outlier (the rover holds still)."""
+        return self.source.endswith(SUSPECT_SUFFIX) or self.source == PREDICTED_SOURCE
 
 
 @dataclass
@@ -58,3 +70,50 @@ class IscEvent:
     y: float
     severity: float = 1.0
     detail: str = ""
+
+
+#: traversability zones of a terrain planner's zone map (:meth:`nkauto.api.LegPlanner.zone_map`),
+#: by code: the red-orange-green map of the seed (§5) plus the cells nobody has seen
+ZONES: tuple[str, ...] = ("green", "orange", "red", "unseen")
+
+
+@dataclass
+class TourSite:
+    """A site to visit on a tour (``priority`` 1 = must visit; larger = optional)."""
+
+    name: str
+    x: float
+    y: float
+    priority: int = 1
+    comment: str = ""
+
+
+@dataclass
+class TourLeg:
+    """One leg of a tour: its plan and the tether it uses, has used and leaves (m)."""
+
+    frm: str
+    to: str
+    plan: PathPlan
+    tether_m: float
+    used_m: float
+    left_m: float
+
+
+@dataclass
+class TourPlan:
+    """The order of the visits round the lander under the tether budget, with every leg planned;
+    ``reasons`` says why a site was skipped (optional) or is unreachable (must visit)."""
+
+    order: list[str]
+    legs: list[TourLeg]
+    budget_m: float
+    skipped: list[str] = field(default_factory=list)
+    unreachable: list[str] = field(default_factory=list)
+    reasons: dict[str, str] = field(default_factory=dict)
+    ok: bool = True
+    table: str = ""
+
+    @property
+    def used_m(self) -> float:
+        return self.legs[-1].used_m if self.legs else 0.0

@@ -29,7 +29,7 @@ from typing import Any
 import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
-from .errors import Mark, MissionError
+from nkauto.errors import Mark, MissionError
 
 __all__ = [
     "LMap",

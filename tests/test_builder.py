@@ -9,9 +9,11 @@ import pytest
 from py_trees.common import Status
 
 from nkauto import levels
-from nkauto.plugin_host import create_host
+from nkauto.host.host import create_host
 from nkauto.tree.builder import TreeBuilder
-from nkauto.tree.nodes import PSL_KEY, SEGMENT_KEY, ForEachSegment, Recovery
+from nkauto.contract.keys import PSL_KEY, SEGMENT_KEY
+from nkauto.tree.blackboard import RunBlackboard
+from nkauto.tree.nodes import ForEachSegment, Recovery
 from nkauto.types import PathPlan
 from nkauto.report import node_list
 
@@ -103,8 +105,8 @@ def test_recovery_gives_up_after_its_attempts_and_when_the_pool_fails():
 
 
 def test_for_each_segment_runs_the_child_once_per_segment():
-    py_trees.blackboard.Blackboard.clear()
-    writer = py_trees.blackboard.Client(name="test")
+    board = RunBlackboard()
+    writer = py_trees.blackboard.Client(name="test", namespace=board.namespace)
     writer.register_key(PSL_KEY, access=py_trees.common.Access.WRITE)
     writer.set(PSL_KEY, PathPlan([(0, 0, 0), (1, 0, 0), (2, 0, 0), (3, 0, 0)]))
     seen = []
@@ -112,13 +114,28 @@ def test_for_each_segment_runs_the_child_once_per_segment():
     class Record(py_trees.behaviour.Behaviour):
         def __init__(self):
             super().__init__("record")
-            self.bb = self.attach_blackboard_client("record")
+            self.bb = board.client(self)
             self.bb.register_key(SEGMENT_KEY, access=py_trees.common.Access.READ)
 
         def update(self):
             seen.append(self.bb.get(SEGMENT_KEY))
             return Status.SUCCESS
 
-    node = ForEachSegment("each", Record())
+    node = ForEachSegment("each", Record(), board)
     assert tick_until_done(node) == Status.SUCCESS
     assert seen == [0, 1, 2]
+
+
+def test_each_run_has_its_own_blackboard():
+    first, second = RunBlackboard(), RunBlackboard()
+    a = py_trees.blackboard.Client(name="a", namespace=first.namespace)
+    a.register_key(PSL_KEY, access=py_trees.common.Access.WRITE)
+    a.set(PSL_KEY, "first run's plan")
+    assert first.get(PSL_KEY) == "first run's plan"
+    assert second.get(PSL_KEY) is None  # another run sees nothing of it
+    b = py_trees.blackboard.Client(name="b", namespace=second.namespace)
+    b.register_key(PSL_KEY, access=py_trees.common.Access.WRITE)
+    b.set(PSL_KEY, "second run's plan")
+    assert first.get(PSL_KEY) == "first run's plan"
+    first.close()
+    assert first.keys() == {} and second.get(PSL_KEY) == "second run's plan"

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from nkauto import camera as cm
+from nkauto.sim import render as sim_render
 
 
 @pytest.fixture(scope="module")
@@ -74,12 +75,12 @@ def test_ptu_points_the_boresight_even_when_misaligned():
 
 def test_render_sequence_spots_and_truth(rig):
     h = np.zeros((80, 80), np.float32)
-    scene = cm.SceneRenderer(h, 0.05, (-1, -2), [], seed=0)
+    scene = sim_render.SceneRenderer(h, 0.05, (-1, -2), [], seed=0)
     P_h = np.array([0.0, 0.0, 1.5])
     body = cm.RoverBody(1.5, 0.2, 0.0, yaw=0.4)
     ptu = cm.PTU()
     R = ptu.R_world_scs(*ptu.point_at(P_h, body.ocs_origin_world))
-    frames, truth = cm.render_sequence(scene, rig, R, P_h, body, np.random.default_rng(0), with_truth=True)
+    frames, truth = sim_render.render_sequence(scene, rig, R, P_h, body, np.random.default_rng(0), with_truth=True)
     assert len(frames) == 10 and all(f.image.dtype == np.uint16 and f.image.shape == (1024, 1024) for f in frames)
     assert [f.leds_on for f in frames[:5]] == [(), (0,), (1,), (2,), (3,)]
     Rp = R.T @ body.R_world
@@ -94,22 +95,3 @@ def test_render_sequence_spots_and_truth(rig):
     win = scene.render_scene(rig, "left", R, P_h, body, window=(400, 300, 200, 150))
     diff = np.abs(win - full[300:450, 400:600])
     assert np.mean(diff < 0.5) > 0.99, (diff.max(), np.argwhere(diff > 0.5)[:5])
-
-
-def test_camera_package_boundaries():
-    import ast
-    from pathlib import Path
-
-    root = Path(cm.__file__).parent
-    for f in root.glob("*.py"):
-        for node in ast.walk(ast.parse(f.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
-            for n in names:
-                assert not any(x in n for x in ("tree", "runner", "cli", "nkauto_")), (f, n)
-    for f in (root.parent / "world").glob("*.py"):  # the world never imports the camera model
-        for node in ast.walk(ast.parse(f.read_text())):
-            if isinstance(node, ast.ImportFrom):
-                assert "camera" not in (node.module or "") and all(a.name != "camera" for a in node.names), f
-            elif isinstance(node, ast.Import):
-                assert all("camera" not in a.name for a in node.names), f

@@ -154,12 +154,12 @@ def test_dry_run_demo_writes_a_complete_report(capsys, tmp_path):
 
 
 def test_dry_run_that_fails_midway_leaves_no_report(capsys, tmp_path, monkeypatch):
-    import nkauto.outputs
+    import nkauto.run.outputs
 
     def broken(*args, **kwargs):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(nkauto.outputs, "write_run_report", broken)
+    monkeypatch.setattr(nkauto.run.outputs, "write_run_report", broken)
     with pytest.raises(RuntimeError):
         main(["dry-run", str(MISSIONS / "demo.yaml"), "-q", "--report", str(tmp_path / "r")])
     assert list(tmp_path.iterdir()) == []

@@ -6,8 +6,9 @@ import shutil
 from pathlib import Path
 
 from nkauto.mission import load_mission
-from nkauto.plugin_host import create_host
-from nkauto.runner import DryRun, prepare
+from nkauto.host.host import create_host
+from nkauto.run.dry_run import DryRun
+from nkauto.run.prepare import prepare
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from nkauto.ground import astar
-from nkauto.ground.dem import DEM
-from nkauto.ground.planner import GroundPlanner, PlannerOptions
-from nkauto.ground.tcm import TCMConfig
+from nkauto_planning import astar
+from nkauto.terrain.dem import DEM
+from nkauto_planning.planner import GroundPlanner, PlannerOptions
+from nkauto_planning.tcm import TCMConfig
 
 
 def dijkstra4(cost, start, goal, cell_m=1.0):

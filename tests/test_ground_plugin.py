@@ -5,9 +5,10 @@ from pathlib import Path
 
 import numpy as np
 
+from nkauto.api import Build
 from nkauto.mission import load_mission
-from nkauto.plugin_host import create_host
-from nkauto.runner import prepare
+from nkauto.host.host import create_host
+from nkauto.run.prepare import prepare
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -17,7 +18,7 @@ def test_hierarchical_astar_plans_and_validates_demo_legs():
     mission = prepared.mission
     assert mission.plugins["planner"] == "hierarchical_astar"
     entry = prepared.host.registry("planner").get("hierarchical_astar")
-    planner = entry.factory(mission, prepared.options["hierarchical_astar"], np.random.default_rng(0))
+    planner = prepared.host.registry("planner").make("hierarchical_astar", Build("hierarchical_astar", prepared.options["hierarchical_astar"], mission))
     start = (*mission.world.rover.start_position_m, mission.world.rover.start_heading_rad)
     plan = planner.plan(start, mission.sites["A"].position_m, mission)
     assert plan.status == "ok" and plan.planner == "hierarchical_astar"

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from nkauto.errors import UserError
-from nkauto.ground.dem import DEM, dem_from_world, load_dem, save_dem
-from nkauto.ground.tcm import GREEN, ORANGE, RED, UNSEEN, TCMConfig, build_tcm, parse_weights, viewshed
+from nkauto.terrain.dem import DEM, dem_from_world, load_dem, save_dem
+from nkauto_planning.tcm import GREEN, ORANGE, RED, UNSEEN, TCMConfig, build_tcm, parse_weights, viewshed
 from nkauto.mission.model import RockModel
-from nkauto.world.testworld import box, make_test_world_model, soil
+from nkauto.sim.world.testworld import box, make_test_world_model, soil
 
 
 def plane(slope_deg, n=80, res=0.05):
@@ -117,27 +117,3 @@ def test_dem_yaml_round_trip_and_errors(tmp_path):
     bad.write_text("heights: DEM_heights.npy\nresolution: 0.05\norigin: [0]\n")
     with pytest.raises(UserError, match="origin"):
         load_dem(bad)
-
-
-def test_ground_code_keeps_its_import_boundaries():
-    import ast
-    from pathlib import Path
-
-    import nkauto.ground as ground
-
-    # the shared camera model and YAML reader, and the plugin host (terrain models are plugins);
-    # never the lander side (runner, tree, isc, control, plugins) nor the CLI
-    allowed = {"nkauto.world", "nkauto.mission.model", "nkauto.errors", "nkauto.types", "nkauto.spec",
-               "nkauto.camera", "nkauto.yaml_source", "nkauto.plugin_host"}
-    for path in Path(ground.__file__).parent.glob("*.py"):
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.ImportFrom) and node.level >= 1:
-                mod = node.module or ""
-                if node.level == 1:
-                    continue  # nkauto.ground itself
-                target = "nkauto." + mod if node.level == 2 else mod
-                assert any(target == a or target.startswith(a + ".") for a in allowed), (path.name, target)
-            elif isinstance(node, (ast.Import, ast.ImportFrom)):
-                names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
-                for n in names:
-                    assert not n.startswith("nkauto") or any(n == a or n.startswith(a + ".") for a in allowed | {"nkauto.ground"}), (path.name, n)

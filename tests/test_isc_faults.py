@@ -260,7 +260,7 @@ def test_a_plugin_adds_a_hypothesis_and_a_strategy_used_by_name(isc_mission, nk_
     import types
 
     from nkauto.api import Evidence, Leaf, Status, hookimpl
-    from nkauto.plugin_host import create_host
+    from nkauto.host.host import create_host
     from nkauto.mission.model import StrategyDef
     from nkauto.testing import run_mission
 
@@ -268,6 +268,9 @@ def test_a_plugin_adds_a_hypothesis_and_a_strategy_used_by_name(isc_mission, nk_
         """Every lost fix is the Imaging Head's lens cap (a plugin's hypothesis)."""
 
         category, alarm = "measurement", None
+
+        def __init__(self, build):
+            pass
 
         def evaluate(self, window, ctx):
             return Evidence(window.missing > 0, 1.0) if window.steps else None

@@ -15,9 +15,9 @@ import pytest
 
 from nkauto.cli import main
 from nkauto.mission import load_mission
-from nkauto.outputs import ReportDir
-from nkauto.plugin_host import create_host
-from nkauto.runner import prepare
+from nkauto.run.outputs import ReportDir
+from nkauto.host.host import create_host
+from nkauto.run.prepare import prepare
 
 ROOT = Path(__file__).resolve().parents[1]
 DELAY_S = 300.0

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from nkauto.api import Leaf, PathPlan, Status, hookimpl, spec
-from nkauto.plugin_host import create_host
+from nkauto.host.host import create_host
 
 ROOT = Path(__file__).resolve().parent.parent
 DEMO = ROOT / "missions" / "demo.yaml"
@@ -47,7 +47,7 @@ def third_party_plugin() -> types.SimpleNamespace:
 
     @hookimpl
     def nkauto_register_planners(registry):
-        registry.add("dogleg", lambda mission, options, rng: DoglegPlanner())
+        registry.add("dogleg", lambda build: DoglegPlanner())
 
     return types.SimpleNamespace(nkauto_register_leaves=nkauto_register_leaves,
                                  nkauto_register_planners=nkauto_register_planners)
@@ -85,7 +85,7 @@ def test_plugin_exceptions_become_failure_and_are_recorded(nk_mission):
 
     @hookimpl
     def nkauto_register_planners(registry):
-        registry.add("exploding", lambda mission, options, rng: Exploding())
+        registry.add("exploding", lambda build: Exploding())
 
     host = create_host([("explosive", types.SimpleNamespace(nkauto_register_planners=nkauto_register_planners))])
     mission = nk_mission(DEMO)
@@ -122,29 +122,150 @@ def test_duplicate_names_keep_the_first_and_warn():
     assert any("copycat" in c for c in host.conflicts())
 
 
-def _imports(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text())
-    out = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            out |= {a.name for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            out.add(node.module)
-    return out
+# ---------------------------------------------------------------------------- the contract
 
 
-@pytest.mark.parametrize("plugin", sorted(p.name for p in (ROOT / "plugins").iterdir() if p.is_dir()))
-def test_plugins_import_only_the_public_api(plugin):
-    for path in (ROOT / "plugins" / plugin).rglob("*.py"):
-        nk = {m for m in _imports(path) if m.split(".")[0] == "nkauto"}
-        assert nk <= {"nkauto.api"}, f"{path} imports {nk}"
+def test_a_misspelled_hook_refuses_the_plugin_with_one_line_naming_it():
+    @hookimpl
+    def nkauto_register_leafs(registry):  # noqa: ARG001 - the typo is the point
+        raise AssertionError("never called")
+
+    def nkauto_register_planner(registry):  # no @hookimpl: still a hook name, still caught
+        raise AssertionError("never called")
+
+    host = create_host([("typo", types.SimpleNamespace(nkauto_register_leafs=nkauto_register_leafs)),
+                        ("typo2", types.SimpleNamespace(nkauto_register_planner=nkauto_register_planner))])
+    errors = [e for e in host.load_errors if "typo" in e]
+    assert errors == [
+        "plugin 'typo' refused: it implements 'nkauto_register_leafs', which is no nkauto hook "
+        "(did you mean 'nkauto_register_leaves'?); hooks: docs/plugins.md",
+        "plugin 'typo2' refused: it implements 'nkauto_register_planner', which is no nkauto hook "
+        "(did you mean 'nkauto_register_planners'?); hooks: docs/plugins.md"]
+    assert not host.pm.has_plugin("typo") and "track_segment" in host.registry("leaf type")
 
 
-def test_core_never_imports_a_plugin_and_the_world_knows_no_trees():
-    plugin_packages = {p.name for p in (ROOT / "plugins").iterdir() if p.is_dir()}
-    for path in (ROOT / "nkauto").rglob("*.py"):
-        tops = {m.split(".")[0] for m in _imports(path)}
-        assert not tops & plugin_packages, f"{path} imports a plugin"
-    for path in (ROOT / "nkauto" / "world").rglob("*.py"):
-        text = path.read_text()
-        assert "py_trees" not in _imports(path) and "from ..tree" not in text and "from ..runner" not in text, path
+def test_a_hook_with_the_wrong_arguments_is_refused_naming_the_plugin():
+    @hookimpl
+    def nkauto_register_leaves(reg):  # the spec's argument is 'registry'
+        raise AssertionError("never called")
+
+    host = create_host([("badargs", types.SimpleNamespace(nkauto_register_leaves=nkauto_register_leaves))])
+    (err,) = [e for e in host.load_errors if "badargs" in e]
+    assert err.startswith("plugin 'badargs' refused:") and "reg" in err
+    assert not host.pm.has_plugin("badargs")
+
+
+@pytest.mark.parametrize("declared, why", [
+    ("2.0", "needs nkauto API 2.0, this nkauto provides API 1.0 (another major version)"),
+    ("1.9", "needs nkauto API 1.9, this nkauto provides only API 1.0"),
+    ("one", "declares NKAUTO_API = 'one', which is not a version like \"1.0\""),
+])
+def test_a_plugin_needing_another_api_version_is_refused_with_its_name(declared, why):
+    from nkauto.api import API_VERSION
+
+    assert API_VERSION == "1.0"
+    plugin = types.SimpleNamespace(NKAUTO_API=declared, nkauto_register_leaves=hookimpl(
+        lambda registry: registry.add("spin", Spin, level="action")))
+    host = create_host([("future", plugin)])
+    assert f"plugin 'future' refused: it {why}" in host.load_errors
+    assert "spin" not in host.registry("leaf type")
+
+
+def test_api_declarations_are_recorded_and_a_missing_one_is_a_warning():
+    ok = types.SimpleNamespace(NKAUTO_API="1.0", nkauto_register_leaves=hookimpl(
+        lambda registry: registry.add("spin", Spin, level="action")))
+    silent = types.SimpleNamespace(nkauto_register_strategies=hookimpl(lambda registry: None))
+    host = create_host([("current", ok), ("silent", silent)])
+    assert host.api_versions["current"] == "1.0" and host.api_versions["builtin"] == "1.0"
+    assert host.registry("leaf type").get("spin").plugin == "current"
+    assert any(w.startswith("plugin 'silent' declares no NKAUTO_API") for w in host.warnings)
+
+
+def test_hooks_go_through_pluggys_hook_caller_so_wrappers_see_every_plugin():
+    seen = {}
+
+    @hookimpl(wrapper=True)
+    def nkauto_register_leaves(registry):
+        result = yield  # every other plugin's implementation runs inside
+        seen["leaves"] = set(registry.names())
+        return result
+
+    create_host([("observer", types.SimpleNamespace(nkauto_register_leaves=nkauto_register_leaves))])
+    assert {"track_segment", "rotate_to", "plan_path"} <= seen["leaves"]
+
+
+def test_a_part_that_does_not_fit_its_role_is_refused_naming_the_plugin():
+    from nkauto.api import Build
+    from nkauto.host import PartRefused
+
+    class NotAPlanner:
+        def route(self, start, goal):  # no plan(): not a nkauto.api.Planner
+            return []
+
+    plugin = types.SimpleNamespace(nkauto_register_planners=hookimpl(
+        lambda registry: registry.add("odd", lambda build: NotAPlanner())))
+    host = create_host([("oddplugin", plugin)])
+    with pytest.raises(PartRefused, match=r"plugin 'oddplugin': planner 'odd' is a NotAPlanner without plan "
+                                          r"of nkauto.api.Planner"):
+        host.registry("planner").make("odd", Build("odd"))
+
+
+def test_a_plugin_adds_a_subcommand_and_cannot_take_a_builtin_name(capsys):
+    from nkauto.cli import build_parser, main
+
+    def hello(args):
+        print(f"hello {args.who}")
+        return 0
+
+    @hookimpl
+    def nkauto_add_commands(commands):
+        commands.add("hello", "greet", hello).add_argument("who")
+        commands.add("validate", "a clash with the built-in command", hello)
+        commands.add_bench("hello", "a benchmark of the plugin", hello).add_argument("who")
+
+    host = create_host([("greeter", types.SimpleNamespace(nkauto_add_commands=nkauto_add_commands))])
+    assert main(["hello", "world"], host=host) == 0
+    assert capsys.readouterr().out == "hello world\n"
+    assert main(["bench", "hello", "bench"], host=host) == 0
+    assert capsys.readouterr().out == "hello bench\n"
+    parser = build_parser(host)
+    assert parser.parse_args(["validate", "m.yaml"]).func.__module__ == "nkauto.cli.mission"  # not replaced
+
+
+def test_a_third_party_fault_type_changes_what_the_localiser_returns(nk_mission):
+    """A fault type written only against nkauto.api (no core edit): while active it shifts every
+    fix 2 cm north, and the dry run's estimates show exactly that shift."""
+    import numpy as np
+
+    from nkauto.api import Fault, Fix, PartWrapper, spec
+    from nkauto.testing import make_fault, run_mission
+
+    class ShiftedFixes(PartWrapper):
+        def __init__(self, part, fault):
+            super().__init__(part)
+            self.fault = fault
+
+        def fix(self, rover, t_s):
+            fix = self.wrapped_part.fix(rover, t_s)
+            if not (self.fault.active and fix.ok):
+                return fix
+            return Fix(fix.t_s, fix.x, fix.y + self.fault.params["shift_m"], fix.yaw, covariance=fix.covariance,
+                       source=fix.source + " (shifted)")
+
+    class ShiftNorth(Fault):
+        """Every fix shifted north by shift_m while active."""
+
+        def wrap(self, role, part, mission):
+            return ShiftedFixes(part, self) if role == "localiser" else part
+
+    plugin = types.SimpleNamespace(NKAUTO_API="1.0", nkauto_register_fault_types=hookimpl(
+        lambda registry: registry.add("shift_north", ShiftNorth, params={"shift_m": spec.Num(unit="m")})))
+    host = create_host([("shifter", plugin)])
+    mission = nk_mission(DEMO)
+    outcome = run_mission(mission, host=host, seed=7,
+                          faults=[make_fault("shift_north", start_s=100, duration_s=200, shift_m="2 cm")])
+    error = outcome.estimated - outcome.driven  # estimate minus truth, per tick (1 Hz)
+    during, before = error[110:290], error[10:90]
+    assert abs(np.nanmedian(during[:, 1]) - 0.02) < 0.004
+    assert abs(np.nanmedian(before[:, 1])) < 0.004
+    assert [f["kind"] for f in outcome.summary["faults_injected"]] == ["shift_north"]

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-from nkauto.safety import OFF_TRACK_TICKS, SafetyMonitor
+from nkauto.run.safety import OFF_TRACK_TICKS, SafetyMonitor
 
 SEGMENT = ((0.0, 0.0), (2.0, 0.0))
 DRIVING = {"cmd_left": 0.005, "cmd_right": 0.005}

@@ -4,7 +4,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from nkauto.ground.stereo_match import lr_check, match, opencv_sgbm
+from nkauto_terrain.stereo_match import lr_check, match, opencv_sgbm
 
 H, W = 96, 160
 

@@ -7,11 +7,12 @@ import math
 import numpy as np
 import pytest
 
+from nkauto.api import Build
 from nkauto.camera import PTU, stereo_rig
-from nkauto.ground.dem_build import SeedTerrainModel, TerrainOptions, fill_gaps
-from nkauto.ground.mesh import dem_mesh, write_mesh
-from nkauto.ground.panorama import acquire_panorama, panorama_terrain
-from nkauto.ground.terrain_bench import stereo_region, truth_on_grid
+from nkauto_terrain.models import SeedTerrainModel, TerrainOptions, fill_gaps
+from nkauto.terrain.mesh import dem_mesh, write_mesh
+from nkauto.sim.panorama import acquire_panorama, panorama_terrain
+from nkauto_terrain.bench import stereo_region, truth_on_grid
 
 ROCK = (2.45, 0.0, 0.15, 0.45)  # x, y, radius, height: a tall rock 2.45 m in front of the head
 BEHIND = (3.0, 0.0)             # in its shadow as seen from the head
@@ -104,13 +105,13 @@ def test_mesh_triangulates_seen_cells_and_writes_ply_and_obj(tmp_path):
 
 
 def test_registry_lists_the_terrain_models():
-    from nkauto.plugin_host import create_host
+    from nkauto.host.host import create_host
 
     host = create_host()
     reg = host.registry("terrain model")
     assert {"seed_ncc_dp", "sgbm"} <= set(reg.names()), host.load_errors
     assert reg.get("seed_ncc_dp").plugin == "terrain"
-    model = reg.get("seed_ncc_dp").factory({"window": [13, 3], "jump_px": 2.0})
+    model = reg.make("seed_ncc_dp", Build("seed_ncc_dp", {"window": [13, 3], "jump_px": 2.0}))
     assert model.options.match.window == (13, 3) and model.options.dem.jump_px == 2.0
 
 
@@ -138,8 +139,8 @@ def test_cli_bad_input_is_one_line_and_exit_2(args, tmp_path, monkeypatch, capsy
 
 
 def test_cli_builds_dem_mesh_and_rog(scene, tmp_path, capsys):
-    from nkauto.ground.dem import load_dem
-    from nkauto.ground.panorama import save_panorama
+    from nkauto.terrain.dem import load_dem
+    from nkauto.camera.panorama import save_panorama
 
     pano, _ = scene
     save_panorama(pano, tmp_path / "pano")
@@ -157,7 +158,7 @@ def test_cli_builds_dem_mesh_and_rog(scene, tmp_path, capsys):
 def test_two_views_are_fused_and_a_line_can_span_both():
     """Two rings of one segment: the fused DEM has (about) every cell either view gives alone,
     plus cells near the ring boundary whose vertical line is only whole across the two views."""
-    from nkauto.ground.dem_build import DEMOptions, vertical_line_dem
+    from nkauto_terrain.models import DEMOptions, vertical_line_dem
 
     h, res, org = panorama_terrain("relief", seed=2, size_m=10.0, resolution_m=0.02)
     rig = stereo_rig(f_px=625.0, image_size=(256, 256))

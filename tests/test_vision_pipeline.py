@@ -9,16 +9,24 @@ import numpy as np
 import pytest
 
 from nkauto import camera as cm
-from nkauto import vision_cli as V
-from nkauto.plugin_host import create_host
+from nkauto.api import Build
+from nkauto.host import create_host
+from nkauto.sim import render as sim_render
+from nkauto_vision import bench as V
+from nkauto_vision import make_perception
+from nkauto_vision.localiser import StereoPoseEstimator
+
+
+def estimator_for(perception, inclinometer=True):
+    return StereoPoseEstimator(perception, use_inclinometer=inclinometer)
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
 def parts():
-    cls, am = V._host_parts("stereo_pose", "active_marker")
-    scene = cm.SceneRenderer(V._terrain(0), 0.05, (-10.0, -10.0), [], seed=0)
+    cls, am = None, make_perception("active_marker")
+    scene = sim_render.SceneRenderer(V._terrain(0), 0.05, (-10.0, -10.0), [], seed=0)
     return cls, am, scene, cm.stereo_rig(), cm.default_markers()
 
 
@@ -32,11 +40,11 @@ def test_plugin_registers_perceptions_and_localiser():
 @pytest.mark.parametrize("d", [1.6, 3.0])
 def test_am_pipeline_from_images_is_accurate(parts, d):
     cls, am, scene, rig, markers = parts
-    est = cls.estimator_for(am, inclinometer=True)
+    est = estimator_for(am, inclinometer=True)
     rng = np.random.default_rng(5)
     for _ in range(2):
         sc = V._Scenario(cm, scene, rig, d, rng)
-        frames = cm.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng)
+        frames = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng)
         loc = est.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity, R_ws=sc.R_ws, P_h=sc.P_h)
         assert loc.ok, loc.status
         pos, yaw = sc.errors(loc.pose.R, loc.pose.p)
@@ -48,11 +56,11 @@ def test_am_pipeline_from_images_is_accurate(parts, d):
 @pytest.mark.parametrize("fault", ["dead_led", "vibration", "illumination", "overexposure", "occluding_rock"])
 def test_each_injected_image_fault_is_flagged(parts, fault):
     cls, am, scene, rig, markers = parts
-    est = cls.estimator_for(am, inclinometer=True)
+    est = estimator_for(am, inclinometer=True)
     rng = np.random.default_rng(11)
     for _ in range(2):
         sc = V._Scenario(cm, scene, rig, 3.0, rng)
-        frames = cm.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng, faults=V.make_fault(cm, fault, sc, rng))
+        frames = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng, faults=V.make_fault(cm, fault, sc, rng))
         loc = est.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
         assert not loc.ok and loc.status.startswith("flagged"), (fault, loc.status)
 
@@ -61,10 +69,10 @@ def test_stacked_sequences_give_a_fix_where_one_sequence_cannot(parts):
     """Off-line maximum precision: at 5 m the nominal camera's marker SNR is about 2 (no fix);
     averaging 8 sequences of the standing rover raises it by sqrt(8)."""
     cls, am, scene, rig, markers = parts
-    est = cls.estimator_for(am, inclinometer=False)
+    est = estimator_for(am, inclinometer=False)
     rng = np.random.default_rng(4)
     sc = V._Scenario(cm, scene, rig, 5.0, rng)
-    sequences = [cm.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng) for _ in range(8)]
+    sequences = [sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng) for _ in range(8)]
     single = est.localise(sequences[0], rig, markers, v_pred=sc.v_pred)
     assert not single.ok and single.status.startswith("flagged")
     stacked = est.localise([f for seq in sequences for f in seq], rig, markers, v_pred=sc.v_pred)
@@ -75,11 +83,11 @@ def test_stacked_sequences_give_a_fix_where_one_sequence_cannot(parts):
 
 def test_beyond_the_marker_range_never_a_confident_wrong_pose(parts):
     cls, am, scene, rig, markers = parts
-    est = cls.estimator_for(am, inclinometer=False)
+    est = estimator_for(am, inclinometer=False)
     rng = np.random.default_rng(2)
     for _ in range(3):
         sc = V._Scenario(cm, scene, rig, 9.0, rng)
-        frames = cm.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng)
+        frames = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng)
         loc = est.localise(frames, rig, markers, v_pred=sc.v_pred)
         if loc.ok:
             assert sc.errors(loc.pose.R, loc.pose.p)[0] < 0.05
@@ -91,9 +99,9 @@ def test_motion_fragment_analysis_finds_the_moved_rover(parts):
     cls, am, scene, rig, markers = parts
     rng = np.random.default_rng(0)
     sc = V._Scenario(cm, scene, rig, 3.0, rng)
-    a = cm.expose(scene.render_scene(rig, "left", sc.R_ws, sc.P_h, sc.body), rng, 8.0, 4095)
+    a = sim_render.expose(scene.render_scene(rig, "left", sc.R_ws, sc.P_h, sc.body), rng, 8.0, 4095)
     b2 = cm.RoverBody(sc.body.x + 0.05, sc.body.y, sc.body.z, sc.body.roll, sc.body.pitch, sc.body.yaw + 0.2)
-    b = cm.expose(scene.render_scene(rig, "left", sc.R_ws, sc.P_h, b2), rng, 8.0, 4095)
+    b = sim_render.expose(scene.render_scene(rig, "left", sc.R_ws, sc.P_h, b2), rng, 8.0, 4095)
     box = motion_fragments(a, b)
     uv = rig.left.project(sc.p_true)
     assert box is not None
@@ -103,11 +111,11 @@ def test_motion_fragment_analysis_finds_the_moved_rover(parts):
 
 def test_passive_features_refine_a_prediction(parts):
     cls, am, scene, rig, markers = parts
-    _, pf = V._host_parts("stereo_pose", "passive_feature")
-    est = cls.estimator_for(pf)
+    pf = make_perception("passive_feature")
+    est = estimator_for(pf)
     rng = np.random.default_rng(0)
     sc = V._Scenario(cm, scene, rig, 3.0, rng, pred_sigma_m=0.005, pred_sigma_deg=0.5)
-    frames = cm.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng)
+    frames = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng)
     loc = est.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
     assert loc.pose is not None
     if loc.ok:
@@ -116,13 +124,13 @@ def test_passive_features_refine_a_prediction(parts):
 
 
 def test_stereo_pose_localiser_on_the_simulated_rover():
-    from nkauto.cli import _load
+    from nkauto.run.prepare import load_prepared
     from nkauto_sim.rover import SimRover
 
-    prepared = _load(str(ROOT / "missions" / "demo_vision.yaml"))
+    prepared = load_prepared(str(ROOT / "missions" / "demo_vision.yaml"))
     mission = prepared.mission
-    entry = prepared.host.registry("localiser").get("stereo_pose")
-    loc = entry.factory(mission, prepared.options["stereo_pose"], np.random.default_rng(0))
+    loc = prepared.host.registry("localiser").make("stereo_pose",
+                                                   Build("stereo_pose", prepared.options["stereo_pose"], mission))
     rover = SimRover(mission.world)
     for k in range(3):
         fix = loc.fix(rover, rover.time_s)
@@ -134,22 +142,3 @@ def test_stereo_pose_localiser_on_the_simulated_rover():
         rover.set_track_speeds(0.005, 0.004)
         rover.advance(2.0)
     assert rover.ptu != (0.0, 0.0)  # the PTU follows the rover
-
-
-def test_vision_plugin_imports_only_the_public_api():
-    import ast
-
-    import nkauto_vision
-
-    for f in Path(nkauto_vision.__file__).parent.glob("*.py"):
-        for node in ast.walk(ast.parse(f.read_text())):
-            mods = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0 else []
-            for m in mods:
-                assert not m.startswith("nkauto") or m in ("nkauto.api", "nkauto_vision") or \
-                    m.startswith("nkauto_vision."), (f.name, m)
-
-
-def test_cli_core_does_not_import_the_plugin():
-    src = (ROOT / "nkauto" / "vision_cli.py").read_text()
-    assert "nkauto_vision" not in src

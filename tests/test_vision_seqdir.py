@@ -10,7 +10,8 @@ import pytest
 import yaml
 
 from nkauto import camera as cm
-from nkauto import vision_cli as V
+from nkauto.sim import render as sim_render
+from nkauto_vision import bench as V
 from nkauto.cli import main
 
 
@@ -18,10 +19,10 @@ from nkauto.cli import main
 def seqdir(tmp_path_factory):
     root = tmp_path_factory.mktemp("seq") / "seq1"
     rig = cm.stereo_rig()
-    scene = cm.SceneRenderer(V._terrain(1), 0.05, (-10.0, -10.0), [], seed=1)
+    scene = sim_render.SceneRenderer(V._terrain(1), 0.05, (-10.0, -10.0), [], seed=1)
     rng = np.random.default_rng(4)
     sc = V._Scenario(cm, scene, rig, 1.6, rng)
-    frames = cm.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng)
+    frames = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng)
     cm.save_seqdir(cm.SeqData(rig, cm.default_markers(), frames), root)
     return root, sc, frames
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .frames import rot_x, rot_y, rot_z
+from nkauto.camera.frames import rot_x, rot_y, rot_z
 
 #: columns: the SCS axes (x right, y down, z boresight) in the head frame (x boresight, y left, z up)
 R_H_S = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])

@@ -12,8 +12,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .frames import rot_y
-from .pinhole import Camera, intrinsics
+from nkauto.camera.frames import rot_y
+from nkauto.camera.pinhole import Camera, intrinsics
 
 
 @dataclass

@@ -22,11 +22,11 @@ import cv2
 import numpy as np
 import yaml
 
-from ..errors import UserError
-from .frames import is_rotation
-from .pinhole import Camera
-from .render import Frame
-from .rig import Photometry, StereoRig
+from nkauto.errors import UserError
+from nkauto.camera.frames import is_rotation
+from nkauto.camera.pinhole import Camera
+from nkauto.camera.frame import Frame
+from nkauto.camera.rig import Photometry, StereoRig
 
 
 @dataclass

@@ -5,9 +5,9 @@
 - :mod:`.execute`: local process pool, or a Dask cluster;
 - :mod:`.summary`: success per fault kind, recovery times, strategies, tree coverage.
 """
-from .execute import run_campaign
-from .runs import RunSpec, plan_runs, run_one
-from .store import CampaignStore
-from .summary import CampaignSummary, summarise
+from nkauto.campaign.execute import run_campaign
+from nkauto.campaign.runs import RunSpec, plan_runs, run_one
+from nkauto.campaign.store import CampaignStore
+from nkauto.campaign.summary import CampaignSummary, summarise
 
 __all__ = ["CampaignStore", "CampaignSummary", "RunSpec", "plan_runs", "run_campaign", "run_one", "summarise"]

@@ -11,9 +11,9 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Callable
 
-from ..errors import UserError
-from .runs import RunSpec, run_one
-from .store import CampaignStore
+from nkauto.errors import UserError
+from nkauto.campaign.runs import RunSpec, run_one
+from nkauto.campaign.store import CampaignStore
 
 
 def _local(mission: str, faults: str | None, specs: list[RunSpec], workers: int,
@@ -22,7 +22,7 @@ def _local(mission: str, faults: str | None, specs: list[RunSpec], workers: int,
         for spec in specs:
             on_result(run_one(mission, faults, spec))
         return
-    from ..plugin_host import create_host
+    from nkauto.host.host import create_host
 
     create_host()  # import the plugins once here: forked workers inherit them instead of each importing
     with ProcessPoolExecutor(max_workers=workers) as pool:

@@ -78,7 +78,7 @@ def write_campaign_report(summary: CampaignSummary, out_dir: Path, title: str) -
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from ..report import render_value
+    from nkauto.report import render_value
 
     kinds = sorted(summary.per_fault)
     fig = Figure(figsize=(max(5.0, 0.8 * len(kinds) + 2), 3.6), dpi=110)

@@ -1,4 +1,5 @@
-"""Ground (OGCS) algorithms: DEM, travel cost map, ROG, hierarchical A*, PSL, validation, ordering.
-
-Never imports lander, tree, runner or CLI code (see docs/planning.md).
-"""
+"""Ground software (OGCS): calibration of the Imaging Head from terrain images
+(:mod:`.calibration`), the terrain front end (a DEM from the panorama with a terrain-model plugin,
+:mod:`.terrain`) and the planning front end (tours planned on the ground's DEM with a planner
+plugin, :mod:`.planning`). It never imports lander or tree code, and reaches the simulator only to
+validate plans by simulation (through the planner plugin)."""

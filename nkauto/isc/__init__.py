@@ -11,12 +11,12 @@
 
 Nothing here imports py_trees, plugins or the world.
 """
-from .estimate import TrackFactorEstimator, fit_track_factors
-from .hypotheses import CATEGORIES, Evidence, Hypothesis, HypothesisTracker
-from .link import Blackout, Link
-from .model import body_residual, predict_pose
-from .predictor import Predictor, WindowFeatures
-from .propagation import cross_track_growth, severity
+from nkauto.isc.estimate import TrackFactorEstimator, fit_track_factors
+from nkauto.isc.hypotheses import CATEGORIES, Evidence, Hypothesis, HypothesisTracker
+from nkauto.isc.link import Blackout, Link
+from nkauto.isc.model import body_residual, predict_pose
+from nkauto.isc.predictor import Predictor, WindowFeatures
+from nkauto.isc.propagation import cross_track_growth, severity
 
 __all__ = ["CATEGORIES", "Blackout", "Evidence", "Hypothesis", "HypothesisTracker", "Link", "Predictor",
            "TrackFactorEstimator", "WindowFeatures", "body_residual", "cross_track_growth",

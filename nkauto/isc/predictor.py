@@ -21,8 +21,8 @@ from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any
 
-from .estimate import TrackFactorEstimator
-from .model import body_motion, body_residual, predict_pose, wrap
+from nkauto.isc.estimate import TrackFactorEstimator
+from nkauto.isc.model import body_motion, body_residual, predict_pose, wrap
 
 
 @dataclass

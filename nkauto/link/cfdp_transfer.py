@@ -95,7 +95,7 @@ from spacepackets.countdown import Countdown
 from spacepackets.seqcount import SeqCountProvider
 from spacepackets.util import ByteFieldU16
 
-from .clock import Event, SimClock
+from nkauto.link.clock import Event, SimClock
 
 LANDER_ENTITY_ID = 1   # OLCS: CFDP source of downlinked files
 GROUND_ENTITY_ID = 2   # OGCS: CFDP destination
@@ -681,9 +681,9 @@ def run_transfer(data: bytes, delay_s: float = 1200.0, rate_bps: float = 8000.0,
 
     Both directions share delay, loss and blackouts; the uplink rate defaults to the downlink
     rate. The time counts from the put request (t = 0)."""
-    from .endpoints import SpaceLink
-    from .model import LinkConfig
-    from .packets import SPACE_PACKET_HEADER_SIZE
+    from nkauto.link.endpoints import SpaceLink
+    from nkauto.link.model import LinkConfig
+    from nkauto.link.packets import SPACE_PACKET_HEADER_SIZE
 
     down = LinkConfig(delay_s=delay_s, rate_bps=rate_bps, loss=loss, blackouts=tuple(blackouts))
     up = LinkConfig(delay_s=delay_s, rate_bps=uplink_rate_bps or rate_bps, loss=loss,

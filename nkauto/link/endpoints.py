@@ -38,11 +38,11 @@ from spacepackets.ecss.pus_1_verification import (
 )
 from spacepackets.ecss.req_id import RequestId
 
-from ..errors import UserError
-from . import packets as pk
-from .cfdp_transfer import CfdpDest, CfdpParams, CfdpSource, TransferRecord
-from .clock import Event, SimClock
-from .model import LinkConfig, LinkModel
+from nkauto.errors import UserError
+from nkauto.link import packets as pk
+from nkauto.link.cfdp_transfer import CfdpDest, CfdpParams, CfdpSource, TransferRecord
+from nkauto.link.clock import Event, SimClock
+from nkauto.link.model import LinkConfig, LinkModel
 
 ERR_REJECTED = 1  # failure code in PUS 1,8 reports: the lander rejected the compound task
 

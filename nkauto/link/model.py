@@ -24,8 +24,8 @@ from collections import deque
 from dataclasses import asdict, dataclass
 from typing import Callable, Sequence
 
-from ..errors import UserError
-from .clock import SimClock
+from nkauto.errors import UserError
+from nkauto.link.clock import SimClock
 
 MAX_DELAY_S = 1200.0  # 20 minutes: the longest one-way light time the seed allows for
 

@@ -1,10 +1,10 @@
 """Mission files: the format (:mod:`.format`), the loader (:mod:`.loader`), the model (:mod:`.model`)."""
 from __future__ import annotations
 
-from .format import (FORMAT_VERSION, LEVELS, LIBRARY_SPEC, MISSION_SPEC, PARAM_TYPES,
+from nkauto.mission.format import (FORMAT_VERSION, LEVELS, LIBRARY_SPEC, MISSION_SPEC, PARAM_TYPES,
                      faults_json_schema, library_json_schema, mission_json_schema)
-from .loader import load_faults, load_mission
-from .model import (ControlModel, FaultDef, LanderModel, Mission, PlanStep, RockModel,
+from nkauto.mission.loader import load_faults, load_mission
+from nkauto.mission.model import (ControlModel, FaultDef, LanderModel, Mission, PlanStep, RockModel,
                     RoutineDef, RoverModel, SiteModel, SoilPatchModel, StrategyDef, TerrainModel,
                     WorldModel)
 

@@ -12,11 +12,11 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from ..spec import IDENT, Enum, Int, ListOf, MapOf, Num, Obj, OneOf, Raw, Spec, Str, Vec2
-from ..spec import _got, _join
-from ..errors import Mark
-from ..yaml_source import LMap, key_mark_of, mark_of
-from .model import ControlModel, LinkOpsModel, OperationsModel, PanoramaOpsModel, RoverModel, WorldModel
+from nkauto.spec import IDENT, Enum, Int, ListOf, MapOf, Num, Obj, OneOf, Raw, Spec, Str, Vec2
+from nkauto.spec import _got, _join
+from nkauto.errors import Mark
+from nkauto.yaml_source import LMap, key_mark_of, mark_of
+from nkauto.mission.model import ControlModel, LinkOpsModel, OperationsModel, PanoramaOpsModel, RoverModel, WorldModel
 
 __all__ = [
     "FORMAT_VERSION", "LEVELS", "PARAM_TYPES", "MISSION_SPEC", "LIBRARY_SPEC", "FAULTS_SPEC",

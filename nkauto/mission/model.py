@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import Mark
+from nkauto.errors import Mark
 
 
 @dataclass
@@ -59,6 +59,12 @@ class RoverModel:
     clearance_m: float = 0.03  # payload-cab underside above ground
     obstacle_height_m: float = 0.08  # rocks taller than this block the tracks
     tip_limit_rad: float = 0.61  # ~35 deg roll or pitch
+
+    @property
+    def max_drive_slope_rad(self) -> float:
+        """The steepest slope the rover is sent up or across: its tip limit less a 10 degree
+        margin, at most 30 degrees (the planner's red limit, qualification's worst slope)."""
+        return min(math.radians(30.0), self.tip_limit_rad - math.radians(10.0))
 
 
 @dataclass

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
-from ..errors import UserError
+from nkauto.errors import UserError
 
 SITE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")  # as nkauto/mission/format.py's _NAME
 POSITION_DECIMALS = 3  # sites are written to the millimetre
@@ -140,7 +140,7 @@ def split_comment(line: str) -> tuple[str, str]:
 def _metres(v: Any) -> float:
     """A coordinate as written: a number (metres) or a length quantity such as ``"30 cm"``."""
     if isinstance(v, str):
-        from ..spec import parse_quantity
+        from nkauto.spec import parse_quantity
 
         return float(parse_quantity(v.strip(), "length")[0])
     return float(v)
@@ -385,9 +385,9 @@ def render(text: str, sites: list[SiteEdit], display: str = "mission") -> tuple[
 def project_validate(path: Path) -> None:
     """What ``nkauto validate`` checks: the loader, then the plan and options against the
     installed plugins (a removed site still named in the plan fails here)."""
-    from ..mission import load_mission
-    from ..plugin_host import create_host
-    from ..runner import prepare
+    from nkauto.mission import load_mission
+    from nkauto.host.host import create_host
+    from nkauto.run.prepare import prepare
 
     prepare(load_mission(path), create_host())
 

@@ -28,9 +28,9 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
-from ..errors import UserError
-from . import editor
-from .page import PAGE_HTML
+from nkauto.errors import UserError
+from nkauto.mission_ui import editor
+from nkauto.mission_ui.page import PAGE_HTML
 
 MAX_BODY = 1 << 20
 REFERENCES_NOTE = ("the mission format has no 'references:' field; the points of reference shown are the "
@@ -63,7 +63,7 @@ class Session:
     use, it holds the travel cost map) and the rendered map images."""
 
     def __init__(self, path: str | Path, plan_enabled: bool = True):
-        from ..mission import load_mission
+        from nkauto.mission import load_mission
 
         self.path = Path(path)
         if not self.path.is_file():
@@ -82,7 +82,7 @@ class Session:
 
     def refresh(self) -> None:
         """Reload the mission if its file changed (a save, or an edit elsewhere)."""
-        from ..mission import load_mission
+        from nkauto.mission import load_mission
 
         version = self._file_version()
         if version == self.version:
@@ -99,21 +99,22 @@ class Session:
     def planner(self):
         with self._lock:
             if self._planner is None:
-                from .planning import make_planner
+                from nkauto.host import create_host
+                from nkauto.mission_ui.planning import make_planner
 
-                self._planner = make_planner(self.mission.world)
+                self._planner = make_planner(self.mission, create_host())
             return self._planner
 
     def _texture_grid(self):
         if self._texture is None:
-            from ..camera.render import SceneRenderer
+            from nkauto.sim.render import SceneRenderer
 
             t = self.mission.world.terrain
             self._texture = SceneRenderer(t.heights, t.resolution_m, t.origin_m, (), seed=self.mission.seed).texture
         return self._texture
 
     def map_size(self) -> tuple[int, int]:
-        from .terrain import image_size
+        from nkauto.mission_ui.terrain import image_size
 
         t = self.mission.world.terrain
         return image_size(t.heights.shape, t.resolution_m)
@@ -125,14 +126,14 @@ class Session:
         return [float(ox), float(ox + (nx - 1) * t.resolution_m), float(oy), float(oy + (ny - 1) * t.resolution_m)]
 
     def terrain_png(self, rog: bool = True, texture: bool = True) -> bytes:
-        from .terrain import png_bytes, render_map
+        from nkauto.mission_ui.terrain import png_bytes, render_map
 
         k = (rog, texture)
         if k not in self._png:
             planner = self.planner
             tex = self._texture_grid() if texture else None
             # the DEM is resampled to at most 5 cm; the texture and extent are the terrain's
-            self._png[k] = png_bytes(render_map(planner.dem, planner.tcm.rog if rog else None, self.map_size(), tex))
+            self._png[k] = png_bytes(render_map(planner.dem, planner.zone_map() if rog else None, self.map_size(), tex))
         return self._png[k]
 
     # -- JSON views -----------------------------------------------------------------------------
@@ -170,7 +171,7 @@ class Session:
         }
 
     def zones(self, payload: Any) -> dict[str, Any]:
-        from .planning import zones
+        from nkauto.mission_ui.planning import zones
 
         pts = payload.get("points") if isinstance(payload, dict) else None
         if not isinstance(pts, list) or not all(
@@ -180,12 +181,12 @@ class Session:
         return {"zones": zones(self.planner, pts)}
 
     def plan(self, payload: Any) -> dict[str, Any]:
-        from .planning import plan_ring
+        from nkauto.mission_ui.planning import plan_ring
 
         if not self.plan_enabled:
             raise UserError("planning is off (started with --no-plan)")
         sites = editor.check_sites(payload.get("sites") if isinstance(payload, dict) else None)
-        return plan_ring(self.planner, self.mission.world, sites)
+        return plan_ring(self.planner, self.mission, sites)
 
     def save(self, payload: Any) -> dict[str, Any]:
         """Write the sites; raises UserError (bad request) or _Invalid (the edit does not validate)."""

@@ -5,6 +5,6 @@ the ring, qualifies and uplinks the compound task, the lander executes it autono
 telemetry comes down and the ISC's operator request crosses the link, and the run's telemetry
 file goes down at the end of the sol. See docs/operations.md.
 """
-from .scenario import SolOps, SolResult, summary_lines
+from nkauto.ops.scenario import SolOps, SolResult, summary_lines
 
 __all__ = ["SolOps", "SolResult", "summary_lines"]

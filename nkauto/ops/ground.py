@@ -21,6 +21,8 @@ from typing import Any, Callable
 import numpy as np
 import yaml
 
+from nkauto.ground.terrain import complete_dem, terrain_model
+
 
 @dataclass
 class LegPlan:
@@ -55,9 +57,11 @@ class GroundProducts:
 class GroundStation:
     """The OGCS for one sol of a mission (``mission.operations`` set)."""
 
-    def __init__(self, mission: Any, host: Any, seed: int, progress: Callable[[str], None] | None = None):
+    def __init__(self, mission: Any, host: Any, seed: int, progress: Callable[[str], None] | None = None,
+                 options: dict[str, dict[str, Any]] | None = None):
         self.mission = mission
         self.host = host
+        self.options = options or {}  # the checked plugin options (Prepared.options)
         self.seed = seed
         self.ops = mission.operations
         self.progress = progress or (lambda msg: None)
@@ -66,8 +70,8 @@ class GroundStation:
     # -- calibration and terrain ---------------------------------------------------------------
     def calibrate(self, pano: Any, out_dir: Path | None) -> tuple[Any, Any, str]:
         """(rig, ptu, how): the head calibrated from the terrain images, or the nominal head."""
-        from ..ground.calib_ptu import calibrate_head
-        from ..ground.panorama import save_calibration
+        from nkauto.ground.calibration.head import calibrate_head
+        from nkauto.camera.panorama import save_calibration
 
         try:
             cal = calibrate_head(pano, seed=self.seed)
@@ -86,15 +90,13 @@ class GroundStation:
     def build_dem(self, pano: Any, rig: Any, ptu: Any) -> tuple[Any, str, str]:
         """(dem, path, note): the DEM from the panorama with the chosen terrain model, or the
         simulated world's true DEM when that is asked for or the terrain model fails."""
-        from ..ground.dem import dem_from_world
+        from nkauto.terrain.dem import dem_from_world
 
         res = self.ops.terrain_resolution_m
         method = self.ops.terrain_method
         if method != "true_dem":
             try:
-                model, via = terrain_model(self.host, method)
-                if via:
-                    self.notes.append(via)
+                model = terrain_model(self.host, method)
                 result = model.build(pano, rig, ptu, res, texture=False)
                 dem = result.dem
                 seen = float(np.isfinite(dem.heights).mean())
@@ -102,7 +104,7 @@ class GroundStation:
                     raise ValueError("no cell of the DEM was seen")
                 x0, x1, y0, y1 = dem.extent
                 return dem, f"panorama ({method})", (
-                    f"DEM: from the panorama ({method}{', core class' if via else ''}), "
+                    f"DEM: from the panorama ({method}), "
                     f"{dem.shape[1]} x {dem.shape[0]} cells of "
                     f"{res * 100:g} cm over x {x0:.1f}..{x1:.1f} m, y {y0:.1f}..{y1:.1f} m, coverage {100 * seen:.1f} %")
             except Exception as exc:  # noqa: BLE001 - the issue allows the true DEM as the fallback
@@ -113,71 +115,37 @@ class GroundStation:
         dem = dem_from_world(self.mission.world, res)
         return dem, "true_dem", "DEM: true DEM (operations.terrain.method: true_dem)"
 
-    def _complete_dem(self, dem: Any) -> Any:
-        """What the ground knows besides the images: the lander (keep-out), the Imaging Head on
-        it, the tether anchor and budget."""
-        w = self.mission.world
-        lx, ly = w.lander.position_m
-        ny, nx = dem.shape
-        jj, ii = np.ogrid[0:ny, 0:nx]
-        dem.keepout = np.hypot(dem.origin[0] + ii * dem.resolution - lx,
-                               dem.origin[1] + jj * dem.resolution - ly) <= w.lander.radius_m
-        if dem.imaging_head is None:
-            dem.imaging_head = (float(lx), float(ly), float(w.imaging_head_height_m))
-        dem.tether_anchor = tuple(map(float, w.lander.tether_anchor_m))
-        dem.tether_budget_m = float(w.tether_budget_m)
-        return dem
-
     # -- planning ------------------------------------------------------------------------------
     def plan_ring(self, dem: Any, sites: list[str]) -> tuple[list[str], dict[str, str], list[LegPlan]]:
         """Order ``sites`` around the lander and plan each leg on ``dem`` (validated by
-        simulation on a world made from the DEM) under the tether budget."""
-        from ..ground.dem import world_model_from_dem
-        from ..ground.ordering import Site, order_sites
-        from ..ground.planner import GroundPlanner, PlannerOptions
-        from ..ground.tcm import TCMConfig
+        simulation on a world made from the DEM) under the tether budget, with the mission's
+        planner (:func:`nkauto.ground.planning.terrain_planner`)."""
+        from nkauto.ground.planning import terrain_planner
+        from nkauto.terrain.dem import world_model_from_dem
+        from nkauto.types import TourSite
 
         w = self.mission.world
         world = world_model_from_dem(dem, w.rover)
-        gp = GroundPlanner(dem, TCMConfig.from_rover(w.rover), PlannerOptions(escape_start_m=0.15), world)
-        sx, sy = departure_point(gp, *w.rover.start_position_m)
+        legs_planner = terrain_planner(self.host, self.mission, self.options).on_terrain(
+            dem, world, escape_start_m=0.15)
+        sx, sy = legs_planner.departure_point(*w.rover.start_position_m)
         if (sx, sy) != tuple(w.rover.start_position_m):
             self.notes.append(f"the rover's start {tuple(w.rover.start_position_m)} is not free on the DEM (unseen "
                               f"ground beside it): the first leg is planned from ({sx:.2f}, {sy:.2f})")
-        heading = {(round(sx, 6), round(sy, 6)): w.rover.start_heading_rad}
-        plans: dict[tuple, Any] = {}
-        used = [float(math.hypot(sx - w.lander.tether_anchor_m[0], sy - w.lander.tether_anchor_m[1]))]
-
-        def leg(a: tuple[float, float], b: tuple[float, float]) -> float:
-            key = (round(a[0], 6), round(a[1], 6), round(b[0], 6), round(b[1], 6))
-            if key not in plans:
-                h = heading.get((round(a[0], 6), round(a[1], 6)), math.atan2(b[1] - a[1], b[0] - a[0]))
-                plans[key] = gp.plan((a[0], a[1], h), (b[0], b[1]), tether_used_m=used[0])
-            r = plans[key]
-            return r.tether_m if r.ok else math.inf
-
+        used = float(math.hypot(sx - w.lander.tether_anchor_m[0], sy - w.lander.tether_anchor_m[1]))
         ms = self.mission.sites
-        cand = [Site(n, ms[n].position_m[0], ms[n].position_m[1], ms[n].priority) for n in sites]
-        # the order and the tether: legs are planned as the ordering walks round the lander
-        result = order_sites(cand, (sx, sy), tuple(w.lander.position_m), w.tether_budget_m - used[0],
-                             leg_tether=leg)
-        legs: list[LegPlan] = []
-        pos, name = (sx, sy), "start"
-        for n in result.order:
-            b = (ms[n].position_m[0], ms[n].position_m[1])
-            r = plans[(round(pos[0], 6), round(pos[1], 6), round(b[0], 6), round(b[1], 6))]
-            legs.append(LegPlan(name, n, r.status, r.length_m, [tuple(map(float, p)) for p in r.waypoints]))
-            if r.waypoints:
-                heading[(round(b[0], 6), round(b[1], 6))] = r.waypoints[-1][2]
-            pos, name = b, n
-        skipped = dict(result.reasons)
-        return result.order, skipped, legs
+        cand = [TourSite(n, ms[n].position_m[0], ms[n].position_m[1], ms[n].priority) for n in sites]
+        tour = legs_planner.plan_tour(cand, (sx, sy, w.rover.start_heading_rad), tuple(w.lander.position_m),
+                                      w.tether_budget_m, tether_used_m=used)
+        legs = [LegPlan(lg.frm, lg.to, lg.plan.status, float(lg.plan.info.get("length_m", lg.plan.length_m)),
+                        [tuple(map(float, p)) for p in lg.plan.waypoints]) for lg in tour.legs]
+        return tour.order, dict(tour.reasons), legs
 
     # -- qualification and the uplink ------------------------------------------------------------
     def qualify(self) -> tuple[dict[str, Any], list[str]]:
         """Qualify the mission's routines (standing records are reused), save the records, and
         return (summary, compound tasks of the plan that are NOT qualified)."""
-        from ..qualify import qualify_mission, save_records, uplink_check
+        from nkauto.qualify import qualify_mission, save_records, uplink_check
 
         t0 = time.perf_counter()
         shown: set[str] = set()
@@ -214,8 +182,8 @@ class GroundStation:
 
     def process(self, pano_dir: Path, out_dir: Path | None) -> GroundProducts:
         """The whole ground pass over a downlinked panorama."""
-        from ..ground.panorama import load_panorama
-        from ..qualify import load_records
+        from nkauto.camera.panorama import load_panorama
+        from nkauto.qualify import load_records
 
         p = GroundProducts()
         t = time.perf_counter()
@@ -226,12 +194,12 @@ class GroundStation:
         self.progress(f"    head: {p.calibration}")
         t = time.perf_counter()
         dem, p.dem_path, p.dem_note = self.build_dem(pano, rig, ptu)
-        p.dem = self._complete_dem(dem)
+        p.dem = complete_dem(dem, self.mission.world)
         p.coverage = float(np.isfinite(p.dem.heights).mean())
         p.timings_s["dem"] = time.perf_counter() - t
         self.progress(f"    {p.dem_note}")
         if out_dir is not None:
-            from ..ground.dem import save_dem
+            from nkauto.terrain.dem import save_dem
 
             save_dem(p.dem, out_dir / "DEM.yaml")
         t = time.perf_counter()
@@ -265,26 +233,8 @@ class GroundStation:
         return p
 
 
-def departure_point(gp: Any, x: float, y: float, radius_m: float = 0.5) -> tuple[float, float]:
-    """(x, y) itself when the planner accepts it as a start, else the nearest cell within
-    ``radius_m`` that it accepts (the rover starts next to the lander, where the panorama's
-    near edge and the red band round unseen ground may cover it)."""
-    if gp.check_point(x, y, "start") is None:
-        return float(x), float(y)
-    j0, i0 = gp.cell(x, y)
-    r = int(math.ceil(radius_m / gp.res))
-    best = None
-    for j in range(j0 - r, j0 + r + 1):
-        for i in range(i0 - r, i0 + r + 1):
-            px, py = gp.xy(j, i)
-            d = math.hypot(px - x, py - y)
-            if d <= radius_m and (best is None or d < best[0]) and gp.check_point(px, py, "start") is None:
-                best = (d, px, py)
-    return (float(x), float(y)) if best is None else (float(best[1]), float(best[2]))
-
-
 def _plain(value: Any) -> Any:
-    from ..yaml_source import plain
+    from nkauto.yaml_source import plain
 
     return plain(value)
 
@@ -298,38 +248,14 @@ def _step_sites(step: Any) -> list[str]:
     return []
 
 
-def _core_models() -> dict[str, Any]:
-    """The terrain models of nkauto's ground package, by name (what the built-in plugin
-    ``nkauto_terrain`` registers); used when the registry does not offer them."""
-    try:
-        from ..ground.dem_build import SeedTerrainModel, SgbmGridTerrainModel, terrain_options
-    except ImportError:  # pragma: no cover - a ground package without terrain models
-        return {}
-    return {cls.name: (lambda o=None, cls=cls: cls(terrain_options(o))) for cls in (SeedTerrainModel,
-                                                                                  SgbmGridTerrainModel)}
-
-
-def terrain_model(host: Any, method: str) -> tuple[Any, str]:
-    """(model, note): the named terrain model from the plugin registry "terrain model", else
-    nkauto's own class of that name (the note says so)."""
-    reg = host.registry("terrain model")
-    if method in reg.names():
-        return reg.get(method).factory({}), ""
-    core = _core_models()
-    if method in core:
-        return core[method](), (f"terrain model '{method}' is not in the plugin registry (is the nkauto_terrain "
-                                "plugin registered?): nkauto.ground.dem_build's class of that name used directly")
-    raise KeyError(method)
-
-
 def check_terrain_method(mission: Any, host: Any) -> None:
     """A located error when ``operations.terrain.method`` names no terrain model."""
-    from ..errors import MissionError
+    from nkauto.errors import MissionError
 
     ops = mission.operations
     if ops.terrain_method == "true_dem":
         return
-    names = sorted(set(host.registry("terrain model").names()) | set(_core_models()))
+    names = host.registry("terrain model").names()
     if ops.terrain_method not in names:
         raise MissionError(f"operations.terrain.method: unknown terrain model '{ops.terrain_method}' "
                            f"(known: {', '.join(['true_dem', *names])})", ops.method_mark)

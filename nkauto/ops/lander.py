@@ -26,7 +26,7 @@ import numpy as np
 
 def render_heights(world: Any, resolution_m: float) -> Any:
     """The heights the cameras see: the terrain with the rocks raised (``dem_from_world``)."""
-    from ..ground.dem import dem_from_world
+    from nkauto.terrain.dem import dem_from_world
 
     return dem_from_world(world, min(resolution_m, world.terrain.resolution_m))
 
@@ -34,18 +34,19 @@ def render_heights(world: Any, resolution_m: float) -> Any:
 def acquire_panorama(mission: Any, seed: int, directory: Path) -> tuple[Any, dict[str, Any]]:
     """Render the sol's panorama with a head disturbed by landing and save it (no truth file).
     Returns (panorama, truth) where truth holds the disturbed rig and PTU for the report."""
-    from ..ground import panorama as pn
+    from nkauto.camera import panorama as pn
+    from nkauto.sim import panorama as sim_pn
 
     ops = mission.operations.panorama
     w = mission.world
     W, H = ops.image_px
-    f_px = pn.PANO_F_PX * W / pn.PANO_IMAGE_SIZE[0]  # same field of view at any image size
-    rig_true, ptu_true, rig_nominal = pn.perturbed_rig_and_ptu(seed, f_px=f_px, image_size=(W, H))
+    f_px = sim_pn.PANO_F_PX * W / sim_pn.PANO_IMAGE_SIZE[0]  # same field of view at any image size
+    rig_true, ptu_true, rig_nominal = sim_pn.perturbed_rig_and_ptu(seed, f_px=f_px, image_size=(W, H))
     dem = render_heights(w, 0.05)
     lx, ly = w.lander.position_m
     j, i = dem.cell(lx, ly)
     head = (float(lx), float(ly), float(dem.heights[j, i]) + float(w.imaging_head_height_m))
-    pano = pn.acquire_panorama(
+    pano = sim_pn.acquire_panorama(
         dem.heights.astype(np.float32), dem.resolution, dem.origin, rings=ops.rings, segments=ops.segments,
         pan_start_deg=math.degrees(ops.pan_start_rad), pan_step_deg=math.degrees(ops.pan_step_rad),
         tilt_deg=[math.degrees(t) for t in ops.tilt_rad], head_position_m=head, rig_true=rig_true,
@@ -88,8 +89,8 @@ def parse_compound_task(text: str, mission: Any) -> dict[str, Any]:
 
 def mission_for_task(mission: Any, doc: dict[str, Any]) -> Any:
     """The on-board mission with the uplinked plan (one compound-task call)."""
-    from ..mission.model import PlanStep
-    from ..yaml_source import load_yaml_text
+    from nkauto.mission.model import PlanStep
+    from nkauto.yaml_source import load_yaml_text
 
     args = load_yaml_text(_dump({"args": doc.get("args") or {}}), "<uplinked compound task>")["args"]
     return dataclasses.replace(mission, plan=[PlanStep(doc["routine"], args, None)])
@@ -111,7 +112,7 @@ class SpaceLinkAsk:
         self.exchanges: list[Any] = []
 
     def ask(self, request: dict) -> Any:
-        from ..fault_schedule import jsonable
+        from nkauto.run.fault_schedule import jsonable
 
         ex = self.bridge.ask(_json_plain(jsonable(dict(request))))
         self.exchanges.append(ex)
@@ -149,7 +150,7 @@ class UplinkedPaths:
         self.onboard_plans = 0
 
     def plan(self, start: Any, goal_xy: Any, mission: Any) -> Any:
-        from ..types import PathPlan
+        from nkauto.types import PathPlan
 
         name = next((n for n in self.paths if math.hypot(self.sites[n].position_m[0] - goal_xy[0],
                                                          self.sites[n].position_m[1] - goal_xy[1]) < 0.01), None)
@@ -172,7 +173,7 @@ class Execution:
     def __init__(self, prepared: Any, link: Any, bridge: Any, ledger: Any, t0_s: float, seed: int,
                  housekeeping_s: float, telemetry: Any = None, on_tick: Callable[[Any], None] | None = None,
                  paths: dict[str, list] | None = None):
-        from ..runner import DryRun
+        from nkauto.run.dry_run import DryRun
 
         self.link, self.bridge, self.ledger = link, bridge, ledger
         self.t0_s = float(t0_s)
@@ -229,9 +230,9 @@ class Execution:
             self.events_sent += 1
 
     def housekeeping(self, ctx: Any) -> None:
-        import py_trees
+        from nkauto.contract.keys import FIX_KEY
 
-        fix = py_trees.blackboard.Blackboard.storage.get("/nav/fix")
+        fix = ctx.blackboard.get(FIX_KEY)
         st = ctx.rover.wrapped.status() if hasattr(ctx.rover, "wrapped") else {}
         values = {"type": "housekeeping", "t_mars_s": round(self.mars_time(ctx.t_s), 3), "t_run_s": round(ctx.t_s, 3),
                   "sites_reached": len(ctx.sites_reached),

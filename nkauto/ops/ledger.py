@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections import Counter
 from typing import Any
 
-from ..link import packets as pk
+from nkauto.link import packets as pk
 
 #: traffic kinds by (direction, PUS service)
 _PUS_KINDS = {

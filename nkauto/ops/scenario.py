@@ -24,10 +24,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from ..errors import UserError
-from .ground import GroundStation, check_terrain_method
-from .ledger import LinkLedger
-from .timeline import TimelineEntry, category_of, plot_timeline
+from nkauto.errors import UserError
+from nkauto.ops.ground import GroundStation, check_terrain_method
+from nkauto.ops.ledger import LinkLedger
+from nkauto.ops.timeline import TimelineEntry, category_of, plot_timeline
 
 #: safety limit on waiting for the link, in round trips beyond the ideal transfer time
 _WAIT_ROUND_TRIPS = 12
@@ -86,8 +86,8 @@ class SolOps:
     # ------------------------------------------------------------------------------------------
     def run(self, report: Any = None) -> SolResult:
         """Run the sol; ``report`` is a :class:`~nkauto.outputs.ReportDir` (or None)."""
-        from ..link.endpoints import RunBridge, SpaceLink
-        from ..link.model import LinkConfig
+        from nkauto.link.endpoints import RunBridge, SpaceLink
+        from nkauto.link.model import LinkConfig
 
         wall0 = time.perf_counter()
         lk = self.ops.link
@@ -134,7 +134,9 @@ class SolOps:
         ctx = getattr(getattr(self, "execution", None), "run", None)
         ctx = getattr(ctx, "ctx", None)
         if request.get("hypothesis") == "ptu_offset" and ctx is not None:
-            residual = ctx.ptu_offset_rad + ctx.isc.adapt.fix_rotation_rad
+            injected = sum(getattr(f, "offset_rad", 0.0) for f in ctx.faults.active_faults("ptu_offset")) \
+                if ctx.faults is not None else 0.0
+            residual = injected + ctx.isc.adapt.fix_rotation_rad
             if abs(residual) > math.radians(0.05):
                 return {"action": "apply_fix_rotation", "angle_rad": float(residual),
                         "onboard_estimate_rad": (request.get("estimate") or {}).get("angle_rad")}
@@ -169,10 +171,10 @@ class SolOps:
         return {"ok": ok, "records": got, "bytes": size}
 
     def _sol(self, link: Any, report: Any, wall0: float) -> SolResult:
-        from ..outputs import write_run_report
-        from ..report import TelemetryWriter
-        from ..runner import prepare
-        from .lander import Execution, acquire_panorama, compress_to, mission_for_task, parse_compound_task
+        from nkauto.run.outputs import write_run_report
+        from nkauto.report import TelemetryWriter
+        from nkauto.run.prepare import prepare
+        from nkauto.ops.lander import Execution, acquire_panorama, compress_to, mission_for_task, parse_compound_task
 
         m, ops = self.mission, self.ops
         summary: dict[str, Any] = {"mission": m.name, "seed": self.seed,
@@ -389,7 +391,7 @@ class SolOps:
         summary["timeline"] = [e.as_dict() for e in sorted(self.timeline, key=lambda e: (e.ground_s or 0.0))]
         summary["phases"] = [{"phase": n, "start_s": round(a, 3), "end_s": round(b, 3)} for n, a, b in self.phases]
         if report is not None:
-            from ..outputs import _json_default
+            from nkauto.run.outputs import _json_default
 
             report.path("summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
             plot_timeline(self.timeline, self.phases, report.path("timeline.png"),
@@ -406,8 +408,8 @@ def _head_errors(pano: Any, truth: dict[str, Any], head: tuple[Any, Any] | None)
     only: the ground never sees the truth)."""
     import numpy as np
 
-    from ..ground.calib_relative import angle_deg
-    from ..ground.panorama import camera_pose_world
+    from nkauto.ground.calibration.relative import angle_deg
+    from nkauto.camera.panorama import camera_pose_world
 
     out = {}
     for name, (rig, ptu) in (("nominal", (pano.rig, pano.ptu)), ("calibrated", head or (None, None))):
@@ -427,7 +429,7 @@ def _dem_errors(dem: Any, world: Any) -> dict[str, Any]:
     cells the DEM has (simulation only)."""
     import numpy as np
 
-    from .lander import render_heights
+    from nkauto.ops.lander import render_heights
 
     truth = render_heights(world, 0.05)
     fin = np.isfinite(dem.heights)

@@ -5,8 +5,8 @@ world and writes a record per routine (:mod:`.records`); a routine's record stan
 (:mod:`.graph`: its definition, the routines it calls, the leaf plugins' versions) is unchanged.
 The space link asks :func:`uplink_check` before it sends a compound task. See docs/qualification.md.
 """
-from .graph import RoutineGraph
-from .records import load_records, records_path, save_records, stale_routines, uplink_check
+from nkauto.qualify.graph import RoutineGraph
+from nkauto.qualify.records import load_records, records_path, save_records, stale_routines, uplink_check
 
 __all__ = ["RoutineGraph", "load_records", "records_path", "save_records", "stale_routines", "uplink_check",
            "qualify_mission"]
@@ -14,6 +14,6 @@ __all__ = ["RoutineGraph", "load_records", "records_path", "save_records", "stal
 
 def qualify_mission(*args, **kwargs):
     """See :func:`nkauto.qualify.run.qualify_mission` (imported lazily: it pulls in the runner)."""
-    from .run import qualify_mission as run
+    from nkauto.qualify.run import qualify_mission as run
 
     return run(*args, **kwargs)

@@ -23,9 +23,9 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
-from .. import __version__, levels
-from ..tree.builder import COMPOSITES, DECORATORS
-from ..yaml_source import plain
+from nkauto import __version__, levels
+from nkauto.tree.builder import COMPOSITES, DECORATORS
+from nkauto.yaml_source import plain
 
 
 def canonical(value: Any) -> str:

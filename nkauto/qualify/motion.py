@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from ..tree.builder import COMPOSITES, DECORATORS
+from nkauto.tree.builder import COMPOSITES, DECORATORS
 
 #: leaves that move the rover in a way this module does not predict
 UNPREDICTED = {"set_tracks", "face_segment_end", "track_segment", "back_off", "wiggle"}

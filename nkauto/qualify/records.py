@@ -17,8 +17,8 @@ from typing import Any
 
 import yaml
 
-from ..errors import UserError
-from .graph import RoutineGraph
+from nkauto.errors import UserError
+from nkauto.qualify.graph import RoutineGraph
 
 FORMAT = 1
 RECORD_DIR = ".qualification"
@@ -31,7 +31,7 @@ def _host(host: Any = None) -> Any:
     if host is not None:
         return host
     if _HOST is None:
-        from ..plugin_host import create_host
+        from nkauto.host.host import create_host
 
         _HOST = create_host()
     return _HOST
@@ -105,7 +105,7 @@ def standing(graph: RoutineGraph, records: dict[str, Any], context: str | None) 
 
 def stale_routines(mission_model: Any, records: dict[str, Any], host: Any = None) -> list[str]:
     """The routines of ``mission_model`` whose qualification does not stand, bottom up."""
-    from .scenarios import context_digest
+    from nkauto.qualify.scenarios import context_digest
 
     graph = RoutineGraph(mission_model, _host(host))
     why = standing(graph, records, context_digest(mission_model))

@@ -14,13 +14,14 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
 
-from .. import __version__
-from ..errors import UserError
-from ..runner import DryRun, prepare
-from .graph import RoutineGraph
-from .motion import expected_motion
-from .records import FORMAT, load_records, standing
-from .scenarios import (DESCRIPTIONS, SCENARIOS, SUITE_VERSION, bench_mission, context_digest,
+from nkauto import __version__
+from nkauto.errors import UserError
+from nkauto.run.dry_run import DryRun
+from nkauto.run.prepare import prepare
+from nkauto.qualify.graph import RoutineGraph
+from nkauto.qualify.motion import expected_motion
+from nkauto.qualify.records import FORMAT, load_records, standing
+from nkauto.qualify.scenarios import (DESCRIPTIONS, SCENARIOS, SUITE_VERSION, bench_mission, context_digest,
                         generated_terrain, judge, load_test_terrain, loosest_soil, steepest_slope_rad,
                         farthest_range_m, terrain_digest, Watch)
 
@@ -53,8 +54,8 @@ def _worker_run(mission_path: str, terrain_path: str | None, seed: int, name: st
     """One scenario in a worker process: the mission is loaded (and checked) once per process."""
     key = (mission_path, terrain_path, seed)
     if _WORKER.get("key") != key:
-        from ..mission import load_mission
-        from ..plugin_host import create_host
+        from nkauto.mission import load_mission
+        from nkauto.host.host import create_host
 
         host = create_host()
         mission = prepare(load_mission(Path(mission_path)), host).mission

@@ -37,10 +37,10 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import UserError
-from ..mission.model import (FaultDef, Mission, PlanStep, RockModel, RoutineDef, SiteModel,
+from nkauto.errors import UserError
+from nkauto.mission.model import (FaultDef, Mission, PlanStep, RockModel, RoutineDef, SiteModel,
                              SoilPatchModel, TerrainModel)
-from .graph import _sha
+from nkauto.qualify.graph import _sha
 
 #: the qualification suite's version: a record made by another suite is re-run by ``qualify``
 SUITE_VERSION = 1
@@ -92,9 +92,7 @@ def loosest_soil(mission: Mission) -> SoilPatchModel:
 
 def steepest_slope_rad(mission: Mission) -> float:
     """The steepest slope the ground planner lets this rover drive, less a margin."""
-    from ..ground.tcm import TCMConfig
-
-    limit = TCMConfig.from_rover(mission.world.rover).max_slope_deg
+    limit = math.degrees(mission.world.rover.max_drive_slope_rad)
     return math.radians(max(0.0, limit - SLOPE_MARGIN_DEG))
 
 
@@ -147,7 +145,7 @@ def load_test_terrain(path: str | Path, mission: Mission) -> TerrainModel:
         ny, nx = h.shape
         lx, ly = mission.world.lander.position_m
         return TerrainModel(h.astype(float), res, (lx - (nx - 1) * res / 2, ly - (ny - 1) * res / 2))
-    from ..ground.dem import load_dem
+    from nkauto.terrain.dem import load_dem
 
     dem = load_dem(p)
     heights = np.nan_to_num(dem.heights, nan=float(np.nanmean(dem.heights)))
@@ -156,7 +154,7 @@ def load_test_terrain(path: str | Path, mission: Mission) -> TerrainModel:
 
 def generated_terrain(mission: Mission, seed: int) -> TerrainModel:
     """A seeded gently rolling test terrain (2 cm relief) that covers the lander and every course."""
-    from ..mission.loader import _generate_terrain
+    from nkauto.mission.loader import _generate_terrain
 
     far, _ = farthest_range_m(mission)
     sx, sy = mission.world.rover.start_position_m

@@ -6,9 +6,9 @@ See ``docs/reports.md`` for the files and their contents.
 """
 from __future__ import annotations
 
-from .html import Html, render_value, write_report_html
-from .plots import plot_trajectory
-from .telemetry import (
+from nkauto.report.html import Html, render_value, write_report_html
+from nkauto.report.plots import plot_trajectory
+from nkauto.report.telemetry import (
     TICK_COLUMNS,
     TelemetryWriter,
     read_events,
@@ -16,7 +16,7 @@ from .telemetry import (
     read_ticks,
     read_transitions,
 )
-from .tree_render import (
+from nkauto.report.tree_render import (
     LEVEL_COLOURS,
     STATUS_COLOURS,
     diff_statuses,

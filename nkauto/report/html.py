@@ -13,8 +13,8 @@ import math
 import os
 from typing import Any, Iterable, Mapping, Sequence
 
-from ._files import temp_sibling
-from .tree_render import STATUSES, STATUS_COLOURS, _Layout, _norm_status, tree_to_text
+from nkauto.report._files import temp_sibling
+from nkauto.report.tree_render import STATUSES, STATUS_COLOURS, _Layout, _norm_status, tree_to_text
 
 __all__ = ["Html", "write_report_html", "render_value"]
 

@@ -27,7 +27,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ._files import temp_sibling
+from nkauto.report._files import temp_sibling
 
 __all__ = [
     "TICK_COLUMNS",

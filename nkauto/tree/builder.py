@@ -19,13 +19,18 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import py_trees
 
-from .. import levels, spec
-from ..errors import Mark, MissionError, did_you_mean
-from ..registry import Registry
-from .context import RunContext
-from .nodes import ForEachSegment, Recovery, SimTimeout, StrategyGuard, StrategyPool
+from nkauto import levels, spec
+from nkauto.errors import Mark, MissionError, did_you_mean
+from nkauto.spec import check_args
+from nkauto.yaml_source import key_mark_of, mark_of
+from nkauto.host.registry import Registry
+from nkauto.contract.build import Build
+from nkauto.tree.blackboard import RunBlackboard
+from nkauto.tree.context import RunContext
+from nkauto.tree.nodes import ForEachSegment, Recovery, SimTimeout, StrategyGuard, StrategyPool
 
 COMPOSITES = ("sequence", "selector", "parallel")
 DECORATORS = ("retry", "repeat", "inverter", "timeout", "with_recovery", "for_each_segment", "for_each")
@@ -50,22 +55,6 @@ PARAM_TYPES: dict[str, Any] = {
 }
 
 STRATEGY_LEVEL = "task"  # ISC strategy trees may use what a task may use
-
-
-def _mark(container: Any, key: Any = None) -> Mark | None:
-    if key is not None:
-        marks = getattr(container, "value_marks", None) or getattr(container, "item_marks", None)
-        if marks is not None:
-            try:
-                return marks[key]
-            except (KeyError, IndexError):
-                pass
-    return getattr(container, "mark", None)
-
-
-def _key_mark(container: Any, key: Any) -> Mark | None:
-    marks = getattr(container, "key_marks", None)
-    return marks.get(key, _mark(container)) if marks else _mark(container)
 
 
 @dataclass
@@ -94,6 +83,7 @@ class TreeBuilder:
         self.strategies = strategies
         self.hypotheses = hypotheses
         self.ctx = ctx
+        self.blackboard = ctx.blackboard if ctx is not None else RunBlackboard()
         self.sites_used: list[str] = []  # sites named by leaves of the built tree, in order
         self._collect_sites = False
         clash = set(mission.routines) & (set(leaves.entries) | set(KEYWORDS))
@@ -130,11 +120,16 @@ class TreeBuilder:
         root.nk_kind, root.nk_level = "mission", None
         return root
 
-    def build_routine(self, name: str, args: dict[str, Any]) -> py_trees.behaviour.Behaviour:
-        """One routine on its own (for qualification and tests), with plain argument values."""
-        routine = self.mission.routines[name]
-        located = {k: (v, routine.mark) for k, v in args.items()}
-        return self._call(routine, located, routine.mark, Scope("compound_task", "test", {}, {}))
+    def build_routine(self, name: str, args: dict[str, Any] | None = None) -> py_trees.behaviour.Behaviour:
+        """One routine of any level on its own (for tests and tools), its arguments given as the
+        YAML would write them (``{"site": "A"}``, ``{"distance": "0.5 m"}``) and checked like a
+        call's."""
+        routine = self.mission.routines.get(name)
+        if routine is None:
+            raise MissionError(f"unknown routine '{name}'", None, did_you_mean(name, self.mission.routines))
+        scope = Scope("plan", f"build_routine('{name}')", {}, {})
+        located = self._call_args(routine, dict(args or {}), routine.mark, scope)
+        return self._instantiate(routine, located, scope)
 
     def build_pool(self) -> py_trees.behaviour.Behaviour:
         """A fresh ISC strategy pool: a selector of guard -> strategy branches, first fit wins."""
@@ -179,7 +174,7 @@ class TreeBuilder:
                 f"a tree node in {scope.owner} must be a leaf or routine name, or a mapping with one key "
                 "(a composite, decorator, leaf type or routine)", mark)
         (key, value), = node.items()
-        kmark, vmark = _key_mark(node, key), _mark(node, key)
+        kmark, vmark = key_mark_of(node, key), mark_of(node, key)
         if key in COMPOSITES:
             return self._composite(key, value, scope, kmark, vmark)
         if key in DECORATORS:
@@ -188,10 +183,10 @@ class TreeBuilder:
 
     def _children(self, value: Any, vmark: Mark | None, what: str, scope: Scope) -> list[Any]:
         children = value.get("children") if isinstance(value, dict) else value
-        cmark = _mark(value, "children") if isinstance(value, dict) else vmark
+        cmark = mark_of(value, "children") if isinstance(value, dict) else vmark
         if not isinstance(children, list) or not children:
             raise MissionError(f"'{what}' needs a non-empty list of children", cmark)
-        return [self._node(child, scope, _mark(children, i) or cmark) for i, child in enumerate(children)]
+        return [self._node(child, scope, mark_of(children, i) or cmark) for i, child in enumerate(children)]
 
     def _options(self, value: Any, vmark: Mark | None, what: str, allowed: dict[str, Any]) -> dict[str, Any]:
         """Check the option keys of a composite/decorator mapping; returns converted values."""
@@ -201,9 +196,9 @@ class TreeBuilder:
         for key in value:
             if key not in allowed:
                 raise MissionError(f"unknown option '{key}' of '{what}' (options: {', '.join(allowed)})",
-                                   _key_mark(value, key), did_you_mean(key, allowed))
+                                   key_mark_of(value, key), did_you_mean(key, allowed))
             check = allowed[key]
-            out[key] = value[key] if check is None else check.check(value[key], _mark(value, key))
+            out[key] = value[key] if check is None else check.check(value[key], mark_of(value, key))
         return out
 
     def _composite(self, kind: str, value: Any, scope: Scope, kmark: Mark | None, vmark: Mark | None) -> Any:
@@ -234,7 +229,7 @@ class TreeBuilder:
             if not scope.building:
                 return None
             node = (py_trees.decorators.Inverter(kind, child) if kind == "inverter"
-                    else ForEachSegment("for each segment", child))
+                    else ForEachSegment("for each segment", child, self.blackboard))
         elif kind == "for_each":
             return self._for_each(value, scope, kmark, vmark)
         else:
@@ -244,7 +239,7 @@ class TreeBuilder:
             opts = self._options(value, vmark, kind, {count: count_spec, "child": None})
             if count not in opts or "child" not in opts:
                 raise MissionError(f"'{kind}' needs '{count}' and 'child'", vmark)
-            child = self._node(value["child"], scope, _mark(value, "child"))
+            child = self._node(value["child"], scope, mark_of(value, "child"))
             if not scope.building:
                 if kind == "with_recovery" and scope.in_isc:
                     raise MissionError("'with_recovery' cannot be used inside an ISC strategy", kmark)
@@ -269,20 +264,20 @@ class TreeBuilder:
         var = opts["as"]
         inner_params = dict(scope.params)
         inner_params[var] = "any"
-        imark = _mark(value, "items")
+        imark = mark_of(value, "items")
         items, items_mark = self._resolve(value["items"], scope, imark)
         if not scope.building:
             self._node(value["child"], Scope(scope.level, scope.owner, inner_params, None, scope.in_isc,
-                                             scope.stack), _mark(value, "child"))
+                                             scope.stack), mark_of(value, "child"))
             return None
         if not isinstance(items, list):
             raise MissionError("'for_each' items must be a list", items_mark)
         children = []
         for i, item in enumerate(items):
             args = dict(scope.args)
-            args[var] = (item, _mark(items, i) or items_mark)
+            args[var] = (item, mark_of(items, i) or items_mark)
             inner = Scope(scope.level, scope.owner, inner_params, args, scope.in_isc, scope.stack)
-            children.append(self._node(value["child"], inner, _mark(value, "child")))
+            children.append(self._node(value["child"], inner, mark_of(value, "child")))
         node = py_trees.composites.Sequence(f"for each {var}", memory=True, children=children)
         node.nk_kind, node.nk_level, node.nk_mark = "composite", None, kmark
         return node
@@ -326,7 +321,10 @@ class TreeBuilder:
         if not scope.building:
             return None
         label = name if not raw else f"{name}({', '.join(f'{k}={_short(raw[k], scope)}' for k in raw)})"
-        node = entry.factory(label, args, self.ctx)
+        registry = self.strategies if is_strategy else self.leaves
+        build = Build(label, args, self.mission, self.ctx.rng if self.ctx is not None else np.random.default_rng(0),
+                      self.ctx)
+        node = registry.make(name, build, kmark)
         node.nk_kind, node.nk_level, node.nk_mark = ("strategy_step" if is_strategy else "leaf"), entry.level, kmark
         node.nk_plugin = entry.plugin
         return node
@@ -370,7 +368,7 @@ class TreeBuilder:
         if isinstance(value, list) and any(_is_ref(v) for v in value):
             out = []
             for i, item in enumerate(value):
-                out.append(self._resolve(item, scope, _mark(value, i) or mark)[0])
+                out.append(self._resolve(item, scope, mark_of(value, i) or mark)[0])
             return out, mark
         return value, mark
 
@@ -392,7 +390,7 @@ class TreeBuilder:
         if pspec == SITES:
             if not isinstance(value, list) or not value:
                 raise MissionError("expected a non-empty list of site names", mark)
-            return [self._site(v, _mark(value, i) or mark) for i, v in enumerate(value)]
+            return [self._site(v, mark_of(value, i) or mark) for i, v in enumerate(value)]
         return pspec.check(value, mark)
 
     def _site(self, value: Any, mark: Mark | None) -> str:
@@ -403,37 +401,6 @@ class TreeBuilder:
             raise MissionError(f"unknown site '{value}' (sites: {known})", mark,
                                did_you_mean(str(value), self.mission.sites))
         return value
-
-
-def check_args(what: str, params: dict[str, Any], raw: Any, mark: Mark | None,
-               check_value: Any, skip: Any = None) -> dict[str, Any]:
-    """Check a mapping of arguments against parameter specs: unknown names (with a
-    did-you-mean), missing required ones, each value by ``check_value(spec, value, mark)``.
-    Values for which ``skip(value, mark)`` is true are left unchecked. Returns converted values
-    with defaults filled in."""
-    if raw is None:
-        raw = {}
-    if not isinstance(raw, dict):
-        raise MissionError(f"arguments of {what} must be a mapping of parameter: value", mark)
-    for key in raw:
-        if key not in params:
-            known = ", ".join(params) or "none"
-            raise MissionError(f"{what} has no parameter '{key}' (parameters: {known})",
-                               _key_mark(raw, key), did_you_mean(key, params))
-    args: dict[str, Any] = {}
-    for pname, pspec in params.items():
-        if pname not in raw:
-            if isinstance(pspec, str) or not pspec.has_default:
-                raise MissionError(f"{what} needs parameter '{pname}'", mark)
-            args[pname] = pspec.default_value(mark)
-        elif skip is None or not skip(raw[pname], _mark(raw, pname) or mark):
-            try:
-                args[pname] = check_value(pspec, raw[pname], _mark(raw, pname) or mark)
-            except MissionError as err:
-                if not err.message.startswith(what):
-                    err.message = f"{what} parameter '{pname}': {err.message}"
-                raise
-    return args
 
 
 def _a(level: str) -> str:

@@ -9,14 +9,16 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, cast
 
 import numpy as np
 import py_trees
 from py_trees.common import Status
 
-from ..types import Fix, IscEvent
-from .supervision import IscSupervisor, rotate_fix
+from nkauto.contract.build import Build
+from nkauto.types import Fix, IscEvent
+from nkauto.tree.blackboard import RunBlackboard
+from nkauto.tree.supervision import IscSupervisor
 
 log = logging.getLogger("nkauto.run")
 
@@ -76,24 +78,16 @@ class RunContext:
     plugin_errors: list[dict[str, Any]] = field(default_factory=list)
     plans: list[Any] = field(default_factory=list)  # every PathPlan made, for the plot
     isc_events: list[IscEvent] = field(default_factory=list)
-    localisation_dropout: bool = False  # set by the localisation-dropout fault
     recovery_episode: int = 0  # bumped each time a Recovery node starts afresh
     # ---- in-situ classification (docs/isc.md)
     hypothesis_tests: dict[str, Any] = field(default_factory=dict)  # kind -> test (plugins)
-    image_faults: dict[str, dict[str, Any]] = field(default_factory=dict)  # for the localiser to honour
-    ptu_offset_rad: float = 0.0  # fault: fixes rotated about the Imaging Head
-    localiser_raises: bool = False  # fault: the localiser plugin raises
     link_one_way_s: float = 600.0  # nominal one-way delay of the ground link
     operator: Any = None  # answers operator requests (ground): callable(request, ctx) -> dict
     tick_hooks: list[Callable[["RunContext"], None]] = field(default_factory=list)  # called every tick
     space_link: Any = None  # the simulated space link (nkauto sol-ops): .ask(request) -> exchange with .answer
+    blackboard: RunBlackboard = field(default_factory=RunBlackboard)  # this run's own namespace
+    faults: Any = None  # the run's fault schedule (what was injected, what is active)
     _isc: Any = None
-
-    def __post_init__(self) -> None:
-        obj = getattr(self.localiser, "wrapped", self.localiser)
-        bind = getattr(obj, "bind_image_faults", None)
-        if callable(bind):
-            bind(self.image_faults)
 
     @property
     def isc(self) -> IscSupervisor:
@@ -112,18 +106,9 @@ class RunContext:
         return self.mission.control
 
     def take_fix(self) -> Fix:
-        """Ask the localiser for a fix (honouring injected lander-side faults), correct it for
-        what ISC knows (a PTU offset) and feed it to the predictor-corrector, which may replace
-        a rejected outlier by its prediction."""
-        if self.localisation_dropout:
-            fix = Fix(self.t_s, ok=False, status="dropout")
-        elif self.localiser_raises:
-            raise PluginFault(getattr(self.localiser, "plugin_name", "localiser"), "localiser.fix",
-                              RuntimeError("injected fault: the localiser raises"))
-        else:
-            fix = self.localiser.fix(self.rover, self.t_s)
-        if self.ptu_offset_rad and fix.ok:
-            fix = rotate_fix(fix, self.ptu_offset_rad, tuple(self.mission.world.lander.position_m))
+        """Ask the localiser for a fix, correct it for what ISC knows (a PTU offset) and feed it
+        to the predictor-corrector, which may replace a rejected outlier by its prediction."""
+        fix = self.localiser.fix(self.rover, self.t_s)
         fix = self.isc.correct_fix(fix)
         return self.isc.observe(self, fix)
 
@@ -168,12 +153,14 @@ class Leaf(py_trees.behaviour.Behaviour):
     reads: tuple[str, ...] = ()
     writes: tuple[str, ...] = ()
 
-    def __init__(self, name: str, args: dict[str, Any], ctx: RunContext):
-        super().__init__(name)
-        self.args = args
-        self.ctx = ctx
+    def __init__(self, build: Build):
+        super().__init__(build.name)
+        self.args: dict[str, Any] = dict(build.options)
+        # None only in a tree built to be drawn or checked (nkauto render), never ticked
+        self.ctx: RunContext = cast(RunContext, build.ctx)
         if self.reads or self.writes:
-            self.bb = self.attach_blackboard_client(name=name)
+            board = build.ctx.blackboard if build.ctx is not None else RunBlackboard()
+            self.bb = board.client(self)
             for key in self.reads:
                 self.bb.register_key(key, access=py_trees.common.Access.READ)
             for key in self.writes:
@@ -193,7 +180,7 @@ class Leaf(py_trees.behaviour.Behaviour):
         raise NotImplementedError
 
     def read(self, key: str, default: Any = None) -> Any:
-        """Blackboard value of ``key`` (absolute, e.g. "/nav/fix"), ``default`` if unset."""
+        """Blackboard value of ``key`` (relative, e.g. ``nav/fix``), ``default`` if unset."""
         try:
             return self.bb.get(key)
         except KeyError:

@@ -12,10 +12,10 @@ import typing
 import py_trees
 from py_trees.common import Access, Status
 
-from .context import RunContext
+from nkauto.contract.keys import PSL_KEY, SEGMENT_KEY
+from nkauto.tree.blackboard import RunBlackboard
+from nkauto.tree.context import RunContext
 
-PSL_KEY = "/nav/psl"
-SEGMENT_KEY = "/nav/segment"
 
 
 class Recovery(py_trees.composites.Composite):
@@ -204,13 +204,13 @@ class StrategyPool(py_trees.composites.Selector):
 class ForEachSegment(py_trees.decorators.Decorator):
     """Run the child once per segment of the current PSL.
 
-    Reads ``/nav/psl`` (a PathPlan); writes ``/nav/segment`` (index of the segment the
+    Reads ``nav/psl`` (a PathPlan); writes ``nav/segment`` (index of the segment the
     child is driving). SUCCESS after the last segment, FAILURE as soon as the child fails.
     """
 
-    def __init__(self, name: str, child: py_trees.behaviour.Behaviour):
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, blackboard: RunBlackboard):
         super().__init__(name=name, child=child)
-        self.bb = self.attach_blackboard_client(name=name)
+        self.bb = blackboard.client(self)
         self.bb.register_key(PSL_KEY, access=Access.READ)
         self.bb.register_key(SEGMENT_KEY, access=Access.WRITE)
 

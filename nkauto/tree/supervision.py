@@ -11,14 +11,11 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..isc import Evidence, HypothesisTracker, Link, Predictor
+from nkauto.isc import Evidence, HypothesisTracker, Link, Predictor
+from nkauto.types import PREDICTED_SOURCE, SUSPECT_SUFFIX
 
 #: fixes in a row without a pose before a driving leaf gives up (default patience)
 DEFAULT_MAX_MISSED = 5
-#: ``Fix.source`` marks of what the predictor-corrector made of a fix: a gross fix awaiting the
-#: next one's verdict gets the suffix; a rejected outlier is replaced by the prediction
-SUSPECT_SUFFIX = " (suspect)"
-PREDICTED_SOURCE = "predicted (outlier rejected)"
 
 
 @dataclass

@@ -6,27 +6,29 @@
 """
 from __future__ import annotations
 
-from nkauto.api import hookimpl
+from nkauto.api import Registrar, hookimpl
 
-from . import action, actuation, faults, hypotheses, piloting, strategies, task
+from nkauto_builtin import action, actuation, faults, hypotheses, piloting, strategies, task
+
+NKAUTO_API = "1.0"
 
 
 @hookimpl
-def nkauto_register_leaves(registry):
+def nkauto_register_leaves(registry: Registrar) -> None:
     for module in (actuation, action, piloting, task):
         module.register(registry)
 
 
 @hookimpl
-def nkauto_register_strategies(registry):
+def nkauto_register_strategies(registry: Registrar) -> None:
     strategies.register(registry)
 
 
 @hookimpl
-def nkauto_register_fault_types(registry):
+def nkauto_register_fault_types(registry: Registrar) -> None:
     faults.register(registry)
 
 
 @hookimpl
-def nkauto_register_hypotheses(registry):
+def nkauto_register_hypotheses(registry: Registrar) -> None:
     hypotheses.register(registry)

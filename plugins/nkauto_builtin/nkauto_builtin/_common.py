@@ -3,8 +3,7 @@ from __future__ import annotations
 
 import math
 
-from nkauto.api import (DEFAULT_MAX_MISSED, FIX_KEY, PREDICTED_SOURCE, SUSPECT_SUFFIX, Fix, Leaf, PilotingParams,
-                        RunContext, Status)
+from nkauto.api import DEFAULT_MAX_MISSED, FIX_KEY, Fix, Leaf, PilotingParams, RunContext, Status
 
 #: fixes in a row without a pose before a driving leaf gives up and reports the rover lost
 #: (the default; the ``adapt_parameters`` strategy step may raise it: ``ctx.isc.adapt.max_missed_fixes``)
@@ -32,7 +31,7 @@ def unconfirmed(fix: Fix) -> bool:
     prediction standing in for a rejected outlier. Once outlier gating is on (the
     ``precise_relocalise`` strategy verified outliers) driving leaves hold still on such a fix
     instead of driving on it: a real drift would otherwise go on unseen for several ticks."""
-    return fix.source.endswith(SUSPECT_SUFFIX) or fix.source == PREDICTED_SOURCE
+    return fix.unconfirmed
 
 
 def distance(ax: float, ay: float, bx: float, by: float) -> float:

@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import math
 
-from nkauto.api import FIX_KEY, PSL_KEY, SEGMENT_KEY, Leaf, Status, rotation_command, spec, track_speeds, wrap_angle
+from nkauto.api import (FIX_KEY, PSL_KEY, SEGMENT_KEY, Leaf, Registrar, Status, rotation_command, spec, track_speeds,
+                        wrap_angle)
 
-from ._common import DrivingLeaf, distance, patient_fix, piloting_params
+from nkauto_builtin._common import DrivingLeaf, distance, patient_fix, piloting_params
 
 
 class Localise(Leaf):
@@ -116,7 +117,7 @@ class PointPtuAtRover(Leaf):
         return Status.SUCCESS
 
 
-def register(registry) -> None:
+def register(registry: Registrar) -> None:
     registry.add("localise", Localise, level="action")
     registry.add("rotate_to", RotateTo, level="action", params={"heading_deg": spec.Num(unit="deg")})
     registry.add("face_segment_end", FaceSegmentEnd, level="action")

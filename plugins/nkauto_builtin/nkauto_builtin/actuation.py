@@ -1,7 +1,7 @@
 """Actuation level: one device command each (tracks, PTU, LEDs, cameras, payload-cab levers)."""
 from __future__ import annotations
 
-from nkauto.api import Leaf, Status, spec
+from nkauto.api import IMAGE_KEY, Leaf, Registrar, Status, spec
 
 
 class SetTracks(Leaf):
@@ -45,13 +45,13 @@ class SetLed(Leaf):
 
 
 class CaptureImage(Leaf):
-    """Take one image with the left or right camera; writes it to ``/sensors/image``."""
+    """Take one image with the left or right camera; writes it to ``sensors/image``."""
 
     level = "actuation"
-    writes = ("/sensors/image",)
+    writes = (IMAGE_KEY,)
 
     def step(self) -> Status:
-        self.bb.set("/sensors/image", self.ctx.rover.capture_image(self.args["camera"]))
+        self.bb.set(IMAGE_KEY, self.ctx.rover.capture_image(self.args["camera"]))
         return Status.SUCCESS
 
 
@@ -77,7 +77,7 @@ class Wait(Leaf):
         return Status.SUCCESS if self.ctx.t_s >= self._until - 1e-9 else Status.RUNNING
 
 
-def register(registry) -> None:
+def register(registry: Registrar) -> None:
     speed = spec.Num(unit="m/s", doc="track speed, positive forwards")
     registry.add("set_tracks", SetTracks, level="actuation",
                  params={"left_m_s": speed, "right_m_s": speed})

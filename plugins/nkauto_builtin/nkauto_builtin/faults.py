@@ -1,79 +1,118 @@
 """Fault types that act on the lander side (the localisation chain, the link), not on physics.
 
-The image faults (``dead_led``, ``ih_vibration``, ``illumination_change``) only record the
-request in ``ctx.image_faults``: the localiser honours it. The ``truth_noise`` stand-in has a
-simple model of each (docs/isc.md); the vision localiser will render them into its images.
+They act through the contract only (:class:`nkauto.api.Fault`): the localisation faults wrap the
+run's localiser (:meth:`~nkauto.api.Fault.wrap`), the link faults act on ``ctx.isc.link``, and the
+image faults give the simulated Imaging Head an image fault (a rover interface that
+:class:`~nkauto.api.SimulatesImageFaults`), which the image chain honours. The ``truth_noise``
+test double has a simple model of each (docs/isc.md).
 """
 from __future__ import annotations
 
-from nkauto.api import Fault
+from typing import Any
+
+from nkauto.api import (Fault, Fix, Mission, PartWrapper, Registrar, RunContext, SimulatesImageFaults, UserError,
+                        rotate_fix, spec)
 
 
-class LocalisationDropout(Fault):
+class _LocaliserFault(Fault):
+    """A fault that changes what the localiser returns while it is active."""
+
+    def wrap(self, role: str, part: Any, mission: Mission) -> Any:
+        return _FaultyLocaliser(part, self, mission) if role == "localiser" else part
+
+    def fix(self, localiser: Any, rover: Any, t_s: float, mission: Mission) -> Fix:
+        raise NotImplementedError
+
+
+class _FaultyLocaliser(PartWrapper):
+    """The localiser as a :class:`_LocaliserFault` makes it (itself while the fault is inactive)."""
+
+    def __init__(self, part: Any, fault: _LocaliserFault, mission: Mission):
+        super().__init__(part)
+        self.fault, self.mission = fault, mission
+
+    def fix(self, rover: Any, t_s: float) -> Fix:
+        if not self.fault.active:
+            return self.wrapped_part.fix(rover, t_s)
+        return self.fault.fix(self.wrapped_part, rover, t_s, self.mission)
+
+
+class LocalisationDropout(_LocaliserFault):
     """No localisation fix at all while active (Imaging Head or processing unavailable)."""
 
-    def start(self, ctx) -> None:
-        ctx.localisation_dropout = True
-
-    def stop(self, ctx) -> None:
-        ctx.localisation_dropout = False
+    def fix(self, localiser: Any, rover: Any, t_s: float, mission: Mission) -> Fix:
+        return Fix(t_s, ok=False, status="dropout")
 
 
-class PtuOffset(Fault):
+class PluginRaises(_LocaliserFault):
+    """The localiser plugin raises on every call while active (a software fault); the run's
+    containment blames the localiser's plugin."""
+
+    def fix(self, localiser: Any, rover: Any, t_s: float, mission: Mission) -> Fix:
+        raise RuntimeError("injected fault: the localiser raises")
+
+
+class PtuOffset(_LocaliserFault):
     """The pan-tilt unit slipped by ``offset_deg``: every fix is rotated about the Imaging Head
     by that angle (position and yaw) - a systematic error the fixes alone cannot reveal."""
 
-    def start(self, ctx) -> None:
-        ctx.ptu_offset_rad += self.params["offset_deg"]
+    @property
+    def offset_rad(self) -> float:
+        return float(self.params["offset_deg"])
 
-    def stop(self, ctx) -> None:
-        ctx.ptu_offset_rad -= self.params["offset_deg"]
+    def fix(self, localiser: Any, rover: Any, t_s: float, mission: Mission) -> Fix:
+        fix = localiser.fix(rover, t_s)
+        if not fix.ok or self.offset_rad == 0.0:
+            return fix
+        return rotate_fix(fix, self.offset_rad, tuple(mission.world.lander.position_m))
 
 
 class LinkBlackout(Fault):
     """The ground link is down: messages wait until it is back."""
 
-    def start(self, ctx) -> None:
+    def start(self, ctx: RunContext) -> None:
         self._b = ctx.isc.link.add_blackout(ctx.t_s)  # ends when the fault stops
 
-    def stop(self, ctx) -> None:
+    def stop(self, ctx: RunContext) -> None:
         self._b.end_s = min(self._b.end_s, ctx.t_s)
 
 
 class LinkDelay(Fault):
     """Extra one-way delay ``extra_s`` on the link while active (on top of the nominal one)."""
 
-    def start(self, ctx) -> None:
+    def start(self, ctx: RunContext) -> None:
         self._entry = [ctx.t_s, float("inf"), self.params["extra_s"]]
         ctx.isc.link.extra.append(self._entry)
 
-    def stop(self, ctx) -> None:
+    def stop(self, ctx: RunContext) -> None:
         self._entry[1] = ctx.t_s
 
 
-class PluginRaises(Fault):
-    """The localiser plugin raises on every call while active (a software fault)."""
-
-    def start(self, ctx) -> None:
-        ctx.localiser_raises = True
-
-    def stop(self, ctx) -> None:
-        ctx.localiser_raises = False
-
-
 class ImageFault(Fault):
-    """Records an image fault in ``ctx.image_faults`` for the localiser to honour."""
+    """Gives the simulated Imaging Head an image fault (kind, parameters, start time) while active."""
 
-    def start(self, ctx) -> None:
-        ctx.image_faults[self.kind] = dict(self.params, t_start_s=ctx.t_s)
+    def _cameras(self, ctx: RunContext) -> SimulatesImageFaults:
+        rover = ctx.rover
+        if not isinstance(rover, SimulatesImageFaults):
+            raise UserError(f"fault '{self.kind}' acts on simulated images; this rover interface has none")
+        return rover
 
-    def stop(self, ctx) -> None:
-        ctx.image_faults.pop(self.kind, None)
+    def start(self, ctx: RunContext) -> None:
+        self._cameras(ctx).image_faults[self.kind] = dict(self.params, t_start_s=ctx.t_s)
+
+    def stop(self, ctx: RunContext) -> None:
+        self._cameras(ctx).image_faults.pop(self.kind, None)
 
 
-def register(registry) -> None:
-    from nkauto.api import spec
+def injected_ptu_offset_rad(ctx: RunContext) -> float:
+    """What the simulated ground knows of the truth: the PTU offset injected now."""
+    schedule = ctx.faults
+    if schedule is None:
+        return 0.0
+    return sum(f.offset_rad for f in schedule.active_faults("ptu_offset") if isinstance(f, PtuOffset))
 
+
+def register(registry: Registrar) -> None:
     registry.add("localisation_dropout", LocalisationDropout, params={})
     registry.add("ptu_offset", PtuOffset, params={"offset_deg": spec.Num(unit="deg", min=-10, max=10, default=2.0)},
                  doc="the PTU slipped: fixes rotated about the Imaging Head")

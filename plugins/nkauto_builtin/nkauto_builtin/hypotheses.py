@@ -11,18 +11,23 @@ from __future__ import annotations
 
 import math
 
-from nkauto.api import Evidence, propagated_severity
+from nkauto.api import Build, Evidence, Registrar, propagated_severity
 
 LOOKAHEAD_M = 0.3
 
 
 class _Test:
+    """Base of the built-in hypothesis tests (the factory passes a Build, which they ignore)."""
+
     category = "unpredictable"
     #: severity at which the hypothesis interrupts the driving leaves (ISC event ``discrepancy``);
     #: None: never (the leaves' own events - off_track, no_progress, lost - call the pool)
     alarm: float | None = None
     alarm_needs_verified = False
     alarm_windows = 1  # consecutive windows of evidence before the alarm
+
+    def __init__(self, build: Build | None = None):
+        pass
 
     def evaluate(self, w, ctx):  # pragma: no cover - abstract
         raise NotImplementedError
@@ -188,6 +193,6 @@ BUILTIN = {
 }
 
 
-def register(registry) -> None:
+def register(registry: Registrar) -> None:
     for name, cls in BUILTIN.items():
         registry.add(name, cls, doc=cls.__doc__.strip().splitlines()[0])

@@ -1,9 +1,9 @@
 """Piloting level: one path segment driven under trajectory control (seed §6.1, §6.4)."""
 from __future__ import annotations
 
-from nkauto.api import PSL_KEY, SEGMENT_KEY, Status, piloting_command, spec
+from nkauto.api import PSL_KEY, SEGMENT_KEY, Registrar, Status, piloting_command, spec
 
-from ._common import DrivingLeaf, piloting_params, unconfirmed
+from nkauto_builtin._common import DrivingLeaf, piloting_params, unconfirmed
 
 
 class TrackSegment(DrivingLeaf):
@@ -64,7 +64,7 @@ class TrackSegment(DrivingLeaf):
         self.ctx.isc.segment = None
 
 
-def register(registry) -> None:
+def register(registry: Registrar) -> None:
     registry.add("track_segment", TrackSegment, level="piloting",
                  params={"stall_s": spec.Num(unit="s", min=1, default=60.0,
                                              doc="no progress for this long = stuck")})

@@ -10,10 +10,11 @@ import math
 
 import numpy as np
 
-from nkauto.api import FIX_KEY, Fix, Leaf, PluginFault, Status, spec, track_speeds, wrap_angle
+from nkauto.api import (FIX_KEY, Fix, Leaf, PluginFault, Registrar, Status, rotation_command, spec, track_speeds,
+                        wrap_angle)
 
-from ._common import DrivingLeaf, fresh_fix, piloting_params
-from nkauto.api import rotation_command
+from nkauto_builtin._common import DrivingLeaf, fresh_fix, piloting_params
+from nkauto_builtin.faults import injected_ptu_offset_rad
 
 
 class StopRover(Leaf):
@@ -328,14 +329,14 @@ def simulated_operator(request: dict, ctx) -> dict:
     Imaging Head calibration the ground would get from terrain images (seed §3) - in simulation
     the injected offset not yet corrected, to 0.05 deg; otherwise it tells the rover to resume."""
     if request.get("hypothesis") == "ptu_offset":
-        residual = ctx.ptu_offset_rad + ctx.isc.adapt.fix_rotation_rad
+        residual = injected_ptu_offset_rad(ctx) + ctx.isc.adapt.fix_rotation_rad
         if abs(residual) > math.radians(0.05):
             return {"action": "apply_fix_rotation", "angle_rad": residual,
                     "onboard_estimate_rad": request.get("estimate", {}).get("angle_rad")}
     return {"action": "resume"}
 
 
-def register(registry) -> None:
+def register(registry: Registrar) -> None:
     registry.add("stop_rover", StopRover, level="action")
     registry.add("relocalise", Relocalise, level="action",
                  params={"fixes": spec.Int(min=1, max=100, default=5),

@@ -2,9 +2,9 @@
 from __future__ import annotations
 
 
-from nkauto.api import FIX_KEY, GOAL_KEY, PSL_KEY, SITE, Leaf, PathPlan, Status, detour, spec
+from nkauto.api import FIX_KEY, GOAL_KEY, PSL_KEY, SITE, Leaf, PathPlan, Registrar, Status, detour, spec
 
-from ._common import distance, patient_fix, unconfirmed
+from nkauto_builtin._common import distance, patient_fix, unconfirmed
 
 
 class PlanPath(Leaf):
@@ -90,7 +90,7 @@ class Downlink(Leaf):
         return Status.SUCCESS
 
 
-def register(registry) -> None:
+def register(registry: Registrar) -> None:
     registry.add("plan_path", PlanPath, level="task", params={"site": SITE})
     registry.add("check_at_site", CheckAtSite, level="task",
                  params={"site": SITE, "tolerance_m": spec.Num(unit="m", min=0, default=0.08)})

@@ -1,20 +1,25 @@
 """The simulated rover interface (the pymunk world) and the fault types that act on physics."""
 from __future__ import annotations
 
-from nkauto.api import hookimpl
+from nkauto.api import Build, Registrar, hookimpl
 
-from . import faults
-from .rover import SimRover
+from nkauto_sim import faults
+from nkauto_sim.rover import SimRover
+
+NKAUTO_API = "1.0"
+
+
+def make_rover(build: Build) -> SimRover:
+    """top-down pymunk world: slip, skid, sinkage, rocks, tether"""
+    assert build.mission is not None, "the simulated rover is made for a mission"
+    return SimRover(build.mission.world)
 
 
 @hookimpl
-def nkauto_register_rover_interfaces(registry):
-    def make(mission, options, rng):
-        return SimRover(mission.world)
-
-    registry.add("pymunk_world", make, doc="top-down pymunk world: slip, skid, sinkage, rocks, tether")
+def nkauto_register_rover_interfaces(registry: Registrar) -> None:
+    registry.add("pymunk_world", make_rover, doc="top-down pymunk world: slip, skid, sinkage, rocks, tether")
 
 
 @hookimpl
-def nkauto_register_fault_types(registry):
+def nkauto_register_fault_types(registry: Registrar) -> None:
     faults.register(registry)

@@ -11,7 +11,8 @@ import math
 
 import numpy as np
 
-from nkauto.api import Fault, RockModel, SoilPatchModel, sim_world, spec
+from nkauto.api import Fault, Registrar, RockModel, SoilPatchModel, spec
+from nkauto.api.sim import sim_world
 
 
 def _circle(center, radius: float, n: int = 16) -> np.ndarray:
@@ -113,7 +114,7 @@ class DegradedTrack(Fault):
         sim_world(ctx).set_track_factor(self.params["track"], 1.0)
 
 
-def register(registry) -> None:
+def register(registry: Registrar) -> None:
     place = {"center_m": spec.Vec2(unit="m", default=None, doc="fixed centre (default: ahead_m on the rover's path)"),
              "ahead_m": spec.Num(unit="m", min=0, default=0.5,
                                  doc="without center_m: appear this far ahead of the driving rover")}

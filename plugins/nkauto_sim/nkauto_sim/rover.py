@@ -3,7 +3,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from nkauto.api import World
+from nkauto.api import WorldModel
+from nkauto.api.sim import World
 
 
 class SimRover:
@@ -11,10 +12,11 @@ class SimRover:
 
     ``advance`` lets simulated time pass by stepping the physics. ``ground_truth`` exists
     only here (a hardware adapter returns None). Image capture records what the camera
-    would see (PTU, LEDs, time); rendering pixels belongs to the perception issue.
+    would see (PTU, LEDs, time). ``image_faults`` holds the image faults injected into the
+    simulated Imaging Head (:class:`nkauto.api.SimulatesImageFaults`).
     """
 
-    def __init__(self, world_model: Any):
+    def __init__(self, world_model: WorldModel):
         self.world = World(world_model)
         rover = world_model.rover
         self.max_speed_m_s = rover.max_speed_m_s
@@ -25,6 +27,7 @@ class SimRover:
         self.cab_levers_rad = 0.0
         self.images_taken = 0
         self.command = (0.0, 0.0)
+        self.image_faults: dict[str, dict[str, Any]] = {}
 
     @property
     def time_s(self) -> float:

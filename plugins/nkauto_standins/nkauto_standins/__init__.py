@@ -13,14 +13,18 @@ import math
 
 import numpy as np
 
-from nkauto.api import Fix, PathPlan, hookimpl, spec
+from nkauto.api import (XY, Build, Fix, Mission, PathPlan, Pose2D, Registrar, RoverInterface, SimulatesImageFaults,
+                        hookimpl, spec)
+
+NKAUTO_API = "1.0"
 
 
 class TruthNoiseLocaliser:
     """TEST DOUBLE: ground truth + Gaussian noise (sigma_m per axis, sigma_deg on yaw).
 
-    It honours the image faults recorded in ``image_faults`` (bound by the run context) with a
-    deliberately simple model - the stand-in's, not the vision pipeline's:
+    It honours the image faults of the simulated Imaging Head (the rover interface's
+    ``image_faults``, :class:`nkauto.api.SimulatesImageFaults`) with a deliberately simple
+    model - the stand-in's, not the vision pipeline's:
 
     - ``dead_led``: one of the four markers is dark, the three left give an ambiguous pose:
       no fix (status "3 markers") unless the payload-cab levers are raised >= 10 deg, which tilts
@@ -34,18 +38,14 @@ class TruthNoiseLocaliser:
 
     def __init__(self, sigma_m: float, sigma_rad: float, rng: np.random.Generator):
         self.sigma_m, self.sigma_rad, self.rng = sigma_m, sigma_rad, rng
-        self.image_faults: dict = {}
 
-    def bind_image_faults(self, faults: dict) -> None:
-        self.image_faults = faults
-
-    def fix(self, rover, t_s: float) -> Fix:
+    def fix(self, rover: RoverInterface, t_s: float) -> Fix:
         truth = rover.ground_truth()
         if truth is None:
             return Fix(t_s, ok=False, status="no ground truth (truth_noise is a simulation test double)")
         n = self.rng.normal(size=3)
         sigma_m, status = self.sigma_m, "ok"
-        faults = self.image_faults
+        faults = rover.image_faults if isinstance(rover, SimulatesImageFaults) else {}
         if faults:
             light = faults.get("illumination_change")
             if light is not None and (t_s - light["t_start_s"]) % light["period_s"] < light["dark_s"]:
@@ -70,7 +70,7 @@ class StraightLinePlanner:
     def __init__(self, max_segment_m: float):
         self.max_segment_m = max_segment_m
 
-    def plan(self, start, goal_xy, mission) -> PathPlan:
+    def plan(self, start: Pose2D, goal_xy: XY, mission: Mission) -> PathPlan:
         x0, y0 = start[0], start[1]
         x1, y1 = goal_xy
         length = math.hypot(x1 - x0, y1 - y0)
@@ -80,20 +80,22 @@ class StraightLinePlanner:
         return PathPlan(waypoints, cost=length, planner="straight_line")
 
 
-@hookimpl
-def nkauto_register_localisers(registry):
-    def make(mission, options, rng):
-        return TruthNoiseLocaliser(options["sigma_m"], options["sigma_deg"], rng)
+def make_truth_noise(build: Build) -> TruthNoiseLocaliser:
+    return TruthNoiseLocaliser(build.options["sigma_m"], build.options["sigma_deg"], build.rng)
 
-    registry.add("truth_noise", make, doc="TEST DOUBLE: simulator ground truth plus Gaussian noise",
+
+def make_straight_line(build: Build) -> StraightLinePlanner:
+    return StraightLinePlanner(build.options["max_segment_m"])
+
+
+@hookimpl
+def nkauto_register_localisers(registry: Registrar) -> None:
+    registry.add("truth_noise", make_truth_noise, doc="TEST DOUBLE: simulator ground truth plus Gaussian noise",
                  params={"sigma_m": spec.Num(unit="m", min=0, default=0.005),
                          "sigma_deg": spec.Num(unit="deg", min=0, default=0.3)})
 
 
 @hookimpl
-def nkauto_register_planners(registry):
-    def make(mission, options, rng):
-        return StraightLinePlanner(options["max_segment_m"])
-
-    registry.add("straight_line", make, doc="TEST DOUBLE: straight segments, no obstacle avoidance",
+def nkauto_register_planners(registry: Registrar) -> None:
+    registry.add("straight_line", make_straight_line, doc="TEST DOUBLE: straight segments, no obstacle avoidance",
                  params={"max_segment_m": spec.Num(unit="m", min=0.1, default=1.0)})

@@ -7,17 +7,21 @@ silhouette edges; :mod:`.localiser` wires them to the mission's rover interface.
 """
 from __future__ import annotations
 
-from nkauto.api import hookimpl, spec
+from typing import Any
 
-from .localiser import ActiveMarkerPerception, StereoPoseEstimator, StereoPoseLocaliser
+from nkauto.api import Build, Commands, Registrar, hookimpl, spec
+
+from nkauto_vision.localiser import ActiveMarkerPerception, StereoPoseEstimator, StereoPoseLocaliser
+
+NKAUTO_API = "1.0"
 
 
-def make_perception(name: str, options: dict | None = None):
+def make_perception(name: str, options: dict[str, Any] | None = None) -> Any:
     options = options or {}
     if name == "active_marker":
         return ActiveMarkerPerception(gate_m=options.get("gate_m", 0.03))
     if name == "passive_feature":
-        from .passive import PassiveFeaturePerception
+        from nkauto_vision.passive import PassiveFeaturePerception
         return PassiveFeaturePerception()
     raise ValueError(f"unknown perception '{name}' (known: active_marker, passive_feature)")
 
@@ -36,14 +40,24 @@ _LOC_PARAMS = {
 
 
 @hookimpl
-def nkauto_register_perceptions(registry):
-    registry.add("active_marker", lambda mission, options, rng: make_perception("active_marker", options),
+def nkauto_register_perceptions(registry: Registrar) -> None:
+    registry.add("active_marker", lambda build: make_perception("active_marker", dict(build.options)),
                  doc="active LED markers: flashing sequence, difference images, sub-pixel centroids")
-    registry.add("passive_feature", lambda mission, options, rng: make_perception("passive_feature", options),
+    registry.add("passive_feature", lambda build: make_perception("passive_feature", dict(build.options)),
                  doc="passive features: the rover's silhouette edges fitted in both cameras")
 
 
 @hookimpl
-def nkauto_register_localisers(registry):
+def nkauto_register_localisers(registry: Registrar) -> None:
     registry.add("stereo_pose", StereoPoseLocaliser, params=_LOC_PARAMS,
                  doc="Imaging Head stereo model-based pose estimation (seed 6.6)")
+
+
+@hookimpl
+def nkauto_add_commands(commands: Commands) -> None:
+    from nkauto_vision import bench
+
+    bench.add_commands(commands)
+
+
+__all__ = ["ActiveMarkerPerception", "StereoPoseEstimator", "StereoPoseLocaliser", "make_perception"]

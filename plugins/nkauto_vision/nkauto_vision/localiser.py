@@ -15,11 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.api import Fix
+from nkauto.api import Build, Fix
 from nkauto.api import camera as cm
+from nkauto.api import sim as sim_render
 
-from .detect import Detection, detect_markers
-from .pose import PoseResult, estimate_pose, project_poses
+from nkauto_vision.detect import Detection, detect_markers
+from nkauto_vision.pose import PoseResult, estimate_pose, project_poses
 
 OCS_HEIGHT_M = 0.09
 
@@ -50,6 +51,7 @@ class ActiveMarkerPerception:
     """Active markers: flashing-sequence DIA with quality monitoring (perception ``active_marker``)."""
 
     name = "active_marker"
+    kind = "markers"
 
     def __init__(self, gate_px: float = 8.0, min_snr: float = 5.0, margin_px: float = 40.0,
                  heading_span_deg: float = 12.0, heading_step_deg: float = 3.0, gate_m: float = 0.03):
@@ -175,10 +177,12 @@ class StereoPoseEstimator:
 
 
 class StereoPoseLocaliser:
-    """The ``stereo_pose`` localiser for missions: ``fix(rover, t_s) -> Fix`` (see module doc)."""
+    """The ``stereo_pose`` localiser: ``fix(rover, t_s) -> Fix`` in missions (see the module doc),
+    ``localise_sequence`` on a recorded sequence (``nkauto localise``, no mission needed)."""
 
-    def __init__(self, mission, options, rng):
-        self.mission, self.rng = mission, rng
+    def __init__(self, build: Build):
+        mission, options = build.mission, dict(build.options)
+        self.mission, self.rng = mission, build.rng
         self.options = options
         self.rig = cm.stereo_rig()
         if options.get("noise_dn") is not None:
@@ -186,7 +190,7 @@ class StereoPoseLocaliser:
         self.markers = cm.default_markers()
         perception = options.get("perception") or (mission.plugins.get("perception") if mission else None) \
             or "active_marker"
-        from . import make_perception
+        from nkauto_vision import make_perception
         self.estimator = StereoPoseEstimator(make_perception(perception, options),
                                              use_inclinometer=options.get("inclinometer", True))
         self.fallback = None
@@ -195,6 +199,10 @@ class StereoPoseLocaliser:
                                                 use_inclinometer=options.get("inclinometer", True))
         self.ptu = cm.PTU()
         self.follow = options.get("follow_ptu", True)
+        self.fixes = 0
+        self.ms: list[float] = []
+        if mission is None:
+            return
         w = mission.world
         self.head_h = w.imaging_head_height_m
         self.lander = w.lander.position_m
@@ -202,8 +210,11 @@ class StereoPoseLocaliser:
         self.pred = [r.start_position_m[0], r.start_position_m[1], r.start_heading_rad]
         self.scene = None
         self.max_range = self.rig.marker_range_m(options.get("min_snr", 2.0))
-        self.fixes = 0
-        self.ms: list[float] = []
+
+    def localise_sequence(self, seq: Any, perception: Any, *, inclinometer: bool = True) -> Localisation:
+        """The pose (Imaging Head frame, SCS) from a recorded sequence (:class:`nkauto.api.camera.SeqData`)."""
+        est = StereoPoseEstimator(perception, use_inclinometer=inclinometer)
+        return est.localise(seq.frames, seq.rig, seq.markers, v_pred=seq.extra.get("v_pred"), gravity=seq.gravity)
 
     def _scene(self, rover):
         if self.scene is None:
@@ -212,12 +223,14 @@ class StereoPoseLocaliser:
                 raise RuntimeError("stereo_pose renders its images from the simulated world; this rover has none")
             hm = world.heightmap
             rocks = [(r.polygon_m, r.height_m) for r in self.mission.world.rocks]
-            self.scene = cm.SceneRenderer(hm.heights, hm.resolution_m, hm.origin_m, rocks, seed=self.mission.seed)
+            self.scene = sim_render.SceneRenderer(hm.heights, hm.resolution_m, hm.origin_m, rocks, seed=self.mission.seed)
             self.P_h = np.array([self.lander[0], self.lander[1],
                                  self.scene.ground_height(*self.lander) + self.head_h])
         return self.scene
 
-    def fix(self, rover, t_s: float) -> Fix:
+    def fix(self, rover: Any, t_s: float) -> Fix:
+        if self.mission is None:
+            raise RuntimeError("stereo_pose was made without a mission: it can only localise sequences")
         t0 = time.perf_counter()
         scene = self._scene(rover)
         x, y, yaw = self.pred
@@ -242,7 +255,7 @@ class StereoPoseLocaliser:
         body = cm.RoverBody(truth.x, truth.y, truth.z, truth.roll, truth.pitch, truth.yaw)
         for i in range(len(self.markers)):  # the flashing sequence, as the hardware would run it
             rover.set_led(i, False)
-        frames = cm.render_sequence(scene, self.rig, R_ws, self.P_h, body, self.rng, windows=roi)
+        frames = sim_render.render_sequence(scene, self.rig, R_ws, self.P_h, body, self.rng, windows=roi)
         gravity = {"up_scs": R_ws.T @ np.array([0.0, 0.0, 1.0]), "roll": roll, "pitch": pitch}
         loc = estimator.localise(frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
                                  R_ws=R_ws, P_h=self.P_h)
@@ -250,7 +263,7 @@ class StereoPoseLocaliser:
             first = loc.status
             if am:  # the AM ROI is too small for the silhouette: render the rover's
                 _, roi = predict_image(self.rig, v_pred, self.markers, margin_px=60.0, body=True)
-                frames = cm.render_sequence(scene, self.rig, R_ws, self.P_h, body, self.rng, windows=roi, n_leds=0)
+                frames = sim_render.render_sequence(scene, self.rig, R_ws, self.P_h, body, self.rng, windows=roi, n_leds=0)
             estimator = self.fallback
             loc = estimator.localise(frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
                                      R_ws=R_ws, P_h=self.P_h)
@@ -263,18 +276,3 @@ class StereoPoseLocaliser:
             return Fix(t_s, ok=False, status=loc.status, source=src)
         self.pred = list(loc.world)
         return Fix(t_s, loc.world[0], loc.world[1], loc.world[2], covariance=loc.world_cov, source=src)
-
-
-def _estimator_for(perception, inclinometer: bool = True, **kw) -> StereoPoseEstimator:
-    return StereoPoseEstimator(perception, use_inclinometer=inclinometer, **kw)
-
-
-def _pose_module():
-    from . import pose
-
-    return pose
-
-
-# entry points for `nkauto localise` / `nkauto bench localisation` (reached via the registry)
-StereoPoseLocaliser.estimator_for = staticmethod(_estimator_for)
-StereoPoseLocaliser.pose_module = staticmethod(_pose_module)

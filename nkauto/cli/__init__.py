@@ -1,0 +1,112 @@
+"""The ``nkauto`` command line: one module per command group, plus the commands plugins add.
+
+Each built-in module has ``add_commands(commands)``, the same function a plugin implements as the
+``nkauto_add_commands`` hook (:mod:`nkauto.contract.hookspecs`); a plugin's commands are added after
+the built-in ones and may not take their names. Every user error ends in one line on stderr
+(``FILE:LINE:COL: message`` for mission files) and exit status 2; nothing is written in that case.
+Nothing imports this package: the commands' work is done by the modules they call.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from typing import Any, Callable, Sequence
+
+from nkauto.errors import UserError
+from nkauto.host.registry import CURRENT_PLUGIN
+
+EXIT_USAGE = 2
+
+#: the built-in command groups, in the order ``nkauto --help`` lists them
+BUILTIN_COMMAND_MODULES: tuple[str, ...] = (
+    "nkauto.cli.mission", "nkauto.cli.plugins", "nkauto.cli.calibration", "nkauto.cli.terrain",
+    "nkauto.cli.vision", "nkauto.cli.campaign", "nkauto.cli.qualify", "nkauto.cli.link",
+    "nkauto.cli.mission_ui", "nkauto.cli.ops", "nkauto.cli.bench",
+)
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with nkauto's usage errors: one line, exit status 2."""
+
+    def error(self, message: str) -> Any:  # one line, exit 2, like every other user error
+        self.exit(EXIT_USAGE, f"{self.prog}: {message} (see '{self.prog} --help')\n")
+
+
+class CommandSet:
+    """What ``add_commands`` / the ``nkauto_add_commands`` hook is given
+    (:class:`nkauto.api.Commands`): subcommands and ``nkauto bench`` subcommands by name."""
+
+    def __init__(self, sub: Any, bench: Any):
+        self._sub, self._bench = sub, bench
+        self.owners: dict[str, str] = {}  # "name" / "bench name" -> who added it
+        self.conflicts: list[str] = []
+
+    def _add(self, group: Any, key: str, name: str, help: str, run: Callable[[argparse.Namespace], int]) -> Any:
+        if not callable(run):
+            raise TypeError(f"command '{name}': run must be callable")
+        owner = CURRENT_PLUGIN.get()
+        owner = "nkauto" if owner == "?" else owner
+        if key in self.owners:
+            self.conflicts.append(f"command '{key}' from plugin '{owner}' ignored: already provided by "
+                                  f"'{self.owners[key]}'")
+            return Parser(prog=f"nkauto {key}", add_help=False)  # a parser nobody reaches
+        self.owners[key] = owner
+        parser = group.add_parser(name, help=help, description=help)
+        parser.set_defaults(func=run)
+        return parser
+
+    def add(self, name: str, help: str, run: Callable[[argparse.Namespace], int]) -> argparse.ArgumentParser:
+        return self._add(self._sub, name, name, help, run)
+
+    def add_bench(self, name: str, help: str, run: Callable[[argparse.Namespace], int]) -> argparse.ArgumentParser:
+        return self._add(self._bench, f"bench {name}", name, help, run)
+
+
+def build_parser(host: Any = None) -> argparse.ArgumentParser:
+    """The whole command line: the built-in groups, then every plugin's ``nkauto_add_commands``."""
+    from nkauto import __version__
+
+    parser = Parser(prog="nkauto", description="Behaviour-tree autonomy for a tethered micro-rover.")
+    parser.add_argument("--version", action="version", version=f"nkauto {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log plugin warnings and details")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser, metavar="COMMAND")
+    bench = sub.add_parser("bench", help="benchmarks (print tables; no pass/fail)")
+    bench_sub = bench.add_subparsers(dest="bench", required=True, parser_class=Parser, metavar="BENCH")
+    commands = CommandSet(sub, bench_sub)
+    for name in BUILTIN_COMMAND_MODULES:
+        importlib.import_module(name).add_commands(commands)
+    if host is None:
+        from nkauto.host import create_host
+
+        host = create_host()
+    host.pm.hook.nkauto_add_commands(commands=commands)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None, host: Any = None) -> int:
+    """Run one command; ``host`` (a :class:`~nkauto.host.PluginHost`) replaces the installed
+    plugins' (for tests)."""
+    try:
+        parser = build_parser(host)
+        args = parser.parse_args(argv)
+    except UserError as err:
+        print(str(err), file=sys.stderr)
+        return EXIT_USAGE
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.ERROR, format="%(name)s: %(message)s")
+    try:
+        return int(args.func(args))
+    except UserError as err:
+        print(str(err), file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # e.g. `nkauto plugins | head`
+        sys.stderr.close()
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,15 @@
+"""``nkauto bench sim``: the core's own benchmark command (the others are added by their command
+groups and by plugins)."""
+from __future__ import annotations
+
+from nkauto.contract.roles import Commands
+
+
+def add_commands(commands: Commands) -> None:
+    from nkauto.bench.sim import cmd_bench_sim
+
+    b = commands.add_bench("sim", "physics steps/s and the real-time factor of a ring_survey dry run", cmd_bench_sim)
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--mission", default=None, help="mission for the dry-run part (default: ring_survey)")
+    b.add_argument("--steps", type=int, default=20000, help="physics steps per measurement")
+    b.add_argument("--repeats", type=int, default=3)

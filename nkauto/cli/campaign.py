@@ -1,0 +1,68 @@
+"""``nkauto campaign MISSION --faults FILE --runs N [--workers K] [--scheduler ADDR] [--seed S] [--resume]``."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from nkauto.contract.roles import Commands
+from nkauto.errors import UserError
+
+
+def cmd_campaign(args: Any) -> int:
+    from nkauto.run.prepare import load_prepared
+    from nkauto.campaign.execute import run_campaign
+    from nkauto.campaign.runs import plan_runs
+    from nkauto.campaign.store import CampaignStore, file_digest
+    from nkauto.campaign.summary import summarise, write_campaign_report
+
+    if args.runs < 1:
+        raise UserError(f"--runs must be at least 1, not {args.runs}")
+    if args.workers < 1:
+        raise UserError(f"--workers must be at least 1, not {args.workers}")
+    prepared = load_prepared(args.mission, args.faults)  # every error before any run starts
+    mission = prepared.mission
+    kinds = [f[0].kind for f in prepared.faults[len(mission.faults):]]
+    out = Path(args.out or f"out/campaign-{mission.name}")
+    identity = {"mission": file_digest(args.mission), "faults": file_digest(args.faults),
+                "seed": args.seed, "runs": args.runs}
+    store = CampaignStore(out / "campaign.sqlite", identity, args.resume)
+    try:
+        specs = plan_runs(args.runs, args.seed, kinds)
+        mission_path = os.path.abspath(args.mission)
+        faults_path = os.path.abspath(args.faults) if args.faults else None
+        wall = run_campaign(store, mission_path, faults_path, specs, workers=args.workers,
+                            scheduler=args.scheduler, progress=not args.quiet)
+        results = store.results()
+    finally:
+        store.close()
+    summary = summarise(results, [s.name for s in mission.strategies])
+    write_campaign_report(summary, out, mission.name)
+    ran = sum(1 for r in results)
+    print(f"campaign {mission.name}: {ran} runs stored in {out / 'campaign.sqlite'}; "
+          f"this invocation: {wall:.1f} s wall")
+    for line in summary.lines():
+        print(line)
+    return 0
+
+
+def add_commands(commands: Commands) -> None:
+    p = commands.add("campaign", "many seeded dry runs with injected faults, in parallel", cmd_campaign)
+    p.add_argument("mission")
+    p.add_argument("--faults", help="fault file: run i injects entry i mod K")
+    p.add_argument("--runs", type=int, required=True)
+    p.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask cluster instead")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--resume", action="store_true", help="continue a killed campaign in --out")
+    p.add_argument("--out", metavar="DIR", help="default: out/campaign-MISSION")
+    p.add_argument("-q", "--quiet", action="store_true")
+
+    from nkauto.bench.campaign import run as bench_campaign
+
+    b = commands.add_bench("campaign", "campaign throughput: 1 and 2 workers, Dask LocalCluster", bench_campaign)
+    b.add_argument("mission", nargs="?", default="missions/ring_survey.yaml")
+    b.add_argument("--faults", default="missions/faults/catalogue.yaml", help="fault file ('' for none)")
+    b.add_argument("--runs", type=int, default=8, help="runs per setting (the same runs each time)")
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--no-dask", action="store_true", help="skip the Dask LocalCluster row")

@@ -1,0 +1,162 @@
+"""``nkauto validate``, ``render``, ``dry-run`` and ``schema``: the mission commands."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from nkauto.contract.roles import Commands
+from nkauto.errors import UserError
+from nkauto.run.prepare import load_prepared
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    prepared = load_prepared(args.mission, args.faults)
+    m = prepared.mission
+    print(f"{args.mission}: ok — {len(m.routines)} routines, {len(m.sites)} sites, "
+          f"{len(m.plan)} plan step(s), {len(prepared.faults)} fault(s), "
+          f"{len(m.strategies)} ISC strateg{'y' if len(m.strategies) == 1 else 'ies'}")
+    from nkauto.qualify.run import stale_summary  # a warning only: validate still exits 0
+
+    print(stale_summary(m, prepared.host))
+    return 0
+
+
+def _build_tree(prepared: Any) -> Any:
+    from nkauto.tree.builder import TreeBuilder
+
+    host = prepared.host
+    return TreeBuilder(prepared.mission, host.registry("leaf type"), host.registry("strategy")).build()
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from nkauto import report
+
+    out = Path(args.output)
+    suffix = out.suffix.lower()
+    if suffix not in (".txt", ".dot", ".svg"):
+        raise UserError(f"{args.output}: output must end in .txt, .dot or .svg")
+    root = _build_tree(load_prepared(args.mission))
+    if suffix == ".txt":
+        text = report.tree_to_text(root, unicode=not args.ascii)
+    elif suffix == ".dot":
+        text = report.tree_to_dot(root)
+    else:
+        svg = report.dot_to_svg(report.tree_to_dot(root)) if report.dot_available() else None
+        text = svg or report.tree_to_svg(root)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text if text.endswith("\n") else text + "\n")
+    print(f"wrote {out} ({len(report.node_list(root))} nodes)")
+    return 0
+
+
+class _Progress:
+    """A one-line progress display on a terminal, a line per reached site otherwise."""
+
+    def __init__(self, live: bool, stream: Any = None):
+        self.live = live
+        self.stream = sys.stderr if stream is None else stream
+        self.tty = self.stream.isatty()
+        self.last = 0.0
+        self.reached = 0
+
+    def __call__(self, run: Any) -> None:
+        now = time.perf_counter()
+        ctx = run.ctx
+        if len(ctx.sites_reached) != self.reached:
+            self.reached = len(ctx.sites_reached)
+            if not self.tty and not self.live:
+                site = list(ctx.sites_reached)[-1]
+                print(f"  t={ctx.t_s:8.0f} s  reached {site} ({self.reached}/{len(run.sites_planned)})",
+                      file=self.stream, flush=True)
+        if now - self.last < (0.25 if self.live else 0.5):
+            return
+        self.last = now
+        if self.live:
+            from nkauto.report import snapshot_statuses, tree_to_text
+
+            tree = tree_to_text(run.root, snapshot_statuses(run.root), active_only=True)
+            print(f"\x1b[H\x1b[J{tree}\n t={ctx.t_s:.0f} s  sites {self.reached}/{len(run.sites_planned)}",
+                  file=self.stream, flush=True)
+        elif self.tty:
+            print(f"\r  t={ctx.t_s:8.0f} s  sites {self.reached}/{len(run.sites_planned)}  "
+                  f"ticks {run.tick_count}", end="", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.tty and not self.live:
+            print(file=self.stream)
+
+
+def cmd_dry_run(args: argparse.Namespace) -> int:
+    from nkauto.run.outputs import ReportDir, write_run_report
+    from nkauto.report import TelemetryWriter
+    from nkauto.run.dry_run import DryRun
+
+    prepared = load_prepared(args.mission, args.faults)
+    out = ReportDir(args.report) if args.report else None
+    telemetry = TelemetryWriter(out.path("telemetry.sqlite")) if out else None
+    progress = None if args.quiet else _Progress(args.live)
+    try:
+        run = DryRun(prepared, seed=args.seed, telemetry=telemetry, on_tick=progress)
+        result = run.run()
+        if progress:
+            progress.close()
+        if telemetry is not None:
+            telemetry.meta("mission", prepared.mission.name)
+            telemetry.meta("seed", str(run.seed))
+            telemetry.close()
+        if out is not None:
+            write_run_report(result, prepared.mission, out)
+            out.commit()
+    except BaseException:
+        if telemetry is not None and not telemetry.closed:
+            telemetry.abort()
+        if out is not None:
+            out.abort()
+        raise
+    s = result.summary
+    print(f"{s['mission']}: {s['outcome']}  sites {len(s['sites_reached'])}/{len(s['sites_planned'])}  "
+          f"sim {s['sim_time_s']:.0f} s in {s['wall_s']:.2f} s wall ({s['realtime_factor']}x)  "
+          f"path {s['path_length_m']:.2f} m  tether {s['tether_used_m']:.2f}/{s['tether_budget_m']:g} m")
+    for site, err in s["final_position_error_m"].items():
+        print(f"  {site}: final error {err * 1000:.1f} mm")
+    if s["faults_injected"]:
+        print(f"  faults: {', '.join(f['kind'] for f in s['faults_injected'])}")
+    if s["strategies_invoked"]:
+        print(f"  strategies: {', '.join(x['strategy'] for x in s['strategies_invoked'])}")
+    print(f"  safety violations: {len(s['safety_violations'])}")
+    if args.report:
+        print(f"  report: {Path(args.report) / 'report.html'}")
+    return 0 if s["success"] else 1
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    from nkauto.mission import mission_json_schema
+
+    print(json.dumps(mission_json_schema(), indent=2))
+    return 0
+
+
+
+def add_commands(commands: Commands) -> None:
+    p = commands.add("validate", "check a mission file against the installed plugins", cmd_validate)
+    p.add_argument("mission")
+    p.add_argument("--faults", help="an extra fault file to check with it")
+
+    p = commands.add("render", "draw a mission's behaviour tree (.txt, .dot or .svg)", cmd_render)
+    p.add_argument("mission")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--ascii", action="store_true", help="plain ASCII instead of unicode in .txt")
+
+    p = commands.add("dry-run", "run a mission in the simulated world", cmd_dry_run)
+    p.add_argument("mission")
+    p.add_argument("--seed", type=int, help="random seed (default: the mission's)")
+    p.add_argument("--faults", help="a fault file to inject on top of the mission's own faults")
+    p.add_argument("--live", action="store_true", help="draw the live tree in the terminal")
+    p.add_argument("--report", metavar="DIR", help="write summary, telemetry, plots and report.html here")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+
+    commands.add("schema", "print the JSON Schema of mission files", cmd_schema)

@@ -1,0 +1,33 @@
+"""``nkauto plugins``: every plugin, the API it declares, its hooks and what it provides."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from nkauto.contract.roles import Commands
+from nkauto.contract.version import API_VERSION
+
+
+def cmd_plugins(args: argparse.Namespace) -> int:
+    from nkauto.host import create_host
+
+    host = create_host()
+    rows = host.describe()
+    if args.json:
+        print(json.dumps({"api_version": API_VERSION, "plugins": rows, "errors": host.problems()}, indent=2))
+        return 0
+    print(f"nkauto plugin API {API_VERSION}")
+    for row in rows:
+        print(f"{row['name']} {row['version']}".rstrip() + (f"  (API {row['api']})" if row["api"] else ""))
+        print(f"  hooks: {', '.join(row['hooks']) or '-'}")
+        for kind, names in row["provides"].items():
+            print(f"  {kind}: {', '.join(names)}")
+    for err in host.problems():
+        print(f"warning: {err}", file=sys.stderr)
+    return 0
+
+
+def add_commands(commands: Commands) -> None:
+    p = commands.add("plugins", "list the installed plugins and the hooks they implement", cmd_plugins)
+    p.add_argument("--json", action="store_true")

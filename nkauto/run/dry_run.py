@@ -1,0 +1,265 @@
+"""The dry run: a mission's tree driving the rover interface on one simulated clock.
+
+The tree is ticked at the control rate (``control.rate_hz``); between ticks the rover
+interface lets time pass (the pymunk world steps at its physics rate). Faults start and
+stop on schedule; safety monitors watch the ground truth; every tick is recorded.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from nkauto.errors import MissionError, UserError
+from nkauto.run.fault_schedule import FaultSchedule
+from nkauto.host.host import PluginHost
+from nkauto.run.safety import SafetyMonitor
+from nkauto.run.prepare import ROLES, Prepared, plugin_choice
+from nkauto.tree.builder import TreeBuilder
+from nkauto.contract.build import Build
+from nkauto.contract.keys import FIX_KEY
+from nkauto.tree.context import Contained, RunContext
+from nkauto.types import Fix
+
+log = logging.getLogger("nkauto.run")
+
+#: the report snapshots the tree when a routine of these levels (or an ISC strategy) starts
+SNAPSHOT_LEVELS = ("task", "activity")
+
+
+class TransitionLogger(py_trees.visitors.VisitorBase):
+    """Records every status change of a ticked node (like BehaviorTree.CPP's loggers)."""
+
+    def __init__(self, paths: dict[int, str], sink: Callable[[str, str, str], None]):
+        super().__init__(full=False)
+        self.paths, self.sink = paths, sink
+        self.last: dict[int, Status] = {}
+
+    def run(self, behaviour: py_trees.behaviour.Behaviour) -> None:
+        key = id(behaviour)
+        old = self.last.get(key, Status.INVALID)
+        if behaviour.status != old:
+            self.last[key] = behaviour.status
+            self.sink(self.paths.get(key, behaviour.name), old.value, behaviour.status.value)
+
+
+@dataclass
+class RunResult:
+    summary: dict[str, Any]
+    ctx: RunContext
+    root: py_trees.behaviour.Behaviour
+    driven: np.ndarray  # (N, 2) true positions per tick
+    estimated: np.ndarray  # (N, 2) estimated positions per tick (NaN without a fix)
+    rover: Any  # the rover interface (unwrapped)
+    snapshots: list[tuple[float, str, dict[str, str]]] = field(default_factory=list)
+    events: list[tuple[float, str, str]] = field(default_factory=list)
+    coverage: dict[str, set[str]] = field(default_factory=dict)  # node path -> statuses it took
+
+    @property
+    def world(self) -> Any:
+        return getattr(self.rover, "world", None)
+
+    def reached(self, site: str) -> bool:
+        return site in self.ctx.sites_reached
+
+
+class DryRun:
+    """One seeded simulated run of a prepared mission."""
+
+    def __init__(self, prepared: Prepared, *, seed: int | None = None,
+                 telemetry: Any = None, on_tick: Callable[["DryRun"], None] | None = None,
+                 max_snapshots: int = 12, wrap_component: Callable[[str, Any], Any] | None = None):
+        self.prepared = prepared
+        self.mission = prepared.mission
+        self.seed = self.mission.seed if seed is None else seed
+        self.telemetry = telemetry
+        self.on_tick = on_tick
+        self.max_snapshots = max_snapshots
+        #: ``wrap_component(role, obj) -> obj``: lets a caller put its own layer round the rover,
+        #: localiser, planner or perception the run makes (e.g. paths uplinked by the ground)
+        self.wrap_component = wrap_component
+        self.tick_count = 0
+        self.events: list[tuple[float, str, str]] = []
+        self.coverage: dict[str, set[str]] = {}  # node path -> every status it took
+
+    # ------------------------------------------------------------------ set-up
+    def _make(self, role: str, rng: np.random.Generator) -> Any:
+        """The part for ``role`` from the mission's plugin choice, wrapped by every fault that
+        changes it, contained (its exceptions blamed on its plugin)."""
+        name = plugin_choice(self.mission, role)
+        if name is None:
+            return None
+        registry = self.prepared.host.registry(ROLES[role])
+        part = registry.make(name, Build(name, self.prepared.options[name], self.mission, rng))
+        for _, fault in self.prepared.faults:
+            part = fault.wrap(role, part, self.mission)
+        obj = Contained(part, registry.get(name).plugin, role)
+        return obj if self.wrap_component is None else self.wrap_component(role, obj)
+
+    def _hypothesis_tests(self) -> dict[str, Any]:
+        tests = {}
+        registry = self.prepared.host.registry("hypothesis")
+        for name, entry in registry.entries.items():
+            try:
+                tests[name] = Contained(registry.make(name, Build(name, {}, self.mission)), entry.plugin, "hypothesis")
+            except UserError as exc:
+                log.warning("%s", exc)
+        return tests
+
+    def _record(self, kind: str, detail: str) -> None:
+        t = self.ctx.rover.time_s if hasattr(self, "ctx") else 0.0
+        self.events.append((t, kind, detail))
+        if self.telemetry is not None:
+            self.telemetry.event(t, kind, detail)
+
+    # ------------------------------------------------------------------ run
+    def run(self) -> RunResult:
+        try:
+            return self._run()
+        finally:
+            if hasattr(self, "ctx"):
+                self.ctx.blackboard.close(getattr(self, "root", None))
+
+    def _run(self) -> RunResult:
+        seeds = np.random.SeedSequence(self.seed).spawn(4)
+        rover = self._make("rover", np.random.default_rng(seeds[0]))
+        self.ctx = RunContext(mission=self.mission, rover=rover,
+                              localiser=self._make("localiser", np.random.default_rng(seeds[1])),
+                              planner=self._make("planner", np.random.default_rng(seeds[2])),
+                              perception=self._make("perception", np.random.default_rng(seeds[3])),
+                              rng=np.random.default_rng(seeds[3]), record=self._record,
+                              hypothesis_tests=self._hypothesis_tests())
+        ctx = self.ctx
+        builder = TreeBuilder(self.mission, self.prepared.host.registry("leaf type"),
+                              self.prepared.host.registry("strategy"), ctx)
+        root = builder.build()
+        self.root = root
+        self.sites_planned = builder.sites_used
+        from nkauto.report.tree_render import node_list, node_paths  # plain-data renderer, no cycle
+
+        paths = node_paths(root)
+        self.paths = paths
+        self.nodes = node_list(root)
+        self.by_path = {paths[id(n)]: n for n in self.nodes}
+        self._pending_labels: list[str] = []
+        # tick the root ourselves: py_trees' BehaviourTree.tick also walks the whole tree after
+        # every tick (for "full" visitors), which costs O(tree size) per tick for nothing here
+        transitions = TransitionLogger(paths, self._transition)
+        board = ctx.blackboard
+        raw_rover = rover.wrapped
+        control = self.mission.control
+        period = 1.0 / control.rate_hz
+        schedule = FaultSchedule(self.prepared.faults, self._record)
+        ctx.faults = schedule
+        safety = SafetyMonitor(control.off_track_margin_m)
+        driven, estimated = [], []
+        self._snap_times: list[tuple[float, str, dict[str, str]]] = []
+        wall0 = time.perf_counter()
+        while True:
+            t = raw_rover.time_s
+            schedule.update(t, ctx)
+            for hook in ctx.tick_hooks:
+                hook(ctx)
+            for node in root.tick():
+                transitions.run(node)
+            self.tick_count += 1
+            status = root.status
+            if self._pending_labels:  # after the tick, so every status in it is settled
+                self._snapshot(", ".join(self._pending_labels))
+                self._pending_labels.clear()
+            truth = raw_rover.ground_truth()
+            fix = board.get(FIX_KEY)
+            fix = fix if isinstance(fix, Fix) else None
+            st = raw_rover.status()
+            driven.append((truth.x, truth.y) if truth is not None else (math.nan, math.nan))
+            estimated.append((fix.x, fix.y) if fix is not None else (math.nan, math.nan))
+            safety.observe(t, truth, st, ctx.isc.segment)
+            if self.telemetry is not None:
+                self.telemetry.write(self._telemetry_row(t, truth, fix, st, status))
+            if self.on_tick is not None:
+                self.on_tick(self)
+            if status != Status.RUNNING:
+                break
+            if t >= control.time_limit_s:
+                self._record("timeout", f"time limit {control.time_limit_s:g} s reached")
+                break
+            raw_rover.advance(period)
+        self._snapshot("end")
+        raw_rover.stop()
+        summary = self._summary(status, time.perf_counter() - wall0, schedule.injected, safety.violations)
+        return RunResult(summary, ctx, root, np.asarray(driven, dtype=float).reshape(-1, 2),
+                         np.asarray(estimated, dtype=float).reshape(-1, 2), raw_rover,
+                         self._snap_times, self.events,
+                         {path: self.coverage.get(path, set()) for path in self.by_path})
+
+    # ------------------------------------------------------------------ recording
+    def _telemetry_row(self, t: float, truth: Any, fix: Fix | None, st: dict[str, Any],
+                       status: Status) -> dict[str, Any]:
+        tip = self.root.tip()
+        return {
+            "tick": self.tick_count, "t_s": t,
+            "x": truth.x if truth else None, "y": truth.y if truth else None,
+            "yaw": truth.yaw if truth else None,
+            "est_x": fix.x if fix else None, "est_y": fix.y if fix else None,
+            "est_yaw": fix.yaw if fix else None,
+            "cmd_left": st.get("cmd_left"), "cmd_right": st.get("cmd_right"),
+            "tree_status": status.value, "active_node": self.paths.get(id(tip), "") if tip else "",
+            "sinkage_m": st.get("sinkage_m"), "tether_m": st.get("tether_m"),
+            "stuck": int(bool(st.get("stuck")))}
+
+    def _summary(self, status: Status, wall: float, injected: list[dict[str, Any]],
+                 violations: list[dict[str, Any]]) -> dict[str, Any]:
+        """What summary.json holds."""
+        ctx, rover = self.ctx, self.ctx.rover.wrapped
+        sim, st = rover.time_s, rover.status()
+        outcome = status.value if status != Status.RUNNING else "TIMEOUT"
+        return {
+            "mission": self.mission.name,
+            "seed": self.seed,
+            "outcome": outcome,
+            "success": outcome == Status.SUCCESS.value,
+            "sites_planned": list(self.sites_planned),
+            "sites_reached": [s for s in self.sites_planned if s in ctx.sites_reached],
+            "final_position_error_m": {s: round(e, 4) for s, e in ctx.sites_reached.items()},
+            "sim_time_s": round(sim, 3),
+            "wall_s": round(wall, 3),
+            "realtime_factor": round(sim / wall, 1) if wall > 0 else None,
+            "ticks": self.tick_count,
+            "path_length_m": round(float(st.get("path_length_m", 0.0)), 3),
+            "tether_used_m": round(float(st.get("tether_m", 0.0)), 3),
+            "tether_budget_m": self.mission.world.tether_budget_m,
+            "tether_crossings": int(st.get("tether_crossings", 0)),
+            "faults_injected": injected,
+            "strategies_invoked": list(ctx.strategies_invoked),
+            "isc_events": [{"t_s": round(e.t_s, 2), "kind": e.kind, "detail": e.detail} for e in ctx.isc_events],
+            "plugin_errors": list(ctx.plugin_errors),
+            "isc_hypotheses": ctx.isc.summary(),
+            "operator_requests": list(ctx.isc.requests),
+            "safety_violations": violations,
+            "plugins": dict(self.mission.plugins),
+        }
+
+    def _transition(self, path: str, old: str, new: str) -> None:
+        self.coverage.setdefault(path, set()).add(new)
+        t = self.ctx.rover.wrapped.time_s
+        if self.telemetry is not None:
+            self.telemetry.transition(self.tick_count, t, path, old, new)
+        if new != "RUNNING":
+            return
+        node = self.by_path.get(path)
+        kind, level = getattr(node, "nk_kind", None), getattr(node, "nk_level", None)
+        if (kind == "routine" and level in SNAPSHOT_LEVELS) or kind == "strategy":
+            self._pending_labels.append(f"{node.name} started")
+
+    def _snapshot(self, label: str) -> None:
+        t = self.ctx.rover.wrapped.time_s
+        statuses = {self.paths[id(n)]: n.status.value for n in self.nodes}
+        self._snap_times.append((t, label, statuses))
+        if len(self._snap_times) > self.max_snapshots:  # keep the first, the last, thin the middle
+            del self._snap_times[1:-1:2]

@@ -1,0 +1,93 @@
+"""Writes a dry run's report directory: summary, telemetry, tree, trajectory plot, HTML page.
+
+Everything is written into a fresh temporary sibling directory and moved into place at
+the end, so an interrupted or failed run leaves nothing half-written behind.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nkauto import report
+from nkauto.run.fault_schedule import jsonable
+from nkauto.run.dry_run import RunResult
+
+
+class ReportDir:
+    """A report directory being written: files go to a temp dir until :meth:`commit`."""
+
+    def __init__(self, target: str | os.PathLike[str]):
+        self.target = Path(target)
+        self.target.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.", dir=self.target.parent))
+
+    def path(self, name: str) -> Path:
+        return self.tmp / name
+
+    def commit(self) -> Path:
+        self.target.mkdir(parents=True, exist_ok=True)
+        for item in self.tmp.iterdir():
+            os.replace(item, self.target / item.name)
+        self.tmp.rmdir()
+        return self.target
+
+    def abort(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def write_tree_files(root: Any, out: ReportDir, statuses: dict[str, str] | None = None) -> list[str]:
+    """tree.dot always; tree.svg by graphviz's ``dot`` where it is on PATH, else by nkauto's
+    own layout (so the picture never depends on a Debian package)."""
+    dot = report.tree_to_dot(root, statuses)
+    out.path("tree.dot").write_text(dot)
+    svg = report.dot_to_svg(dot) if report.dot_available() else None
+    out.path("tree.svg").write_text(svg or report.tree_to_svg(root, statuses))
+    return ["tree.dot", "tree.svg"]
+
+
+def plot_run(result: RunResult, mission: Any, png: Path) -> str:
+    w = mission.world
+    world = result.world
+    sites = {name: (s.position_m[0], s.position_m[1], name in result.ctx.sites_reached)
+             for name, s in mission.sites.items()}
+    planned = [np.asarray([p[:2] for p in plan.waypoints]) for plan in result.ctx.plans]
+    tether = world.tether_polyline() if world is not None else None
+    soils = [(p.name, p.polygon_m) for p in w.soils]
+    if world is not None and hasattr(world, "soil_patches"):
+        soils = [(p.name, p.polygon_m) for p in world.soil_patches()]
+    events = [(e.x, e.y, e.kind) for e in result.ctx.isc_events if np.isfinite(e.x)]
+    return report.plot_trajectory(
+        png, terrain_heights=w.terrain.heights, terrain_resolution_m=w.terrain.resolution_m,
+        terrain_origin_m=w.terrain.origin_m, rocks=[r.polygon_m for r in w.rocks],
+        rock_heights=[r.height_m for r in w.rocks], obstacle_height_m=w.rover.obstacle_height_m,
+        soils=soils, lander_xy_radius=(*w.lander.position_m, w.lander.radius_m), sites=sites,
+        planned=planned, driven=result.driven, tether=tether, events=events,
+        title=f"{mission.name}: {result.summary['outcome']}, "
+              f"{len(result.summary['sites_reached'])}/{len(result.summary['sites_planned'])} sites")
+
+
+def write_run_report(result: RunResult, mission: Any, out: ReportDir) -> None:
+    """summary.json, tree.dot/.svg, trajectory.png and report.html (telemetry is streamed
+    separately by the runner)."""
+    out.path("summary.json").write_text(json.dumps(result.summary, indent=2, default=_json_default) + "\n")
+    final = result.snapshots[-1][2] if result.snapshots else None
+    write_tree_files(result.root, out, final)
+    png = out.path("trajectory.png")
+    plot_run(result, mission, png)
+    report.write_report_html(out.path("report.html"), title=f"nkauto dry run: {mission.name}",
+                             summary=result.summary, snapshots=result.snapshots, root=result.root,
+                             trajectory_png=png,
+                             extra_sections=[("Events", [{"t_s": round(t, 2), "kind": k, "detail": d}
+                                                         for t, k, d in result.events][:500])])
+
+
+def _json_default(value: Any) -> Any:
+    """json.dumps fallback: numpy values as plain JSON, anything else as its text."""
+    plain = jsonable(value)
+    return str(value) if plain is value else plain

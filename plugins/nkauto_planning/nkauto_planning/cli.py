@@ -1,0 +1,103 @@
+"""``nkauto plan`` and ``nkauto bench planner``.
+
+Added through the ``nkauto_add_commands`` hook of the planning plugin; bad input raises
+:class:`~nkauto.errors.UserError` (one line on stderr, exit status 2).
+"""
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+from nkauto.api import Commands, UserError
+
+
+def parse_pose(text: str, what: str, heading_optional: bool = False) -> tuple[float, float, float | None]:
+    parts = [p.strip() for p in str(text).split(",")]
+    if len(parts) == 2 and heading_optional:
+        parts.append("")
+    if len(parts) != 3:
+        raise UserError(f"--{what}: expected X,Y,HEADING_DEG, got {text!r}")
+    try:
+        x, y = float(parts[0]), float(parts[1])
+        h = None if parts[2] == "" else math.radians(float(parts[2]))
+    except ValueError:
+        raise UserError(f"--{what}: expected X,Y,HEADING_DEG (numbers), got {text!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y) and (h is None or math.isfinite(h))):
+        raise UserError(f"--{what}: numbers must be finite, got {text!r}")
+    return x, y, h
+
+
+def cmd_plan(args: Any) -> int:
+    from nkauto.api import load_dem, world_model_from_dem
+    from nkauto_planning.planner import GroundPlanner, PlannerOptions
+    from nkauto_planning.tcm import TCMConfig, export_rog, parse_weights
+
+    start = parse_pose(args.start, "start")
+    goal = parse_pose(args.goal, "goal", heading_optional=True)
+    weights = parse_weights(args.weights)
+    dem = load_dem(args.dem)
+    cfg = TCMConfig(weights=weights)
+    opts = PlannerOptions(validate=not args.no_validate, corridor_margin=args.corridor_margin)
+    world = None if args.no_validate else world_model_from_dem(dem)
+    planner = GroundPlanner(dem, cfg, opts, world)
+    if args.rog:
+        export_rog(planner.tcm, args.rog, args.rog.rsplit(".", 1)[0] + ".yaml")
+    res = planner.plan(start, goal, mode="flat" if args.flat else "hierarchical", tether_used_m=args.tether_used)
+    if args.plot and (res.ok or res.path_xy is not None):
+        from nkauto_planning.plot import plot_plan
+
+        plot_plan(planner.tcm, res, args.plot, planner)
+    if not res.ok:
+        raise UserError(f"{args.dem}: {res.status}")
+    out = res.to_json()
+    out["tcm_build_ms"] = round(planner.tcm.build_s * 1e3, 1)
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print(f"status {res.status}  cost {res.cost:.3f}  length {res.length_m:.2f} m  tether {res.tether_m:.2f} m  "
+              f"plan {res.plan_ms:.1f} ms (TCM build {planner.tcm.build_s * 1e3:.0f} ms, PSL {res.psl_ms:.1f} ms, "
+              f"validation {res.validate_ms:.0f} ms)")
+        print(f"{'#':>3} {'from':>18} {'to':>18} {'heading':>8} {'rotate':>8} {'length':>7} {'zone':>7} {'sim':>5}")
+        for k, s in enumerate(res.segments, 1):
+            sim = "ok" if s.get("validated") else "-"
+            print(f"{k:>3} {s['from'][0]:>8.3f},{s['from'][1]:>8.3f} {s['to'][0]:>8.3f},{s['to'][1]:>8.3f} "
+                  f"{s['heading_deg']:>8.1f} {s['action']['rotate_deg']:>8.1f} {s['length_m']:>7.3f} "
+                  f"{s['zone']:>7} {sim:>5}")
+    return 0
+
+
+def cmd_bench_planner(args: Any) -> int:
+    from nkauto_planning.bench import run
+
+    return run(args)
+
+
+def add_commands(commands: Commands) -> None:
+    p = commands.add("plan", "plan a path segment list on a DEM (hierarchical A*)", cmd_plan)
+    p.add_argument("--dem", required=True, help="DEM.yaml (see docs/planning.md)")
+    p.add_argument("--start", required=True, metavar="X,Y,HEADING_DEG")
+    p.add_argument("--goal", required=True, metavar="X,Y[,HEADING_DEG]")
+    p.add_argument("--weights", metavar="NAME=W,...",
+                   help="criteria weights: tip, entangle, tether, time, slide, stuck, uncertainty")
+    p.add_argument("--json", action="store_true", help="print the PSL as JSON")
+    p.add_argument("--plot", metavar="FILE.png", help="draw the TCM/ROG, corridor, refined path and segments")
+    p.add_argument("--rog", metavar="FILE.png", help="also export the ROG map (PNG, and YAML + .npy beside it)")
+    p.add_argument("--flat", action="store_true", help="flat full-resolution search instead of hierarchical")
+    p.add_argument("--no-validate", action="store_true", help="skip the simulation of each segment")
+    p.add_argument("--corridor-margin", type=int, default=3, help="restrain grid margin in coarse cells")
+    p.add_argument("--tether-used", type=float, default=0.0, help="tether already paid out (m)")
+
+    b = commands.add_bench("planner", "hierarchical vs flat A* vs skimage MCP on a 2000x2000 DEM", cmd_bench_planner)
+    b.add_argument("--seed", type=int, default=0, help="first seed")
+    b.add_argument("--seeds", type=int, default=5, help="number of seeds (median over them)")
+    b.add_argument("--size-m", type=float, default=40.0)
+    b.add_argument("--resolution", type=float, default=0.02)
+    b.add_argument("--rocks", type=int, default=300)
+    b.add_argument("--repeats", type=int, default=3, help="timed repeats per query (median)")
+    b.add_argument("--no-flat", action="store_true")
+    b.add_argument("--no-mcp", action="store_true")
+    b.add_argument("--no-ring", action="store_true")
+    b.add_argument("--ring-budget", type=float, default=90.0, help="tether budget of the 20-site ring plan (m)")
+    b.add_argument("--out", default="out/bench_planner", help="folder for the plots")
+    b.add_argument("--save-dem", action="store_true", help="also write the first seed's DEM.yaml (+ .npy) to --out")

@@ -1,0 +1,336 @@
+"""``nkauto bench localisation``: accuracy and speed of the vision pipeline against baselines.
+
+Synthetic trials: a rover at a slant distance from the Imaging Head on a gently rolling terrain,
+the PTU pointed at its predicted pose (1 cm / 1 deg off), the flashing sequence rendered by the
+simulator's renderer. Rows per distance and pixel noise: (a) the active-marker pipeline, (b)
+OpenCV's solvePnP IPPE on the left camera's centroids, (c) ground-truth centroids plus the
+detected centroids' noise, the joint least-squares optimum, (d) passive features. Optional tables:
+injected image faults and stacked sequences of a standing rover.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from nkauto.api import Commands
+from nkauto.api import camera as cm
+from nkauto.api import sim as sim_render
+from nkauto_vision import make_perception, pose
+from nkauto_vision.localiser import StereoPoseEstimator
+
+
+def _table(rows):
+    widths = [max(len(str(r[i])) for r in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(str(c).rjust(w) if k else str(c).ljust(w) for k, (c, w) in enumerate(zip(r, widths))).rstrip()
+             for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _pct(a, q):
+    return float(np.percentile(a, q)) if len(a) else float("nan")
+
+
+def _fmt_pct(x):
+    return 'n/a (no ok fix)' if x is None else f'{x:.0f}%'
+
+
+def _wrap(a):
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class _Scenario:
+    """One synthetic trial: a rover at a slant distance, the PTU on its predicted pose."""
+
+    def __init__(self, cm, scene, rig, d, rng, pred_sigma_m=0.01, pred_sigma_deg=1.0, head_h=1.5):
+        self.P_h = np.array([0.0, 0.0, scene.ground_height(0.0, 0.0) + head_h])
+        for _ in range(20):
+            az = rng.uniform(-0.6, 0.6)
+            hz = math.sqrt(max(0.04, d * d - (head_h - 0.09) ** 2))
+            x, y = hz * math.cos(az), hz * math.sin(az)
+            z = scene.ground_height(x, y)
+            body = cm.RoverBody(x, y, z, math.radians(rng.uniform(-4, 4)), math.radians(rng.uniform(-4, 4)),
+                                rng.uniform(-math.pi, math.pi))
+            o = body.ocs_origin_world
+            if abs(np.linalg.norm(o - self.P_h) - d) < 0.05:
+                break
+            hz *= d / np.linalg.norm(o - self.P_h)
+        self.body = body
+        incl_noise = math.radians(0.05)
+        roll_m, pitch_m = body.roll + rng.normal(0, incl_noise), body.pitch + rng.normal(0, incl_noise)
+        # the prediction: last fix (1 cm, 1 deg off) with the inclinometer's roll and pitch
+        pred = cm.RoverBody(x + rng.normal(0, pred_sigma_m), y + rng.normal(0, pred_sigma_m), z, roll_m, pitch_m,
+                            body.yaw + math.radians(rng.normal(0, pred_sigma_deg)))
+        ptu = cm.PTU()
+        self.R_ws = ptu.R_world_scs(*ptu.point_at(self.P_h, pred.ocs_origin_world))
+        Rt = self.R_ws.T @ body.R_world
+        self.R_true, self.p_true = Rt, self.R_ws.T @ (body.ocs_origin_world - self.P_h)
+        self.v_true = cm.pose_to_vector(Rt, self.p_true)
+        self.v_pred = cm.pose_to_vector(self.R_ws.T @ pred.R_world, self.R_ws.T @ (pred.ocs_origin_world - self.P_h))
+        self.gravity = {"up_scs": self.R_ws.T @ np.array([0.0, 0.0, 1.0]), "roll": roll_m, "pitch": pitch_m}
+
+    def errors(self, R, p):
+        pos = float(np.linalg.norm(np.asarray(p) - self.p_true))
+        Rw = self.R_ws @ R
+        yaw = math.atan2(Rw[1, 0], Rw[0, 0])
+        return pos, abs(math.degrees(_wrap(yaw - self.body.yaw)))
+
+
+def _terrain(seed):
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    n = rng.standard_normal((24, 24)).astype(np.float32)
+    return cv2.resize(n, (400, 400), interpolation=cv2.INTER_CUBIC) * 0.04  # 20 m at 5 cm, a few cm relief
+
+
+def bench_localisation(args: argparse.Namespace) -> int:
+    am, pf = make_perception("active_marker"), make_perception("passive_feature")
+    est = StereoPoseEstimator(am, use_inclinometer=False)
+    est_incl = StereoPoseEstimator(am, use_inclinometer=True)
+    est_pf = StereoPoseEstimator(pf, use_inclinometer=True)
+    pose_mod = pose
+
+    rng = np.random.default_rng(args.seed)
+    scene = sim_render.SceneRenderer(_terrain(args.seed), 0.05, (-10.0, -10.0), [], seed=args.seed)
+    base_rig = cm.stereo_rig()
+    markers = cm.default_markers()
+    distances = [float(x) for x in args.distances.split(",")]
+    noises = [float(x) for x in args.noise.split(",")]
+    rows = [("dist m", "noise DN", "method", "ok %", "pos med mm", "pos p95 mm", "yaw med deg", "yaw p95 deg",
+             ">5deg %", "ms/fix")]
+    goals: dict[str, Any] = {"a_over_b": {}, "c_over_opt": {}, "incl_flip_7.5": None, "am_ms": []}
+    print(f"bench localisation: seed {args.seed}, {args.trials} trials per cell, 1024x1024 stereo, "
+          f"markers 0.1 m square, prediction error 1 cm / 1 deg", file=sys.stderr)
+    for d in distances:
+        for noise in noises:
+            rig = cm.with_noise(base_rig, noise)
+            res = {k: [] for k in ("a", "a+incl", "b", "c", "c+incl", "opt", "d")}
+            ms = {k: [] for k in res}
+            ms["c_analytic"] = []
+            cerr = []
+            trials = []
+            for _ in range(args.trials):
+                sc = _Scenario(cm, scene, rig, d, rng)
+                frames, truth = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng, with_truth=True)
+                trials.append((sc, frames, truth))
+                t0 = time.perf_counter()
+                loc = est.localise(frames, rig, markers, v_pred=sc.v_pred)
+                ms["a"].append((time.perf_counter() - t0) * 1e3)
+                res["a"].append(sc.errors(loc.pose.R, loc.pose.p) if loc.ok else None)
+                t0 = time.perf_counter()
+                li = est_incl.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
+                ms["a+incl"].append((time.perf_counter() - t0) * 1e3)
+                res["a+incl"].append(sc.errors(li.pose.R, li.pose.p) if li.ok else None)
+                # (b) solvePnP IPPE, left camera, the same detected centroids
+                cl = loc.detection.centroids.get("left", {})
+                ids = sorted(cl)
+                if len(ids) >= 4 and not loc.detection.flags:
+                    t0 = time.perf_counter()
+                    R_b, p_b = _ippe_left(rig, markers, cl)
+                    ms["b"].append((time.perf_counter() - t0) * 1e3)
+                    res["b"].append(sc.errors(R_b, p_b))
+                else:
+                    res["b"].append(None)
+                for cam in ("left", "right") if loc.ok else ():
+                    for i, uv in loc.detection.centroids.get(cam, {}).items():
+                        if i in truth[cam]:
+                            cerr.extend(np.array(uv) - truth[cam][i])
+                if args.passive:
+                    t0 = time.perf_counter()
+                    lp = est_pf.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
+                    ms["d"].append((time.perf_counter() - t0) * 1e3)
+                    res["d"].append(sc.errors(lp.pose.R, lp.pose.p) if lp.ok else None)
+            # (c): ground-truth centroids plus noise of the detected centroids' spread; the optimum
+            # (no AM fix at all: the centroid noise the spot SNR implies, sigma_spot / SNR_mf)
+            snr_mf = max(0.5, rig.marker_snr(d) * 1.8)
+            sig = float(np.sqrt(np.mean(np.square(cerr)))) if len(cerr) > 8 else rig.spot_sigma_px(d) / snr_mf
+            for sc, frames, truth in trials:
+                meas = np.array([[truth[c][i] for i in range(4)] for c in ("left", "right")]) + rng.normal(0, sig, (2, 4, 2))
+                cents = {c: {i: tuple(meas[k, i]) for i in range(4)} for k, c in enumerate(("left", "right"))}
+                t0 = time.perf_counter()
+                pr = pose_mod.estimate_pose(rig, markers, cents, sigma_px=max(sig, 0.05), check_flip=True)
+                ms["c"].append((time.perf_counter() - t0) * 1e3)
+                res["c"].append(sc.errors(pr.R, pr.p) if pr.ok else None)
+                g = sc.gravity
+                prior = pose_mod.gravity_prior(sc.R_ws, g["roll"], g["pitch"], math.radians(0.2), max(sig, 0.05))
+                pi = pose_mod.estimate_pose(rig, markers, cents, sigma_px=max(sig, 0.05), prior=prior)
+                res["c+incl"].append(sc.errors(pi.R, pi.p) if pi.ok else None)
+                t0 = time.perf_counter()
+                pa = pose_mod.estimate_pose(rig, markers, cents, sigma_px=max(sig, 0.05), jacobian="analytic")
+                ms["c_analytic"].append((time.perf_counter() - t0) * 1e3)
+                if pa.ok and pr.ok:
+                    goals["jac_diff_m"] = max(goals.get("jac_diff_m", 0.0), float(np.linalg.norm(pa.p - pr.p)))
+                vo = pose_mod.joint_optimum(rig, markers, meas, sc.v_true)
+                Ro, po = cm.vector_to_pose(vo)
+                res["opt"].append(sc.errors(Ro, po))
+            labels = {"a": "(a) AM stereo", "a+incl": "(a) AM + inclinometer", "b": "(b) solvePnP IPPE left",
+                      "c": f"(c) GT+{sig:.2f}px", "c+incl": "(c) + inclinometer", "opt": "    joint LSQ optimum",
+                      "d": "(d) passive features"}
+            med = {}
+            for k, lab in labels.items():
+                if k == "d" and not args.passive:
+                    continue
+                good = [r for r in res[k] if r is not None]
+                pos = np.array([g[0] for g in good]) * 1e3
+                yaw = np.array([g[1] for g in good])
+                med[k] = float(np.median(pos)) if len(pos) else float("nan")
+                rows.append((f"{d:g}", f"{noise:g}", lab, f"{100 * len(good) / max(1, len(res[k])):.0f}",
+                             f"{med[k]:.2f}", f"{_pct(pos, 95):.2f}", f"{np.median(yaw) if len(yaw) else float('nan'):.2f}",
+                             f"{_pct(yaw, 95):.2f}", f"{100 * np.mean(yaw > 5) if len(yaw) else float('nan'):.0f}",
+                             f"{statistics.median(ms[k]):.2f}" if ms[k] else "-"))
+                if k in ("a+incl", "c+incl") and d >= 7.49 and len(yaw):
+                    goals.setdefault(f"flip_{k}", []).append(100 * float(np.mean(yaw > 5)))
+                if k in ("a", "c") and d >= 7.49:
+                    goals.setdefault(f"flip_{k}", []).append(100 * float(np.mean(yaw > 5)) if len(yaw) else None)
+            goals["a_over_b"][(d, noise)] = med["a"] / med["b"] if med.get("b") else float("nan")
+            goals["c_over_opt"][(d, noise)] = med["c"] / med["opt"] if med.get("opt") else float("nan")
+            goals["am_ms"].extend(ms["a"])
+            goals.setdefault("jac_ms", []).append((statistics.median(ms["c"]), statistics.median(ms["c_analytic"])))
+            print(f"  {d:g} m, noise {noise:g} DN done", file=sys.stderr)
+    print(_table(rows))
+    print()
+    print("goals (ratios measured in this run):")
+    for (d, n), r in goals["a_over_b"].items():
+        if d >= 3:
+            print(f"  (a)/(b) median position error at {d:g} m, {n:g} DN: {r:.2f}  (goal <= 0.5)")
+    for (d, n), r in goals["c_over_opt"].items():
+        print(f"  (c)/joint optimum median position error at {d:g} m, {n:g} DN: {r:.3f}  (goal <= 1.10)")
+    for k, lab in (("a", "AM"), ("a+incl", "AM + inclinometer"), ("c", "(c) GT+noise"),
+                   ("c+incl", "(c) GT+noise + inclinometer")):
+        vals = goals.get(f"flip_{k}", [])
+        shown = ", ".join(_fmt_pct(v) for v in vals) or "n/a (no ok fix)"
+        print(f"  {lab}: ok fixes with yaw error > 5 deg at 7.5 m, per noise level: {shown}"
+              + ("  (goal 0%)" if "incl" in k else ""))
+    print(f"  full AM fix (10 images 1024x1024, detection + pose): median {statistics.median(goals['am_ms']):.1f} ms "
+          f"(goal <= 30 ms)")
+    jn = statistics.median(a for a, _ in goals["jac_ms"])
+    ja = statistics.median(b for _, b in goals["jac_ms"])
+    print(f"  pose estimator alone, numerical vs analytic Jacobian: {jn:.2f} vs {ja:.2f} ms median "
+          f"(same optimum: max position difference {goals.get('jac_diff_m', 0.0) * 1e9:.1f} nm)")
+    if args.faults:
+        _bench_faults(args, cm, scene, base_rig, markers, est_incl, rng, est_pf if args.passive else None)
+    if args.stacked:
+        _bench_stacked(args, cm, scene, base_rig, markers, est, rng)
+    return 0
+
+
+def _ippe_left(rig, markers, centroids: dict[int, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Baseline (b): OpenCV solvePnP IPPE on the left camera's centroids, as an SCS pose (R, p)."""
+    import cv2
+
+    ids = sorted(centroids)
+    _, rv, tv = cv2.solvePnP(markers[ids], np.array([centroids[i] for i in ids]), rig.left.K, rig.left.dist,
+                             flags=cv2.SOLVEPNP_IPPE)
+    Rc = cv2.Rodrigues(rv)[0]
+    return rig.left.R.T @ Rc, rig.left.R.T @ (tv.ravel() - rig.left.t)
+
+
+def _bench_stacked(args, cm, scene, rig, markers, est, rng) -> None:
+    """Off-line maximum precision at the nominal noise: the rover stands still while K flashing
+    sequences are taken and averaged (detect_markers stacks them), against solvePnP IPPE on the
+    same stacked centroids."""
+    rig = cm.with_noise(rig, args.stack_noise)
+    rows = [("dist m", "noise DN", "sequences", "trials", "AM ok %", "AM pos med mm", "IPPE pos med mm",
+             "(a)/(b)", "s/fix incl. rendering")]
+    for item in args.stacked.split(","):
+        d_text, k_text = item.split(":")
+        d, k = float(d_text), int(k_text)
+        am, ippe, t_fix = [], [], []
+        for _ in range(args.stack_trials):
+            sc = _Scenario(cm, scene, rig, d, rng)
+            t0 = time.perf_counter()
+            frames = [f for _ in range(k) for f in sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng)]
+            loc = est.localise(frames, rig, markers, v_pred=sc.v_pred)
+            t_fix.append(time.perf_counter() - t0)
+            am.append(sc.errors(loc.pose.R, loc.pose.p)[0] * 1e3 if loc.ok else None)
+            cl = loc.detection.centroids.get("left", {}) if loc.detection else {}
+            ids = sorted(cl)
+            if loc.ok and len(ids) >= 4:
+                ippe.append(sc.errors(*_ippe_left(rig, markers, cl))[0] * 1e3)
+        good = [e for e in am if e is not None]
+        ma = statistics.median(good) if good else float("nan")
+        mb = statistics.median(ippe) if ippe else float("nan")
+        rows.append((f"{d:g}", f"{args.stack_noise:g}", str(k), str(args.stack_trials),
+                     f"{100 * len(good) / args.stack_trials:.0f}", f"{ma:.2f}", f"{mb:.2f}",
+                     f"{ma / mb:.2f}" if good and ippe else "-", f"{statistics.median(t_fix):.2f}"))
+        print(f"  stacked: {d:g} m, {k} sequences done", file=sys.stderr)
+    print()
+    print("off-line maximum precision: K flashing sequences of a standing rover averaged")
+    print(_table(rows))
+
+
+def _bench_faults(args, cm, scene, rig, markers, est, rng, est_pf=None) -> None:
+    rows = [("fault (3 m, nominal noise)", "trials", "AM flagged %", "silent > 5 cm", "worst silent mm",
+             "PF ok %", "PF pos med mm", "example AM status")]
+    for name in ("none", "dead_led", "vibration", "illumination", "overexposure", "occluding_rock"):
+        flagged, silent, worst, example = 0, 0, 0.0, ""
+        pf_err = []
+        for _ in range(args.fault_trials):
+            sc = _Scenario(cm, scene, rig, 3.0, rng)
+            faults = make_fault(cm, name, sc, rng)
+            frames = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng, faults=faults)
+            if est_pf is not None:
+                lp = est_pf.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
+                if lp.ok:
+                    pf_err.append(sc.errors(lp.pose.R, lp.pose.p)[0] * 1e3)
+            loc = est.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
+            if not loc.ok:
+                flagged += 1
+                example = example or loc.status[:70]
+            else:
+                e = sc.errors(loc.pose.R, loc.pose.p)[0]
+                worst = max(worst, e * 1e3)
+                silent += e > 0.05
+        rows.append((name, str(args.fault_trials), f"{100 * flagged / args.fault_trials:.0f}", str(silent),
+                     f"{worst:.1f}", f"{100 * len(pf_err) / args.fault_trials:.0f}" if est_pf else "-",
+                     f"{statistics.median(pf_err):.1f}" if pf_err else "-", example[:60]))
+    print()
+    print(_table(rows))
+
+
+def make_fault(cm, name: str, sc, rng):
+    """An injected image fault for scenario ``sc`` (shared by the bench and the tests)."""
+    if name == "none":
+        return None
+    if name == "dead_led":
+        return sim_render.ImageFaults(dead_leds=(int(rng.integers(0, 4)),))
+    if name == "vibration":
+        return sim_render.ImageFaults(vibration_px=1.0)
+    if name == "illumination":
+        return sim_render.ImageFaults(illumination_gain=0.8)
+    if name == "overexposure":
+        return sim_render.ImageFaults(overexposure=200.0)
+    if name == "occluding_rock":
+        # a rock 15 cm in front of one marker on its line of sight, wide and tall enough for both cameras
+        m = sc.body.markers_world()[int(rng.integers(0, 4))]
+        v = sc.P_h - m
+        c = m + v * (0.15 / np.linalg.norm(v[:2]))
+        ang = np.linspace(0, 2 * np.pi, 9)[:-1]
+        poly = c[:2] + 0.045 * np.column_stack([np.cos(ang), np.sin(ang)])
+        return sim_render.ImageFaults(occluders=[(poly, float(c[2] - sc.body.z + 0.04))])
+    raise ValueError(name)
+
+
+def add_commands(commands: Commands) -> None:
+    b = commands.add_bench("localisation", "pose accuracy and speed of the vision pipeline vs baselines",
+                           bench_localisation)
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--trials", type=int, default=20)
+    b.add_argument("--distances", default="1.6,3,5,7.5")
+    b.add_argument("--noise", default="2,8", help="pixel noise levels (grey levels), comma-separated; 8 is the "
+                   "nominal camera (marker SNR 1 at 7.5 m), 2 a four times quieter one (e.g. 16 frames averaged)")
+    b.add_argument("--no-passive", dest="passive", action="store_false", help="skip (d) passive features")
+    b.add_argument("--no-faults", dest="faults", action="store_false", help="skip the injected-fault table")
+    b.add_argument("--fault-trials", type=int, default=10)
+    b.add_argument("--stacked", metavar="D:K,...", default="",
+                   help="also the off-line maximum-precision table: at distance D (m) average K sequences, "
+                        "e.g. 5:8,7.5:25 (slow: K renderings per fix)")
+    b.add_argument("--stack-noise", type=float, default=8.0, help="pixel noise of the stacked table (DN)")
+    b.add_argument("--stack-trials", type=int, default=6)
