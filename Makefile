@@ -1,6 +1,6 @@
 # Two commands do everything on a fresh machine (Python >= 3.11, nothing installed):
 #   make demo   - set up .venv and dry-run the demo mission (report in out/demo/)
-#   make test   - set up .venv and run the test suite
+#   make test   - set up .venv, check imports (import-linter), style (ruff), types (mypy), run the tests
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
@@ -22,6 +22,9 @@ demo: $(STAMP)
 	$(BIN)/nkauto dry-run missions/demo.yaml --seed 7 --report out/demo
 
 test: $(STAMP)
+	$(BIN)/lint-imports --no-logo
+	$(BIN)/ruff check .
+	$(BIN)/mypy
 	$(BIN)/python -m pytest
 
 ring: $(STAMP)

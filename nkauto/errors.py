@@ -6,7 +6,8 @@ subclass of :class:`UserError`; the CLI prints ``str(err)`` and exits with statu
 from __future__ import annotations
 
 import difflib
-from typing import Iterable, NamedTuple
+from collections.abc import Iterable
+from typing import NamedTuple
 
 
 class Mark(NamedTuple):

@@ -36,7 +36,8 @@ from __future__ import annotations
 import json
 import math
 import re
-from typing import Any, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
 
 from nkauto.errors import Mark, MissionError, did_you_mean
 from nkauto.yaml_source import LList, LMap, key_mark_of, mark_of, plain

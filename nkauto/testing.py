@@ -13,14 +13,15 @@ See docs/testing.md.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 import pytest
 
-from nkauto.mission.model import FaultDef
 from nkauto.host.host import PluginHost, create_host
+from nkauto.mission.model import FaultDef
 from nkauto.run.dry_run import DryRun, RunResult
 from nkauto.run.prepare import prepare
 

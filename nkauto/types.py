@@ -6,7 +6,6 @@ from typing import Any
 
 import numpy as np
 
-
 #: ``Fix.source`` marks of what the predictor-corrector made of a fix: a gross fix awaiting the
 #: next one's verdict gets the suffix; a rejected outlier is replaced by the prediction
 SUSPECT_SUFFIX = " (suspect)"

@@ -9,13 +9,13 @@ import pytest
 from py_trees.common import Status
 
 from nkauto import levels
-from nkauto.host.host import create_host
-from nkauto.tree.builder import TreeBuilder
 from nkauto.contract.keys import PSL_KEY, SEGMENT_KEY
+from nkauto.host.host import create_host
+from nkauto.report import node_list
 from nkauto.tree.blackboard import RunBlackboard
+from nkauto.tree.builder import TreeBuilder
 from nkauto.tree.nodes import ForEachSegment, Recovery
 from nkauto.types import PathPlan
-from nkauto.report import node_list
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -10,14 +10,41 @@ import math
 import numpy as np
 import pytest
 
+from nkauto.camera.panorama import (
+    View,
+    camera_pose_world,
+    load_calibration,
+    save_panorama,
+)
 from nkauto.cli import main
-from nkauto.ground.calibration.head import (ViewPair, axes_of, calibrate_head, pan_axis, ptu_from_axes, rot,
-                                     tilt_axis)
-from nkauto.ground.calibration.relative import (PairMatches, all_stereo_matches, angle_deg, calibrate_relative,
-                                          direction_error_deg, epipolar_residuals, ideal_pixels, null_space_spread, ransac_fundamental,
-                                          relative_pose, rig_from_relative, with_noise)
-from nkauto.camera.panorama import View, camera_pose_world, load_calibration, save_panorama
-from nkauto.sim.panorama import acquire_panorama, panorama_terrain, perturbed_rig_and_ptu
+from nkauto.ground.calibration.head import (
+    ViewPair,
+    axes_of,
+    calibrate_head,
+    pan_axis,
+    ptu_from_axes,
+    rot,
+    tilt_axis,
+)
+from nkauto.ground.calibration.relative import (
+    PairMatches,
+    all_stereo_matches,
+    angle_deg,
+    calibrate_relative,
+    direction_error_deg,
+    epipolar_residuals,
+    ideal_pixels,
+    null_space_spread,
+    ransac_fundamental,
+    relative_pose,
+    rig_from_relative,
+    with_noise,
+)
+from nkauto.sim.panorama import (
+    acquire_panorama,
+    panorama_terrain,
+    perturbed_rig_and_ptu,
+)
 
 KW = dict(f_px=400.0, image_size=(256, 256))
 GRID = dict(segments=3, tilt_deg=(-40.0, -24.0), pan_step_deg=18.0)

@@ -5,8 +5,8 @@ import re
 import shutil
 from pathlib import Path
 
-from nkauto.mission import load_mission
 from nkauto.host.host import create_host
+from nkauto.mission import load_mission
 from nkauto.run.dry_run import DryRun
 from nkauto.run.prepare import prepare
 

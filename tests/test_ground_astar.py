@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from nkauto_planning import astar
 from nkauto.terrain.dem import DEM
+from nkauto_planning import astar
 from nkauto_planning.planner import GroundPlanner, PlannerOptions
 from nkauto_planning.tcm import TCMConfig
 

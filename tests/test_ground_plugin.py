@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 
 from nkauto.api import Build
-from nkauto.mission import load_mission
 from nkauto.host.host import create_host
+from nkauto.mission import load_mission
 from nkauto.run.prepare import prepare
 
 ROOT = Path(__file__).resolve().parents[1]

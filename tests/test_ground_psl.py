@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from nkauto.cli import main
-from nkauto_planning.bench import segments_through_forbidden
+from nkauto.mission.model import RockModel
+from nkauto.sim.validation import simulate_segment
+from nkauto.sim.world.testworld import box, make_test_world_model, soil
 from nkauto.terrain.dem import DEM, dem_from_world, save_dem
+from nkauto_planning.bench import segments_through_forbidden
 from nkauto_planning.ordering import Site, order_sites
 from nkauto_planning.planner import GroundPlanner, PlannerOptions
 from nkauto_planning.tcm import TCMConfig
-from nkauto.sim.validation import simulate_segment
-from nkauto.mission.model import RockModel
-from nkauto.sim.world.testworld import box, make_test_world_model, soil
 
 
 @pytest.fixture(scope="module")

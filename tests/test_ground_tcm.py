@@ -7,10 +7,19 @@ import numpy as np
 import pytest
 
 from nkauto.errors import UserError
-from nkauto.terrain.dem import DEM, dem_from_world, load_dem, save_dem
-from nkauto_planning.tcm import GREEN, ORANGE, RED, UNSEEN, TCMConfig, build_tcm, parse_weights, viewshed
 from nkauto.mission.model import RockModel
 from nkauto.sim.world.testworld import box, make_test_world_model, soil
+from nkauto.terrain.dem import DEM, dem_from_world, load_dem, save_dem
+from nkauto_planning.tcm import (
+    GREEN,
+    ORANGE,
+    RED,
+    UNSEEN,
+    TCMConfig,
+    build_tcm,
+    parse_weights,
+    viewshed,
+)
 
 
 def plane(slope_deg, n=80, res=0.05):

@@ -7,8 +7,17 @@ import numpy as np
 import pytest
 
 from nkauto.control.detour import detour
-from nkauto.isc import (Evidence, HypothesisTracker, Link, Predictor, TrackFactorEstimator, cross_track_growth,
-                        fit_track_factors, predict_pose, severity)
+from nkauto.isc import (
+    Evidence,
+    HypothesisTracker,
+    Link,
+    Predictor,
+    TrackFactorEstimator,
+    cross_track_growth,
+    fit_track_factors,
+    predict_pose,
+    severity,
+)
 from nkauto.isc.model import body_motion
 
 B, V = 0.115, 0.005

@@ -10,8 +10,14 @@ import numpy as np
 import pytest
 
 from nkauto.errors import MissionError, UserError
-from nkauto.mission import (LEVELS, ControlModel, RoverModel, load_faults, load_mission,
-                            mission_json_schema)
+from nkauto.mission import (
+    LEVELS,
+    ControlModel,
+    RoverModel,
+    load_faults,
+    load_mission,
+    mission_json_schema,
+)
 from nkauto.mission.format import library_json_schema
 from nkauto.yaml_source import LMap
 

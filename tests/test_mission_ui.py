@@ -21,7 +21,13 @@ import pytest
 from nkauto.cli import main as nkauto_main
 from nkauto.errors import UserError
 from nkauto.mission import load_mission
-from nkauto.mission_ui.editor import SiteEdit, check_sites, read_sites, save_sites, split_comment
+from nkauto.mission_ui.editor import (
+    SiteEdit,
+    check_sites,
+    read_sites,
+    save_sites,
+    split_comment,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 CHROMIUM = Path("/usr/bin/chromium")

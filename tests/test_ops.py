@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 
 from nkauto.cli import main
+from nkauto.host.host import create_host
 from nkauto.mission import load_mission
 from nkauto.run.outputs import ReportDir
-from nkauto.host.host import create_host
 from nkauto.run.prepare import prepare
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -9,13 +9,23 @@ import numpy as np
 import pytest
 import yaml
 
-from nkauto.sim.render import SceneRenderer
-from nkauto.sim.raycast import cast_terrain
+from nkauto.camera.panorama import (
+    camera_pose_world,
+    load_calibration,
+    load_panorama,
+    save_calibration,
+    save_panorama,
+)
 from nkauto.cli import main
 from nkauto.errors import UserError
 from nkauto.ground.calibration.relative import angle_deg, relative_pose
-from nkauto.camera.panorama import camera_pose_world, load_calibration, load_panorama, save_calibration, save_panorama
-from nkauto.sim.panorama import acquire_panorama, panorama_terrain, perturbed_rig_and_ptu
+from nkauto.sim.panorama import (
+    acquire_panorama,
+    panorama_terrain,
+    perturbed_rig_and_ptu,
+)
+from nkauto.sim.raycast import cast_terrain
+from nkauto.sim.render import SceneRenderer
 
 KW = dict(f_px=150.0, image_size=(96, 96))
 

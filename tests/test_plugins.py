@@ -1,7 +1,6 @@
 """The plugin host: discovery, a third-party plugin end to end, containment, boundaries."""
 from __future__ import annotations
 
-import ast
 import math
 import types
 from pathlib import Path

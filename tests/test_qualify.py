@@ -7,7 +7,14 @@ import pytest
 
 from nkauto.cli import main
 from nkauto.mission import load_mission
-from nkauto.qualify import RoutineGraph, load_records, records_path, save_records, stale_routines, uplink_check
+from nkauto.qualify import (
+    RoutineGraph,
+    load_records,
+    records_path,
+    save_records,
+    stale_routines,
+    uplink_check,
+)
 from nkauto.qualify.run import run_scenario
 from nkauto.qualify.scenarios import context_digest, generated_terrain
 

@@ -8,8 +8,22 @@ import re
 import pytest
 
 from nkauto.errors import Mark, MissionError
-from nkauto.spec import (IDENT, Bool, Enum, Int, ListOf, MapOf, Num, Obj, OneOf, Raw, Spec, Str,
-                         Vec2, parse_quantity)
+from nkauto.spec import (
+    IDENT,
+    Bool,
+    Enum,
+    Int,
+    ListOf,
+    MapOf,
+    Num,
+    Obj,
+    OneOf,
+    Raw,
+    Spec,
+    Str,
+    Vec2,
+    parse_quantity,
+)
 from nkauto.yaml_source import LList, LMap, load_yaml_text
 
 

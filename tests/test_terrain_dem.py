@@ -9,10 +9,10 @@ import pytest
 
 from nkauto.api import Build
 from nkauto.camera import PTU, stereo_rig
-from nkauto_terrain.models import SeedTerrainModel, TerrainOptions, fill_gaps
-from nkauto.terrain.mesh import dem_mesh, write_mesh
 from nkauto.sim.panorama import acquire_panorama, panorama_terrain
+from nkauto.terrain.mesh import dem_mesh, write_mesh
 from nkauto_terrain.bench import stereo_region, truth_on_grid
+from nkauto_terrain.models import SeedTerrainModel, TerrainOptions, fill_gaps
 
 ROCK = (2.45, 0.0, 0.15, 0.45)  # x, y, radius, height: a tall rock 2.45 m in front of the head
 BEHIND = (3.0, 0.0)             # in its shadow as seen from the head
@@ -139,8 +139,8 @@ def test_cli_bad_input_is_one_line_and_exit_2(args, tmp_path, monkeypatch, capsy
 
 
 def test_cli_builds_dem_mesh_and_rog(scene, tmp_path, capsys):
-    from nkauto.terrain.dem import load_dem
     from nkauto.camera.panorama import save_panorama
+    from nkauto.terrain.dem import load_dem
 
     pano, _ = scene
     save_panorama(pano, tmp_path / "pano")

@@ -5,8 +5,14 @@ import math
 
 import pytest
 
-from nkauto.control.trajectory import (PilotingParams, piloting_command, rotation_command, segment_errors,
-                                       track_speeds, wrap_angle)
+from nkauto.control.trajectory import (
+    PilotingParams,
+    piloting_command,
+    rotation_command,
+    segment_errors,
+    track_speeds,
+    wrap_angle,
+)
 
 P = PilotingParams(on_track_m=0.05, off_track_m=0.25, tolerance_m=0.04, heading_tolerance_rad=0.05,
                    vmax=0.005, track_separation_m=0.115)

@@ -10,9 +10,9 @@ import pytest
 import yaml
 
 from nkauto import camera as cm
+from nkauto.cli import main
 from nkauto.sim import render as sim_render
 from nkauto_vision import bench as V
-from nkauto.cli import main
 
 
 @pytest.fixture(scope="module")

@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
+from nkauto.bench.physics import physics_steps_per_s
 from nkauto.mission.model import RockModel
 from nkauto.sim.world import Heightmap, Pose3D, World, WorldParams
-from nkauto.bench.physics import physics_steps_per_s
 from nkauto.sim.world.testworld import box, make_test_world_model, soil
 
 V = 0.005  # rover max speed (m/s)

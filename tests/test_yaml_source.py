@@ -9,8 +9,16 @@ import time
 import pytest
 
 from nkauto.errors import Mark, MissionError, UserError
-from nkauto.yaml_source import (MAX_ALIAS_NODES, LList, LMap, key_mark_of, load_yaml,
-                                load_yaml_text, mark_of, plain)
+from nkauto.yaml_source import (
+    MAX_ALIAS_NODES,
+    LList,
+    LMap,
+    key_mark_of,
+    load_yaml,
+    load_yaml_text,
+    mark_of,
+    plain,
+)
 
 
 def error(text: str) -> MissionError:

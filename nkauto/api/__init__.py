@@ -25,21 +25,57 @@ from nkauto.camera.panorama import Panorama, View
 from nkauto.contract.build import Build
 from nkauto.contract.fault import Fault, PartWrapper
 from nkauto.contract.keys import FIX_KEY, GOAL_KEY, IMAGE_KEY, PSL_KEY, SEGMENT_KEY
-from nkauto.contract.roles import (XY, Commands, Factory, FaultType, Hypothesis, LeafBehaviour, LegPlanner,
-                                   Localiser, Perception, Planner, Pose2D, Registrar, RoverInterface,
-                                   SequenceLocaliser, SimulatesImageFaults, TerrainModel, TerrainPlanner)
+from nkauto.contract.roles import (
+                                   XY,
+                                   Commands,
+                                   Factory,
+                                   FaultType,
+                                   Hypothesis,
+                                   LeafBehaviour,
+                                   LegPlanner,
+                                   Localiser,
+                                   Perception,
+                                   Planner,
+                                   Pose2D,
+                                   Registrar,
+                                   RoverInterface,
+                                   SequenceLocaliser,
+                                   SimulatesImageFaults,
+                                   TerrainModel,
+                                   TerrainPlanner,
+)
 from nkauto.contract.version import API_VERSION
 from nkauto.control.detour import detour
-from nkauto.control.trajectory import (PilotingCommand, PilotingParams, piloting_command, rotation_command,
-                                       segment_errors, track_speeds, wrap_angle)
+from nkauto.control.trajectory import (
+                                   PilotingCommand,
+                                   PilotingParams,
+                                   piloting_command,
+                                   rotation_command,
+                                   segment_errors,
+                                   track_speeds,
+                                   wrap_angle,
+)
 from nkauto.errors import MissionError, UserError
 from nkauto.isc import CATEGORIES as ISC_CATEGORIES
 from nkauto.isc import Evidence, WindowFeatures
 from nkauto.isc import severity as propagated_severity
 from nkauto.isc.propagation import cross_track_growth
 from nkauto.levels import LEVELS
-from nkauto.mission.model import Mission, RockModel, RoverModel, SoilPatchModel, WorldModel
-from nkauto.terrain.dem import DEM, dem_from_world, load_dem, save_dem, with_rover_start, world_model_from_dem
+from nkauto.mission.model import (
+                                   Mission,
+                                   RockModel,
+                                   RoverModel,
+                                   SoilPatchModel,
+                                   WorldModel,
+)
+from nkauto.terrain.dem import (
+                                   DEM,
+                                   dem_from_world,
+                                   load_dem,
+                                   save_dem,
+                                   with_rover_start,
+                                   world_model_from_dem,
+)
 from nkauto.terrain.result import TerrainResult
 from nkauto.tree.builder import SITE, SITES
 from nkauto.tree.context import Leaf, PluginFault, RunContext

@@ -10,7 +10,13 @@ from __future__ import annotations
 from typing import Any
 
 from nkauto.errors import UserError
-from nkauto.sim.panorama import PANO_F_PX, PANO_IMAGE_SIZE, acquire_panorama, panorama_terrain, perturbed_rig_and_ptu
+from nkauto.sim.panorama import (
+    PANO_F_PX,
+    PANO_IMAGE_SIZE,
+    acquire_panorama,
+    panorama_terrain,
+    perturbed_rig_and_ptu,
+)
 from nkauto.sim.raycast import cast_terrain
 from nkauto.sim.render import ImageFaults, SceneRenderer, expose, render_sequence
 from nkauto.sim.scene import make_scene

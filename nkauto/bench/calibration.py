@@ -23,11 +23,24 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.ground.calibration.head import axes_of, calibrate_ptu
-from nkauto.ground.calibration.relative import (all_stereo_matches, angle_deg, calibrate_relative, direction_error_deg,
-                             essential_anchor, ideal_pixels, null_space_spread, relative_pose, with_noise)
 from nkauto.camera.panorama import camera_pose_world, save_panorama
-from nkauto.sim.panorama import acquire_panorama, panorama_terrain, perturbed_rig_and_ptu
+from nkauto.ground.calibration.head import axes_of, calibrate_ptu
+from nkauto.ground.calibration.relative import (
+    all_stereo_matches,
+    angle_deg,
+    calibrate_relative,
+    direction_error_deg,
+    essential_anchor,
+    ideal_pixels,
+    null_space_spread,
+    relative_pose,
+    with_noise,
+)
+from nkauto.sim.panorama import (
+    acquire_panorama,
+    panorama_terrain,
+    perturbed_rig_and_ptu,
+)
 
 
 def _say(msg: str) -> None:

@@ -64,8 +64,8 @@ def _campaign(store_dir: Path, mission: str, faults: str | None, specs: list, mi
 
 
 def run(args: Any) -> int:
-    from nkauto.run.prepare import load_prepared
     from nkauto.campaign.runs import plan_runs
+    from nkauto.run.prepare import load_prepared
 
     args.faults = args.faults or None
     if args.runs < 2:

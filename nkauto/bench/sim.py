@@ -24,9 +24,9 @@ def _table(rows: list[tuple[str, ...]]) -> str:
 def bench_sim(seed: int, mission_path: Path, steps: int, repeats: int) -> dict[str, Any]:
     """Physics-only steps/s (with the bare pymunk baseline) and the real-time factor of a
     whole dry run of ``mission_path`` with the tree ticked at its control rate."""
-    from nkauto.run.prepare import load_prepared
-    from nkauto.run.dry_run import DryRun
     from nkauto.bench.physics import physics_steps_per_s
+    from nkauto.run.dry_run import DryRun
+    from nkauto.run.prepare import load_prepared
     from nkauto.sim.world.testworld import make_test_world_model
 
     model = make_test_world_model(rocks=200, seed=seed)

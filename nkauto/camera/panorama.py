@@ -27,12 +27,9 @@ Directory format (see docs/calibration.md)::
 from __future__ import annotations
 
 import math
-import os
-import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import cv2
 import numpy as np
@@ -42,6 +39,7 @@ from nkauto.camera.ptu import PTU
 from nkauto.camera.rig import StereoRig
 from nkauto.camera.seqdir import read_grey_image, read_rig, rig_from_mapping
 from nkauto.errors import Mark, MissionError, UserError
+from nkauto.files import replace_dir, write_text_atomic
 from nkauto.yaml_source import load_yaml, mark_of
 
 FORMAT = "nkauto-panorama/1"
@@ -126,9 +124,7 @@ def save_panorama(pano: Panorama, directory: str | Path) -> Path:
     """Write ``pano`` as a PANORAMA_DIR (atomically: a temporary folder renamed into place; an
     existing panorama there is replaced)."""
     root = Path(directory)
-    root.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
-    try:
+    with replace_dir(root) as tmp:
         _dump(tmp / "rig.yaml", _rig_dict(pano.rig))
         rows = []
         for v in pano.views:
@@ -148,17 +144,6 @@ def save_panorama(pano: Panorama, directory: str | Path) -> Path:
             _dump(tmp / "truth.yaml", {"rig": "truth_rig.yaml", "ptu": ptu_dict(t["ptu"]),
                                        "heights": "truth_heights.npy", "resolution_m": float(t["resolution_m"]),
                                        "origin_m": [float(t["origin_m"][0]), float(t["origin_m"][1])]})
-        if root.exists():
-            old = root.with_name(f".{root.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
-            os.replace(root, old)
-            os.replace(tmp, root)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, root)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return root
 
 
@@ -260,20 +245,10 @@ def load_panorama(directory: str | Path) -> Panorama:
 def save_calibration(rig: StereoRig, ptu: PTU, path: str | Path, extra: dict | None = None) -> Path:
     """Write a calibrated head (rig in the SEQ_DIR rig format + PTU) atomically; ``extra`` is
     stored under ``report`` (ignored on reading)."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
     doc = {"format": CALIBRATION_FORMAT, "rig": _rig_dict(rig), "ptu": ptu_dict(ptu)}
     if extra:
         doc["report"] = extra
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(yaml.safe_dump(doc, default_flow_style=None, sort_keys=False))
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return p
+    return write_text_atomic(path, yaml.safe_dump(doc, default_flow_style=None, sort_keys=False))
 
 
 def load_calibration(path: str | Path) -> tuple[StereoRig, PTU]:

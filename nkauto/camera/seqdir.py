@@ -22,11 +22,11 @@ import cv2
 import numpy as np
 import yaml
 
-from nkauto.errors import UserError
+from nkauto.camera.frame import Frame
 from nkauto.camera.frames import is_rotation
 from nkauto.camera.pinhole import Camera
-from nkauto.camera.frame import Frame
 from nkauto.camera.rig import Photometry, StereoRig
+from nkauto.errors import UserError
 
 
 @dataclass

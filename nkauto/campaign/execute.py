@@ -8,12 +8,13 @@ from __future__ import annotations
 import itertools
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from typing import Any, Callable
+from typing import Any
 
-from nkauto.errors import UserError
 from nkauto.campaign.runs import RunSpec, run_one
 from nkauto.campaign.store import CampaignStore
+from nkauto.errors import UserError
 
 
 def _local(mission: str, faults: str | None, specs: list[RunSpec], workers: int,
@@ -34,7 +35,8 @@ def _local(mission: str, faults: str | None, specs: list[RunSpec], workers: int,
 def _dask(address: str, mission: str, faults: str | None, specs: list[RunSpec],
           on_result: Callable[[dict[str, Any]], None]) -> None:
     try:
-        from distributed import Client, as_completed as dask_completed
+        from distributed import Client
+        from distributed import as_completed as dask_completed
     except ImportError:
         raise UserError("--scheduler needs Dask: pip install 'nkauto[cluster]'") from None
     try:

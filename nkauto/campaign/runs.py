@@ -61,8 +61,8 @@ def coverage_key(path: str) -> str:
 
 def run_one(mission_path: str, faults_path: str | None, spec: RunSpec) -> dict[str, Any]:
     """Execute one run (in whatever process) and return its result as plain data."""
-    from nkauto.mission import load_faults, load_mission
     from nkauto.host.host import create_host
+    from nkauto.mission import load_faults, load_mission
     from nkauto.run.dry_run import DryRun
     from nkauto.run.prepare import prepare
 

@@ -12,7 +12,8 @@ import argparse
 import importlib
 import logging
 import sys
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from nkauto.errors import UserError
 from nkauto.host.registry import CURRENT_PLUGIN

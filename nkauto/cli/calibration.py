@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.errors import UserError
 from nkauto.contract.roles import Commands
+from nkauto.errors import UserError
 
 
 def _progress(quiet: bool):
@@ -47,9 +47,13 @@ def describe(rig, ptu, ptu_result=None) -> list[str]:
 
 
 def cmd_calibrate(args: Any) -> int:
-    from nkauto.ground.calibration.head import axes_of, calibrate_head
-    from nkauto.ground.calibration.relative import angle_deg, direction_error_deg, relative_pose
     from nkauto.camera.panorama import load_panorama, save_calibration
+    from nkauto.ground.calibration.head import axes_of, calibrate_head
+    from nkauto.ground.calibration.relative import (
+        angle_deg,
+        direction_error_deg,
+        relative_pose,
+    )
 
     if args.iterations < 1:
         raise UserError(f"--iterations: must be >= 1, got {args.iterations}")
@@ -83,7 +87,11 @@ def cmd_calibrate(args: Any) -> int:
 
 def cmd_panorama(args: Any) -> int:
     from nkauto.camera.panorama import save_panorama
-    from nkauto.sim.panorama import acquire_panorama, panorama_terrain, perturbed_rig_and_ptu
+    from nkauto.sim.panorama import (
+        acquire_panorama,
+        panorama_terrain,
+        perturbed_rig_and_ptu,
+    )
 
     target = args.output_opt or args.output
     if not target:

@@ -10,11 +10,11 @@ from nkauto.errors import UserError
 
 
 def cmd_campaign(args: Any) -> int:
-    from nkauto.run.prepare import load_prepared
     from nkauto.campaign.execute import run_campaign
     from nkauto.campaign.runs import plan_runs
     from nkauto.campaign.store import CampaignStore, file_digest
     from nkauto.campaign.summary import summarise, write_campaign_report
+    from nkauto.run.prepare import load_prepared
 
     if args.runs < 1:
         raise UserError(f"--runs must be at least 1, not {args.runs}")

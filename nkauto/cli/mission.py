@@ -19,7 +19,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
     print(f"{args.mission}: ok — {len(m.routines)} routines, {len(m.sites)} sites, "
           f"{len(m.plan)} plan step(s), {len(prepared.faults)} fault(s), "
           f"{len(m.strategies)} ISC strateg{'y' if len(m.strategies) == 1 else 'ies'}")
-    from nkauto.qualify.run import stale_summary  # a warning only: validate still exits 0
+    from nkauto.qualify.run import (
+        stale_summary,  # a warning only: validate still exits 0
+    )
 
     print(stale_summary(m, prepared.host))
     return 0
@@ -91,9 +93,9 @@ class _Progress:
 
 
 def cmd_dry_run(args: argparse.Namespace) -> int:
-    from nkauto.run.outputs import ReportDir, write_run_report
     from nkauto.report import TelemetryWriter
     from nkauto.run.dry_run import DryRun
+    from nkauto.run.outputs import ReportDir, write_run_report
 
     prepared = load_prepared(args.mission, args.faults)
     out = ReportDir(args.report) if args.report else None

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import sys
 from typing import Any
+
 from nkauto.contract.roles import Commands
 
 

@@ -3,13 +3,14 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+
 from nkauto.contract.roles import Commands
 
 
 def cmd_sol_ops(args) -> int:
-    from nkauto.run.prepare import load_prepared
-    from nkauto.run.outputs import ReportDir
     from nkauto.ops.scenario import SolOps, summary_lines
+    from nkauto.run.outputs import ReportDir
+    from nkauto.run.prepare import load_prepared
 
     prepared = load_prepared(args.mission)
     host, mission = prepared.host, prepared.mission

@@ -4,14 +4,15 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
+
 from nkauto.contract.roles import Commands
 
 
 def cmd_qualify(args) -> int:
-    from nkauto.run.prepare import load_prepared
     from nkauto.errors import UserError
     from nkauto.qualify.records import save_records
     from nkauto.qualify.run import qualify_mission, report_table
+    from nkauto.run.prepare import load_prepared
 
     if args.jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {args.jobs}")

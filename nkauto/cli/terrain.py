@@ -7,16 +7,13 @@ The method is a "terrain model" from the plugin host's registry (built-in plugin
 from __future__ import annotations
 
 import math
-import os
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
-from nkauto.errors import UserError
 from nkauto.contract.roles import Commands
-
+from nkauto.errors import UserError
+from nkauto.files import StagingDir
 from nkauto.ground.terrain import DEFAULT_TERRAIN_MODEL as DEFAULT_METHOD
 
 
@@ -71,21 +68,14 @@ def head_calibration(pano, calibration: str | None):
                                 "(run `nkauto calibrate` first for an accurate DEM)")
 
 
-def save_dem_atomic(dem, path: Path) -> Path:
-    """``save_dem`` into a temporary folder beside ``path``, then each file moved into place (the
-    .npy layers first, the YAML that names them last)."""
+def save_dem_atomic(dem: Any, path: Path) -> Path:
+    """``save_dem`` staged beside ``path``, then each file moved into place (the .npy layers
+    first, the YAML that names them last)."""
     from nkauto.terrain.dem import save_dem
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
-    try:
-        save_dem(dem, tmp / path.name)
-        files = sorted(tmp.iterdir(), key=lambda p: p.suffix == ".yaml")
-        for f in files:
-            os.replace(f, path.parent / f.name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    with StagingDir(path.parent, within=path.parent, prefix=path.name) as stage:
+        save_dem(dem, stage.path(path.name))
     return path
 
 
@@ -99,14 +89,8 @@ def export_rog_atomic(dem: Any, png: Path) -> dict[str, int]:
     if png.suffix.lower() != ".png":
         raise UserError(f"{png}: the ROG map must be a .png file")
     legs = terrain_planner(create_host()).on_terrain(dem, None, validate=False)
-    png.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{png.name}.", dir=png.parent))
-    try:
-        legs.export_zones(str(tmp / png.name), str(tmp / (png.stem + ".yaml")))
-        for f in sorted(tmp.iterdir(), key=lambda p: p.suffix == ".yaml"):
-            os.replace(f, png.parent / f.name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    with StagingDir(png.parent, within=png.parent, prefix=png.name) as stage:
+        legs.export_zones(str(stage.path(png.name)), str(stage.path(png.stem + ".yaml")))
     return legs.zone_counts()
 
 

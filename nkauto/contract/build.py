@@ -7,8 +7,9 @@ and calls ``factory(Build(...))``. A class whose ``__init__`` takes a Build (eve
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 

@@ -9,7 +9,13 @@ name says otherwise (SCS: the Imaging Head's sensor frame, OCS: the rover's mark
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol, Sequence, runtime_checkable
+from collections.abc import Callable, Mapping, Sequence
+from typing import (
+    TYPE_CHECKING,
+    Any,
+    Protocol,
+    runtime_checkable,
+)
 
 from ..types import Fix, PathPlan, TourPlan, TourSite
 

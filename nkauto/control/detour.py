@@ -10,7 +10,7 @@ geometry on tuples.
 from __future__ import annotations
 
 import math
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 
 def _segment_distance(a, b, c) -> float:

@@ -8,13 +8,13 @@ and what it returns is checked against the role's Protocol.
 from __future__ import annotations
 
 import contextvars
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any
 
 from nkauto.contract.build import Build
 from nkauto.contract.roles import ROLE_PROTOCOLS
 from nkauto.errors import Mark, MissionError, UserError, did_you_mean
-
 
 #: the plugin whose hook is running (set by the plugin host around each plugin's hook call)
 CURRENT_PLUGIN: contextvars.ContextVar[str] = contextvars.ContextVar("nkauto_current_plugin", default="?")

@@ -45,10 +45,10 @@ import copy
 import hashlib
 import math
 import weakref
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from datetime import timedelta
 from pathlib import Path
-from typing import Callable, Iterator
 
 import cfdppy.handler.dest as _dest_mod
 import cfdppy.handler.source as _source_mod
@@ -111,7 +111,7 @@ class SimCountdown(Countdown):
     """A ``spacepackets`` Countdown on a :class:`SimClock`; use :func:`sim_countdown_class`."""
 
     clock: SimClock
-    registry: "weakref.WeakSet[SimCountdown]"
+    registry: weakref.WeakSet[SimCountdown]
 
     def __init__(self, init_timeout: timedelta | None = None):  # noqa: D107 (same as Countdown)
         self._timeout_ms = 0 if init_timeout is None else int(init_timeout / timedelta(milliseconds=1))
@@ -233,7 +233,7 @@ def _tid(pdu) -> tuple[int, int]:
 class _User(CfdpUserBase):
     """The CFDP user: records the indications of its entity (quietly; the base class prints)."""
 
-    def __init__(self, vfs, entity: "_Entity"):
+    def __init__(self, vfs, entity: _Entity):
         super().__init__(vfs)
         self.entity = entity
 
@@ -274,7 +274,7 @@ class _User(CfdpUserBase):
 class _FaultHandlers(DefaultFaultHandlerBase):
     """Default fault handlers: log every declared fault with its sim time."""
 
-    def __init__(self, entity: "_Entity"):
+    def __init__(self, entity: _Entity):
         super().__init__()
         self.entity = entity
 

@@ -24,9 +24,10 @@ from __future__ import annotations
 import itertools
 import shutil
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from spacepackets.ccsds.spacepacket import PacketType
 from spacepackets.ecss.fields import PacketFieldEnum
@@ -400,7 +401,7 @@ class SpaceLink:
             shutil.rmtree(self._tmp, ignore_errors=True)
             self._tmp = None
 
-    def __enter__(self) -> "SpaceLink":
+    def __enter__(self) -> SpaceLink:
         return self
 
     def __exit__(self, *exc) -> None:

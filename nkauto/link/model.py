@@ -21,8 +21,8 @@ from __future__ import annotations
 import math
 import random
 from collections import deque
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from typing import Callable, Sequence
 
 from nkauto.errors import UserError
 from nkauto.link.clock import SimClock

@@ -201,7 +201,7 @@ class CompoundTask:
         return dumps({"name": self.name, "yaml": self.yaml_text})
 
     @classmethod
-    def decode(cls, data: bytes) -> "CompoundTask":
+    def decode(cls, data: bytes) -> CompoundTask:
         obj = loads(data)
         if not isinstance(obj, dict) or not isinstance(obj.get("name"), str) \
                 or not isinstance(obj.get("yaml"), str):

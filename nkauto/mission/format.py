@@ -12,11 +12,32 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from nkauto.spec import IDENT, Enum, Int, ListOf, MapOf, Num, Obj, OneOf, Raw, Spec, Str, Vec2
-from nkauto.spec import _got, _join
 from nkauto.errors import Mark
+from nkauto.mission.model import (
+    ControlModel,
+    LinkOpsModel,
+    OperationsModel,
+    PanoramaOpsModel,
+    RoverModel,
+    WorldModel,
+)
+from nkauto.spec import (
+    IDENT,
+    Enum,
+    Int,
+    ListOf,
+    MapOf,
+    Num,
+    Obj,
+    OneOf,
+    Raw,
+    Spec,
+    Str,
+    Vec2,
+    _got,
+    _join,
+)
 from nkauto.yaml_source import LMap, key_mark_of, mark_of
-from nkauto.mission.model import ControlModel, LinkOpsModel, OperationsModel, PanoramaOpsModel, RoverModel, WorldModel
 
 __all__ = [
     "FORMAT_VERSION", "LEVELS", "PARAM_TYPES", "MISSION_SPEC", "LIBRARY_SPEC", "FAULTS_SPEC",

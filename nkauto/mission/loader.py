@@ -19,11 +19,31 @@ from typing import Any
 import numpy as np
 
 from nkauto.errors import Mark, MissionError
+from nkauto.mission.format import (
+    FAULTS_SPEC,
+    FORMAT_VERSION,
+    LIBRARY_SPEC,
+    MISSION_SPEC,
+)
+from nkauto.mission.model import (
+    ControlModel,
+    FaultDef,
+    LanderModel,
+    LinkOpsModel,
+    Mission,
+    OperationsModel,
+    PanoramaOpsModel,
+    PlanStep,
+    RockModel,
+    RoutineDef,
+    RoverModel,
+    SiteModel,
+    SoilPatchModel,
+    StrategyDef,
+    TerrainModel,
+    WorldModel,
+)
 from nkauto.yaml_source import LList, LMap, key_mark_of, load_yaml, mark_of
-from nkauto.mission.format import FAULTS_SPEC, FORMAT_VERSION, LIBRARY_SPEC, MISSION_SPEC
-from nkauto.mission.model import (ControlModel, FaultDef, LanderModel, LinkOpsModel, Mission, OperationsModel,
-                    PanoramaOpsModel, PlanStep, RockModel, RoutineDef, RoverModel, SiteModel,
-                    SoilPatchModel, StrategyDef, TerrainModel, WorldModel)
 
 __all__ = ["load_mission", "load_faults"]
 

@@ -19,21 +19,21 @@ always live in the mission file itself. The result is checked before anything is
 new text re-parsed must hold exactly the requested sites and, apart from ``sites:``, the same
 data as before, every comment outside removed sites must still be there, and the mission must
 pass ``validate`` (by default the project loader plus the plugin check of ``nkauto validate``)
-from a temporary file beside the original, which then replaces it atomically (``os.replace``).
+from a temporary file beside the original, which then replaces it atomically (:func:`nkauto.files.atomic_file`).
 If any check fails nothing is written and :class:`~nkauto.errors.UserError` says why.
 """
 from __future__ import annotations
 
 import io
 import math
-import os
 import re
-import tempfile
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any
 
 from nkauto.errors import UserError
+from nkauto.files import atomic_file
 
 SITE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")  # as nkauto/mission/format.py's _NAME
 POSITION_DECIMALS = 3  # sites are written to the millimetre
@@ -385,8 +385,8 @@ def render(text: str, sites: list[SiteEdit], display: str = "mission") -> tuple[
 def project_validate(path: Path) -> None:
     """What ``nkauto validate`` checks: the loader, then the plan and options against the
     installed plugins (a removed site still named in the plan fails here)."""
-    from nkauto.mission import load_mission
     from nkauto.host.host import create_host
+    from nkauto.mission import load_mission
     from nkauto.run.prepare import prepare
 
     prepare(load_mission(path), create_host())
@@ -433,23 +433,13 @@ def save_sites(path: str | Path, sites: list[SiteEdit],
     if after == before:
         return result
     _verify(before, after, sites, report, display)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".mission-ui.yaml", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+    with atomic_file(path, keep_mode=True) as tmp:
+        with open(tmp, "w", encoding="utf-8", newline="") as f:
             f.write(after)
         if validate is not None:
             try:
-                validate(Path(tmp))
+                validate(tmp)
             except UserError as exc:
-                raise UserError(str(exc).replace(tmp, display) + " (after the edit; nothing written)") from None
-        try:
-            os.chmod(tmp, os.stat(path).st_mode & 0o7777)
-        except OSError:
-            pass
-        os.replace(tmp, path)
-        tmp = None
-    finally:
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
+                raise UserError(str(exc).replace(str(tmp), display) + " (after the edit; nothing written)") from None
     result.written = True
     return result

@@ -10,7 +10,8 @@ validated by the planner plugin (``nkauto dry-run``) or ``nkauto plan``.
 from __future__ import annotations
 
 import time
-from typing import Any, Iterable
+from collections.abc import Iterable
+from typing import Any
 
 from nkauto.contract.roles import LegPlanner
 from nkauto.ground.planning import terrain_planner

@@ -14,9 +14,10 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import yaml
@@ -70,8 +71,8 @@ class GroundStation:
     # -- calibration and terrain ---------------------------------------------------------------
     def calibrate(self, pano: Any, out_dir: Path | None) -> tuple[Any, Any, str]:
         """(rig, ptu, how): the head calibrated from the terrain images, or the nominal head."""
-        from nkauto.ground.calibration.head import calibrate_head
         from nkauto.camera.panorama import save_calibration
+        from nkauto.ground.calibration.head import calibrate_head
 
         try:
             cal = calibrate_head(pano, seed=self.seed)

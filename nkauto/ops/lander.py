@@ -18,8 +18,9 @@ import dataclasses
 import gzip
 import math
 import shutil
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 

@@ -61,7 +61,7 @@ class LinkLedger:
             return "other"
         return _PUS_KINDS.get((direction, pus.service), f"PUS {pus.service}")
 
-    def tagged(self, kind: str) -> "_Tag":
+    def tagged(self, kind: str) -> _Tag:
         return _Tag(self, kind)
 
     def total(self, direction: str) -> int:

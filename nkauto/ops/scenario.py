@@ -20,9 +20,10 @@ import math
 import shutil
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from nkauto.errors import UserError
 from nkauto.ops.ground import GroundStation, check_terrain_method
@@ -171,10 +172,16 @@ class SolOps:
         return {"ok": ok, "records": got, "bytes": size}
 
     def _sol(self, link: Any, report: Any, wall0: float) -> SolResult:
-        from nkauto.run.outputs import write_run_report
+        from nkauto.ops.lander import (
+            Execution,
+            acquire_panorama,
+            compress_to,
+            mission_for_task,
+            parse_compound_task,
+        )
         from nkauto.report import TelemetryWriter
+        from nkauto.run.outputs import write_run_report
         from nkauto.run.prepare import prepare
-        from nkauto.ops.lander import Execution, acquire_panorama, compress_to, mission_for_task, parse_compound_task
 
         m, ops = self.mission, self.ops
         summary: dict[str, Any] = {"mission": m.name, "seed": self.seed,
@@ -408,8 +415,8 @@ def _head_errors(pano: Any, truth: dict[str, Any], head: tuple[Any, Any] | None)
     only: the ground never sees the truth)."""
     import numpy as np
 
-    from nkauto.ground.calibration.relative import angle_deg
     from nkauto.camera.panorama import camera_pose_world
+    from nkauto.ground.calibration.relative import angle_deg
 
     out = {}
     for name, (rig, ptu) in (("nominal", (pano.rig, pano.ptu)), ("calibrated", head or (None, None))):

@@ -10,6 +10,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from nkauto.files import atomic_file
+
 #: rows of the plot, top to bottom, by category
 ROWS = ("panorama", "panorama file", "ground", "compound task", "fault", "isc event", "hypothesis", "strategy", "operator",
         "site reached", "measurement", "housekeeping", "telemetry file")
@@ -45,7 +47,6 @@ def plot_timeline(entries: list[TimelineEntry], phases: list[tuple[str, float, f
                   title: str, delay_s: float, blackouts: list[tuple[float, float]] = (),
                   contacts: list[tuple[float, float]] | None = None) -> Path:
     """Draw the timeline into ``png`` (matplotlib, Agg; written through a temporary file)."""
-    import os
 
     import matplotlib
 
@@ -106,8 +107,7 @@ def plot_timeline(entries: list[TimelineEntry], phases: list[tuple[str, float, f
     ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=8, framealpha=0.9)
     fig.tight_layout()
     png = Path(png)
-    tmp = png.with_name(f".{png.stem}.tmp.png")
-    fig.savefig(tmp, dpi=110)
+    with atomic_file(png) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
-    os.replace(tmp, png)
     return png

@@ -6,7 +6,13 @@ world and writes a record per routine (:mod:`.records`); a routine's record stan
 The space link asks :func:`uplink_check` before it sends a compound task. See docs/qualification.md.
 """
 from nkauto.qualify.graph import RoutineGraph
-from nkauto.qualify.records import load_records, records_path, save_records, stale_routines, uplink_check
+from nkauto.qualify.records import (
+    load_records,
+    records_path,
+    save_records,
+    stale_routines,
+    uplink_check,
+)
 
 __all__ = ["RoutineGraph", "load_records", "records_path", "save_records", "stale_routines", "uplink_check",
            "qualify_mission"]

@@ -6,18 +6,17 @@ their options, control settings, rover, the worst soil and slope) and, per routi
 level, whether it qualified, the scenarios passed and failed with their key figures, when (UTC,
 ISO 8601) and with which nkauto version. A record stands only while the routine's hash and the
 context are unchanged; a routine whose record does not stand, or one of whose callees is stale,
-is *stale*. Files are written atomically (a temporary file, then ``os.replace``).
+is *stale*. Files are written atomically (:func:`nkauto.files.write_text_atomic`).
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from nkauto.errors import UserError
+from nkauto.files import write_text_atomic
 from nkauto.qualify.graph import RoutineGraph
 
 FORMAT = 1
@@ -63,21 +62,7 @@ def load_records(mission_path: str | Path) -> dict[str, Any]:
 def save_records(mission_path: str | Path, doc: dict[str, Any]) -> Path:
     """Write ``doc`` atomically beside the mission; returns the path."""
     path = records_path(mission_path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=110)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; records are ordinary files
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_text_atomic(path, yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=110))
 
 
 def standing(graph: RoutineGraph, records: dict[str, Any], context: str | None) -> dict[str, str]:

@@ -9,21 +9,34 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from nkauto import __version__
 from nkauto.errors import UserError
-from nkauto.run.dry_run import DryRun
-from nkauto.run.prepare import prepare
 from nkauto.qualify.graph import RoutineGraph
 from nkauto.qualify.motion import expected_motion
 from nkauto.qualify.records import FORMAT, load_records, standing
-from nkauto.qualify.scenarios import (DESCRIPTIONS, SCENARIOS, SUITE_VERSION, bench_mission, context_digest,
-                        generated_terrain, judge, load_test_terrain, loosest_soil, steepest_slope_rad,
-                        farthest_range_m, terrain_digest, Watch)
+from nkauto.qualify.scenarios import (
+    DESCRIPTIONS,
+    SCENARIOS,
+    SUITE_VERSION,
+    Watch,
+    bench_mission,
+    context_digest,
+    farthest_range_m,
+    generated_terrain,
+    judge,
+    load_test_terrain,
+    loosest_soil,
+    steepest_slope_rad,
+    terrain_digest,
+)
+from nkauto.run.dry_run import DryRun
+from nkauto.run.prepare import prepare
 
 
 @dataclass
@@ -54,8 +67,8 @@ def _worker_run(mission_path: str, terrain_path: str | None, seed: int, name: st
     """One scenario in a worker process: the mission is loaded (and checked) once per process."""
     key = (mission_path, terrain_path, seed)
     if _WORKER.get("key") != key:
-        from nkauto.mission import load_mission
         from nkauto.host.host import create_host
+        from nkauto.mission import load_mission
 
         host = create_host()
         mission = prepare(load_mission(Path(mission_path)), host).mission
@@ -144,7 +157,7 @@ def _qualify_rows(mission: Any, host: Any, graph: RoutineGraph, old_recs: dict[s
             "passed": [s for s, f in row.scenarios.items() if f["passed"]],
             "failed": [s for s, f in row.scenarios.items() if not f["passed"]],
             "scenarios": row.scenarios, "note": row.note or None,
-            "timestamp": datetime.now(timezone.utc).replace(microsecond=0).isoformat().replace("+00:00", "Z"),
+            "timestamp": datetime.now(UTC).replace(microsecond=0).isoformat().replace("+00:00", "Z"),
             "nkauto_version": __version__, "suite": SUITE_VERSION, "terrain": tdigest, "seed": seed,
             "wall_s": round(row.wall_s, 2)}
         rows.append(row)

@@ -38,8 +38,16 @@ from typing import Any
 import numpy as np
 
 from nkauto.errors import UserError
-from nkauto.mission.model import (FaultDef, Mission, PlanStep, RockModel, RoutineDef, SiteModel,
-                             SoilPatchModel, TerrainModel)
+from nkauto.mission.model import (
+    FaultDef,
+    Mission,
+    PlanStep,
+    RockModel,
+    RoutineDef,
+    SiteModel,
+    SoilPatchModel,
+    TerrainModel,
+)
 from nkauto.qualify.graph import _sha
 
 #: the qualification suite's version: a record made by another suite is re-run by ``qualify``

@@ -11,10 +11,17 @@ import base64
 import html as _html
 import math
 import os
-from typing import Any, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
 
-from nkauto.report._files import temp_sibling
-from nkauto.report.tree_render import STATUSES, STATUS_COLOURS, _Layout, _norm_status, tree_to_text
+from nkauto.files import write_text_atomic
+from nkauto.report.tree_render import (
+    STATUS_COLOURS,
+    STATUSES,
+    _Layout,
+    _norm_status,
+    tree_to_text,
+)
 
 __all__ = ["Html", "write_report_html", "render_value"]
 
@@ -240,15 +247,5 @@ def write_report_html(
                  " el.scrollLeft = (el.scrollWidth - el.clientWidth) / 2;</script>")
     parts.append("</main></body></html>\n")
 
-    tmp = temp_sibling(path)
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write("\n".join(parts))
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.remove(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    write_text_atomic(path, "\n".join(parts))
     return path

@@ -7,7 +7,8 @@ backend is left alone and importing :mod:`nkauto.report` stays cheap.
 from __future__ import annotations
 
 import os
-from typing import Any, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 

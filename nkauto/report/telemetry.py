@@ -23,11 +23,12 @@ from __future__ import annotations
 import json
 import os
 import sqlite3
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
-from nkauto.report._files import temp_sibling
+from nkauto.files import temp_sibling
 
 __all__ = [
     "TICK_COLUMNS",
@@ -103,7 +104,7 @@ class TelemetryWriter:
             raise ValueError("batch_size must be >= 1")
         self.path = os.fspath(path)
         self.batch_size = int(batch_size)
-        self._tmp_path = temp_sibling(self.path)
+        self._tmp_path = os.fspath(temp_sibling(self.path))
         self._ticks: list[tuple] = []
         self._events: list[tuple] = []
         self._transitions: list[tuple] = []
@@ -254,7 +255,7 @@ class TelemetryWriter:
         if self._closed:
             raise RuntimeError(f"telemetry writer for {self.path} is closed")
 
-    def __enter__(self) -> "TelemetryWriter":
+    def __enter__(self) -> TelemetryWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:

@@ -9,21 +9,21 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable
+from typing import Any
 
 import numpy as np
 import py_trees
 from py_trees.common import Status
 
-from nkauto.errors import MissionError, UserError
-from nkauto.run.fault_schedule import FaultSchedule
-from nkauto.host.host import PluginHost
-from nkauto.run.safety import SafetyMonitor
-from nkauto.run.prepare import ROLES, Prepared, plugin_choice
-from nkauto.tree.builder import TreeBuilder
 from nkauto.contract.build import Build
 from nkauto.contract.keys import FIX_KEY
+from nkauto.errors import UserError
+from nkauto.run.fault_schedule import FaultSchedule
+from nkauto.run.prepare import ROLES, Prepared, plugin_choice
+from nkauto.run.safety import SafetyMonitor
+from nkauto.tree.builder import TreeBuilder
 from nkauto.tree.context import Contained, RunContext
 from nkauto.types import Fix
 
@@ -73,7 +73,7 @@ class DryRun:
     """One seeded simulated run of a prepared mission."""
 
     def __init__(self, prepared: Prepared, *, seed: int | None = None,
-                 telemetry: Any = None, on_tick: Callable[["DryRun"], None] | None = None,
+                 telemetry: Any = None, on_tick: Callable[[DryRun], None] | None = None,
                  max_snapshots: int = 12, wrap_component: Callable[[str, Any], Any] | None = None):
         self.prepared = prepared
         self.mission = prepared.mission
@@ -141,7 +141,10 @@ class DryRun:
         root = builder.build()
         self.root = root
         self.sites_planned = builder.sites_used
-        from nkauto.report.tree_render import node_list, node_paths  # plain-data renderer, no cycle
+        from nkauto.report.tree_render import (  # plain-data renderer, no cycle
+            node_list,
+            node_paths,
+        )
 
         paths = node_paths(root)
         self.paths = paths

@@ -6,39 +6,19 @@ the end, so an interrupted or failed run leaves nothing half-written behind.
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from nkauto import report
-from nkauto.run.fault_schedule import jsonable
+from nkauto.files import StagingDir
 from nkauto.run.dry_run import RunResult
+from nkauto.run.fault_schedule import jsonable
 
 
-class ReportDir:
-    """A report directory being written: files go to a temp dir until :meth:`commit`."""
-
-    def __init__(self, target: str | os.PathLike[str]):
-        self.target = Path(target)
-        self.target.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.", dir=self.target.parent))
-
-    def path(self, name: str) -> Path:
-        return self.tmp / name
-
-    def commit(self) -> Path:
-        self.target.mkdir(parents=True, exist_ok=True)
-        for item in self.tmp.iterdir():
-            os.replace(item, self.target / item.name)
-        self.tmp.rmdir()
-        return self.target
-
-    def abort(self) -> None:
-        shutil.rmtree(self.tmp, ignore_errors=True)
+class ReportDir(StagingDir):
+    """A report directory being written: its files are staged until :meth:`commit`."""
 
 
 def write_tree_files(root: Any, out: ReportDir, statuses: dict[str, str] | None = None) -> list[str]:

@@ -6,16 +6,16 @@ Every problem is a located :class:`~nkauto.errors.MissionError` (file:line:col) 
 """
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from nkauto.contract.build import Build
 from nkauto.errors import MissionError, UserError
 from nkauto.host.host import PluginHost, create_host
 from nkauto.spec import check_args
 from nkauto.tree.builder import TreeBuilder
-
 
 #: plugin roles of a mission and the registry each is looked up in; None = optional
 ROLES = {"rover": "rover interface", "localiser": "localiser", "planner": "planner", "perception": "perception"}

@@ -9,7 +9,7 @@ read-back), which deviate from the grid by ``angle_jitter_deg`` (seed 3.4.5).
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import cv2
 import numpy as np

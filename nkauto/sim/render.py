@@ -7,8 +7,9 @@ Nothing here knows the simulator: the caller passes heightmap arrays, rock polyg
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import cv2
 import numpy as np
@@ -209,7 +210,7 @@ class SceneRenderer:
             if sin_e <= 0.0 or self.occluded(Mw[i] + 0.003 * nrm, C, extra_rocks):
                 continue
             e = math.asin(min(1.0, sin_e))
-            Xc = cam.to_camera(((Mw[i] - P_h) @ R_ws))
+            Xc = cam.to_camera((Mw[i] - P_h) @ R_ws)
             if Xc[2] <= 0:
                 continue
             u, vv = cam.project_camera(Xc[None])[0]

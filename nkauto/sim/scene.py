@@ -10,7 +10,14 @@ import math
 
 import numpy as np
 
-from nkauto.mission.model import LanderModel, RockModel, RoverModel, SoilPatchModel, TerrainModel, WorldModel
+from nkauto.mission.model import (
+    LanderModel,
+    RockModel,
+    RoverModel,
+    SoilPatchModel,
+    TerrainModel,
+    WorldModel,
+)
 
 
 def _circle(cx: float, cy: float, r: float, n: int = 24) -> np.ndarray:

@@ -8,14 +8,13 @@ a PNG texture map with ``vt`` coordinates in OBJ (+ MTL). Files are written atom
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from nkauto.errors import UserError
+from nkauto.files import atomic_file
 
 
 def dem_mesh(heights: np.ndarray, origin, resolution_m: float, max_step_m: float | None = None
@@ -64,15 +63,8 @@ def _grey8(texture: np.ndarray | None, shape) -> np.ndarray:
 
 
 def _atomic(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path) as tmp:
+        write(tmp)
 
 
 def write_ply(path, verts: np.ndarray, faces: np.ndarray, grey: np.ndarray) -> None:

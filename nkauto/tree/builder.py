@@ -23,14 +23,20 @@ import numpy as np
 import py_trees
 
 from nkauto import levels, spec
-from nkauto.errors import Mark, MissionError, did_you_mean
-from nkauto.spec import check_args
-from nkauto.yaml_source import key_mark_of, mark_of
-from nkauto.host.registry import Registry
 from nkauto.contract.build import Build
+from nkauto.errors import Mark, MissionError, did_you_mean
+from nkauto.host.registry import Registry
+from nkauto.spec import check_args
 from nkauto.tree.blackboard import RunBlackboard
 from nkauto.tree.context import RunContext
-from nkauto.tree.nodes import ForEachSegment, Recovery, SimTimeout, StrategyGuard, StrategyPool
+from nkauto.tree.nodes import (
+    ForEachSegment,
+    Recovery,
+    SimTimeout,
+    StrategyGuard,
+    StrategyPool,
+)
+from nkauto.yaml_source import key_mark_of, mark_of
 
 COMPOSITES = ("sequence", "selector", "parallel")
 DECORATORS = ("retry", "repeat", "inverter", "timeout", "with_recovery", "for_each_segment", "for_each")

@@ -8,17 +8,18 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, cast
+from typing import Any, cast
 
 import numpy as np
 import py_trees
 from py_trees.common import Status
 
 from nkauto.contract.build import Build
-from nkauto.types import Fix, IscEvent
 from nkauto.tree.blackboard import RunBlackboard
 from nkauto.tree.supervision import IscSupervisor
+from nkauto.types import Fix, IscEvent
 
 log = logging.getLogger("nkauto.run")
 
@@ -83,7 +84,7 @@ class RunContext:
     hypothesis_tests: dict[str, Any] = field(default_factory=dict)  # kind -> test (plugins)
     link_one_way_s: float = 600.0  # nominal one-way delay of the ground link
     operator: Any = None  # answers operator requests (ground): callable(request, ctx) -> dict
-    tick_hooks: list[Callable[["RunContext"], None]] = field(default_factory=list)  # called every tick
+    tick_hooks: list[Callable[[RunContext], None]] = field(default_factory=list)  # called every tick
     space_link: Any = None  # the simulated space link (nkauto sol-ops): .ask(request) -> exchange with .answer
     blackboard: RunBlackboard = field(default_factory=RunBlackboard)  # this run's own namespace
     faults: Any = None  # the run's fault schedule (what was injected, what is active)

@@ -17,7 +17,6 @@ from nkauto.tree.blackboard import RunBlackboard
 from nkauto.tree.context import RunContext
 
 
-
 class Recovery(py_trees.composites.Composite):
     """Tick ``main``; on its FAILURE tick the ISC ``pool``; on the pool's SUCCESS retry ``main``.
 

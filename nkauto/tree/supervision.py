@@ -51,7 +51,7 @@ class IscSupervisor:
 
     @classmethod
     def create(cls, mission: Any, rover: Any, tests: dict[str, Any], sigma_m: float, sigma_rad: float,
-               one_way_s: float) -> "IscSupervisor":
+               one_way_s: float) -> IscSupervisor:
         w = mission.world
         ih = tuple(w.lander.position_m)
         pred = Predictor(rover.track_separation_m, rover.max_speed_m_s, sigma_m, sigma_rad, ih_xy=ih)

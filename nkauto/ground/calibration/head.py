@@ -33,10 +33,16 @@ from scipy.optimize import least_squares
 
 from nkauto.camera import PTU, Camera, StereoRig
 from nkauto.camera.features import match_ncc
-from nkauto.errors import UserError
-from nkauto.ground.calibration.relative import (PairMatches, direction_error_deg, ground_homography, nominal_ground_z, rotmat,
-                             rotvec)
 from nkauto.camera.panorama import Panorama, View
+from nkauto.errors import UserError
+from nkauto.ground.calibration.relative import (
+    PairMatches,
+    direction_error_deg,
+    ground_homography,
+    nominal_ground_z,
+    rotmat,
+    rotvec,
+)
 
 Z = np.array([0.0, 0.0, 1.0])
 
@@ -402,7 +408,11 @@ def calibrate_head(pano: Panorama, seed: int = 0, noise_px: float = 0.0, iterati
     ``noise_px`` adds N(0, noise_px) to every matched feature position (benchmarks)."""
     import time
 
-    from nkauto.ground.calibration.relative import all_stereo_matches, calibrate_relative, with_noise
+    from nkauto.ground.calibration.relative import (
+        all_stereo_matches,
+        calibrate_relative,
+        with_noise,
+    )
 
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()

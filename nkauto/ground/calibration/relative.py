@@ -23,8 +23,8 @@ from scipy.optimize import least_squares
 
 from nkauto.camera import PTU, Camera, StereoRig
 from nkauto.camera.features import harris_corners, match_ncc, plane_homography
-from nkauto.errors import UserError
 from nkauto.camera.panorama import Panorama, View, camera_pose_world
+from nkauto.errors import UserError
 
 
 # -- geometry helpers ----------------------------------------------------------------------------

@@ -36,7 +36,7 @@ class Heightmap:
         self._inv = 1.0 / self.resolution_m
 
     @classmethod
-    def from_model(cls, terrain: TerrainModel) -> "Heightmap":
+    def from_model(cls, terrain: TerrainModel) -> Heightmap:
         return cls(terrain.heights, terrain.resolution_m, terrain.origin_m)
 
     @property

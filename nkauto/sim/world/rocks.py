@@ -19,7 +19,13 @@ import numpy as np
 import pymunk
 
 from nkauto.mission.model import LanderModel, RockModel, RoverModel
-from nkauto.sim.world.rover import CAT_CAB, CAT_OBSTACLE, CAT_STEP, CAT_TRACK, COLL_STEP_ROCK
+from nkauto.sim.world.rover import (
+    CAT_CAB,
+    CAT_OBSTACLE,
+    CAT_STEP,
+    CAT_TRACK,
+    COLL_STEP_ROCK,
+)
 
 OBSTACLE = "obstacle"
 STEP = "step"

@@ -166,7 +166,13 @@ class World:
         """Add a rock at run time (fault injection, e.g. a rock under the payload cab); returns
         what it is to the rover: "obstacle", "step" (the cab can sit on it) or "low" (ignored)."""
         from nkauto.sim.world.rocks import LOW, OBSTACLE, classify
-        from nkauto.sim.world.rover import CAT_CAB, CAT_OBSTACLE, CAT_STEP, CAT_TRACK, COLL_STEP_ROCK
+        from nkauto.sim.world.rover import (
+            CAT_CAB,
+            CAT_OBSTACLE,
+            CAT_STEP,
+            CAT_TRACK,
+            COLL_STEP_ROCK,
+        )
 
         kind = classify(rock.height_m, self._rover)
         self.rock_counts[kind] = self.rock_counts.get(kind, 0) + 1

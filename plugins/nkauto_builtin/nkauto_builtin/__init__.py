@@ -7,8 +7,15 @@
 from __future__ import annotations
 
 from nkauto.api import Registrar, hookimpl
-
-from nkauto_builtin import action, actuation, faults, hypotheses, piloting, strategies, task
+from nkauto_builtin import (
+    action,
+    actuation,
+    faults,
+    hypotheses,
+    piloting,
+    strategies,
+    task,
+)
 
 NKAUTO_API = "1.0"
 

@@ -3,7 +3,15 @@ from __future__ import annotations
 
 import math
 
-from nkauto.api import DEFAULT_MAX_MISSED, FIX_KEY, Fix, Leaf, PilotingParams, RunContext, Status
+from nkauto.api import (
+    DEFAULT_MAX_MISSED,
+    FIX_KEY,
+    Fix,
+    Leaf,
+    PilotingParams,
+    RunContext,
+    Status,
+)
 
 #: fixes in a row without a pose before a driving leaf gives up and reports the rover lost
 #: (the default; the ``adapt_parameters`` strategy step may raise it: ``ctx.isc.adapt.max_missed_fixes``)

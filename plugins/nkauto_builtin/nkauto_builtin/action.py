@@ -3,9 +3,18 @@ from __future__ import annotations
 
 import math
 
-from nkauto.api import (FIX_KEY, PSL_KEY, SEGMENT_KEY, Leaf, Registrar, Status, rotation_command, spec, track_speeds,
-                        wrap_angle)
-
+from nkauto.api import (
+    FIX_KEY,
+    PSL_KEY,
+    SEGMENT_KEY,
+    Leaf,
+    Registrar,
+    Status,
+    rotation_command,
+    spec,
+    track_speeds,
+    wrap_angle,
+)
 from nkauto_builtin._common import DrivingLeaf, distance, patient_fix, piloting_params
 
 

@@ -10,8 +10,18 @@ from __future__ import annotations
 
 from typing import Any
 
-from nkauto.api import (Fault, Fix, Mission, PartWrapper, Registrar, RunContext, SimulatesImageFaults, UserError,
-                        rotate_fix, spec)
+from nkauto.api import (
+    Fault,
+    Fix,
+    Mission,
+    PartWrapper,
+    Registrar,
+    RunContext,
+    SimulatesImageFaults,
+    UserError,
+    rotate_fix,
+    spec,
+)
 
 
 class _LocaliserFault(Fault):

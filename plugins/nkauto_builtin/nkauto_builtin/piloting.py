@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 from nkauto.api import PSL_KEY, SEGMENT_KEY, Registrar, Status, piloting_command, spec
-
 from nkauto_builtin._common import DrivingLeaf, piloting_params, unconfirmed
 
 

@@ -10,9 +10,18 @@ import math
 
 import numpy as np
 
-from nkauto.api import (FIX_KEY, Fix, Leaf, PluginFault, Registrar, Status, rotation_command, spec, track_speeds,
-                        wrap_angle)
-
+from nkauto.api import (
+    FIX_KEY,
+    Fix,
+    Leaf,
+    PluginFault,
+    Registrar,
+    Status,
+    rotation_command,
+    spec,
+    track_speeds,
+    wrap_angle,
+)
 from nkauto_builtin._common import DrivingLeaf, fresh_fix, piloting_params
 from nkauto_builtin.faults import injected_ptu_offset_rad
 

@@ -1,9 +1,18 @@
 """Task level: reach a site along a path segment list, or one instrument operation."""
 from __future__ import annotations
 
-
-from nkauto.api import FIX_KEY, GOAL_KEY, PSL_KEY, SITE, Leaf, PathPlan, Registrar, Status, detour, spec
-
+from nkauto.api import (
+    FIX_KEY,
+    GOAL_KEY,
+    PSL_KEY,
+    SITE,
+    Leaf,
+    PathPlan,
+    Registrar,
+    Status,
+    detour,
+    spec,
+)
 from nkauto_builtin._common import distance, patient_fix, unconfirmed
 
 

@@ -20,10 +20,26 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.api import (DEM, XY, Build, Commands, Mission, PathPlan, Pose2D, Registrar, WorldModel, hookimpl,
-                        spec)
+from nkauto.api import (
+    DEM,
+    XY,
+    Build,
+    Commands,
+    Mission,
+    PathPlan,
+    Pose2D,
+    Registrar,
+    WorldModel,
+    hookimpl,
+    spec,
+)
 from nkauto_planning.planner import GroundPlanner, PlannerOptions
-from nkauto_planning.tcm import DEFAULT_WEIGHTS, WEIGHT_NAMES, TCMConfig, add_tether_band
+from nkauto_planning.tcm import (
+    DEFAULT_WEIGHTS,
+    WEIGHT_NAMES,
+    TCMConfig,
+    add_tether_band,
+)
 from nkauto_planning.tour import NAME, DemLegPlanner, to_path_plan
 
 NKAUTO_API = "1.0"

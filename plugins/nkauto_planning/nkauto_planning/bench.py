@@ -20,10 +20,10 @@ from typing import Any
 import numpy as np
 
 from nkauto.api import dem_from_world
+from nkauto.api.sim import make_scene
 from nkauto_planning.ordering import Site, order_sites
 from nkauto_planning.planner import GroundPlanner, PlannerOptions
-from nkauto.api.sim import make_scene
-from nkauto_planning.tcm import GREEN, RED, UNSEEN, TCMConfig, nearest_green
+from nkauto_planning.tcm import RED, UNSEEN, TCMConfig, nearest_green
 
 QUERY = ((-17.0, -9.0), (17.0, 9.0))
 

@@ -10,11 +10,10 @@ skipped. Tether used per leg is the leg's path length (the tether is laid along 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from nkauto.api import TourSite
-
 
 #: a site to order (name, x, y, priority, comment): the contract's tour site
 Site = TourSite

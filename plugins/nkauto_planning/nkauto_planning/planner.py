@@ -13,10 +13,15 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.api import WorldModel
+from nkauto.api import DEM, WorldModel, dem_from_world
 from nkauto_planning import astar, psl
-from nkauto.api import DEM, dem_from_world
-from nkauto_planning.refine import Lattice, Operator, default_operators, lattice_astar, line_cost
+from nkauto_planning.refine import (
+    Lattice,
+    Operator,
+    default_operators,
+    lattice_astar,
+    line_cost,
+)
 from nkauto_planning.tcm import ROG_NAMES, UNSEEN, TCMConfig, build_tcm
 
 
@@ -103,7 +108,6 @@ class GroundPlanner:
 
     def __init__(self, dem: DEM, config: TCMConfig | None = None, options: PlannerOptions | None = None,
                  world: WorldModel | None = None):
-        from scipy import ndimage
 
         self.dem = dem
         self.config = config or TCMConfig()
@@ -130,7 +134,7 @@ class GroundPlanner:
 
     @classmethod
     def from_world(cls, world: WorldModel, resolution: float | None = None, options: PlannerOptions | None = None,
-                   weights: dict[str, float] | None = None, **config: Any) -> "GroundPlanner":
+                   weights: dict[str, float] | None = None, **config: Any) -> GroundPlanner:
         cfg = TCMConfig.from_rover(world.rover, **config)
         if weights:
             cfg.weights.update(weights)

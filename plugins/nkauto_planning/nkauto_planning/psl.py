@@ -10,7 +10,7 @@ Each segment carries its rover action: a rotation on the spot, then a translatio
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -79,7 +79,7 @@ class TCMConfig:
     weights: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))
 
     @classmethod
-    def from_rover(cls, rover: Any, **overrides: Any) -> "TCMConfig":
+    def from_rover(cls, rover: Any, **overrides: Any) -> TCMConfig:
         """Limits from a :class:`~nkauto.mission.model.RoverModel` (tip limit taken as slope limit
         with a 10 degree margin)."""
         kw = dict(length_m=rover.length_m, width_m=rover.width_m, clearance_m=rover.clearance_m,

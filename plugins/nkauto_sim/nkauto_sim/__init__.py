@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 from nkauto.api import Build, Registrar, hookimpl
-
 from nkauto_sim import faults
 from nkauto_sim.rover import SimRover
 

@@ -13,8 +13,19 @@ import math
 
 import numpy as np
 
-from nkauto.api import (XY, Build, Fix, Mission, PathPlan, Pose2D, Registrar, RoverInterface, SimulatesImageFaults,
-                        hookimpl, spec)
+from nkauto.api import (
+    XY,
+    Build,
+    Fix,
+    Mission,
+    PathPlan,
+    Pose2D,
+    Registrar,
+    RoverInterface,
+    SimulatesImageFaults,
+    hookimpl,
+    spec,
+)
 
 NKAUTO_API = "1.0"
 

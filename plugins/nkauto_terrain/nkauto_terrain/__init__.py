@@ -17,7 +17,11 @@ from __future__ import annotations
 import argparse
 
 from nkauto.api import Build, Commands, Registrar, hookimpl
-from nkauto_terrain.models import SeedTerrainModel, SgbmGridTerrainModel, terrain_options
+from nkauto_terrain.models import (
+    SeedTerrainModel,
+    SgbmGridTerrainModel,
+    terrain_options,
+)
 
 NKAUTO_API = "1.0"
 

@@ -124,9 +124,16 @@ def _error_plot(path: Path, maps: list[tuple[str, np.ndarray]], T: np.ndarray, e
 
 
 def run(args: Any) -> int:
-    from nkauto_terrain.models import (DEMOptions, SeedTerrainModel, SgbmGridTerrainModel, StereoView, TerrainOptions,
-                            rectified_pairs, vertical_line_dem)
     from nkauto.api.sim import acquire_panorama
+    from nkauto_terrain.models import (
+        DEMOptions,
+        SeedTerrainModel,
+        SgbmGridTerrainModel,
+        StereoView,
+        TerrainOptions,
+        rectified_pairs,
+        vertical_line_dem,
+    )
     from nkauto_terrain.stereo_match import match, opencv_bm, opencv_sgbm
 
     t_all = time.perf_counter()

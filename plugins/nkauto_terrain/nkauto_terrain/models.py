@@ -25,18 +25,19 @@ assembled from two stereo views.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable, Sequence
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
+from nkauto.api import TerrainResult
 from nkauto_terrain.rectify import RectifiedPair
 from nkauto_terrain.stereo_match import MatchOptions
-from nkauto.api import TerrainResult
 
 if TYPE_CHECKING:
-    from nkauto.api import DEM
+    pass
 
 
 #: a view is consulted for a cell whose reference point falls within this many half-images of its centre

@@ -10,8 +10,11 @@ from __future__ import annotations
 from typing import Any
 
 from nkauto.api import Build, Commands, Registrar, hookimpl, spec
-
-from nkauto_vision.localiser import ActiveMarkerPerception, StereoPoseEstimator, StereoPoseLocaliser
+from nkauto_vision.localiser import (
+    ActiveMarkerPerception,
+    StereoPoseEstimator,
+    StereoPoseLocaliser,
+)
 
 NKAUTO_API = "1.0"
 

@@ -18,7 +18,6 @@ import numpy as np
 from nkauto.api import Build, Fix
 from nkauto.api import camera as cm
 from nkauto.api import sim as sim_render
-
 from nkauto_vision.detect import Detection, detect_markers
 from nkauto_vision.pose import PoseResult, estimate_pose, project_poses
 

@@ -15,7 +15,6 @@ from scipy.ndimage import map_coordinates
 from scipy.optimize import least_squares
 
 from nkauto.api import camera as cm
-
 from nkauto_vision.pose import PoseResult, euler_zxz_batch
 
 EDGES = [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7)]
@@ -46,7 +45,13 @@ class PassiveFeaturePerception:
         return np.minimum(dt, self.trunc).astype(np.float64), org
 
     def localise(self, frames, rig, markers, *, v_pred=None, gravity=None, R_ws=None, P_h=None, sigma_px=0.3):
-        from nkauto_vision.localiser import Localisation, box_corners_ocs, predict_image, to_world, world_covariance
+        from nkauto_vision.localiser import (
+            Localisation,
+            box_corners_ocs,
+            predict_image,
+            to_world,
+            world_covariance,
+        )
 
         t0 = time.perf_counter()
         if v_pred is None:

@@ -1,0 +1,157 @@
+"""Writing the project's outputs atomically and reading its side files, one way each.
+
+Everything nkauto publishes (reports, DEMs, panoramas, calibrations, records, plots) appears whole
+or not at all: a file is written to a hidden temporary sibling and renamed into place
+(:func:`atomic_file`, :func:`write_text_atomic`); a set of files is staged in a hidden sibling
+folder and moved in at the end (:class:`StagingDir`), a folder replaced as a whole
+(:func:`replace_dir`). Published files and folders get the usual umask-derived modes, as if written
+directly (``tempfile.mkstemp`` and ``mkdtemp`` would leave them private).
+
+Side files (DEM.yaml, panorama.yaml, rig.yaml, ...) are read by :func:`read_checked`: safe,
+located YAML (:mod:`nkauto.yaml_source`) checked by a declarative spec (:mod:`nkauto.spec`), so
+every problem is one ``file:line:col: message`` line.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import secrets
+import shutil
+import tempfile
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from nkauto.errors import UserError
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def temp_sibling(path: str | os.PathLike[str]) -> Path:
+    """Create an empty, uniquely named hidden file next to ``path`` (folders made as needed) with
+    the mode a file written directly would get, and return its path."""
+    target = Path(path).absolute()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    while True:
+        tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return tmp
+
+
+@contextlib.contextmanager
+def atomic_file(path: str | os.PathLike[str], *, keep_mode: bool = False) -> Iterator[Path]:
+    """``with atomic_file(p) as tmp:`` write ``tmp``; on leaving the block it replaces ``p``
+    (with ``keep_mode``, keeping ``p``'s permissions); on an exception it is removed."""
+    target = Path(path)
+    tmp = temp_sibling(target)
+    try:
+        yield tmp
+        if keep_mode and target.exists():
+            os.chmod(tmp, os.stat(target).st_mode & 0o7777)
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_text_atomic(path: str | os.PathLike[str], text: str, *, keep_mode: bool = False) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically; returns ``path``."""
+    with atomic_file(path, keep_mode=keep_mode) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(path)
+
+
+def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically; returns ``path``."""
+    with atomic_file(path) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
+
+
+class StagingDir:
+    """Files written into a hidden sibling folder of ``target`` (:meth:`path`), moved into
+    ``target`` by :meth:`commit` (in ``last``-last order: e.g. the YAML that names the .npy files
+    after them), or thrown away by :meth:`abort`."""
+
+    def __init__(self, target: str | os.PathLike[str], *, within: str | os.PathLike[str] | None = None,
+                 prefix: str | None = None):
+        """Stage in a hidden folder in ``within`` (default: beside ``target``)."""
+        self.target = Path(target)
+        where = Path(within) if within is not None else self.target.parent
+        where.mkdir(parents=True, exist_ok=True)
+        self.tmp = Path(tempfile.mkdtemp(prefix=f".{prefix or self.target.name}.", dir=where))
+
+    def path(self, name: str) -> Path:
+        return self.tmp / name
+
+    def commit(self, last: Sequence[str] = ()) -> Path:
+        """Move every staged file into ``target`` (the suffixes in ``last`` after the others)."""
+        self.target.mkdir(parents=True, exist_ok=True)
+        for item in sorted(self.tmp.iterdir(), key=lambda p: p.suffix in last):
+            os.replace(item, self.target / item.name)
+        self.tmp.rmdir()
+        return self.target
+
+    def abort(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+    def __enter__(self) -> StagingDir:
+        return self
+
+    def __exit__(self, exc_type: Any, *_: Any) -> None:
+        if exc_type is None:
+            self.commit((".yaml", ".yml", ".html"))
+        else:
+            self.abort()
+
+
+@contextlib.contextmanager
+def replace_dir(target: str | os.PathLike[str]) -> Iterator[Path]:
+    """``with replace_dir(d) as tmp:`` fill ``tmp``; on leaving the block ``tmp`` becomes ``d``
+    (a folder already there is replaced whole); on an exception nothing changes."""
+    root = Path(target)
+    root.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
+    try:
+        yield tmp
+        os.chmod(tmp, 0o777 & ~_umask())
+        if root.exists():
+            old = root.with_name(f".{root.name}.{secrets.token_hex(4)}.old")
+            os.replace(root, old)
+            os.replace(tmp, root)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, root)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def regular_file(path: str | os.PathLike[str], what: str) -> Path:
+    """``path`` when it is an existing regular file, else a one-line UserError naming it."""
+    p = Path(path)
+    if not p.exists():
+        raise UserError(f"{path}: no such {what}")
+    if not p.is_file():
+        raise UserError(f"{path}: the {what} must be a regular file")
+    return p
+
+
+def read_checked(path: str | os.PathLike[str], spec: Any, what: str) -> Any:
+    """A YAML side file read safely with marks and checked by ``spec``
+    (:class:`nkauto.spec.Spec`); returns the checked value (SI units, defaults filled). Every
+    problem is a located :class:`~nkauto.errors.MissionError` or a UserError naming the file."""
+    from nkauto.errors import Mark
+    from nkauto.yaml_source import load_yaml
+
+    p = regular_file(path, what)
+    doc = load_yaml(p)
+    return spec.check(doc, getattr(doc, "mark", None) or Mark(str(p), 1, 1))
