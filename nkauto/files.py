@@ -155,3 +155,47 @@ def read_checked(path: str | os.PathLike[str], spec: Any, what: str) -> Any:
     p = regular_file(path, what)
     doc = load_yaml(p)
     return spec.check(doc, getattr(doc, "mark", None) or Mark(str(p), 1, 1))
+
+
+#: the largest array a side file may name (cells), checked before it is read
+MAX_ARRAY_CELLS = 64_000_000
+
+
+def npy_header(path: str | os.PathLike[str]) -> tuple[tuple[int, ...], Any]:
+    """(shape, dtype) from a ``.npy`` file's header, without reading its data (so that a header
+    claiming a huge array costs nothing); a UserError when it is no .npy file."""
+    import numpy as np
+
+    try:
+        with open(path, "rb") as fh:
+            version = np.lib.format.read_magic(fh)
+            read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                           else np.lib.format.read_array_header_2_0)
+            shape, _, dtype = read_header(fh)
+    except (OSError, ValueError, SyntaxError, EOFError) as exc:
+        raise UserError(f"{path}: not a .npy array ({exc})") from None
+    return tuple(int(n) for n in shape), dtype
+
+
+def load_npy(path: str | os.PathLike[str], what: str, *, ndim: int | None = None,
+             max_cells: int = MAX_ARRAY_CELLS) -> Any:
+    """A ``.npy`` array named by a side file: a regular file, no pickles, its header's shape
+    checked (dimensions, size) before the data is read; a one-line UserError naming the file
+    otherwise."""
+    import numpy as np
+
+    p = regular_file(path, f"{what} file")
+    shape, dtype = npy_header(p)
+    if ndim is not None and len(shape) != ndim:
+        raise UserError(f"{path}: {what} must be a {ndim}-D array, got shape {list(shape)}")
+    cells = 1
+    for n in shape:
+        cells *= int(n)
+    if cells > max_cells:
+        raise UserError(f"{path}: {what} has {cells:,} cells, more than the {max_cells:,} nkauto reads")
+    if dtype.hasobject:
+        raise UserError(f"{path}: {what} holds Python objects; expected numbers")
+    try:
+        return np.load(p, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{path}: cannot read {what} ({exc})") from None

@@ -39,11 +39,13 @@ import re
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
+import numpy as np
+
 from nkauto.errors import Mark, MissionError, did_you_mean
 from nkauto.yaml_source import LList, LMap, key_mark_of, mark_of, plain
 
 __all__ = [
-    "Spec", "Num", "Int", "Bool", "Str", "Enum", "Vec2", "ListOf", "MapOf", "Obj", "OneOf",
+    "Spec", "Num", "Int", "Bool", "Str", "Enum", "Vec2", "Matrix", "ListOf", "MapOf", "Obj", "OneOf",
     "Raw", "MISSING", "UNITS", "DIMENSIONS", "parse_quantity", "IDENT",
 ]
 
@@ -417,6 +419,51 @@ class Vec2(Spec):
         if self.default is None:
             schema = {"anyOf": [schema, {"type": "null"}]}
         return self._annotate(schema)
+
+
+class Matrix(Spec):
+    """A fixed-shape array of finite numbers written as nested lists (a vector ``[a, b, c]``, a
+    3 x 3 matrix ``[[..], [..], [..]]``), returned as a float numpy array."""
+
+    def __init__(self, shape: Sequence[int], *, default: Any = MISSING, doc: str = ""):
+        super().__init__(default=default, doc=doc)
+        self.shape = tuple(int(n) for n in shape)
+
+    def _expected(self) -> str:
+        if len(self.shape) == 1:
+            return f"a list of {self.shape[0]} numbers"
+        return f"{' x '.join(map(str, self.shape))} numbers as nested lists"
+
+    def check(self, value: Any, mark: Mark | None = None, path: str = "") -> Any:
+        if self._none_ok(value):
+            return None
+        ok = True
+        try:
+            arr = np.asarray(plain(value), dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            ok = False
+        if not ok or _has_bool(value) or arr.shape != self.shape:
+            got = f"shape {list(arr.shape)}" if ok and not _has_bool(value) else _got(value)
+            self.fail(f"expected {self._expected()}; got {got}", mark, path)
+        if not np.all(np.isfinite(arr)):
+            self.fail("expected finite numbers; got NaN or infinity", mark, path)
+        return arr
+
+    def json_schema(self) -> dict:
+        schema: dict[str, Any] = {"type": "number"}
+        for n in reversed(self.shape):
+            schema = {"type": "array", "items": schema, "minItems": n, "maxItems": n}
+        if self.default is None:
+            schema = {"anyOf": [schema, {"type": "null"}]}
+        return self._annotate(schema)
+
+
+def _has_bool(value: Any) -> bool:
+    if isinstance(value, bool):
+        return True
+    if isinstance(value, (list, tuple)):
+        return any(_has_bool(v) for v in value)
+    return False
 
 
 class ListOf(Spec):

@@ -151,9 +151,9 @@ def test_plan_cli_malformed_dem(tmp_path, capsys):
     bad = tmp_path / "DEM.yaml"
     bad.write_text("heights: [1, 2]\nresolution: 0.05\norigin: [0, 0]\n")
     code, _, err = run_cli(capsys, "plan", "--dem", str(bad), "--start", "0,0,0", "--goal", "1,1,0")
-    assert code == 2 and "heights must name a .npy file" in err and err.count("\n") == 1
+    assert code == 2 and "DEM.yaml:1:10: heights: expected text; got a list" in err and err.count("\n") == 1
     bad.write_text("resolution: [0.05\n")
     code, _, err = run_cli(capsys, "plan", "--dem", str(bad), "--start", "0,0,0", "--goal", "1,1,0")
-    assert code == 2 and "not valid YAML" in err
+    assert code == 2 and "DEM.yaml:2:1: expected ',' or ']'" in err
     code, _, err = run_cli(capsys, "plan", "--dem", str(tmp_path / "nope.yaml"), "--start", "0,0,0", "--goal", "1,1,0")
     assert code == 2 and "no such DEM file" in err

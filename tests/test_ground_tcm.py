@@ -118,7 +118,7 @@ def test_dem_yaml_round_trip_and_errors(tmp_path):
     assert back.soil_classes[1]["name"] == "sand" and back.soil[0, 0] == 1
     bad = tmp_path / "bad.yaml"
     bad.write_text("heights: missing.npy\nresolution: 0.05\norigin: [0, 0]\n")
-    with pytest.raises(UserError, match="no such file"):
+    with pytest.raises(UserError, match="missing.npy: no such heights file"):
         load_dem(bad)
     bad.write_text("heights: DEM_heights.npy\nresolution: -1\norigin: [0, 0]\n")
     with pytest.raises(UserError, match="resolution"):

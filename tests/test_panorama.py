@@ -156,5 +156,5 @@ def test_calibration_file_round_trip(tiny, tmp_path):
     p.write_text(p.read_text().replace("nkauto-calibration/1", "x"))
     with pytest.raises(UserError, match="cal.yaml"):
         load_calibration(p)
-    with pytest.raises(UserError, match="no such file"):
+    with pytest.raises(UserError, match="no such calibration file"):
         load_calibration(tmp_path / "missing.yaml")

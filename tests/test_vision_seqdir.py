@@ -66,11 +66,11 @@ def _edit_rig(path, fn):
 @pytest.mark.parametrize("case, expect", [
     ("missing_dir", "no such sequence directory"),
     ("missing_file", "no such image file"),
-    ("bad_k_shape", "left.K: expected shape [3, 3]"),
-    ("not_rotation", "not a rotation matrix"),
+    ("bad_k_shape", "rig.yaml:6:3: left.K: expected 3 x 3 numbers as nested lists; got shape [2, 2]"),
+    ("not_rotation", "right.R: not a rotation matrix"),
     ("unreadable", "unreadable image"),
     ("wrong_size", "rig.yaml says"),
-    ("no_markers", "markers.yaml"),
+    ("no_markers", "markers.yaml:1:10: markers: expected at least 1 item; got 0"),
 ])
 def test_bad_input_is_one_line_and_exit_2(seqdir, tmp_path, capsys, case, expect):
     root, _, _ = seqdir

@@ -56,6 +56,7 @@ from nkauto.control.trajectory import (
                                    wrap_angle,
 )
 from nkauto.errors import MissionError, UserError
+from nkauto.files import load_npy, read_checked, write_text_atomic
 from nkauto.isc import CATEGORIES as ISC_CATEGORIES
 from nkauto.isc import Evidence, WindowFeatures
 from nkauto.isc import severity as propagated_severity
@@ -98,8 +99,8 @@ __all__ = [
     "DEM", "Fix", "IscEvent", "Mission", "Panorama", "PathPlan", "Pose2D", "RockModel", "RoverModel",
     "SoilPatchModel", "TerrainResult", "TourLeg", "TourPlan", "TourSite", "View", "WorldModel", "XY", "ZONES",
     "dem_from_world", "load_dem", "save_dem", "with_rover_start", "world_model_from_dem",
-    # errors
-    "MissionError", "UserError",
+    # errors and side files (read one way: located YAML checked by a spec)
+    "MissionError", "UserError", "load_npy", "read_checked", "write_text_atomic",
     # shared algorithms
     "camera", "PilotingCommand", "PilotingParams", "piloting_command", "rotation_command", "segment_errors",
     "track_speeds", "wrap_angle", "detour", "remaining_error", "rotate_fix", "DEFAULT_MAX_MISSED",

@@ -35,12 +35,13 @@ import cv2
 import numpy as np
 import yaml
 
+from nkauto import spec
 from nkauto.camera.ptu import PTU
 from nkauto.camera.rig import StereoRig
 from nkauto.camera.seqdir import read_grey_image, read_rig, rig_from_mapping
-from nkauto.errors import Mark, MissionError, UserError
-from nkauto.files import replace_dir, write_text_atomic
-from nkauto.yaml_source import load_yaml, mark_of
+from nkauto.errors import MissionError, UserError
+from nkauto.files import load_npy, read_checked, replace_dir, write_text_atomic
+from nkauto.yaml_source import mark_of
 
 FORMAT = "nkauto-panorama/1"
 CALIBRATION_FORMAT = "nkauto-calibration/1"
@@ -147,98 +148,56 @@ def save_panorama(pano: Panorama, directory: str | Path) -> Path:
     return root
 
 
-def _err(msg: str, mark: Mark | None) -> MissionError:
-    return MissionError(msg, mark)
+PTU_SPEC = spec.Obj({f"{k}_deg": spec.Num(unit="deg", default=0.0) for k in PTU_FIELDS}, default={},
+                    doc="PTU misalignment: offsets of the pan and tilt encoders, axis skew, mount tilt")
+VIEW_SPEC = spec.Obj({"ring": spec.Int(min=0), "segment": spec.Int(min=0),
+                      "pan_deg": spec.Num(unit="deg", doc="the angles the PTU reported for this pair"),
+                      "tilt_deg": spec.Num(unit="deg"), "left": spec.Str(), "right": spec.Str()},
+                     required=("ring", "segment", "pan_deg", "tilt_deg", "left", "right"))
+PANORAMA_SPEC = spec.Obj({
+    "format": spec.Enum([FORMAT]),
+    "rig": spec.Str(doc="the nominal rig's file (SEQ_DIR rig.yaml format)"),
+    "ptu": PTU_SPEC,
+    "head_position_m": spec.Matrix((3,), doc="the PTU centre (SCS origin) in the world, metres"),
+    "views": spec.ListOf(VIEW_SPEC, min_len=1),
+}, required=("format", "rig", "head_position_m", "views"), doc="panorama.yaml")
+TRUTH_SPEC = spec.Obj({"rig": spec.Str(), "ptu": PTU_SPEC, "heights": spec.Str(doc="a .npy heightmap"),
+                       "resolution_m": spec.Num(unit="m", gt=0), "origin_m": spec.Vec2(unit="m")},
+                      required=("rig", "ptu", "heights", "resolution_m", "origin_m"), doc="truth.yaml (benchmarks)")
+CALIBRATION_SPEC = spec.Obj({"format": spec.Enum([CALIBRATION_FORMAT]), "rig": spec.Raw(doc="SEQ_DIR rig format"),
+                             "ptu": PTU_SPEC, "report": spec.Raw(default=None, doc="ignored on reading")},
+                            required=("format", "rig"), doc="what nkauto calibrate writes")
 
 
-def _number(container, key, where_mark) -> float:
-    v = container.get(key) if isinstance(container, dict) else None
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-        raise _err(f"'{key}' must be a finite number, got {v!r}", mark_of(container, key) or where_mark)
-    return float(v)
-
-
-def _read_ptu(d: Any, mark: Mark | None) -> PTU:
-    if not isinstance(d, dict):
-        raise _err("'ptu' must be a mapping of " + ", ".join(f"{k}_deg" for k in PTU_FIELDS), mark)
-    unknown = set(d) - {f"{k}_deg" for k in PTU_FIELDS}
-    if unknown:
-        k = sorted(unknown)[0]
-        raise _err(f"'ptu' has an unknown key '{k}' (known: {', '.join(f'{k}_deg' for k in PTU_FIELDS)})",
-                   mark_of(d, k) or mark)
-    return PTU(**{f"{k}_rad": math.radians(_number(d, f"{k}_deg", mark)) if f"{k}_deg" in d else 0.0
-                  for k in PTU_FIELDS})
-
-
-def _rig_file(root: Path, name: Any, mark: Mark | None) -> StereoRig:
-    if not isinstance(name, str) or not name:
-        raise _err("'rig' must name a rig file (SEQ_DIR rig.yaml format)", mark)
-    return read_rig(root / name)
+def _ptu(d: Any) -> PTU:
+    return PTU(**{f"{k}_rad": float(d[f"{k}_deg"]) for k in PTU_FIELDS})
 
 
 def load_panorama(directory: str | Path) -> Panorama:
-    """Read and check a PANORAMA_DIR; every problem is a :class:`UserError` naming the file
-    (with line:col in YAML files)."""
+    """Read and check a PANORAMA_DIR; every problem is one line naming the file (with line:col in
+    the YAML files)."""
     root = Path(directory)
     if not root.is_dir():
         raise UserError(f"{directory}: no such panorama directory")
-    f = root / "panorama.yaml"
-    d = load_yaml(f)
-    fm = getattr(d, "mark", None) or Mark(str(f), 1, 1)
-    if not isinstance(d, dict):
-        raise _err("expected a mapping with format, rig, ptu, head_position_m, views", fm)
-    if d.get("format") != FORMAT:
-        raise _err(f"'format' must be {FORMAT!r}, got {d.get('format')!r}", mark_of(d, "format") or fm)
-    rig = _rig_file(root, d.get("rig"), mark_of(d, "rig") or fm)
-    ptu = _read_ptu(d.get("ptu", {}), mark_of(d, "ptu") or fm)
-    hp = d.get("head_position_m")
-    if not (isinstance(hp, list) and len(hp) == 3 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                          and math.isfinite(x) for x in hp)):
-        raise _err(f"'head_position_m' must be [x, y, z] in metres, got {hp!r}", mark_of(d, "head_position_m") or fm)
-    rows = d.get("views")
-    if not isinstance(rows, list) or not rows:
-        raise _err("'views' must be a non-empty list of {ring, segment, pan_deg, tilt_deg, left, right}",
-                   mark_of(d, "views") or fm)
+    d = read_checked(root / "panorama.yaml", PANORAMA_SPEC, "panorama file")
+    rig = read_rig(root / d["rig"])
     views, seen = [], set()
-    for k, row in enumerate(rows):
-        m = mark_of(rows, k) or fm
-        if not isinstance(row, dict):
-            raise _err(f"views[{k}] must be a mapping", m)
-        missing = [key for key in ("ring", "segment", "pan_deg", "tilt_deg", "left", "right") if key not in row]
-        if missing:
-            raise _err(f"views[{k}] lacks {', '.join(missing)}", m)
-        for key in ("ring", "segment"):
-            if isinstance(row[key], bool) or not isinstance(row[key], int) or row[key] < 0:
-                raise _err(f"views[{k}].{key} must be an integer >= 0, got {row[key]!r}", mark_of(row, key))
-        if (row["ring"], row["segment"]) in seen:
-            raise _err(f"views[{k}]: ring {row['ring']} segment {row['segment']} appears twice", m)
-        seen.add((row["ring"], row["segment"]))
-        pan, tilt = (math.radians(_number(row, key, m)) for key in ("pan_deg", "tilt_deg"))
-        imgs = {}
-        for w in ("left", "right"):
-            if not isinstance(row[w], str) or not row[w]:
-                raise _err(f"views[{k}].{w} must be an image file name", mark_of(row, w))
-            imgs[w] = read_grey_image(root / row[w], rig.image_size, "the rig").astype(np.uint16)
-        views.append(View(int(row["ring"]), int(row["segment"]), pan, tilt, imgs["left"], imgs["right"]))
+    for k, row in enumerate(d["views"]):
+        key = (row["ring"], row["segment"])
+        if key in seen:
+            raise MissionError(f"views[{k}]: ring {key[0]} segment {key[1]} appears twice", mark_of(d["views"], k))
+        seen.add(key)
+        imgs = {w: read_grey_image(root / row[w], rig.image_size, "the rig").astype(np.uint16)
+                for w in ("left", "right")}
+        views.append(View(row["ring"], row["segment"], row["pan_deg"], row["tilt_deg"], imgs["left"], imgs["right"]))
     truth = None
     tf = root / "truth.yaml"
     if tf.is_file():
-        t = load_yaml(tf)
-        tm = getattr(t, "mark", None) or Mark(str(tf), 1, 1)
-        if not isinstance(t, dict) or not {"rig", "ptu", "heights", "resolution_m", "origin_m"} <= set(t):
-            raise _err("expected rig, ptu, heights, resolution_m, origin_m", tm)
-        hf = root / str(t["heights"])
-        try:
-            heights = np.load(hf, allow_pickle=False)
-        except (OSError, ValueError) as exc:
-            raise UserError(f"{hf}: cannot read heights ({exc})") from None
-        o = t["origin_m"]
-        if not (isinstance(o, list) and len(o) == 2):
-            raise _err("'origin_m' must be [x0, y0]", mark_of(t, "origin_m"))
-        truth = {"rig": _rig_file(root, t["rig"], mark_of(t, "rig")), "ptu": _read_ptu(t["ptu"], mark_of(t, "ptu")),
-                 "heights": heights, "resolution_m": _number(t, "resolution_m", tm),
-                 "origin_m": (float(o[0]), float(o[1]))}
-    return Panorama(rig, ptu, np.asarray(hp, float), views, truth, root)
+        t = read_checked(tf, TRUTH_SPEC, "truth file")
+        truth = {"rig": read_rig(root / t["rig"]), "ptu": _ptu(t["ptu"]),
+                 "heights": load_npy(root / t["heights"], "truth heights", ndim=2),
+                 "resolution_m": t["resolution_m"], "origin_m": tuple(t["origin_m"])}
+    return Panorama(rig, _ptu(d["ptu"]), np.asarray(d["head_position_m"], float), views, truth, root)
 
 
 # -- calibration files -------------------------------------------------------------------------
@@ -252,17 +211,9 @@ def save_calibration(rig: StereoRig, ptu: PTU, path: str | Path, extra: dict | N
 
 
 def load_calibration(path: str | Path) -> tuple[StereoRig, PTU]:
-    """Read what ``nkauto calibrate`` wrote: (rig, ptu)."""
-    p = Path(path)
-    d = load_yaml(p)
-    fm = getattr(d, "mark", None) or Mark(str(p), 1, 1)
-    if not isinstance(d, dict) or d.get("format") != CALIBRATION_FORMAT:
-        raise _err(f"'format' must be {CALIBRATION_FORMAT!r}", mark_of(d, "format") if isinstance(d, dict) else fm)
-    r = d.get("rig")
-    if not isinstance(r, dict):
-        raise _err("'rig' must be a mapping (SEQ_DIR rig format)", mark_of(d, "rig") or fm)
-    rig = rig_from_mapping(r, f"{p}: rig")
-    return rig, _read_ptu(d.get("ptu", {}), mark_of(d, "ptu") or fm)
+    """Read what ``nkauto calibrate`` wrote: (rig, ptu); every problem is one located line."""
+    d = read_checked(path, CALIBRATION_SPEC, "calibration file")
+    return rig_from_mapping(d["rig"], mark_of(d, "rig"), "rig"), _ptu(d["ptu"])
 
 
 __all__ = ["CALIBRATION_FORMAT", "FORMAT", "Panorama", "View", "camera_pose_world", "load_calibration",

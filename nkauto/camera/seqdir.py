@@ -13,6 +13,7 @@ frames.yaml   frames: [{file: l_ref.png, camera: left, leds_on: []}, ...]
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,11 +23,14 @@ import cv2
 import numpy as np
 import yaml
 
+from nkauto import spec
 from nkauto.camera.frame import Frame
 from nkauto.camera.frames import is_rotation
 from nkauto.camera.pinhole import Camera
 from nkauto.camera.rig import Photometry, StereoRig
-from nkauto.errors import UserError
+from nkauto.errors import Mark, MissionError, UserError
+from nkauto.files import read_checked, regular_file, replace_dir
+from nkauto.yaml_source import load_yaml, mark_of
 
 
 @dataclass
@@ -39,32 +43,40 @@ class SeqData:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def _yaml(path: Path) -> Any:
-    if not path.is_file():
-        raise UserError(f"{path}: no such file")
-    try:
-        return yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise UserError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+def _ph_field(default: float) -> spec.Num:
+    return spec.Num(default=default)
 
 
-def _array(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise UserError(f"{where}: expected numbers of shape {shape}") from None
-    if a.shape != shape:
-        raise UserError(f"{where}: expected shape {list(shape)}, got {list(a.shape)}")
-    if not np.all(np.isfinite(a)):
-        raise UserError(f"{where}: values must be finite")
-    return a
+CAMERA_SPEC = spec.Obj({
+    "K": spec.Matrix((3, 3), doc="intrinsics (pixels)"),
+    "dist": spec.Matrix((5,), default=[0.0] * 5, doc="OpenCV distortion k1, k2, p1, p2, k3"),
+    "R": spec.Matrix((3, 3), doc="rotation SCS -> camera (X_cam = R X_scs + t)"),
+    "t": spec.Matrix((3,), doc="translation (m)"),
+}, required=("K", "R", "t"), doc="one camera of the rig")
+PHOTOMETRY_SPEC = spec.Obj({f.name: _ph_field(f.default) for f in dataclasses.fields(Photometry)},
+                           default={}, doc="how markers and terrain appear (defaults: the seed's head)")
+RIG_SPEC = spec.Obj({"image_size": spec.Matrix((2,), doc="[width, height] in pixels"),
+                     "left": CAMERA_SPEC, "right": CAMERA_SPEC, "photometry": PHOTOMETRY_SPEC},
+                    required=("image_size", "left", "right"), doc="the stereo rig (SEQ_DIR rig.yaml)")
+MARKERS_SPEC = spec.Obj({"markers": spec.ListOf(spec.Matrix((3,)), min_len=1, doc="OCS [x, y, z] (m) per LED id")},
+                        required=("markers",))
+FRAMES_SPEC = spec.Obj({
+    "frames": spec.ListOf(spec.Obj({"file": spec.Str(), "camera": spec.Enum(["left", "right"]),
+                                    "leds_on": spec.ListOf(spec.Int(min=0), default=[])},
+                                   required=("file", "camera", "leds_on")), min_len=1),
+    "gravity": spec.Obj({"up_scs": spec.Matrix((3,)), "roll_deg": spec.Num(unit="deg"),
+                         "pitch_deg": spec.Num(unit="deg")}, required=("up_scs", "roll_deg", "pitch_deg"),
+                        default=None, doc="the inclinometer: the vertical in the SCS, roll and pitch"),
+    "prediction": spec.Obj({"position_m": spec.Matrix((3,)), "euler_zxz_deg": spec.Matrix((3,))},
+                           required=("position_m", "euler_zxz_deg"), default=None,
+                           doc="the predicted pose (SCS), for the region of interest"),
+}, required=("frames",))
 
 
 def read_grey_image(path: Path, size: tuple[int, int], size_source: str) -> np.ndarray:
     """An 8- or 16-bit grey image of ``size`` (W, H); a :class:`UserError` naming the file
     otherwise (``size_source`` says where the expected size came from)."""
-    if not path.is_file():
-        raise UserError(f"{path}: no such image file")
+    regular_file(path, "image file")
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise UserError(f"{path}: unreadable image")
@@ -76,76 +88,67 @@ def read_grey_image(path: Path, size: tuple[int, int], size_source: str) -> np.n
     return img
 
 
-def rig_from_mapping(d: Any, where: str) -> StereoRig:
-    """A rig from a mapping in the SEQ_DIR rig format (image_size, left, right, photometry);
-    every problem is a :class:`UserError` naming ``where`` (a file, or a file and a key)."""
-    if not isinstance(d, dict):
-        raise UserError(f"{where}: expected a mapping with image_size, left, right")
-    size = _array(d.get("image_size"), (2,), f"{where}: image_size")
-    if np.any(size < 1) or np.any(size != np.round(size)):
-        raise UserError(f"{where}: image_size must be two positive integers")
+def rig_from_mapping(d: Any, mark: Mark | None = None, path: str = "") -> StereoRig:
+    """A rig from a mapping in the SEQ_DIR rig format (image_size, left, right, photometry),
+    checked by :data:`RIG_SPEC`; every problem is a located MissionError (``path`` prefixes it,
+    e.g. ``rig`` inside a calibration file)."""
+    r = RIG_SPEC.check(d, mark, path)
+    size = r["image_size"]
+    if np.any(size < 1) or np.any(size != np.round(size)) or np.any(size > 100_000):
+        spec.Spec.fail("image_size must be two positive integers (pixels)", mark_of(r, "image_size"),
+                       spec_path(path, "image_size"))
     cams = {}
     for name in ("left", "right"):
-        c = d.get(name)
-        if not isinstance(c, dict):
-            raise UserError(f"{where}: missing camera '{name}'")
-        K = _array(c.get("K"), (3, 3), f"{where}: {name}.K")
-        R = _array(c.get("R"), (3, 3), f"{where}: {name}.R")
-        if not is_rotation(R, 1e-5):
-            raise UserError(f"{where}: {name}.R is not a rotation matrix (R R^T != I or det != 1)")
-        if K[0, 0] <= 0 or K[1, 1] <= 0:
-            raise UserError(f"{where}: {name}.K must have positive focal lengths")
-        cams[name] = Camera(K, _array(c.get("dist", [0] * 5), (5,), f"{where}: {name}.dist"), R,
-                            _array(c.get("t"), (3,), f"{where}: {name}.t"), (int(size[0]), int(size[1])), name)
-    ph = Photometry(**d["photometry"]) if isinstance(d.get("photometry"), dict) else Photometry()
-    return StereoRig(cams["left"], cams["right"], ph)
+        c = r[name]
+        if not is_rotation(c["R"], 1e-5):
+            spec.Spec.fail("not a rotation matrix (R R^T != I or det != 1)", mark_of(c, "R"),
+                           spec_path(path, f"{name}.R"))
+        if c["K"][0, 0] <= 0 or c["K"][1, 1] <= 0:
+            spec.Spec.fail("the focal lengths K[0][0] and K[1][1] must be positive", mark_of(c, "K"),
+                           spec_path(path, f"{name}.K"))
+        cams[name] = Camera(c["K"], c["dist"], c["R"], c["t"], (int(size[0]), int(size[1])), name)
+    return StereoRig(cams["left"], cams["right"], Photometry(**dict(r["photometry"])))
+
+
+def spec_path(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
 
 
 def read_rig(path: Path) -> StereoRig:
-    return rig_from_mapping(_yaml(path), str(path))
+    """A rig file (SEQ_DIR rig.yaml format)."""
+    doc = load_yaml(regular_file(path, "rig file"))
+    return rig_from_mapping(doc, getattr(doc, "mark", None) or Mark(str(path), 1, 1))
 
 
 def load_seqdir(path: str | Path) -> SeqData:
-    """Read and check a SEQ_DIR; every problem is a :class:`UserError` naming the file."""
+    """Read and check a SEQ_DIR; every problem is one line naming the file (with line:col in the
+    YAML files)."""
     root = Path(path)
     if not root.is_dir():
         raise UserError(f"{path}: no such sequence directory")
     rig = read_rig(root / "rig.yaml")
-    md = _yaml(root / "markers.yaml")
-    if not isinstance(md, dict) or not isinstance(md.get("markers"), list) or not md["markers"]:
-        raise UserError(f"{root / 'markers.yaml'}: expected 'markers:' a list of [x, y, z]")
-    markers = _array(md["markers"], (len(md["markers"]), 3), f"{root / 'markers.yaml'}: markers")
-    fd = _yaml(root / "frames.yaml")
-    if not isinstance(fd, dict) or not isinstance(fd.get("frames"), list) or not fd["frames"]:
-        raise UserError(f"{root / 'frames.yaml'}: expected 'frames:' a list of {{file, camera, leds_on}}")
+    markers = np.array(read_checked(root / "markers.yaml", MARKERS_SPEC, "markers file")["markers"])
+    fd = read_checked(root / "frames.yaml", FRAMES_SPEC, "frames file")
     frames = []
     for k, f in enumerate(fd["frames"]):
-        where = f"{root / 'frames.yaml'}: frames[{k}]"
-        if not isinstance(f, dict) or not {"file", "camera", "leds_on"} <= set(f):
-            raise UserError(f"{where}: needs file, camera and leds_on")
-        if f["camera"] not in ("left", "right"):
-            raise UserError(f"{where}: camera must be 'left' or 'right', got {f['camera']!r}")
-        leds = f["leds_on"] or []
-        if not isinstance(leds, list) or not all(isinstance(i, int) and 0 <= i < len(markers) for i in leds):
-            raise UserError(f"{where}: leds_on must list LED ids 0..{len(markers) - 1}")
-        img = read_grey_image(root / str(f["file"]), rig.image_size, "rig.yaml")
-        frames.append(Frame(f["camera"], tuple(leds), img, (0, 0), str(f["file"])))
+        leds = list(f["leds_on"] or [])
+        bad = [i for i in leds if i >= len(markers)]
+        if bad:
+            spec.Spec.fail(f"LED id {bad[0]} has no marker (markers.yaml has {len(markers)}: "
+                           f"ids 0..{len(markers) - 1})", mark_of(f, "leds_on"), f"frames[{k}].leds_on")
+        img = read_grey_image(root / f["file"], rig.image_size, "rig.yaml")
+        frames.append(Frame(f["camera"], tuple(leds), img, (0, 0), f["file"]))
     for cam in ("left", "right"):
         if not any(fr.camera == cam and not fr.leds_on for fr in frames):
-            raise UserError(f"{root / 'frames.yaml'}: no reference image (leds_on: []) for the {cam} camera")
-    grav = fd.get("gravity")
+            raise MissionError(f"no reference image (leds_on: []) for the {cam} camera",
+                               mark_of(fd, "frames"))
+    grav = fd["gravity"]
     if grav is not None:
-        if not isinstance(grav, dict) or not {"up_scs", "roll_deg", "pitch_deg"} <= set(grav):
-            raise UserError(f"{root / 'frames.yaml'}: gravity needs up_scs, roll_deg, pitch_deg")
-        grav = {"up_scs": _array(grav["up_scs"], (3,), "gravity.up_scs"),
-                "roll": math.radians(float(grav["roll_deg"])), "pitch": math.radians(float(grav["pitch_deg"]))}
+        grav = {"up_scs": grav["up_scs"], "roll": grav["roll_deg"], "pitch": grav["pitch_deg"]}
     extra: dict[str, Any] = {}
-    pred = fd.get("prediction")
+    pred = fd["prediction"]
     if pred is not None:
-        if not isinstance(pred, dict) or not {"position_m", "euler_zxz_deg"} <= set(pred):
-            raise UserError(f"{root / 'frames.yaml'}: prediction needs position_m and euler_zxz_deg")
-        e = np.radians(_array(pred["euler_zxz_deg"], (3,), "prediction.euler_zxz_deg"))
-        extra["v_pred"] = np.concatenate([e, _array(pred["position_m"], (3,), "prediction.position_m")])
+        extra["v_pred"] = np.concatenate([np.radians(pred["euler_zxz_deg"]), pred["position_m"]])
     return SeqData(rig, markers, frames, grav, root, extra)
 
 
@@ -155,8 +158,12 @@ def _cam_dict(c: Camera) -> dict[str, Any]:
 
 def save_seqdir(seq: SeqData, path: str | Path) -> Path:
     """Write a sequence (full-frame images as 16-bit PNG) in the SEQ_DIR format."""
-    root = Path(path)
-    root.mkdir(parents=True, exist_ok=True)
+    with replace_dir(path) as root:
+        _write_seqdir(seq, root)
+    return Path(path)
+
+
+def _write_seqdir(seq: SeqData, root: Path) -> None:
     W, H = seq.rig.image_size
     rig = {"image_size": [W, H], "left": _cam_dict(seq.rig.left), "right": _cam_dict(seq.rig.right)}
     (root / "rig.yaml").write_text(yaml.safe_dump(rig, default_flow_style=None, sort_keys=False))
@@ -170,15 +177,17 @@ def save_seqdir(seq: SeqData, path: str | Path) -> Path:
             x0, y0 = fr.origin
             full[y0:y0 + img.shape[0], x0:x0 + img.shape[1]] = img
             img = full
-        name = fr.file or f"{fr.camera}_{k:02d}_{'ref' if not fr.leds_on else 'led' + '_'.join(map(str, fr.leds_on))}.png"
-        cv2.imwrite(str(root / name), img)
+        lit = "ref" if not fr.leds_on else "led" + "_".join(map(str, fr.leds_on))
+        name = fr.file or f"{fr.camera}_{k:02d}_{lit}.png"
+        if not cv2.imwrite(str(root / name), img):
+            raise UserError(f"{Path(root) / name}: could not write the image")
         rows.append({"file": name, "camera": fr.camera, "leds_on": list(fr.leds_on)})
     doc: dict[str, Any] = {"frames": rows}
     if seq.gravity is not None:
         doc["gravity"] = {"up_scs": np.asarray(seq.gravity["up_scs"]).tolist(),
-                          "roll_deg": math.degrees(seq.gravity["roll"]), "pitch_deg": math.degrees(seq.gravity["pitch"])}
+                          "roll_deg": math.degrees(seq.gravity["roll"]),
+                          "pitch_deg": math.degrees(seq.gravity["pitch"])}
     if seq.extra.get("v_pred") is not None:
         v = np.asarray(seq.extra["v_pred"], float)
         doc["prediction"] = {"position_m": v[3:].tolist(), "euler_zxz_deg": np.degrees(v[:3]).tolist()}
     (root / "frames.yaml").write_text(yaml.safe_dump(doc, default_flow_style=None, sort_keys=False))
-    return root

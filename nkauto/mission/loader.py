@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.errors import Mark, MissionError
+from nkauto.errors import Mark, MissionError, UserError
+from nkauto.files import npy_header
 from nkauto.mission.format import (
     FAULTS_SPEC,
     FORMAT_VERSION,
@@ -167,7 +168,7 @@ class _Library:
             self.files.append(target)
             self.add_file(lib, target, target_display, stack + [target])
         self.done.add(path)
-        for item_mark, r in _items(checked["routines"]):
+        for _item_mark, r in _items(checked["routines"]):
             name = r["name"]
             name_mark = mark_of(r, "name")
             if name in self.routines:
@@ -252,6 +253,15 @@ def _terrain(t: LMap, base: Path, seed: int) -> TerrainModel:
     entry = t["heightmap"]
     mark = mark_of(t, "heightmap")
     file = base / entry
+    if file.is_file() and file.suffix == ".npy":  # the size before the data: a header may claim anything
+        try:
+            shape, _ = npy_header(file)
+        except UserError as exc:
+            why = str(exc).split(": ", 1)[-1].replace("not a .npy array", "not a .npy array file")
+            raise MissionError(f"cannot read heightmap '{entry}': {why}", mark) from None
+        if len(shape) == 2 and shape[0] * shape[1] > MAX_TERRAIN_CELLS:
+            raise MissionError(f"heightmap '{entry}' has {shape[0] * shape[1]} cells; at most "
+                               f"{MAX_TERRAIN_CELLS} are allowed", mark)
     try:
         heights = np.load(file, allow_pickle=False)
     except FileNotFoundError:

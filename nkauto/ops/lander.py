@@ -61,11 +61,12 @@ def acquire_panorama(mission: Any, seed: int, directory: Path) -> tuple[Any, dic
 def parse_compound_task(text: str, mission: Any) -> dict[str, Any]:
     """The uplinked compound task, checked against the lander's library; ``ValueError`` with the
     reason when the lander cannot execute it."""
-    import yaml
+    from nkauto.errors import MissionError
+    from nkauto.yaml_source import load_yaml_text, plain
 
     try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
+        doc = plain(load_yaml_text(text, "uplinked compound task"))
+    except MissionError as exc:
         raise ValueError(f"compound task is not valid YAML: {exc}") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("routine"), str):
         raise ValueError("compound task without a routine name")

@@ -15,12 +15,17 @@ from typing import Any
 
 import yaml
 
-from nkauto.errors import UserError
-from nkauto.files import write_text_atomic
+from nkauto import spec
+from nkauto.files import read_checked, write_text_atomic
 from nkauto.qualify.graph import RoutineGraph
+from nkauto.yaml_source import plain
 
 FORMAT = 1
 RECORD_DIR = ".qualification"
+RECORDS_SPEC = spec.Obj({"nkauto_qualification": spec.Enum([FORMAT], doc="the record format"),
+                         "routines": spec.MapOf(spec.Obj({}, extra=spec.Raw()), default={})},
+                        required=("nkauto_qualification",), extra=spec.Raw(),
+                        doc="a mission's qualification records")
 
 _HOST: Any = None
 
@@ -46,16 +51,10 @@ def load_records(mission_path: str | Path) -> dict[str, Any]:
     """The records of a mission (``{}`` when it was never qualified). A damaged file is a
     :class:`UserError`."""
     path = records_path(mission_path)
-    if not path.is_file():
+    if not path.exists():
         return {}
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise UserError(f"{path}: qualification records are not valid YAML ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("nkauto_qualification") != FORMAT or \
-            not isinstance(doc.get("routines", {}), dict):
-        raise UserError(f"{path}: not a qualification record file (format {FORMAT})")
-    doc.setdefault("routines", {})
+    doc = plain(read_checked(path, RECORDS_SPEC, "qualification record file"))
+    doc["routines"] = doc.get("routines") or {}
     return doc
 
 

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from nkauto.errors import UserError
+from nkauto.files import load_npy
 from nkauto.mission.model import (
     FaultDef,
     Mission,
@@ -143,10 +144,7 @@ def load_test_terrain(path: str | Path, mission: Mission) -> TerrainModel:
     if not p.is_file():
         raise UserError(f"{path}: no such terrain file")
     if p.suffix == ".npy":
-        try:
-            h = np.load(p, allow_pickle=False)
-        except Exception as exc:
-            raise UserError(f"{path}: not a .npy heightmap ({exc})") from None
+        h = load_npy(p, "heightmap", ndim=2)
         if h.ndim != 2 or min(h.shape) < 2 or not np.issubdtype(h.dtype, np.number) or not np.isfinite(h).all():
             raise UserError(f"{path}: a heightmap must be a finite 2-D numeric array")
         res = 0.05

@@ -24,8 +24,11 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.errors import UserError
+from nkauto import spec
+from nkauto.errors import MissionError, UserError
+from nkauto.files import load_npy, read_checked, write_text_atomic
 from nkauto.mission.model import SoilPatchModel, TerrainModel, WorldModel
+from nkauto.yaml_source import mark_of
 
 SOIL_KEYS = ("traction", "slip", "sinkage_rate", "max_sinkage_m")
 DEFAULT_SOIL = {"name": "default", "traction": 0.7, "slip": 0.03, "sinkage_rate": 0.0, "max_sinkage_m": 0.0}
@@ -89,107 +92,57 @@ def _check_dem(dem: DEM, where: str) -> DEM:
     return dem
 
 
-def _vec(value: Any, n: int, where: str, key: str) -> tuple[float, ...]:
-    if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise UserError(f"{where}: {key} must be a list of {n} numbers, got {value!r}")
-    try:
-        out = tuple(float(v) for v in value)
-    except (TypeError, ValueError):
-        raise UserError(f"{where}: {key} must be a list of {n} numbers, got {value!r}") from None
-    if not all(math.isfinite(v) for v in out):
-        raise UserError(f"{where}: {key} must be finite, got {value!r}")
-    return out
-
-
-def _load_npy(base: Path, name: Any, where: str, key: str) -> np.ndarray:
-    if not isinstance(name, str):
-        raise UserError(f"{where}: {key} must name a .npy file, got {name!r}")
-    path = (base / name) if not Path(name).is_absolute() else Path(name)
-    if not path.is_file():
-        raise UserError(f"{where}: {key}: no such file {path}")
-    try:
-        return np.load(path, allow_pickle=False)
-    except Exception as exc:  # noqa: BLE001 - any unreadable array is a user error
-        raise UserError(f"{where}: {key}: cannot read {path}: {exc}") from None
+SOIL_CLASS_SPEC = spec.Obj({
+    "name": spec.Str(default=None),
+    "traction": spec.Num(min=0, default=DEFAULT_SOIL["traction"], doc="share of the track force the soil takes"),
+    "slip": spec.Num(min=0, max=1, default=DEFAULT_SOIL["slip"]),
+    "sinkage_rate": spec.Num(min=0, default=DEFAULT_SOIL["sinkage_rate"]),
+    "max_sinkage_m": spec.Num(unit="m", min=0, default=DEFAULT_SOIL["max_sinkage_m"]),
+}, doc="one soil class of the soil layer")
+DEM_SPEC = spec.Obj({
+    "heights": spec.Str(doc="a .npy heightmap beside the file (metres, NaN = unseen)"),
+    "resolution": spec.Num(unit="m", min=0.001, max=100.0, doc="cell size"),
+    "origin": spec.Vec2(unit="m", min=-1e5, max=1e5, doc="world x, y of cell (0, 0)"),
+    "soil": spec.Str(default=None, doc="a .npy of integer soil classes, shaped like heights"),
+    "soil_classes": spec.ListOf(SOIL_CLASS_SPEC, min_len=1, default=None, doc="the classes soil indexes"),
+    "keepout": spec.Str(default=None, doc="a .npy of cells forbidden whatever the terrain (non-zero)"),
+    "imaging_head": spec.Matrix((3,), default=None, doc="x, y of the Imaging Head and its height above the ground"),
+    "tether": spec.Obj({"anchor": spec.Vec2(unit="m"), "budget_m": spec.Num(unit="m", gt=0)},
+                       required=("anchor", "budget_m"), default=None),
+    "description": spec.Str(default=None),
+}, required=("heights", "resolution", "origin"), doc="DEM.yaml (docs/planning.md)")
 
 
 def load_dem(path: str | Path) -> DEM:
-    """Read ``DEM.yaml`` (see docs/planning.md); any problem raises :class:`UserError` (one line)."""
-    import yaml
-
+    """Read ``DEM.yaml`` (see docs/planning.md); every problem is one line naming the file (with
+    line:col for the YAML)."""
     path = Path(path)
-    where = str(path)
-    if not path.is_file():
-        raise UserError(f"{where}: no such DEM file")
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        loc = f":{mark.line + 1}:{mark.column + 1}" if mark is not None else ""
-        raise UserError(f"{where}{loc}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
-    if not isinstance(doc, dict):
-        raise UserError(f"{where}: a DEM file is a mapping with heights, resolution and origin")
-    known = {"heights", "resolution", "origin", "soil", "soil_classes", "keepout", "imaging_head",
-             "tether", "description"}
-    for key in doc:
-        if key not in known:
-            raise UserError(f"{where}: unknown key {key!r} (known: {', '.join(sorted(known))})")
-    for key in ("heights", "resolution", "origin"):
-        if key not in doc:
-            raise UserError(f"{where}: missing key {key!r}")
+    d = read_checked(path, DEM_SPEC, "DEM file")
     base = path.parent
-    heights = _load_npy(base, doc["heights"], where, "heights")
-    try:
-        res = float(doc["resolution"])
-    except (TypeError, ValueError):
-        raise UserError(f"{where}: resolution must be a number of metres, got {doc['resolution']!r}") from None
-    origin = _vec(doc["origin"], 2, where, "origin")
+    heights = load_npy(base / d["heights"], "heights", ndim=2)
     dem = DEM(np.asarray(heights, dtype=np.float64) if np.issubdtype(heights.dtype, np.number) else heights,
-              res, origin)
-    if "soil" in doc:
-        dem.soil = _load_npy(base, doc["soil"], where, "soil")
-        classes = doc.get("soil_classes")
-        if not isinstance(classes, list) or not classes:
-            raise UserError(f"{where}: a soil layer needs soil_classes, a list of soil property mappings")
-        table = []
-        for k, c in enumerate(classes):
-            if not isinstance(c, dict):
-                raise UserError(f"{where}: soil_classes[{k}] must be a mapping, got {c!r}")
-            entry = dict(DEFAULT_SOIL, name=str(c.get("name", f"class{k}")))
-            for key, v in c.items():
-                if key == "name":
-                    continue
-                if key not in SOIL_KEYS:
-                    raise UserError(f"{where}: soil_classes[{k}]: unknown key {key!r} (known: name, "
-                                    f"{', '.join(SOIL_KEYS)})")
-                try:
-                    entry[key] = float(v)
-                except (TypeError, ValueError):
-                    raise UserError(f"{where}: soil_classes[{k}].{key} must be a number, got {v!r}") from None
-            table.append(entry)
-        dem.soil_classes = table
-    if "keepout" in doc:
-        dem.keepout = _load_npy(base, doc["keepout"], where, "keepout").astype(bool)
+              d["resolution"], tuple(d["origin"]))
+    if d["soil"] is not None:
+        if d["soil_classes"] is None:
+            raise MissionError("a soil layer needs soil_classes, a list of soil property mappings", mark_of(d, "soil"))
+        dem.soil = load_npy(base / d["soil"], "soil", ndim=2)
+        dem.soil_classes = [{**DEFAULT_SOIL, **{key: v for key, v in c.items() if v is not None},
+                             "name": c["name"] or f"class{k}"} for k, c in enumerate(d["soil_classes"])]
+    if d["keepout"] is not None:
+        dem.keepout = load_npy(base / d["keepout"], "keepout", ndim=2).astype(bool)
         if dem.keepout.shape != dem.heights.shape:
-            raise UserError(f"{where}: keepout shape {dem.keepout.shape} differs from heights {dem.heights.shape}")
-    if "imaging_head" in doc:
-        dem.imaging_head = _vec(doc["imaging_head"], 3, where, "imaging_head")
-    if "tether" in doc:
-        t = doc["tether"]
-        if not isinstance(t, dict) or "anchor" not in t or "budget_m" not in t:
-            raise UserError(f"{where}: tether must be a mapping with anchor: [x, y] and budget_m")
-        dem.tether_anchor = _vec(t["anchor"], 2, where, "tether.anchor")
-        try:
-            dem.tether_budget_m = float(t["budget_m"])
-        except (TypeError, ValueError):
-            raise UserError(f"{where}: tether.budget_m must be a number, got {t['budget_m']!r}") from None
-        if not dem.tether_budget_m > 0:
-            raise UserError(f"{where}: tether.budget_m must be > 0")
-    return _check_dem(dem, where)
+            raise UserError(f"{path}: keepout shape {dem.keepout.shape} differs from heights {dem.heights.shape}")
+    if d["imaging_head"] is not None:
+        dem.imaging_head = tuple(float(v) for v in d["imaging_head"])
+    if d["tether"] is not None:
+        dem.tether_anchor = tuple(d["tether"]["anchor"])
+        dem.tether_budget_m = float(d["tether"]["budget_m"])
+    return _check_dem(dem, str(path))
 
 
 def save_dem(dem: DEM, path: str | Path) -> Path:
-    """Write ``path`` (DEM.yaml) and its .npy layers beside it."""
+    """Write ``path`` (DEM.yaml) and its .npy layers beside it (each file atomically, the YAML
+    that names the layers last)."""
     import yaml
 
     path = Path(path)
@@ -209,7 +162,7 @@ def save_dem(dem: DEM, path: str | Path) -> Path:
         doc["imaging_head"] = [float(v) for v in dem.imaging_head]
     if dem.tether_anchor is not None and dem.tether_budget_m is not None:
         doc["tether"] = {"anchor": [float(v) for v in dem.tether_anchor], "budget_m": float(dem.tether_budget_m)}
-    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    write_text_atomic(path, yaml.safe_dump(doc, sort_keys=False))
     return path
 
 

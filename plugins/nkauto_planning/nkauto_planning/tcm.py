@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.api import DEM, UserError
+from nkauto.api import DEM, UserError, load_npy, read_checked, spec
 
 GREEN, ORANGE, RED, UNSEEN = 0, 1, 2, 3
 ROG_NAMES = {GREEN: "green", ORANGE: "orange", RED: "red", UNSEEN: "unseen"}
@@ -328,18 +328,20 @@ def export_rog(tcm: TCM, png_path, yaml_path=None) -> None:
             "classes": {int(k): v for k, v in ROG_NAMES.items()}, "counts": tcm.counts()}, sort_keys=False))
 
 
-def load_rog(yaml_path) -> tuple[np.ndarray, float, tuple[float, float]]:
+ROG_FILE_SPEC = spec.Obj({"rog": spec.Str(doc="the .npy of zone classes beside the file"),
+                          "resolution": spec.Num(unit="m", gt=0), "origin": spec.Vec2(unit="m"),
+                          "classes": spec.Raw(default=None), "counts": spec.Raw(default=None)},
+                         required=("rog", "resolution", "origin"), doc="a ROG map written by export_rog")
+
+
+def load_rog(yaml_path: Any) -> tuple[np.ndarray, float, tuple[float, float]]:
     """Read a ROG YAML written by :func:`export_rog`: (classes, resolution, origin)."""
     from pathlib import Path
 
-    import yaml
-
     yaml_path = Path(yaml_path)
-    doc = yaml.safe_load(yaml_path.read_text())
-    try:
-        return np.load(yaml_path.parent / doc["rog"]), float(doc["resolution"]), tuple(doc["origin"])
-    except (KeyError, TypeError, OSError) as exc:
-        raise UserError(f"{yaml_path}: not a ROG file ({exc})") from None
+    doc = read_checked(yaml_path, ROG_FILE_SPEC, "ROG file")
+    rog = load_npy(yaml_path.parent / doc["rog"], "ROG classes", ndim=2)
+    return rog, float(doc["resolution"]), tuple(doc["origin"])
 
 
 def zone_of_sites(rog: np.ndarray, resolution: float, origin, sites: dict[str, tuple[float, float]]) -> dict[str, str]:
