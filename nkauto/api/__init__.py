@@ -62,6 +62,7 @@ from nkauto.isc import Evidence, WindowFeatures
 from nkauto.isc import severity as propagated_severity
 from nkauto.isc.propagation import cross_track_growth
 from nkauto.levels import LEVELS
+from nkauto.mission.format import SITE, SITES
 from nkauto.mission.model import (
                                    Mission,
                                    RockModel,
@@ -78,7 +79,6 @@ from nkauto.terrain.dem import (
                                    world_model_from_dem,
 )
 from nkauto.terrain.result import TerrainResult
-from nkauto.tree.builder import SITE, SITES
 from nkauto.tree.context import Leaf, PluginFault, RunContext
 from nkauto.tree.nodes import remaining_error
 from nkauto.tree.supervision import DEFAULT_MAX_MISSED, rotate_fix

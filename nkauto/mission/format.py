@@ -13,6 +13,7 @@ import dataclasses
 from typing import Any
 
 from nkauto.errors import Mark
+from nkauto.levels import LEVELS
 from nkauto.mission.model import (
     ControlModel,
     LinkOpsModel,
@@ -23,6 +24,7 @@ from nkauto.mission.model import (
 )
 from nkauto.spec import (
     IDENT,
+    Bool,
     Enum,
     Int,
     ListOf,
@@ -46,12 +48,23 @@ __all__ = [
 
 FORMAT_VERSION = 1
 
-#: Control levels, lowest first.
-LEVELS = ("actuation", "action", "piloting", "task", "activity", "compound_task")
+#: a leaf parameter spec that names one site / a list of sites of the mission
+SITE = "site"
+SITES = "sites"
 
-#: Routine parameter types.
-PARAM_TYPES = ("site", "sites", "number", "length", "angle", "time", "speed", "int", "bool",
-               "str")
+#: routine parameter types (mission YAML ``params: {name: type}``) -> how an argument is checked
+PARAM_TYPES: dict[str, Any] = {
+    "site": SITE,
+    "sites": SITES,
+    "number": Num(),
+    "length": Num(unit="m"),
+    "angle": Num(unit="deg"),
+    "time": Num(unit="s"),
+    "speed": Num(unit="m/s"),
+    "int": Int(),
+    "bool": Bool(),
+    "str": Str(),
+}
 
 _IDENT_DOC = "an identifier: lowercase letters, digits and '_', not starting with a digit"
 _NAME = r"[A-Za-z_][A-Za-z0-9_]*"
@@ -258,7 +271,7 @@ _ROUTINE = Obj({
     "name": Str(IDENT, pattern_doc=_IDENT_DOC, doc="routine name"),
     "level": Enum(LEVELS, doc="control level"),
     "doc": Str(default="", doc="what it does"),
-    "params": MapOf(Enum(PARAM_TYPES), key_pattern=IDENT, key_doc=_IDENT_DOC, default={},
+    "params": MapOf(Enum(list(PARAM_TYPES)), key_pattern=IDENT, key_doc=_IDENT_DOC, default={},
                     doc="parameter name -> type"),
     "tree": Raw(doc="behaviour-tree node (checked by the tree builder)"),
 }, required=("name", "level", "tree"), doc="a parameterised subtree at a control level")

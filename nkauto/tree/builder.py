@@ -26,6 +26,7 @@ from nkauto import levels, spec
 from nkauto.contract.build import Build
 from nkauto.errors import Mark, MissionError, did_you_mean
 from nkauto.host.registry import Registry
+from nkauto.mission.format import PARAM_TYPES, SITE, SITES
 from nkauto.spec import check_args
 from nkauto.tree.blackboard import RunBlackboard
 from nkauto.tree.context import RunContext
@@ -42,23 +43,6 @@ COMPOSITES = ("sequence", "selector", "parallel")
 DECORATORS = ("retry", "repeat", "inverter", "timeout", "with_recovery", "for_each_segment", "for_each")
 KEYWORDS = COMPOSITES + DECORATORS
 
-#: a leaf parameter spec that names one site / a list of sites of the mission
-SITE = "site"
-SITES = "sites"
-
-#: routine parameter types (mission YAML ``params: {name: type}``) -> value check
-PARAM_TYPES: dict[str, Any] = {
-    "number": spec.Num(),
-    "length": spec.Num(unit="m"),
-    "angle": spec.Num(unit="deg"),
-    "time": spec.Num(unit="s"),
-    "speed": spec.Num(unit="m/s"),
-    "int": spec.Int(),
-    "bool": spec.Bool(),
-    "str": spec.Str(),
-    "site": SITE,
-    "sites": SITES,
-}
 
 STRATEGY_LEVEL = "task"  # ISC strategy trees may use what a task may use
 
