@@ -53,7 +53,8 @@ def test_every_with_recovery_gets_its_own_pool(nk_mission, host):
     assert len(recoveries) == 3
     pools = [r.children[1] for r in recoveries]
     assert len({id(p) for p in pools}) == 3
-    assert [b.name for b in pools[0].children] == [s.name for s in nk_mission(ROOT / "missions" / "demo.yaml").strategies]
+    demo = nk_mission(ROOT / "missions" / "demo.yaml")
+    assert [b.name for b in pools[0].children] == [s.name for s in demo.strategies]
     assert "relocalise_and_retry" in [b.name for b in pools[0].children]
 
 

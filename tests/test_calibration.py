@@ -186,7 +186,8 @@ def test_axis_iteration_undoes_the_other_axis(head):
     def R_ba(a, b):
         return rot(a_t, -b.tilt_rad) @ rot(a_p, a.pan_rad - b.pan_rad) @ rot(a_t, a.tilt_rad)
 
-    tilt = [ViewPair("tilt", views[0, s], views[1, s], R_ba(views[0, s], views[1, s]), np.zeros(3), 0, 0) for s in range(4)]
+    tilt = [ViewPair("tilt", views[0, s], views[1, s], R_ba(views[0, s], views[1, s]), np.zeros(3), 0, 0)
+            for s in range(4)]
     pan = [ViewPair("pan", views[r, s], views[r, s + 1], R_ba(views[r, s], views[r, s + 1]), np.zeros(3), 0, 0)
            for r in (0, 1) for s in range(3)]
     est_t, est_p, errs = np.array([1.0, 0, 0]), None, []
@@ -234,8 +235,9 @@ def test_cli_calibrate_writes_a_readable_calibration(relief, head, tmp_path, cap
     assert angle_deg(relative_pose(rig)[0], Rt) < 0.3 * angle_deg(relative_pose(rn)[0], Rt)
     worse, better = [], []
     for v in relief.views:
-        Rtrue, _ = camera_pose_world(rt, pt, relief.head_position_m, v.pan_rad, v.tilt_rad, "left")
-        better.append(angle_deg(camera_pose_world(rig, ptu, relief.head_position_m, v.pan_rad, v.tilt_rad, "left")[0], Rtrue))
-        worse.append(angle_deg(camera_pose_world(rn, relief.ptu, relief.head_position_m, v.pan_rad, v.tilt_rad, "left")[0], Rtrue))
+        head = relief.head_position_m
+        Rtrue, _ = camera_pose_world(rt, pt, head, v.pan_rad, v.tilt_rad, "left")
+        better.append(angle_deg(camera_pose_world(rig, ptu, head, v.pan_rad, v.tilt_rad, "left")[0], Rtrue))
+        worse.append(angle_deg(camera_pose_world(rn, relief.ptu, head, v.pan_rad, v.tilt_rad, "left")[0], Rtrue))
     assert max(better) < 0.4 * min(worse)
     assert math.isfinite(ptu.tilt_offset_rad) and ptu.mount_roll_rad == 0.0

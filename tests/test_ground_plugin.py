@@ -17,8 +17,9 @@ def test_hierarchical_astar_plans_and_validates_demo_legs():
     prepared = prepare(load_mission(ROOT / "missions" / "demo.yaml"), create_host())
     mission = prepared.mission
     assert mission.plugins["planner"] == "hierarchical_astar"
-    entry = prepared.host.registry("planner").get("hierarchical_astar")
-    planner = prepared.host.registry("planner").make("hierarchical_astar", Build("hierarchical_astar", prepared.options["hierarchical_astar"], mission))
+    options = prepared.options["hierarchical_astar"]
+    planner = prepared.host.registry("planner").make("hierarchical_astar",
+                                                     Build("hierarchical_astar", options, mission))
     start = (*mission.world.rover.start_position_m, mission.world.rover.start_heading_rad)
     plan = planner.plan(start, mission.sites["A"].position_m, mission)
     assert plan.status == "ok" and plan.planner == "hierarchical_astar"

@@ -33,8 +33,8 @@ def small_variant(text: str) -> str:
     text = text.replace("S1, S2, S3, S4, S5, S6", "S1, S6")
     text = text.replace("start_s: 1500, offset_deg: 2.0", "start_s: 500, offset_deg: 2.0")
     text = text.replace("{start_s: 11000, end_s: 11600}", "{start_s: 900, end_s: 1000}")
-    text = text.replace("{start_s: 0, end_s: 15000}", "{start_s: 0, end_s: %g}" % GAP[0])
-    text = text.replace("{start_s: 16800, end_s: 40000}", "{start_s: %g, end_s: 40000}" % GAP[1])
+    text = text.replace("{start_s: 0, end_s: 15000}", f"{{start_s: 0, end_s: {GAP[0]:g}}}")
+    text = text.replace("{start_s: 16800, end_s: 40000}", f"{{start_s: {GAP[1]:g}, end_s: 40000}}")
     assert "S1, S6" in text and "256, 256" in text and f"delay_s: {DELAY_S:g}" in text and "end_s: 6500" in text
     return text
 

@@ -152,7 +152,8 @@ def test_insurmountable_obstacle_passes_only_as_a_safe_failure(mission_dir, nk_h
     assert reach["target_error_m"] > 0.2
 
 
-SMALL = MISSION.replace("  - tour: {sites: [A]}", "  - calibrate: null").replace("include: [lib.yaml]", "include: [small.yaml]")
+SMALL = MISSION.replace("  - tour: {sites: [A]}", "  - calibrate: null").replace("include: [lib.yaml]",
+                                                                                 "include: [small.yaml]")
 SMALL_LIB = """\
 nkauto: 1
 routines:
@@ -203,7 +204,8 @@ def test_cli_qualify_broken_mission_exits_2_with_one_line(tmp_path, capsys):
 
 
 TURN = """\
-  - {name: turn_and_go, level: action, tree: {sequence: [{rotate_to: {heading_deg: 90}}, {translate: {distance_m: 30 cm}}, localise]}}
+  - {name: turn_and_go, level: action,
+     tree: {sequence: [{rotate_to: {heading_deg: 90}}, {translate: {distance_m: 30 cm}}, localise]}}
 """
 
 

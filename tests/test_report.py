@@ -168,14 +168,11 @@ def test_telemetry_flushes_in_batches_and_is_cheap(tmp_path):
     row = dict(tick=0, t_s=0.0, x=1.0, y=2.0, yaw=0.1, est_x=1.0, est_y=2.0, est_yaw=0.1,
                cmd_left=0.2, cmd_right=0.2, tree_status="RUNNING", active_node="a/b",
                sinkage_m=0.0, tether_m=1.0, stuck=False)
-    import time
-    t0 = time.perf_counter()
-    for i in range(20_000):
+    for i in range(20_000):  # its speed: nkauto bench report
         row["tick"] = i
         row["t_s"] = i * 0.05
         big.write(row)
     big.close()
-    assert time.perf_counter() - t0 < 3.0
     assert big.flushes == 20  # default batch of 1000
     assert read_ticks(tmp_path / "big.sqlite")["tick"][-1] == 19_999
 
@@ -200,7 +197,7 @@ def test_telemetry_is_atomic(tmp_path):
     with pytest.raises(ZeroDivisionError):
         with TelemetryWriter(path) as tw2:
             tw2.write({"tick": 7, "t_s": 7.0})
-            1 / 0
+            raise ZeroDivisionError("boom inside the with block")
     assert list(read_ticks(path)["tick"]) == [0]
     assert tmp_leftovers(tmp_path) == []
 
@@ -351,7 +348,7 @@ def test_tree_to_svg_names_colours_and_layout():
             continue
         ranges = [(boxes[paths[id(k)]][0], boxes[paths[id(k)]][0] + boxes[paths[id(k)]][2])
                   for k in kids]
-        for (l1, r1), (l2, r2) in zip(ranges, ranges[1:]):
+        for (_l1, r1), (l2, _r2) in zip(ranges, ranges[1:]):
             assert r1 <= l2
         px, _, pw, *_ = boxes[paths[id(parent)]]
         centre = (ranges[0][0] + ranges[0][1] + ranges[-1][0] + ranges[-1][1]) / 4
@@ -378,7 +375,7 @@ def test_tree_to_svg_large_tree_no_overlap():
         rows.setdefault(y, []).append((x, x + w))
     for ranges in rows.values():  # no two boxes of one depth overlap anywhere in the tree
         ranges.sort()
-        for (l1, r1), (l2, r2) in zip(ranges, ranges[1:]):
+        for (_l1, r1), (l2, _r2) in zip(ranges, ranges[1:]):
             assert r1 <= l2
 
 
@@ -393,7 +390,7 @@ def test_tree_to_svg_wide_parent_over_narrow_child():
     boxes = svg_boxes(tree_to_svg(root))
     row = sorted((boxes[p][0], boxes[p][0] + boxes[p][2])
                  for p in ("r/y", f"r/{long_name}", "r/z"))
-    for (l1, r1), (l2, r2) in zip(row, row[1:]):
+    for (_l1, r1), (l2, _r2) in zip(row, row[1:]):
         assert r1 <= l2
     assert min(b[0] for b in boxes.values()) >= 0
     dec, child = boxes[f"r/{long_name}"], boxes[f"r/{long_name}/x"]
@@ -430,17 +427,11 @@ def _plot_inputs(n=300):
 
 
 def test_plot_trajectory_writes_png_of_expected_size(tmp_path):
-    import time
-
     out = tmp_path / "trajectory.png"
-    plot_trajectory(tmp_path / "warm.png", **_plot_inputs(20))  # pay matplotlib's import once
-    t0 = time.perf_counter()
-    result = plot_trajectory(out, **_plot_inputs(300), figsize=(8.0, 6.0), dpi=100)
-    elapsed = time.perf_counter() - t0
+    result = plot_trajectory(out, **_plot_inputs(300), figsize=(8.0, 6.0), dpi=100)  # its time: bench report
     assert result == str(out)
     assert out.stat().st_size > 10_000
     assert png_size(out) == (800, 600)
-    assert elapsed < 4.0  # target 1.5 s; generous for loaded CI machines
     # default size, no terrain, nothing optional
     bare = plot_trajectory(tmp_path / "bare.png", terrain_heights=None, terrain_resolution_m=0.1,
                            terrain_origin_m=(0, 0), driven=np.zeros((0, 2)))

@@ -144,9 +144,10 @@ def test_cli_builds_dem_mesh_and_rog(scene, tmp_path, capsys):
 
     pano, _ = scene
     save_panorama(pano, tmp_path / "pano")
-    rc, out, err = _nkauto(capsys, "terrain", str(tmp_path / "pano"), "--resolution", "0.04", "-o", str(tmp_path / "out" / "DEM.yaml"),
-                "--extent", "1.8,-0.7,3.95,0.7", "--mesh", str(tmp_path / "out" / "t.ply"),
-                "--rog", str(tmp_path / "out" / "rog.png"), "--option", "match_width=256")
+    rc, out, err = _nkauto(capsys, "terrain", str(tmp_path / "pano"), "--resolution", "0.04",
+                           "-o", str(tmp_path / "out" / "DEM.yaml"),
+                           "--extent", "1.8,-0.7,3.95,0.7", "--mesh", str(tmp_path / "out" / "t.ply"),
+                           "--rog", str(tmp_path / "out" / "rog.png"), "--option", "match_width=256")
     assert rc == 0, err
     assert "NOMINAL" in err  # no calibration.yaml: it says so
     assert "DEM.yaml" in out and "t.ply" in out

@@ -60,7 +60,8 @@ def test_each_injected_image_fault_is_flagged(parts, fault):
     rng = np.random.default_rng(11)
     for _ in range(2):
         sc = V._Scenario(cm, scene, rig, 3.0, rng)
-        frames = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng, faults=V.make_fault(cm, fault, sc, rng))
+        faults = V.make_fault(cm, fault, sc, rng)
+        frames = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng, faults=faults)
         loc = est.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
         assert not loc.ok and loc.status.startswith("flagged"), (fault, loc.status)
 
@@ -132,7 +133,7 @@ def test_stereo_pose_localiser_on_the_simulated_rover():
     loc = prepared.host.registry("localiser").make("stereo_pose",
                                                    Build("stereo_pose", prepared.options["stereo_pose"], mission))
     rover = SimRover(mission.world)
-    for k in range(3):
+    for _k in range(3):
         fix = loc.fix(rover, rover.time_s)
         truth = rover.ground_truth()
         assert fix.ok, fix.status

@@ -90,7 +90,7 @@ def test_flip_ambiguity_is_flagged_and_the_inclinometer_removes_it():
     rig0 = cm.stereo_rig(baseline_m=0.02, toe_in_deg=0.0)
     found = 0
     rng = np.random.default_rng(3)
-    for k in range(60):
+    for _k in range(60):
         rig, R_ws, body, R, p, v = scenario(7.5, yaw=rng.uniform(-3, 3), rig=rig0)
         uv = P.project_poses(rig, v, body.markers_ocs)[0] + rng.normal(0, 0.3, (2, 4, 2))
         res = P.estimate_pose(rig, body.markers_ocs, cents(uv))

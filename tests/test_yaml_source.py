@@ -4,7 +4,6 @@ from __future__ import annotations
 import copy
 import math
 import pickle
-import time
 
 import pytest
 
@@ -107,13 +106,11 @@ def test_non_core_tags_are_refused(text, tag):
     assert e.mark == Mark("f.yaml", 1, 4)
 
 
-def test_billion_laughs_fails_fast():
+def test_billion_laughs_is_refused_before_it_expands():
     lines = ['a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
     for prev, name in zip("abcdefgh", "bcdefghi"):
         lines.append(f"{name}: &{name} [" + ", ".join([f"*{prev}"] * 9) + "]")
-    start = time.perf_counter()
-    e = error("\n".join(lines) + "\n")
-    assert time.perf_counter() - start < 0.5
+    e = error("\n".join(lines) + "\n")  # 9^9 strings if expanded: the limit stops it at line 5
     assert "too many alias expansions" in e.message
     assert e.mark.line == 5  # the alias that crosses the limit
 

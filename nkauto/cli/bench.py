@@ -1,5 +1,5 @@
-"""``nkauto bench sim``: the core's own benchmark command (the others are added by their command
-groups and by plugins)."""
+"""``nkauto bench sim`` and ``nkauto bench report``: the core's own benchmark commands (the others
+are added by their command groups and by plugins)."""
 from __future__ import annotations
 
 from nkauto.contract.roles import Commands
@@ -12,4 +12,11 @@ def add_commands(commands: Commands) -> None:
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--mission", default=None, help="mission for the dry-run part (default: ring_survey)")
     b.add_argument("--steps", type=int, default=20000, help="physics steps per measurement")
+    b.add_argument("--repeats", type=int, default=3)
+
+    from nkauto.bench.report import cmd_bench_report
+
+    b = commands.add_bench("report", "telemetry rows/s against bare sqlite3, and the trajectory plot's time",
+                           cmd_bench_report)
+    b.add_argument("--rows", type=int, default=20_000)
     b.add_argument("--repeats", type=int, default=3)
