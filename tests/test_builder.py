@@ -47,6 +47,23 @@ def test_nested_routines_descend_strictly_in_level(nk_mission, host):
     assert visits[0].name == "visit_site(site=S01)" and visits[-1].name == "visit_site(site=S20)"
 
 
+def test_build_routine_builds_one_routine_with_checked_arguments(nk_mission, host):
+    from nkauto.errors import MissionError
+
+    mission = nk_mission(ROOT / "missions" / "demo.yaml")
+    builder = TreeBuilder(mission, host.registry("leaf type"), host.registry("strategy"))
+    node = builder.build_routine("reach_site", {"site": "B"})
+    assert node.name == "reach_site(site=B)" and (node.nk_kind, node.nk_level) == ("routine", "task")
+    leaves = [n.name for n in node.iterate() if getattr(n, "nk_kind", None) == "leaf"]
+    assert "plan_path(site=B)" in leaves and any(n.startswith("track_segment") for n in leaves)
+    with pytest.raises(MissionError, match="unknown site 'Z'"):
+        builder.build_routine("reach_site", {"site": "Z"})
+    with pytest.raises(MissionError, match="routine 'reach_site' needs parameter 'site'"):
+        builder.build_routine("reach_site")
+    with pytest.raises(MissionError, match="unknown routine 'reach_sites'.*did you mean 'reach_site'"):
+        builder.build_routine("reach_sites", {"site": "B"})
+
+
 def test_every_with_recovery_gets_its_own_pool(nk_mission, host):
     root = build(nk_mission(ROOT / "missions" / "demo.yaml"), host)
     recoveries = [n for n in node_list(root) if isinstance(n, Recovery)]

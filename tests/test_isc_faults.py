@@ -47,6 +47,27 @@ plan:
 """
 
 
+#: what the runs of this module actually did (recorded by the nk_run below): fault kind ->
+#: the tests in which it fired, strategy -> the tests in which it ran
+FIRED: dict[str, set[str]] = {}
+RAN: dict[str, set[str]] = {}
+
+
+@pytest.fixture
+def nk_run(nk_run, request):
+    """nkauto's ``nk_run``, recording which faults fired and which strategies ran."""
+
+    def run(*args, **kwargs):
+        outcome = nk_run(*args, **kwargs)
+        for fault in outcome.summary["faults_injected"]:
+            FIRED.setdefault(fault["kind"], set()).add(request.node.name)
+        for name in outcome.strategies():
+            RAN.setdefault(name, set()).add(request.node.name)
+        return outcome
+
+    return run
+
+
 @pytest.fixture
 def isc_mission(nk_mission_text):
     """``isc_mission(without=(), slope_deg=0)``: the test mission with the standard pool, less
@@ -235,25 +256,38 @@ def test_plugin_that_raises_is_restarted(isc_mission, nk_fault, nk_run):
     failed(nk_run(isc_mission(without=("restart_localiser",)), seed=1, faults=[fault]))
 
 
-def test_every_fault_kind_of_the_catalogue_has_a_test():
+def _whole_module_ran(request) -> None:
+    """Coverage is judged only on a run of every test of this module (not on a -k selection)."""
+    import inspect
+    import sys
+
+    module = sys.modules[__name__]
+    mine = {n for n, f in inspect.getmembers(module, inspect.isfunction) if n.startswith("test_")}
+    ran = {item.originalname for item in request.session.items if item.module is module}
+    if not mine <= ran:
+        pytest.skip("coverage of the catalogue and the pool is judged on a run of the whole module")
+
+
+def test_every_fault_kind_of_the_catalogue_fired_in_a_test_here(request):
+    """Every kind of missions/faults/catalogue.yaml was injected, and fired, in a run above."""
     from nkauto.mission import load_faults
 
+    _whole_module_ran(request)
     kinds = {f.kind for f in load_faults(ROOT / "missions" / "faults" / "catalogue.yaml")}
-    source = Path(__file__).read_text()
     assert len(kinds) == 12
-    for kind in kinds:
-        assert f'nk_fault("{kind}"' in source, kind
+    missing = sorted(kinds - set(FIRED))
+    assert not missing, f"fault kinds of the catalogue that no test here injected: {missing}"
 
 
-def test_every_builtin_strategy_is_in_the_standard_pool_and_tested():
-    source = Path(__file__).read_text()
+def test_every_strategy_of_the_standard_pool_ran_in_a_test_here(request):
+    """Every strategy of missions/lib/standard.yaml ran (was chosen by the pool) in a run above,
+    except the generic fallback, which tests/test_faults.py exercises."""
     import yaml
 
-    pool = [s["name"] for s in yaml.safe_load(STANDARD)["isc"]["strategies"]]
-    for name in pool:
-        if name == "back_off_and_retry":  # the generic fallback, exercised in tests/test_faults.py
-            continue
-        assert f'"{name}"' in source, name
+    _whole_module_ran(request)
+    pool = {s["name"] for s in yaml.safe_load(STANDARD)["isc"]["strategies"]} - {"back_off_and_retry"}
+    missing = sorted(pool - set(RAN))
+    assert not missing, f"strategies of the standard pool that no test here exercised: {missing}"
 
 
 def test_a_plugin_adds_a_hypothesis_and_a_strategy_used_by_name(isc_mission, nk_fault):

@@ -285,3 +285,27 @@ def test_bench_link_cli_rejects_a_delay_beyond_20_minutes(capsys):
     code = main(["bench", "link", "--delay-s", "5000", "--size-mb", "0.01"])
     _, err = capsys.readouterr()
     assert code == 2 and "delay" in err and "Traceback" not in err
+
+
+def test_the_cfdp_py_internals_the_link_works_round_are_there(tmp_path):
+    """nkauto.link patches cfdp-py 0.7 in five places (docs/link.md; pyproject pins 0.7.x): this
+    fails first, with the place named, if a cfdp-py release moves one of them."""
+    from importlib.metadata import version
+
+    from cfdppy.handler.dest import LostSegmentTracker
+    from cfdppy.handler.dest import TransactionStep as DestStep
+
+    from nkauto.link.cfdp_transfer import CfdpDest
+
+    assert version("cfdp-py").startswith("0.7."), version("cfdp-py")
+    # the timers built inside the handlers: bound to simulated time by sim_timers()
+    assert source_mod.Countdown is spacepackets.countdown.Countdown
+    assert dest_mod.Countdown is spacepackets.countdown.Countdown
+    # the lost-segment tracker shared by every transaction (a dataclass default)
+    assert isinstance(dest_mod._AckedModeParams().lost_seg_tracker, LostSegmentTracker)
+    # what CfdpDest reads and sets on a handler
+    dest = CfdpDest(SimClock(), tmp_path, 200.0, lambda raw: None)
+    assert hasattr(dest.handler._params, "fp") and hasattr(dest.handler._params.fp, "crc32")
+    assert hasattr(dest.handler._params, "acked_params")
+    assert hasattr(dest.handler._params.acked_params, "lost_seg_tracker")
+    assert hasattr(dest.handler.states, "step") and DestStep.WAITING_FOR_MISSING_DATA is not None
