@@ -36,3 +36,37 @@ def test_testing_guide_fault_file_is_valid(tmp_path):
     faults = load_faults(tmp_path / "faults.yaml")
     prepared = prepare(load_mission(ROOT / "missions" / "demo.yaml"), create_host(), faults)
     assert [f[0].kind for f in prepared.faults] == ["degraded_track", "localisation_dropout"]
+
+
+def test_the_plugin_guides_example_plugin_works_as_written(tmp_path, capsys):
+    """docs/plugins.md's example, executed as a module and loaded as a plugin: its leaf, planner
+    (with its option), fault type and command all do what the guide says."""
+    import types
+
+    import numpy as np
+
+    from nkauto.cli import main
+    from nkauto.testing import make_fault, run_mission
+
+    guide = (ROOT / "docs" / "plugins.md").read_text()
+    code = re.findall(r"```python\n(# my_rover_plugin/__init__.py\n.*?)```", guide, flags=re.S)[0]
+    module = types.ModuleType("my_rover_plugin")
+    exec(compile(code, "docs/plugins.md", "exec"), module.__dict__)  # noqa: S102 - the doc's own example
+    host = create_host([("my_rover_plugin", module)])
+    assert not [e for e in host.load_errors if "my_rover_plugin" in e]
+    assert host.api_versions["my_rover_plugin"] == "1.0"
+    mission = load_mission(ROOT / "missions" / "demo.yaml")
+    mission.plugins["planner"] = "dogleg"
+    mission.plugin_options = {"dogleg": {"corner_first": "y"}}
+    excursion = mission.routines["excursion"]
+    excursion.tree = {"sequence": [{"spin": {"seconds": 30}}, excursion.tree]}
+    outcome = run_mission(mission, host=host, seed=7,
+                          faults=[make_fault("shift_north", start_s=100, duration_s=200, shift_m="2 cm")])
+    plans = outcome.ctx.plans
+    assert plans and all(p.planner == "dogleg" and len(p.waypoints) == 3 for p in plans)
+    first = plans[0].waypoints
+    assert first[1][0] == first[0][0]  # corner_first: y - the first leg keeps x
+    assert np.hypot(*(outcome.driven[30] - outcome.driven[0])) < 0.01  # spun in place for 30 s
+    shift = (outcome.estimated - outcome.driven)[120:280, 1]
+    assert abs(np.nanmedian(shift) - 0.02) < 0.004
+    assert main(["hello", "doc"], host=host) == 0 and capsys.readouterr().out == "hello doc\n"
