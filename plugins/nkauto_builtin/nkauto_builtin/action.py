@@ -85,7 +85,7 @@ class Translate(DrivingLeaf):
 
     def initialise(self) -> None:
         super().initialise()
-        self._start = None
+        self._start: tuple[float, float, float] | None = None
 
     def step(self) -> Status:
         fix, status = self.fix_or_status("while translating")

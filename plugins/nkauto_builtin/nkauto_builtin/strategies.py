@@ -92,7 +92,7 @@ class BackOff(DrivingLeaf):
 
     def initialise(self) -> None:
         super().initialise()
-        self._start = None
+        self._start: Fix | None = None
         self._t0 = self.ctx.t_s
 
     def step(self) -> Status:
@@ -125,7 +125,7 @@ class Wiggle(DrivingLeaf):
 
     def initialise(self) -> None:
         super().initialise()
-        self._yaw0 = None
+        self._yaw0: float | None = None
         self._targets: list[float] = []
         self._t0 = self.ctx.t_s
 
