@@ -74,7 +74,8 @@ class PtuOffset(_LocaliserFault):
         fix = localiser.fix(rover, t_s)
         if not fix.ok or self.offset_rad == 0.0:
             return fix
-        return rotate_fix(fix, self.offset_rad, tuple(mission.world.lander.position_m))
+        x, y = mission.world.lander.position_m
+        return rotate_fix(fix, self.offset_rad, (x, y))
 
 
 class LinkBlackout(Fault):
@@ -91,11 +92,13 @@ class LinkDelay(Fault):
     """Extra one-way delay ``extra_s`` on the link while active (on top of the nominal one)."""
 
     def start(self, ctx: RunContext) -> None:
-        self._entry = [ctx.t_s, float("inf"), self.params["extra_s"]]
+        self._entry = (ctx.t_s, float("inf"), self.params["extra_s"])
         ctx.isc.link.extra.append(self._entry)
 
     def stop(self, ctx: RunContext) -> None:
-        self._entry[1] = ctx.t_s
+        extra = ctx.isc.link.extra  # entries are tuples: end this one by replacing it in place
+        k = next(k for k, e in enumerate(extra) if e is self._entry)
+        self._entry = extra[k] = (self._entry[0], ctx.t_s, self._entry[2])
 
 
 class ImageFault(Fault):

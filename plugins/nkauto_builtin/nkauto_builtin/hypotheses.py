@@ -195,4 +195,5 @@ BUILTIN = {
 
 def register(registry: Registrar) -> None:
     for name, cls in BUILTIN.items():
+        assert cls.__doc__ is not None  # every built-in hypothesis has one
         registry.add(name, cls, doc=cls.__doc__.strip().splitlines()[0])

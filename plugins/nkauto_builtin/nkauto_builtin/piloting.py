@@ -27,7 +27,6 @@ class TrackSegment(DrivingLeaf):
         fix, status = self.fix_or_status("on a segment")
         if fix is None:
             return status
-        rover = self.ctx.rover
         a, b = self.read(PSL_KEY).segment(self.read(SEGMENT_KEY))
         self.ctx.isc.segment = (a, b)
         params = piloting_params(self.ctx)
