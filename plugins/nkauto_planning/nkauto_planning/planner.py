@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -17,12 +17,16 @@ from nkauto.api import DEM, WorldModel, dem_from_world
 from nkauto_planning import astar, psl
 from nkauto_planning.refine import (
     Lattice,
+    LatticeResult,
     Operator,
     default_operators,
     lattice_astar,
     line_cost,
 )
 from nkauto_planning.tcm import ROG_NAMES, UNSEEN, TCMConfig, build_tcm
+
+if TYPE_CHECKING:  # the simulator is imported only when a plan is validated
+    from nkauto.api.sim import SegmentCheck
 
 
 @dataclass
@@ -189,9 +193,9 @@ class GroundPlanner:
         tether band); ``restrain_extra`` (coarse bool grid) enlarges the restrain grid.
         """
         opt = self.options
-        goal = tuple(goal) + (None,) * (3 - len(goal))
+        goal3: tuple[float, float, float | None] = (goal[0], goal[1], goal[2] if len(goal) == 3 else None)
         start = (float(start[0]), float(start[1]), float(start[2]))
-        res = PlanResult("ok", start, goal, mode=mode)
+        res = PlanResult("ok", start, goal3, mode=mode)
         cost = self.tcm.cost if extra_cost is None else extra_cost
         cost_flat = self._cost_flat if extra_cost is None else self.lattice.pad(extra_cost)
         if opt.escape_start_m > 0:
@@ -200,15 +204,15 @@ class GroundPlanner:
             if 0 <= j < ny and 0 <= i < nx and not math.isfinite(cost[j, i]) and self.tcm.rog[j, i] != UNSEEN:
                 cost = cost.copy()
                 r = int(math.ceil(opt.escape_start_m / self.res))
-                sj, si = slice(max(0, j - r), j + r + 1), slice(max(0, i - r), i + r + 1)
-                blk = cost[sj, si]
-                raw = self.tcm.raw_red[sj, si] | self.tcm.unseen[sj, si]
-                jj, ii = np.ogrid[sj, si]
+                wj, wi = slice(max(0, j - r), j + r + 1), slice(max(0, i - r), i + r + 1)
+                blk = cost[wj, wi]
+                raw = self.tcm.raw_red[wj, wi] | self.tcm.unseen[wj, wi]
+                jj, ii = np.ogrid[wj, wi]
                 disc = (jj - j) ** 2 + (ii - i) ** 2 <= r * r
                 fix = disc & ~np.isfinite(blk) & ~raw
                 blk[fix] = 20.0
                 cost_flat = self.lattice.pad(cost)
-        for what, (x, y) in (("start", start[:2]), ("goal", goal[:2])):
+        for what, (x, y) in (("start", start[:2]), ("goal", goal3[:2])):
             why = self.check_point(x, y, what, cost)
             if why:
                 res.status, res.bad_input = why, True
@@ -216,22 +220,22 @@ class GroundPlanner:
         d = self.dem
         if d.tether_anchor is not None and d.tether_budget_m is not None:
             left = d.tether_budget_m - tether_used_m
-            reach = math.hypot(goal[0] - d.tether_anchor[0], goal[1] - d.tether_anchor[1])
+            reach = math.hypot(goal3[0] - d.tether_anchor[0], goal3[1] - d.tether_anchor[1])
             if reach > left:
-                res.status = (f"goal ({goal[0]:.2f}, {goal[1]:.2f}) is beyond the tether range: {reach:.2f} m "
+                res.status = (f"goal ({goal3[0]:.2f}, {goal3[1]:.2f}) is beyond the tether range: {reach:.2f} m "
                               f"from the anchor, {left:.2f} m of tether left")
                 res.bad_input = True
                 return res
         do_validate = opt.validate if validate is None else validate
         replans = 0
-        last_fail = None
+        last_fail: SegmentCheck | None = None
         t_all = time.perf_counter()
         while True:
-            ok = self._search(res, start, goal, cost, cost_flat, mode, restrain_extra,
+            ok = self._search(res, start, goal3, cost, cost_flat, mode, restrain_extra,
                               opt.h_scale if h_scale is None else h_scale)
             res.plan_ms = (time.perf_counter() - t_all) * 1e3
             if not ok:
-                if replans:
+                if last_fail is not None:  # re-planned at least once
                     res.status = (f"no validated path: re-planned {replans}x around where the simulated rover "
                                   f"{last_fail.reason} near ({last_fail.where[0]:.2f}, {last_fail.where[1]:.2f}), "
                                   f"then {res.status}")
@@ -241,18 +245,19 @@ class GroundPlanner:
             g = res._g  # type: ignore[attr-defined]
             idx = psl.approximate(cells, g, cost, self.res, opt.max_segment_m, opt.segment_cost_tol)
             pts = [self.xy(j, i) for j, i in cells]
-            pts[-1] = (goal[0], goal[1])
+            pts[-1] = (goal3[0], goal3[1])
             res.psl_ms = (time.perf_counter() - t1) * 1e3
-            failed = None
-            checks: list = []
+            failed: SegmentCheck | None = None
+            checks: list[SegmentCheck] = []
             if do_validate and self.world is not None:
                 t2 = time.perf_counter()
                 budget = d.tether_budget_m if d.tether_budget_m is not None else self.world.tether_budget_m
 
-                def sim(st, en, used):
+                def sim(st: tuple[float, float, float], en: tuple[float, float], used: float,
+                        world: WorldModel = self.world, budget: float = budget) -> SegmentCheck:
                     from nkauto.api.sim import simulate_segment
 
-                    return simulate_segment(self.world, st, en, used, budget)
+                    return simulate_segment(world, st, en, used, budget)
 
                 idx, checks, failed = psl.validate(pts, idx, start[2], tether_used_m, sim)
                 res.validate_ms += (time.perf_counter() - t2) * 1e3
@@ -274,7 +279,7 @@ class GroundPlanner:
             jj, ii = np.ogrid[0:cost.shape[0], 0:cost.shape[1]]
             disc = (jj - fj) ** 2 + (ii - fi) ** 2 <= r * r
             sj, si = self.cell(start[0], start[1])
-            gj, gi = self.cell(goal[0], goal[1])
+            gj, gi = self.cell(goal3[0], goal3[1])
             keep = int(math.ceil(0.1 / self.res))  # the start and goal stay reachable
             disc[max(0, sj - keep):sj + keep + 1, max(0, si - keep):si + keep + 1] = False
             disc[max(0, gj - keep):gj + keep + 1, max(0, gi - keep):gi + keep + 1] = False
@@ -294,9 +299,9 @@ class GroundPlanner:
         wps = [start]
         for s in segs:
             wps.append((s["to"][0], s["to"][1], math.radians(s["heading_deg"])))
-        if goal[2] is not None and wps:
+        if goal3[2] is not None and wps:
             x, y, _ = wps[-1]
-            wps[-1] = (x, y, float(goal[2]))
+            wps[-1] = (x, y, float(goal3[2]))
         res.waypoints = wps
         res.length_m = float(sum(s["length_m"] for s in segs))
         # the tether is laid along the path (it reels back only where the rover retraces it)
@@ -316,6 +321,7 @@ class GroundPlanner:
         tol = (opt.goal_tol_m or 0.75 * self.step_m) / self.res
         lb = self._lb_med if cost is self.tcm.cost else self._lower_bound(cost)
         res.expansions = 0
+        out: LatticeResult | None
         if mode == "flat":
             t1 = time.perf_counter()
             heur = astar.cost_to_go(lb, (gj // mf, gi // mf), mf * self.res)
@@ -360,6 +366,7 @@ class GroundPlanner:
                 if out.states:
                     break
                 margin = max(1, margin) * 2
+            assert out is not None  # widen_tries >= 0: the corridor was searched
             if not out.states and opt.flat_fallback:
                 # the coarse map let the corridor through a gap the rover cannot take: search
                 # without the restrain grid rather than report no path

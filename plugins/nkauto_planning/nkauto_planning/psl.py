@@ -11,11 +11,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from nkauto_planning.refine import line_cost
 from nkauto_planning.tcm import ROG_NAMES, UNSEEN
+
+if TYPE_CHECKING:  # the simulator is imported only when a plan is validated
+    from nkauto.api.sim import SegmentCheck
+
+#: ``simulate(start_pose, end_xy, tether_used_m)``
+Simulate = Callable[[tuple[float, float, float], tuple[float, float], float], "SegmentCheck"]
 
 
 def approximate(cells: list[tuple[float, float]], g: list[float], cost: np.ndarray, res: float,
@@ -72,12 +79,12 @@ def segments_from(points: list[tuple[float, float]], idx: list[int], start_headi
 
 
 def validate(points: list[tuple[float, float]], idx: list[int], start_heading: float, tether_used_m: float,
-             simulate: Callable) -> tuple[list[int], list, object | None]:
+             simulate: Simulate) -> tuple[list[int], list[SegmentCheck], SegmentCheck | None]:
     """Simulate each segment (``simulate(start_pose, end_xy, tether_used_m)`` -> SegmentCheck);
     split failures. Returns (final end indices, checks, failed check or None)."""
     todo = list(zip(idx[:-1], idx[1:]))
     out = [idx[0]]
-    checks = []
+    checks: list[SegmentCheck] = []
     heading = start_heading
     tether = tether_used_m
     while todo:
