@@ -76,7 +76,8 @@ class HierarchicalAStarPlanner:
         gp = GroundPlanner.from_world(world, o["resolution_m"], self._planner_options(), self._weights(),
                                       safety_margin_m=o["safety_margin_m"])
         self._cache = {id(world): (world, gp)}
-        self._laid = [tuple(map(float, world.lander.tether_anchor_m)), tuple(map(float, world.rover.start_position_m))]
+        (ax, ay), (sx, sy) = world.lander.tether_anchor_m, world.rover.start_position_m
+        self._laid = [(float(ax), float(ay)), (float(sx), float(sy))]
         self._tether_used = float(np.hypot(*np.subtract(self._laid[1], self._laid[0])))
         return gp
 

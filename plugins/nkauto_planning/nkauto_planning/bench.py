@@ -216,7 +216,8 @@ def run(args: Any) -> int:
     print(f"  hierarchical planning time   {med['hier_ms']:8.1f} ms   (goal <= 250 ms; TCM build excluded: "
           f"{med['tcm_s']:.2f} s per DEM)")
     if ratios_t:
-        print(f"  flat full-resolution search  {med['flat_ms']:8.1f} ms   time ratio flat/hier {_median(ratios_t):.2f}x; "
+        print(f"  flat full-resolution search  {med['flat_ms']:8.1f} ms   "
+              f"time ratio flat/hier {_median(ratios_t):.2f}x; "
               f"cost ratio hier/flat median {_median(ratios_c):.3f}, max {max(ratios_c):.3f} (goal <= 1.05)")
     if have_mcp:
         print(f"  skimage MCP_Geometric        {med['mcp_ms']:8.1f} ms   (same cost grid, 8-connected, C-backed)")

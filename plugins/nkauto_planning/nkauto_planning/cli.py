@@ -33,7 +33,10 @@ def cmd_plan(args: Any) -> int:
     from nkauto_planning.planner import GroundPlanner, PlannerOptions
     from nkauto_planning.tcm import TCMConfig, export_rog, parse_weights
 
-    start = parse_pose(args.start, "start")
+    x, y, heading = parse_pose(args.start, "start")
+    if heading is None:  # "X,Y," leaves it empty
+        raise UserError(f"--start: expected X,Y,HEADING_DEG, got {args.start!r}")
+    start = (x, y, heading)
     goal = parse_pose(args.goal, "goal", heading_optional=True)
     weights = parse_weights(args.weights)
     dem = load_dem(args.dem)

@@ -92,7 +92,8 @@ class Lattice:
                     for m in range(1, abs(d) + 1):
                         a = th + sgn_d * m * binw
                         for s2 in (1.0, -1.0):
-                            pts.append((int(round(s2 * fb * math.sin(a) / res)), int(round(s2 * fb * math.cos(a) / res))))
+                            pts.append((int(round(s2 * fb * math.sin(a) / res)),
+                                        int(round(s2 * fb * math.cos(a) / res))))
                             wts.append(0.0)
                     if abs(d) > free_bins:
                         pts.append((0, 0))

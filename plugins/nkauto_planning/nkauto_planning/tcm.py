@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -45,7 +46,7 @@ def parse_weights(text: str | dict | None) -> dict[str, float]:
     w = dict(DEFAULT_WEIGHTS)
     if not text:
         return w
-    items = text.items() if isinstance(text, dict) else (
+    items: Iterable[Sequence[Any]] = text.items() if isinstance(text, dict) else (
         (p.split("=", 1) if "=" in p else (p, None)) for p in str(text).split(",") if p.strip())
     for name, value in items:
         name = str(name).strip()
@@ -373,4 +374,5 @@ def nearest_green(tcm: TCM, x: float, y: float, max_m: float = 3.0) -> tuple[flo
     jj, ii = np.nonzero(blk)
     d = (jj + j0 - j) ** 2 + (ii + i0 - i) ** 2
     k = int(np.argmin(d))
-    return tuple(float(v) for v in dem.xy(jj[k] + j0, ii[k] + i0))
+    x, y = dem.xy(jj[k] + j0, ii[k] + i0)
+    return float(x), float(y)

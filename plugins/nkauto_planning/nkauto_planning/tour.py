@@ -39,7 +39,8 @@ def to_path_plan(res: PlanResult, **info: Any) -> PathPlan:
         "replans": res.replans,
         **info,
     }
-    return PathPlan([tuple(map(float, w)) for w in res.waypoints], cost=float(res.cost), planner=NAME, info=meta)
+    return PathPlan([(float(x), float(y), float(h)) for x, y, h in res.waypoints], cost=float(res.cost), planner=NAME,
+                    info=meta)
 
 
 def _key(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float, float]:
@@ -104,7 +105,8 @@ class DemLegPlanner:
         cand = [TourSite(s.name, float(s.x), float(s.y), int(s.priority), s.comment) for s in sites]
         by_name = {s.name: s for s in cand}
         order = order_sites(cand, (float(start[0]), float(start[1])), (float(lander_xy[0]), float(lander_xy[1])),
-                            budget_m - tether_used_m, leg_tether=leg, pors=[tuple(p) for p in pors] if pors else None)
+                            budget_m - tether_used_m, leg_tether=leg,
+                            pors=[(p[0], p[1]) for p in pors] if pors else None)
         for name, why in list(order.reasons.items()):
             if why == "no path to it":
                 s = by_name[name]
