@@ -67,7 +67,8 @@ class SimRover:
 
     def status(self) -> dict[str, Any]:
         w = self.world
-        return {"cmd_left": self.command[0], "cmd_right": self.command[1], "sinkage_m": w.sinkage_m, "stuck": w.stuck, "tipped": w.tipped, "cab_contact": w.cab_contact,
+        return {"cmd_left": self.command[0], "cmd_right": self.command[1], "sinkage_m": w.sinkage_m, "stuck": w.stuck,
+                "tipped": w.tipped, "cab_contact": w.cab_contact,
                 "tether_m": w.tether_laid_m, "tether_budget_exceeded": w.tether_budget_exceeded,
                 "tether_crossings": w.tether_crossings, "path_length_m": w.path_length_m}
 
