@@ -465,7 +465,7 @@ def terrain_options(options: dict | TerrainOptions | None = None) -> TerrainOpti
     if isinstance(options, TerrainOptions):
         return options
     t = TerrainOptions()
-    groups = {"": t, "match": t.match, "dem": t.dem}
+    groups: dict[str, TerrainOptions | MatchOptions | DEMOptions] = {"": t, "match": t.match, "dem": t.dem}
     for key, value in dict(options or {}).items():
         for obj in groups.values():
             names = {f.name for f in dataclasses.fields(obj)} - {"match", "dem", "extent", "resolution_m"}

@@ -142,8 +142,7 @@ def dp_scanlines(cost: np.ndarray, p1: float, p2: float) -> np.ndarray:
     Transitions from column x-1 to x (index k = disparity - d_min): same k free; k +- 1 costs
     ``p1``; a fall of two or more costs ``p2``; a rise of two or more is forbidden (ordering)."""
     D, H, W = cost.shape
-    p1 = np.float32(p1)
-    p2 = np.float32(p2)
+    p1f, p2f = np.float32(p1), np.float32(p2)
     inf = np.float32(1e9)
     # accumulated costs (no renormalisation needed: they grow by < 3 per column, float32 keeps
     # ~1e-4 at W ~ 10^3) and, per column, the suffix minima of the previous one (for the jumps)
@@ -154,11 +153,11 @@ def dp_scanlines(cost: np.ndarray, p1: float, p2: float) -> np.ndarray:
     for x in range(1, W):
         Ep = E[x - 1]
         np.copyto(best, Ep)
-        np.minimum(best[1:], Ep[:-1] + p1, out=best[1:])       # rise by one
-        np.minimum(best[:-1], Ep[1:] + p1, out=best[:-1])      # fall by one
+        np.minimum(best[1:], Ep[:-1] + p1f, out=best[1:])       # rise by one
+        np.minimum(best[:-1], Ep[1:] + p1f, out=best[:-1])      # fall by one
         if D > 2:
             np.minimum.accumulate(Ep[::-1], axis=0, out=S[x, D - 1::-1])  # min over k' >= k
-            np.minimum(best[:-2], S[x, 2:D] + p2, out=best[:-2])  # fall by two or more
+            np.minimum(best[:-2], S[x, 2:D] + p2f, out=best[:-2])  # fall by two or more
         np.add(cost[:, :, x], best, out=E[x])
     out = np.empty((H, W), np.int16)
     k = np.argmin(E[W - 1], axis=0)
@@ -167,9 +166,9 @@ def dp_scanlines(cost: np.ndarray, p1: float, p2: float) -> np.ndarray:
     for x in range(W - 1, 0, -1):
         Ep = E[x - 1]
         stay = Ep[k, cols]
-        up = np.where(k > 0, Ep[np.maximum(k - 1, 0), cols] + p1, inf)          # came from k - 1
-        down = np.where(k < D - 1, Ep[np.minimum(k + 1, D - 1), cols] + p1, inf)  # came from k + 1
-        jump = S[x, k + 2, cols] + p2                                           # from some k' >= k + 2
+        up = np.where(k > 0, Ep[np.maximum(k - 1, 0), cols] + p1f, inf)          # came from k - 1
+        down = np.where(k < D - 1, Ep[np.minimum(k + 1, D - 1), cols] + p1f, inf)  # came from k + 1
+        jump = S[x, k + 2, cols] + p2f                                           # from some k' >= k + 2
         kn = np.where(up < stay, k - 1, k)
         bst = np.minimum(stay, up)
         kn = np.where(down < bst, k + 1, kn)
@@ -353,7 +352,7 @@ def _band_shift(d_min: int, d_max: int) -> tuple[int, int]:
 def opencv_bm(left, right, d_min: int, d_max: int, block: int = 11) -> np.ndarray:
     """cv2.StereoBM over the same band (its own uniqueness and texture checks), NaN = no match."""
     m0, n = _band_shift(d_min, d_max)
-    bm = cv2.StereoBM_create(numDisparities=n, blockSize=block)
+    bm = cv2.StereoBM.create(numDisparities=n, blockSize=block)
     bm.setMinDisparity(m0)
     bm.setUniquenessRatio(10)
     bm.setTextureThreshold(10)
@@ -366,7 +365,7 @@ def opencv_bm(left, right, d_min: int, d_max: int, block: int = 11) -> np.ndarra
 def opencv_sgbm(left, right, d_min: int, d_max: int, block: int = 5) -> np.ndarray:
     """cv2.StereoSGBM (3-way) over the same band, left-right checked, NaN = no match."""
     m0, n = _band_shift(d_min, d_max)
-    sg = cv2.StereoSGBM_create(minDisparity=m0, numDisparities=n, blockSize=block,
+    sg = cv2.StereoSGBM.create(minDisparity=m0, numDisparities=n, blockSize=block,
                                P1=8 * block * block, P2=32 * block * block, disp12MaxDiff=1,
                                uniquenessRatio=10, speckleWindowSize=50, speckleRange=2,
                                mode=cv2.StereoSGBM_MODE_SGBM_3WAY)
