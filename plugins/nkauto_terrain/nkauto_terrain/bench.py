@@ -19,15 +19,19 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
 
 from nkauto.api.camera import Camera
 from nkauto.api.sim import cast_terrain
+
+if TYPE_CHECKING:
+    from nkauto_terrain.rectify import RectifiedPair
 
 
 def bench_terrain(seed: int = 0, size_m: float = 14.0, resolution_m: float = 0.02, rocks: int = 40):
@@ -92,6 +96,18 @@ def stereo_region(pairs, T: np.ndarray, origin, resolution_m: float) -> np.ndarr
     return region & np.isfinite(T)
 
 
+@dataclass
+class _Tally:
+    """One matcher's disparity errors over the views: the pixels it kept of the truly visible
+    ones, its CPU time and (the seed matcher) the NCC of each kept match."""
+
+    err: list[np.ndarray] = field(default_factory=list)
+    ncc: list[np.ndarray] = field(default_factory=list)
+    kept: int = 0
+    vis: int = 0
+    t: float = 0.0
+
+
 def _say(msg: str) -> None:
     import sys
 
@@ -142,6 +158,7 @@ def run(args: Any) -> int:
     pano = acquire_panorama(h, res_t, org, rings=args.rings, segments=args.segments, seed=args.seed,
                             pan_start_deg=-15.0 * (args.segments - 1) / 2.0)
     truth = pano.truth
+    assert truth is not None  # a rendered panorama carries its truth
     rig, ptu = truth["rig"], truth["ptu"]
     opts = TerrainOptions()
     pairs = rectified_pairs(pano, rig, ptu, opts)
@@ -150,53 +167,59 @@ def run(args: Any) -> int:
           f"(the figures measure stereo and DEM, not calibration); seed {args.seed}")
 
     # -- 1. disparity ------------------------------------------------------------------------------
-    stats = {name: {"err": [], "kept": 0, "vis": 0, "t": 0.0} for name in ("seed NCC+DP", "StereoBM", "StereoSGBM")}
+    stats = {name: _Tally() for name in ("seed NCC+DP", "StereoBM", "StereoSGBM")}
     lo_xy, hi_xy = np.full(2, np.inf), np.full(2, -np.inf)
-    for k, (v, pair, band) in enumerate(pairs):
+    for k, (_v, pair, band) in enumerate(pairs):
         dt = true_disparity(pair, truth["heights"], truth["resolution_m"], truth["origin_m"])
         vis = np.isfinite(dt) & pair.valid_left
         vv, uu = np.nonzero(vis)
         P = pair.reproject(uu, vv, dt[vv, uu])
         lo_xy, hi_xy = np.minimum(lo_xy, P[:, :2].min(axis=0)), np.maximum(hi_xy, P[:, :2].max(axis=0))
         lo, hi = int(band[0].min()), int(band[1].max())
-        conf = {}
+        conf: dict[str, np.ndarray] = {}
 
-        def seed_match():
+        def seed_match(pair: RectifiedPair = pair, band: tuple[np.ndarray, np.ndarray] = band,
+                       conf: dict[str, np.ndarray] = conf) -> np.ndarray:
             r = match(pair.left, pair.right, band[0], band[1], opts.match, pair.valid_left, pair.valid_right)
+            assert r.ncc_left is not None  # match() always gives it
             conf["ncc"] = r.ncc_left
             return r.left
 
-        runs = (("seed NCC+DP", seed_match),
-                ("StereoBM", lambda: opencv_bm(pair.left, pair.right, lo, hi)),
-                ("StereoSGBM", lambda: opencv_sgbm(pair.left, pair.right, lo, hi)))
+        def bm(pair: RectifiedPair = pair, lo: int = lo, hi: int = hi) -> np.ndarray:
+            return opencv_bm(pair.left, pair.right, lo, hi)
+
+        def sgbm(pair: RectifiedPair = pair, lo: int = lo, hi: int = hi) -> np.ndarray:
+            return opencv_sgbm(pair.left, pair.right, lo, hi)
+
+        runs = (("seed NCC+DP", seed_match), ("StereoBM", bm), ("StereoSGBM", sgbm))
         for name, fn in runs:
             t0 = time.process_time()
             d = fn()
-            stats[name]["t"] += time.process_time() - t0
+            stats[name].t += time.process_time() - t0
             ok = vis & np.isfinite(d)
-            stats[name]["err"].append(d[ok] - dt[ok])
-            stats[name]["kept"] += int(ok.sum())
-            stats[name]["vis"] += int(vis.sum())
+            stats[name].err.append(d[ok] - dt[ok])
+            stats[name].kept += int(ok.sum())
+            stats[name].vis += int(vis.sum())
             if name == "seed NCC+DP":
-                stats[name].setdefault("ncc", []).append(conf["ncc"][ok])
+                stats[name].ncc.append(conf["ncc"][ok])
         _say(f"disparities: view {k + 1}/{len(pairs)}")
     print("\nDisparity against ground truth (same rectified pairs and band; bad = |d - d_true| > 1 px)")
     print(f"{'matcher':<14} {'RMSE px':>8} {'bad %':>7} {'density %':>10} {'CPU s':>8} {'ms/view':>8}")
     disp_rows = {}
-    for name, s in stats.items():  # noqa: B007
-        e = np.concatenate(s["err"]) if s["err"] else np.zeros(0)
+    for name, s in stats.items():
+        e = np.concatenate(s.err) if s.err else np.zeros(0)
         rmse = float(np.sqrt(np.mean(e ** 2))) if len(e) else float("nan")
         bad = float(np.mean(np.abs(e) > 1.0) * 100) if len(e) else float("nan")
-        dens = 100.0 * s["kept"] / max(s["vis"], 1)
-        disp_rows[name] = (rmse, bad, dens, s["t"])
-        print(f"{name:<14} {rmse:>8.3f} {bad:>7.2f} {dens:>10.1f} {s['t']:>8.2f} {1e3 * s['t'] / len(pairs):>8.0f}")
+        dens = 100.0 * s.kept / max(s.vis, 1)
+        disp_rows[name] = (rmse, bad, dens, s.t)
+        print(f"{name:<14} {rmse:>8.3f} {bad:>7.2f} {dens:>10.1f} {s.t:>8.2f} {1e3 * s.t / len(pairs):>8.0f}")
     # the seed matcher cut to StereoBM's density by its own confidence (the NCC of its matches)
     s, b = stats["seed NCC+DP"], stats["StereoBM"]
-    e_all, c_all = np.concatenate(s["err"]), np.concatenate(s["ncc"])
-    n_keep = min(len(e_all), int(round(b["kept"] * s["vis"] / max(b["vis"], 1))))
+    e_all, c_all = np.concatenate(s.err), np.concatenate(s.ncc)
+    n_keep = min(len(e_all), int(round(b.kept * s.vis / max(b.vis, 1))))
     e_cut = e_all[np.argsort(-c_all)[:n_keep]]
     cut = (float(np.sqrt(np.mean(e_cut ** 2))), float(np.mean(np.abs(e_cut) > 1.0) * 100),
-           100.0 * n_keep / max(s["vis"], 1))
+           100.0 * n_keep / max(s.vis, 1))
     print(f"{'  at BM density':<14} {cut[0]:>8.3f} {cut[1]:>7.2f} {cut[2]:>10.1f}        -        -   "
           "(its most confident matches)")
     r_seed, r_bm = disp_rows["seed NCC+DP"], disp_rows["StereoBM"]
@@ -235,7 +258,7 @@ def run(args: Any) -> int:
           f"{int(region.sum())} cells seen in stereo by the views)")
     print(f"{'method':<38} {'RMSE mm':>8} {'p95 mm':>7} {'coverage %':>11} {'wall s':>7} {'CPU s':>6} "
           f"{'RMSE/base':>10} {'CPU/base':>9}")
-    b_rmse = b_t = None
+    baseline: tuple[float, float] | None = None  # the first row's RMSE and CPU time
     figures = {}
     for name, H, wall, t in rows:
         m = region & np.isfinite(H)
@@ -243,19 +266,21 @@ def run(args: Any) -> int:
         rmse = float(np.sqrt(np.mean(e ** 2))) if len(e) else float("nan")
         p95 = float(np.percentile(np.abs(e), 95)) if len(e) else float("nan")
         cov = 100.0 * m.sum() / max(region.sum(), 1)
-        if b_rmse is None:
-            b_rmse, b_t = rmse, t
+        if baseline is None:
+            baseline = (rmse, t)
+        b_rmse, b_t = baseline
         figures[name] = (rmse, cov, t)
         print(f"{name:<38} {rmse:>8.2f} {p95:>7.2f} {cov:>11.1f} {wall:>7.2f} {t:>6.2f} {rmse / b_rmse:>10.2f} "
               f"{t / b_t:>9.2f}")
     st = seed_m.timings
     print("(times: the whole build, rectification + matching + DEM; CPU = process time, steadier than wall time on "
           "a shared machine)")
-    print(f"seed_ncc_dp wall time: rectify {st['rectify_s']:.2f} s, match {st['match_s']:.2f} s, DEM {st['dem_s']:.2f} s; "
-          f"baseline: rectify {base.timings['rectify_s']:.2f} s, SGBM {base.timings['match_s']:.2f} s, "
-          f"gridding {base.timings['dem_s']:.2f} s")
+    print(f"seed_ncc_dp wall time: rectify {st['rectify_s']:.2f} s, match {st['match_s']:.2f} s, "
+          f"DEM {st['dem_s']:.2f} s; baseline: rectify {base.timings['rectify_s']:.2f} s, "
+          f"SGBM {base.timings['match_s']:.2f} s, gridding {base.timings['dem_s']:.2f} s")
     s_rmse, _, s_t = figures[rows[1][0]]
-    print(f"goal RMSE <= the baseline's: {s_rmse:.2f} vs {b_rmse:.2f} mm -> {'met' if s_rmse <= b_rmse else 'NOT met'}; "
+    print(f"goal RMSE <= the baseline's: {s_rmse:.2f} vs {b_rmse:.2f} mm -> "
+          f"{'met' if s_rmse <= b_rmse else 'NOT met'}; "
           f"goal time <= 3x: {s_t / b_t:.1f}x (CPU) -> {'met' if s_t <= 3 * b_t else 'NOT met'}")
     out = Path(args.out)
     x0, x1, y0, y1 = seed_m.dem.extent
