@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from nkauto.api import Build, Commands, Registrar, hookimpl, spec
+from nkauto.api import Commands, Registrar, hookimpl, spec
 from nkauto_vision.localiser import (
     ActiveMarkerPerception,
     StereoPoseEstimator,

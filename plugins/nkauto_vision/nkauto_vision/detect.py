@@ -8,16 +8,20 @@ camera and LED, plus quality flags: illumination change, image shift (vibration)
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import cv2
 import numpy as np
 
+#: marker centroids in one camera, {led: (u, v)} (full-image pixels)
+Constellation = dict[int, tuple[float, float]]
+
 
 @dataclass
 class Detection:
-    centroids: dict[str, dict[int, tuple[float, float]]] = field(default_factory=dict)
+    centroids: dict[str, Constellation] = field(default_factory=dict)
     snr: dict[str, dict[int, float]] = field(default_factory=dict)
     flags: list[str] = field(default_factory=list)
     quality: dict[str, Any] = field(default_factory=dict)
@@ -110,7 +114,7 @@ def _subpixel(s: np.ndarray, y: int, x: int) -> tuple[float, float]:
 
 
 def detect_markers(frames: list[Any], n_leds: int, roi: dict[str, Any] | None = None,
-                   expected: dict[str, dict[int, tuple[float, float]]] | None = None, *,
+                   expected: Mapping[str, Constellation | list[Constellation]] | None = None, *,
                    noise_dn: float = 8.0, saturation_dn: float = 4095.0, spot_sigma_px: float = 1.0,
                    min_snr: float = 5.0, gate_px: float = 6.0, gain_tol: float = 0.02,
                    shift_tol_px: float = 0.25, n_required: int | None = None) -> Detection:
@@ -118,7 +122,7 @@ def detect_markers(frames: list[Any], n_leds: int, roi: dict[str, Any] | None = 
 
     ``expected[camera][led]``: predicted centroid (full-image pixels); when given, a marker is
     searched within ``gate_px`` of it (model-based) with a lower threshold; otherwise anywhere
-    in the ROI.
+    in the ROI. ``expected[camera]`` may also be a list of such constellations: the best fit wins.
 
     ``frames`` may hold several flashing sequences taken while the rover stood still (the
     off-line maximum-precision mode): the images of each kind (reference, LED i) are averaged
@@ -213,7 +217,7 @@ def motion_fragments(img_a: np.ndarray, img_b: np.ndarray, noise_dn: float = 8.0
     blob analysis (largest connected component). Returns (x0, y0, w, h) or None."""
     d = cv2.absdiff(img_a.astype(np.float32), img_b.astype(np.float32))
     d = cv2.GaussianBlur(d, (0, 0), 1.0)
-    mask = (d > 5.0 * noise_dn * 0.8).astype(np.uint8)
+    mask: np.ndarray = (d > 5.0 * noise_dn * 0.8).astype(np.uint8)
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((9, 9), np.uint8))
     n, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
@@ -247,7 +251,7 @@ def _constellation(det, cam, maps, exp, org, gate_px, min_snr, saturation_dn, sy
     best = None
     for cand in (exp if isinstance(exp, list) else [exp]):
         acc, used = None, 0
-        for led, (s, ss, f) in maps.items():
+        for led, (s, _ss, _f) in maps.items():
             if led not in cand:
                 continue
             cx, cy = int(round(cand[led][0] - org[0])), int(round(cand[led][1] - org[1]))

@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.api import Build, Fix
+from nkauto.api import Build, Fix, Mission
 from nkauto.api import camera as cm
 from nkauto.api import sim as sim_render
-from nkauto_vision.detect import Detection, detect_markers
+from nkauto_vision.detect import Constellation, Detection, detect_markers
 from nkauto_vision.pose import PoseResult, estimate_pose, project_poses
 
 OCS_HEIGHT_M = 0.09
@@ -29,12 +29,14 @@ def box_corners_ocs(length=0.25, width=0.16, height=0.085, ocs_h=OCS_HEIGHT_M) -
     return np.array([[x, y, z - ocs_h] for x in (-L, L) for y in (-W, W) for z in (0.0, height)])
 
 
-def predict_image(rig, v_scs: np.ndarray, markers: np.ndarray, margin_px: float = 40.0, body: bool = True):
+def predict_image(rig: Any, v_scs: np.ndarray, markers: np.ndarray, margin_px: float = 40.0, body: bool = True
+                  ) -> tuple[dict[str, Constellation], dict[str, tuple[int, int, int, int]]]:
     """Predicted marker centroids and a region of interest per camera for a predicted SCS pose
     (around the markers and, with ``body``, the whole rover box)."""
     uv = project_poses(rig, v_scs, markers)[0]
     box = project_poses(rig, v_scs, box_corners_ocs())[0] if body else uv
-    expected, roi = {}, {}
+    expected: dict[str, Constellation] = {}
+    roi: dict[str, tuple[int, int, int, int]] = {}
     W, H = rig.image_size
     for ci, cam in enumerate(("left", "right")):
         expected[cam] = {i: (float(uv[ci, i, 0]), float(uv[ci, i, 1])) for i in range(len(markers))}
@@ -58,17 +60,18 @@ class ActiveMarkerPerception:
         self.span, self.step = heading_span_deg, heading_step_deg
 
     def measure(self, frames, rig, markers, v_pred: np.ndarray | None = None, up_scs=None) -> Detection:
-        expected = roi = None
+        expected: dict[str, list[Constellation]] | None = None
+        roi: dict[str, tuple[int, int, int, int]] | None = None
         gate = self.gate_px
         if v_pred is not None:
             gate = max(self.gate_px, self.gate_m * rig.f_px / max(0.3, float(np.linalg.norm(v_pred[3:]))))
             margin = gate + 24.0
-            expected, roi = predict_image(rig, v_pred, markers, margin, body=False)
+            centre, roi = predict_image(rig, v_pred, markers, margin, body=False)
             # the prediction's heading is the least certain: try a few headings about the vertical
             up = np.array([0.0, -1.0, 0.0]) if up_scs is None else np.asarray(up_scs, float)
             R0, p0 = cm.vector_to_pose(v_pred)
             K = np.array([[0, -up[2], up[1]], [up[2], 0, -up[0]], [-up[1], up[0], 0]])
-            cands = {c: [] for c in expected}
+            cands: dict[str, list[Constellation]] = {c: [] for c in centre}
             for d in np.radians(np.arange(-self.span, self.span + 1e-9, self.step)):
                 Rz = np.eye(3) + math.sin(d) * K + (1 - math.cos(d)) * K @ K
                 # rotate about the rover's own vertical axis through its OCS origin
@@ -99,7 +102,7 @@ class Localisation:
     def as_json(self) -> dict[str, Any]:
         p = self.pose
         out: dict[str, Any] = {"status": self.status}
-        if p is not None and p.R is not None:
+        if p is not None and p.R is not None and p.p is not None and p.v is not None:  # all set together
             out.update(position_m=[round(float(x), 6) for x in p.p], R=np.round(p.R, 8).tolist(),
                        euler_zxz_deg=[round(math.degrees(a), 5) for a in p.v[:3]],
                        markers_used=list(p.markers_used), residual_px=round(p.residual_px, 4),
@@ -138,7 +141,7 @@ class StereoPoseEstimator:
 
     def __init__(self, perception: Any = None, sigma_px: float = 0.3, use_inclinometer: bool = True,
                  inclinometer_sigma_deg: float = 0.2, jacobian: str = "numeric", max_jump_m: float = 0.3):
-        self.perception = perception or ActiveMarkerPerception()
+        self.perception: Any = perception or ActiveMarkerPerception()  # measures markers, or (kind "pose") localises
         self.sigma_px, self.use_incl = sigma_px, use_inclinometer
         self.incl_sigma = math.radians(inclinometer_sigma_deg)
         self.jacobian, self.max_jump_m = jacobian, max_jump_m
@@ -207,7 +210,7 @@ class StereoPoseLocaliser:
         self.lander = w.lander.position_m
         r = w.rover
         self.pred = [r.start_position_m[0], r.start_position_m[1], r.start_heading_rad]
-        self.scene = None
+        self.scene: sim_render.SceneRenderer | None = None
         self.max_range = self.rig.marker_range_m(options.get("min_snr", 2.0))
 
     def localise_sequence(self, seq: Any, perception: Any, *, inclinometer: bool = True) -> Localisation:
@@ -215,14 +218,14 @@ class StereoPoseLocaliser:
         est = StereoPoseEstimator(perception, use_inclinometer=inclinometer)
         return est.localise(seq.frames, seq.rig, seq.markers, v_pred=seq.extra.get("v_pred"), gravity=seq.gravity)
 
-    def _scene(self, rover):
+    def _scene(self, rover: Any, mission: Mission) -> sim_render.SceneRenderer:
         if self.scene is None:
             world = getattr(rover, "world", None)
             if world is None:
                 raise RuntimeError("stereo_pose renders its images from the simulated world; this rover has none")
             hm = world.heightmap
-            rocks = [(r.polygon_m, r.height_m) for r in self.mission.world.rocks]
-            self.scene = sim_render.SceneRenderer(hm.heights, hm.resolution_m, hm.origin_m, rocks, seed=self.mission.seed)
+            rocks = [(r.polygon_m, r.height_m) for r in mission.world.rocks]
+            self.scene = sim_render.SceneRenderer(hm.heights, hm.resolution_m, hm.origin_m, rocks, seed=mission.seed)
             self.P_h = np.array([self.lander[0], self.lander[1],
                                  self.scene.ground_height(*self.lander) + self.head_h])
         return self.scene
@@ -231,7 +234,7 @@ class StereoPoseLocaliser:
         if self.mission is None:
             raise RuntimeError("stereo_pose was made without a mission: it can only localise sequences")
         t0 = time.perf_counter()
-        scene = self._scene(rover)
+        scene = self._scene(rover, self.mission)
         x, y, yaw = self.pred
         roll, pitch = rover.inclinometer()
         pred_body = cm.RoverBody(x, y, scene.ground_height(x, y), roll, pitch, yaw)
@@ -239,8 +242,9 @@ class StereoPoseLocaliser:
         estimator = self.estimator
         if dist > self.max_range and estimator.perception.name == "active_marker":
             if self.fallback is None:
-                return Fix(t_s, ok=False, status=f"beyond the active-marker range ({dist:.1f} m > {self.max_range:.1f} m):"
-                                                 f" switch to passive features or reconfigure", source="stereo_pose")
+                return Fix(t_s, ok=False, source="stereo_pose",
+                           status=f"beyond the active-marker range ({dist:.1f} m > {self.max_range:.1f} m): "
+                                  f"switch to passive features or reconfigure")
             estimator = self.fallback
         if self.follow:  # PTU follow-up: the predicted rover on the boresight, mid stereo range
             rover.set_ptu(*self.ptu.point_at(self.P_h, pred_body.ocs_origin_world))
@@ -262,7 +266,8 @@ class StereoPoseLocaliser:
             first = loc.status
             if am:  # the AM ROI is too small for the silhouette: render the rover's
                 _, roi = predict_image(self.rig, v_pred, self.markers, margin_px=60.0, body=True)
-                frames = sim_render.render_sequence(scene, self.rig, R_ws, self.P_h, body, self.rng, windows=roi, n_leds=0)
+                frames = sim_render.render_sequence(scene, self.rig, R_ws, self.P_h, body, self.rng, windows=roi,
+                                                    n_leds=0)
             estimator = self.fallback
             loc = estimator.localise(frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
                                      R_ws=R_ws, P_h=self.P_h)
