@@ -22,7 +22,7 @@ from nkauto.api import Commands
 from nkauto.api import camera as cm
 from nkauto.api import sim as sim_render
 from nkauto_vision import make_perception, pose
-from nkauto_vision.localiser import StereoPoseEstimator
+from nkauto_vision.localiser import Localisation, StereoPoseEstimator
 
 
 def _table(rows):
@@ -75,11 +75,18 @@ class _Scenario:
         self.v_pred = cm.pose_to_vector(self.R_ws.T @ pred.R_world, self.R_ws.T @ (pred.ocs_origin_world - self.P_h))
         self.gravity = {"up_scs": self.R_ws.T @ np.array([0.0, 0.0, 1.0]), "roll": roll_m, "pitch": pitch_m}
 
-    def errors(self, R, p):
+    def errors(self, R, p) -> tuple[float, float]:
         pos = float(np.linalg.norm(np.asarray(p) - self.p_true))
         Rw = self.R_ws @ R
         yaw = math.atan2(Rw[1, 0], Rw[0, 0])
         return pos, abs(math.degrees(_wrap(yaw - self.body.yaw)))
+
+
+def _fix_errors(sc: _Scenario, loc: Localisation) -> tuple[float, float] | None:
+    """Position and yaw errors of an ok fix; None otherwise."""
+    if not loc.ok or loc.pose is None:
+        return None
+    return sc.errors(loc.pose.R, loc.pose.p)
 
 
 def _terrain(seed):
@@ -111,8 +118,9 @@ def bench_localisation(args: argparse.Namespace) -> int:
     for d in distances:
         for noise in noises:
             rig = cm.with_noise(base_rig, noise)
-            res = {k: [] for k in ("a", "a+incl", "b", "c", "c+incl", "opt", "d")}
-            ms = {k: [] for k in res}
+            res: dict[str, list[tuple[float, float] | None]] = {
+                k: [] for k in ("a", "a+incl", "b", "c", "c+incl", "opt", "d")}
+            ms: dict[str, list[float]] = {k: [] for k in res}
             ms["c_analytic"] = []
             cerr = []
             trials = []
@@ -123,15 +131,17 @@ def bench_localisation(args: argparse.Namespace) -> int:
                 t0 = time.perf_counter()
                 loc = est.localise(frames, rig, markers, v_pred=sc.v_pred)
                 ms["a"].append((time.perf_counter() - t0) * 1e3)
-                res["a"].append(sc.errors(loc.pose.R, loc.pose.p) if loc.ok else None)
+                res["a"].append(_fix_errors(sc, loc))
                 t0 = time.perf_counter()
                 li = est_incl.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
                 ms["a+incl"].append((time.perf_counter() - t0) * 1e3)
-                res["a+incl"].append(sc.errors(li.pose.R, li.pose.p) if li.ok else None)
+                res["a+incl"].append(_fix_errors(sc, li))
                 # (b) solvePnP IPPE, left camera, the same detected centroids
-                cl = loc.detection.centroids.get("left", {})
+                det = loc.detection
+                assert det is not None  # the active-marker pipeline always reports its detection
+                cl = det.centroids.get("left", {})
                 ids = sorted(cl)
-                if len(ids) >= 4 and not loc.detection.flags:
+                if len(ids) >= 4 and not det.flags:
                     t0 = time.perf_counter()
                     R_b, p_b = _ippe_left(rig, markers, cl)
                     ms["b"].append((time.perf_counter() - t0) * 1e3)
@@ -139,20 +149,21 @@ def bench_localisation(args: argparse.Namespace) -> int:
                 else:
                     res["b"].append(None)
                 for cam in ("left", "right") if loc.ok else ():
-                    for i, uv in loc.detection.centroids.get(cam, {}).items():
+                    for i, uv in det.centroids.get(cam, {}).items():
                         if i in truth[cam]:
                             cerr.extend(np.array(uv) - truth[cam][i])
                 if args.passive:
                     t0 = time.perf_counter()
                     lp = est_pf.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
                     ms["d"].append((time.perf_counter() - t0) * 1e3)
-                    res["d"].append(sc.errors(lp.pose.R, lp.pose.p) if lp.ok else None)
+                    res["d"].append(_fix_errors(sc, lp))
             # (c): ground-truth centroids plus noise of the detected centroids' spread; the optimum
             # (no AM fix at all: the centroid noise the spot SNR implies, sigma_spot / SNR_mf)
             snr_mf = max(0.5, rig.marker_snr(d) * 1.8)
             sig = float(np.sqrt(np.mean(np.square(cerr)))) if len(cerr) > 8 else rig.spot_sigma_px(d) / snr_mf
-            for sc, frames, truth in trials:
-                meas = np.array([[truth[c][i] for i in range(4)] for c in ("left", "right")]) + rng.normal(0, sig, (2, 4, 2))
+            for sc, _frames, truth in trials:
+                meas = (np.array([[truth[c][i] for i in range(4)] for c in ("left", "right")])
+                        + rng.normal(0, sig, (2, 4, 2)))
                 cents = {c: {i: tuple(meas[k, i]) for i in range(4)} for k, c in enumerate(("left", "right"))}
                 t0 = time.perf_counter()
                 pr = pose_mod.estimate_pose(rig, markers, cents, sigma_px=max(sig, 0.05), check_flip=True)
@@ -165,7 +176,7 @@ def bench_localisation(args: argparse.Namespace) -> int:
                 t0 = time.perf_counter()
                 pa = pose_mod.estimate_pose(rig, markers, cents, sigma_px=max(sig, 0.05), jacobian="analytic")
                 ms["c_analytic"].append((time.perf_counter() - t0) * 1e3)
-                if pa.ok and pr.ok:
+                if pa.ok and pr.ok and pa.p is not None and pr.p is not None:
                     goals["jac_diff_m"] = max(goals.get("jac_diff_m", 0.0), float(np.linalg.norm(pa.p - pr.p)))
                 vo = pose_mod.joint_optimum(rig, markers, meas, sc.v_true)
                 Ro, po = cm.vector_to_pose(vo)
@@ -182,8 +193,9 @@ def bench_localisation(args: argparse.Namespace) -> int:
                 yaw = np.array([g[1] for g in good])
                 med[k] = float(np.median(pos)) if len(pos) else float("nan")
                 rows.append((f"{d:g}", f"{noise:g}", lab, f"{100 * len(good) / max(1, len(res[k])):.0f}",
-                             f"{med[k]:.2f}", f"{_pct(pos, 95):.2f}", f"{np.median(yaw) if len(yaw) else float('nan'):.2f}",
-                             f"{_pct(yaw, 95):.2f}", f"{100 * np.mean(yaw > 5) if len(yaw) else float('nan'):.0f}",
+                             f"{med[k]:.2f}", f"{_pct(pos, 95):.2f}",
+                             f"{np.median(yaw) if len(yaw) else float('nan'):.2f}", f"{_pct(yaw, 95):.2f}",
+                             f"{100 * np.mean(yaw > 5) if len(yaw) else float('nan'):.0f}",
                              f"{statistics.median(ms[k]):.2f}" if ms[k] else "-"))
                 if k in ("a+incl", "c+incl") and d >= 7.49 and len(yaw):
                     goals.setdefault(f"flip_{k}", []).append(100 * float(np.mean(yaw > 5)))
@@ -246,7 +258,8 @@ def _bench_stacked(args, cm, scene, rig, markers, est, rng) -> None:
         for _ in range(args.stack_trials):
             sc = _Scenario(cm, scene, rig, d, rng)
             t0 = time.perf_counter()
-            frames = [f for _ in range(k) for f in sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng)]
+            frames = [f for _ in range(k)
+                      for f in sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng)]
             loc = est.localise(frames, rig, markers, v_pred=sc.v_pred)
             t_fix.append(time.perf_counter() - t0)
             am.append(sc.errors(loc.pose.R, loc.pose.p)[0] * 1e3 if loc.ok else None)

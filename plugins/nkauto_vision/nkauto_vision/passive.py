@@ -73,8 +73,9 @@ class PassiveFeaturePerception:
                     keep |= {e for e in EDGES if e[0] in ids and e[1] in ids}
             pts = np.array([corners[a] + t * (corners[b] - corners[a]) for a, b in sorted(keep) for t in s])
             vis[cname] = pts
-        up = None if gravity is None else (np.asarray(gravity["up_scs"]),
-                                           cm.rot_x(-gravity["roll"]) @ cm.rot_y(-gravity["pitch"]) @ np.array([0, 0, 1.0]))
+        up = None if gravity is None else (
+            np.asarray(gravity["up_scs"]),
+            cm.rot_x(-gravity["roll"]) @ cm.rot_y(-gravity["pitch"]) @ np.array([0, 0, 1.0]))
 
         trunc = [self.trunc]
 
@@ -118,6 +119,7 @@ class PassiveFeaturePerception:
                 v = sol.x
             if best is None or sol.cost < best.cost:
                 best = sol
+        assert best is not None  # starts holds the prediction at least
         sol = best
         v = sol.x
         r = sol.fun

@@ -124,10 +124,7 @@ def _jacobian_numeric(rig, v, X_ocs, meas, mask, prior, h=1e-6):
     J = cols.T
     if prior is not None:
         up_scs, g_ocs, w = prior
-        pr = []
-        for k in range(12):
-            pr.append(w * (cm.euler_zxz_to_R(*V[k, :3]).T @ up_scs))
-        pr = np.array(pr)
+        pr = np.array([w * (cm.euler_zxz_to_R(*V[k, :3]).T @ up_scs) for k in range(12)])
         J = np.vstack([J, ((pr[0::2] - pr[1::2]) / (2 * h)).T])
     return J
 
@@ -137,7 +134,7 @@ def _jacobian_analytic(rig, v, X_ocs, meas, mask, prior):
     dR = _euler_derivs(v)
     Xs = X_ocs @ R.T + v[3:6]
     blocks = []
-    for ci, cam in enumerate((rig.left, rig.right)):
+    for _ci, cam in enumerate((rig.left, rig.right)):
         Xc = cam.to_camera(Xs)
         x, y, z = Xc[:, 0], Xc[:, 1], Xc[:, 2]
         xn, yn = x / z, y / z
@@ -182,7 +179,7 @@ def gauss_newton(rig: Any, X_ocs: np.ndarray, meas: np.ndarray, mask: np.ndarray
     r = _residuals(rig, v, X_ocs, meas, mask, prior)
     converged = False
     it = 0
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007 -- after the loop, it is the iteration count
         J = jac(rig, v, X_ocs, meas, mask, prior)
         dv = np.linalg.lstsq(J, -r, rcond=None)[0]   # pseudo-inverse solution (seed eq. 11)
         v_new = v + dv
@@ -350,5 +347,7 @@ def joint_optimum(rig: Any, X_ocs: np.ndarray, meas: np.ndarray, v_true: np.ndar
     from scipy.optimize import least_squares
 
     mask = np.all(np.isfinite(meas), axis=-1)
-    f = lambda v: (project_poses(rig, v, X_ocs)[0] - meas)[mask].ravel()
+    def f(v: np.ndarray) -> np.ndarray:
+        return (project_poses(rig, v, X_ocs)[0] - meas)[mask].ravel()
+
     return least_squares(f, v_true, method="lm", xtol=1e-14, ftol=1e-14).x
