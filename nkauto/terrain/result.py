@@ -19,7 +19,7 @@ class TerrainResult:
     dem: DEM
     unseen: np.ndarray
     views: list[Any]
-    texture: np.ndarray
+    texture: np.ndarray | None  # None when the model was asked for no texture
     timings: dict[str, float]
     method: str
     info: dict[str, Any] = field(default_factory=dict)
