@@ -123,7 +123,7 @@ class TreeBuilder:
         children = [self._plan_step(step, build=True) for step in self.mission.plan]
         self._collect_sites = False
         root = py_trees.composites.Sequence(f"mission {self.mission.name}", memory=True, children=children)
-        root.nk_kind, root.nk_level = "mission", None
+        _tag(root, kind="mission", level=None)
         return root
 
     def build_routine(self, name: str, args: dict[str, Any] | None = None) -> py_trees.behaviour.Behaviour:
@@ -139,20 +139,20 @@ class TreeBuilder:
 
     def build_pool(self) -> py_trees.behaviour.Behaviour:
         """A fresh ISC strategy pool: a selector of guard -> strategy branches, first fit wins."""
-        branches = []
+        branches: list[py_trees.behaviour.Behaviour] = []
         for strategy in self.mission.strategies:
             scope = Scope(STRATEGY_LEVEL, f"isc strategy '{strategy.name}'", {}, {}, in_isc=True)
             guard = StrategyGuard(f"fits {strategy.name}?", strategy.name, strategy.events,
                                   strategy.max_attempts, self.ctx, category=strategy.category,
                                   hypotheses=strategy.hypotheses, min_severity=strategy.min_severity,
                                   max_remaining_m=strategy.max_remaining_m, cost=strategy.cost)
-            guard.nk_kind, guard.nk_level = "guard", None
+            _tag(guard, kind="guard", level=None)
             body = self._node(strategy.tree, scope, strategy.mark)
             branch = py_trees.composites.Sequence(strategy.name, memory=True, children=[guard, body])
-            branch.nk_kind, branch.nk_level = "strategy", None
+            _tag(branch, kind="strategy", level=None)
             branches.append(branch)
         pool = StrategyPool("ISC strategy pool", branches, [s.cost for s in self.mission.strategies], self.ctx)
-        pool.nk_kind, pool.nk_level = "isc_pool", None
+        _tag(pool, kind="isc_pool", level=None)
         return pool
 
     # ----------------------------------------------------------------- plan
@@ -218,6 +218,7 @@ class TreeBuilder:
         if not scope.building:
             return None
         name = opts.get("name") or kind
+        node: py_trees.composites.Composite
         if kind == "sequence":
             node = py_trees.composites.Sequence(name, memory=opts.get("memory", True), children=children)
         elif kind == "selector":
@@ -226,10 +227,11 @@ class TreeBuilder:
             policy = (py_trees.common.ParallelPolicy.SuccessOnOne() if opts.get("policy") == "one"
                       else py_trees.common.ParallelPolicy.SuccessOnAll())
             node = py_trees.composites.Parallel(name, policy=policy, children=children)
-        node.nk_kind, node.nk_level, node.nk_mark = "composite", None, kmark
+        _tag(node, kind="composite", level=None, mark=kmark)
         return node
 
     def _decorator(self, kind: str, value: Any, scope: Scope, kmark: Mark | None, vmark: Mark | None) -> Any:
+        node: py_trees.behaviour.Behaviour
         if kind in ("inverter", "for_each_segment"):
             child = self._node(value, scope, vmark)
             if not scope.building:
@@ -259,7 +261,7 @@ class TreeBuilder:
                 node = SimTimeout(f"timeout {n:g} s", child, n, self.ctx)
             else:
                 node = Recovery(f"with recovery x{n}", child, self.build_pool(), n, self.ctx)
-        node.nk_kind, node.nk_level, node.nk_mark = "decorator", None, kmark
+        _tag(node, kind="decorator", level=None, mark=kmark)
         return node
 
     def _for_each(self, value: Any, scope: Scope, kmark: Mark | None, vmark: Mark | None) -> Any:
@@ -272,7 +274,7 @@ class TreeBuilder:
         inner_params[var] = "any"
         imark = mark_of(value, "items")
         items, items_mark = self._resolve(value["items"], scope, imark)
-        if not scope.building:
+        if scope.args is None:  # checking only
             self._node(value["child"], Scope(scope.level, scope.owner, inner_params, None, scope.in_isc,
                                              scope.stack), mark_of(value, "child"))
             return None
@@ -285,7 +287,7 @@ class TreeBuilder:
             inner = Scope(scope.level, scope.owner, inner_params, args, scope.in_isc, scope.stack)
             children.append(self._node(value["child"], inner, mark_of(value, "child")))
         node = py_trees.composites.Sequence(f"for each {var}", memory=True, children=children)
-        node.nk_kind, node.nk_level, node.nk_mark = "composite", None, kmark
+        _tag(node, kind="composite", level=None, mark=kmark)
         return node
 
     # ----------------------------------------------------------------- leaves and routines
@@ -354,11 +356,12 @@ class TreeBuilder:
         body = self._node(routine.tree, scope, routine.mark)
         label = routine.name if not located else (
             f"{routine.name}({', '.join(f'{k}={_short(v[0], scope)}' for k, v in located.items())})")
+        node: py_trees.composites.Composite
         if isinstance(body, py_trees.composites.Composite) and body.name in COMPOSITES:
             body.name, node = label, body  # the routine's own composite stands for it
         else:
             node = py_trees.composites.Sequence(label, memory=True, children=[body])
-        node.nk_kind, node.nk_level, node.nk_mark = "routine", routine.level, routine.mark
+        _tag(node, kind="routine", level=routine.level, mark=routine.mark)
         return node
 
     def _resolve(self, value: Any, scope: Scope, mark: Mark | None) -> tuple[Any, Mark | None]:
@@ -368,7 +371,7 @@ class TreeBuilder:
             if pname not in scope.params:
                 raise MissionError(f"'{value}' is not a parameter of {scope.owner}", mark,
                                    did_you_mean(pname, scope.params))
-            if not scope.building:
+            if scope.args is None:  # checking only
                 return value, mark
             return scope.args[pname]
         if isinstance(value, list) and any(_is_ref(v) for v in value):
@@ -407,6 +410,13 @@ class TreeBuilder:
             raise MissionError(f"unknown site '{value}' (sites: {known})", mark,
                                did_you_mean(str(value), self.mission.sites))
         return value
+
+
+def _tag(node: py_trees.behaviour.Behaviour, **attrs: Any) -> None:
+    """Set the builder's ``nk_<name>`` attributes on a py_trees node (the report and the dry run
+    read them with getattr)."""
+    for name, value in attrs.items():
+        setattr(node, f"nk_{name}", value)
 
 
 def _a(level: str) -> str:

@@ -26,10 +26,10 @@ class Recovery(py_trees.composites.Composite):
     """
 
     def __init__(self, name: str, main: py_trees.behaviour.Behaviour,
-                 pool: py_trees.behaviour.Behaviour, attempts: int, ctx: RunContext):
+                 pool: py_trees.behaviour.Behaviour, attempts: int, ctx: RunContext | None):
         super().__init__(name, children=[main, pool])
         self.attempts = attempts
-        self.ctx = ctx
+        self.ctx: RunContext = typing.cast(RunContext, ctx)  # None only in a tree built to be drawn, never ticked
         self.used = 0
         self.recovering = False
         self._events_at_start = 0
@@ -95,11 +95,12 @@ class StrategyGuard(py_trees.behaviour.Behaviour):
     Records the invocation (strategy, event, hypothesis, cost) in ``ctx.strategies_invoked``.
     """
 
-    def __init__(self, name: str, strategy: str, events: list[str], max_attempts: int, ctx: RunContext,
+    def __init__(self, name: str, strategy: str, events: list[str], max_attempts: int, ctx: RunContext | None,
                  category: str | None = None, hypotheses: list[str] | None = None, min_severity: float = 0.0,
                  max_remaining_m: float | None = None, cost: float = 1.0):
         super().__init__(name)
-        self.strategy, self.events, self.max_attempts, self.ctx = strategy, events, max_attempts, ctx
+        self.strategy, self.events, self.max_attempts = strategy, events, max_attempts
+        self.ctx: RunContext = typing.cast(RunContext, ctx)  # None only in a tree built to be drawn, never ticked
         self.category, self.hypotheses = category, list(hypotheses or [])
         self.min_severity, self.max_remaining_m, self.cost = min_severity, max_remaining_m, cost
         self._episode = -1
@@ -183,18 +184,19 @@ class StrategyPool(py_trees.composites.Selector):
     """
 
     def __init__(self, name: str, children: list[py_trees.behaviour.Behaviour], costs: list[float],
-                 ctx: RunContext):
+                 ctx: RunContext | None):
         super().__init__(name, memory=True, children=children)
         self.costs = {id(c): (cost, i) for i, (c, cost) in enumerate(zip(children, costs))}
         self.ctx = ctx
 
     def tick(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:
-        if self.status != Status.RUNNING and self.ctx is not None:
-            remaining = remaining_error(self.ctx)
+        ctx = self.ctx
+        if self.status != Status.RUNNING and ctx is not None:
+            remaining = remaining_error(ctx)
 
             def key(child: py_trees.behaviour.Behaviour) -> tuple[bool, float, int]:
                 cost, index = self.costs[id(child)]
-                return effective_cost(cost, remaining, self.ctx) > 1.0, cost, index
+                return effective_cost(cost, remaining, ctx) > 1.0, cost, index
 
             self.children.sort(key=key)
         yield from super().tick()
@@ -242,9 +244,10 @@ class ForEachSegment(py_trees.decorators.Decorator):
 class SimTimeout(py_trees.decorators.Decorator):
     """FAILURE when the child is still RUNNING after ``seconds`` of simulated time."""
 
-    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, seconds: float, ctx: RunContext):
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, seconds: float, ctx: RunContext | None):
         super().__init__(name=name, child=child)
-        self.seconds, self.ctx = seconds, ctx
+        self.seconds = seconds
+        self.ctx: RunContext = typing.cast(RunContext, ctx)  # None only in a tree built to be drawn, never ticked
         self._start = 0.0
 
     def initialise(self) -> None:
