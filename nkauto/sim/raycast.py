@@ -109,7 +109,7 @@ def render_terrain(scene, cam: Camera, R_ws: np.ndarray, P_h: np.ndarray, level:
     k = np.float32(1.0 / scene.tres)
     tx = ((X[..., 0] - np.float32(scene.origin[0])) * k).astype(np.float32)
     ty = ((X[..., 1] - np.float32(scene.origin[1])) * k).astype(np.float32)
-    img = cv2.remap(scene.texture, tx, ty, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    img: np.ndarray = cv2.remap(scene.texture, tx, ty, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
     if detail is not None:
         C = (R_ws @ cam.centre_scs + np.asarray(P_h, float)).astype(np.float32)
         rng_m = np.linalg.norm(X - C, axis=2)

@@ -54,7 +54,8 @@ class SceneRenderer:
         rng = np.random.default_rng(seed)
         albedo = np.zeros((th, tw), np.float32)
         for scale_m, amp in ((0.02, 0.10), (0.06, 0.12), (0.2, 0.10), (0.8, 0.08)):
-            n = rng.standard_normal((max(2, int(th * tres / scale_m)), max(2, int(tw * tres / scale_m)))).astype(np.float32)
+            shape = (max(2, int(th * tres / scale_m)), max(2, int(tw * tres / scale_m)))
+            n = rng.standard_normal(shape).astype(np.float32)
             albedo += amp * cv2.resize(n, (tw, th), interpolation=cv2.INTER_CUBIC)
         albedo = 0.75 + albedo
         # Lambert shading from the heightmap normals, resampled on the texture grid
@@ -69,8 +70,8 @@ class SceneRenderer:
 
     # -- geometry --------------------------------------------------------------------------
     def ground_height(self, x: float, y: float) -> float:
-        out = cv2.remap(self.heights, np.float32([[(x - self.origin[0]) / self.res]]),
-                        np.float32([[(y - self.origin[1]) / self.res]]), cv2.INTER_LINEAR,
+        out = cv2.remap(self.heights, np.array([[(x - self.origin[0]) / self.res]], np.float32),
+                        np.array([[(y - self.origin[1]) / self.res]], np.float32), cv2.INTER_LINEAR,
                         borderMode=cv2.BORDER_REPLICATE)
         return float(out[0, 0])
 
@@ -153,7 +154,7 @@ class SceneRenderer:
             Xc = cam.to_camera((Xw - P_h) @ R_sw.T)
             return cam.project_camera(Xc), Xc[:, 2]
 
-        objects = []
+        objects: list[tuple[float, str, Any, Any]] = []  # distance, kind, image points, prism
         for poly, height in list(self.rocks) + list(extra_rocks):
             P = self._prism(poly, height)
             uv, z = proj(P)
@@ -162,14 +163,14 @@ class SceneRenderer:
         if rover is not None:
             objects.append((float(np.linalg.norm(np.array([rover.x, rover.y, rover.z]) - C)), "rover", None, None))
         x0, y0, w, h = window
-        for dist, kind, uv, P in sorted(objects, key=lambda o: -o[0]):
+        for _dist, kind, uv, _P in sorted(objects, key=lambda o: -o[0]):
             if kind == "rock":
                 if uv[:, 0].max() < x0 or uv[:, 0].min() > x0 + w or uv[:, 1].max() < y0 or uv[:, 1].min() > y0 + h:
                     continue
                 self._fill(img, uv, 0.55 * level, window)
                 top = uv[len(uv) // 2:]
                 self._fill(img, top, 0.95 * level, window)
-            else:
+            elif rover is not None:  # the one "rover" object
                 self._draw_rover(img, rover, proj, C, level, window)
         return img
 
@@ -248,7 +249,8 @@ def expose(img: np.ndarray, rng: np.random.Generator, noise_dn: float, saturatio
             out = np.minimum(out, np.float32(saturation)) + cv2.filter2D(excess, -1, k, borderType=cv2.BORDER_CONSTANT)
     noise = np.empty(out.shape, np.float32)
     cv2.setRNGSeed(int(rng.integers(1, 2**31 - 1)))
-    cv2.randn(noise, 0.5, float(noise_dn))  # +0.5: truncation below rounds to nearest
+    # +0.5: truncation below rounds to nearest
+    cv2.randn(noise, 0.5, float(noise_dn))  # type: ignore[call-overload]  # the stubs lack scalar mean/stddev
     noise += out
     np.clip(noise, 0.0, saturation + 0.49, out=noise)
     return noise.astype(np.uint16)
@@ -280,7 +282,8 @@ def render_sequence(scene: SceneRenderer, rig: StereoRig, R_ws: np.ndarray, P_h:
                     add_spot(img, u, v, e * faults.overexposure, s, win[:2])
             if k >= 1 and faults.vibration_px > 0:
                 d = rng.normal(0.0, faults.vibration_px, 2)
-                img = cv2.warpAffine(img, np.float32([[1, 0, d[0]], [0, 1, d[1]]]), (img.shape[1], img.shape[0]),
+                shift = np.array([[1, 0, d[0]], [0, 1, d[1]]], np.float32)
+                img = cv2.warpAffine(img, shift, (img.shape[1], img.shape[0]),
                                      flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
             frames.append(Frame(cam, tuple(on), expose(img, rng, ph.noise_dn, ph.saturation_dn), tuple(win[:2])))
     return (frames, truth) if with_truth else frames

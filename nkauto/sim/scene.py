@@ -7,6 +7,7 @@ drives the planner, through :func:`~nkauto.ground.dem.dem_from_world`, and the p
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -26,7 +27,7 @@ def _circle(cx: float, cy: float, r: float, n: int = 24) -> np.ndarray:
 
 
 def make_scene(seed: int = 0, size_m: float = 40.0, resolution_m: float = 0.02, rocks: int = 300,
-               hills: int = 14, sand_patches: int = 6, keep_clear: list[tuple[float, float]] = (),
+               hills: int = 14, sand_patches: int = 6, keep_clear: Sequence[tuple[float, float]] = (),
                tether_budget_m: float = 100.0) -> WorldModel:
     rng = np.random.default_rng(seed)
     n = int(round(size_m / resolution_m)) + 1
@@ -44,7 +45,7 @@ def make_scene(seed: int = 0, size_m: float = 40.0, resolution_m: float = 0.02, 
         gx = np.exp(-((X - cx) ** 2) / (2 * s * s))
         gy = np.exp(-((Y - cy) ** 2) / (2 * s * s))
         heights += a * gy * gx
-    soils = []
+    soils: list[SoilPatchModel] = []
     while len(soils) < sand_patches:
         cx, cy = rng.uniform(-half + 2, half - 2, size=2)
         r = rng.uniform(0.8, 2.0)
@@ -52,7 +53,7 @@ def make_scene(seed: int = 0, size_m: float = 40.0, resolution_m: float = 0.02, 
             continue
         soils.append(SoilPatchModel(f"loose_sand{len(soils)}", _circle(cx, cy, r), traction=0.3, slip=0.3,
                                     sinkage_rate=0.25, max_sinkage_m=0.06))
-    rock_models = []
+    rock_models: list[RockModel] = []
     while len(rock_models) < rocks:
         cx, cy = rng.uniform(-half + 0.5, half - 0.5, size=2)
         r = float(rng.uniform(0.03, 0.18))

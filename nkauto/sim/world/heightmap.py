@@ -32,7 +32,7 @@ class Heightmap:
         self.origin_m = (float(origin_m[0]), float(origin_m[1]))
         self.ny, self.nx = h.shape
         # Flat memoryview: indexing gives Python floats (fast scalar path, no copy of the grid).
-        self._flat = memoryview(h.reshape(-1))
+        self._flat = h.reshape(-1).data
         self._inv = 1.0 / self.resolution_m
 
     @classmethod

@@ -55,7 +55,7 @@ def add_rocks(space: pymunk.Space, rocks: list[RockModel], rover: RoverModel, fr
         counts[kind] += 1
         if kind == LOW:
             continue
-        shape = pymunk.Poly(space.static_body, [tuple(map(float, v)) for v in poly])  # convex hull
+        shape = pymunk.Poly(space.static_body, [(float(x), float(y)) for x, y in poly])  # convex hull
         shape.friction = friction
         shape.elasticity = 0.0
         if kind == OBSTACLE:
@@ -72,7 +72,8 @@ def add_rocks(space: pymunk.Space, rocks: list[RockModel], rover: RoverModel, fr
 def add_lander(space: pymunk.Space, lander: LanderModel, friction: float) -> pymunk.Shape:
     if not lander.radius_m > 0:
         raise ValueError(f"lander.radius_m must be > 0, got {lander.radius_m}")
-    shape = pymunk.Circle(space.static_body, lander.radius_m, tuple(map(float, lander.position_m)))
+    lx, ly = lander.position_m
+    shape = pymunk.Circle(space.static_body, lander.radius_m, (float(lx), float(ly)))
     shape.friction = friction
     shape.elasticity = 0.0
     shape.filter = pymunk.ShapeFilter(categories=CAT_OBSTACLE, mask=CAT_TRACK | CAT_CAB)

@@ -11,7 +11,8 @@ from collections import deque
 
 class StuckMonitor:
     def __init__(self, window_samples: int, min_command_m: float, progress_ratio: float):
-        self._hist: deque[tuple[float, float]] = deque(maxlen=max(1, int(window_samples)) + 1)
+        self._len = max(1, int(window_samples)) + 1
+        self._hist: deque[tuple[float, float]] = deque(maxlen=self._len)
         self._min_cmd = float(min_command_m)
         self._ratio = float(progress_ratio)
         self.stuck = False
@@ -19,13 +20,13 @@ class StuckMonitor:
     @property
     def window_len(self) -> int:
         """Samples kept (the window plus its start)."""
-        return self._hist.maxlen
+        return self._len
 
     def sample(self, commanded_m: float, achieved_m: float) -> None:
         """Record cumulative commanded and achieved track travel; update ``stuck``."""
         h = self._hist
         h.append((commanded_m, achieved_m))
-        if len(h) < h.maxlen:
+        if len(h) < self._len:
             self.stuck = False
             return
         dc = commanded_m - h[0][0]

@@ -86,7 +86,7 @@ def make_test_world_model(
         rocks=rock_models,
         lander=lander,
         imaging_head_height_m=1.5,
-        rover=rover or RoverModel(start_position_m=tuple(start), start_heading_rad=heading),
+        rover=rover or RoverModel(start_position_m=(sx, sy), start_heading_rad=heading),
         tether_budget_m=tether_budget_m,
         dt_s=dt_s,
     )

@@ -17,6 +17,11 @@ import numpy as np
 class Tether:
     """Laid-tether polyline with pay-out, reel-in and crossing count."""
 
+    _lx: float  # P[-1]
+    _ly: float
+    _px: float  # P[-2]
+    _py: float
+
     def __init__(
         self,
         anchor: tuple[float, float],

@@ -179,7 +179,7 @@ class World:
         if kind == LOW:
             return kind
         poly = np.asarray(rock.polygon_m, dtype=np.float64)
-        shape = pymunk.Poly(self.space.static_body, [tuple(map(float, v)) for v in poly])
+        shape = pymunk.Poly(self.space.static_body, [(float(x), float(y)) for x, y in poly])
         shape.friction = self.params.contact_friction
         shape.elasticity = 0.0
         if kind == OBSTACLE:
