@@ -462,7 +462,12 @@ class CfdpSource(_Entity):
         cb = cur[2] if cur else None
         rec = self.records[key]
         # the handler resets itself after this indication: start the next file afterwards
-        self.clock.call_later(0.0, lambda: (cb(rec) if cb else None, self._start_next()))
+        def next_file() -> None:
+            if cb:
+                cb(rec)
+            self._start_next()
+
+        self.clock.call_later(0.0, next_file)
 
     def on_link_idle(self) -> None:
         """The radio can take more: let the handler produce its next PDU(s)."""
@@ -628,9 +633,10 @@ class CfdpDest(_Entity):
         key = (int(transaction_id.source_id.value), int(transaction_id.seq_num.value))
         self._done.add(key)
         rec = self.records[key]
-        if self.on_file is not None and finished.delivery_code == DeliveryCode.DATA_COMPLETE:
+        on_file = self.on_file
+        if on_file is not None and finished.delivery_code == DeliveryCode.DATA_COMPLETE:
             path = self.root / rec.dest_file
-            self.clock.call_later(0.0, lambda: self.on_file(path, rec))
+            self.clock.call_later(0.0, lambda: on_file(path, rec))
 
 
 def sha256_file(path: Path) -> str:

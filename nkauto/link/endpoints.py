@@ -253,11 +253,13 @@ class Lander(_Endpoint):
         ex = self.exchanges.get(int(obj["id"]))
         if ex is None or ex.answer is not None:
             return
-        ex.answer = obj.get("answer") if isinstance(obj.get("answer"), dict) else {"answer": obj.get("answer")}
+        raw = obj.get("answer")
+        answer: dict = raw if isinstance(raw, dict) else {"answer": raw}
+        ex.answer = answer
         ex.answered_s = self.clock.now_s
         cb = self._op_cbs.pop(ex.req_id, None)
         if cb is not None:
-            cb(ex.answer, self.clock.now_s)
+            cb(answer, self.clock.now_s)
 
 
 class Ground(_Endpoint):

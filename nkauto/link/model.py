@@ -23,9 +23,10 @@ import random
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
+from functools import partial
 
 from nkauto.errors import UserError
-from nkauto.link.clock import SimClock
+from nkauto.link.clock import Event, SimClock
 
 MAX_DELAY_S = 1200.0  # 20 minutes: the longest one-way light time the seed allows for
 
@@ -102,7 +103,7 @@ class LinkModel:
         self.stats = LinkStats()
         self._queue: deque[bytes] = deque()
         self._busy = False
-        self._wake = None
+        self._wake: Event | None = None
         self._idle_listeners: list[Callable[[], None]] = []
 
     # -- sending ------------------------------------------------------------------------------
@@ -155,7 +156,7 @@ class LinkModel:
             return
         frame = self._queue.popleft()
         self._busy = True
-        self.clock.schedule(now + dur, lambda f=_InFlight(frame, now, now + dur): self._sent(f))
+        self.clock.schedule(now + dur, partial(self._sent, _InFlight(frame, now, now + dur)))
 
     def _blacked_out(self, t0: float, t1: float) -> bool:
         return any(a < t1 and t0 < b for a, b in self.cfg.blackouts)
@@ -173,7 +174,7 @@ class LinkModel:
             st.frames_lost += 1
             st.bytes_lost += n
         else:
-            self.clock.schedule(f.t1 + self.cfg.delay_s, lambda fr=f.frame: self._arrive(fr))
+            self.clock.schedule(f.t1 + self.cfg.delay_s, partial(self._arrive, f.frame))
         self._busy = False
         if self._queue:
             self._kick()
