@@ -37,7 +37,7 @@ import json
 import math
 import re
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 from nkauto.errors import Mark, MissionError, did_you_mean
 from nkauto.yaml_source import LList, LMap, key_mark_of, mark_of, plain
@@ -181,7 +181,7 @@ class Spec:
     # helpers for subclasses -------------------------------------------------------------
 
     @staticmethod
-    def fail(message: str, mark: Mark | None, path: str = "", hint: str | None = None):
+    def fail(message: str, mark: Mark | None, path: str = "", hint: str | None = None) -> NoReturn:
         """Raise a MissionError, prefixing ``message`` with ``path``."""
         raise MissionError(f"{path}: {message}" if path else message, mark, hint)
 
@@ -212,6 +212,8 @@ class Num(Spec):
         if unit is not None and unit not in UNITS:
             raise ValueError(f"unknown unit {unit!r}")
         self.unit, self.min, self.max, self.gt = unit, min, max, gt
+        self.dimension: str | None
+        self.factor: float
         self.dimension, self.factor = UNITS[unit] if unit else (None, 1.0)
 
     def _expected(self) -> str:
@@ -623,10 +625,10 @@ class Raw(Spec):
                 out.set(k, v)
             return out
         if isinstance(self.default, list) and not isinstance(self.default, LList):
-            out = LList(mark=mark)
+            items = LList(mark=mark)
             for v in self.default:
-                out.add(v)
-            return out
+                items.add(v)
+            return items
         return self.default
 
     def json_schema(self) -> dict:

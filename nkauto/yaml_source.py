@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import re
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import yaml
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
@@ -59,8 +59,8 @@ class LMap(dict):
     def __init__(self, *args: Any, mark: Mark | None = None, **kwargs: Any):
         super().__init__(*args, **kwargs)
         self.mark: Mark | None = mark
-        self.key_marks: dict[Any, Mark] = {}
-        self.value_marks: dict[Any, Mark] = {}
+        self.key_marks: dict[Any, Mark | None] = {}
+        self.value_marks: dict[Any, Mark | None] = {}
 
     def set(self, key: Any, value: Any, key_mark: Mark | None = None,
             value_mark: Mark | None = None) -> None:
@@ -223,7 +223,7 @@ class _Loader(yaml.SafeLoader):
     def compose_node(self, parent, index):
         if self.check_event(yaml.AliasEvent):
             event = self.peek_event()
-            target = super().compose_node(parent, index)
+            target = cast(Node, super().compose_node(parent, index))  # an alias names an anchored node
             return _AliasNode(target, event.start_mark, event.end_mark)
         self.depth = getattr(self, "depth", 0) + 1
         if self.depth > MAX_DEPTH:
@@ -448,11 +448,11 @@ class _Builder:
             except TypeError:  # pragma: no cover - scalars are hashable
                 seen = False
             if seen:
-                first = out.key_marks[key]
+                first = cast(Mark, out.key_marks[key])  # set from self.mark(knode) below
                 raise MissionError(f"duplicate key '{key}' (first defined at line {first.line})",
                                    kmark)
             out.set(key, self.build(vnode), kmark, self.mark(vnode))
-        for knode, vnode in merges:
+        for _knode, vnode in merges:
             sources = self.build(vnode)
             if isinstance(sources, LMap):
                 sources = [sources]

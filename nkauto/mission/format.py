@@ -10,6 +10,7 @@ See ``docs/mission-format.md``.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from typing import Any
 
 from nkauto.errors import Mark
@@ -132,7 +133,7 @@ _DEFAULT_SOIL = Obj(_soil_fields(_SOIL_DEFAULTS), default={},
                     doc="soil everywhere outside the soil patches")
 
 
-def _patch(shape_key: str, shape: Spec, extra: dict[str, Spec], required: tuple[str, ...],
+def _patch(shape_key: str, shape: Spec, extra: Mapping[str, Spec], required: tuple[str, ...],
            doc: str) -> Obj:
     return Obj({shape_key: shape, **extra}, required=(shape_key, *required), doc=doc)
 
