@@ -220,7 +220,7 @@ def write_report_html(
     parts.append("</section>")
 
     parts.append('<section id="tree"><h2>Behaviour tree</h2><div class="tabs">')
-    shown = list(snapshots) or [(None, "structure", None)]
+    shown: list[tuple[float | None, str, Mapping[str, Any] | None]] = list(snapshots) or [(None, "structure", None)]
     for i, (t_s, label, _) in enumerate(shown):
         checked = " checked" if i == len(shown) - 1 else ""
         when = "" if t_s is None else f"t = {float(t_s):.2f} s · "
