@@ -58,5 +58,6 @@ def detour(waypoints: Sequence[tuple[float, float, float]], zones: Iterable[tupl
     headings = [math.atan2(b[1] - a[1], b[0] - a[0]) for a, b in zip(out, out[1:])]
     headings.append(headings[-1] if headings else float(waypoints[-1][2]))
     result = [(x, y, h) for (x, y), h in zip(out, headings)]
-    result[0] = tuple(waypoints[0])
+    x0, y0, h0 = waypoints[0]
+    result[0] = (x0, y0, h0)
     return result

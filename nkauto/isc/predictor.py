@@ -79,8 +79,8 @@ class Predictor:
         self.t_cmd = 0.0
         self.lateral = 0.0  # filtered lateral drift, m/s body frame
         self.gate = False  # reject gross outliers (replace them by the prediction)
-        self._suspect: tuple[float, float, float] | None = None  # a gross fix awaiting a verdict
-        self._suspect_pred: tuple[float, float, float] | None = None
+        # a gross fix awaiting a verdict, and the prediction it was compared with
+        self._suspect: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
         self._ratios: deque[float] = deque(maxlen=240)
         self._track: deque[tuple[float, float, float]] = deque(maxlen=11)  # (commanded travel, x, y)
         self._cum_cmd = 0.0
@@ -107,9 +107,12 @@ class Predictor:
         """The pose predicted for time ``t`` from the last accepted pose and the command."""
         if self.pose is None:
             return None
+        return self._predict_from(self.pose, t)
+
+    def _predict_from(self, pose: tuple[float, float, float], t: float) -> tuple[float, float, float]:
         fl, fr = self.factors()
         fl, fr = min(max(fl, 0.0), 1.2), min(max(fr, 0.0), 1.2)
-        x, y, yaw = self.pose
+        x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
         drift = (-s * self.lateral, c * self.lateral)
         return predict_pose(x, y, yaw, self.cmd[0], self.cmd[1], t - self.t_pose, self.b, fl, fr, drift)
@@ -129,13 +132,12 @@ class Predictor:
         if self.pose is None or (t - self.t_pose > 30.0 and self._moved):  # too long a prediction
             self._accept(t, pose, None)
             return "first", pose
-        pred = self.predict(t)
+        pred = self._predict_from(self.pose, t)
         res = body_residual(pred, pose, pred[2])
         gross = (math.hypot(res[0], res[1]) > self.gross * self.sigma_m + 0.002 * (t - self.t_pose)
                  or abs(res[2]) > self.gross * self.sigma_rad + 0.01)
         if self._suspect is not None:
-            sx, spred = self._suspect, self._suspect_pred
-            self._suspect = None
+            (sx, spred), self._suspect = self._suspect, None
             # does this fix agree with the suspect one (a jump) or with the prediction (an outlier)?
             agree_suspect = math.hypot(pose[0] - sx[0], pose[1] - sx[1]) < max(
                 0.5 * math.hypot(sx[0] - spred[0], sx[1] - spred[1]), 6 * self.sigma_m)
@@ -157,7 +159,7 @@ class Predictor:
                 self._rejected_in_row = 0
                 self._accept(t, pose, None, learn=False)
                 return "ok", pose
-            self._suspect, self._suspect_pred = pose, pred
+            self._suspect = (pose, pred)
             w.suspects += 1
             return "suspect", pose
         self._rejected_in_row = 0
