@@ -24,8 +24,8 @@ def terrain_planner(host: PluginHost, mission: Any = None, options: dict[str, di
     :class:`~nkauto.run.prepare.Prepared` holds them), else :data:`DEFAULT_TERRAIN_PLANNER` with its
     defaults."""
     reg = host.registry("planner")
-    name = (getattr(mission, "plugins", None) or {}).get("planner")
-    if name in reg:
+    name: str | None = (getattr(mission, "plugins", None) or {}).get("planner")
+    if name is not None and name in reg:
         opts = (options or {}).get(name)
         if opts is None:
             raw = (getattr(mission, "plugin_options", None) or {}).get(name)

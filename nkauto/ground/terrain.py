@@ -40,6 +40,7 @@ def complete_dem(dem: DEM, world: WorldModel) -> DEM:
                            dem.origin[1] + jj * dem.resolution - ly) <= world.lander.radius_m
     if dem.imaging_head is None:
         dem.imaging_head = (float(lx), float(ly), float(world.imaging_head_height_m))
-    dem.tether_anchor = tuple(map(float, world.lander.tether_anchor_m))
+    ax, ay = world.lander.tether_anchor_m
+    dem.tether_anchor = (float(ax), float(ay))
     dem.tether_budget_m = float(world.tether_budget_m)
     return dem

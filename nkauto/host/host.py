@@ -21,7 +21,7 @@ import types
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
-from typing import Any
+from typing import Any, cast
 
 import pluggy
 
@@ -58,10 +58,10 @@ class _PluginManager(pluggy.PluginManager):
     """pluggy's manager, with pytest's rule that any callable named ``nkauto_*`` is meant as a
     hook implementation: a misspelled hook is then caught even without ``@hookimpl``."""
 
-    def parse_hookimpl_opts(self, plugin: Any, name: str) -> Any:
+    def parse_hookimpl_opts(self, plugin: Any, name: str) -> pluggy.HookimplOpts | None:
         opts = super().parse_hookimpl_opts(plugin, name)
         if opts is None and name.startswith(HOOK_PREFIX) and callable(getattr(plugin, name, None)):
-            opts = {}
+            opts = cast(pluggy.HookimplOpts, {})  # pluggy fills in the defaults (normalize_hookimpl_opts)
         return opts
 
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -37,6 +38,7 @@ from nkauto.camera.panorama import Panorama, View
 from nkauto.errors import UserError
 from nkauto.ground.calibration.relative import (
     PairMatches,
+    RelativeResult,
     direction_error_deg,
     ground_homography,
     nominal_ground_z,
@@ -195,9 +197,9 @@ def relative_view_pose(pano: Panorama, rig: StereoRig, ptu: PTU, ra: Recon, rb: 
         idx, uv = f_ab[w]
         if len(idx) >= 8:
             cam = rig.cameras[w]
-            ok, rvec, tvec, _ = cv2.solvePnPRansac(ra.X[idx].astype(np.float64), uv.astype(np.float64), cam.K, cam.dist,
-                                                    reprojectionError=3.0, iterationsCount=200)
-            if ok:
+            found, rvec, tvec, _ = cv2.solvePnPRansac(ra.X[idx].astype(np.float64), uv.astype(np.float64), cam.K,
+                                                       cam.dist, reprojectionError=3.0, iterationsCount=200)
+            if found:
                 Rc = rotmat(rvec)                      # X_cam = Rc X_A + tc ;  X_cam = R_cam X_B + t_cam
                 R0 = cam.R.T @ Rc
                 t0 = cam.R.T @ (tvec.ravel() - cam.t)
@@ -235,7 +237,8 @@ def refine_common_centre(rig: StereoRig, pairs: list[ViewPair], rounds: int = 3)
     for _ in range(rounds):
         for p in pairs:
             R0 = p.R
-            sol = least_squares(lambda w: _pair_residuals(rig, p, rotmat(w) @ R0, q - rotmat(w) @ R0 @ q),
+            sol = least_squares(lambda w, p=p, R0=R0, q=q: _pair_residuals(rig, p, rotmat(w) @ R0,
+                                                                             q - rotmat(w) @ R0 @ q),
                                 np.zeros(3), loss="huber", f_scale=1.0, x_scale=xs)
             p.R = rotmat(sol.x) @ R0
             p.t = q - p.R @ q
@@ -370,13 +373,13 @@ def calibrate_ptu(pano: Panorama, rig_ih: StereoRig, matches: list[PairMatches],
     if not pan_pairs:
         raise UserError(f"{pano.path or 'panorama'}: no pair of overlapping neighbouring segments; the pan axis needs "
                         "two segments that overlap")
-    a_p0 = None
+    a_p0: np.ndarray | None = None
     a_t = np.array([1.0, 0.0, 0.0])
-    history = []
+    history: list[dict[str, Any]] = []
     for it in range(1, iterations + 1):
         a_t = tilt_axis(tilt_pairs, a_t, a_p0)
         a_p0 = pan_axis(pan_pairs, a_t)
-        h = {"iteration": it, "tilt_axis": a_t.copy(), "pan_axis": a_p0.copy()}
+        h: dict[str, Any] = {"iteration": it, "tilt_axis": a_t.copy(), "pan_axis": a_p0.copy()}
         if truth_axes is not None:
             h["tilt_error_deg"] = direction_error_deg(a_t, truth_axes[0])
             h["pan_error_deg"] = direction_error_deg(a_p0, truth_axes[1])
@@ -384,6 +387,8 @@ def calibrate_ptu(pano: Panorama, rig_ih: StereoRig, matches: list[PairMatches],
             h["change_deg"] = max(direction_error_deg(a_t, history[-1]["tilt_axis"]),
                                   direction_error_deg(a_p0, history[-1]["pan_axis"]))
         history.append(h)
+    if a_p0 is None:
+        raise ValueError(f"iterations must be >= 1, got {iterations}")
     rig_cal, ptu_cal = ptu_from_axes(rig_ih, a_t, a_p0)
     return PTUResult(rig_cal, ptu_cal, a_t, a_p0, axis_point(pairs) if q is None else q, history, pairs)
 
@@ -396,7 +401,7 @@ class HeadCalibration:
 
     rig: StereoRig
     ptu: PTU
-    relative: object             # calib_relative.RelativeResult
+    relative: RelativeResult
     ptu_result: PTUResult
     matches: list[PairMatches]
     timings_s: dict = field(default_factory=dict)
@@ -425,4 +430,5 @@ def calibrate_head(pano: Panorama, seed: int = 0, noise_px: float = 0.0, iterati
     res = calibrate_ptu(pano, rel.rig(pano.rig), matches, rel.inliers, rng, noise_px, iterations, progress, truth_axes)
     t3 = time.perf_counter()
     return HeadCalibration(res.rig, res.ptu, rel, res, matches,
-                           {"stereo matching": t1 - t0, "relative calibration": t2 - t1, "pan-tilt calibration": t3 - t2})
+                           {"stereo matching": t1 - t0, "relative calibration": t2 - t1,
+                            "pan-tilt calibration": t3 - t2})

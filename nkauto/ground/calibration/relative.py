@@ -198,7 +198,8 @@ def ransac_fundamental(x1: np.ndarray, x2: np.ndarray, rng: np.random.Generator,
     T1, T2 = _hartley(x1), _hartley(x2)
     a = (x1 @ T1[:2, :2].T) + T1[:2, 2]
     b = (x2 @ T2[:2, :2].T) + T2[:2, 2]
-    best, best_count, it, need = None, -1, 0, max_iter
+    best: np.ndarray | None = None
+    best_count, it, need = -1, 0, max_iter
     while it < min(need, max_iter):
         k = min(batch, max_iter - it)
         idx = rng.integers(0, n, (k, 8))  # a rare repeated index only wastes a hypothesis
@@ -214,6 +215,8 @@ def ransac_fundamental(x1: np.ndarray, x2: np.ndarray, rng: np.random.Generator,
             w = best_count / n
             need = int(math.ceil(math.log(1 - confidence) / math.log(max(1e-12, 1 - w ** 8)))) if w < 1 else 0
         it += k
+    if best is None:  # the first batch always sets it
+        raise ValueError(f"max_iter must be >= 1, got {max_iter}")
     inl = sampson(best, x1, x2) < threshold_px
     F = best
     for _ in range(5):
