@@ -2,10 +2,10 @@
 
 A routine that is a plain sequence of the built-in motion primitives ``translate`` (straight
 ahead along the current heading) and ``rotate_to`` (an absolute heading), with literal arguments,
-(a ``timeout`` round them is fine), plus any leaves that do not move the rover, commands a motion that qualification can check
-against the ground truth: "commanded motion achieved within tolerance". Anything else that moves
-the rover (trajectory control, track speeds, a selector or a loop) makes the expectation unknown,
-and only the generic criteria apply.
+(a ``timeout`` round them is fine), plus any leaves that do not move the rover, commands a motion
+that qualification can check against the ground truth: "commanded motion achieved within
+tolerance". Anything else that moves the rover (trajectory control, track speeds, a selector or a
+loop) makes the expectation unknown, and only the generic criteria apply.
 """
 from __future__ import annotations
 
@@ -52,7 +52,7 @@ def expected_motion(routine: Any, mission: Any, leaves: Any) -> tuple[float, flo
             node = {node: None}
         (key, value), = node.items()
         if key == "sequence":
-            for child in (value.get("children") if isinstance(value, dict) else value):
+            for child in (value["children"] if isinstance(value, dict) else value):  # a checked tree
                 walk(child, depth + 1)
         elif key == "timeout" and isinstance(value, dict):
             walk(value["child"], depth + 1)  # succeeds only if the child does

@@ -141,7 +141,8 @@ def _qualify_rows(mission: Any, host: Any, graph: RoutineGraph, old_recs: dict[s
         elif pool is not None:
             if progress:
                 progress(f"  {name}: {', '.join(SCENARIOS)} ...")
-            futures = {sc: pool.submit(_worker_run, str(mission.path), terrain_path, seed, name, sc) for sc in SCENARIOS}
+            futures = {sc: pool.submit(_worker_run, str(mission.path), terrain_path, seed, name, sc)
+                       for sc in SCENARIOS}
             row.scenarios = {sc: f.result() for sc, f in futures.items()}
             row.qualified = all(f["passed"] for f in row.scenarios.values())
         else:
@@ -171,7 +172,7 @@ def report_table(rows: list[Row]) -> str:
     head = ["routine", "level", *SCENARIOS, "result", "record", "wall s"]
     lines = []
     for r in rows:
-        cells = [CELL.get(r.scenarios.get(s, {}).get("verdict"), "-") for s in SCENARIOS]
+        cells = [CELL.get(r.scenarios.get(s, {}).get("verdict", ""), "-") for s in SCENARIOS]
         result = "QUALIFIED" if r.qualified else "not qualified"
         wall = f"{r.wall_s:.1f}" if r.how != "reused" else "-"
         lines.append([r.routine, r.level, *cells, result, r.how, wall])

@@ -49,6 +49,7 @@ from nkauto.mission.model import (
     TerrainModel,
 )
 from nkauto.qualify.graph import _sha
+from nkauto.yaml_source import LMap
 
 #: the qualification suite's version: a record made by another suite is re-run by ``qualify``
 SUITE_VERSION = 1
@@ -157,7 +158,8 @@ def load_test_terrain(path: str | Path, mission: Mission) -> TerrainModel:
 
     dem = load_dem(p)
     heights = np.nan_to_num(dem.heights, nan=float(np.nanmean(dem.heights)))
-    return TerrainModel(heights, dem.resolution, tuple(dem.origin))
+    ox, oy = dem.origin
+    return TerrainModel(heights, dem.resolution, (ox, oy))
 
 
 def generated_terrain(mission: Mission, seed: int) -> TerrainModel:
@@ -170,7 +172,7 @@ def generated_terrain(mission: Mission, seed: int) -> TerrainModel:
     res = max(mission.world.terrain.resolution_m, 0.05)
     spec = {"size_m": [2 * reach, 2 * reach], "resolution_m": res, "relief_m": 0.02, "wavelength_m": 3.0,
             "slope_deg": [0.0, 0.0], "seed": seed}
-    t = _generate_terrain(spec, None, seed)
+    t = _generate_terrain(LMap(spec), None, seed)
     lx, ly = mission.world.lander.position_m
     return TerrainModel(t.heights, t.resolution_m, (t.origin_m[0] + lx, t.origin_m[1] + ly))
 
@@ -197,7 +199,8 @@ def _course(mission: Mission, scenario: str) -> tuple[tuple[float, float], float
         lx, ly = mission.world.lander.position_m
         r0 = max(far - COURSE_M, math.hypot(rover.start_position_m[0] - lx, rover.start_position_m[1] - ly))
         return (lx + r0 * ux, ly + r0 * uy), math.atan2(uy, ux)
-    return tuple(rover.start_position_m), rover.start_heading_rad
+    sx, sy = rover.start_position_m
+    return (sx, sy), rover.start_heading_rad
 
 
 def _box(cx: float, cy: float, half_along: float, half_across: float, ux: float, uy: float) -> np.ndarray:
@@ -313,12 +316,14 @@ class Watch:
         if not self.placed:
             self.placed = True
             world = getattr(rover, "world", None)
-            if world is None and (self.bench.hidden_soil or self.bench.hidden_rocks):
-                raise UserError("qualification needs the simulated world (plugins: rover: pymunk_world)")
-            if self.bench.hidden_soil is not None:
-                world.add_soil_patch(self.bench.hidden_soil)
-            for rock in self.bench.hidden_rocks:
-                world.add_rock(rock)
+            if world is None:
+                if self.bench.hidden_soil or self.bench.hidden_rocks:
+                    raise UserError("qualification needs the simulated world (plugins: rover: pymunk_world)")
+            else:
+                if self.bench.hidden_soil is not None:
+                    world.add_soil_patch(self.bench.hidden_soil)
+                for rock in self.bench.hidden_rocks:
+                    world.add_rock(rock)
         st = rover.status()
         if abs(st.get("cmd_left", 0.0)) + abs(st.get("cmd_right", 0.0)) > 1e-9:
             self.commanded = True

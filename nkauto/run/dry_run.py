@@ -257,7 +257,7 @@ class DryRun:
             return
         node = self.by_path.get(path)
         kind, level = getattr(node, "nk_kind", None), getattr(node, "nk_level", None)
-        if (kind == "routine" and level in SNAPSHOT_LEVELS) or kind == "strategy":
+        if node is not None and ((kind == "routine" and level in SNAPSHOT_LEVELS) or kind == "strategy"):
             self._pending_labels.append(f"{node.name} started")
 
     def _snapshot(self, label: str) -> None:

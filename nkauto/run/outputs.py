@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -21,7 +21,13 @@ class ReportDir(StagingDir):
     """A report directory being written: its files are staged until :meth:`commit`."""
 
 
-def write_tree_files(root: Any, out: ReportDir, statuses: dict[str, str] | None = None) -> list[str]:
+class OutputDir(Protocol):
+    """Where a report's files are written: a :class:`ReportDir` or a folder inside one."""
+
+    def path(self, name: str) -> Path: ...
+
+
+def write_tree_files(root: Any, out: OutputDir, statuses: dict[str, str] | None = None) -> list[str]:
     """tree.dot always; tree.svg by graphviz's ``dot`` where it is on PATH, else by nkauto's
     own layout (so the picture never depends on a Debian package)."""
     dot = report.tree_to_dot(root, statuses)
@@ -52,7 +58,7 @@ def plot_run(result: RunResult, mission: Any, png: Path) -> str:
               f"{len(result.summary['sites_reached'])}/{len(result.summary['sites_planned'])} sites")
 
 
-def write_run_report(result: RunResult, mission: Any, out: ReportDir) -> None:
+def write_run_report(result: RunResult, mission: Any, out: OutputDir) -> None:
     """summary.json, tree.dot/.svg, trajectory.png and report.html (telemetry is streamed
     separately by the runner)."""
     out.path("summary.json").write_text(json.dumps(result.summary, indent=2, default=_json_default) + "\n")
