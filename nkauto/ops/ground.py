@@ -107,7 +107,8 @@ class GroundStation:
                 return dem, f"panorama ({method})", (
                     f"DEM: from the panorama ({method}), "
                     f"{dem.shape[1]} x {dem.shape[0]} cells of "
-                    f"{res * 100:g} cm over x {x0:.1f}..{x1:.1f} m, y {y0:.1f}..{y1:.1f} m, coverage {100 * seen:.1f} %")
+                    f"{res * 100:g} cm over x {x0:.1f}..{x1:.1f} m, y {y0:.1f}..{y1:.1f} m, "
+                    f"coverage {100 * seen:.1f} %")
             except Exception as exc:  # noqa: BLE001 - the issue allows the true DEM as the fallback
                 why = f"terrain modelling unavailable: {type(exc).__name__}: {exc}"
                 self.notes.append(why)
@@ -139,7 +140,7 @@ class GroundStation:
         tour = legs_planner.plan_tour(cand, (sx, sy, w.rover.start_heading_rad), tuple(w.lander.position_m),
                                       w.tether_budget_m, tether_used_m=used)
         legs = [LegPlan(lg.frm, lg.to, lg.plan.status, float(lg.plan.info.get("length_m", lg.plan.length_m)),
-                        [tuple(map(float, p)) for p in lg.plan.waypoints]) for lg in tour.legs]
+                        [(float(x), float(y), float(h)) for x, y, h in lg.plan.waypoints]) for lg in tour.legs]
         return tour.order, dict(tour.reasons), legs
 
     # -- qualification and the uplink ------------------------------------------------------------

@@ -156,7 +156,7 @@ class UplinkedPaths:
         name = next((n for n in self.paths if math.hypot(self.sites[n].position_m[0] - goal_xy[0],
                                                          self.sites[n].position_m[1] - goal_xy[1]) < 0.01), None)
         path = self.paths.get(name) if name is not None else None
-        if path is not None and name not in self.used and \
+        if name is not None and path is not None and name not in self.used and \
                 math.hypot(path[0][0] - start[0], path[0][1] - start[1]) <= self.start_tol_m:
             self.used.append(name)
             wps = [(float(start[0]), float(start[1]), float(start[2]))] + path[1:]

@@ -23,7 +23,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, cast
 
 from nkauto.errors import UserError
 from nkauto.ops.ground import GroundStation, check_terrain_method
@@ -200,7 +200,8 @@ class SolOps:
         t_pano = self.clock.now_s
         files = sorted(p for p in pano_dir.iterdir() if p.is_file())
         self.say(f"phase 1: panorama acquired on Mars: {n_pairs} stereo pairs, {len(files)} files, "
-                 f"{sum(p.stat().st_size for p in files) / 1e6:.2f} MB ({time.perf_counter() - t:.1f} s wall to render)")
+                 f"{sum(p.stat().st_size for p in files) / 1e6:.2f} MB "
+                 f"({time.perf_counter() - t:.1f} s wall to render)")
         # one CFDP transaction for the whole panorama: cfdp-py runs one transaction at a time per
         # direction and each closes with a round trip (Finished), so 26 files would cost 26 RTTs
         bundle = bundle_dir(pano_dir, link.lander.root / "outbox" / "panorama.tar")
@@ -259,8 +260,8 @@ class SolOps:
         rec = link.ground.uplink_compound_task(name, text)
         self.say(f"phase 2 done: compound task '{name}' qualified and uplinked as {rec.packets} PUS 130,1 "
                  f"telecommand(s), {len(text.encode())} bytes of YAML")
-        ok = self._wait(lambda: bool(received) or rec.status in ("failed", "timed_out"), "the compound task",
-                        len(text) * 8.0 / ops.link.uplink_bit_s + ops.link.delay_s)
+        self._wait(lambda: bool(received) or rec.status in ("failed", "timed_out"), "the compound task",
+                   len(text) * 8.0 / ops.link.uplink_bit_s + ops.link.delay_s)
         self.phases.append(("2 ground + uplink", t_pano_down, self.clock.now_s))
         if not received:
             summary["uplink"] = {"task": name, "status": rec.status, "reason": rec.reason}
@@ -316,7 +317,7 @@ class SolOps:
         got = link.ground.root / "downlink" / "telemetry.sqlite.gz"
         if tl["ok"] and got.is_file():
             identical = got.read_bytes() == gz.read_bytes()
-            if report is not None:
+            if ground_dir is not None:  # there is a report
                 shutil.copyfile(got, ground_dir.path("telemetry.sqlite.gz"))
         self.say(f"phase 4 done: run telemetry file down ({tl['bytes'] / 1e6:.2f} MB gzip, "
                  f"{'byte-identical' if identical else 'NOT complete'})")
@@ -402,8 +403,9 @@ class SolOps:
 
             report.path("summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
             plot_timeline(self.timeline, self.phases, report.path("timeline.png"),
-                          f"{self.mission.name}, seed {self.seed}: {summary['sites_reached']}/{summary['sites_planned']}"
-                          f" sites, {summary['faults_handled']}/{summary['faults_injected']} faults handled",
+                          f"{self.mission.name}, seed {self.seed}: "
+                          f"{summary['sites_reached']}/{summary['sites_planned']} sites, "
+                          f"{summary['faults_handled']}/{summary['faults_injected']} faults handled",
                           self.ops.link.delay_s, blackouts=self.ops.link.blackouts,
                           contacts=self.ops.link.contacts)
         return SolResult(summary, list(self.timeline), list(self.phases), result, ok)
@@ -420,7 +422,7 @@ def _head_errors(pano: Any, truth: dict[str, Any], head: tuple[Any, Any] | None)
 
     out = {}
     for name, (rig, ptu) in (("nominal", (pano.rig, pano.ptu)), ("calibrated", head or (None, None))):
-        if rig is None:
+        if rig is None or ptu is None:
             continue
         errs = [angle_deg(camera_pose_world(rig, ptu, pano.head_position_m, v.pan_rad, v.tilt_rad, w)[0],
                           camera_pose_world(truth["rig"], truth["ptu"], pano.head_position_m, v.pan_rad,
@@ -497,7 +499,7 @@ def unbundle(tar_path: Path, directory: Path) -> list[Path]:
             name = Path(member.name).name
             if not member.isfile() or name != member.name or name.startswith("."):
                 raise UserError(f"{tar_path}: unexpected member {member.name!r} in the panorama bundle")
-            src = tar.extractfile(member)
+            src = cast(IO[bytes], tar.extractfile(member))  # a regular file (checked above)
             (directory / name).write_bytes(src.read())
             out.append(directory / name)
     return out

@@ -6,6 +6,7 @@ waited in the radio's queue (behind files) or in a blackout, plus any CFDP retra
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -13,8 +14,8 @@ from typing import Any
 from nkauto.files import atomic_file
 
 #: rows of the plot, top to bottom, by category
-ROWS = ("panorama", "panorama file", "ground", "compound task", "fault", "isc event", "hypothesis", "strategy", "operator",
-        "site reached", "measurement", "housekeeping", "telemetry file")
+ROWS = ("panorama", "panorama file", "ground", "compound task", "fault", "isc event", "hypothesis", "strategy",
+        "operator", "site reached", "measurement", "housekeeping", "telemetry file")
 
 
 @dataclass
@@ -44,7 +45,7 @@ def category_of(kind: str) -> str:
 
 
 def plot_timeline(entries: list[TimelineEntry], phases: list[tuple[str, float, float]], png: Path,
-                  title: str, delay_s: float, blackouts: list[tuple[float, float]] = (),
+                  title: str, delay_s: float, blackouts: Sequence[tuple[float, float]] = (),
                   contacts: list[tuple[float, float]] | None = None) -> Path:
     """Draw the timeline into ``png`` (matplotlib, Agg; written through a temporary file)."""
 
@@ -88,7 +89,7 @@ def plot_timeline(entries: list[TimelineEntry], phases: list[tuple[str, float, f
         if e.mars_s is not None and e.direction != "lost":
             ax.plot(e.mars_s / 3600, yy, "o", color="#c0392b", ms=4, zorder=3,
                     label=label("on Mars (happened, or received)"))
-        if e.direction == "lost":
+        if e.direction == "lost" and e.mars_s is not None:  # lost reports have their Mars time
             ax.plot(e.mars_s / 3600, yy, "x", color="k", ms=7, zorder=4, label=label("never reached the ground"))
         if e.ground_s is not None:
             if e.direction == "up":
