@@ -85,7 +85,8 @@ def _print_segments(rows, title):
         print(f"{r[0]:>4} {r[1]:>3} {r[2]:>7} {r[7]:>6.2f} | {r[3]:>21.4f} {r[4]:>7.3f} | {r[8]:>21.4f} | "
               f"{r[5]:>10.4f} {r[6]:>7.3f}")
     print(f"{'median':>23} | {_med([r[3] for r in rows]):>21.4f} {_med([r[4] for r in rows]):>7.3f} | "
-          f"{_med([r[8] for r in rows]):>21.4f} | {_med([r[5] for r in rows]):>10.4f} {_med([r[6] for r in rows]):>7.3f}")
+          f"{_med([r[8] for r in rows]):>21.4f} | {_med([r[5] for r in rows]):>10.4f} "
+          f"{_med([r[6] for r in rows]):>7.3f}")
     bad = [sum(1 for r in rows if not (r[k] < 1.0)) for k in (3, 8, 5)]
     print(f"{'pairs off by > 1 deg':>23} | {bad[0]:>21d} {'':>7} | {bad[1]:>21d} | {bad[2]:>10d}")
 
@@ -139,7 +140,8 @@ def run(args: Any) -> int:
             draws[kind].append(_errors(c.R, c.t, Rt, tt))
     med = {k: (_med([d[0] for d in v]), _med([d[1] for d in v])) for k, v in draws.items()}
     rot = [d[0] for d in draws["relief"]]
-    print(f"combined segments over {len(rot)} noise draws: rotation min {min(rot):.4f}, max {max(rot):.4f} deg; medians:")
+    print(f"combined segments over {len(rot)} noise draws: rotation min {min(rot):.4f}, "
+          f"max {max(rot):.4f} deg; medians:")
     print(f"relative rotation error: {med['relief'][0]:.4f} deg")
     print(f"translation direction error: {med['relief'][1]:.4f} deg")
     print(f"goal <= 0.02 deg: {'met' if med['relief'][0] <= 0.02 else 'NOT met'}; one-pair findEssentialMat median / "
@@ -168,9 +170,9 @@ def run(args: Any) -> int:
     print(f"{'iteration':>9} {'tilt axis':>10} {'pan axis':>10} {'change':>10}")
     print(f"{'nominal':>9} {direction_error_deg(nominal_axes[0], truth_axes[0]):>10.4f} "
           f"{direction_error_deg(nominal_axes[1], truth_axes[1]):>10.4f} {'':>10}")
-    for h in pr.history:
-        ch = f"{h['change_deg']:.5f}" if "change_deg" in h else "-"
-        print(f"{h['iteration']:>9} {h['tilt_error_deg']:>10.4f} {h['pan_error_deg']:>10.4f} {ch:>10}")
+    for step in pr.history:
+        ch = f"{step['change_deg']:.5f}" if "change_deg" in step else "-"
+        print(f"{step['iteration']:>9} {step['tilt_error_deg']:>10.4f} {step['pan_error_deg']:>10.4f} {ch:>10}")
     third = pr.history[min(2, len(pr.history) - 1)]
     print(f"after iteration {third['iteration']}: tilt {third['tilt_error_deg']:.4f} deg, pan "
           f"{third['pan_error_deg']:.4f} deg (goal <= 0.05)")
@@ -190,8 +192,8 @@ def run(args: Any) -> int:
 
     print()
     print("timings")
-    for k, v in timings.items():
-        print(f"  {k:<52} {v:7.2f} s")
+    for k, secs in timings.items():
+        print(f"  {k:<52} {secs:7.2f} s")
     try:
         _plot(pr.history, Path(args.out))
     except Exception as exc:  # noqa: BLE001 - the plot is optional

@@ -84,7 +84,7 @@ def run(args: Any) -> int:
     print(f"  machine: pure-Python workload {spin_s:.2f} s in 1 process; 2 processes at once: "
           f"{scaling:.2f}x (the ceiling for 2 workers on this machine now)", flush=True)
 
-    rows: list[tuple[str, float, float | None]] = []
+    rows: list[tuple[str, float, float]] = []
     summaries: dict[str, list[str]] = {}
     work = 0.0
     longest = 0.0

@@ -50,8 +50,7 @@ def physics_steps_per_s(
     ``turn``: left track command as a fraction of the right one (0.95: a ~2 m radius arc).
     """
     world_rates, bare_rates = [], []
-    w = None
-    for _ in range(max(1, repeats)):
+    for _ in range(max(1, repeats)):  # at least once: w is set
         rate, w = _time_world(world_model, n_steps, turn)
         world_rates.append(rate)
         bare_rates.append(_time_bare(world_model, n_steps, turn))
