@@ -30,10 +30,13 @@ import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 from nkauto.errors import UserError
 from nkauto.files import atomic_file
+
+if TYPE_CHECKING:
+    from ruamel.yaml.comments import CommentedMap
 
 SITE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")  # as nkauto/mission/format.py's _NAME
 POSITION_DECIMALS = 3  # sites are written to the millimetre
@@ -168,6 +171,7 @@ def _layout(text: str, display: str) -> _Layout:
     top = _parse(text, display)
     if not isinstance(top, dict):
         raise UserError(f"{display}: not a mission file (the top level is not a mapping)")
+    top = cast("CommentedMap", top)  # the round-trip loader makes every mapping one
     if "sites" not in top:
         raise UserError(f"{display}: the mission has no 'sites:' mapping to edit")
     lines = text.splitlines(keepends=True)
@@ -182,6 +186,7 @@ def _layout(text: str, display: str) -> _Layout:
     sites = top["sites"]
     if not isinstance(sites, dict):
         raise UserError(f"{display}:{key_line + 1}:1: 'sites:' is not a mapping")
+    sites = cast("CommentedMap", sites)
     if getattr(sites, "merge", None):
         raise UserError(f"{display}:{key_line + 1}:1: 'sites:' uses a merge key (<<); write the sites out "
                         f"for the Mission Interface to edit them")
@@ -278,7 +283,7 @@ def check_sites(items: Any) -> list[SiteEdit]:
 def _same(site: SiteEdit, old: Any) -> bool:
     if not isinstance(old, dict):
         return False
-    pos = old.get("position_m")
+    pos: Any = old.get("position_m")  # anything the author wrote (None and the like: TypeError below)
     try:
         same_pos = all(abs(_metres(a) - b) <= 1e-9 for a, b in zip(pos, site.position_m))
     except (TypeError, ValueError):
@@ -353,7 +358,7 @@ def render(text: str, sites: list[SiteEdit], display: str = "mission") -> tuple[
         out = lines[:lay.sites_key_line] + [head + eol] + body + lines[lay.region_end:]
         return "".join(out), report
     pad = " " * lay.indent
-    out: list[str] = []
+    out = []
     pos = 0
     last_stop = max(stop for _, stop in lay.spans.values())
     for name in old_names:
@@ -400,8 +405,8 @@ def _verify(before: str, after: str, sites: list[SiteEdit], report: dict[str, li
     rest_b = {k: _plain(v) for k, v in b.items() if k != "sites"}
     if rest_a != rest_b or list(a.keys()) != list(b.keys()):
         raise UserError(f"{display}: editing the sites would change other parts of the file; nothing written")
-    want = {s.name: [list(s.position_m), s.priority, s.comment] for s in sites}
-    got = {}
+    want: dict[str, list[Any]] = {s.name: [list(s.position_m), s.priority, s.comment] for s in sites}
+    got: dict[str, list[Any]] = {}
     for name, v in b["sites"].items():
         v = _plain(v)
         got[str(name)] = [[_metres(p) for p in v["position_m"]], v.get("priority", 1), v.get("comment", "")]
@@ -410,7 +415,7 @@ def _verify(before: str, after: str, sites: list[SiteEdit], report: dict[str, li
             want[n][1:] != got[n][1:] or max(abs(a - b) for a, b in zip(want[n][0], got[n][0])) > tol for n in want):
         raise UserError(f"{display}: the edited file would not hold the requested sites; nothing written")
     lay = _layout(before, display)
-    removed = set()
+    removed: set[int] = set()
     for name in report["removed"]:
         if name in lay.spans:
             first, stop = lay.spans[name]

@@ -358,4 +358,4 @@ init();
 </script>
 </body>
 </html>
-"""
+"""  # noqa: E501 - served byte for byte; wrapping would change the page

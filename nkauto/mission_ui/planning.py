@@ -48,7 +48,8 @@ def plan_ring(planner: LegPlanner, mission: Mission, sites: list[Any],
     ring = [TourSite(s.name, float(s.position_m[0]), float(s.position_m[1]), int(s.priority), s.comment)
             for s in sites]
     budget = float(world.tether_budget_m)
-    tour = planner.plan_tour(ring, start, tuple(world.lander.position_m), budget, pors=pors)
+    lx, ly = world.lander.position_m
+    tour = planner.plan_tour(ring, start, (lx, ly), budget, pors=pors)
     legs = []
     for lg in tour.legs:
         plan = lg.plan

@@ -25,12 +25,15 @@ import math
 import threading
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 from urllib.parse import parse_qs, urlsplit
 
 from nkauto.errors import UserError
 from nkauto.mission_ui import editor
 from nkauto.mission_ui.page import PAGE_HTML
+
+if TYPE_CHECKING:
+    from nkauto.contract.roles import LegPlanner
 
 MAX_BODY = 1 << 20
 REFERENCES_NOTE = ("the mission format has no 'references:' field; the points of reference shown are the "
@@ -73,7 +76,7 @@ class Session:
         editor.read_sites(self.path)  # the sites must be editable (not an alias, no merge key)
         self.plan_enabled = plan_enabled
         self._lock = threading.Lock()
-        self._planner = None
+        self._planner: LegPlanner | None = None
         self._texture = None
         self._png: dict[tuple[bool, bool], bytes] = {}
 
@@ -299,4 +302,4 @@ def make_server(session: Session, port: int = 0, host: str = "127.0.0.1") -> Thr
 
 def url_of(httpd: ThreadingHTTPServer) -> str:
     host, port = httpd.server_address[:2]
-    return f"http://{host}:{port}/"
+    return f"http://{cast(str, host)}:{port}/"  # an AF_INET address
