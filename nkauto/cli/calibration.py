@@ -30,7 +30,8 @@ def describe(rig, ptu, ptu_result=None) -> list[str]:
     R, t = relative_pose(rig)
     rv = np.degrees(rotvec(R))
     lines = [f"baseline {np.linalg.norm(t):.4f} m (fixed to the nominal length)",
-             f"right from left: rotation {np.linalg.norm(rv):.4f} deg about [{rv[0]:+.4f}, {rv[1]:+.4f}, {rv[2]:+.4f}] deg "
+             f"right from left: rotation {np.linalg.norm(rv):.4f} deg "
+             f"about [{rv[0]:+.4f}, {rv[1]:+.4f}, {rv[2]:+.4f}] deg "
              f"(rotation vector), t = [{t[0]:+.5f}, {t[1]:+.5f}, {t[2]:+.5f}] m"]
     for w, c in rig.cameras.items():
         r, p, y = np.degrees(R_to_rpy(c.R.T))
@@ -64,7 +65,8 @@ def cmd_calibrate(args: Any) -> int:
     res = cal.ptu_result
     for line in describe(cal.rig, cal.ptu, res):
         print(line)
-    print(f"{'iteration':>9} {'axis change (deg)':>18}" + ("  tilt err  pan err (deg, vs truth.yaml)" if truth_axes else ""))
+    print(f"{'iteration':>9} {'axis change (deg)':>18}"
+          + ("  tilt err  pan err (deg, vs truth.yaml)" if truth_axes else ""))
     for h in res.history:
         ch = "-" if "change_deg" not in h else f"{h['change_deg']:.5f}"
         extra = f"  {h['tilt_error_deg']:8.4f} {h['pan_error_deg']:8.4f}" if truth_axes else ""
@@ -123,7 +125,8 @@ def cmd_bench_calibration(args: Any) -> int:
 
 
 def add_commands(commands: Commands) -> None:
-    p = commands.add("calibrate", "calibrate the Imaging Head (cameras, pan and tilt axes) from a panorama", cmd_calibrate)
+    p = commands.add("calibrate", "calibrate the Imaging Head (cameras, pan and tilt axes) from a panorama",
+                     cmd_calibrate)
     p.add_argument("panorama", metavar="PANORAMA_DIR", help="panorama directory (see docs/calibration.md)")
     p.add_argument("-o", "--output", metavar="FILE.yaml", help="where to write the calibration "
                    "(default PANORAMA_DIR/calibration.yaml)")
@@ -144,7 +147,7 @@ def add_commands(commands: Commands) -> None:
     a.add_argument("--no-truth", action="store_true", help="leave out truth.yaml")
 
     b = commands.add_bench("calibration", "terrain-only calibration: combined segments vs one pair "
-                                    "(findEssentialMat), planar terrain, pan/tilt axes per iteration", cmd_bench_calibration)
+                           "(findEssentialMat), planar terrain, pan/tilt axes per iteration", cmd_bench_calibration)
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--noise", type=float, default=0.5, help="feature position noise (px, 1 sigma)")
     b.add_argument("--segments", type=int, default=8, help="segments per ring (15 deg apart)")

@@ -45,7 +45,8 @@ def _port(text: str) -> int:
 
 def add_commands(commands: Commands) -> None:
     """Add ``nkauto mission-ui``."""
-    p = commands.add("mission-ui", "serve the Mission Interface (pick sites on the ROG map) on 127.0.0.1", cmd_mission_ui)
+    p = commands.add("mission-ui", "serve the Mission Interface (pick sites on the ROG map) on 127.0.0.1",
+                     cmd_mission_ui)
     p.add_argument("mission", help="the mission file whose sites: to edit")
     p.add_argument("--port", type=_port, default=8765, help="port on 127.0.0.1 (0 = any free port; default 8765)")
     p.add_argument("--no-plan", action="store_true", help="turn the Plan button off (no ground planning)")

@@ -47,7 +47,7 @@ def _replace_subdirs(out) -> None:
 def add_commands(commands: Commands) -> None:
     """Add ``nkauto sol-ops``."""
     p = commands.add("sol-ops", "one sol end to end over the space link: panorama down, ground "
-                                              "planning and qualification, uplink, autonomous execution, telemetry", cmd_sol_ops)
+                                "planning and qualification, uplink, autonomous execution, telemetry", cmd_sol_ops)
     p.add_argument("mission", help="a mission with an operations: section (e.g. missions/sol_ops.yaml)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the mission's)")
     p.add_argument("--report", metavar="DIR", help="write summary.json, timeline.png, ground/ and run/ here")

@@ -31,7 +31,8 @@ def parse_options(items: list[str] | None) -> dict[str, Any]:
         try:
             nums = [float(v) for v in value.split(",")]
         except ValueError:
-            raise UserError(f"--option {key}: expected a number or numbers separated by commas, got {value!r}") from None
+            raise UserError(f"--option {key}: expected a number or numbers separated by commas, "
+                            f"got {value!r}") from None
         if not all(math.isfinite(v) for v in nums):
             raise UserError(f"--option {key}: numbers must be finite, got {value!r}")
         nums = [int(v) if v == int(v) and "." not in value else v for v in nums]

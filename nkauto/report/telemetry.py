@@ -299,7 +299,7 @@ def read_ticks(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
         conn.close()
     columns = list(zip(*rows)) if rows else [()] * len(_NAMES)
     out: dict[str, np.ndarray] = {}
-    for (name, kind), values in zip(TICK_COLUMNS, columns):
+    for (name, _kind), values in zip(TICK_COLUMNS, columns):
         if name in _TEXT:
             arr = np.empty(len(values), dtype=object)
             arr[:] = values

@@ -97,8 +97,8 @@ class IscSupervisor:
                 evidence[kind] = None
         changed = self.tracker.update(ctx.t_s, evidence)
         for h in changed:
-            ctx.record("hypothesis", f"{h.kind} ({h.category}) {'dropped' if h.dropped else 'verified' if h.verified else 'new'}"
-                       f" severity {h.severity:.2f}")
+            state = "dropped" if h.dropped else "verified" if h.verified else "new"
+            ctx.record("hypothesis", f"{h.kind} ({h.category}) {state} severity {h.severity:.2f}")
         for h in self.tracker.hypotheses.values():
             if h.kind in self.alarms_raised and (h.dropped or h.misses > 0):
                 self.alarms_raised.discard(h.kind)  # the evidence went away: re-arm
