@@ -43,7 +43,8 @@ class SeqData:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def _ph_field(default: float) -> spec.Num:
+def _ph_field(default: Any) -> spec.Num:
+    """A photometry field: a number, defaulting to the dataclass's (every field is a float)."""
     return spec.Num(default=default)
 
 

@@ -574,7 +574,7 @@ def _operations(o: LMap | None) -> OperationsModel | None:
             raise MissionError(f"operations.link.blackouts: end_s ({b['end_s']:g} s) must be after start_s "
                                f"({b['start_s']:g} s)", mark)
         blackouts.append((b["start_s"], b["end_s"]))
-    contacts = None
+    contacts: list[tuple[float, float]] | None = None
     if link["contacts"] is not None:
         contacts = []
         for mark, c in _items(link["contacts"]):

@@ -133,9 +133,11 @@ def load_dem(path: str | Path) -> DEM:
         if dem.keepout.shape != dem.heights.shape:
             raise UserError(f"{path}: keepout shape {dem.keepout.shape} differs from heights {dem.heights.shape}")
     if d["imaging_head"] is not None:
-        dem.imaging_head = tuple(float(v) for v in d["imaging_head"])
+        hx, hy, hh = (float(v) for v in d["imaging_head"])
+        dem.imaging_head = (hx, hy, hh)
     if d["tether"] is not None:
-        dem.tether_anchor = tuple(d["tether"]["anchor"])
+        ax, ay = d["tether"]["anchor"]
+        dem.tether_anchor = (float(ax), float(ay))
         dem.tether_budget_m = float(d["tether"]["budget_m"])
     return _check_dem(dem, str(path))
 
@@ -242,7 +244,8 @@ def dem_from_world(world: WorldModel, resolution: float | None = None) -> DEM:
     jj, ii = np.ogrid[0:ny, 0:nx]
     dem.keepout = np.hypot(dem.origin[0] + ii * res - lx, dem.origin[1] + jj * res - ly) <= world.lander.radius_m
     dem.imaging_head = (float(lx), float(ly), float(world.imaging_head_height_m))
-    dem.tether_anchor = tuple(map(float, world.lander.tether_anchor_m))
+    ax, ay = world.lander.tether_anchor_m
+    dem.tether_anchor = (float(ax), float(ay))
     dem.tether_budget_m = float(world.tether_budget_m)
     return dem
 
@@ -265,7 +268,7 @@ def _rectangles(mask: np.ndarray) -> list[tuple[int, int, int, int]]:
                 rects.append(r)
             now[(a, b)] = r
         open_runs = now
-    return [tuple(r) for r in rects]
+    return [(r[0], r[1], r[2], r[3]) for r in rects]
 
 
 def world_model_from_dem(dem: DEM, rover=None, block_m: float = 0.1) -> WorldModel:
@@ -314,7 +317,7 @@ def world_model_from_dem(dem: DEM, rover=None, block_m: float = 0.1) -> WorldMod
         cx, cy, radius = x0 - 5.0, y0 - 5.0, 0.1  # no lander on this terrain: one far off the grid
     head = dem.imaging_head or (cx, cy, 1.5)
     anchor = dem.tether_anchor or (cx + radius, cy)
-    lander = LanderModel((cx, cy), max(radius, 0.05), tuple(anchor))
+    lander = LanderModel((cx, cy), max(radius, 0.05), (float(anchor[0]), float(anchor[1])))
     rover = rover or RoverModel(start_position_m=(0.0, 0.0), start_heading_rad=0.0)
     return WorldModel(terrain=terrain, default_soil=default, soils=soils, rocks=[], lander=lander,
                       imaging_head_height_m=float(head[2]), rover=rover,
