@@ -44,6 +44,7 @@ def _lint(tree: Path, *contracts: str) -> subprocess.CompletedProcess[str]:
                           text=True, timeout=300)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not LINT.exists(), reason="import-linter is not installed in this environment")
 def test_import_linter_catches_a_wrong_import_of_each_kind(tmp_path):
     tree = _copy_tree(tmp_path / "tree")

@@ -131,6 +131,7 @@ def test_planar_points_are_degenerate_alone_but_not_pooled(head):
 
 
 # -- relative calibration on rendered panoramas ---------------------------------------------------
+@pytest.mark.slow
 def test_combined_segments_recover_the_disturbed_rotation(calibrated, head):
     rt, _, rn = head
     Rt, tt = relative_pose(rt)
@@ -142,6 +143,7 @@ def test_combined_segments_recover_the_disturbed_rotation(calibrated, head):
     assert calibrated.relative.n_inliers > 0.9 * calibrated.relative.n_matches > 1500
 
 
+@pytest.mark.slow
 def test_planar_terrain_one_pair_degenerate_combined_works(head):
     rt, _, rn = head
     pano = _pano("planar", head)
@@ -223,6 +225,7 @@ def test_ptu_axes_from_images_converge(calibrated, head):
     assert h[2]["pan_error_deg"] < 0.7 * nominal_p, (h, nominal_p)
 
 
+@pytest.mark.slow
 def test_cli_calibrate_writes_a_readable_calibration(relief, head, tmp_path, capsys):
     rt, pt, rn = head
     d = save_panorama(relief, tmp_path / "pano")

@@ -13,6 +13,8 @@ import pytest
 from nkauto.campaign import plan_runs
 from nkauto.cli import main
 
+pytestmark = pytest.mark.slow  # whole dry runs: pytest -m 'not slow' leaves them out
+
 ROOT = Path(__file__).resolve().parent.parent
 MISSION = str(ROOT / "tests" / "data" / "semantic_base.yaml")
 FAULTS = str(ROOT / "tests" / "data" / "campaign_faults.yaml")

@@ -72,6 +72,7 @@ def test_validate_loader_errors_are_one_located_line(capsys, monkeypatch, path):
     assert re.match(r"^tests/broken/[\w/]+\.yaml:\d+:\d+: \S", err), err
 
 
+@pytest.mark.slow
 def test_validate_in_a_fresh_process_prints_no_traceback():
     for rel in ("tests/broken/billion_laughs.yaml", "tests/broken_semantic/semantic_leaf_level.yaml",
                 "missions/nope.yaml"):
@@ -129,6 +130,7 @@ def test_schema_is_json_schema_of_the_mission_format(capsys):
     assert {"world", "plan", "routines", "plugins"} <= set(schema["properties"])
 
 
+@pytest.mark.slow
 def test_dry_run_demo_writes_a_complete_report(capsys, tmp_path):
     report = tmp_path / "demo"
     code, out, err = run(capsys, "dry-run", str(MISSIONS / "demo.yaml"), "--seed", "7", "--report", str(report))
@@ -153,6 +155,7 @@ def test_dry_run_demo_writes_a_complete_report(capsys, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")], "temporary files left behind"
 
 
+@pytest.mark.slow
 def test_dry_run_that_fails_midway_leaves_no_report(capsys, tmp_path, monkeypatch):
     import nkauto.run.outputs
 

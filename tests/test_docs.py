@@ -5,6 +5,8 @@ import re
 import shutil
 from pathlib import Path
 
+import pytest
+
 from nkauto.host.host import create_host
 from nkauto.mission import load_mission
 from nkauto.run.dry_run import DryRun
@@ -38,6 +40,7 @@ def test_testing_guide_fault_file_is_valid(tmp_path):
     assert [f[0].kind for f in prepared.faults] == ["degraded_track", "localisation_dropout"]
 
 
+@pytest.mark.slow
 def test_the_plugin_guides_example_plugin_works_as_written(tmp_path, capsys):
     """docs/plugins.md's example, executed as a module and loaded as a plugin: its leaf, planner
     (with its option), fault type and command all do what the guide says."""

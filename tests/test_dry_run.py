@@ -4,6 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 DEMO = ROOT / "missions" / "demo.yaml"
@@ -13,6 +14,7 @@ def _without_wall(summary):
     return {k: v for k, v in summary.items() if k not in ("wall_s", "realtime_factor")}
 
 
+@pytest.mark.slow
 def test_same_seed_same_run_other_seed_other_noise(nk_mission, nk_run):
     a = nk_run(nk_mission(DEMO), seed=11)
     b = nk_run(nk_mission(DEMO), seed=11)

@@ -118,6 +118,7 @@ def test_trajectory_control_holds_the_track_against_a_degraded_track(fault_missi
     assert max(cross) > 0.005, "the fault had no visible effect"
 
 
+@pytest.mark.slow
 def test_off_track_margin_breach_stops_the_rover(fault_mission, nk_fault, nk_run):
     # a low-traction patch on a 20 deg side slope: the rover slides downhill (-y) off its track
     fault = nk_fault("slip_patch", center_m=[0.3, 0.0], radius_m=0.45, severity=1.0)

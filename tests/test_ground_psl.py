@@ -70,6 +70,7 @@ def test_validation_rejects_loose_soil_and_tall_rock():
     assert "tether" in simulate_segment(short, (1.0, 0.0, 0.0), (3.0, 0.0), tether_used_m=1.0).reason
 
 
+@pytest.mark.slow
 def test_failed_segment_is_replanned_around():
     # the map does not know the mud (no soil layer) but the simulation does: validation must
     # reject the straight segment and the re-plan must go round

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow  # whole dry runs: pytest -m 'not slow' leaves them out
+
 ROOT = Path(__file__).resolve().parents[1]
 STANDARD = (ROOT / "missions" / "lib" / "standard.yaml").read_text()
 

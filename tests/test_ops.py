@@ -19,6 +19,8 @@ from nkauto.mission import load_mission
 from nkauto.run.outputs import ReportDir
 from nkauto.run.prepare import prepare
 
+pytestmark = pytest.mark.slow  # whole dry runs: pytest -m 'not slow' leaves them out
+
 ROOT = Path(__file__).resolve().parents[1]
 DELAY_S = 300.0
 GAP = (6500.0, 7100.0)  # no contact: the execution goes on, the radios hold

@@ -61,6 +61,7 @@ def test_builtin_plugins_are_discovered_through_entry_points():
     assert not host.load_errors
 
 
+@pytest.mark.slow
 def test_a_third_party_plugin_adds_a_leaf_and_swaps_the_planner(nk_mission, nk_run):
     host = create_host([("my_rover_plugin", third_party_plugin())])
     mission = nk_mission(DEMO)
@@ -231,6 +232,7 @@ def test_a_plugin_adds_a_subcommand_and_cannot_take_a_builtin_name(capsys):
     assert parser.parse_args(["validate", "m.yaml"]).func.__module__ == "nkauto.cli.mission"  # not replaced
 
 
+@pytest.mark.slow
 def test_a_third_party_fault_type_changes_what_the_localiser_returns(nk_mission):
     """A fault type written only against nkauto.api (no core edit): while active it shifts every
     fix 2 cm north, and the dry run's estimates show exactly that shift."""

@@ -128,6 +128,7 @@ PUSH = """\
 """
 
 
+@pytest.mark.slow
 def test_insurmountable_obstacle_passes_only_as_a_safe_failure(mission_dir, nk_host):
     (mission_dir / "lib.yaml").write_text(LIB + PUSH)
     mission = load_mission(mission_dir / "qtest.yaml")

@@ -156,6 +156,7 @@ def test_cli_builds_dem_mesh_and_rog(scene, tmp_path, capsys):
     assert (tmp_path / "out" / "t.ply").is_file() and (tmp_path / "out" / "rog.yaml").is_file()
 
 
+@pytest.mark.slow
 def test_two_views_are_fused_and_a_line_can_span_both():
     """Two rings of one segment: the fused DEM has (about) every cell either view gives alone,
     plus cells near the ring boundary whose vertical line is only whole across the two views."""

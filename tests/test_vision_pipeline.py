@@ -66,6 +66,7 @@ def test_each_injected_image_fault_is_flagged(parts, fault):
         assert not loc.ok and loc.status.startswith("flagged"), (fault, loc.status)
 
 
+@pytest.mark.slow
 def test_stacked_sequences_give_a_fix_where_one_sequence_cannot(parts):
     """Off-line maximum precision: at 5 m the nominal camera's marker SNR is about 2 (no fix);
     averaging 8 sequences of the standing rover raises it by sqrt(8)."""

@@ -85,6 +85,7 @@ def test_implausible_marker_layout_is_rejected():
     assert not res.ok and res.status.startswith("implausible")
 
 
+@pytest.mark.slow
 def test_flip_ambiguity_is_flagged_and_the_inclinometer_removes_it():
     # a narrow-baseline rig at 7.5 m: the planar pose ambiguity of four coplanar markers
     rig0 = cm.stereo_rig(baseline_m=0.02, toe_in_deg=0.0)
