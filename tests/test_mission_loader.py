@@ -4,6 +4,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,7 @@ from nkauto.mission.format import library_json_schema
 from nkauto.yaml_source import LMap
 
 HERE = Path(__file__).parent
+ROOT = HERE.parent
 BROKEN = HERE / "broken"
 DATA = HERE / "data"
 
@@ -363,3 +365,15 @@ def test_strategy_guard_fields_are_loaded_and_checked(tmp_path):
     with pytest.raises(MissionError) as err:
         load_mission(tmp_path / "bad.yaml")
     assert "measurment" in str(err.value) and err.value.mark is not None
+
+
+def test_an_unknown_plugin_role_is_a_located_error(tmp_path):
+    text = (ROOT / "missions" / "demo.yaml").read_text().replace("  rover: pymunk_world\n",
+                                                                  "  rover: pymunk_world\n  camera: foo\n")
+    shutil.copytree(ROOT / "missions" / "lib", tmp_path / "lib")
+    shutil.copytree(ROOT / "missions" / "terrain", tmp_path / "terrain")
+    (tmp_path / "m.yaml").write_text(text)
+    with pytest.raises(MissionError) as info:
+        load_mission(tmp_path / "m.yaml")
+    line = text.splitlines().index("  camera: foo") + 1
+    assert info.value.mark.line == line and "unknown key 'camera'" in info.value.message

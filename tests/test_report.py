@@ -462,7 +462,7 @@ def test_report_import_is_light():
     # (pydot may appear: py_trees.display imports it; that is py_trees' business)
     code = ("import sys, nkauto.report; "
             "bad = [m for m in sys.modules if m == 'matplotlib' or m.startswith("
-            "('nkauto.runner', 'nkauto.world', 'nkauto_'))]; print(bad)")
+            "('nkauto.run', 'nkauto.sim', 'nkauto_'))]; print(bad)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=os.path.dirname(os.path.dirname(__file__)))
     assert out.stdout.strip() == "[]"

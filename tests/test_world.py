@@ -1,4 +1,4 @@
-"""Tests of nkauto.world: traction, slip, skid, slopes, sinkage, rocks, tether, pose, determinism."""
+"""Tests of nkauto.sim.world: traction, slip, skid, slopes, sinkage, rocks, tether, pose, determinism."""
 from __future__ import annotations
 
 import math

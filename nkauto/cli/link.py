@@ -32,9 +32,9 @@ def _link_args(p, default_loss: float) -> None:
     p.add_argument("--loss", type=float, default=default_loss, help="frame loss probability each way")
     p.add_argument("--blackout", metavar="START:END,...", help="blackout windows in sim seconds")
     p.add_argument("--nak-timer-s", type=float, default=None,
-                   help="CFDP NAK timer (default 1.1 x round trip + 60 s)")
+                   help="CFDP NAK timer (default a quarter of the round trip, at least 60 s)")
     p.add_argument("--ack-timer-s", type=float, default=None,
-                   help="CFDP positive-ACK timer (default 1.1 x round trip + 60 s)")
+                   help="CFDP positive-ACK timer (default an eighth of the round trip, at least 60 s)")
 
 
 def add_commands(commands: Commands) -> None:

@@ -256,11 +256,16 @@ _CONTROL = Obj({
                         doc="mission time limit (simulated)"),
 }, default={}, doc="controller settings")
 
+#: the plugin roles a mission chooses an implementation for (nkauto plugins lists the choices)
+PLUGIN_ROLES = {"rover": "the rover interface (required)", "localiser": "the localiser (required)",
+                "planner": "the path planner (required)", "perception": "the perception the localiser uses"}
+
 _PLUGINS = Obj({
+    **{role: Str(IDENT, pattern_doc=f"an implementation name ({_IDENT_DOC})", default=None, doc=doc)
+       for role, doc in PLUGIN_ROLES.items()},
     "options": MapOf(Raw("map"), key_pattern=IDENT, key_doc=_IDENT_DOC, default={},
                      doc="implementation name -> its options (checked by the plugin)"),
-}, extra=Str(IDENT, pattern_doc=f"an implementation name ({_IDENT_DOC})"),
-    doc="role -> implementation name (rover, localiser, planner, ...), and options")
+}, doc="role -> implementation name (rover, localiser, planner, perception), and options")
 
 _SITE = Obj({
     "position_m": Vec2("m", doc="[x, y]"),

@@ -72,7 +72,7 @@ def load_mission(path: str | Path) -> Mission:
     control = _control(m["control"])
 
     plugins_spec = m["plugins"]
-    plugins = {k: v for k, v in plugins_spec.items() if k != "options"}
+    plugins = {k: v for k, v in plugins_spec.items() if k != "options" and v is not None}
     options = dict(plugins_spec["options"])
 
     return Mission(

@@ -1,10 +1,10 @@
 """The Mission Interface's map image: the terrain with the Red-Orange-Green overlay.
 
 The base is the terrain's texture where there is one: in simulation that is the ground's
-appearance as the simulated Imaging Head cameras see it (:class:`nkauto.camera.render.SceneRenderer`
+appearance as the simulated Imaging Head cameras see it (:class:`nkauto.sim.render.SceneRenderer`
 seeded with the mission's seed, as the vision localiser builds it); otherwise a shaded relief of
 the ground planner's DEM (rocks raised as prisms). The ROG classes come from the ground planner's
-travel cost map (:mod:`nkauto.ground.tcm`) and are blended over it. North (+y) is up; the image
+travel cost map (:mod:`nkauto_planning.tcm`) and are blended over it. North (+y) is up; the image
 spans exactly the DEM's extent ``[x0, x1] x [y0, y1]`` (cell centres), so the page's world <->
 pixel transform is ``px = (x - x0) / (x1 - x0) * width``, ``py = (y1 - y) / (y1 - y0) * height``.
 """
@@ -16,7 +16,7 @@ import numpy as np
 MAX_PX = 1024  # longest side of the map image
 SUN = np.array([0.45, -0.35, 0.82]) / np.linalg.norm([0.45, -0.35, 0.82])  # as the camera renderer
 SAND = np.array([0.93, 0.82, 0.66])  # tint of the grey base (RGB)
-# ROG colours (RGB, as nkauto.ground.tcm.rog_rgb) and how strongly each is blended over the terrain
+# ROG colours (RGB, as nkauto_planning.tcm.rog_rgb) and how strongly each is blended over the terrain
 ROG_RGB = np.array([[0.30, 0.75, 0.30], [1.0, 0.62, 0.10], [0.85, 0.10, 0.10], [0.55, 0.55, 0.55]])
 ROG_ALPHA = np.array([0.16, 0.45, 0.55, 0.70])
 

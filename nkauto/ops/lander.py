@@ -6,7 +6,7 @@ The panorama is rendered in simulation through a disturbed Imaging Head
 (without the simulation's truth file). A compound task arrives as YAML (see
 :meth:`GroundStation.compound_task_yaml`); the lander checks it against its own routine library
 and sites and rejects what it cannot run (the ground gets a PUS 1,8 report with the reason).
-Execution is the ordinary dry run (:class:`nkauto.runner.DryRun`) of the mission with the uplinked
+Execution is the ordinary dry run (:class:`nkauto.run.dry_run.DryRun`) of the mission with the uplinked
 plan: its tick hook moves the link's clock to the run's time (Mars time = the task's arrival +
 the run's time), sends every run event as it happens and a housekeeping report every
 ``housekeeping_s`` as PUS 3,25 telemetry, and carries the ISC's operator requests over the link

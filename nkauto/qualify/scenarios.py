@@ -139,7 +139,7 @@ def _soil_key(s: SoilPatchModel) -> list[float]:
 
 
 def load_test_terrain(path: str | Path, mission: Mission) -> TerrainModel:
-    """``--terrain``: a DEM.yaml (nkauto.ground.dem, placed as it says) or a 2-D ``.npy``
+    """``--terrain``: a DEM.yaml (nkauto.terrain.dem, placed as it says) or a 2-D ``.npy``
     heightmap (5 cm cells, centred on the mission's lander)."""
     p = Path(path)
     if not p.is_file():

@@ -1,6 +1,6 @@
 """Exact terrain ray casting for geometrically consistent images of a heightmap.
 
-:class:`~nkauto.camera.render.SceneRenderer` finds where a pixel's ray meets the terrain with three
+:class:`~nkauto.sim.render.SceneRenderer` finds where a pixel's ray meets the terrain with three
 fixed-point steps, which is plenty for marker images but leaves centimetre errors at grazing
 angles over relief: two cameras then see slightly different "virtual" surfaces, which a
 calibration at the 0.01 degree level would notice. Here the ray is marched in uniform steps

@@ -2,7 +2,7 @@
 
 :func:`make_scene`: a square terrain centred on the lander with smooth hills (slopes to ~30 deg),
 loose-sand patches and a few hundred convex rocks, as a :class:`WorldModel` (so the same scene
-drives the planner, through :func:`~nkauto.ground.dem.dem_from_world`, and the pymunk validation).
+drives the planner, through :func:`~nkauto.terrain.dem.dem_from_world`, and the pymunk validation).
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Validation of path segment candidates by simulating them in the pymunk world.
 
-Each candidate segment is driven in a fresh :class:`nkauto.world.World` built from the mission's
+Each candidate segment is driven in a fresh :class:`nkauto.sim.world.World` built from the mission's
 world model, with the rover placed at the segment's start: rotate on the spot to the segment's
 heading, then translate under a simple heading controller. The candidate fails when the rover
 tips over, gets stuck, overruns its time allowance, ends outside the tolerance or overruns the

@@ -1,7 +1,7 @@
 """Pan-tilt calibration of the Imaging Head from terrain images only (seed 3.4).
 
 Everything is expressed in the Imaging Head frame IH of seed 3.4.1 (midway between the two
-calibrated cameras, :func:`~nkauto.ground.calib_relative.rig_from_relative`). Seen from the
+calibrated cameras, :func:`~nkauto.ground.calibration.relative.rig_from_relative`). Seen from the
 cameras the tilt axis ``a_t`` is fixed and the pan axis turns with the tilt:
 ``R_world_IH(pan, tilt) = Rz(pan) M0 Rot(a_t, tilt)``, so the pan axis at commanded tilt 0 is
 ``a_p0 = M0^T z`` and at tilt ``t`` it is ``Rot(a_t, -t) a_p0``.

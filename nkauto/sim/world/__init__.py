@@ -1,4 +1,4 @@
-"""nkauto.world: the pymunk top-down world (slip, skid, sinkage, stuck, tether, 3-D pose).
+"""nkauto.sim.world: the pymunk top-down world (slip, skid, sinkage, stuck, tether, 3-D pose).
 
 Knows nothing of behaviour trees, plugins or YAML: it takes a
 :class:`~nkauto.mission.model.WorldModel` and is driven through :class:`World`.

@@ -27,7 +27,7 @@ def piloting_params(ctx: RunContext) -> PilotingParams:
 
 
 def fresh_fix(leaf) -> Fix:
-    """Take a fix now and publish it on ``/nav/fix`` (the leaf must declare that write)."""
+    """Take a fix now and publish it on ``nav/fix`` (the leaf must declare that write)."""
     fix = leaf.ctx.take_fix()
     if fix.ok:
         leaf.bb.set(FIX_KEY, fix)
@@ -49,7 +49,7 @@ def distance(ax: float, ay: float, bx: float, by: float) -> float:
 class DrivingLeaf(Leaf):
     """A leaf that moves the rover under feedback: a fresh fix every tick, the rover stopped
     while there is none (ISC event ``lost`` after ``ctx.isc.adapt.max_missed_fixes``, 5 by
-    default), and the tracks stopped when the leaf is halted. Writes ``/nav/fix``.
+    default), and the tracks stopped when the leaf is halted. Writes ``nav/fix``.
 
     It also obeys the predictor-corrector: when a hypothesis raises an alarm (e.g. the fixes
     jumped the way a PTU offset makes them), the rover stops, ISC event ``discrepancy`` is

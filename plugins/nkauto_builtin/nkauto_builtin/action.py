@@ -19,7 +19,7 @@ from nkauto_builtin._common import DrivingLeaf, distance, patient_fix, piloting_
 
 
 class Localise(Leaf):
-    """Take one localisation fix; writes ``/nav/fix``. FAILURE (ISC event ``lost``) without a pose."""
+    """Take one localisation fix; writes ``nav/fix``. FAILURE (ISC event ``lost``) without a pose."""
 
     level = "action"
     writes = (FIX_KEY,)
@@ -63,7 +63,7 @@ class RotateTo(_Rotate):
 
 
 class FaceSegmentEnd(_Rotate):
-    """Rotate towards the end waypoint of the current segment (reads ``/nav/psl``, ``/nav/segment``).
+    """Rotate towards the end waypoint of the current segment (reads ``nav/psl``, ``nav/segment``).
 
     Reorienting first, then translating, is the seed's rule (§6.4): rover motion is very
     sensitive to heading errors.
@@ -108,7 +108,7 @@ class Translate(DrivingLeaf):
 
 
 class PointPtuAtRover(Leaf):
-    """Point the PTU at the last fix (reads ``/nav/fix``), keeping the rover mid-image."""
+    """Point the PTU at the last fix (reads ``nav/fix``), keeping the rover mid-image."""
 
     level = "action"
     reads = (FIX_KEY,)

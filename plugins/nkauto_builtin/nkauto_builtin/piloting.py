@@ -6,9 +6,9 @@ from nkauto_builtin._common import DrivingLeaf, piloting_params, unconfirmed
 
 
 class TrackSegment(DrivingLeaf):
-    """Drive the current segment of ``/nav/psl`` (index ``/nav/segment``) to its tolerance zone.
+    """Drive the current segment of ``nav/psl`` (index ``nav/segment``) to its tolerance zone.
 
-    Each tick: take a fix (writes ``/nav/fix``), then apply the trajectory control law of
+    Each tick: take a fix (writes ``nav/fix``), then apply the trajectory control law of
     :func:`nkauto.api.piloting_command`. Beyond the off-track margin it stops at once and
     posts ISC event ``off_track``; no progress for ``stall_s`` while driving posts
     ``no_progress`` (stuck); both end in FAILURE so that the ISC pool takes over.

@@ -38,7 +38,7 @@ class StopRover(Leaf):
 
 class Relocalise(Leaf):
     """Off-line localisation: stand still and average ``fixes`` fixes (one per tick) into
-    ``/nav/fix``, with a covariance that shrinks with the number averaged. With ``robust``,
+    ``nav/fix``, with a covariance that shrinks with the number averaged. With ``robust``,
     the median is used and fixes far from it are discarded (gross outliers, e.g. Imaging Head
     vibration); finding such outliers, or ``gate`` (the pool runs this step because outliers
     were verified), switches on the predictor-corrector's outlier gating."""

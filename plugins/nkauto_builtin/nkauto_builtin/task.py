@@ -17,8 +17,8 @@ from nkauto_builtin._common import distance, patient_fix, unconfirmed
 
 
 class PlanPath(Leaf):
-    """Ask the planner for a PSL from the current fix to ``site``; writes ``/nav/psl``,
-    ``/nav/goal_site`` and ``/nav/fix``. FAILURE (ISC event ``no_path``) when it finds none."""
+    """Ask the planner for a PSL from the current fix to ``site``; writes ``nav/psl``,
+    ``nav/goal_site`` and ``nav/fix``. FAILURE (ISC event ``no_path``) when it finds none."""
 
     level = "task"
     writes = (PSL_KEY, GOAL_KEY, FIX_KEY)
