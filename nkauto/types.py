@@ -71,6 +71,45 @@ class IscEvent:
     detail: str = ""
 
 
+#: the active-marker flashing sequence of the seed (§6.5.1): a reference exposure with every LED
+#: off, then one exposure per LED
+FLASHING_SEQUENCE: tuple[tuple[int, ...], ...] = ((), (0,), (1,), (2,), (3,))
+
+
+@dataclass
+class CaptureRequest:
+    """What a localiser asks the Imaging Head for (:class:`nkauto.api.ImagingHead`).
+
+    Both cameras expose together. Each exposure takes ``exposure_s`` and the readout of its
+    window ``readout_s`` before the next one starts, so a sequence lasts
+    ``len(leds) * (exposure_s + readout_s)`` and the rover, if it drives, moves meanwhile.
+    ``repeats`` sequences are taken back to back (stacking: the caller stops the rover first).
+    ``windows`` are regions of interest per camera, ``(x0, y0, width, height)`` in full-frame
+    pixels (None: the full frame). The defaults are justified in docs/vision.md.
+    """
+
+    leds: tuple[tuple[int, ...], ...] = FLASHING_SEQUENCE
+    repeats: int = 1
+    windows: dict[str, tuple[int, int, int, int]] | None = None
+    exposure_s: float = 0.02
+    readout_s: float = 0.05
+
+    @property
+    def duration_s(self) -> float:
+        return self.repeats * len(self.leds) * (self.exposure_s + self.readout_s)
+
+
+@dataclass
+class CapturedSequence:
+    """The frames of a capture (both cameras, in capture order, each with its ``t_s``), when it
+    started and ended (mission clock), and the PTU angles it was taken at."""
+
+    frames: list[Any]
+    t_start_s: float
+    t_end_s: float
+    ptu_rad: tuple[float, float]
+
+
 #: traversability zones of a terrain planner's zone map (:meth:`nkauto.api.LegPlanner.zone_map`),
 #: by code: the red-orange-green map of the seed (§5) plus the cells nobody has seen
 ZONES: tuple[str, ...] = ("green", "orange", "red", "unseen")

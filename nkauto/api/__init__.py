@@ -26,34 +26,35 @@ from nkauto.contract.build import Build
 from nkauto.contract.fault import Fault, PartWrapper
 from nkauto.contract.keys import FIX_KEY, GOAL_KEY, IMAGE_KEY, PSL_KEY, SEGMENT_KEY
 from nkauto.contract.roles import (
-                                   XY,
-                                   Commands,
-                                   Factory,
-                                   FaultType,
-                                   Hypothesis,
-                                   LeafBehaviour,
-                                   LegPlanner,
-                                   Localiser,
-                                   Perception,
-                                   Planner,
-                                   Pose2D,
-                                   Registrar,
-                                   RoverInterface,
-                                   SequenceLocaliser,
-                                   SimulatesImageFaults,
-                                   TerrainModel,
-                                   TerrainPlanner,
+    XY,
+    Commands,
+    Factory,
+    FaultType,
+    Hypothesis,
+    ImagingHead,
+    LeafBehaviour,
+    LegPlanner,
+    Localiser,
+    Perception,
+    Planner,
+    Pose2D,
+    Registrar,
+    RoverInterface,
+    SequenceLocaliser,
+    SimulatesImageFaults,
+    TerrainModel,
+    TerrainPlanner,
 )
 from nkauto.contract.version import API_VERSION
 from nkauto.control.detour import detour
 from nkauto.control.trajectory import (
-                                   PilotingCommand,
-                                   PilotingParams,
-                                   piloting_command,
-                                   rotation_command,
-                                   segment_errors,
-                                   track_speeds,
-                                   wrap_angle,
+    PilotingCommand,
+    PilotingParams,
+    piloting_command,
+    rotation_command,
+    segment_errors,
+    track_speeds,
+    wrap_angle,
 )
 from nkauto.errors import MissionError, UserError
 from nkauto.files import load_npy, read_checked, write_text_atomic
@@ -64,39 +65,52 @@ from nkauto.isc.propagation import cross_track_growth
 from nkauto.levels import LEVELS
 from nkauto.mission.format import SITE, SITES
 from nkauto.mission.model import (
-                                   Mission,
-                                   RockModel,
-                                   RoverModel,
-                                   SoilPatchModel,
-                                   WorldModel,
+    Mission,
+    RockModel,
+    RoverModel,
+    SoilPatchModel,
+    WorldModel,
 )
 from nkauto.terrain.dem import (
-                                   DEM,
-                                   dem_from_world,
-                                   load_dem,
-                                   save_dem,
-                                   with_rover_start,
-                                   world_model_from_dem,
+    DEM,
+    dem_from_world,
+    load_dem,
+    save_dem,
+    with_rover_start,
+    world_model_from_dem,
 )
 from nkauto.terrain.result import TerrainResult
 from nkauto.tree.context import Leaf, PluginFault, RunContext
 from nkauto.tree.nodes import remaining_error
 from nkauto.tree.supervision import DEFAULT_MAX_MISSED, rotate_fix
-from nkauto.types import ZONES, Fix, IscEvent, PathPlan, TourLeg, TourPlan, TourSite
+from nkauto.types import (
+    FLASHING_SEQUENCE,
+    ZONES,
+    CapturedSequence,
+    CaptureRequest,
+    Fix,
+    IscEvent,
+    PathPlan,
+    TourLeg,
+    TourPlan,
+    TourSite,
+)
 
 #: marks a plugin's hook implementations (``@hookimpl def nkauto_register_leaves(registry): ...``)
 hookimpl = pluggy.HookimplMarker("nkauto")
 
 __all__ = [
     # the contract
-    "API_VERSION", "Build", "Commands", "Factory", "Fault", "FaultType", "Hypothesis", "Leaf", "LeafBehaviour",
+    "API_VERSION", "Build", "Commands", "Factory", "Fault", "FaultType", "Hypothesis", "ImagingHead", "Leaf",
+    "LeafBehaviour",
     "LegPlanner", "Localiser", "PartWrapper", "Perception", "Planner", "PluginFault", "Registrar",
     "RoverInterface", "RunContext", "SequenceLocaliser", "SimulatesImageFaults", "Status", "TerrainModel",
     "TerrainPlanner", "hookimpl",
     # blackboard keys and parameter specs
     "FIX_KEY", "GOAL_KEY", "IMAGE_KEY", "PSL_KEY", "SEGMENT_KEY", "LEVELS", "SITE", "SITES", "spec",
     # data types
-    "DEM", "Fix", "IscEvent", "Mission", "Panorama", "PathPlan", "Pose2D", "RockModel", "RoverModel",
+    "CaptureRequest", "CapturedSequence", "DEM", "FLASHING_SEQUENCE", "Fix", "IscEvent", "Mission", "Panorama",
+    "PathPlan", "Pose2D", "RockModel", "RoverModel",
     "SoilPatchModel", "TerrainResult", "TourLeg", "TourPlan", "TourSite", "View", "WorldModel", "XY", "ZONES",
     "dem_from_world", "load_dem", "save_dem", "with_rover_start", "world_model_from_dem",
     # errors and side files (read one way: located YAML checked by a spec)

@@ -7,29 +7,29 @@ Plain numpy/OpenCV: no trees, runner, CLI or plugins here; image synthesis is in
 from .body import RoverBody, default_markers
 from .frame import Frame
 from .frames import (
-                     R_to_euler_zxz,
-                     R_to_rpy,
-                     euler_zxz_to_R,
-                     is_rotation,
-                     orthonormalise,
-                     pose_to_vector,
-                     rot_x,
-                     rot_y,
-                     rot_z,
-                     rotation_angle,
-                     rpy_to_R,
-                     vector_to_pose,
+    R_to_euler_zxz,
+    R_to_rpy,
+    euler_zxz_to_R,
+    is_rotation,
+    orthonormalise,
+    pose_to_vector,
+    rot_x,
+    rot_y,
+    rot_z,
+    rotation_angle,
+    rpy_to_R,
+    vector_to_pose,
 )
 from .pinhole import Camera, distort, intrinsics
 from .ptu import PTU, R_H_S
 from .rig import (
-                     SEED_TABLE2_AREA_PX,
-                     SEED_TABLE3_MONO_M,
-                     SEED_TABLE3_STEREO_M,
-                     Photometry,
-                     StereoRig,
-                     stereo_rig,
-                     with_noise,
+    SEED_TABLE2_AREA_PX,
+    SEED_TABLE3_MONO_M,
+    SEED_TABLE3_STEREO_M,
+    Photometry,
+    StereoRig,
+    stereo_rig,
+    with_noise,
 )
 from .seqdir import SeqData, load_seqdir, read_rig, save_seqdir
 

@@ -16,3 +16,4 @@ class Frame:
     image: np.ndarray
     origin: tuple[int, int] = (0, 0)
     file: str = ""
+    t_s: float = 0.0  # mid-exposure time (simulated or mission clock), 0 when unknown

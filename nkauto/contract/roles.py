@@ -17,7 +17,7 @@ from typing import (
     runtime_checkable,
 )
 
-from ..types import Fix, PathPlan, TourPlan, TourSite
+from ..types import CapturedSequence, CaptureRequest, Fix, PathPlan, TourPlan, TourSite
 
 if TYPE_CHECKING:
     import argparse
@@ -67,6 +67,16 @@ class RoverInterface(Protocol):
     def inclinometer(self) -> tuple[float, float]: ...
     def ground_truth(self) -> Any: ...
     def status(self) -> dict[str, Any]: ...
+
+
+@runtime_checkable
+class ImagingHead(Protocol):
+    """A rover interface whose Imaging Head takes images on request: the seam through which a
+    localiser gets its pixels (the simulated head renders them, a hardware head exposes them).
+    The call takes the time the capture takes: the mission clock advances by
+    ``request.duration_s`` while the rover keeps its track command."""
+
+    def capture_sequence(self, request: CaptureRequest) -> CapturedSequence: ...
 
 
 @runtime_checkable

@@ -2,30 +2,30 @@
 from __future__ import annotations
 
 from nkauto.mission.format import (
-                     FORMAT_VERSION,
-                     LEVELS,
-                     LIBRARY_SPEC,
-                     MISSION_SPEC,
-                     PARAM_TYPES,
-                     faults_json_schema,
-                     library_json_schema,
-                     mission_json_schema,
+    FORMAT_VERSION,
+    LEVELS,
+    LIBRARY_SPEC,
+    MISSION_SPEC,
+    PARAM_TYPES,
+    faults_json_schema,
+    library_json_schema,
+    mission_json_schema,
 )
 from nkauto.mission.loader import load_faults, load_mission
 from nkauto.mission.model import (
-                     ControlModel,
-                     FaultDef,
-                     LanderModel,
-                     Mission,
-                     PlanStep,
-                     RockModel,
-                     RoutineDef,
-                     RoverModel,
-                     SiteModel,
-                     SoilPatchModel,
-                     StrategyDef,
-                     TerrainModel,
-                     WorldModel,
+    ControlModel,
+    FaultDef,
+    LanderModel,
+    Mission,
+    PlanStep,
+    RockModel,
+    RoutineDef,
+    RoverModel,
+    SiteModel,
+    SoilPatchModel,
+    StrategyDef,
+    TerrainModel,
+    WorldModel,
 )
 
 __all__ = [
