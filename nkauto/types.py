@@ -17,6 +17,10 @@ class Fix:
     """A localisation fix of the rover (OCS origin) in the world frame.
 
     ``ok`` False means no usable pose: ``status`` says why ("no markers", "dropout", ...).
+    ``t_s`` is when the images were taken (the start of the capture), not when the fix was
+    computed. ``z``, ``roll`` and ``pitch`` are the rest of the 3-D pose where the localiser
+    estimates it (NaN otherwise); ``mode`` names how it was made (``am``, ``am_stacked``,
+    ``passive``, ...), so that a change of mode shows in telemetry.
     """
 
     t_s: float
@@ -27,6 +31,10 @@ class Fix:
     status: str = "ok"
     covariance: np.ndarray | None = None  # 3x3 over (x, y, yaw)
     source: str = ""
+    z: float = float("nan")
+    roll: float = float("nan")
+    pitch: float = float("nan")
+    mode: str = ""
 
     @property
     def unconfirmed(self) -> bool:

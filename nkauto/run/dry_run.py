@@ -192,7 +192,11 @@ class DryRun:
             if t >= control.time_limit_s:
                 self._record("timeout", f"time limit {control.time_limit_s:g} s reached")
                 break
-            raw_rover.advance(period)
+            # the next tick starts a period after this one did (a capture inside the tick has
+            # already used some of it; one longer than a period delays the next tick)
+            rest = t + period - raw_rover.time_s
+            if rest > 1e-9:
+                raw_rover.advance(rest)
         self._snapshot("end")
         raw_rover.stop()
         summary = self._summary(status, time.perf_counter() - wall0, schedule.injected, safety.violations)
@@ -210,7 +214,7 @@ class DryRun:
             "x": truth.x if truth else None, "y": truth.y if truth else None,
             "yaw": truth.yaw if truth else None,
             "est_x": fix.x if fix else None, "est_y": fix.y if fix else None,
-            "est_yaw": fix.yaw if fix else None,
+            "est_yaw": fix.yaw if fix else None, "est_mode": (fix.mode or fix.source) if fix else None,
             "cmd_left": st.get("cmd_left"), "cmd_right": st.get("cmd_right"),
             "tree_status": status.value, "active_node": self.paths.get(id(tip), "") if tip else "",
             "sinkage_m": st.get("sinkage_m"), "tether_m": st.get("tether_m"),
@@ -242,6 +246,7 @@ class DryRun:
             "strategies_invoked": list(ctx.strategies_invoked),
             "isc_events": [{"t_s": round(e.t_s, 2), "kind": e.kind, "detail": e.detail} for e in ctx.isc_events],
             "plugin_errors": list(ctx.plugin_errors),
+            "localisation": {"fixes_by_mode": dict(ctx.fixes_by_mode), "handovers": list(ctx.handovers)},
             "isc_hypotheses": ctx.isc.summary(),
             "operator_requests": list(ctx.isc.requests),
             "safety_violations": violations,

@@ -69,8 +69,17 @@ def write_run_report(result: RunResult, mission: Any, out: OutputDir) -> None:
     report.write_report_html(out.path("report.html"), title=f"nkauto dry run: {mission.name}",
                              summary=result.summary, snapshots=result.snapshots, root=result.root,
                              trajectory_png=png,
-                             extra_sections=[("Events", [{"t_s": round(t, 2), "kind": k, "detail": d}
+                             extra_sections=[("Localisation", _localisation_section(result.summary)),
+                                             ("Events", [{"t_s": round(t, 2), "kind": k, "detail": d}
                                                          for t, k, d in result.events][:500])])
+
+
+def _localisation_section(summary: dict[str, Any]) -> list[dict[str, Any]]:
+    """One row per stretch of the run in one localisation mode: from when, which mode, how it began."""
+    loc = summary.get("localisation") or {}
+    counts = loc.get("fixes_by_mode", {})
+    return [{"from_t_s": h["t_s"], "mode": h["to"], "fixes in this mode (whole run)": counts.get(h["to"], 0),
+             "first fix": "ok" if h["ok"] else h["status"]} for h in loc.get("handovers", [])]
 
 
 def _json_default(value: Any) -> Any:

@@ -87,6 +87,8 @@ class RunContext:
     tick_hooks: list[Callable[[RunContext], None]] = field(default_factory=list)  # called every tick
     space_link: Any = None  # the simulated space link (nkauto sol-ops): .ask(request) -> exchange with .answer
     blackboard: RunBlackboard = field(default_factory=RunBlackboard)  # this run's own namespace
+    fixes_by_mode: dict[str, int] = field(default_factory=dict)  # localisation mode -> fixes taken in it
+    handovers: list[dict[str, Any]] = field(default_factory=list)  # changes of localisation mode
     faults: Any = None  # the run's fault schedule (what was injected, what is active)
     _isc: Any = None
 
@@ -110,8 +112,20 @@ class RunContext:
         """Ask the localiser for a fix, correct it for what ISC knows (a PTU offset) and feed it
         to the predictor-corrector, which may replace a rejected outlier by its prediction."""
         fix = self.localiser.fix(self.rover, self.t_s)
+        self._note_mode(fix)
         fix = self.isc.correct_fix(fix)
         return self.isc.observe(self, fix)
+
+    def _note_mode(self, fix: Fix) -> None:
+        """Count fixes per localisation mode and record every handover between modes."""
+        mode = fix.mode or fix.source or "?"
+        self.fixes_by_mode[mode] = self.fixes_by_mode.get(mode, 0) + 1
+        last = self.handovers[-1]["to"] if self.handovers else None
+        if mode != last:
+            self.handovers.append({"t_s": round(self.t_s, 2), "from": last, "to": mode,
+                                   "ok": bool(fix.ok), "status": fix.status})
+            if last is not None:
+                self.record("localisation", f"mode {last} -> {mode}" + ("" if fix.ok else f" ({fix.status})"))
 
     def drive(self, left_m_s: float, right_m_s: float) -> None:
         """Command the tracks through the ISC adaptations (lower speed, track-speed

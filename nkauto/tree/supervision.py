@@ -7,6 +7,7 @@ changed.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -74,11 +75,10 @@ class IscSupervisor:
             p.command(ctx.t_s, cmd[0], cmd[1])
         verdict, pose = p.observe(ctx.t_s, (fix.x, fix.y, fix.yaw) if fix.ok else None, fix.status)
         if verdict == "suspect":  # gross, not yet confirmed by the next fix: flagged
-            fix = type(fix)(fix.t_s, fix.x, fix.y, fix.yaw, ok=fix.ok, status=fix.status,
-                            covariance=fix.covariance, source=fix.source + SUSPECT_SUFFIX)
+            fix = dataclasses.replace(fix, source=fix.source + SUSPECT_SUFFIX)
         if verdict == "outlier" and pose is not None:
-            fix = type(fix)(fix.t_s, pose[0], pose[1], pose[2], covariance=fix.covariance,
-                            source=PREDICTED_SOURCE)
+            fix = dataclasses.replace(fix, x=pose[0], y=pose[1], yaw=pose[2], ok=True, status="ok",
+                                      source=PREDICTED_SOURCE)
         if p.due():
             self.classify(ctx)
         return fix
@@ -180,6 +180,5 @@ def rotate_fix(fix: Any, angle: float, centre: tuple[float, float]) -> Any:
     """The fix rotated by ``angle`` about the vertical axis through ``centre`` (yaw included)."""
     c, s = math.cos(angle), math.sin(angle)
     dx, dy = fix.x - centre[0], fix.y - centre[1]
-    return type(fix)(fix.t_s, centre[0] + c * dx - s * dy, centre[1] + s * dx + c * dy,
-                     (fix.yaw + angle + math.pi) % (2 * math.pi) - math.pi, ok=fix.ok, status=fix.status,
-                     covariance=fix.covariance, source=fix.source)
+    return dataclasses.replace(fix, x=centre[0] + c * dx - s * dy, y=centre[1] + s * dx + c * dy,
+                               yaw=(fix.yaw + angle + math.pi) % (2 * math.pi) - math.pi)
