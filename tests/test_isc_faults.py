@@ -258,6 +258,41 @@ def test_plugin_that_raises_is_restarted(isc_mission, nk_fault, nk_run):
     failed(nk_run(isc_mission(without=("restart_localiser",)), seed=1, faults=[fault]))
 
 
+# ----------------------------------------------------------------------------- attitude (seed 6.4)
+
+HILL_MISSION = MISSION.replace(
+    "terrain:\n    generate: {{size_m: [10, 8], resolution_m: 0.1, relief_m: 0.0, slope_deg: [0, {slope_deg}]}}",
+    "terrain: {{heightmap: hill.npy, resolution_m: 0.05, origin_m: [-5, -4]}}").replace(
+    "rover: {{start: {{position_m: [-1.5, 0.0], heading_deg: 0}}}}",
+    "rover: {{start: {{position_m: [-1.5, 0.0], heading_deg: 0}}, tip_limit_deg: 25}}")
+
+
+def _hill() -> np.ndarray:
+    """A 0.45 m Gaussian hill beside the straight path: its flank rolls the rover past 25 deg."""
+    res = 0.05
+    x, y = np.meshgrid(-5 + res * np.arange(201), -4 + res * np.arange(161))
+    return 0.45 * np.exp(-(x ** 2 + (y - 0.22) ** 2) / (2 * 0.3 ** 2))
+
+
+def test_a_tip_over_risk_stops_the_rover_before_the_safety_limit(nk_mission_text, nk_run):
+    """A top-heavy rover (tip limit 25 deg) on a straight path over a hill's flank: ISC watches
+    roll and pitch (the inclinometer), stops the rover at 80 % of its limit, backs it off and goes
+    round; without the strategy it tips over."""
+    def mission(without=()):
+        m = nk_mission_text(HILL_MISSION.format(slope_deg=0), files={"lib/standard.yaml": STANDARD,
+                                                                      "hill.npy": _hill()})
+        m.strategies = [st for st in m.strategies if st.name not in without]
+        return m
+
+    fixed = nk_run(mission(), seed=1)
+    recovered(fixed, "back_off_the_slope")
+    hyp = next(h for h in fixed.summary["isc_hypotheses"] if h["kind"] == "tip_risk")
+    assert 20.0 <= hyp["estimate"]["tilt_deg"] < 23.0  # stopped just past the warning (20 deg)
+    tipped = nk_run(mission(without=("back_off_the_slope",)), seed=1)
+    assert "tip_over" in [v["kind"] for v in tipped.summary["safety_violations"]]
+    assert not tipped.reached("GOAL")
+
+
 def _whole_module_ran(request) -> None:
     """Coverage is judged only on a run of every test of this module (not on a -k selection)."""
     import inspect

@@ -158,6 +158,18 @@ isc:
           - stop_rover
           - avoid_here: {radius_m: 0.8, ahead_m: 0.4}
           - back_off: {distance_m: 0.6, time_factor: 10}
+    - name: back_off_the_slope
+      doc: a tip-over risk (roll or pitch near the limit, seed 6.4) - stop before the limit, back down, go round
+      events: [discrepancy]
+      category: unpredictable
+      hypotheses: [tip_risk]
+      max_attempts: 3
+      cost: 5
+      tree:
+        sequence:
+          - stop_rover
+          - avoid_here: {radius_m: 0.7, ahead_m: 0.5}
+          - back_off: {distance_m: 0.4}
     # -- the measurement chain
     - name: precise_relocalise
       doc: off-line localisation with maximum precision - stand still, many images, robust mean

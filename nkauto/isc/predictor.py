@@ -50,6 +50,10 @@ class WindowFeatures:
     plugin_errors: int = 0
     speed_m_s: float = 0.0
     yaw_rate_err: float = 0.0  # heading-rate error implied by the factors at full speed (rad/s)
+    # attitude (the degrees of freedom the trajectory control does not act on, seed 6.4)
+    roll_rad: float = float("nan")  # the latest roll and pitch (inclinometer), NaN without any
+    pitch_rad: float = float("nan")
+    tilt_rad: float = float("nan")  # the largest of |roll| and |pitch| during the window
 
     @property
     def asymmetry(self) -> float:
@@ -99,6 +103,15 @@ class Predictor:
         self.cmd, self.t_cmd = (left, right), t
         if abs(left) + abs(right) > 1e-9:
             self._moved = True
+
+    def attitude(self, roll: float, pitch: float) -> None:
+        """The rover's roll and pitch now (inclinometer, rad)."""
+        w = self._win
+        if not (math.isfinite(roll) and math.isfinite(pitch)):
+            return
+        w.roll_rad, w.pitch_rad = roll, pitch
+        tilt = max(abs(roll), abs(pitch))
+        w.tilt_rad = tilt if not math.isfinite(w.tilt_rad) else max(w.tilt_rad, tilt)
 
     def factors(self) -> tuple[float, float]:
         return self.rls.factors()

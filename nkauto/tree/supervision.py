@@ -73,6 +73,10 @@ class IscSupervisor:
         cmd = getattr(ctx.rover, "command", None)
         if cmd is not None:
             p.command(ctx.t_s, cmd[0], cmd[1])
+        inclinometer = getattr(ctx.rover, "inclinometer", None)
+        if callable(inclinometer):  # roll and pitch are watched, not controlled (seed 6.4)
+            roll, pitch = inclinometer()
+            p.attitude(float(roll), float(pitch))
         verdict, pose = p.observe(ctx.t_s, (fix.x, fix.y, fix.yaw) if fix.ok else None, fix.status)
         if verdict == "suspect":  # gross, not yet confirmed by the next fix: flagged
             fix = dataclasses.replace(fix, source=fix.source + SUSPECT_SUFFIX)

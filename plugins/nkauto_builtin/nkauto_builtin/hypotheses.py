@@ -186,10 +186,31 @@ class PluginFaultTest(_Test):
         return Evidence(False) if w.fixes >= 3 else None
 
 
+class TipRisk(_Test):
+    """Unpredictable event: the rover tilts towards its tip-over limit (roll or pitch from the
+    inclinometer beyond ``WARN`` of the rover's tip limit). Raises an alarm at once: the driving
+    leaves stop before the rover tips, and the pool backs it off the slope."""
+
+    category = "unpredictable"
+    alarm = 1.0
+    WARN = 0.8  # share of the tip limit at which to stop
+
+    def evaluate(self, w, ctx):
+        if not math.isfinite(w.tilt_rad):
+            return None
+        warn = self.WARN * ctx.mission.world.rover.tip_limit_rad
+        severity = w.tilt_rad / warn
+        if severity >= 1.0:
+            return Evidence(True, severity, {"tilt_deg": math.degrees(w.tilt_rad),
+                                             "warn_deg": math.degrees(warn)})
+        return Evidence(False) if ctx.isc.tracker.get("tip_risk") is not None else None
+
+
 BUILTIN = {
     "track_asymmetry": TrackAsymmetry, "slip": Slip, "sinkage": Sinkage, "cab_on_rock": CabOnRock,
     "marker_loss": MarkerLoss, "illumination": Illumination, "localiser_dropout": LocaliserDropout,
     "fix_outliers": FixOutliers, "ptu_offset": PtuOffset, "plugin_fault": PluginFaultTest,
+    "tip_risk": TipRisk,
 }
 
 
