@@ -25,18 +25,41 @@ SUN = np.array([0.45, -0.35, 0.82]) / np.linalg.norm([0.45, -0.35, 0.82])
 
 @dataclass
 class ImageFaults:
-    """Faults injected into one flashing sequence."""
+    """Faults injected into one flashing sequence (:func:`render_sequence`) or one capture
+    (:func:`render_exposures`, which takes the time-varying ones, vibration and illumination,
+    per exposure from :class:`Exposure` instead)."""
 
     dead_leds: tuple[int, ...] = ()
     vibration_px: float = 0.0            # rms image shift of every frame after the reference
     illumination_gain: float = 1.0       # background gain of the frames after the first LED frame
     overexposure: float = 1.0            # LED signal multiplier (>> 1: saturation and blooming)
     occluders: list[tuple[np.ndarray, float]] = field(default_factory=list)  # extra rocks
+    led_gain: dict[int, float] = field(default_factory=dict)  # per-LED signal factor (a shadow), 1 if absent
 
     @property
     def any(self) -> bool:
         return bool(self.dead_leds or self.vibration_px or self.illumination_gain != 1.0
-                    or self.overexposure != 1.0 or self.occluders)
+                    or self.overexposure != 1.0 or self.occluders
+                    or any(g != 1.0 for g in self.led_gain.values()))
+
+    def led_factor(self, led: int) -> float:
+        """What the faults make of LED ``led``'s signal: 0 when dead, else overexposure x its gain."""
+        if led in self.dead_leds:
+            return 0.0
+        return self.overexposure * self.led_gain.get(led, 1.0)
+
+
+@dataclass
+class Exposure:
+    """One exposure of a capture, taken by both cameras together (:func:`render_exposures`):
+    the LEDs lit, the true rover at mid-exposure and that time, and what the time-varying image
+    faults make of it (background gain: illumination; image shift in pixels: head vibration)."""
+
+    leds: tuple[int, ...]
+    rover: RoverBody | None
+    t_s: float = 0.0
+    gain: float = 1.0
+    shift_px: tuple[float, float] = (0.0, 0.0)
 
 
 class SceneRenderer:
@@ -67,6 +90,9 @@ class SceneRenderer:
         self.texture = np.clip(albedo * (0.25 + 0.75 * shade), 0.05, 2.0).astype(np.float32)
         self.tres = tres
         self.rocks = [(np.asarray(p, float), float(hh)) for p, hh in rocks]
+        self._h_median = np.float32(np.median(self.heights))
+        #: per rock: (polygon as an OpenCV contour, top height, xy bounding box), for occlusion tests
+        self._rock_tests = [self._rock_test(p, hh) for p, hh in self.rocks]
 
     # -- geometry --------------------------------------------------------------------------
     def ground_height(self, x: float, y: float) -> float:
@@ -84,7 +110,7 @@ class SceneRenderer:
         down = dz < -1e-4
         inv = np.float32(-1.0) / np.minimum(dz, np.float32(-1e-4))  # 1 / -dz > 0
         ox, oy, r = np.float32(self.origin[0]), np.float32(self.origin[1]), np.float32(1.0 / self.res)
-        t = (C[2] - np.float32(np.median(self.heights))) * inv
+        t = (C[2] - self._h_median) * inv
         for _ in range(3):
             mx = (C[0] - ox + t * dx) * r
             my = (C[1] - oy + t * dy) * r
@@ -123,16 +149,24 @@ class SceneRenderer:
         hi = np.column_stack([poly, base + height])
         return np.vstack([lo, hi])
 
+    def _rock_test(self, poly: np.ndarray, height: float) -> tuple[np.ndarray, float, np.ndarray]:
+        poly = np.asarray(poly, float)
+        top = self.ground_height(*poly.mean(axis=0)) + float(height)
+        return poly.astype(np.float32).reshape(-1, 1, 2), top, np.r_[poly.min(axis=0), poly.max(axis=0)]
+
     def occluded(self, a: np.ndarray, b: np.ndarray, extra: Sequence[tuple[np.ndarray, float]] = ()) -> bool:
         """Whether the segment a-b (world) passes through a rock prism."""
         s = np.linspace(0.0, 1.0, 200)[:, None]
         pts = a + s * (b - a)
-        for poly, height in list(self.rocks) + list(extra):
-            top = self.ground_height(*poly.mean(axis=0)) + height
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        tests = self._rock_tests + [self._rock_test(p, hh) for p, hh in extra]
+        for path, top, box in tests:
+            # the segment's box misses the prism's: no point of it is inside (the exact test below agrees)
+            if lo[2] >= top or lo[0] > box[2] or hi[0] < box[0] or lo[1] > box[3] or hi[1] < box[1]:
+                continue
             near = pts[pts[:, 2] < top]
             if len(near) == 0:
                 continue
-            path = poly.astype(np.float32).reshape(-1, 1, 2)
             for q in near[:: max(1, len(near) // 60)]:
                 if cv2.pointPolygonTest(path, (float(q[0]), float(q[1])), False) >= 0:
                     return True
@@ -142,37 +176,13 @@ class SceneRenderer:
     def render_scene(self, rig: StereoRig, camera: str, R_ws: np.ndarray, P_h: np.ndarray,
                      rover: RoverBody | None, window=None, extra_rocks=(), level: float | None = None) -> np.ndarray:
         """Noise-free image (float32 DN) of the terrain, rocks and rover, LEDs off."""
-        cam = rig.cameras[camera]
-        W, H = cam.image_size
-        window = window or (0, 0, W, H)
-        level = rig.photometry.background_dn if level is None else level
-        img = self._background(cam, R_ws, P_h, window, level)
-        R_sw = R_ws.T
-        C = R_ws @ cam.centre_scs + P_h
+        return self.view(rig, camera, R_ws, P_h, window, extra_rocks, level).image(rover)
 
-        def proj(Xw):
-            Xc = cam.to_camera((Xw - P_h) @ R_sw.T)
-            return cam.project_camera(Xc), Xc[:, 2]
-
-        objects: list[tuple[float, str, Any, Any]] = []  # distance, kind, image points, prism
-        for poly, height in list(self.rocks) + list(extra_rocks):
-            P = self._prism(poly, height)
-            uv, z = proj(P)
-            if np.all(z > 0.05):
-                objects.append((float(np.linalg.norm(P.mean(axis=0) - C)), "rock", uv, P))
-        if rover is not None:
-            objects.append((float(np.linalg.norm(np.array([rover.x, rover.y, rover.z]) - C)), "rover", None, None))
-        x0, y0, w, h = window
-        for _dist, kind, uv, _P in sorted(objects, key=lambda o: -o[0]):
-            if kind == "rock":
-                if uv[:, 0].max() < x0 or uv[:, 0].min() > x0 + w or uv[:, 1].max() < y0 or uv[:, 1].min() > y0 + h:
-                    continue
-                self._fill(img, uv, 0.55 * level, window)
-                top = uv[len(uv) // 2:]
-                self._fill(img, top, 0.95 * level, window)
-            elif rover is not None:  # the one "rover" object
-                self._draw_rover(img, rover, proj, C, level, window)
-        return img
+    def view(self, rig: StereoRig, camera: str, R_ws: np.ndarray, P_h: np.ndarray, window=None,
+             extra_rocks=(), level: float | None = None) -> SceneView:
+        """What ``camera`` sees of the static scene from a head pose (terrain, rocks): draw the
+        rover into it with :meth:`SceneView.image`, as often as it moves."""
+        return SceneView(self, rig, camera, R_ws, P_h, window, extra_rocks, level)
 
     def _draw_rover(self, img, rover: RoverBody, proj, C, level, window) -> None:
         L, Wd, Ht = rover.length_m / 2, rover.width_m / 2, rover.height_m
@@ -217,6 +227,51 @@ class SceneRenderer:
             u, vv = cam.project_camera(Xc[None])[0]
             out.append((i, float(u), float(vv), rig.led_energy_dn(dist, e), rig.spot_sigma_px(dist, e)))
         return out
+
+
+class SceneView:
+    """One camera's view of the static scene for one head pose: the terrain ray-cast once and
+    the rocks projected once; :meth:`image` paints the rover in (painter's order with the
+    rocks), so a capture of a moving rover redraws only what moves."""
+
+    def __init__(self, scene: SceneRenderer, rig: StereoRig, camera: str, R_ws: np.ndarray, P_h: np.ndarray,
+                 window=None, extra_rocks=(), level: float | None = None):
+        cam = rig.cameras[camera]
+        W, H = cam.image_size
+        self.scene, self.cam = scene, cam
+        self.window = tuple(window or (0, 0, W, H))
+        self.level = rig.photometry.background_dn if level is None else level
+        self.R_ws, self.P_h = R_ws, P_h
+        self.C = R_ws @ cam.centre_scs + P_h
+        self.terrain = scene._background(cam, R_ws, P_h, self.window, self.level)
+        x0, y0, w, h = self.window
+        self.rocks: list[tuple[float, np.ndarray]] = []  # distance, image points (base then top) in view
+        for poly, height in list(scene.rocks) + list(extra_rocks):
+            P = scene._prism(poly, height)
+            uv, z = self.project(P)
+            if np.all(z > 0.05):
+                if uv[:, 0].max() < x0 or uv[:, 0].min() > x0 + w or uv[:, 1].max() < y0 or uv[:, 1].min() > y0 + h:
+                    continue
+                self.rocks.append((float(np.linalg.norm(P.mean(axis=0) - self.C)), uv))
+
+    def project(self, Xw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World points -> pixels and depth along the camera axis."""
+        Xc = self.cam.to_camera((Xw - self.P_h) @ self.R_ws)
+        return self.cam.project_camera(Xc), Xc[:, 2]
+
+    def image(self, rover: RoverBody | None) -> np.ndarray:
+        """Noise-free image (float32 DN) of the terrain, the rocks and ``rover``, LEDs off."""
+        img = self.terrain.copy()
+        objects: list[tuple[float, np.ndarray | None]] = list(self.rocks)
+        if rover is not None:
+            objects.append((float(np.linalg.norm(np.array([rover.x, rover.y, rover.z]) - self.C)), None))
+        for _dist, uv in sorted(objects, key=lambda o: -o[0]):
+            if uv is not None:
+                self.scene._fill(img, uv, 0.55 * self.level, self.window)
+                self.scene._fill(img, uv[len(uv) // 2:], 0.95 * self.level, self.window)
+            elif rover is not None:  # the one "rover" object
+                self.scene._draw_rover(img, rover, self.project, self.C, self.level, self.window)
+        return img
 
 
 def add_spot(img: np.ndarray, u: float, v: float, energy: float, sigma: float, origin=(0, 0)) -> None:
@@ -278,8 +333,9 @@ def render_sequence(scene: SceneRenderer, rig: StereoRig, R_ws: np.ndarray, P_h:
             if k >= 2 and faults.illumination_gain != 1.0:
                 img *= np.float32(faults.illumination_gain)
             for i, u, v, e, s in spots:
-                if i in on and i not in faults.dead_leds:
-                    add_spot(img, u, v, e * faults.overexposure, s, win[:2])
+                gain = faults.led_factor(i)
+                if i in on and gain > 0.0:
+                    add_spot(img, u, v, e * gain, s, win[:2])
             if k >= 1 and faults.vibration_px > 0:
                 d = rng.normal(0.0, faults.vibration_px, 2)
                 shift = np.array([[1, 0, d[0]], [0, 1, d[1]]], np.float32)
@@ -287,3 +343,80 @@ def render_sequence(scene: SceneRenderer, rig: StereoRig, R_ws: np.ndarray, P_h:
                                      flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
             frames.append(Frame(cam, tuple(on), expose(img, rng, ph.noise_dn, ph.saturation_dn), tuple(win[:2])))
     return (frames, truth) if with_truth else frames
+
+
+def clip_window(window: Sequence[int] | None, image_size: tuple[int, int]) -> tuple[int, int, int, int]:
+    """A region of interest ``(x0, y0, w, h)`` clipped to the sensor (None: the full frame)."""
+    W, H = image_size
+    if window is None:
+        return (0, 0, W, H)
+    x0, y0, w, h = (int(round(float(v))) for v in window)
+    x1, y1 = min(W, x0 + max(0, w)), min(H, y0 + max(0, h))
+    x0, y0 = min(max(0, x0), W), min(max(0, y0), H)
+    return (x0, y0, max(0, x1 - x0), max(0, y1 - y0))
+
+
+def _same_pose(a: RoverBody | None, b: RoverBody | None, tol: float = 1e-7) -> bool:
+    if a is None or b is None:
+        return a is b
+    return all(abs(p - q) <= tol for p, q in zip((a.x, a.y, a.z, a.roll, a.pitch, a.yaw),
+                                                 (b.x, b.y, b.z, b.roll, b.pitch, b.yaw), strict=True))
+
+
+def render_exposures(scene: SceneRenderer, rig: StereoRig, R_ws: np.ndarray, P_h: np.ndarray,
+                     exposures: Sequence[Exposure], rng: np.random.Generator,
+                     faults: ImageFaults | None = None, windows: dict[str, Any] | None = None,
+                     cameras: Sequence[str] = ("left", "right")) -> list[Frame]:
+    """The frames of a capture in time order: for each exposure, one frame per camera (its
+    window of the sensor, stamped with the exposure's ``t_s``), the rover drawn where it is at
+    that exposure, the LEDs of the exposure lit.
+
+    The terrain and the rocks are drawn once per camera (the head does not move during a
+    capture; its vibration is an image shift), the rover and its LED spots again only when it
+    has moved (by more than 0.1 um or 0.1 urad). ``faults`` gives the static image faults (dead
+    LEDs, overexposure, occluders, per-LED gains); each :class:`Exposure` its background gain
+    and image shift. Noise (and nothing else) is drawn from ``rng``: one draw per frame, in the
+    order of the frames.
+    """
+    faults = faults or ImageFaults()
+    ph = rig.photometry
+    views, wins = {}, {}
+    for cam in cameras:
+        win = clip_window((windows or {}).get(cam), rig.cameras[cam].image_size)
+        wins[cam] = win
+        if win[2] > 0 and win[3] > 0:
+            views[cam] = scene.view(rig, cam, R_ws, P_h, win, faults.occluders)
+    # per camera: the rover last drawn, its image, and its LED spots (led -> spot) computed so far
+    drawn: dict[str, tuple[RoverBody | None, np.ndarray, dict[int, tuple[float, float, float, float] | None]]] = {}
+    frames: list[Frame] = []
+    for ex in exposures:
+        for cam in cameras:
+            win = wins[cam]
+            if cam not in views:  # an empty window: nothing read out
+                frames.append(Frame(cam, tuple(ex.leds), np.zeros((win[3], win[2]), np.uint16), win[:2], t_s=ex.t_s))
+                continue
+            last = drawn.get(cam)
+            if last is None or not _same_pose(last[0], ex.rover):
+                last = drawn[cam] = (ex.rover, views[cam].image(ex.rover), {})
+            body, base, spots = last
+            img = base * np.float32(ex.gain) if ex.gain != 1.0 else base.copy()
+            if body is not None:
+                for i in ex.leds:
+                    gain = faults.led_factor(i)
+                    if gain <= 0.0:
+                        continue
+                    if i not in spots:
+                        found = scene.led_spots(rig, cam, R_ws, P_h, body, (i,), faults.occluders)
+                        spots[i] = found[0][1:] if found else None
+                    spot = spots[i]
+                    if spot is not None:
+                        u, v, e, sigma = spot
+                        add_spot(img, u, v, e * gain, sigma, win[:2])
+            dx, dy = ex.shift_px
+            if dx or dy:
+                shift = np.array([[1, 0, dx], [0, 1, dy]], np.float32)
+                img = cv2.warpAffine(img, shift, (img.shape[1], img.shape[0]),
+                                     flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            frames.append(Frame(cam, tuple(ex.leds), expose(img, rng, ph.noise_dn, ph.saturation_dn), win[:2],
+                                t_s=ex.t_s))
+    return frames
