@@ -3,7 +3,8 @@
 Flight parts should not need it. It is for the parts that exist only in simulation or check
 themselves against it: the simulated rover interface (``nkauto_sim``), validation of path segments
 by simulation (the ground planner), the synthetic scenes and panoramas of benchmarks, and the image
-renderer that the vision plugin draws its images with while it runs against the pymunk world.
+renderer that the simulated Imaging Head (``nkauto_sim``) draws its frames with (and benchmarks
+theirs).
 """
 from __future__ import annotations
 
@@ -18,7 +19,16 @@ from nkauto.sim.panorama import (
     perturbed_rig_and_ptu,
 )
 from nkauto.sim.raycast import cast_terrain
-from nkauto.sim.render import ImageFaults, SceneRenderer, expose, render_sequence
+from nkauto.sim.render import (
+    Exposure,
+    ImageFaults,
+    SceneRenderer,
+    add_spot,
+    clip_window,
+    expose,
+    render_exposures,
+    render_sequence,
+)
 from nkauto.sim.scene import make_scene
 from nkauto.sim.validation import SegmentCheck, simulate_segment
 from nkauto.sim.world import World
@@ -33,6 +43,7 @@ def sim_world(ctx: Any) -> World:
     return world
 
 
-__all__ = ["ImageFaults", "PANO_F_PX", "PANO_IMAGE_SIZE", "SceneRenderer", "SegmentCheck", "World",
-           "acquire_panorama", "cast_terrain", "expose", "make_scene", "panorama_terrain", "perturbed_rig_and_ptu",
-           "render_sequence", "sim_world", "simulate_segment"]
+__all__ = ["Exposure", "ImageFaults", "PANO_F_PX", "PANO_IMAGE_SIZE", "SceneRenderer", "SegmentCheck", "World",
+           "acquire_panorama", "add_spot", "cast_terrain", "clip_window", "expose", "make_scene",
+           "panorama_terrain", "perturbed_rig_and_ptu", "render_exposures", "render_sequence", "sim_world",
+           "simulate_segment"]

@@ -15,6 +15,7 @@ from nkauto.mission.loader import load_faults, load_mission
 from nkauto.mission.model import (
     ControlModel,
     FaultDef,
+    HeadPerturbation,
     LanderModel,
     Mission,
     PlanStep,
@@ -33,5 +34,5 @@ __all__ = [
     "faults_json_schema", "MISSION_SPEC", "LIBRARY_SPEC", "FORMAT_VERSION", "LEVELS",
     "PARAM_TYPES", "Mission", "WorldModel", "TerrainModel", "SoilPatchModel", "RockModel",
     "LanderModel", "RoverModel", "ControlModel", "SiteModel", "RoutineDef", "StrategyDef",
-    "FaultDef", "PlanStep",
+    "FaultDef", "PlanStep", "HeadPerturbation",
 ]

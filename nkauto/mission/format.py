@@ -17,6 +17,7 @@ from nkauto.errors import Mark
 from nkauto.levels import LEVELS
 from nkauto.mission.model import (
     ControlModel,
+    HeadPerturbation,
     LinkOpsModel,
     OperationsModel,
     PanoramaOpsModel,
@@ -151,6 +152,40 @@ def _patch(shape_key: str, shape: Spec, extra: Mapping[str, Spec], required: tup
     return Obj({shape_key: shape, **extra}, required=(shape_key, *required), doc=doc)
 
 
+_PERTURBATION = Obj({
+    "seed": Int(default=None, doc="random seed of the perturbation (default: the mission seed)"),
+    "rotation_deg": Num("deg", min=0, max=10, default=_rad(HeadPerturbation, "rotation_rad"),
+                        doc="each camera turned by this angle about a random axis"),
+    "translation_mm": Num("mm", min=0, max=100, default=_d(HeadPerturbation, "translation_m") * 1e3,
+                          doc="each camera moved by about this much"),
+    "axis_deg": Num("deg", min=0, max=10, default=_rad(HeadPerturbation, "axis_rad"),
+                    doc="PTU tilt-encoder offset and axis skew of about this size"),
+}, doc="the true head, perturbed from nominal")
+
+
+class _Perturbation(Spec):
+    """``imaging_head.perturbation``: ``none`` (the nominal head) or a mapping of
+    :data:`_PERTURBATION` (absent: perturbed with the defaults and the mission seed)."""
+
+    def __init__(self) -> None:
+        super().__init__(default=None, doc="how far the simulated Imaging Head is from nominal: 'none', or "
+                                           "seed, rotation_deg, translation_mm, axis_deg (default: perturbed "
+                                           "by 0.5 deg, 3 mm, 0.4 deg with the mission seed)")
+
+    def check(self, value: Any, mark: Mark | None = None, path: str = "") -> Any:
+        if value is None:
+            return None
+        if value == "none":
+            return "none"
+        if isinstance(value, Mapping):
+            return _PERTURBATION.check(value, mark, path)
+        self.fail(f"expected 'none' or a mapping (seed, rotation_deg, translation_mm, axis_deg); "
+                  f"got {_got(value)}", mark, path)
+
+    def json_schema(self) -> dict:
+        return self._annotate({"anyOf": [{"const": "none"}, _PERTURBATION.json_schema(), {"type": "null"}]})
+
+
 _SOIL_EXTRA = {"name": Str(default=None, doc="patch name (default soil<N>)"),
                **_soil_fields(None)}
 _SOIL = OneOf({
@@ -230,8 +265,12 @@ _WORLD = Obj({
     "rocks": ListOf(_ROCK, default=[], doc="rocks"),
     "rock_field": _ROCK_FIELD,
     "lander": _LANDER,
-    "imaging_head": Obj({"height_m": Num("m", gt=0, doc="camera height above the ground")},
-                        required=("height_m",), doc="the lander's imaging head"),
+    "imaging_head": Obj({
+        "height_m": Num("m", gt=0, doc="camera height above the ground"),
+        "perturbation": _Perturbation(),
+        "noise_dn": Num(min=0, default=None,
+                        doc="read noise of the simulated cameras, grey levels (1 sigma; default the rig's 8)"),
+    }, required=("height_m",), doc="the lander's imaging head"),
     "rover": _ROVER,
     "tether": Obj({"budget_m": Num("m", gt=0, doc="usable tether length")},
                   required=("budget_m",), doc="the tether"),

@@ -29,6 +29,7 @@ from nkauto.mission.format import (
 from nkauto.mission.model import (
     ControlModel,
     FaultDef,
+    HeadPerturbation,
     LanderModel,
     LinkOpsModel,
     Mission,
@@ -240,11 +241,24 @@ def _world(w: LMap, mission: LMap, base: Path, seed: int) -> WorldModel:
                              rover, sites, rocks)
 
     physics = w["physics"]
+    head = w["imaging_head"]
     return WorldModel(
         terrain=terrain, default_soil=default_soil, soils=soils, rocks=rocks, lander=lander,
-        imaging_head_height_m=w["imaging_head"]["height_m"], rover=rover,
+        imaging_head_height_m=head["height_m"], rover=rover,
         tether_budget_m=w["tether"]["budget_m"], dt_s=physics["dt_s"],
-        gravity_m_s2=physics["gravity_m_s2"])
+        gravity_m_s2=physics["gravity_m_s2"],
+        imaging_head_perturbation=_perturbation(head["perturbation"], seed),
+        imaging_head_noise_dn=head["noise_dn"])
+
+
+def _perturbation(p: Any, seed: int) -> HeadPerturbation | None:
+    """The true head's perturbation: ``none``, the given one, or the defaults with the mission seed."""
+    if p == "none":
+        return None
+    if p is None:
+        return HeadPerturbation(seed=seed)
+    return HeadPerturbation(seed=seed if p["seed"] is None else p["seed"], rotation_rad=p["rotation_deg"],
+                            translation_m=p["translation_mm"], axis_rad=p["axis_deg"])
 
 
 def _terrain(t: LMap, base: Path, seed: int) -> TerrainModel:

@@ -68,6 +68,19 @@ class RoverModel:
 
 
 @dataclass
+class HeadPerturbation:
+    """How far the simulated Imaging Head is from the nominal one, "after landing": each camera
+    turned by ``rotation_rad`` about a random axis and moved by ``translation_m``, the PTU's
+    tilt encoder and axis skew off by about ``axis_rad``, all drawn from ``seed`` (see
+    ``nkauto.sim.panorama.perturbed_rig_and_ptu``; the defaults are the calibration benchmark's)."""
+
+    seed: int = 0
+    rotation_rad: float = math.radians(0.5)
+    translation_m: float = 0.003
+    axis_rad: float = math.radians(0.4)
+
+
+@dataclass
 class WorldModel:
     terrain: TerrainModel
     default_soil: SoilPatchModel
@@ -79,6 +92,10 @@ class WorldModel:
     tether_budget_m: float
     dt_s: float = 0.05
     gravity_m_s2: float = 3.71
+    #: the true Imaging Head of the simulation (None: the nominal head); only the simulator reads it
+    imaging_head_perturbation: HeadPerturbation | None = field(default_factory=HeadPerturbation)
+    #: read noise of the simulated cameras, DN (None: the rig's, 8 DN)
+    imaging_head_noise_dn: float | None = None
 
 
 @dataclass

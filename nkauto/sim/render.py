@@ -297,7 +297,7 @@ def expose(img: np.ndarray, rng: np.random.Generator, noise_dn: float, saturatio
            bloom: bool = True) -> np.ndarray:
     """Blooming of overexposed pixels along columns, read noise, 12-bit quantisation (uint16)."""
     out = img
-    if bloom:
+    if bloom and out.size and float(out.max()) > saturation:
         excess = np.maximum(out - np.float32(saturation), np.float32(0.0))
         if excess.any():
             k = np.ones((15, 1), np.float32) / 7.0
@@ -386,8 +386,9 @@ def render_exposures(scene: SceneRenderer, rig: StereoRig, R_ws: np.ndarray, P_h
         wins[cam] = win
         if win[2] > 0 and win[3] > 0:
             views[cam] = scene.view(rig, cam, R_ws, P_h, win, faults.occluders)
-    # per camera: the rover last drawn, its image, and its LED spots (led -> spot) computed so far
-    drawn: dict[str, tuple[RoverBody | None, np.ndarray, dict[int, tuple[float, float, float, float] | None]]] = {}
+    # per camera: the rover last drawn, its image, and its LED spots (led -> u, v, energy, sigma)
+    drawn: dict[str, tuple[RoverBody | None, np.ndarray, dict[int, tuple[float, float, float, float]]]] = {}
+    lit = sorted({i for ex in exposures for i in ex.leds if faults.led_factor(i) > 0.0})
     frames: list[Frame] = []
     for ex in exposures:
         for cam in cameras:
@@ -397,21 +398,22 @@ def render_exposures(scene: SceneRenderer, rig: StereoRig, R_ws: np.ndarray, P_h
                 continue
             last = drawn.get(cam)
             if last is None or not _same_pose(last[0], ex.rover):
-                last = drawn[cam] = (ex.rover, views[cam].image(ex.rover), {})
-            body, base, spots = last
-            img = base * np.float32(ex.gain) if ex.gain != 1.0 else base.copy()
-            if body is not None:
-                for i in ex.leds:
-                    gain = faults.led_factor(i)
-                    if gain <= 0.0:
-                        continue
-                    if i not in spots:
-                        found = scene.led_spots(rig, cam, R_ws, P_h, body, (i,), faults.occluders)
-                        spots[i] = found[0][1:] if found else None
-                    spot = spots[i]
-                    if spot is not None:
-                        u, v, e, sigma = spot
-                        add_spot(img, u, v, e * gain, sigma, win[:2])
+                spots = {} if ex.rover is None else \
+                    {i: (u, v, e, sg) for i, u, v, e, sg in scene.led_spots(rig, cam, R_ws, P_h, ex.rover, lit,
+                                                                           faults.occluders)}
+                last = drawn[cam] = (ex.rover, views[cam].image(ex.rover), spots)
+            _body, base, spots = last
+            img: np.ndarray
+            if ex.gain != 1.0:
+                img = base * np.float32(ex.gain)
+            elif any(i in spots for i in ex.leds):
+                img = base.copy()
+            else:
+                img = base  # nothing is added to it (expose does not write its input)
+            for i in ex.leds:
+                if i in spots:
+                    u, v, e, sigma = spots[i]
+                    add_spot(img, u, v, e * faults.led_factor(i), sigma, win[:2])
             dx, dy = ex.shift_px
             if dx or dy:
                 shift = np.array([[1, 0, dx], [0, 1, dy]], np.float32)

@@ -3,8 +3,8 @@
 They act through the contract only (:class:`nkauto.api.Fault`): the localisation faults wrap the
 run's localiser (:meth:`~nkauto.api.Fault.wrap`), the link faults act on ``ctx.isc.link``, and the
 image faults give the simulated Imaging Head an image fault (a rover interface that
-:class:`~nkauto.api.SimulatesImageFaults`), which the image chain honours. The ``truth_noise``
-test double has a simple model of each (docs/isc.md).
+:class:`~nkauto.api.SimulatesImageFaults`), which it renders into every capture
+(:data:`IMAGE_FAULTS`). The ``truth_noise`` test double has a simple model of each (docs/isc.md).
 """
 from __future__ import annotations
 
@@ -133,13 +133,47 @@ def register(registry: Registrar) -> None:
     registry.add("link_delay", LinkDelay, params={"extra_s": spec.Num(unit="s", min=0, default=600.0)},
                  doc="extra one-way delay on the ground link")
     registry.add("plugin_raises", PluginRaises, params={}, doc="the localiser plugin raises while active")
-    registry.add("dead_led", ImageFault, params={"led": spec.Int(min=0, max=3, default=0)},
-                 doc="one active-marker LED is dead (the localiser sees 3 markers)")
-    registry.add("ih_vibration", ImageFault,
-                 params={"rate": spec.Num(min=0, max=1, default=0.1, doc="share of fixes blurred into gross outliers"),
-                         "size_m": spec.Num(unit="m", min=0, default=0.4, doc="size of a gross outlier")},
-                 doc="the Imaging Head vibrates: occasional gross outliers")
-    registry.add("illumination_change", ImageFault,
-                 params={"period_s": spec.Num(unit="s", min=1, default=60.0),
-                         "dark_s": spec.Num(unit="s", min=0, default=30.0, doc="no fix this long every period")},
-                 doc="changing illumination: no fix for part of the time")
+    register_image_faults(registry)
+
+
+#: the image faults: kind -> (parameters, doc). The simulated Imaging Head (``nkauto_sim``) renders
+#: each into the frames of every capture while it is active; the ``truth_noise`` test double has a
+#: simple model of each (docs/isc.md)
+LED = spec.Int(min=0, max=3, default=0, doc="the LED (marker) id, 0..3")
+IMAGE_FAULTS: dict[str, tuple[dict[str, Any], str]] = {
+    "dead_led": ({"led": LED}, "one active-marker LED is dead: it never lights (three markers left)"),
+    "ih_vibration": ({
+        "rate": spec.Num(min=0, max=1, default=0.1,
+                         doc="share of the flashing sequences the head shakes in (truth_noise: of its fixes)"),
+        "vibration_px": spec.Num(min=0, default=1.0,
+                                 doc="rms length of the random image shift (pixels) of each frame after the "
+                                     "first of a shaken sequence, the same in both cameras"),
+        "size_m": spec.Num(unit="m", min=0, default=0.4,
+                           doc="truth_noise test double only: the gross outlier a shaken fix becomes"),
+    }, "the Imaging Head vibrates: the frames of some sequences are shifted against each other"),
+    "illumination_change": ({
+        "period_s": spec.Num(unit="s", min=1, default=60.0, doc="the light changes once every period"),
+        "dark_s": spec.Num(unit="s", min=0, default=30.0,
+                           doc="for this long at the start of every period (truth_noise: no fix then)"),
+        "depth": spec.Num(min=0, max=1, default=0.1,
+                          doc="background gain step from one frame of a sequence to the next while it changes "
+                              "(frame j has gain 1 - j * depth, at least 0.05)"),
+    }, "changing illumination: the background brightness changes within a flashing sequence part of the time"),
+    "blooming": ({
+        "gain": spec.Num(min=1, default=200.0,
+                         doc="LED signal factor: the spots saturate and their charge blooms down the columns"),
+    }, "LED overexposure: saturated marker spots with blooming"),
+    "occluding_rock": ({"led": LED}, "a rock on the line of sight hides one marker from the Imaging Head "
+                                     "(placed each capture, visual only: not in the physics)"),
+    "lever_shadow": ({
+        "leds": spec.ListOf(spec.Int(min=0, max=3), min_len=1, default=[2, 3], doc="the markers in the shadow"),
+        "attenuation": spec.Num(min=0, max=1, default=0.1, doc="their spot energy is multiplied by this"),
+        "min_angle_deg": spec.Num(unit="deg", min=-90, max=90, default=10.0,
+                                  doc="the shadow falls while the cab levers are raised above this angle"),
+    }, "the raised payload-cab levers shade some markers (nothing while the levers are lowered)"),
+}
+
+
+def register_image_faults(registry: Registrar) -> None:
+    for kind, (params, doc) in IMAGE_FAULTS.items():
+        registry.add(kind, ImageFault, params=params, doc=doc)

@@ -1,4 +1,5 @@
-"""The simulated rover interface (the pymunk world) and the fault types that act on physics."""
+"""The simulated rover interface (the pymunk world and its Imaging Head) and the fault types that act on
+physics."""
 from __future__ import annotations
 
 from nkauto.api import Build, Registrar, hookimpl
@@ -9,14 +10,15 @@ NKAUTO_API = "1.0"
 
 
 def make_rover(build: Build) -> SimRover:
-    """top-down pymunk world: slip, skid, sinkage, rocks, tether"""
+    """top-down pymunk world: slip, skid, sinkage, rocks, tether; the Imaging Head renders it"""
     assert build.mission is not None, "the simulated rover is made for a mission"
-    return SimRover(build.mission.world)
+    return SimRover(build.mission.world, rng=build.rng, seed=build.mission.seed)
 
 
 @hookimpl
 def nkauto_register_rover_interfaces(registry: Registrar) -> None:
-    registry.add("pymunk_world", make_rover, doc="top-down pymunk world: slip, skid, sinkage, rocks, tether")
+    registry.add("pymunk_world", make_rover,
+                 doc="top-down pymunk world: slip, skid, sinkage, rocks, tether; the Imaging Head renders it")
 
 
 @hookimpl

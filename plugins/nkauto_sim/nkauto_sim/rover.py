@@ -3,20 +3,27 @@ from __future__ import annotations
 
 from typing import Any
 
-from nkauto.api import WorldModel
+import numpy as np
+
+from nkauto.api import CapturedSequence, CaptureRequest, WorldModel
 from nkauto.api.sim import World
+from nkauto_sim.imaging import SimImagingHead
 
 
 class SimRover:
     """Devices of the rover and lander, simulated: tracks, PTU, LEDs, cameras, cab levers.
 
     ``advance`` lets simulated time pass by stepping the physics. ``ground_truth`` exists
-    only here (a hardware adapter returns None). Image capture records what the camera
-    would see (PTU, LEDs, time). ``image_faults`` holds the image faults injected into the
-    simulated Imaging Head (:class:`nkauto.api.SimulatesImageFaults`).
+    only here (a hardware adapter returns None). The Imaging Head takes images on request
+    (:class:`nkauto.api.ImagingHead`: ``capture_sequence``), rendered from the world by
+    :class:`~nkauto_sim.imaging.SimImagingHead`; the capture takes simulated time. ``image_faults``
+    holds the image faults injected into it (:class:`nkauto.api.SimulatesImageFaults`).
+
+    ``rng`` (the factory's ``build.rng``) seeds the image noise; ``seed`` (the mission's) the
+    terrain texture. ``head_truth()`` is for benchmarks and tests only.
     """
 
-    def __init__(self, world_model: WorldModel):
+    def __init__(self, world_model: WorldModel, *, rng: np.random.Generator | None = None, seed: int = 0):
         self.world = World(world_model)
         rover = world_model.rover
         self.max_speed_m_s = rover.max_speed_m_s
@@ -28,6 +35,8 @@ class SimRover:
         self.images_taken = 0
         self.command = (0.0, 0.0)
         self.image_faults: dict[str, dict[str, Any]] = {}
+        self._head = SimImagingHead(self.world, world_model, seed,
+                                    rng if rng is not None else np.random.default_rng(seed))
 
     @property
     def time_s(self) -> float:
@@ -46,10 +55,26 @@ class SimRover:
     def set_led(self, led: int, on: bool) -> None:
         self.leds[led] = bool(on)
 
-    def capture_image(self, camera: str) -> dict[str, Any]:
+    def capture_image(self, camera: str) -> Any:
+        """One full frame of ``camera`` with the LEDs as set (``set_led``); it takes one
+        exposure and its readout (:class:`nkauto.api.CaptureRequest`'s defaults)."""
+        lit = tuple(i for i, on in enumerate(self.leds) if on)
+        seq = self._head.capture(self, CaptureRequest(leds=(lit,)), cameras=(camera,))
         self.images_taken += 1
-        return {"camera": camera, "t_s": self.time_s, "ptu_rad": self.ptu, "leds": list(self.leds),
-                "pose": self.world.pose3d()}
+        return seq.frames[0]
+
+    def capture_sequence(self, request: CaptureRequest) -> CapturedSequence:
+        """The frames of both cameras for ``request`` (:class:`nkauto.api.ImagingHead`): the
+        clock advances by ``request.duration_s`` (in whole physics steps, the remainder carried
+        to the next capture) while the tracks keep their command."""
+        seq = self._head.capture(self, request)
+        self.images_taken += len(seq.frames)
+        return seq
+
+    def head_truth(self) -> tuple[Any, Any]:
+        """The true (perturbed) rig and PTU of the simulated Imaging Head. For benchmarks and
+        tests only: flight code knows the nominal or calibrated head, never this one."""
+        return self._head.truth()
 
     def set_cab_levers(self, angle_rad: float) -> None:
         self.cab_levers_rad = angle_rad

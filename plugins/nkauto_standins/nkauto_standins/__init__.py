@@ -37,14 +37,21 @@ class TruthNoiseLocaliser:
     ``image_faults``, :class:`nkauto.api.SimulatesImageFaults`) with a deliberately simple
     model - the stand-in's, not the vision pipeline's:
 
-    - ``dead_led``: one of the four markers is dark, the three left give an ambiguous pose:
-      no fix (status "3 markers") unless the payload-cab levers are raised >= 10 deg, which tilts
-      the marker plate towards the Imaging Head so that three markers give a unique pose
-      (noise x 1.5);
+    - ``dead_led``, ``occluding_rock``: one of the four markers is dark or hidden, the three
+      left give an ambiguous pose: no fix (status "3 markers") unless the payload-cab levers are
+      raised >= 10 deg, which tilts the marker plate towards the Imaging Head so that three
+      markers give a unique pose (noise x 1.5);
+    - ``lever_shadow``: while the cab levers are raised above ``min_angle_deg``, the markers
+      ``leds`` are lost when ``attenuation`` < 0.5 (the stand-in's detection threshold): with
+      fewer than three markers left, no fix (status "2 markers");
+    - ``blooming``: no fix while it is active (status "saturated": the overexposed spots are
+      flagged);
     - ``ih_vibration``: a share ``rate`` of the fixes is blurred into a gross outlier of
       ``size_m`` in a random direction (flagged: status "blurred", still ``ok``);
     - ``illumination_change``: no fix (status "illumination") for ``dark_s`` of every
       ``period_s``, counted from the fault's start.
+
+    The simulated Imaging Head renders each of them into the pixels instead (``nkauto_sim``).
     """
 
     def __init__(self, sigma_m: float, sigma_rad: float, rng: np.random.Generator):
@@ -61,8 +68,18 @@ class TruthNoiseLocaliser:
             light = faults.get("illumination_change")
             if light is not None and (t_s - light["t_start_s"]) % light["period_s"] < light["dark_s"]:
                 return Fix(t_s, ok=False, status="illumination: markers not detected")
-            if "dead_led" in faults:
-                if getattr(rover, "cab_levers_rad", 0.0) < math.radians(10.0):
+            if "blooming" in faults:
+                return Fix(t_s, ok=False, status="saturated: LED overexposure (blooming)")
+            levers = getattr(rover, "cab_levers_rad", 0.0)
+            missing = {int(f["led"]) for kind, f in faults.items() if kind in ("dead_led", "occluding_rock")}
+            shadow = faults.get("lever_shadow")
+            if shadow is not None and levers > shadow["min_angle_deg"] and shadow["attenuation"] < 0.5:
+                missing |= {int(i) for i in shadow["leds"]}
+            seen = 4 - len(missing & {0, 1, 2, 3})
+            if seen < 3:
+                return Fix(t_s, ok=False, status=f"{seen} markers: no pose")
+            if seen == 3:
+                if levers < math.radians(10.0):
                     return Fix(t_s, ok=False, status="3 markers: ambiguous pose")
                 sigma_m *= 1.5
         x, y = truth.x + sigma_m * n[0], truth.y + sigma_m * n[1]
