@@ -23,6 +23,11 @@ def distort(xn: np.ndarray, yn: np.ndarray, dist: np.ndarray) -> tuple[np.ndarra
     return xd, yd
 
 
+#: full-frame ray tables by intrinsics (K, dist, image size); the oldest goes beyond this many
+_FULL_RAYS: dict[tuple[bytes, bytes, tuple[int, int]], np.ndarray] = {}
+_FULL_RAYS_KEPT = 4
+
+
 @dataclass
 class Camera:
     """One camera: intrinsics ``K`` (3x3), ``dist`` (5), pose in the SCS (``R``, ``t``)."""
@@ -80,9 +85,19 @@ class Camera:
         w = W - x0 if w is None else w
         h = H - y0 if h is None else h
         if "full" not in self._rays:
-            u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
-            xy = self.normalise(np.stack([u.ravel(), v.ravel()], axis=1)).reshape(H, W, 2)
-            self._rays["full"] = np.concatenate([xy, np.ones((H, W, 1))], axis=2).astype(np.float32)
+            # the rays depend on the intrinsics only: cameras that share them (a rig and the same rig
+            # perturbed in its mount) share one table
+            key = (self.K.tobytes(), self.dist.tobytes(), self.image_size)
+            table = _FULL_RAYS.get(key)
+            if table is None:
+                u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+                xy = self.normalise(np.stack([u.ravel(), v.ravel()], axis=1)).reshape(H, W, 2)
+                table = np.concatenate([xy, np.ones((H, W, 1))], axis=2).astype(np.float32)
+                table.flags.writeable = False
+                while len(_FULL_RAYS) >= _FULL_RAYS_KEPT:
+                    _FULL_RAYS.pop(next(iter(_FULL_RAYS)))
+                _FULL_RAYS[key] = table
+            self._rays["full"] = table
         full = self._rays["full"]
         if x0 >= 0 and y0 >= 0 and x0 + w <= W and y0 + h <= H:
             return full[y0:y0 + h, x0:x0 + w]
