@@ -242,6 +242,35 @@ def test_illumination_change_is_waited_out(isc_mission, nk_fault, nk_run):
     failed(nk_run(isc_mission(without=("tolerate_dropouts",)), seed=1, faults=[fault]))
 
 
+def test_occluding_rock_needs_the_cab_levers(isc_mission, nk_fault, nk_run):
+    fault = nk_fault("occluding_rock", start_s=100, led=2)
+    fixed = nk_run(isc_mission(), seed=1, faults=[fault])
+    assert "lost" in fixed.isc_kinds()  # (a) one marker hidden: three left, no unique pose
+    recovered(fixed, "reconfigure_for_visibility")
+    failed(nk_run(isc_mission(without=("reconfigure_for_visibility",)), seed=1, faults=[fault]))
+
+
+def test_lever_shadow_defeats_the_cab_lever_reconfiguration(isc_mission, nk_fault, nk_run):
+    """The shadow falls only while the cab levers are raised: alone it leaves the run unharmed;
+    with a dead LED the levers go up to make three markers do, and the shadow takes two more."""
+    shadow = nk_fault("lever_shadow", start_s=0, leds=[2, 3], attenuation=0.1, min_angle_deg=10)
+    alone = nk_run(isc_mission(), seed=1, faults=[shadow])
+    alone.assert_reached("GOAL", max_error_m=0.06)
+    assert alone.strategies() == []
+    both = nk_run(isc_mission(), seed=1, faults=[shadow, nk_fault("dead_led", start_s=100, led=1)])
+    # (a) the reconfiguration is tried and brings no fix back: the pool falls back on another strategy
+    assert both.strategies()[0] == "reconfigure_for_visibility" and len(both.strategies()) > 1
+    failed(both)
+
+
+def test_blooming_is_waited_out(isc_mission, nk_fault, nk_run):
+    fault = nk_fault("blooming", start_s=100, duration_s=90, gain=200)
+    fixed = nk_run(isc_mission(), seed=1, faults=[fault])
+    assert "lost" in fixed.isc_kinds()  # (a) saturated spots: no fix while it lasts
+    recovered(fixed, "tolerate_dropouts")
+    failed(nk_run(isc_mission(without=("tolerate_dropouts",)), seed=1, faults=[fault]))
+
+
 def test_localisation_dropout_relocalises(isc_mission, nk_fault, nk_run):
     fault = nk_fault("localisation_dropout", start_s=200, duration_s=30)
     fixed = nk_run(isc_mission(), seed=1, faults=[fault])
@@ -276,7 +305,7 @@ def test_every_fault_kind_of_the_catalogue_fired_in_a_test_here(request):
 
     _whole_module_ran(request)
     kinds = {f.kind for f in load_faults(ROOT / "missions" / "faults" / "catalogue.yaml")}
-    assert len(kinds) == 12
+    assert len(kinds) == 15
     missing = sorted(kinds - set(FIRED))
     assert not missing, f"fault kinds of the catalogue that no test here injected: {missing}"
 
