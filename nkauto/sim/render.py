@@ -386,8 +386,9 @@ def render_exposures(scene: SceneRenderer, rig: StereoRig, R_ws: np.ndarray, P_h
         wins[cam] = win
         if win[2] > 0 and win[3] > 0:
             views[cam] = scene.view(rig, cam, R_ws, P_h, win, faults.occluders)
-    # per camera: the rover last drawn, its image, and its LED spots (led -> u, v, energy, sigma)
-    drawn: dict[str, tuple[RoverBody | None, np.ndarray, dict[int, tuple[float, float, float, float]]]] = {}
+    # per camera: the rover last drawn, its image, its LED spots (led -> u, v, energy, sigma: the
+    # visible ones) and the LEDs asked for so far
+    drawn: dict[str, tuple[RoverBody | None, np.ndarray, dict[int, tuple[float, float, float, float]], set[int]]] = {}
     lit = sorted({i for ex in exposures for i in ex.leds if faults.led_factor(i) > 0.0})
     frames: list[Frame] = []
     for ex in exposures:
@@ -398,11 +399,16 @@ def render_exposures(scene: SceneRenderer, rig: StereoRig, R_ws: np.ndarray, P_h
                 continue
             last = drawn.get(cam)
             if last is None or not _same_pose(last[0], ex.rover):
-                spots = {} if ex.rover is None else \
-                    {i: (u, v, e, sg) for i, u, v, e, sg in scene.led_spots(rig, cam, R_ws, P_h, ex.rover, lit,
-                                                                           faults.occluders)}
-                last = drawn[cam] = (ex.rover, views[cam].image(ex.rover), spots)
-            _body, base, spots = last
+                last = drawn[cam] = (ex.rover, views[cam].image(ex.rover), {}, set())
+                need = [i for i in ex.leds if faults.led_factor(i) > 0.0]  # a moving rover: this exposure's
+            else:
+                need = lit  # it stands: every LED of the capture at once
+            body, base, spots, asked = last
+            need = [i for i in need if i not in asked]
+            if need and body is not None:
+                asked.update(need)
+                for i, u, v, e, sg in scene.led_spots(rig, cam, R_ws, P_h, body, need, faults.occluders):
+                    spots[i] = (u, v, e, sg)
             img: np.ndarray
             if ex.gain != 1.0:
                 img = base * np.float32(ex.gain)
