@@ -525,3 +525,16 @@ def test_a_capture_costs_milliseconds(mission, capsys):
     with capsys.disabled():
         print(f"\ncapture {capture:.1f} ms, render_sequence {sequence:.1f} ms (median of 20)")
     assert capture < 1.3 * sequence + 2.0
+
+
+def test_no_flight_code_reads_the_true_head():
+    """``head_truth`` is for benchmarks and tests: no core module and no plugin but the simulated
+    rover itself (and a plugin's benchmark) calls it."""
+    readers = []
+    for path in sorted([*(ROOT / "nkauto").rglob("*.py"), *(ROOT / "plugins").rglob("*.py")]):
+        rel = path.relative_to(ROOT)
+        if rel.parts[:2] == ("plugins", "nkauto_sim") or path.name == "bench.py" or "bench" in rel.parts:
+            continue
+        if "head_truth" in path.read_text():
+            readers.append(str(rel))
+    assert readers == []

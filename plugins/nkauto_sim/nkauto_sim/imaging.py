@@ -103,8 +103,12 @@ class SimImagingHead:
 
     # -- a capture -----------------------------------------------------------------------------
     def capture(self, rover: Any, request: CaptureRequest, cameras: tuple[str, ...] = CAMERAS) -> CapturedSequence:
-        """Take ``request`` (see :class:`nkauto.api.CaptureRequest`): the clock runs through it."""
+        """Take ``request`` (see :class:`nkauto.api.CaptureRequest`) with ``cameras``: the clock
+        runs through it."""
         _check(request)
+        for cam in cameras:
+            if cam not in CAMERAS:
+                raise ValueError(f"capture: no camera {cam!r} (left, right)")
         scene, P_h = self.scene, self.position_m
         pan, tilt = rover.ptu
         R_ws = self.ptu.R_world_scs(pan, tilt)
