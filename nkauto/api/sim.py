@@ -17,6 +17,7 @@ from nkauto.sim.panorama import (
     acquire_panorama,
     panorama_terrain,
     perturbed_rig_and_ptu,
+    true_head_of,
 )
 from nkauto.sim.raycast import cast_terrain
 from nkauto.sim.render import (
@@ -46,4 +47,4 @@ def sim_world(ctx: Any) -> World:
 __all__ = ["Exposure", "ImageFaults", "PANO_F_PX", "PANO_IMAGE_SIZE", "SceneRenderer", "SegmentCheck", "World",
            "acquire_panorama", "add_spot", "cast_terrain", "clip_window", "expose", "make_scene",
            "panorama_terrain", "perturbed_rig_and_ptu", "render_exposures", "render_sequence", "sim_world",
-           "simulate_segment"]
+           "simulate_segment", "true_head_of"]

@@ -89,10 +89,12 @@ def cmd_calibrate(args: Any) -> int:
 
 def cmd_panorama(args: Any) -> int:
     from nkauto.camera.panorama import save_panorama
+    from nkauto.camera.rig import stereo_rig
     from nkauto.sim.panorama import (
         acquire_panorama,
         panorama_terrain,
         perturbed_rig_and_ptu,
+        true_head_of,
     )
 
     target = args.output_opt or args.output
@@ -106,15 +108,27 @@ def cmd_panorama(args: Any) -> int:
     if w < 32 or h < 32 or args.segments < 1 or args.rings not in (1, 2):
         raise UserError("--size must be at least 32x32, --segments >= 1, --rings 1 or 2")
     f = args.f if args.f is not None else 1250.0 * w / 512.0
-    rt, pt, rn = perturbed_rig_and_ptu(args.seed, f_px=f, image_size=(w, h))
+    head_m = (0.0, 0.0, 1.5)
+    about = ""
+    if args.mission:
+        # the mission's own simulated head (its seeded perturbation), at the panorama's size
+        from nkauto.mission import load_mission
+
+        world = load_mission(args.mission).world
+        rt, pt = true_head_of(world.imaging_head_perturbation, f_px=f, image_size=(w, h))
+        rn = stereo_rig(f_px=f, image_size=(w, h))
+        head_m = (0.0, 0.0, world.imaging_head_height_m)
+        about = f", the Imaging Head of {args.mission}"
+    else:
+        rt, pt, rn = perturbed_rig_and_ptu(args.seed, f_px=f, image_size=(w, h))
     heights, res, origin = panorama_terrain(args.terrain, args.seed)
     pano = acquire_panorama(heights, res, origin, rings=args.rings, segments=args.segments, rig_true=rt, ptu_true=pt,
-                            rig_nominal=rn, seed=args.seed, image_size=(w, h), f_px=f)
+                            rig_nominal=rn, seed=args.seed, image_size=(w, h), f_px=f, head_position_m=head_m)
     if args.no_truth:
         pano.truth = None
     out = save_panorama(pano, target)
     print(f"wrote {out}: {len(pano.views)} stereo pairs ({args.rings} rings x {args.segments} segments), {w}x{h} px, "
-          f"f {f:.0f} px, {args.terrain} terrain" + ("" if args.no_truth else ", with truth.yaml"))
+          f"f {f:.0f} px, {args.terrain} terrain{about}" + ("" if args.no_truth else ", with truth.yaml"))
     return 0
 
 
@@ -139,6 +153,8 @@ def add_commands(commands: Commands) -> None:
     a.add_argument("output", metavar="PANORAMA_DIR", nargs="?", help="where to write it (or -o)")
     a.add_argument("-o", "--output", dest="output_opt", metavar="PANORAMA_DIR", help="same as the positional argument")
     a.add_argument("--seed", type=int, default=0, help="head disturbance, terrain, texture and noise")
+    a.add_argument("--mission", metavar="MISSION.yaml", help="image that mission's simulated Imaging Head (its "
+                   "world.imaging_head perturbation and height) instead of one disturbed with --seed")
     a.add_argument("--terrain", choices=("relief", "planar"), default="relief")
     a.add_argument("--rings", type=int, default=2)
     a.add_argument("--segments", type=int, default=6, help="segments per ring, 15 deg apart")

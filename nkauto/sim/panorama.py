@@ -18,7 +18,7 @@ from scipy.ndimage import gaussian_filter
 from nkauto.camera.panorama import Panorama, View
 from nkauto.camera.pinhole import Camera
 from nkauto.camera.ptu import PTU
-from nkauto.camera.rig import StereoRig, stereo_rig
+from nkauto.camera.rig import StereoRig, stereo_rig, with_noise
 from nkauto.errors import UserError
 from nkauto.sim.raycast import DetailTexture, render_terrain
 from nkauto.sim.render import SceneRenderer, expose
@@ -93,6 +93,27 @@ def perturbed_rig_and_ptu(seed: int = 0, rotation_deg: float = 0.5, translation_
     return rig_true, ptu_true, nominal
 
 
+def true_head_of(perturbation, noise_dn: float | None = None, f_px: float | None = None,
+                 image_size: tuple[int, int] | None = None) -> tuple[StereoRig, PTU]:
+    """The simulated Imaging Head of a mission (``WorldModel.imaging_head_perturbation`` and
+    ``imaging_head_noise_dn``), at the nominal 1024 x 1024, f = 2500 px or at another size: the
+    same perturbation at any size (the calibration benchmark's 512 x 512 panorama of a mission's
+    head calibrates that mission's head)."""
+    nominal = stereo_rig()
+    f = nominal.f_px if f_px is None else float(f_px)
+    size = nominal.image_size if image_size is None else (int(image_size[0]), int(image_size[1]))
+    if perturbation is None:
+        rig, ptu = stereo_rig(f_px=f, image_size=size), PTU()
+    else:
+        rig, ptu, _ = perturbed_rig_and_ptu(
+            perturbation.seed, rotation_deg=math.degrees(perturbation.rotation_rad),
+            translation_mm=perturbation.translation_m * 1e3, axis_deg=math.degrees(perturbation.axis_rad),
+            f_px=f, image_size=size)
+    if noise_dn is not None:
+        rig = with_noise(rig, float(noise_dn))
+    return rig, ptu
+
+
 # -- acquisition -------------------------------------------------------------------------------
 def acquire_panorama(heights: np.ndarray, resolution_m: float, origin_m: Sequence[float], *, rings: int = 2,
                      segments: int = 6, pan_start_deg: float = -37.5, pan_step_deg: float = 15.0,
@@ -139,4 +160,5 @@ def acquire_panorama(heights: np.ndarray, resolution_m: float, origin_m: Sequenc
     return Panorama(rig_nominal, PTU(), P_h, views, truth)
 
 
-__all__ = ["PANO_F_PX", "PANO_IMAGE_SIZE", "acquire_panorama", "panorama_terrain", "perturbed_rig_and_ptu"]
+__all__ = ["PANO_F_PX", "PANO_IMAGE_SIZE", "acquire_panorama", "panorama_terrain", "perturbed_rig_and_ptu",
+           "true_head_of"]

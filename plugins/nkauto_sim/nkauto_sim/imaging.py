@@ -54,16 +54,7 @@ class SimImagingHead:
     def __init__(self, world: Any, model: WorldModel, seed: int, rng: np.random.Generator):
         self.world, self.model, self.seed = world, model, int(seed)
         self.noise_rng, self.fault_rng = rng.spawn(2)
-        nominal = cm.stereo_rig()
-        p = model.imaging_head_perturbation
-        if p is None:
-            rig, ptu = nominal, cm.PTU()
-        else:
-            rig, ptu, _ = nksim.perturbed_rig_and_ptu(
-                p.seed, rotation_deg=math.degrees(p.rotation_rad), translation_mm=p.translation_m * 1e3,
-                axis_deg=math.degrees(p.axis_rad), f_px=nominal.f_px, image_size=nominal.image_size)
-        if model.imaging_head_noise_dn is not None:
-            rig = cm.with_noise(rig, model.imaging_head_noise_dn)
+        rig, ptu = nksim.true_head_of(model.imaging_head_perturbation, model.imaging_head_noise_dn)
         self.rig, self.ptu = rig, ptu
         self._scene: Any = None
         self._position: np.ndarray | None = None
