@@ -10,6 +10,8 @@ import numpy as np
 #: next one's verdict gets the suffix; a rejected outlier is replaced by the prediction
 SUSPECT_SUFFIX = " (suspect)"
 PREDICTED_SOURCE = "predicted (outlier rejected)"
+#: the source of a pose carried forward from the last fix by the command (no image taken)
+DEAD_RECKONED_SOURCE = "dead reckoning"
 
 
 @dataclass
@@ -17,8 +19,8 @@ class Fix:
     """A localisation fix of the rover (OCS origin) in the world frame.
 
     ``ok`` False means no usable pose: ``status`` says why ("no markers", "dropout", ...).
-    ``t_s`` is when the images were taken (the start of the capture), not when the fix was
-    computed. ``z``, ``roll`` and ``pitch`` are the rest of the 3-D pose where the localiser
+    ``t_s`` is when the images were taken (the middle of the capture: a driving rover's mean
+    pose), not when the fix was computed. ``z``, ``roll`` and ``pitch`` are the rest of the 3-D pose where the localiser
     estimates it (NaN otherwise); ``mode`` names how it was made (``am``, ``am_stacked``,
     ``passive``, ...), so that a change of mode shows in telemetry.
     """
@@ -35,6 +37,14 @@ class Fix:
     roll: float = float("nan")
     pitch: float = float("nan")
     mode: str = ""
+    #: the localiser's advice: no new fix is worth taking for this long (s); a stacked fix,
+    #: taken with the rover standing, sets it so that the rover drives between such fixes
+    next_fix_s: float = 0.0
+
+    @property
+    def dead_reckoned(self) -> bool:
+        """A pose carried forward from the last fix (between fixes), not measured."""
+        return self.source == DEAD_RECKONED_SOURCE
 
     @property
     def unconfirmed(self) -> bool:

@@ -90,7 +90,10 @@ class SimulatesImageFaults(Protocol):
 
 @runtime_checkable
 class Localiser(Protocol):
-    """Role ``localiser``: the rover's pose from the Imaging Head, now."""
+    """Role ``localiser``: the rover's pose from the Imaging Head, now. A localiser may also keep
+    a ``notes`` list of strings (what it says of itself: the head model it uses, a calibration
+    step); the run records each new note as a "localisation" event and lists them all in the
+    summary."""
 
     def fix(self, rover: RoverInterface, t_s: float) -> Fix: ...
 

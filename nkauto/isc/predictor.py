@@ -123,12 +123,23 @@ class Predictor:
         return self._predict_from(self.pose, t)
 
     def _predict_from(self, pose: tuple[float, float, float], t: float) -> tuple[float, float, float]:
+        return self.carry(pose, t - self.t_pose, self.cmd)
+
+    def carry(self, pose: tuple[float, float, float], dt: float, cmd: tuple[float, float]
+              ) -> tuple[float, float, float]:
+        """``pose`` carried ``dt`` seconds forward under the track command ``cmd`` with the
+        current model (estimated track factors and drift): a prediction, or dead reckoning."""
         fl, fr = self.factors()
         fl, fr = min(max(fl, 0.0), 1.2), min(max(fr, 0.0), 1.2)
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
         drift = (-s * self.lateral, c * self.lateral)
-        return predict_pose(x, y, yaw, self.cmd[0], self.cmd[1], t - self.t_pose, self.b, fl, fr, drift)
+        return predict_pose(x, y, yaw, cmd[0], cmd[1], dt, self.b, fl, fr, drift)
+
+    def step_without_fix(self) -> None:
+        """A control step on dead reckoning (no fix was asked for): it counts towards the
+        window, so that windows close at the same pace, but neither as a fix nor as a missing one."""
+        self._win.steps += 1
 
     def observe(self, t: float, pose: tuple[float, float, float] | None, status: str = "ok"
                 ) -> tuple[str, tuple[float, float, float] | None]:

@@ -293,6 +293,9 @@ _CONTROL = Obj({
                                  doc="heading tolerance"),
     "time_limit_s": Num("s", gt=0, default=_d(ControlModel, "time_limit_s"),
                         doc="mission time limit (simulated)"),
+    "fix_interval_s": Num("s", min=0, default=_d(ControlModel, "fix_interval_s"),
+                          doc="the longest the rover drives on dead reckoning between two localiser fixes "
+                              "(0: a fix every tick); see docs/mission-format.md"),
 }, default={}, doc="controller settings")
 
 #: the plugin roles a mission chooses an implementation for (nkauto plugins lists the choices)

@@ -558,7 +558,8 @@ def _control(c: LMap) -> ControlModel:
     return ControlModel(
         rate_hz=c["rate_hz"], on_track_margin_m=c["on_track_margin_m"],
         off_track_margin_m=c["off_track_margin_m"], tolerance_m=c["tolerance_m"],
-        heading_tolerance_rad=c["heading_tolerance_deg"], time_limit_s=c["time_limit_s"])
+        heading_tolerance_rad=c["heading_tolerance_deg"], time_limit_s=c["time_limit_s"],
+        fix_interval_s=c["fix_interval_s"])
 
 
 def _sites(sites: LMap, world: WorldModel) -> dict[str, SiteModel]:

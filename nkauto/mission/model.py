@@ -23,6 +23,17 @@ class TerrainModel:
     resolution_m: float
     origin_m: tuple[float, float]  # world (x, y) of cell (0, 0)
 
+    def height_at(self, x: float, y: float) -> float:
+        """The terrain height at (x, y), bilinear between cell centres (clamped at the edges)."""
+        ny, nx = self.heights.shape
+        fx = min(max((x - self.origin_m[0]) / self.resolution_m, 0.0), nx - 1.0)
+        fy = min(max((y - self.origin_m[1]) / self.resolution_m, 0.0), ny - 1.0)
+        i, j = min(int(fx), nx - 2), min(int(fy), ny - 2)
+        a, b = fx - i, fy - j
+        h = self.heights
+        return float((1 - b) * ((1 - a) * h[j, i] + a * h[j, i + 1])
+                     + b * ((1 - a) * h[j + 1, i] + a * h[j + 1, i + 1]))
+
 
 @dataclass
 class SoilPatchModel:
@@ -106,6 +117,7 @@ class ControlModel:
     tolerance_m: float = 0.04
     heading_tolerance_rad: float = 0.05
     time_limit_s: float = 20000.0
+    fix_interval_s: float = 0.0  # the longest the rover drives on dead reckoning between fixes
 
 
 @dataclass

@@ -89,7 +89,9 @@ class RunContext:
     blackboard: RunBlackboard = field(default_factory=RunBlackboard)  # this run's own namespace
     fixes_by_mode: dict[str, int] = field(default_factory=dict)  # localisation mode -> fixes taken in it
     handovers: list[dict[str, Any]] = field(default_factory=list)  # changes of localisation mode
+    localisation_notes: list[str] = field(default_factory=list)  # what the localiser said of itself
     faults: Any = None  # the run's fault schedule (what was injected, what is active)
+    _next_fix: tuple[float, str | None] = (-math.inf, None)  # (when a fix is due, motion kind since)
     _isc: Any = None
 
     @property
@@ -108,13 +110,41 @@ class RunContext:
     def control(self) -> Any:
         return self.mission.control
 
-    def take_fix(self) -> Fix:
-        """Ask the localiser for a fix, correct it for what ISC knows (a PTU offset) and feed it
-        to the predictor-corrector, which may replace a rejected outlier by its prediction."""
+    def take_fix(self, allow_dead_reckoning: bool = False) -> Fix:
+        """The rover's pose now: a fix from the localiser, corrected for what ISC knows (a PTU
+        offset) and fed to the predictor-corrector (which may replace a rejected outlier by its
+        prediction). With ``allow_dead_reckoning`` (driving leaves), between fixes the last one
+        carried forward instead (:meth:`fix_due` says when a fix is due)."""
+        if allow_dead_reckoning and not self.fix_due():
+            carried = self.isc.dead_reckon(self)
+            if carried is not None:
+                return carried
         fix = self.localiser.fix(self.rover, self.t_s)
         self._note_mode(fix)
+        self._take_notes()
         fix = self.isc.correct_fix(fix)
-        return self.isc.observe(self, fix)
+        fix = self.isc.observe(self, fix)
+        trusted = fix.ok and not fix.unconfirmed
+        wait = max(float(self.control.fix_interval_s), float(getattr(fix, "next_fix_s", 0.0) or 0.0))
+        self._next_fix = (self.t_s + wait if trusted else -math.inf, None)
+        return fix
+
+    def fix_due(self) -> bool:
+        """True when the next pose must come from the localiser: every tick unless the
+        mission's ``control.fix_interval_s`` or the last fix's ``next_fix_s`` allow dead
+        reckoning; always after an untrusted or missing fix, and when the rover's motion
+        changed kind (standing, driving, turning on the spot) since the tick after the last fix
+        (the command that the pose is carried under)."""
+        due_at, kind = self._next_fix
+        now = _command_kind(self.rover)
+        if kind is None:
+            self._next_fix = (due_at, now)
+            kind = now
+        return self.t_s >= due_at - 1e-9 or now != kind
+
+    def want_fix(self) -> None:
+        """Make the next pose a localiser fix (a leaf is about to decide on it)."""
+        self._next_fix = (-math.inf, self._next_fix[1])
 
     def _note_mode(self, fix: Fix) -> None:
         """Count fixes per localisation mode and record every handover between modes."""
@@ -126,6 +156,16 @@ class RunContext:
                                    "ok": bool(fix.ok), "status": fix.status})
             if last is not None:
                 self.record("localisation", f"mode {last} -> {mode}" + ("" if fix.ok else f" ({fix.status})"))
+
+    def _take_notes(self) -> None:
+        """Record what the localiser newly says of itself (its optional ``notes`` list: the head
+        model it believes, a baseline measured from the markers) as "localisation" events."""
+        notes = getattr(self.localiser, "notes", None)
+        if not isinstance(notes, list):
+            return
+        for note in notes[len(self.localisation_notes):]:
+            self.localisation_notes.append(str(note))
+            self.record("localisation", str(note))
 
     def drive(self, left_m_s: float, right_m_s: float) -> None:
         """Command the tracks through the ISC adaptations (lower speed, track-speed
@@ -200,3 +240,14 @@ class Leaf(py_trees.behaviour.Behaviour):
             return self.bb.get(key)
         except KeyError:
             return default
+
+
+def _command_kind(rover: Any) -> str:
+    """What the tracks are told to do: stand, drive (forwards or back) or turn on the spot."""
+    left, right = getattr(rover, "command", (0.0, 0.0))
+    if abs(left) + abs(right) < 1e-9:
+        return "stand"
+    if left * right < 0:
+        return "turn"
+    return "forward" if left + right > 0 else "back"
+

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from nkauto.isc import Evidence, HypothesisTracker, Link, Predictor
-from nkauto.types import PREDICTED_SOURCE, SUSPECT_SUFFIX
+from nkauto.types import DEAD_RECKONED_SOURCE, PREDICTED_SOURCE, SUSPECT_SUFFIX, Fix
 
 #: fixes in a row without a pose before a driving leaf gives up (default patience)
 DEFAULT_MAX_MISSED = 5
@@ -49,6 +49,7 @@ class IscSupervisor:
     remedies: set[str] | None = None  # hypothesis kinds / categories the pool has a strategy for
     _plugin_errors_seen: int = 0
     _alarming: set[str] = field(default_factory=set)
+    _dr: tuple[float, tuple[float, float, float]] | None = None  # (t, pose) dead-reckoned from the last fix
 
     @classmethod
     def create(cls, mission: Any, rover: Any, tests: dict[str, Any], sigma_m: float, sigma_rad: float,
@@ -83,9 +84,30 @@ class IscSupervisor:
         if verdict == "outlier" and pose is not None:
             fix = dataclasses.replace(fix, x=pose[0], y=pose[1], yaw=pose[2], ok=True, status="ok",
                                       source=PREDICTED_SOURCE)
+        self._dr = (ctx.t_s, (fix.x, fix.y, fix.yaw)) if fix.ok else None
         if p.due():
             self.classify(ctx)
         return fix
+
+    def dead_reckon(self, ctx: Any) -> Fix | None:
+        """Between fixes: the last fix carried forward to now under the command in force since
+        the previous tick, with the predictor's model (track factors, drift); None when there
+        is nothing to carry. The step counts towards the ISC window; attitude is still watched."""
+        if self._dr is None:
+            return None
+        t0, pose = self._dr
+        cmd = getattr(ctx.rover, "command", (0.0, 0.0))
+        pose = self.predictor.carry(pose, max(0.0, ctx.t_s - t0), (float(cmd[0]), float(cmd[1])))
+        self._dr = (ctx.t_s, pose)
+        self.predictor.command(ctx.t_s, cmd[0], cmd[1])
+        inclinometer = getattr(ctx.rover, "inclinometer", None)
+        if callable(inclinometer):
+            roll, pitch = inclinometer()
+            self.predictor.attitude(float(roll), float(pitch))
+        self.predictor.step_without_fix()
+        if self.predictor.due():
+            self.classify(ctx)
+        return Fix(ctx.t_s, pose[0], pose[1], pose[2], source=DEAD_RECKONED_SOURCE, mode="dead_reckoning")
 
     def classify(self, ctx: Any) -> list[Any]:
         """Close the current window and update the hypotheses from it."""

@@ -26,9 +26,10 @@ def piloting_params(ctx: RunContext) -> PilotingParams:
                           vmax=ctx.rover.max_speed_m_s, track_separation_m=ctx.rover.track_separation_m)
 
 
-def fresh_fix(leaf) -> Fix:
-    """Take a fix now and publish it on ``nav/fix`` (the leaf must declare that write)."""
-    fix = leaf.ctx.take_fix()
+def fresh_fix(leaf, allow_dead_reckoning: bool = False) -> Fix:
+    """Take a fix now and publish it on ``nav/fix`` (the leaf must declare that write);
+    ``allow_dead_reckoning``: between fixes, the pose carried forward (driving leaves)."""
+    fix = leaf.ctx.take_fix(allow_dead_reckoning)
     if fix.ok:
         leaf.bb.set(FIX_KEY, fix)
     return fix
@@ -47,7 +48,9 @@ def distance(ax: float, ay: float, bx: float, by: float) -> float:
 
 
 class DrivingLeaf(Leaf):
-    """A leaf that moves the rover under feedback: a fresh fix every tick, the rover stopped
+    """A leaf that moves the rover under feedback: a pose every tick (a fix, or between fixes
+    the last one dead-reckoned, see ``RunContext.take_fix``; decisions that end the leaf wait
+    for a fix, :meth:`settled`), the rover stopped
     while there is none (ISC event ``lost`` after ``ctx.isc.adapt.max_missed_fixes``, 5 by
     default), and the tracks stopped when the leaf is halted. Writes ``nav/fix``.
 
@@ -65,7 +68,7 @@ class DrivingLeaf(Leaf):
 
     def fix_or_status(self, doing: str) -> tuple[Fix | None, Status]:
         """(fix, RUNNING) with a pose; (None, RUNNING) while waiting; (None, FAILURE) when lost."""
-        fix = fresh_fix(self)
+        fix = fresh_fix(self, allow_dead_reckoning=True)
         if self.obeys_alarms and self.ctx.isc.alarm is not None:
             kind = self.ctx.isc.take_alarm()
             self.ctx.stop()
@@ -81,6 +84,15 @@ class DrivingLeaf(Leaf):
             self.ctx.post_isc_event("lost", f"no usable fix for {self._missed} ticks {doing}: {why}")
             return None, Status.FAILURE
         return None, Status.RUNNING
+
+    def settled(self, fix: Fix) -> bool:
+        """May a decision that ends this leaf (arrived, off track, turned) be taken on ``fix``?
+        Not on a dead-reckoned pose: the rover stops and the next tick decides on a fix."""
+        if fix.dead_reckoned:
+            self.ctx.stop()
+            self.ctx.want_fix()
+            return False
+        return True
 
     def terminate(self, new_status: Status) -> None:
         if new_status == Status.INVALID:

@@ -49,6 +49,8 @@ class _Rotate(DrivingLeaf):
         params = piloting_params(self.ctx)
         left, right, err = rotation_command(fix.yaw, self.target_yaw(fix), params)
         if abs(err) <= params.heading_tolerance_rad:
+            if not self.settled(fix):
+                return Status.RUNNING
             self.ctx.stop()
             return Status.SUCCESS
         self.ctx.drive(left, right)
@@ -98,6 +100,8 @@ class Translate(DrivingLeaf):
         done = (fix.x - x0) * math.cos(yaw0) + (fix.y - y0) * math.sin(yaw0)
         remaining = abs(goal) - math.copysign(1.0, goal) * done
         if remaining <= self.ctx.control.tolerance_m / 2:
+            if not self.settled(fix):
+                return Status.RUNNING
             self.ctx.stop()
             return Status.SUCCESS
         rover = self.ctx.rover

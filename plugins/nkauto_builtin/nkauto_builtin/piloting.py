@@ -38,6 +38,8 @@ class TrackSegment(DrivingLeaf):
                 cmd = ahead
         self.ctx.isc.segment_remaining_m = cmd.remaining_m
         self.last_mode = cmd.mode
+        if cmd.mode in ("done", "off_track") and not self.settled(fix):
+            return Status.RUNNING
         if cmd.mode == "done":
             self.ctx.stop()
             if unconfirmed(fix):  # a gross fix the next one has to confirm

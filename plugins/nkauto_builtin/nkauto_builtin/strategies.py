@@ -104,6 +104,8 @@ class BackOff(DrivingLeaf):
             self._start = fix
         moved = math.hypot(fix.x - self._start.x, fix.y - self._start.y)
         if moved >= self.args["distance_m"]:
+            if not self.settled(fix):
+                return Status.RUNNING
             self.ctx.stop()
             return Status.SUCCESS
         limit = self.args["time_factor"] * self.args["distance_m"] / rover.max_speed_m_s
@@ -144,6 +146,9 @@ class Wiggle(DrivingLeaf):
             self._targets.pop(0)
             self._t0 = self.ctx.t_s
             if not self._targets:
+                if not self.settled(fix):
+                    self._targets.append(self._yaw0)  # the last turn is judged on a fix
+                    return Status.RUNNING
                 self.ctx.stop()
                 return Status.SUCCESS
             return Status.RUNNING
