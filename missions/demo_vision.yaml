@@ -45,7 +45,7 @@ plugins:
   perception: active_marker
   planner: straight_line      # test double until the planning plugin lands
   options:
-    stereo_pose: {inclinometer: true, follow_ptu: true}
+    stereo_pose: {calibration: calibration/demo_vision.yaml}
 
 sites:
   A: {position_m: [2.0, 0.9], priority: 1, comment: "layered outcrop"}

@@ -1,7 +1,7 @@
 nkauto_qualification: 1
 mission: demo_vision
 mission_file: demo_vision.yaml
-nkauto_version: 0.1.0
+nkauto_version: 0.2.0
 suite: 1
 context: b3860817aa53c5d2
 worst_case:
@@ -18,11 +18,11 @@ terrain:
   resolution_m: 0.05
 routines:
   lower_instrument:
-    hash: be0471348e43680fd08cddd56e0843e35424ddcb06c257682b047e7181136151
+    hash: b9e79fd77a967b115047c7e11ff5804fb259d72f667508f4d3c53ac1946b1893
     level: actuation
     qualified: true
     calls: []
-    leaves: [set_cab_levers (builtin nkauto-builtin 0.1.0), wait (builtin nkauto-builtin 0.1.0)]
+    leaves: [set_cab_levers (builtin nkauto-builtin 0.2.0), wait (builtin nkauto-builtin 0.2.0)]
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
@@ -33,18 +33,18 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-14T01:29:39Z'
-    nkauto_version: 0.1.0
+    timestamp: '2026-12-17T06:35:06Z'
+    nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 2.81
+    wall_s: 0.1
   raise_instrument:
-    hash: 2bace8d35782c584566f6617624948908ae6da4779d584538e46c97e2268cacb
+    hash: a28eb1202e304aa496109863872624987ed445286d8cdc1b26166ce7b205892e
     level: actuation
     qualified: true
     calls: []
-    leaves: [set_cab_levers (builtin nkauto-builtin 0.1.0), wait (builtin nkauto-builtin 0.1.0)]
+    leaves: [set_cab_levers (builtin nkauto-builtin 0.2.0), wait (builtin nkauto-builtin 0.2.0)]
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
@@ -55,18 +55,18 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-14T01:29:39Z'
-    nkauto_version: 0.1.0
+    timestamp: '2026-12-17T06:35:07Z'
+    nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 0.04
+    wall_s: 0.08
   take_fix:
-    hash: d21beec0d174233b156f74148a9e2da5e72edc1b583c28aa32d6812600129a42
+    hash: 35ac9398d5c5a730a4b39a5adb47fd47ecbba33412f413ce80f2c0310c98d97c
     level: action
     qualified: true
     calls: []
-    leaves: [localise (builtin nkauto-builtin 0.1.0), point_ptu_at_rover (builtin nkauto-builtin 0.1.0)]
+    leaves: [localise (builtin nkauto-builtin 0.2.0), point_ptu_at_rover (builtin nkauto-builtin 0.2.0)]
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
@@ -83,18 +83,18 @@ routines:
         passed: true
       obstacle: {outcome: SUCCESS, sim_s: 0.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-14T01:29:43Z'
-    nkauto_version: 0.1.0
+    timestamp: '2026-12-17T06:35:12Z'
+    nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 3.28
+    wall_s: 5.43
   follow_segment:
-    hash: d81908560e6d25c8adf1d13fb65f228d5fe8568e8a6dd35c6fcf95de731eb3c0
+    hash: bb21d56a958c32d89a47b78dedc8bba6d42ffd1c7c9ababcde4824c1fa32e037
     level: piloting
     qualified: true
     calls: []
-    leaves: [face_segment_end (builtin nkauto-builtin 0.1.0), track_segment (builtin nkauto-builtin 0.1.0)]
+    leaves: [face_segment_end (builtin nkauto-builtin 0.2.0), track_segment (builtin nkauto-builtin 0.2.0)]
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
@@ -126,18 +126,18 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-14T01:30:38Z'
-    nkauto_version: 0.1.0
+    timestamp: '2026-12-17T06:36:38Z'
+    nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 55.54
+    wall_s: 86.42
   reach_site:
-    hash: 26e64ff36063f9212ee90bc79eb100bee02adc627f50a1f0007edf25664def4e
+    hash: 341f5c7842e28c81682ee1e003078cde06fc15829cf1c785c2764d399eb5c6cb
     level: task
     qualified: true
     calls: [take_fix, follow_segment]
-    leaves: [plan_path (builtin nkauto-builtin 0.1.0), check_at_site (builtin nkauto-builtin 0.1.0)]
+    leaves: [plan_path (builtin nkauto-builtin 0.2.0), check_at_site (builtin nkauto-builtin 0.2.0)]
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
@@ -172,18 +172,18 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-14T01:35:36Z'
-    nkauto_version: 0.1.0
+    timestamp: '2026-12-17T06:44:19Z'
+    nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 297.51
+    wall_s: 460.25
   measure_at_site:
-    hash: da621943f768cddd891d0c63cb31331c4634c5593df57a79596ad3f52c0352bb
+    hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
     level: task
     qualified: true
     calls: [lower_instrument, raise_instrument]
-    leaves: [measure (builtin nkauto-builtin 0.1.0)]
+    leaves: [measure (builtin nkauto-builtin 0.2.0)]
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
@@ -194,18 +194,18 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-14T01:35:36Z'
-    nkauto_version: 0.1.0
+    timestamp: '2026-12-17T06:44:19Z'
+    nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 0.07
+    wall_s: 0.14
   visit_site:
-    hash: 9c770c349d06b709de8e402df193d610c7507d5cfd48a53f4ac2f95c328abddf
+    hash: 40f8955a56d1d35991511d7752af0b1921c57f0698e4039f3e67214757d3a534
     level: activity
     qualified: true
     calls: [reach_site, measure_at_site]
-    leaves: [downlink (builtin nkauto-builtin 0.1.0)]
+    leaves: [downlink (builtin nkauto-builtin 0.2.0)]
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
@@ -240,14 +240,14 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-14T01:41:02Z'
-    nkauto_version: 0.1.0
+    timestamp: '2026-12-17T06:53:27Z'
+    nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 326.51
+    wall_s: 548.63
   excursion:
-    hash: 871c52eaa9636fbf1f2189a571482280bee7b42b2a63d4f740a1ba2741baa04b
+    hash: 7406364ee12fe79090499890d9d5b1b1890fb5e5dca41c67de6b8c50a195af65
     level: compound_task
     qualified: true
     calls: [visit_site]
@@ -286,9 +286,9 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-14T01:46:01Z'
-    nkauto_version: 0.1.0
+    timestamp: '2026-12-17T07:03:29Z'
+    nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 298.38
+    wall_s: 602.11

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from nkauto.camera import *  # noqa: F403 - the camera model's public names, re-exported
 from nkauto.camera import __all__ as _camera_all
-from nkauto.camera.panorama import Panorama, View, camera_pose_world
+from nkauto.camera.panorama import Panorama, View, camera_pose_world, load_calibration
 from nkauto.camera.seqdir import SeqData
 
-__all__ = [*_camera_all, "Panorama", "View", "camera_pose_world", "SeqData"]
+__all__ = [*_camera_all, "Panorama", "View", "camera_pose_world", "load_calibration", "SeqData"]

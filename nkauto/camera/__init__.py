@@ -28,13 +28,14 @@ from .rig import (
     SEED_TABLE3_STEREO_M,
     Photometry,
     StereoRig,
+    at_image_size,
     stereo_rig,
     with_noise,
 )
 from .seqdir import SeqData, load_seqdir, read_rig, save_seqdir
 
 __all__ = [
-    "Camera", "Frame", "PTU", "Photometry", "R_H_S", "R_to_euler_zxz", "R_to_rpy", "RoverBody",
+    "Camera", "Frame", "PTU", "at_image_size", "Photometry", "R_H_S", "R_to_euler_zxz", "R_to_rpy", "RoverBody",
     "SEED_TABLE2_AREA_PX", "SEED_TABLE3_MONO_M", "SEED_TABLE3_STEREO_M", "SeqData", "StereoRig",
     "default_markers", "distort", "euler_zxz_to_R", "intrinsics", "is_rotation",
     "load_seqdir", "orthonormalise", "pose_to_vector", "read_rig", "rot_x", "rot_y", "rot_z",

@@ -132,6 +132,23 @@ def with_noise(rig: StereoRig, noise_dn: float) -> StereoRig:
     return StereoRig(rig.left, rig.right, replace(rig.photometry, noise_dn=noise_dn))
 
 
+def at_image_size(rig: StereoRig, image_size: tuple[int, int]) -> StereoRig:
+    """The same head read out at another resolution (a calibration made on half-size panorama
+    images, used at full size): focal lengths and principal point scaled, the extrinsics and the
+    distortion (in normalised coordinates) unchanged."""
+    if tuple(image_size) == tuple(rig.image_size):
+        return rig
+    sx, sy = image_size[0] / rig.image_size[0], image_size[1] / rig.image_size[1]
+    cams = {}
+    for name, c in rig.cameras.items():
+        K = c.K.copy()
+        K[0, 0], K[0, 1], K[1, 1] = K[0, 0] * sx, K[0, 1] * sx, K[1, 1] * sy
+        K[0, 2] = (K[0, 2] + 0.5) * sx - 0.5
+        K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5
+        cams[name] = Camera(K, c.dist.copy(), c.R.copy(), c.t.copy(), (int(image_size[0]), int(image_size[1])), name)
+    return StereoRig(cams["left"], cams["right"], rig.photometry)
+
+
 #: seed Tables 2 and 3 (distance m -> value)
 SEED_TABLE2_AREA_PX = {1.6: 25.0, 7.5: 1.0, 10.0: 0.6, 20.0: 0.15}
 SEED_TABLE3_MONO_M = {1.6: 0.65, 10.0: 4.10, 20.0: 8.20}

@@ -31,14 +31,24 @@ def make_perception(name: str, options: dict[str, Any] | None = None) -> Any:
 
 _LOC_PARAMS = {
     "perception": spec.Enum(["active_marker", "passive_feature"], default=None,
-                            doc="feature extraction (default: the mission's plugins.perception, else active_marker)"),
+                            doc="feature extraction (default: the mission's plugins.perception, else active_marker; "
+                                "passive_feature: never the markers)"),
     "inclinometer": spec.Bool(default=True, doc="fuse the rover's inclinometer roll and pitch"),
     "follow_ptu": spec.Bool(default=True, doc="point the PTU at the predicted rover before each fix"),
-    "noise_dn": spec.Num(min=0, default=8.0, doc="pixel noise of the simulated cameras (grey levels)"),
+    "calibration": spec.Str(default=None, doc="the head calibration to use (a file nkauto calibrate wrote, "
+                                              "relative to the mission file); default: the nominal head"),
+    "noise_dn": spec.Num(min=0, default=None, doc="the cameras' pixel noise the detector assumes (grey levels; "
+                                                  "default: the head model's, 8)"),
     "gate_m": spec.Num(unit="m", min=0.001, default=0.03, doc="search gate around the predicted marker constellation"),
-    "fallback_passive": spec.Bool(default=False, doc="when the active markers fail or are out of range, "
-                                  "try passive features on the same images"),
-    "min_snr": spec.Num(min=0.1, default=2.0, doc="marker SNR below which the active markers are out of range"),
+    "min_snr": spec.Num(min=0.1, default=3.0, doc="marker SNR a fix needs: sets the range of one sequence and of "
+                                                  "stacked ones (the range policy, docs/vision.md)"),
+    "baseline_from_markers": spec.Bool(default=True, doc="measure the stereo baseline from the markers at the first "
+                                       "fix within 3 m (the rover stands for 4 stacked sequences); docs/vision.md"),
+    "stacked_interval_s": spec.Num(unit="s", min=0, default=10.0, doc="how long the rover drives on dead "
+                                   "reckoning after a stacked fix (it stands for those)"),
+    "max_sequences": spec.Int(min=2, max=64, default=16, doc="the most flashing sequences stacked for one fix"),
+    "exposure_s": spec.Num(unit="s", gt=0, default=0.02, doc="exposure of each image"),
+    "readout_s": spec.Num(unit="s", min=0, default=0.05, doc="readout of each image's region of interest"),
 }
 
 

@@ -1,10 +1,12 @@
 """The ``stereo_pose`` localiser and the ``active_marker`` perception built on the pure
-functions of :mod:`.detect` and :mod:`.pose`.
+functions of :mod:`.detect`, :mod:`.pose`, :mod:`.passive` and :mod:`.policy`.
 
-In a dry run the "cameras" are the renderer of :mod:`nkauto.camera`: the localiser flashes the
-LEDs, reads the simulated scene (ground-truth pose, PTU angles, terrain, rocks) and renders a
-region of interest around its *prediction* (last fix, or the deployment pose). Estimation
-uses only the images, the rig model, the PTU angles and (optionally) the inclinometer.
+The localiser works like the seed's lander software: it predicts where the rover is, chooses a
+localisation mode for that range (:class:`~.policy.RangePolicy`), points the PTU at the prediction
+with the head model it believes in (the calibration ``nkauto calibrate`` made, or the nominal head),
+asks the Imaging Head for the frames (``ImagingHead.capture_sequence`` of the rover interface: the
+simulated head renders them, taking their time), and estimates the pose from the pixels, the head
+model, the PTU angles and the inclinometer. It never reads the simulator's truth.
 """
 from __future__ import annotations
 
@@ -15,13 +17,27 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.api import Build, Fix, Mission
+from nkauto.api import Build, CaptureRequest, Fix, ImagingHead, Mission, RoverInterface
 from nkauto.api import camera as cm
-from nkauto.api import sim as sim_render
+from nkauto_vision.baseline import estimate_baseline_scale, with_baseline_scale
 from nkauto_vision.detect import Constellation, Detection, detect_markers
+from nkauto_vision.policy import RangePolicy
 from nkauto_vision.pose import PoseResult, estimate_pose, project_poses
 
 OCS_HEIGHT_M = 0.09
+#: how far round the dead-reckoned prediction the markers are searched for: a base, plus a share
+#: of the distance driven and of the turn commanded since the last good fix (skid on turns makes
+#: the real turn differ from the commanded one by up to half, slip the distance by ~10 %)
+SEARCH_BASE_M, SEARCH_PER_M, SEARCH_LEVER_M = 0.03, 0.1, 0.15
+SEARCH_BASE_RAD, SEARCH_PER_RAD = math.radians(12.0), 0.5
+#: how long the rover drives on dead reckoning after a stacked fix (which it stood for), s
+STACKED_INTERVAL_S = 10.0
+#: a search window wider than this (m) is searched with the rover standing
+STAND_TO_SEARCH_M = 0.06
+#: the baseline measurement (docs/vision.md): only this near (m), from this many stacked
+#: sequences of the standing rover; refused when less certain or larger than these
+BASELINE_MAX_RANGE_M, BASELINE_SEQUENCES = 3.0, 4
+BASELINE_MAX_SIGMA, BASELINE_MAX_CHANGE = 0.002, 0.03
 
 
 def box_corners_ocs(length=0.25, width=0.16, height=0.085, ocs_h=OCS_HEIGHT_M) -> np.ndarray:
@@ -59,12 +75,17 @@ class ActiveMarkerPerception:
         self.gate_px, self.min_snr, self.margin_px, self.gate_m = gate_px, min_snr, margin_px, gate_m
         self.span, self.step = heading_span_deg, heading_step_deg
 
-    def measure(self, frames, rig, markers, v_pred: np.ndarray | None = None, up_scs=None) -> Detection:
+    def measure(self, frames, rig, markers, v_pred: np.ndarray | None = None, up_scs=None, *,
+                gate_m: float | None = None, heading_span_deg: float | None = None) -> Detection:
+        """Marker centroids; ``gate_m`` and ``heading_span_deg`` widen the search round the
+        prediction when it is less certain than usual (the localiser's dead reckoning)."""
         expected: dict[str, list[Constellation]] | None = None
         roi: dict[str, tuple[int, int, int, int]] | None = None
         gate = self.gate_px
+        span = max(self.span, heading_span_deg or 0.0)
         if v_pred is not None:
-            gate = max(self.gate_px, self.gate_m * rig.f_px / max(0.3, float(np.linalg.norm(v_pred[3:]))))
+            gate_m = max(self.gate_m, gate_m or 0.0)
+            gate = max(self.gate_px, gate_m * rig.f_px / max(0.3, float(np.linalg.norm(v_pred[3:]))))
             margin = gate + 24.0
             centre, roi = predict_image(rig, v_pred, markers, margin, body=False)
             # the prediction's heading is the least certain: try a few headings about the vertical
@@ -72,7 +93,8 @@ class ActiveMarkerPerception:
             R0, p0 = cm.vector_to_pose(v_pred)
             K = np.array([[0, -up[2], up[1]], [up[2], 0, -up[0]], [-up[1], up[0], 0]])
             cands: dict[str, list[Constellation]] = {c: [] for c in centre}
-            for d in np.radians(np.arange(-self.span, self.span + 1e-9, self.step)):
+            step = self.step * max(1.0, span / self.span / 2.0)  # a wide search: coarser headings, wider gate
+            for d in np.radians(np.arange(-span, span + 1e-9, step)):
                 Rz = np.eye(3) + math.sin(d) * K + (1 - math.cos(d)) * K @ K
                 # rotate about the rover's own vertical axis through its OCS origin
                 e, _ = predict_image(rig, cm.pose_to_vector(Rz @ R0, p0), markers, margin, body=False)
@@ -146,15 +168,19 @@ class StereoPoseEstimator:
         self.incl_sigma = math.radians(inclinometer_sigma_deg)
         self.jacobian, self.max_jump_m = jacobian, max_jump_m
 
-    def localise(self, frames, rig, markers, *, v_pred=None, gravity=None, R_ws=None, P_h=None) -> Localisation:
-        """``gravity``: dict(up_scs, roll, pitch) from the inclinometer and the PTU, or None."""
+    def localise(self, frames, rig, markers, *, v_pred=None, gravity=None, R_ws=None, P_h=None,
+                 search: dict[str, float] | None = None) -> Localisation:
+        """``gravity``: dict(up_scs, roll, pitch) from the inclinometer and the PTU, or None;
+        ``search``: a wider search round the prediction (``gate_m``, ``heading_span_deg``) for
+        the active-marker perception."""
         markers = np.asarray(markers, float)
         t0 = time.perf_counter()
         if getattr(self.perception, "kind", "markers") == "pose":
             return self.perception.localise(frames, rig, markers, v_pred=v_pred, gravity=gravity,
                                             R_ws=R_ws, P_h=P_h, sigma_px=self.sigma_px)
+        widen = search if search and isinstance(self.perception, ActiveMarkerPerception) else {}
         det = self.perception.measure(frames, rig, markers, v_pred,
-                                      None if gravity is None else gravity["up_scs"])
+                                      None if gravity is None else gravity["up_scs"], **widen)
         t1 = time.perf_counter()
         prior = None
         up = None
@@ -169,7 +195,8 @@ class StereoPoseEstimator:
         loc = Localisation(pose.status, pose, det, ms={"detect": (t1 - t0) * 1e3, "pose": (t2 - t1) * 1e3})
         if det.flags:
             loc.status = "flagged: " + "; ".join(det.flags) + ("" if pose.ok else f"; {pose.status}")
-        elif pose.ok and v_pred is not None and np.linalg.norm(pose.p - v_pred[3:]) > self.max_jump_m:
+        elif pose.ok and v_pred is not None and np.linalg.norm(pose.p - v_pred[3:]) > max(
+                self.max_jump_m, 3.0 * (search or {}).get("gate_m", 0.0)):
             loc.status = f"implausible: {np.linalg.norm(pose.p - v_pred[3:]):.2f} m from the prediction"
         if R_ws is not None and pose.v is not None:
             loc.world = tuple(to_world(R_ws, P_h, pose.v))
@@ -186,97 +213,179 @@ class StereoPoseLocaliser:
         mission, options = build.mission, dict(build.options)
         self.mission, self.rng = mission, build.rng
         self.options = options
-        self.rig = cm.stereo_rig()
-        if options.get("noise_dn") is not None:
-            self.rig = cm.with_noise(self.rig, options["noise_dn"])
         self.markers = cm.default_markers()
+        self.rig, self.ptu, head_note = believed_head(options, mission)
+        self.notes: list[str] = [head_note]   # the run records each as a "localisation" event
+        # the baseline from the markers: once, at the first active-marker fix near enough
+        self.baseline_pending = bool(options.get("baseline_from_markers", True))
         perception = options.get("perception") or (mission.plugins.get("perception") if mission else None) \
             or "active_marker"
         from nkauto_vision import make_perception
-        self.estimator = StereoPoseEstimator(make_perception(perception, options),
-                                             use_inclinometer=options.get("inclinometer", True))
-        self.fallback = None
-        if options.get("fallback_passive", False) and self.estimator.perception.name != "passive_feature":
-            self.fallback = StereoPoseEstimator(make_perception("passive_feature", options),
-                                                use_inclinometer=options.get("inclinometer", True))
-        self.ptu = cm.PTU()
+        incl = options.get("inclinometer", True)
+        self.estimator = StereoPoseEstimator(make_perception(perception, options), use_inclinometer=incl)
+        self.passive = (self.estimator if self.estimator.perception.name == "passive_feature"
+                        else StereoPoseEstimator(make_perception("passive_feature", options), use_inclinometer=incl))
+        self.policy = RangePolicy(self.rig, min_snr=options.get("min_snr") or 3.0,
+                                  max_sequences=options.get("max_sequences") or 16,
+                                  passive_only=self.estimator.perception.name == "passive_feature")
         self.follow = options.get("follow_ptu", True)
+        self.exposure_s = options.get("exposure_s") or CaptureRequest.exposure_s
+        self.readout_s = options.get("readout_s") or CaptureRequest.readout_s
+        self.stacked_interval_s = float(options.get("stacked_interval_s", STACKED_INTERVAL_S))
         self.fixes = 0
         self.ms: list[float] = []
+        self.modes: list[str] = []
         if mission is None:
             return
         w = mission.world
-        self.head_h = w.imaging_head_height_m
-        self.lander = w.lander.position_m
+        lx, ly = w.lander.position_m
+        self.P_h = np.array([lx, ly, w.terrain.height_at(lx, ly) + w.imaging_head_height_m])
         r = w.rover
         self.pred = [r.start_position_m[0], r.start_position_m[1], r.start_heading_rad]
-        self.scene: sim_render.SceneRenderer | None = None
-        self.max_range = self.rig.marker_range_m(options.get("min_snr", 2.0))
+        self.t_pred = 0.0
+        self.travel_m = self.turn_rad = 0.0   # dead-reckoned since the last good fix
+        self.search: dict[str, float] = {}
+        self.track_separation_m = r.width_m - r.track_width_m
 
     def localise_sequence(self, seq: Any, perception: Any, *, inclinometer: bool = True) -> Localisation:
         """The pose (Imaging Head frame, SCS) from a recorded sequence (:class:`nkauto.api.camera.SeqData`)."""
         est = StereoPoseEstimator(perception, use_inclinometer=inclinometer)
         return est.localise(seq.frames, seq.rig, seq.markers, v_pred=seq.extra.get("v_pred"), gravity=seq.gravity)
 
-    def _scene(self, rover: Any, mission: Mission) -> sim_render.SceneRenderer:
-        if self.scene is None:
-            world = getattr(rover, "world", None)
-            if world is None:
-                raise RuntimeError("stereo_pose renders its images from the simulated world; this rover has none")
-            hm = world.heightmap
-            rocks = [(r.polygon_m, r.height_m) for r in mission.world.rocks]
-            self.scene = sim_render.SceneRenderer(hm.heights, hm.resolution_m, hm.origin_m, rocks, seed=mission.seed)
-            self.P_h = np.array([self.lander[0], self.lander[1],
-                                 self.scene.ground_height(*self.lander) + self.head_h])
-        return self.scene
+    def _predict(self, rover: Any, t_s: float) -> tuple[float, float, float]:
+        """The last good fix carried forward by the track command since (dead reckoning, for
+        the PTU and the search window); grows :attr:`search` with the distance and the turn
+        dead-reckoned, since tracks slip and skid."""
+        x, y, yaw = self.pred
+        dt = max(0.0, t_s - self.t_pred)
+        left, right = getattr(rover, "command", (0.0, 0.0))
+        v, w = 0.5 * (left + right), (right - left) / max(self.track_separation_m, 1e-3)
+        if dt > 0 and abs(v) + abs(w) > 0:
+            yaw_mid = yaw + 0.5 * w * dt
+            x, y, yaw = x + v * dt * math.cos(yaw_mid), y + v * dt * math.sin(yaw_mid), yaw + w * dt
+        self.travel_m += abs(v) * dt
+        self.turn_rad += abs(w) * dt
+        self.t_pred, self.pred = t_s, [x, y, yaw]
+        self.search = {"gate_m": SEARCH_BASE_M + SEARCH_PER_M * self.travel_m + SEARCH_LEVER_M * self.turn_rad,
+                       "heading_span_deg": math.degrees(SEARCH_BASE_RAD + SEARCH_PER_RAD * self.turn_rad)}
+        return x, y, yaw
 
-    def fix(self, rover: Any, t_s: float) -> Fix:
+    def fix(self, rover: RoverInterface, t_s: float) -> Fix:
         if self.mission is None:
             raise RuntimeError("stereo_pose was made without a mission: it can only localise sequences")
+        if not isinstance(rover, ImagingHead):
+            return Fix(t_s, ok=False, source="stereo_pose",
+                       status="this rover interface has no Imaging Head to capture images with")
         t0 = time.perf_counter()
-        scene = self._scene(rover, self.mission)
-        x, y, yaw = self.pred
+        x, y, yaw = self._predict(rover, t_s)
         roll, pitch = rover.inclinometer()
-        pred_body = cm.RoverBody(x, y, scene.ground_height(x, y), roll, pitch, yaw)
+        ground = self.mission.world.terrain.height_at(x, y)
+        pred_body = cm.RoverBody(x, y, ground, roll, pitch, yaw)
         dist = float(np.linalg.norm(pred_body.ocs_origin_world - self.P_h))
-        estimator = self.estimator
-        if dist > self.max_range and estimator.perception.name == "active_marker":
-            if self.fallback is None:
-                return Fix(t_s, ok=False, source="stereo_pose",
-                           status=f"beyond the active-marker range ({dist:.1f} m > {self.max_range:.1f} m): "
-                                  f"switch to passive features or reconfigure")
-            estimator = self.fallback
-        if self.follow:  # PTU follow-up: the predicted rover on the boresight, mid stereo range
+        mode = self.policy.choose(dist)
+        if self.follow:  # PTU follow-up with the head model: the predicted rover mid stereo range
             rover.set_ptu(*self.ptu.point_at(self.P_h, pred_body.ocs_origin_world))
-        pan, tilt = rover.ptu
-        R_ws = self.ptu.R_world_scs(pan, tilt)
+        R_ws = self.ptu.R_world_scs(*rover.ptu)
         v_pred = cm.pose_to_vector(R_ws.T @ pred_body.R_world, R_ws.T @ (pred_body.ocs_origin_world - self.P_h))
-        am = estimator.perception.name == "active_marker"
-        gate = 0.03 * self.rig.f_px / max(0.3, float(np.linalg.norm(v_pred[3:])))
-        _, roi = predict_image(self.rig, v_pred, self.markers, margin_px=gate + 40.0 if am else 60.0, body=not am)
-        truth = rover.ground_truth()
-        body = cm.RoverBody(truth.x, truth.y, truth.z, truth.roll, truth.pitch, truth.yaw)
-        for i in range(len(self.markers)):  # the flashing sequence, as the hardware would run it
-            rover.set_led(i, False)
-        frames = sim_render.render_sequence(scene, self.rig, R_ws, self.P_h, body, self.rng, windows=roi)
+        passive = mode.name == "passive"
+        estimator = self.passive if passive else self.estimator
+        if passive:
+            # the silhouette search needs the whole rover and the prediction's uncertainty around it
+            _, roi = predict_image(self.rig, v_pred, self.markers, margin_px=self._search_margin_px(dist), body=True)
+            request = CaptureRequest(leds=((),), windows=roi, exposure_s=self.exposure_s, readout_s=self.readout_s)
+        else:
+            gate = self.search["gate_m"] * self.rig.f_px / max(0.3, float(np.linalg.norm(v_pred[3:])))
+            _, roi = predict_image(self.rig, v_pred, self.markers, margin_px=gate + 40.0, body=False)
+            measure_baseline = self.baseline_pending and dist <= BASELINE_MAX_RANGE_M
+            if measure_baseline:
+                request = CaptureRequest(repeats=max(mode.sequences, BASELINE_SEQUENCES), windows=roi,
+                                         exposure_s=self.exposure_s, readout_s=self.readout_s)
+            if mode.name == "am_stacked" or measure_baseline or self.search["gate_m"] > STAND_TO_SEARCH_M:
+                # the off-line maximum-precision fix, or a wide search for a rover not seen for a
+                # while: the rover stands while the images are taken (a driving rover's edges
+                # light up the difference images, and a wide gate would take them for markers)
+                rover.stop()
+            request = CaptureRequest(repeats=mode.sequences, windows=roi, exposure_s=self.exposure_s,
+                                     readout_s=self.readout_s)
+        seq = rover.capture_sequence(request)
+        R_ws = self.ptu.R_world_scs(*seq.ptu_rad)
         gravity = {"up_scs": R_ws.T @ np.array([0.0, 0.0, 1.0]), "roll": roll, "pitch": pitch}
-        loc = estimator.localise(frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
-                                 R_ws=R_ws, P_h=self.P_h)
-        if not loc.ok and self.fallback is not None and estimator is not self.fallback:
-            first = loc.status
-            if am:  # the AM ROI is too small for the silhouette: render the rover's
-                _, roi = predict_image(self.rig, v_pred, self.markers, margin_px=60.0, body=True)
-                frames = sim_render.render_sequence(scene, self.rig, R_ws, self.P_h, body, self.rng, windows=roi,
-                                                    n_leds=0)
-            estimator = self.fallback
-            loc = estimator.localise(frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
-                                     R_ws=R_ws, P_h=self.P_h)
-            if not loc.ok:
-                loc.status = f"{first}; passive features: {loc.status}"
+        loc = estimator.localise(seq.frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
+                                 R_ws=R_ws, P_h=self.P_h, search=self.search)
+        if not passive and self.baseline_pending and dist <= BASELINE_MAX_RANGE_M and self._measure_baseline(loc):
+            loc = estimator.localise(seq.frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
+                                     R_ws=R_ws, P_h=self.P_h, search=self.search)
+        self.policy.report(mode, loc.ok and loc.world is not None)
         self.fixes += 1
+        self.modes.append(mode.name)
         self.ms.append((time.perf_counter() - t0) * 1e3)
+        t_fix = 0.5 * (seq.t_start_s + seq.t_end_s)  # the images' mid time: a driving rover's average pose
         src = f"stereo_pose/{estimator.perception.name}"
-        if not loc.ok or loc.world is None:
-            return Fix(t_s, ok=False, status=loc.status, source=src)
-        self.pred = list(loc.world)
-        return Fix(t_s, loc.world[0], loc.world[1], loc.world[2], covariance=loc.world_cov, source=src)
+        if not loc.ok or loc.world is None or loc.pose is None or loc.pose.v is None:
+            return Fix(t_fix, ok=False, status=f"{mode.name}: {loc.status}", source=src, mode=mode.name)
+        self.pred, self.t_pred = list(loc.world), t_fix
+        self.travel_m = self.turn_rad = 0.0
+        z, fix_roll, fix_pitch = attitude_in_world(R_ws, self.P_h, loc.pose.v)
+        # a stacked fix stops the rover: it then drives a while on dead reckoning (the run's)
+        wait = self.stacked_interval_s if mode.name == "am_stacked" else 0.0
+        return Fix(t_fix, loc.world[0], loc.world[1], loc.world[2], covariance=loc.world_cov, source=src,
+                   z=z, roll=fix_roll, pitch=fix_pitch, mode=mode.name, next_fix_s=wait)
+
+    def _measure_baseline(self, loc: Localisation) -> bool:
+        """Scale the believed head's baseline to what the markers of a standing, near rover
+        say (:mod:`.baseline`); True when the head changed. Tried once: a poor measurement
+        leaves the head as it was and says so."""
+        self.baseline_pending = False
+        if loc.detection is None or loc.pose is None or loc.pose.v is None or not loc.ok:
+            self.notes.append(f"baseline not measured from the markers: the first near fix failed ({loc.status})")
+            return False
+        res = estimate_baseline_scale(self.rig, self.markers, loc.detection.centroids, loc.pose.v)
+        if res is None or res.sigma > BASELINE_MAX_SIGMA or abs(res.scale - 1.0) > BASELINE_MAX_CHANGE:
+            why = "too few markers in both cameras" if res is None else \
+                f"scale {res.scale:.5f} +- {res.sigma:.5f} is not credible"
+            self.notes.append(f"baseline not measured from the markers: {why}; the head is left as it was")
+            return False
+        self.rig = with_baseline_scale(self.rig, res.scale)
+        self.policy.rig = self.rig
+        b = float(np.linalg.norm(self.rig.left.centre_scs - self.rig.right.centre_scs))
+        self.notes.append(f"baseline measured from the markers: x{res.scale:.5f} (+- {res.sigma:.5f}), "
+                          f"now {b * 1e3:.2f} mm, from {res.markers} markers in both cameras")
+        return True
+
+    def _search_margin_px(self, dist: float) -> float:
+        """How far round the predicted silhouette the passive search looks: 0.3 m of position
+        error at this range, at least 40 px."""
+        return max(40.0, 0.3 * self.rig.f_px / max(dist, 0.5))
+
+
+def attitude_in_world(R_ws: np.ndarray, P_h: np.ndarray, v: np.ndarray, ocs_h: float = OCS_HEIGHT_M
+                      ) -> tuple[float, float, float]:
+    """(footprint z, roll, pitch) in the world from an SCS pose vector."""
+    R, p = cm.vector_to_pose(v)
+    Rw = R_ws @ R
+    o = R_ws @ p + P_h - Rw[:, 2] * ocs_h
+    roll, pitch, _ = cm.R_to_rpy(Rw)
+    return float(o[2]), float(roll), float(pitch)
+
+
+def believed_head(options: dict[str, Any], mission: Mission | None) -> tuple[Any, Any, str]:
+    """(rig, ptu, note): the head model the localiser uses - the calibration file named by the
+    ``calibration`` option (relative to the mission file; made by ``nkauto calibrate``, at any
+    image size), else the nominal head. ``noise_dn`` sets the believed camera noise."""
+    rig = cm.stereo_rig()
+    ptu = cm.PTU()
+    note = "nominal Imaging Head (no calibration)"
+    name = options.get("calibration")
+    if name and name != "nominal":
+        from pathlib import Path
+
+        path = Path(name)
+        if not path.is_absolute() and mission is not None and mission.path is not None:
+            path = Path(mission.path).parent / path
+        calibrated, ptu = cm.load_calibration(path)
+        rig = cm.StereoRig(cm.at_image_size(calibrated, rig.image_size).left,
+                           cm.at_image_size(calibrated, rig.image_size).right, rig.photometry)
+        note = f"calibrated Imaging Head ({name})"
+    if options.get("noise_dn") is not None:
+        rig = cm.with_noise(rig, options["noise_dn"])
+    return rig, ptu, note

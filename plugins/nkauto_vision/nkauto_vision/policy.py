@@ -41,8 +41,10 @@ class RangePolicy:
     max_sequences: int = 16  # the most sequences stacked for one fix
     hysteresis_m: float = 0.3
     escalate_after: int = 2  # failed fixes in a row before handing over to the next mode out
+    retry_after: int = 10  # good fixes in a mode handed over to before the nearer mode is tried again
     passive_only: bool = False  # no markers at all (e.g. the mission chose passive features)
     _failures: dict[str, int] = field(default_factory=dict)
+    _successes: dict[str, int] = field(default_factory=dict)  # good fixes in a row, per mode
     _last: Mode | None = None
 
     def sequences_needed(self, range_m: float) -> int:
@@ -84,16 +86,25 @@ class RangePolicy:
         return mode
 
     def report(self, mode: Mode, ok: bool) -> None:
-        """The outcome of a fix made in ``mode``: failures in a row count towards a handover."""
+        """The outcome of a fix made in ``mode``: failures in a row count towards a handover;
+        ``retry_after`` good fixes in a mode that was handed over to give the modes nearer in
+        another chance (what failed may have been a passing fault, or a shadow)."""
         if ok:
             self._failures[mode.name] = 0
-            if mode.name != "am":  # a success farther out says nothing about the modes nearer in
+            if mode.name == "am":
+                self._failures.clear()
                 return
-            self._failures.clear()
+            self._successes[mode.name] = self._successes.get(mode.name, 0) + 1
+            if self._successes[mode.name] >= self.retry_after:
+                self._successes[mode.name] = 0
+                for inner in MODES[:MODES.index(mode.name)]:
+                    self._failures.pop(inner, None)
         else:
             self._failures[mode.name] = self._failures.get(mode.name, 0) + 1
+            self._successes[mode.name] = 0
 
     def forget(self) -> None:
         """Start afresh (the rover moved a lot, or a strategy reset the localiser)."""
         self._failures.clear()
+        self._successes.clear()
         self._last = None
