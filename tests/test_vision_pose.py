@@ -67,14 +67,30 @@ def test_analytic_jacobian_matches_the_double_sided_numerical_one():
         assert np.allclose(Jn, Ja, rtol=1e-5, atol=1e-4)
 
 
-def test_too_few_markers_is_a_clear_status():
+def test_a_marker_seen_by_one_camera_only_is_used_and_named():
     rig, _, body, R, p, v = scenario(3.0)
     uv = P.project_poses(rig, v, body.markers_ocs)[0]
     c = cents(uv)
     del c["left"][2]
     res = P.estimate_pose(rig, body.markers_ocs, c)
-    assert not res.ok and res.status.startswith("too few markers") and "2" in res.status
-    assert res.R is None
+    assert res.ok, res.status
+    assert np.allclose(res.p, p, atol=1e-8)
+    assert res.markers_used == [0, 1, 2, 3]
+    assert res.used == {"left": [0, 1, 3], "right": [0, 1, 2, 3]}
+    assert res.detail == "4 markers: 0 1 3 in both cameras, 2 right only"
+    assert res.info["n_residuals"] == 14
+
+
+def test_too_few_markers_is_a_clear_status():
+    rig, _, body, R, p, v = scenario(3.0)
+    uv = P.project_poses(rig, v, body.markers_ocs)[0]
+    c = cents(uv)
+    for i in (1, 2, 3):
+        del c["left"][i]
+    res = P.estimate_pose(rig, body.markers_ocs, c)
+    assert not res.ok and res.status.startswith("too few markers: 1 seen by both cameras, need 2")
+    assert "[4 markers: 0 in both cameras, 1 2 3 right only]" in res.status
+    assert res.R is None and res.markers_used == [0, 1, 2, 3] and res.used["left"] == [0]
 
 
 def test_implausible_marker_layout_is_rejected():

@@ -1,13 +1,16 @@
 """Model-based stereo pose estimation (seed §6.6) as plain numpy functions.
 
 1. :func:`triangulate` the markers seen by both cameras (linear DLT on undistorted coordinates);
-2. :func:`linear_pose`: the analytic initial guess ``A = Y X^T (X X^T)^-1``, with the coplanar
-   reduction (3rd OCS coordinate and 3rd column of R dropped, r3 = r1 x r2) and an explicit
-   orthonormalisation;
-3. :func:`gauss_newton` on the image-plane residuals of both cameras over the Euler z-x-z pose
-   vector, with a double-sided numerical Jacobian (or the analytic one), optionally with the
-   inclinometer's gravity direction as extra residuals;
-4. :func:`estimate_pose`: all of it, plus the planar flip check, plausibility and a covariance.
+2. an initial guess: :func:`linear_pose` (``A = Y X^T (X X^T)^-1``, with the coplanar reduction:
+   3rd OCS coordinate and 3rd column of R dropped, r3 = r1 x r2, then an explicit
+   orthonormalisation) from three or more triangulated markers; from two, the prediction and a
+   one-dimensional search of the rotation about the line through them (:func:`axis_candidates`);
+3. :func:`gauss_newton` on the image-plane residuals of every marker seen by either camera, over
+   the Euler z-x-z pose vector, with a double-sided numerical Jacobian or the analytic one (both
+   evaluated in one vectorised pass with the residuals), optionally with the inclinometer's gravity
+   direction as extra residuals;
+4. :func:`estimate_pose`: all of it, plus the well-posedness judgement (information matrix,
+   residual degrees of freedom), the planar flip check, plausibility and a covariance.
 """
 from __future__ import annotations
 
@@ -19,6 +22,10 @@ import cv2
 import numpy as np
 
 from nkauto.api import camera as cm
+
+CAMERAS = ("left", "right")
+_GZ = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+_GX = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 
 # -- vectorised geometry -----------------------------------------------------------------------
@@ -42,17 +49,107 @@ def _euler_derivs(v: np.ndarray) -> list[np.ndarray]:
     """dR/dalpha, dR/dbeta, dR/dgamma at pose vector v."""
     a, b, g = v[:3]
     Rz_a, Rx_b, Rz_g = cm.rot_z(a), cm.rot_x(b), cm.rot_z(g)
-    Gz = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
-    Gx = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
-    return [Gz @ Rz_a @ Rx_b @ Rz_g, Rz_a @ Gx @ Rx_b @ Rz_g, Rz_a @ Rx_b @ Gz @ Rz_g]
+    return [_GZ @ Rz_a @ Rx_b @ Rz_g, Rz_a @ _GX @ Rx_b @ Rz_g, Rz_a @ Rx_b @ _GZ @ Rz_g]
+
+
+def _rot_and_derivs(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """R and (3, 3, 3) dR/d(alpha, beta, gamma), from the closed-form entries."""
+    ca, sa = math.cos(v[0]), math.sin(v[0])
+    cb, sb = math.cos(v[1]), math.sin(v[1])
+    cg, sg = math.cos(v[2]), math.sin(v[2])
+    R = np.array([[ca * cg - sa * cb * sg, -ca * sg - sa * cb * cg, sa * sb],
+                  [sa * cg + ca * cb * sg, -sa * sg + ca * cb * cg, -ca * sb],
+                  [sb * sg, sb * cg, cb]])
+    dR = np.array([
+        [[-sa * cg - ca * cb * sg, sa * sg - ca * cb * cg, ca * sb],     # d/dalpha = Gz R
+         [ca * cg - sa * cb * sg, -ca * sg - sa * cb * cg, sa * sb],
+         [0.0, 0.0, 0.0]],
+        [[sa * sb * sg, sa * sb * cg, sa * cb],                          # d/dbeta
+         [-ca * sb * sg, -ca * sb * cg, -ca * cb],
+         [cb * sg, cb * cg, -sb]],
+        [[-ca * sg - sa * cb * cg, -ca * cg + sa * cb * sg, 0.0],       # d/dgamma = R Gz
+         [-sa * sg + ca * cb * cg, -sa * cg - ca * cb * sg, 0.0],
+         [sb * cg, -sb * sg, 0.0]]])
+    return R, dR
+
+
+class _Cameras:
+    """Both cameras' parameters stacked (index 0 left, 1 right) for vectorised projection."""
+
+    def __init__(self, rig: Any):
+        cams = (rig.left, rig.right)
+        self.R = np.array([c.R for c in cams])          # (2, 3, 3)
+        self.t = np.array([c.t for c in cams])          # (2, 3)
+        K = np.array([c.K for c in cams])
+        self.fx, self.s, self.cx = K[:, 0, 0], K[:, 0, 1], K[:, 0, 2]
+        self.fy, self.cy = K[:, 1, 1], K[:, 1, 2]
+        self.dist = np.array([c.dist for c in cams])    # (2, 5)
+        # the same intrinsics in both cameras (scalars broadcast faster); only k1 (then the exact
+        # same numbers with fewer operations)
+        self.same = bool(np.array_equal(K[0], K[1]) and np.array_equal(self.dist[0], self.dist[1]))
+        self.k1_only = bool(np.all(self.dist[:, 1:] == 0.0))
+        sh = (2, 1)                                     # per camera, broadcast over the markers
+        self.intr = tuple(x.reshape(sh) for x in (self.fx, self.s, self.cx, self.fy, self.cy)) + \
+            (self.dist.reshape(2, 1, 5),)
+
+    def project(self, Xc: np.ndarray, intr: tuple, k1_only: bool) -> np.ndarray:
+        """Camera-frame points (..., 3) -> pixels (..., 2); ``intr`` broadcasts against (...)."""
+        fx, s, cx, fy, cy, dist = intr
+        if not k1_only:
+            return _distort_project(Xc, fx, s, cx, fy, cy, dist)
+        z = Xc[..., 2]
+        xn, yn = Xc[..., 0] / z, Xc[..., 1] / z
+        radial = 1.0 + (xn * xn + yn * yn) * dist[..., 0]
+        xd, yd = xn * radial, yn * radial
+        out = np.empty(Xc.shape[:-1] + (2,))
+        out[..., 0] = fx * xd + s * yd + cx
+        out[..., 1] = fy * yd + cy
+        return out
+
+
+_CAMS: dict[int, tuple[tuple[Any, ...], _Cameras]] = {}
+
+
+def _cameras(rig: Any) -> _Cameras:
+    """The stacked parameters of ``rig``, cached while its cameras hold the same arrays (the
+    cache keeps them alive, so an identical set means identical values)."""
+    arrays = tuple(getattr(c, a) for c in (rig.left, rig.right) for a in ("K", "dist", "R", "t"))
+    hit = _CAMS.get(id(rig))
+    if hit is not None and all(x is y for x, y in zip(hit[0], arrays)):
+        return hit[1]
+    cams = _Cameras(rig)
+    if len(_CAMS) >= 16:
+        _CAMS.pop(next(iter(_CAMS)))
+    _CAMS[id(rig)] = (arrays, cams)
+    return cams
+
+
+def _distort_project(Xc: np.ndarray, fx, s, cx, fy, cy, dist) -> np.ndarray:
+    """Camera-frame points (..., 3) -> pixels (..., 2); the intrinsics broadcast against (...)."""
+    z = Xc[..., 2]
+    xn, yn = Xc[..., 0] / z, Xc[..., 1] / z
+    k1, k2, p1, p2, k3 = (dist[..., i] for i in range(5))
+    r2 = xn * xn + yn * yn
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xy = xn * yn
+    xd = xn * radial + 2.0 * p1 * xy + p2 * (r2 + 2.0 * xn * xn)
+    yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xy
+    out = np.empty(Xc.shape[:-1] + (2,))
+    out[..., 0] = fx * xd + s * yd + cx
+    out[..., 1] = fy * yd + cy
+    return out
 
 
 def project_poses(rig: Any, V: np.ndarray, X_ocs: np.ndarray) -> np.ndarray:
     """Pose vectors (m, 6) -> pixels (m, 2 cameras, n, 2)."""
-    V = np.atleast_2d(V)
-    R = euler_zxz_batch(V[:, 0], V[:, 1], V[:, 2])
-    Xs = np.einsum("mij,nj->mni", R, X_ocs) + V[:, None, 3:6]
-    return np.stack([rig.left.project(Xs), rig.right.project(Xs)], axis=1)
+    V = np.atleast_2d(np.asarray(V, float))
+    X = np.asarray(X_ocs, float)
+    c = _cameras(rig)
+    R = _rotm(V[0])[None] if len(V) == 1 else euler_zxz_batch(V[:, 0], V[:, 1], V[:, 2])
+    M = c.R @ R[:, None]                                         # (m, 2, 3, 3): camera <- OCS
+    T = (V[:, 3:6] @ c.R.transpose(0, 2, 1)).transpose(1, 0, 2) + c.t   # (m, 2, 3)
+    Xc = X @ M.transpose(0, 1, 3, 2) + T[:, :, None]             # (m, 2, n, 3)
+    return c.project(Xc, c.intr, c.k1_only)
 
 
 # -- steps of the estimator --------------------------------------------------------------------
@@ -70,24 +167,28 @@ def triangulate(rig: Any, uv_left: np.ndarray, uv_right: np.ndarray) -> np.ndarr
 
 def linear_pose(X_ocs: np.ndarray, Y_scs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Analytic initial guess (seed eq. 3-5): least-squares ``A`` with ``Y = A X`` in homogeneous
-    coordinates, then the nearest rotation. Coplanar markers (OCS z = 0) use the reduced form."""
+    coordinates, then the nearest rotation. Coplanar markers (OCS z = 0) use the reduced form
+    (three non-collinear markers suffice)."""
     X = np.asarray(X_ocs, float)
     Y = np.asarray(Y_scs, float)
     n = len(X)
-    if np.allclose(X[:, 2], 0.0, atol=1e-9):
+    if np.all(np.abs(X[:, 2]) <= 1e-9):
         Xh = np.column_stack([X[:, 0], X[:, 1], np.ones(n)])  # rank 3: drop the 3rd coordinate
-        if np.linalg.matrix_rank(Xh) < 3:
+        sol, _, rank, _ = np.linalg.lstsq(Xh, Y, rcond=None)
+        if rank < 3:
             raise ValueError("markers are collinear")
-        At = np.linalg.lstsq(Xh, Y, rcond=None)[0].T           # 3x3: [r1 r2 t]
-        r1, r2, t = At[:, 0], At[:, 1], At[:, 2]
-        scale = math.sqrt(np.linalg.norm(r1) * np.linalg.norm(r2))
-        M = np.column_stack([r1, r2, np.cross(r1, r2) / max(scale, 1e-12)])
+        At = sol.T                                             # 3x3: [r1 r2 t]
+        M = At.copy()
+        r1, r2 = At[:, 0], At[:, 1]
+        scale = max(math.sqrt(math.sqrt((r1 @ r1) * (r2 @ r2))), 1e-12)
+        M[:, 2] = [(r1[1] * r2[2] - r1[2] * r2[1]) / scale, (r1[2] * r2[0] - r1[0] * r2[2]) / scale,
+                   (r1[0] * r2[1] - r1[1] * r2[0]) / scale]          # r1 x r2
     else:
         Xh = np.column_stack([X, np.ones(n)])
-        if np.linalg.matrix_rank(Xh) < 4:
+        sol, _, rank, _ = np.linalg.lstsq(Xh, Y, rcond=None)
+        if rank < 4:
             raise ValueError("degenerate marker layout")
-        At = np.linalg.lstsq(Xh, Y, rcond=None)[0].T           # 3x4: [R t]
-        M, t = At[:, :3], At[:, 3]
+        M = sol.T[:, :3]                                       # 3x4: [R t]
     R = cm.orthonormalise(M)
     # with R fixed, the best translation is the centroid difference
     t = Y.mean(axis=0) - R @ X.mean(axis=0)
@@ -104,100 +205,212 @@ class GNResult:
     converged: bool
 
 
-def _residuals(rig, v, X_ocs, meas, mask, prior):
-    uv = project_poses(rig, v, X_ocs)[0]
-    r = (uv - meas)[mask]
-    if prior is None:
-        return r.ravel()
-    up_scs, g_ocs, w = prior
-    R = cm.euler_zxz_to_R(*v[:3])
-    return np.concatenate([r.ravel(), w * (R.T @ up_scs - g_ocs)])
+class _Problem:
+    """The residuals of the observed markers (camera-major order, as ``meas[mask]``) and their
+    Jacobian, evaluated together in one vectorised pass."""
+
+    def __init__(self, rig: Any, X_ocs: np.ndarray, meas: np.ndarray, mask: np.ndarray, prior=None,
+                 h: float = 1e-6):
+        c = self.cams = _cameras(rig)
+        X = np.asarray(X_ocs, float)
+        self.ci, self.pi = np.nonzero(mask)
+        self.k = len(self.ci)
+        self.Xh = np.column_stack([X, np.ones(len(X))])  # (n, 4) homogeneous OCS markers
+        self.A = c.R[self.ci]                             # (k, 3, 3) camera <- SCS per observation
+        sel = [0] if c.same else self.ci
+        self.intr = tuple(x[0] if c.same else x for x in (c.fx[sel], c.s[sel], c.cx[sel], c.fy[sel], c.cy[sel],
+                                                          c.dist[sel]))
+        self.k1_only = c.k1_only
+        self.X = X[self.pi]                               # (k, 3)
+        self.meas = np.asarray(meas, float)[self.ci, self.pi]   # (k, 2)
+        self.prior = prior
+        self.h = h
+        ch, sh = math.cos(h), math.sin(h)
+        self.Ez = np.array([[[ch, -sh, 0.0], [sh, ch, 0.0], [0.0, 0.0, 1.0]],
+                            [[ch, sh, 0.0], [-sh, ch, 0.0], [0.0, 0.0, 1.0]]])   # Rz(+h), Rz(-h)
+        self.Ex = np.array([[[1.0, 0.0, 0.0], [0.0, ch, -sh], [0.0, sh, ch]],
+                            [[1.0, 0.0, 0.0], [0.0, ch, sh], [0.0, -sh, ch]]])   # Rx(+h), Rx(-h)
+        self.P13 = np.zeros((13, 3))                      # position perturbations: rows 7..12
+        self.P13[7 + 2 * np.arange(3), np.arange(3)] = h
+        self.P13[8 + 2 * np.arange(3), np.arange(3)] = -h
+
+    def _camera_points(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Rotations (m, 3, 3), positions (m, 3) -> the observed markers in their cameras (m, k, 3)."""
+        c = self.cams
+        M = np.empty((len(R), 2, 3, 4))
+        M[..., :3] = c.R[None] @ R[:, None]                                 # camera <- OCS
+        M[..., 3] = (p @ c.R.transpose(0, 2, 1)).transpose(1, 0, 2) + c.t
+        return (self.Xh @ M.transpose(0, 1, 3, 2))[:, self.ci, self.pi]
+
+    def _project(self, Xc: np.ndarray) -> np.ndarray:
+        return self.cams.project(Xc, self.intr, self.k1_only)
+
+    def _pixels(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Rotations (m, 3, 3), positions (m, 3) -> pixels (m, k, 2)."""
+        return self._project(self._camera_points(R, p))
+
+    def residuals(self, v: np.ndarray) -> np.ndarray:
+        R = _rotm(v)
+        r = (self._pixels(R[None], v[None, 3:6])[0] - self.meas).ravel()
+        if self.prior is None:
+            return r
+        up_scs, g_ocs, w = self.prior
+        return np.concatenate([r, w * (R.T @ up_scs - g_ocs)])
+
+    def numeric(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals and the double-sided numerical Jacobian: v and its 12 perturbations in one
+        call (an angle perturbed by h is one more elementary rotation on either side)."""
+        h = self.h
+        R0 = _rotm(v)
+        ca, sa, cb, sb = math.cos(v[0]), math.sin(v[0]), math.cos(v[1]), math.sin(v[1])
+        cg, sg = math.cos(v[2]), math.sin(v[2])
+        ZX = np.array([[ca, -sa * cb, sa * sb], [sa, ca * cb, -ca * sb], [0.0, sb, cb]])   # Rz(a) Rx(b)
+        Zg = np.array([[cg, -sg, 0.0], [sg, cg, 0.0], [0.0, 0.0, 1.0]])
+        R = np.empty((13, 3, 3))
+        R[0] = R0
+        R[1:3] = self.Ez @ R0                             # alpha +- h
+        R[3:5] = ZX @ self.Ex @ Zg                        # beta +- h
+        R[5:7] = R0 @ self.Ez                             # gamma +- h
+        R[7:] = R0
+        uv = self._pixels(R, v[3:6] + self.P13)
+        r = (uv[0] - self.meas).ravel()
+        J = ((uv[1::2] - uv[2::2]).reshape(6, -1) / (2 * h)).T
+        if self.prior is None:
+            return r, J
+        up_scs, g_ocs, w = self.prior
+        pr = w * (up_scs @ R[:7])                         # w R^T up for R0 and the angle perturbations
+        Jp = np.zeros((3, 6))
+        Jp[:, :3] = ((pr[1::2] - pr[2::2]) / (2 * h)).T
+        return np.concatenate([r, pr[0] - w * g_ocs]), np.vstack([J, Jp])
+
+    def analytic(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals and the analytic Jacobian (chain rule through the distortion model)."""
+        R, dR = _rot_and_derivs(v)
+        X, A = self.X, self.A
+        Xc = self._camera_points(R[None], v[None, 3:6])[0]
+        fx, s, cx, fy, cy, dist = self.intr
+        iz = 1.0 / Xc[:, 2]
+        xn, yn = Xc[:, 0] * iz, Xc[:, 1] * iz
+        r2 = xn * xn + yn * yn
+        if self.k1_only:
+            k1 = dist[..., 0]
+            rad = 1.0 + r2 * k1
+            xd, yd = xn * rad, yn * rad
+            k1x2 = 2.0 * k1
+            dxx, dyy = rad + k1x2 * xn * xn, rad + k1x2 * yn * yn
+            dxy = dyx = k1x2 * xn * yn
+        else:
+            k1, k2, p1, p2, k3 = (dist[..., i] for i in range(5))
+            rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            drad2 = 2.0 * (k1 + 2.0 * k2 * r2 + 3.0 * k3 * r2 * r2)   # 2 d rad / d r2
+            xy = xn * yn
+            xd = xn * rad + 2.0 * p1 * xy + p2 * (r2 + 2.0 * xn * xn)
+            yd = yn * rad + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xy
+            dxx = rad + drad2 * xn * xn + 2.0 * p1 * yn + 6.0 * p2 * xn
+            dxy = drad2 * xy + 2.0 * p1 * xn + 2.0 * p2 * yn
+            dyx = drad2 * xy + 2.0 * p1 * xn + 2.0 * p2 * yn
+            dyy = rad + drad2 * yn * yn + 6.0 * p1 * yn + 2.0 * p2 * xn
+        r = np.empty((self.k, 2))
+        r[:, 0] = fx * xd + s * yd + cx
+        r[:, 1] = fy * yd + cy
+        r -= self.meas
+        # d(u, v)/d(xn, yn) = [[a_u, b_u], [a_v, b_v]], then d/dXc = [a, b, -(a xn + b yn)] / z
+        G = np.empty((self.k, 2, 3))
+        G[:, 0, 0] = (fx * dxx + s * dyx) * iz
+        G[:, 0, 1] = (fx * dxy + s * dyy) * iz
+        G[:, 1, 0] = fy * dyx * iz
+        G[:, 1, 1] = fy * dyy * iz
+        G[:, :, 2] = -(G[:, :, 0] * xn[:, None] + G[:, :, 1] * yn[:, None])
+        GA = G @ A                                            # d(u, v)/d X_scs  (k, 2, 3)
+        Jk = np.empty((self.k, 2, 6))
+        Jk[:, :, :3] = GA @ (dR @ X.T).transpose(2, 1, 0)     # d X_scs / d angle j = dR_j X
+        Jk[:, :, 3:] = GA
+        J = Jk.reshape(-1, 6)
+        if self.prior is None:
+            return r.ravel(), J
+        up_scs, g_ocs, w = self.prior
+        Jp = np.zeros((3, 6))
+        Jp[:, :3] = w * (up_scs @ dR).T                       # w dR_j^T up, column j
+        return np.concatenate([r.ravel(), w * (R.T @ up_scs - g_ocs)]), np.vstack([J, Jp])
 
 
 def _jacobian_numeric(rig, v, X_ocs, meas, mask, prior, h=1e-6):
-    V = np.repeat(v[None], 12, axis=0)
-    for i in range(6):
-        V[2 * i, i] += h
-        V[2 * i + 1, i] -= h
-    uv = project_poses(rig, V, X_ocs)
-    cols = (uv[0::2] - uv[1::2])[:, mask].reshape(6, -1) / (2 * h)
-    J = cols.T
-    if prior is not None:
-        up_scs, g_ocs, w = prior
-        pr = np.array([w * (cm.euler_zxz_to_R(*V[k, :3]).T @ up_scs) for k in range(12)])
-        J = np.vstack([J, ((pr[0::2] - pr[1::2]) / (2 * h)).T])
-    return J
+    return _Problem(rig, X_ocs, meas, mask, prior, h=h).numeric(np.asarray(v, float))[1]
 
 
 def _jacobian_analytic(rig, v, X_ocs, meas, mask, prior):
-    R = cm.euler_zxz_to_R(*v[:3])
-    dR = _euler_derivs(v)
-    Xs = X_ocs @ R.T + v[3:6]
-    blocks = []
-    for _ci, cam in enumerate((rig.left, rig.right)):
-        Xc = cam.to_camera(Xs)
-        x, y, z = Xc[:, 0], Xc[:, 1], Xc[:, 2]
-        xn, yn = x / z, y / z
-        k1, k2, p1, p2, k3 = cam.dist
-        r2 = xn * xn + yn * yn
-        rad = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        drad = k1 + 2 * k2 * r2 + 3 * k3 * r2 * r2  # d rad / d r2
-        dxd_dx = rad + xn * drad * 2 * xn + 2 * p1 * yn + 6 * p2 * xn
-        dxd_dy = xn * drad * 2 * yn + 2 * p1 * xn + 2 * p2 * yn
-        dyd_dx = yn * drad * 2 * xn + 2 * p1 * xn + 2 * p2 * yn
-        dyd_dy = rad + yn * drad * 2 * yn + 6 * p1 * yn + 2 * p2 * xn
-        K = cam.K
-        # d(u,v)/d(xn,yn)
-        A = np.empty((len(x), 2, 2))
-        A[:, 0, 0] = K[0, 0] * dxd_dx + K[0, 1] * dyd_dx
-        A[:, 0, 1] = K[0, 0] * dxd_dy + K[0, 1] * dyd_dy
-        A[:, 1, 0] = K[1, 1] * dyd_dx
-        A[:, 1, 1] = K[1, 1] * dyd_dy
-        # d(xn,yn)/d Xc
-        B = np.zeros((len(x), 2, 3))
-        B[:, 0, 0] = 1 / z
-        B[:, 0, 2] = -x / (z * z)
-        B[:, 1, 1] = 1 / z
-        B[:, 1, 2] = -y / (z * z)
-        AB = A @ B @ cam.R  # d(u,v)/d X_scs  (n, 2, 3)
-        dX = np.stack([X_ocs @ D.T for D in dR] + [np.broadcast_to(e, X_ocs.shape) for e in np.eye(3)], axis=2)
-        blocks.append(AB @ dX)  # (n, 2, 6)
-    J = np.stack(blocks, axis=0)[mask]  # (k, 2, 6) ordered as the residuals
-    J = J.reshape(-1, 6)
-    if prior is not None:
-        up_scs, g_ocs, w = prior
-        J = np.vstack([J, np.column_stack([w * (D.T @ up_scs) for D in dR] + [np.zeros((3, 3))])])
-    return J
+    return _Problem(rig, X_ocs, meas, mask, prior).analytic(np.asarray(v, float))[1]
+
+
+def _step(J: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The Gauss-Newton correction ``-J^+ r`` (seed eq. 11): normal equations, the SVD
+    pseudo-inverse where they are singular."""
+    try:
+        dv = np.linalg.solve(J.T @ J, -(J.T @ r))
+        if np.isfinite(dv).all():
+            return dv
+    except np.linalg.LinAlgError:
+        pass
+    return np.linalg.lstsq(J, -r, rcond=None)[0]
+
+
+def _gauss_newton(prob: _Problem, v0: np.ndarray, jacobian: str = "numeric", max_iter: int = 40,
+                  tol: float = 1e-9, stop_above: float | None = None) -> GNResult:
+    v = np.asarray(v0, float).copy()
+    ev = prob.analytic if jacobian == "analytic" else prob.numeric
+    r, J = ev(v)
+    c = float(r @ r)
+    converged = False
+    it, last, dc_last = 0, math.inf, math.inf
+    for it in range(1, max_iter + 1):  # noqa: B007 -- after the loop, it is the iteration count
+        dv = _step(J, r)
+        if not np.isfinite(dv).all():
+            break
+        size = float(np.max(np.abs(dv)))
+        rate = size / last if 0 < last < math.inf else 1.0   # unknown before the second step
+        # the pose correction (or, converging at this rate, all that is left of it) fell below the
+        # limit (seed 6.6.3): take it on the linear model (it changes neither J nor the cost measurably)
+        if size < tol or (rate < 0.5 and size * rate / (1.0 - rate) < tol):
+            r = r + J @ dv
+            v = v + dv
+            c = float(r @ r)
+            converged = True
+            break
+        last = size
+        v_new = v + dv
+        r_new, J_new = ev(v_new)
+        step = 1.0
+        while r_new @ r_new > c * (1 + 1e-9) and step > 1e-3:  # safeguard far from the optimum
+            step *= 0.5
+            v_new = v + step * dv
+            r_new = prob.residuals(v_new)
+        if step < 1.0:
+            r_new, J_new = ev(v_new)
+            last = step * size
+        c_old, c = c, float(r_new @ r_new)
+        v, r, J = v_new, r_new, J_new
+        # the pose correction fell below the limit, or the cost stopped changing
+        if step * size < tol or abs(c_old - c) <= 1e-12 * max(c_old, 1e-30) + 1e-20:
+            converged = True
+            break
+        # a flip-check run only needs to know that its optimum is clearly worse: the cost
+        # decreases converging geometrically; its extrapolated limit stays above the level
+        dc = c_old - c
+        q = dc / dc_last if 0 < dc_last < math.inf else 1.0
+        if stop_above is not None and q < 0.5 and c - dc * q / (1.0 - q) > stop_above:
+            converged = True
+            break
+        dc_last = dc
+    return GNResult(v, c, J, r[:2 * prob.k], it, converged)
 
 
 def gauss_newton(rig: Any, X_ocs: np.ndarray, meas: np.ndarray, mask: np.ndarray, v0: np.ndarray,
                  prior=None, jacobian: str = "numeric", max_iter: int = 40, tol: float = 1e-9) -> GNResult:
     """Gauss-Newton over the z-x-z pose vector. ``meas`` (2 cameras, n, 2) pixels, ``mask``
-    (2, n) which are observed; ``prior`` (up_scs, g_ocs, weight) adds the gravity residuals."""
-    v = np.asarray(v0, float).copy()
-    jac = _jacobian_analytic if jacobian == "analytic" else _jacobian_numeric
-    r = _residuals(rig, v, X_ocs, meas, mask, prior)
-    converged = False
-    it = 0
-    for it in range(1, max_iter + 1):  # noqa: B007 -- after the loop, it is the iteration count
-        J = jac(rig, v, X_ocs, meas, mask, prior)
-        dv = np.linalg.lstsq(J, -r, rcond=None)[0]   # pseudo-inverse solution (seed eq. 11)
-        v_new = v + dv
-        r_new = _residuals(rig, v_new, X_ocs, meas, mask, prior)
-        step = 1.0
-        while r_new @ r_new > r @ r * (1 + 1e-9) and step > 1e-3:  # safeguard far from the optimum
-            step *= 0.5
-            v_new = v + step * dv
-            r_new = _residuals(rig, v_new, X_ocs, meas, mask, prior)
-        c_old, c_new = float(r @ r), float(r_new @ r_new)
-        v, r = v_new, r_new
-        # the pose correction fell below the limit (seed 6.6.3), or the cost stopped changing
-        if np.max(np.abs(step * dv)) < tol or abs(c_old - c_new) <= 1e-12 * max(c_old, 1e-30) + 1e-20:
-            converged = True
-            break
-    J = jac(rig, v, X_ocs, meas, mask, prior)
-    n_img = int(mask.sum()) * 2
-    return GNResult(v, float(r @ r), J, r[:n_img], it, converged)
+    (2, n) which are observed (any marker of either camera); ``prior`` (up_scs, g_ocs, weight)
+    adds the gravity residuals. Residuals and Jacobian are evaluated together once per
+    iteration; a correction below ``tol`` is taken on the linear model and ends it."""
+    return _gauss_newton(_Problem(rig, X_ocs, meas, mask, prior), v0, jacobian, max_iter, tol)
 
 
 # -- the whole estimator -----------------------------------------------------------------------
@@ -209,9 +422,11 @@ class PoseResult:
     v: np.ndarray | None = None
     cov: np.ndarray | None = None            # 6x6 over the z-x-z pose vector
     residual_px: float = float("nan")        # rms image residual
-    markers_used: list[int] = field(default_factory=list)
+    markers_used: list[int] = field(default_factory=list)   # every marker used, by either camera
     iterations: int = 0
     info: dict[str, Any] = field(default_factory=dict)
+    used: dict[str, list[int]] = field(default_factory=dict)  # markers used per camera
+    detail: str = ""                         # which markers of which camera were used, in words
 
     @property
     def ok(self) -> bool:
@@ -225,117 +440,239 @@ def gravity_prior(R_world_scs: np.ndarray, roll: float, pitch: float, sigma_rad:
     return up_scs, g_ocs, sigma_px / sigma_rad
 
 
-def _pnp_candidates(rig, X_ocs, uv_left):
-    """Both IPPE solutions of the left camera, as SCS pose vectors (flip candidates)."""
-    if len(uv_left) < 4 or not np.allclose(X_ocs[:, 2], 0.0):
+def _scs_pose(cam: Any, rv: np.ndarray, tv: np.ndarray) -> np.ndarray:
+    Rc = cv2.Rodrigues(rv)[0]
+    return cm.pose_to_vector(cam.R.T @ Rc, cam.R.T @ (np.asarray(tv).ravel() - cam.t))
+
+
+def _pnp_candidates(rig, X_ocs, uv, camera: str = "left"):
+    """Monocular poses of one camera, as SCS pose vectors (flip candidates): both IPPE solutions
+    with four or more coplanar markers, the P3P solutions with three."""
+    cam = rig.left if camera == "left" else rig.right
+    X = np.asarray(X_ocs, np.float64)
+    uv = np.asarray(uv, np.float64)
+    if len(uv) < 3 or not np.all(np.abs(X[:, 2]) <= 1e-8):
         return []
     try:
-        n, rvecs, tvecs, _ = cv2.solvePnPGeneric(X_ocs.astype(np.float64), uv_left.astype(np.float64),
-                                                 rig.left.K, rig.left.dist, flags=cv2.SOLVEPNP_IPPE)
+        if len(uv) >= 4:
+            _, rvecs, tvecs, _ = cv2.solvePnPGeneric(X, uv, cam.K, cam.dist, flags=cv2.SOLVEPNP_IPPE)
+        else:
+            _, rvecs, tvecs = cv2.solveP3P(X, uv, cam.K, cam.dist, flags=cv2.SOLVEPNP_P3P)
     except cv2.error:
         return []
-    out = []
-    for rv, tv in zip(rvecs, tvecs):
-        Rc = cv2.Rodrigues(rv)[0]
-        R = rig.left.R.T @ Rc
-        p = rig.left.R.T @ (tv.ravel() - rig.left.t)
-        out.append(cm.pose_to_vector(R, p))
-    return out
+    return [_scs_pose(cam, rv, tv) for rv, tv in zip(rvecs, tvecs)]
+
+
+def axis_candidates(prob: _Problem, X_a: np.ndarray, Y_a: np.ndarray, n_steps: int = 180,
+                    keep: int = 3) -> list[np.ndarray]:
+    """Initial guesses from two triangulated markers: the rover can only turn about the line
+    through them; the observed residuals (the other markers in either camera, the inclinometer)
+    are evaluated over that rotation (``n_steps`` samples) and each local minimum is a start."""
+    e = X_a[1] - X_a[0]
+    a = Y_a[1] - Y_a[0]
+    e, a = e / np.linalg.norm(e), a / np.linalg.norm(a)
+    # R0 takes e onto a (the smallest rotation), then the family Rot(a, theta) R0
+    w = np.cross(e, a)
+    s, c = np.linalg.norm(w), float(e @ a)
+    Kw = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+    R0 = np.eye(3) + Kw + Kw @ Kw * ((1 - c) / (s * s)) if s > 1e-12 else np.eye(3) * (1 if c > 0 else -1)
+    if np.linalg.det(R0) < 0:  # e = -a: a half turn about any axis perpendicular to e
+        q = np.cross(e, [1.0, 0.0, 0.0] if abs(e[0]) < 0.9 else [0.0, 1.0, 0.0])
+        q /= np.linalg.norm(q)
+        R0 = 2 * np.outer(q, q) - np.eye(3)
+    Ka = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    th = np.linspace(0.0, 2 * math.pi, n_steps, endpoint=False)
+    R = (R0[None] + np.sin(th)[:, None, None] * (Ka @ R0)[None]
+         + (1 - np.cos(th))[:, None, None] * (Ka @ Ka @ R0)[None])
+    p = Y_a.mean(axis=0) - R @ X_a.mean(axis=0)                 # the midpoints coincide
+    cost = np.sum((prob._pixels(R, p) - prob.meas) ** 2, axis=(1, 2))
+    if prob.prior is not None:
+        up_scs, g_ocs, wt = prob.prior
+        cost = cost + wt * wt * np.sum((np.einsum("mji,j->mi", R, up_scs) - g_ocs) ** 2, axis=1)
+    cost = np.where(np.isfinite(cost), cost, np.inf)
+    minima = np.nonzero((cost <= np.roll(cost, 1)) & (cost < np.roll(cost, -1)))[0]
+    minima = minima[np.argsort(cost[minima])][:keep]
+    return [cm.pose_to_vector(R[i], p[i]) for i in minima if np.isfinite(cost[i])]
+
+
+def _describe(used: dict[str, list[int]], n: int) -> str:
+    """'4 markers, 0 1 2 3 in both cameras' / '3 markers, 0 1 3 in both cameras (LED 2 missing)'."""
+    L, Rr = set(used.get("left", [])), set(used.get("right", []))
+    both, allm = sorted(L & Rr), sorted(L | Rr)
+    parts = [f"{' '.join(map(str, both))} in both cameras" if both else "none in both cameras"]
+    for name, only in (("left", sorted(L - Rr)), ("right", sorted(Rr - L))):
+        if only:
+            parts.append(f"{' '.join(map(str, only))} {name} only")
+    missing = sorted(set(range(n)) - set(allm))
+    tail = f" (LED {', '.join(map(str, missing))} missing)" if missing else ""
+    return f"{len(allm)} marker{'s' if len(allm) != 1 else ''}: " + ", ".join(parts) + tail
+
+
+def _rotm(v: np.ndarray) -> np.ndarray:
+    """Rz(v0) Rx(v1) Rz(v2) from the closed-form entries (what euler_zxz_to_R gives)."""
+    ca, sa, cb, sb = math.cos(v[0]), math.sin(v[0]), math.cos(v[1]), math.sin(v[1])
+    cg, sg = math.cos(v[2]), math.sin(v[2])
+    return np.array([[ca * cg - sa * cb * sg, -ca * sg - sa * cb * cg, sa * sb],
+                     [sa * cg + ca * cb * sg, -sa * sg + ca * cb * cg, -ca * sb],
+                     [sb * sg, sb * cg, cb]])
+
+
+def _rot_deg(va: np.ndarray, vb: np.ndarray) -> float:
+    """Angle (deg) between the rotations of two pose vectors."""
+    c = (float(np.sum(_rotm(va) * _rotm(vb))) - 1.0) / 2.0
+    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
 
 
 def estimate_pose(rig: Any, X_ocs: np.ndarray, centroids: dict[str, dict[int, tuple[float, float]]], *,
                   sigma_px: float = 0.3, prior=None, jacobian: str = "numeric", check_flip: bool = True,
-                  flip_chi2: float = 9.0, max_rms_sigma: float = 4.0, min_markers: int = 4,
-                  up_world_scs: np.ndarray | None = None) -> PoseResult:
+                  flip_chi2: float = 9.0, max_rms_sigma: float = 4.0, min_both: int = 2, min_dof: int = 2,
+                  max_cond: float = 1e10, up_world_scs: np.ndarray | None = None,
+                  v_pred: np.ndarray | None = None, gn_tol: float = 1e-8) -> PoseResult:
     """Pose of the OCS in the SCS from marker centroids of both cameras.
 
-    ``centroids[camera][led] = (u, v)``. Never returns a confident wrong pose: too few markers,
-    a planar flip ambiguity or a failed plausibility check give a status other than ``ok``.
+    ``centroids[camera][led] = (u, v)``. Every marker seen by either camera is used: at least
+    ``min_both`` seen by both cameras (triangulated: depth and the rigidity check), and the
+    geometry must be well-posed: the information matrix (image and inclinometer residuals) of
+    full rank with a Jacobi-scaled condition number below ``max_cond``, and at least ``min_dof``
+    residual degrees of freedom for the residual check. Three or more triangulated markers give
+    the linear initial guess; with two, ``v_pred`` (when given) and the rotations about the line
+    through them are the starts. Never returns a confident wrong pose: too few markers, an
+    ill-posed geometry, a planar flip ambiguity or a failed plausibility check give a status
+    other than ``ok``. ``used``/``markers_used``/``detail`` say which markers of which camera.
     """
     X_ocs = np.asarray(X_ocs, float)
     n = len(X_ocs)
     L, Rr = centroids.get("left", {}), centroids.get("right", {})
-    both = sorted(i for i in L if i in Rr and 0 <= i < n)
-    if len(both) < min_markers:
-        missing = sorted(set(range(n)) - set(both))
-        return PoseResult(f"too few markers: {len(both)} seen by both cameras, need {min_markers} "
-                          f"(missing LED {', '.join(map(str, missing))})", markers_used=both)
     meas = np.full((2, n, 2), np.nan)
     mask = np.zeros((2, n), bool)
     for ci, c in enumerate((L, Rr)):
-        for i in both:
-            meas[ci, i] = c[i]
-            mask[ci, i] = True
+        for i, uv in c.items():
+            if 0 <= i < n and math.isfinite(uv[0]) and math.isfinite(uv[1]):
+                meas[ci, i] = uv
+                mask[ci, i] = True
+    both = [i for i in range(n) if mask[0, i] and mask[1, i]]
+    used = {cam: [i for i in range(n) if mask[ci, i]] for ci, cam in enumerate(CAMERAS)}
+    allm = [i for i in range(n) if mask[0, i] or mask[1, i]]
+    detail = _describe(used, n)
+
+    def refuse(status: str, **kw: Any) -> PoseResult:
+        return PoseResult(f"{status} [{detail}]", markers_used=allm, used=used, detail=detail, **kw)
+
+    if len(both) < min_both:
+        return refuse(f"too few markers: {len(both)} seen by both cameras, need {min_both}")
+    n_rows = 2 * int(mask.sum()) + (3 if prior is not None else 0)
+    if n_rows - 6 < min_dof:
+        return refuse(f"too few markers: {n_rows} residuals leave {n_rows - 6} degrees of freedom "
+                      f"for the residual check, need {min_dof}")
+    if len(both) == 2 and len(allm) == 2 and prior is None:
+        return refuse(f"ill-posed: markers {both[0]} and {both[1]} alone leave the rotation about the "
+                      f"line through them free (no other marker, no inclinometer)")
     Xb = X_ocs[both]
     Y = triangulate(rig, meas[0, both], meas[1, both])
-    info: dict[str, Any] = {}
+    info: dict[str, Any] = {"n_both": len(both), "n_markers": len(allm)}
     # plausibility 1: the triangulated markers must keep the rigid model's distances
+    if not np.isfinite(Y).all() or (Y[:, 2] <= 0.1).any():
+        return refuse("implausible: markers triangulate behind the cameras")
     dm = np.linalg.norm(Xb[:, None] - Xb[None], axis=-1)
     dy = np.linalg.norm(Y[:, None] - Y[None], axis=-1)
-    zmax = float(np.max(Y[:, 2])) if np.all(np.isfinite(Y)) else float("inf")
-    if not np.all(np.isfinite(Y)) or np.any(Y[:, 2] <= 0.1):
-        return PoseResult("implausible: markers triangulate behind the cameras", markers_used=both)
+    zmax = float(np.max(Y[:, 2]))
     depth_sigma = zmax ** 2 / (rig.f_px * rig.baseline_m) * sigma_px * 2.0
     tol = 0.005 + 6.0 * depth_sigma
     info["rigidity_error_m"] = float(np.max(np.abs(dy - dm)))
     if info["rigidity_error_m"] > tol:
-        return PoseResult(f"implausible: marker distances off the model by {info['rigidity_error_m'] * 1000:.0f} mm "
-                          f"(tolerance {tol * 1000:.0f} mm)", markers_used=both, info=info)
-    try:
-        R0, p0 = linear_pose(Xb, Y)
-    except ValueError as exc:
-        return PoseResult(f"implausible: {exc}", markers_used=both)
-    sols = [gauss_newton(rig, X_ocs, meas, mask, cm.pose_to_vector(R0, p0), prior, jacobian)]
-    if check_flip:  # GN from each IPPE solution of the left camera that lies in another basin
-        R1 = cm.euler_zxz_to_R(*sols[0].v[:3])
-        for v0 in _pnp_candidates(rig, Xb, meas[0, both]):
-            if math.degrees(cm.rotation_angle(cm.euler_zxz_to_R(*v0[:3]), R1)) > 2.0:
-                sols.append(gauss_newton(rig, X_ocs, meas, mask, v0, prior, jacobian))
-    sols = [s for s in sols if np.all(np.isfinite(s.v))]
+        return refuse(f"implausible: marker distances off the model by {info['rigidity_error_m'] * 1000:.0f} mm "
+                      f"(tolerance {tol * 1000:.0f} mm)", info=info)
+    prob = _Problem(rig, X_ocs, meas, mask, prior)
+    R0: np.ndarray | None = None
+    others: list[np.ndarray] = []           # further starts, for the flip check
+    if len(both) >= 3:
+        try:
+            R0, p0 = linear_pose(Xb, Y)
+        except ValueError as exc:
+            return refuse(f"implausible: {exc}")
+        starts = [cm.pose_to_vector(R0, p0)]
+    else:
+        starts = axis_candidates(prob, Xb, Y)
+        if v_pred is not None:
+            starts.insert(0, np.asarray(v_pred, float))
+        if not starts:
+            return refuse("ill-posed: no initial guess from the two triangulated markers")
+        others = starts[1:]
+    if check_flip:  # the monocular solutions (IPPE/P3P) of the camera that sees the most markers
+        cam = max(CAMERAS, key=lambda c: (len(used[c]), c == "left"))
+        ids = used[cam]
+        others += _pnp_candidates(rig, X_ocs[ids], meas[CAMERAS.index(cam), ids], cam)
+    sols = [_gauss_newton(prob, starts[0], jacobian, tol=gn_tol)]
+    tight = {id(sols[0])}
+    # another start only has to show whether its optimum can compete: clearly worse ends it early
+    level = 10.0 * (sols[0].cost + flip_chi2 * max(sigma_px ** 2, sols[0].cost / max(1, n_rows - 6)))
+    for v0 in others if check_flip or len(both) < 3 else ():
+        if all(_rot_deg(v0, s.v) > 2.0 for s in sols):  # a start in another basin
+            sols.append(_gauss_newton(prob, v0, jacobian, tol=1e-6, stop_above=level))
+    sols = [s for s in sols if np.isfinite(s.v).all()]
+    if not sols:
+        return refuse("no convergence of the pose estimation")
     for s in sols:  # back to beta in [0, pi] (a candidate may wander to an equivalent Euler triple)
-        s.v[:3] = cm.R_to_euler_zxz(cm.euler_zxz_to_R(*s.v[:3]))
+        s.v[:3] = cm.R_to_euler_zxz(_rotm(s.v))
     first = sols[0]
     sols.sort(key=lambda s: s.cost)
-    if sols[0] is not first and math.degrees(cm.rotation_angle(cm.euler_zxz_to_R(*sols[0].v[:3]),
-                                                                cm.euler_zxz_to_R(*first.v[:3]))) < 2.0:
-        sols = [first] + [x for x in sols if x is not first]  # the same pose: keep the solution from the linear guess
+    if sols[0] is not first and _rot_deg(sols[0].v, first.v) < 2.0:
+        sols = [first] + [x for x in sols if x is not first]  # the same pose: keep the solution from the first start
+    if id(sols[0]) not in tight:  # a flip-check start won: polish it to the full tolerance
+        sols[0] = _gauss_newton(prob, sols[0].v, jacobian, tol=gn_tol)
+        sols[0].v[:3] = cm.R_to_euler_zxz(_rotm(sols[0].v))
     best = sols[0]
-    R, p = cm.vector_to_pose(best.v)
+    R, p = _rotm(best.v), best.v[3:6].copy()
     m = best.residuals.size
     rms = float(math.sqrt(np.mean(best.residuals ** 2)))
     dof = max(1, best.J.shape[0] - 6)
     s2 = max(sigma_px ** 2, best.cost / dof)
-    info.update(linear_guess_error_deg=math.degrees(cm.rotation_angle(R0, R)), cost=best.cost, n_residuals=m)
-    res = PoseResult("ok", R, p, best.v, None, rms, both, best.iterations, info)
+    info.update(cost=best.cost, n_residuals=m, dof=dof)
+    if R0 is not None:
+        info["linear_guess_error_deg"] = math.degrees(cm.rotation_angle(R0, R))
+    res = PoseResult("ok", R, p, best.v, None, rms, allm, best.iterations, info, used, detail)
+    H = best.J.T @ best.J
+    d = np.sqrt(np.diag(H))
+    cond = float(np.linalg.cond(H / np.outer(d, d))) if np.all(d > 0) else float("inf")
+    info["condition"] = cond
+    if not cond < max_cond:
+        res.status = f"ill-posed: the markers leave the pose undetermined (condition number {cond:.1e}) [{detail}]"
+        return res
     try:
-        res.cov = s2 * np.linalg.inv(best.J.T @ best.J)
+        res.cov = s2 * np.linalg.inv(H)
     except np.linalg.LinAlgError:
-        res.status = "implausible: singular pose geometry"
+        res.status = f"implausible: singular pose geometry [{detail}]"
         return res
     if not best.converged:
-        res.status = "no convergence of the pose estimation"
+        res.status = f"no convergence of the pose estimation [{detail}]"
         return res
     if rms > max_rms_sigma * sigma_px and rms > 0.5:
-        res.status = f"implausible: image residual {rms:.2f} px (> {max_rms_sigma:g} sigma)"
+        res.status = f"implausible: image residual {rms:.2f} px (> {max_rms_sigma:g} sigma) [{detail}]"
         return res
     if p[2] <= 0:
-        res.status = "implausible: rover behind the Imaging Head"
+        res.status = f"implausible: rover behind the Imaging Head [{detail}]"
         return res
+
+    def tilt_deg(Rm: np.ndarray) -> float:
+        assert up_world_scs is not None
+        return math.degrees(math.acos(max(-1.0, min(1.0, float(Rm[:, 2] @ up_world_scs)))))
+
     if up_world_scs is not None:
-        tilt = math.degrees(math.acos(max(-1.0, min(1.0, float(R[:, 2] @ up_world_scs)))))
-        info["tilt_deg"] = tilt
-        if tilt > 45.0:
-            res.status = f"implausible: rover tilted {tilt:.0f} deg"
+        info["tilt_deg"] = tilt_deg(R)
+        if info["tilt_deg"] > 45.0:
+            res.status = f"implausible: rover tilted {info['tilt_deg']:.0f} deg [{detail}]"
             return res
     for other in sols[1:]:
-        Ro = cm.euler_zxz_to_R(*other.v[:3])
+        Ro = _rotm(other.v)
         ang = math.degrees(cm.rotation_angle(R, Ro))
         if ang > 2.0:
+            if other.v[5] <= 0 or (up_world_scs is not None and tilt_deg(Ro) > 45.0):
+                continue  # an implausible alternative is no ambiguity
             info["flip_cost_ratio"] = other.cost / max(best.cost, 1e-12)
             info["flip_angle_deg"] = ang
             if other.cost - best.cost < flip_chi2 * s2:
                 res.status = (f"flip ambiguity: a second pose {ang:.0f} deg away fits as well "
-                              f"(cost {other.cost:.2f} vs {best.cost:.2f} px^2)")
+                              f"(cost {other.cost:.2f} vs {best.cost:.2f} px^2) [{detail}]")
                 return res
             break
     return res
