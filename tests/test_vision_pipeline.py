@@ -53,7 +53,7 @@ def test_am_pipeline_from_images_is_accurate(parts, d):
         assert abs(loc.world[2] - sc.body.yaw) < math.radians(1.0)
 
 
-@pytest.mark.parametrize("fault", ["dead_led", "vibration", "illumination", "overexposure", "occluding_rock"])
+@pytest.mark.parametrize("fault", ["vibration", "illumination", "overexposure"])
 def test_each_injected_image_fault_is_flagged(parts, fault):
     cls, am, scene, rig, markers = parts
     est = estimator_for(am, inclinometer=True)
@@ -66,6 +66,31 @@ def test_each_injected_image_fault_is_flagged(parts, fault):
         assert not loc.ok and loc.status.startswith("flagged"), (fault, loc.status)
 
 
+@pytest.mark.parametrize("fault", ["dead_led", "occluding_rock"])
+def test_a_missing_marker_is_noted_and_the_other_three_give_the_fix(parts, fault):
+    """A dead LED or a rock in front of one marker is no image-quality flag: the detector keeps
+    the markers it found, the pose uses them and says which."""
+    cls, am, scene, rig, markers = parts
+    est = estimator_for(am, inclinometer=True)
+    rng = np.random.default_rng(11)
+    for _ in range(2):
+        sc = V._Scenario(cm, scene, rig, 3.0, rng)
+        faults = V.make_fault(cm, fault, sc, rng)
+        frames = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng, faults=faults)
+        loc = est.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
+        det = loc.detection
+        assert not det.flags and det.missing and det.notes, (det.flags, det.missing)
+        assert loc.ok, loc.status
+        assert sc.errors(loc.pose.R, loc.pose.p)[0] < 0.005
+        lost = sorted(set(range(4)) - set(loc.pose.markers_used))
+        if fault == "dead_led":
+            assert lost == list(faults.dead_leds) and det.missing == {"left": lost, "right": lost}
+            assert f"(LED {lost[0]} missing)" in loc.pose.detail
+        for cam, miss in det.missing.items():
+            assert not set(miss) & set(loc.pose.used[cam])
+            assert any(f"marker(s) {', '.join(map(str, miss))} not found in {cam}" in n for n in det.notes)
+
+
 @pytest.mark.slow
 def test_stacked_sequences_give_a_fix_where_one_sequence_cannot(parts):
     """Off-line maximum precision: at 5 m the nominal camera's marker SNR is about 2 (no fix);
@@ -76,7 +101,7 @@ def test_stacked_sequences_give_a_fix_where_one_sequence_cannot(parts):
     sc = V._Scenario(cm, scene, rig, 5.0, rng)
     sequences = [sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng) for _ in range(8)]
     single = est.localise(sequences[0], rig, markers, v_pred=sc.v_pred)
-    assert not single.ok and single.status.startswith("flagged")
+    assert not single.ok and single.status.startswith(("flagged", "too few markers")), single.status
     stacked = est.localise([f for seq in sequences for f in seq], rig, markers, v_pred=sc.v_pred)
     assert stacked.ok, stacked.status
     assert stacked.detection.quality["stacked"] == {"left": 8, "right": 8}

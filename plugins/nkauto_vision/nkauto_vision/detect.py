@@ -3,7 +3,10 @@
 :func:`detect_markers` takes one flashing sequence (per camera a reference image and one image
 per LED), a region of interest (from the predicted pose) and returns sub-pixel centroids per
 camera and LED, plus quality flags: illumination change, image shift (vibration), saturation
-(overexposure/blooming), markers not found.
+(overexposure/blooming). A marker that is not found (dead LED, occlusion) is not a flag: the
+detection keeps the markers it found (a partial constellation), records the missing ones
+(``Detection.missing``, ``Detection.notes``) and the pose estimator decides whether what is
+left is enough.
 """
 from __future__ import annotations
 
@@ -18,18 +21,35 @@ import numpy as np
 #: marker centroids in one camera, {led: (u, v)} (full-image pixels)
 Constellation = dict[int, tuple[float, float]]
 
+_LOCAL_PX = 4   # the model-based search refines each marker within this many pixels
+
 
 @dataclass
 class Detection:
     centroids: dict[str, Constellation] = field(default_factory=dict)
     snr: dict[str, dict[int, float]] = field(default_factory=dict)
-    flags: list[str] = field(default_factory=list)
+    flags: list[str] = field(default_factory=list)   # image-quality problems: the fix is not ok
     quality: dict[str, Any] = field(default_factory=dict)
     roi: dict[str, tuple[int, int, int, int]] = field(default_factory=dict)
+    missing: dict[str, list[int]] = field(default_factory=dict)  # markers not found, per camera
+    notes: list[str] = field(default_factory=list)   # what is missing, in words (not a flag)
 
     def flag(self, text: str) -> None:
         if text not in self.flags:
             self.flags.append(text)
+
+
+def _median(a: np.ndarray) -> Any:
+    """``np.median`` (the same value and dtype) by one partial sort, without its NaN pass."""
+    x = np.ravel(a)
+    n = x.size
+    if n == 0:
+        return x.dtype.type(np.nan)
+    h = n // 2
+    p = np.partition(x, h)
+    if n % 2:
+        return p[h]
+    return (p[:h].max() + p[h]) / x.dtype.type(2)
 
 
 def _clip_roi(roi, origin, shape):
@@ -55,22 +75,40 @@ class ShiftEstimator:
         self.xs = slice(max(0, w // 2 - crop // 2), min(w, w // 2 + crop // 2))
         self.sigma = sigma
         self.rs = cv2.GaussianBlur(r[self.ys, self.xs], (0, 0), sigma)
-        b = 3
-        self.gx = (cv2.Sobel(self.rs, cv2.CV_32F, 1, 0, ksize=3) / 8.0)[b:-b, b:-b]
-        self.gy = (cv2.Sobel(self.rs, cv2.CV_32F, 0, 1, ksize=3) / 8.0)[b:-b, b:-b]
-        self.b = b
+        b = self.b = 3
+        # gradients (Sobel / 8) inside a b-pixel frame, zero on it: the frame drops out of the sums
+        gx = np.zeros_like(self.rs)
+        gy = np.zeros_like(self.rs)
+        gx[b:-b, b:-b] = (cv2.Sobel(self.rs, cv2.CV_32F, 1, 0, ksize=3) / 8.0)[b:-b, b:-b]
+        gy[b:-b, b:-b] = (cv2.Sobel(self.rs, cv2.CV_32F, 0, 1, ksize=3) / 8.0)[b:-b, b:-b]
+        self.g = np.array([gx.ravel(), gy.ravel()])                                   # (2, N)
+        self.gg = np.array([(gx * gx).ravel(), (gx * gy).ravel(), (gy * gy).ravel()])  # (3, N)
+
+    def crop(self, sy: slice, sx: slice) -> tuple[slice, slice]:
+        """The frame slices of the central crop, for an image whose ROI is ``sy, sx``."""
+        return (slice(sy.start + self.ys.start, sy.start + self.ys.stop),
+                slice(sx.start + self.xs.start, sx.start + self.xs.stop))
 
     def __call__(self, a: np.ndarray) -> tuple[float, float]:
+        return self.shift(a[self.ys, self.xs])
+
+    def shift(self, a_crop: np.ndarray) -> tuple[float, float]:
+        """The shift from the central crop alone (what :meth:`crop` cuts out)."""
         b = self.b
-        d = (cv2.GaussianBlur(a[self.ys, self.xs], (0, 0), self.sigma) - self.rs)[b:-b, b:-b]
+        d: np.ndarray = cv2.GaussianBlur(a_crop, (0, 0), self.sigma) - self.rs
         ad = np.abs(d)
-        w = (ad < 4.0 * 1.4826 * (float(np.median(ad[::3, ::3])) + 1e-3)).astype(np.float32)
-        gx, gy = self.gx, self.gy
-        wgx, wgy = w * gx, w * gy
-        A = np.array([[np.sum(wgx * gx), np.sum(wgx * gy)], [np.sum(wgx * gy), np.sum(wgy * gy)]])
-        if np.linalg.cond(A) > 1e6:
+        w = (ad < np.float32(4.0 * 1.4826 * (float(_median(ad[b:-b:3, b:-b:3])) + 1e-3))).astype(np.float32)
+        w = w.ravel()
+        sxx, sxy, syy = (self.gg @ w).tolist()
+        w *= d.ravel()
+        bx, by = (self.g @ w).tolist()
+        # closed-form 2 x 2: the condition number (2-norm) and the solution
+        half_tr, det = 0.5 * (sxx + syy), sxx * syy - sxy * sxy
+        disc = math.sqrt(max(0.0, half_tr * half_tr - det))
+        lo, hi = half_tr - disc, half_tr + disc
+        if lo <= 0.0 or hi / lo > 1e6:
             return 0.0, 0.0
-        sx, sy = np.linalg.solve(A, [np.sum(wgx * d), np.sum(wgy * d)])
+        sx, sy = (syy * bx - sxy * by) / det, (sxx * by - sxy * bx) / det
         return -float(sx), -float(sy)
 
 
@@ -78,21 +116,67 @@ def image_shift(r: np.ndarray, a: np.ndarray, sigma: float = 1.5) -> tuple[float
     return ShiftEstimator(r, sigma)(a)
 
 
-def _stack(frames: list[Any], sy: slice, sx: slice) -> np.ndarray:
-    """The mean of the frames' crops (float32): one frame, or several of a standing rover."""
+def _stack(frames: list[Any], sy: slice, sx: slice, step: int = 1) -> np.ndarray:
+    """The mean of the frames' crops (float32): one frame, or several of a standing rover;
+    ``step`` subsamples the crop (the same numbers as subsampling the mean)."""
     if len(frames) == 1:
-        return frames[0].image[sy, sx].astype(np.float32)
-    acc = np.zeros((sy.stop - sy.start, sx.stop - sx.start), np.float32)
+        return frames[0].image[sy, sx][::step, ::step].astype(np.float32)
+    acc = np.zeros(frames[0].image[sy, sx][::step, ::step].shape, np.float32)
     for f in frames:
-        acc += f.image[sy, sx]
+        acc += f.image[sy, sx][::step, ::step]
     return acc / np.float32(len(frames))
 
 
+def _blur_radius(sigma: float) -> int:
+    """Half the kernel OpenCV's GaussianBlur takes for a float image."""
+    return (int(round(sigma * 8 + 1)) | 1) // 2
+
+
+def _centres(cands: list[Constellation], n_leds: int, org: tuple[int, int], shape: tuple[int, int]
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """The candidates' predicted centres in ROI pixels, rounded half to even as ``round`` does,
+    (candidates, LEDs, 2) ints, and which of them lie inside the ROI of ``shape``."""
+    nan = (math.nan, math.nan)
+    uv = np.rint(np.array([[c.get(led, nan) for led in range(n_leds)] for c in cands], float).reshape(-1, n_leds, 2)
+                 - np.array(org, float))
+    h, w = shape
+    inside = (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)  # NaN: False
+    return np.where(inside[..., None], uv, 0.0).astype(int), inside
+
+
+def _search_boxes(ctr: np.ndarray, inside: np.ndarray, shape: tuple[int, int], margin: int
+                  ) -> dict[int, tuple[int, int, int, int]]:
+    """Per LED, the part of the ROI that the model-based search reads: its predicted centres
+    (those inside the ROI) plus ``margin``, clipped to the ROI; (y0, y1, x0, x1) ROI pixels."""
+    h, w = shape
+    big = np.iinfo(int).max
+    lo = np.where(inside[..., None], ctr, big).min(axis=0)
+    hi = np.where(inside[..., None], ctr, -big).max(axis=0)
+    return {led: (max(0, int(lo[led, 1]) - margin), min(h, int(hi[led, 1]) + margin + 1),
+                  max(0, int(lo[led, 0]) - margin), min(w, int(hi[led, 0]) + margin + 1))
+            for led in np.nonzero(inside.any(axis=0))[0].tolist()}
+
+
+def _medians(M: np.ndarray) -> np.ndarray:
+    """Row medians of (n, N): each exactly ``np.median`` of the row (value and dtype)."""
+    n = M.shape[1]
+    h = n // 2
+    p = np.partition(M, h, axis=1)
+    if n % 2:
+        return p[:, h]
+    return (p[:, :h].max(axis=1) + p[:, h]) / M.dtype.type(2)
+
+
 def _robust_sigma(a: np.ndarray) -> float:
-    step = max(1, int(math.sqrt(a.size / 4000)))
-    sub = a[::step, ::step]
-    med = np.median(sub)
-    return float(1.4826 * np.median(np.abs(sub - med))) + 1e-6
+    return float(_robust_sigmas(a[None])[0])
+
+
+def _robust_sigmas(S: np.ndarray) -> list[float]:
+    """Robust noise (1.4826 MAD) of each image of a stack (n, h, w) on a subsampled grid."""
+    step = max(1, int(math.sqrt(S[0].size / 4000)))
+    sub = S[:, ::step, ::step].reshape(len(S), -1)
+    med = _medians(sub)
+    return [float(x) + 1e-6 for x in 1.4826 * _medians(np.abs(sub - med[:, None]))]
 
 
 def _subpixel(s: np.ndarray, y: int, x: int) -> tuple[float, float]:
@@ -119,6 +203,9 @@ def detect_markers(frames: list[Any], n_leds: int, roi: dict[str, Any] | None = 
                    min_snr: float = 5.0, gate_px: float = 6.0, gain_tol: float = 0.02,
                    shift_tol_px: float = 0.25, n_required: int | None = None) -> Detection:
     """Difference image analysis per LED in each camera (see module doc).
+
+    Markers not found are kept out of ``centroids`` and listed in ``missing`` and ``notes``;
+    with ``n_required``, a camera with fewer markers is also flagged (the old all-or-nothing).
 
     ``expected[camera][led]``: predicted centroid (full-image pixels); when given, a marker is
     searched within ``gate_px`` of it (model-based) with a lower threshold; otherwise anywhere
@@ -148,45 +235,60 @@ def detect_markers(frames: list[Any], n_leds: int, roi: dict[str, Any] | None = 
         r = _stack(refs, sy, sx)
         if len(refs) > 1:
             det.quality.setdefault("stacked", {})[cam] = len(refs)
-        med_r = float(np.median(r[::4, ::4]))
+        med_r = float(_median(r[::4, ::4]))
         det.centroids[cam], det.snr[cam] = {}, {}
-        maps = {}
-        shifter = None
+        lit: list[tuple[int, list[Any]]] = []
         for led in range(n_leds):
             fl = [f for f in cf if f.leds_on == (led,)]
             if not fl:
                 continue
-            f = fl[0]
             if any(g.origin != ref.origin or g.image.shape != ref.image.shape for g in fl):
                 det.flag(f"{cam} frames of different windows")
                 continue
-            a = _stack(fl, sy, sx)
+            lit.append((led, fl))
+        if not lit:
+            continue
+        exp = (expected or {}).get(cam)
+        cands = (exp if isinstance(exp, list) else [exp]) if exp else []
+        g = int(math.ceil(gate_px))
+        # with a prediction only the search boxes are differenced and filtered (the gate, the
+        # local search, the sub-pixel step and the filter's reach around the predicted markers)
+        boxes: dict[int, tuple[int, int, int, int]] = {}
+        if cands:
+            ctr, inside = _centres(cands, n_leds, (org[0], org[1]), r.shape)
+            boxes = _search_boxes(ctr, inside, r.shape, g + _LOCAL_PX + 1 + 2 * _blur_radius(spot_sigma_px))
+        gains = _medians(np.stack([_stack(fl, sy, sx, 4) for _, fl in lit]).reshape(len(lit), -1))
+        shifter = ShiftEstimator(r)
+        sy_c, sx_c = shifter.crop(sy, sx)
+        maps = {}
+        for k, (led, fl) in enumerate(lit):
             # image quality and similarity across the sequence
-            gain = float(np.median(a[::4, ::4])) / max(med_r, 1e-6)
+            gain = float(gains[k]) / max(med_r, 1e-6)
             det.quality.setdefault("gain", {}).setdefault(cam, {})[led] = gain
+            a_c = _stack(fl, sy_c, sx_c)
+            y0, y1, x0, x1 = boxes.get(led, (0, r.shape[0], 0, r.shape[1]))
+            a = _stack(fl, slice(sy.start + y0, sy.start + y1), slice(sx.start + x0, sx.start + x1))
             if abs(gain - 1.0) > gain_tol:
                 det.flag(f"illumination change in the sequence ({(gain - 1) * 100:+.0f}% in {cam} LED {led} image)")
-                a = a / np.float32(gain)
-            if shifter is None:
-                shifter = ShiftEstimator(r)
-            dx, dy = shifter(a)
+                a_c /= np.float32(gain)
+                a /= np.float32(gain)
+            dx, dy = shifter.shift(a_c)
             shift = math.hypot(dx, dy)
             det.quality.setdefault("shift_px", {}).setdefault(cam, {})[led] = shift
             if shift > shift_tol_px:
                 det.flag(f"images not aligned: Imaging Head vibration? ({shift:.2f} px shift in {cam} LED {led} image)")
-            d = a - r
-            s = cv2.GaussianBlur(d, (0, 0), spot_sigma_px)
+            a -= r[y0:y1, x0:x1]
+            s = cv2.GaussianBlur(a, (0, 0), spot_sigma_px)
             ss = _robust_sigma(s)
             sig = ss * 2.0 * math.sqrt(math.pi) * spot_sigma_px  # white noise: sigma_s = sigma_d / (2 sqrt(pi) sigma_f)
             det.quality.setdefault("diff_sigma_dn", {}).setdefault(cam, {})[led] = sig
             if sig > 2.0 * math.sqrt(2.0) * noise_dn:
                 det.flag(f"images dissimilar: difference noise {sig:.1f} DN in {cam} LED {led} image")
-            maps[led] = (s, ss, f)
-        exp = (expected or {}).get(cam)
-        if exp:
-            _constellation(det, cam, maps, exp, org, gate_px, min_snr, saturation_dn, sy, sx)
+            maps[led] = (s, ss, fl[0], (x0, y0))
+        if cands:
+            _constellation(det, cam, maps, cands, ctr, inside, org, g, min_snr, saturation_dn, sy, sx)
             continue
-        for led, (s, ss, f) in maps.items():
+        for led, (s, ss, f, off) in maps.items():
             _, peak, _, (px, py) = cv2.minMaxLoc(s)
             snr = peak / ss
             det.snr[cam][led] = float(snr)
@@ -199,13 +301,19 @@ def detect_markers(frames: list[Any], n_leds: int, roi: dict[str, Any] | None = 
             if second > max(min_snr, 0.7 * snr):
                 det.flag(f"ambiguous spot for LED {led} in {cam} (second peak SNR {second:.1f})")
                 continue
-            _accept(det, cam, led, s, f, py, px, org, saturation_dn, sy, sx)
-    need = n_leds if n_required is None else n_required
+            _accept(det, cam, led, s, f, py, px, org, saturation_dn, sy, sx, off)
     for cam in ("left", "right"):
-        missing = [i for i in range(n_leds) if i not in det.centroids.get(cam, {})]
-        if missing and len(det.centroids.get(cam, {})) < need:
-            det.flag(f"marker(s) {', '.join(map(str, missing))} not found in {cam} "
-                     f"(dead LED, occlusion or beyond the marker range)")
+        found = det.centroids.get(cam, {})
+        missing = [i for i in range(n_leds) if i not in found]
+        if not missing:
+            continue
+        det.missing[cam] = missing
+        text = (f"marker(s) {', '.join(map(str, missing))} not found in {cam} "
+                f"(dead LED, occlusion or beyond the marker range)")
+        if n_required is not None and len(found) < n_required:
+            det.flag(text)
+        else:  # a partial constellation: the pose estimator judges what is left
+            det.notes.append(text)
     return det
 
 
@@ -232,40 +340,55 @@ def motion_fragments(img_a: np.ndarray, img_b: np.ndarray, noise_dn: float = 8.0
     return (int(x0), int(y0), int(min(W, x + w + margin_px) - x0), int(min(H, y + h + margin_px) - y0))
 
 
-def _accept(det, cam, led, s, f, y, x, org, saturation_dn, sy, sx) -> None:
+def _accept(det, cam, led, s, f, y, x, org, saturation_dn, sy, sx, off=(0, 0)) -> None:
+    """Peak (y, x) of ``s``, whose pixel (0, 0) is ``off`` in the ROI ``sy, sx`` (origin ``org``)."""
     raw = f.image[sy, sx]
-    win = raw[max(0, y - 8):y + 9, max(0, x - 3):x + 4]
+    yr, xr = y + off[1], x + off[0]
+    win = raw[max(0, yr - 8):yr + 9, max(0, xr - 3):xr + 4]
     if win.size and int(win.max()) >= saturation_dn - 1:
         det.flag(f"overexposure: saturated/blooming pixels at LED {led} in {cam}")
     u, v = _subpixel(s, y, x)
-    det.centroids[cam][led] = (u + org[0], v + org[1])
+    det.centroids[cam][led] = (u + off[0] + org[0], v + off[1] + org[1])
 
 
-def _constellation(det, cam, maps, exp, org, gate_px, min_snr, saturation_dn, sy, sx, local_px=4, local_snr=3.5):
+def _constellation(det, cam, maps, cands, ctr, inside, org, g, min_snr, saturation_dn, sy, sx,
+                   local_px=_LOCAL_PX, local_snr=3.5):
     """Model-based search: shift the predicted marker constellation (or the best of several
     predicted constellations, e.g. for a few headings) over the difference images to maximise
-    the summed matched-filter response, then refine each marker locally."""
-    g = int(math.ceil(gate_px))
-    pads = {led: cv2.copyMakeBorder(s / ss, g, g, g, g, cv2.BORDER_CONSTANT, value=0.0)
-            for led, (s, ss, f) in maps.items()}
-    best = None
-    for cand in (exp if isinstance(exp, list) else [exp]):
-        acc, used = None, 0
-        for led, (s, _ss, _f) in maps.items():
-            if led not in cand:
-                continue
-            cx, cy = int(round(cand[led][0] - org[0])), int(round(cand[led][1] - org[1]))
-            if not (0 <= cx < s.shape[1] and 0 <= cy < s.shape[0]):
-                continue
-            patch = pads[led][cy:cy + 2 * g + 1, cx:cx + 2 * g + 1]
-            acc = patch.copy() if acc is None else acc + patch
-            used += 1
-        if acc is None:
+    the summed matched-filter response, then refine each marker locally. ``maps[led]`` is the
+    filtered difference of that LED's search box at ``off`` in the ROI; ``ctr``, ``inside``
+    the candidates' centres (:func:`_centres`)."""
+    k = 2 * g + 1
+    nc = len(cands)
+    # each candidate's windows (+-g about its centres) summed over the LEDs, of s/ss with zeros
+    # outside the ROI (what a g-pixel zero border around the whole ROI gave)
+    acc = np.zeros((nc, k, k), np.float32)
+    used = np.zeros(nc, int)
+    for led, (s, ss, _f, (ox, oy)) in maps.items():
+        ok = inside[:, led]
+        if not ok.any():
             continue
-        _, peak, _, (du, dv) = cv2.minMaxLoc(acc)
-        joint = peak / math.sqrt(used)
-        if best is None or joint > best[0]:
-            best = (joint, du, dv, cand)
+        used += ok
+        cx, cy = ctr[:, led, 0] - ox, ctr[:, led, 1] - oy      # in the box
+        x0, y0 = int(cx[ok].min()) - g, int(cy[ok].min()) - g
+        x1, y1 = int(cx[ok].max()) + g + 1, int(cy[ok].max()) + g + 1
+        xa, ya, xb, yb = max(0, x0), max(0, y0), min(s.shape[1], x1), min(s.shape[0], y1)
+        buf = np.zeros((y1 - y0, x1 - x0), np.float32)
+        buf[ya - y0:yb - y0, xa - x0:xb - x0] = s[ya:yb, xa:xb] / ss
+        # all (k, k) windows of buf as a view; the candidates' ones gathered (indices in range:
+        # buf spans every valid centre +- g)
+        views = np.lib.stride_tricks.as_strided(buf, (buf.shape[0] - k + 1, buf.shape[1] - k + 1, k, k),
+                                                buf.strides * 2, writeable=False)
+        win = views[np.where(ok, cy - g - y0, 0), np.where(ok, cx - g - x0, 0)]
+        win[~ok] = 0.0
+        acc += win
+    flat = acc.reshape(nc, -1)
+    at = flat.argmax(axis=1)                                 # the first maximum, as minMaxLoc
+    joints = np.where(used > 0, flat[np.arange(nc), at].astype(float) / np.sqrt(np.maximum(used, 1)), -np.inf)
+    best = None
+    if (used > 0).any():
+        ic = int(np.argmax(joints))
+        best = (float(joints[ic]), int(at[ic] % k), int(at[ic] // k), cands[ic])
     if best is None:
         det.flag(f"predicted markers outside the {cam} image")
         return
@@ -277,10 +400,10 @@ def _constellation(det, cam, maps, exp, org, gate_px, min_snr, saturation_dn, sy
     du -= g
     dv -= g
     det.quality.setdefault("constellation_shift_px", {})[cam] = (int(du), int(dv))
-    for led, (s, ss, f) in maps.items():
+    for led, (s, ss, f, (ox, oy)) in maps.items():
         if led not in exp:
             continue
-        cx, cy = int(round(exp[led][0] - org[0])) + du, int(round(exp[led][1] - org[1])) + dv
+        cx, cy = int(round(exp[led][0] - org[0])) + du - ox, int(round(exp[led][1] - org[1])) + dv - oy
         xa, xb = max(0, cx - local_px), min(s.shape[1], cx + local_px + 1)
         ya, yb = max(0, cy - local_px), min(s.shape[0], cy + local_px + 1)
         if xb <= xa or yb <= ya:
@@ -290,7 +413,7 @@ def _constellation(det, cam, maps, exp, org, gate_px, min_snr, saturation_dn, sy
         det.snr[cam][led] = float(snr)
         if snr < local_snr:
             continue
-        _accept(det, cam, led, s, f, py + ya, px + xa, org, saturation_dn, sy, sx)
+        _accept(det, cam, led, s, f, py + ya, px + xa, org, saturation_dn, sy, sx, (ox, oy))
 
 
 def coarse_roi(frames: list[Any], ref: Any, half_px: int = 128) -> tuple[int, int, int, int]:
