@@ -91,20 +91,24 @@ class _Cameras:
         sh = (2, 1)                                     # per camera, broadcast over the markers
         self.intr = tuple(x.reshape(sh) for x in (self.fx, self.s, self.cx, self.fy, self.cy)) + \
             (self.dist.reshape(2, 1, 5),)
+        # the k1-only model as matrices: pixels = (x_n (1 + k1 r^2)) @ KT + cc
+        self.KT = np.zeros((2, 2, 2))
+        self.KT[:, 0, 0], self.KT[:, 1, 0], self.KT[:, 1, 1] = self.fx, self.s, self.fy
+        self.cc = np.stack([self.cx, self.cy], axis=-1)[:, None]   # (2, 1, 2)
+        self.k1 = self.dist[:, 0].reshape(2, 1, 1)
 
     def project(self, Xc: np.ndarray, intr: tuple, k1_only: bool) -> np.ndarray:
         """Camera-frame points (..., 3) -> pixels (..., 2); ``intr`` broadcasts against (...)."""
-        fx, s, cx, fy, cy, dist = intr
-        if not k1_only:
-            return _distort_project(Xc, fx, s, cx, fy, cy, dist)
-        z = Xc[..., 2]
-        xn, yn = Xc[..., 0] / z, Xc[..., 1] / z
-        radial = 1.0 + (xn * xn + yn * yn) * dist[..., 0]
-        xd, yd = xn * radial, yn * radial
-        out = np.empty(Xc.shape[:-1] + (2,))
-        out[..., 0] = fx * xd + s * yd + cx
-        out[..., 1] = fy * yd + cy
-        return out
+        if k1_only and len(intr) == 3:
+            return _k1_project(Xc, *intr)
+        return _distort_project(Xc, *intr)
+
+
+def _k1_project(Xc: np.ndarray, KT: np.ndarray, cc: np.ndarray, k1: Any) -> np.ndarray:
+    """Pixels of camera-frame points (..., 3) with radial k1 alone: ``(x_n (1 + k1 r^2)) @ KT + cc``."""
+    Q = Xc[..., :2] / Xc[..., 2:3]
+    Q *= 1.0 + k1 * (Q * Q).sum(axis=-1, keepdims=True)
+    return Q @ KT + cc
 
 
 _CAMS: dict[int, tuple[tuple[Any, ...], _Cameras]] = {}
@@ -149,7 +153,7 @@ def project_poses(rig: Any, V: np.ndarray, X_ocs: np.ndarray) -> np.ndarray:
     M = c.R @ R[:, None]                                         # (m, 2, 3, 3): camera <- OCS
     T = (V[:, 3:6] @ c.R.transpose(0, 2, 1)).transpose(1, 0, 2) + c.t   # (m, 2, 3)
     Xc = X @ M.transpose(0, 1, 3, 2) + T[:, :, None]             # (m, 2, n, 3)
-    return c.project(Xc, c.intr, c.k1_only)
+    return c.project(Xc, (c.KT, c.cc, c.k1) if c.k1_only else c.intr, c.k1_only)
 
 
 # -- steps of the estimator --------------------------------------------------------------------
@@ -205,6 +209,24 @@ class GNResult:
     converged: bool
 
 
+_PERTURB: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _perturbations(h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rz(+-h), Rx(+-h) and the 13 x 3 position perturbations of the numerical Jacobian (rows 7..12)."""
+    if h not in _PERTURB:
+        ch, sh = math.cos(h), math.sin(h)
+        Ez = np.array([[[ch, -sh, 0.0], [sh, ch, 0.0], [0.0, 0.0, 1.0]],
+                       [[ch, sh, 0.0], [-sh, ch, 0.0], [0.0, 0.0, 1.0]]])
+        Ex = np.array([[[1.0, 0.0, 0.0], [0.0, ch, -sh], [0.0, sh, ch]],
+                       [[1.0, 0.0, 0.0], [0.0, ch, sh], [0.0, -sh, ch]]])
+        P13 = np.zeros((13, 3))
+        P13[7 + 2 * np.arange(3), np.arange(3)] = h
+        P13[8 + 2 * np.arange(3), np.arange(3)] = -h
+        _PERTURB[h] = (Ez, Ex, P13)
+    return _PERTURB[h]
+
+
 class _Problem:
     """The residuals of the observed markers (camera-major order, as ``meas[mask]``) and their
     Jacobian, evaluated together in one vectorised pass."""
@@ -221,18 +243,12 @@ class _Problem:
         self.intr = tuple(x[0] if c.same else x for x in (c.fx[sel], c.s[sel], c.cx[sel], c.fy[sel], c.cy[sel],
                                                           c.dist[sel]))
         self.k1_only = c.k1_only
+        self.lin = (c.KT[0], c.cc[0, 0], float(c.dist[0, 0])) if c.same and c.k1_only else None
         self.X = X[self.pi]                               # (k, 3)
         self.meas = np.asarray(meas, float)[self.ci, self.pi]   # (k, 2)
         self.prior = prior
         self.h = h
-        ch, sh = math.cos(h), math.sin(h)
-        self.Ez = np.array([[[ch, -sh, 0.0], [sh, ch, 0.0], [0.0, 0.0, 1.0]],
-                            [[ch, sh, 0.0], [-sh, ch, 0.0], [0.0, 0.0, 1.0]]])   # Rz(+h), Rz(-h)
-        self.Ex = np.array([[[1.0, 0.0, 0.0], [0.0, ch, -sh], [0.0, sh, ch]],
-                            [[1.0, 0.0, 0.0], [0.0, ch, sh], [0.0, -sh, ch]]])   # Rx(+h), Rx(-h)
-        self.P13 = np.zeros((13, 3))                      # position perturbations: rows 7..12
-        self.P13[7 + 2 * np.arange(3), np.arange(3)] = h
-        self.P13[8 + 2 * np.arange(3), np.arange(3)] = -h
+        self.Ez, self.Ex, self.P13 = _perturbations(h)
 
     def _camera_points(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Rotations (m, 3, 3), positions (m, 3) -> the observed markers in their cameras (m, k, 3)."""
@@ -243,7 +259,9 @@ class _Problem:
         return (self.Xh @ M.transpose(0, 1, 3, 2))[:, self.ci, self.pi]
 
     def _project(self, Xc: np.ndarray) -> np.ndarray:
-        return self.cams.project(Xc, self.intr, self.k1_only)
+        if self.lin is not None:
+            return _k1_project(Xc, *self.lin)
+        return _distort_project(Xc, *self.intr)
 
     def _pixels(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Rotations (m, 3, 3), positions (m, 3) -> pixels (m, k, 2)."""
