@@ -2,8 +2,10 @@
 
 Synthetic trials: a rover at a slant distance from the Imaging Head on a gently rolling terrain,
 the PTU pointed at its predicted pose (1 cm / 1 deg off), the flashing sequence rendered by the
-simulator's renderer. Rows per distance and pixel noise: (a) the active-marker pipeline, (b)
-OpenCV's solvePnP IPPE on the left camera's centroids, (c) ground-truth centroids plus the
+simulator's renderer. Rows per distance and pixel noise: (a) the active-marker pipeline, also
+with one LED dead (each trial rendered again with the same pixel noise and a random LED off: a
+partial constellation, compared pair by pair),
+(b) OpenCV's solvePnP IPPE on the left camera's centroids, (c) ground-truth centroids plus the
 detected centroids' noise, the joint least-squares optimum, (d) passive features. Optional tables:
 injected image faults and stacked sequences of a standing rover.
 """
@@ -105,6 +107,7 @@ def bench_localisation(args: argparse.Namespace) -> int:
     pose_mod = pose
 
     rng = np.random.default_rng(args.seed)
+    rng_dead = np.random.default_rng([args.seed, 1])  # which LED is dead; the other rows stay as they were
     scene = sim_render.SceneRenderer(_terrain(args.seed), 0.05, (-10.0, -10.0), [], seed=args.seed)
     base_rig = cm.stereo_rig()
     markers = cm.default_markers()
@@ -112,26 +115,30 @@ def bench_localisation(args: argparse.Namespace) -> int:
     noises = [float(x) for x in args.noise.split(",")]
     rows = [("dist m", "noise DN", "method", "ok %", "pos med mm", "pos p95 mm", "yaw med deg", "yaw p95 deg",
              ">5deg %", "ms/fix")]
-    goals: dict[str, Any] = {"a_over_b": {}, "c_over_opt": {}, "incl_flip_7.5": None, "am_ms": []}
+    goals: dict[str, Any] = {"a_over_b": {}, "c_over_opt": {}, "dead_over_a": {}, "incl_flip_7.5": None,
+                             "am_ms": [], "am_detect_ms": [], "am_pose_ms": [], "dead_ms": []}
     print(f"bench localisation: seed {args.seed}, {args.trials} trials per cell, 1024x1024 stereo, "
           f"markers 0.1 m square, prediction error 1 cm / 1 deg", file=sys.stderr)
     for d in distances:
         for noise in noises:
             rig = cm.with_noise(base_rig, noise)
             res: dict[str, list[tuple[float, float] | None]] = {
-                k: [] for k in ("a", "a+incl", "b", "c", "c+incl", "opt", "d")}
+                k: [] for k in ("a", "a+incl", "a-dead", "b", "c", "c+incl", "opt", "d")}
             ms: dict[str, list[float]] = {k: [] for k in res}
             ms["c_analytic"] = []
             cerr = []
             trials = []
             for _ in range(args.trials):
                 sc = _Scenario(cm, scene, rig, d, rng)
+                noise_state = rng.bit_generator.state  # the dead-LED rendering repeats this trial's noise
                 frames, truth = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng, with_truth=True)
                 trials.append((sc, frames, truth))
                 t0 = time.perf_counter()
                 loc = est.localise(frames, rig, markers, v_pred=sc.v_pred)
                 ms["a"].append((time.perf_counter() - t0) * 1e3)
                 res["a"].append(_fix_errors(sc, loc))
+                goals["am_detect_ms"].append(loc.ms["detect"])
+                goals["am_pose_ms"].append(loc.ms["pose"])
                 t0 = time.perf_counter()
                 li = est_incl.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
                 ms["a+incl"].append((time.perf_counter() - t0) * 1e3)
@@ -152,6 +159,15 @@ def bench_localisation(args: argparse.Namespace) -> int:
                     for i, uv in det.centroids.get(cam, {}).items():
                         if i in truth[cam]:
                             cerr.extend(np.array(uv) - truth[cam][i])
+                if args.dead_led:  # the same trial, the same pixel noise, one LED dead: a paired comparison
+                    dead = sim_render.ImageFaults(dead_leds=(int(rng_dead.integers(0, len(markers))),))
+                    same_noise = np.random.default_rng()
+                    same_noise.bit_generator.state = noise_state
+                    fd = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, same_noise, faults=dead)
+                    t0 = time.perf_counter()
+                    ld = est.localise(fd, rig, markers, v_pred=sc.v_pred)
+                    ms["a-dead"].append((time.perf_counter() - t0) * 1e3)
+                    res["a-dead"].append(_fix_errors(sc, ld))
                 if args.passive:
                     t0 = time.perf_counter()
                     lp = est_pf.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
@@ -181,12 +197,13 @@ def bench_localisation(args: argparse.Namespace) -> int:
                 vo = pose_mod.joint_optimum(rig, markers, meas, sc.v_true)
                 Ro, po = cm.vector_to_pose(vo)
                 res["opt"].append(sc.errors(Ro, po))
-            labels = {"a": "(a) AM stereo", "a+incl": "(a) AM + inclinometer", "b": "(b) solvePnP IPPE left",
+            labels = {"a": "(a) AM stereo", "a+incl": "(a) AM + inclinometer", "a-dead": "(a) AM, one LED dead",
+                      "b": "(b) solvePnP IPPE left",
                       "c": f"(c) GT+{sig:.2f}px", "c+incl": "(c) + inclinometer", "opt": "    joint LSQ optimum",
                       "d": "(d) passive features"}
             med = {}
             for k, lab in labels.items():
-                if k == "d" and not args.passive:
+                if (k == "d" and not args.passive) or (k == "a-dead" and not args.dead_led):
                     continue
                 good = [r for r in res[k] if r is not None]
                 pos = np.array([g[0] for g in good]) * 1e3
@@ -204,6 +221,10 @@ def bench_localisation(args: argparse.Namespace) -> int:
             goals["a_over_b"][(d, noise)] = med["a"] / med["b"] if med.get("b") else float("nan")
             goals["c_over_opt"][(d, noise)] = med["c"] / med["opt"] if med.get("opt") else float("nan")
             goals["am_ms"].extend(ms["a"])
+            goals["dead_ms"].extend(ms["a-dead"])
+            if args.dead_led:
+                goals["dead_over_a"][(d, noise)] = (med["a-dead"] / med["a"] if med["a"] > 0 else float("nan"),
+                                                    res["a-dead"].count(None), len(res["a-dead"]))
             goals.setdefault("jac_ms", []).append((statistics.median(ms["c"]), statistics.median(ms["c_analytic"])))
             print(f"  {d:g} m, noise {noise:g} DN done", file=sys.stderr)
     print(_table(rows))
@@ -214,6 +235,10 @@ def bench_localisation(args: argparse.Namespace) -> int:
             print(f"  (a)/(b) median position error at {d:g} m, {n:g} DN: {r:.2f}  (goal <= 0.5)")
     for (d, n), r in goals["c_over_opt"].items():
         print(f"  (c)/joint optimum median position error at {d:g} m, {n:g} DN: {r:.3f}  (goal <= 1.10)")
+    for (d, n), (r, lost, total) in goals["dead_over_a"].items():
+        goal = "  (goal <= 1.5)" if abs(d - 3.0) < 1e-9 and abs(n - 8.0) < 1e-9 else ""
+        print(f"  (a) one LED dead / four markers, median position error at {d:g} m, {n:g} DN: {r:.2f}"
+              f"{goal}  ({total - lost}/{total} ok)")
     for k, lab in (("a", "AM"), ("a+incl", "AM + inclinometer"), ("c", "(c) GT+noise"),
                    ("c+incl", "(c) GT+noise + inclinometer")):
         vals = goals.get(f"flip_{k}", [])
@@ -221,7 +246,10 @@ def bench_localisation(args: argparse.Namespace) -> int:
         print(f"  {lab}: ok fixes with yaw error > 5 deg at 7.5 m, per noise level: {shown}"
               + ("  (goal 0%)" if "incl" in k else ""))
     print(f"  full AM fix (10 images 1024x1024, detection + pose): median {statistics.median(goals['am_ms']):.1f} ms "
-          f"(goal <= 30 ms)")
+          f"(goal <= 10 ms): detection {statistics.median(goals['am_detect_ms']):.1f} ms, "
+          f"pose {statistics.median(goals['am_pose_ms']):.1f} ms")
+    if goals["dead_ms"]:
+        print(f"  AM fix with one LED dead (three markers): median {statistics.median(goals['dead_ms']):.1f} ms")
     jn = statistics.median(a for a, _ in goals["jac_ms"])
     ja = statistics.median(b for _, b in goals["jac_ms"])
     print(f"  pose estimator alone, numerical vs analytic Jacobian: {jn:.2f} vs {ja:.2f} ms median "
@@ -280,11 +308,14 @@ def _bench_stacked(args, cm, scene, rig, markers, est, rng) -> None:
 
 
 def _bench_faults(args, cm, scene, rig, markers, est, rng, est_pf=None) -> None:
+    """Each injected image fault at 3 m: an image-quality fault must be flagged (never a silent
+    wrong pose); a missing marker (dead LED, a rock in front of it) leaves a partial constellation
+    that still gives a fix, which the example column describes."""
     rows = [("fault (3 m, nominal noise)", "trials", "AM flagged %", "silent > 5 cm", "worst silent mm",
-             "PF ok %", "PF pos med mm", "example AM status")]
+             "AM ok pos med mm", "PF ok %", "PF pos med mm", "example AM status")]
     for name in ("none", "dead_led", "vibration", "illumination", "overexposure", "occluding_rock"):
         flagged, silent, worst, example = 0, 0, 0.0, ""
-        pf_err = []
+        pf_err, am_err = [], []
         for _ in range(args.fault_trials):
             sc = _Scenario(cm, scene, rig, 3.0, rng)
             faults = make_fault(cm, name, sc, rng)
@@ -299,10 +330,15 @@ def _bench_faults(args, cm, scene, rig, markers, est, rng, est_pf=None) -> None:
                 example = example or loc.status[:70]
             else:
                 e = sc.errors(loc.pose.R, loc.pose.p)[0]
+                am_err.append(e * 1e3)
                 worst = max(worst, e * 1e3)
                 silent += e > 0.05
+                if len(loc.pose.markers_used) < len(markers) or set(loc.pose.used.get("left", [])) != set(
+                        loc.pose.used.get("right", [])):
+                    example = example or f"ok, {loc.pose.detail}"
         rows.append((name, str(args.fault_trials), f"{100 * flagged / args.fault_trials:.0f}", str(silent),
-                     f"{worst:.1f}", f"{100 * len(pf_err) / args.fault_trials:.0f}" if est_pf else "-",
+                     f"{worst:.1f}", f"{statistics.median(am_err):.1f}" if am_err else "-",
+                     f"{100 * len(pf_err) / args.fault_trials:.0f}" if est_pf else "-",
                      f"{statistics.median(pf_err):.1f}" if pf_err else "-", example[:60]))
     print()
     print(_table(rows))
@@ -341,6 +377,8 @@ def add_commands(commands: Commands) -> None:
                    "nominal camera (marker SNR 1 at 7.5 m), 2 a four times quieter one (e.g. 16 frames averaged)")
     b.add_argument("--no-passive", dest="passive", action="store_false", help="skip (d) passive features")
     b.add_argument("--no-faults", dest="faults", action="store_false", help="skip the injected-fault table")
+    b.add_argument("--no-dead-led", dest="dead_led", action="store_false",
+                   help="skip the (a) row with one LED dead (a second rendering of each trial)")
     b.add_argument("--fault-trials", type=int, default=10)
     b.add_argument("--stacked", metavar="D:K,...", default="",
                    help="also the off-line maximum-precision table: at distance D (m) average K sequences, "
