@@ -94,22 +94,34 @@ class ShiftEstimator:
 
     def shift(self, a_crop: np.ndarray) -> tuple[float, float]:
         """The shift from the central crop alone (what :meth:`crop` cuts out)."""
+        return self.shifts(a_crop[None])[0]
+
+    def shifts(self, crops: np.ndarray) -> list[tuple[float, float]]:
+        """The shifts of a stack of central crops (n, h, w), all at once."""
         b = self.b
-        d: np.ndarray = cv2.GaussianBlur(a_crop, (0, 0), self.sigma) - self.rs
-        ad = np.abs(d)
-        w = (ad < np.float32(4.0 * 1.4826 * (float(_median(ad[b:-b:3, b:-b:3])) + 1e-3))).astype(np.float32)
-        w = w.ravel()
-        sxx, sxy, syy = (self.gg @ w).tolist()
-        w *= d.ravel()
-        bx, by = (self.g @ w).tolist()
-        # closed-form 2 x 2: the condition number (2-norm) and the solution
-        half_tr, det = 0.5 * (sxx + syy), sxx * syy - sxy * sxy
-        disc = math.sqrt(max(0.0, half_tr * half_tr - det))
-        lo, hi = half_tr - disc, half_tr + disc
-        if lo <= 0.0 or hi / lo > 1e6:
-            return 0.0, 0.0
-        sx, sy = (syy * bx - sxy * by) / det, (sxx * by - sxy * bx) / det
-        return -float(sx), -float(sy)
+        n = len(crops)
+        D = np.empty_like(crops)
+        for k in range(n):
+            cv2.GaussianBlur(crops[k], (0, 0), self.sigma, dst=D[k])
+        D -= self.rs
+        ad = np.abs(D)
+        thr = 4.0 * 1.4826 * (_medians(ad[:, b:-b:3, b:-b:3].reshape(n, -1)).astype(float) + 1e-3)
+        W = (ad < thr.astype(np.float32)[:, None, None]).astype(np.float32).reshape(n, -1)
+        S = W @ self.gg.T                                  # (n, 3): sxx, sxy, syy
+        W *= D.reshape(n, -1)
+        Bv = W @ self.g.T                                  # (n, 2)
+        out = []
+        for (sxx, sxy, syy), (bx, by) in zip(S.tolist(), Bv.tolist()):
+            # closed-form 2 x 2: the condition number (2-norm) and the solution
+            half_tr, det = 0.5 * (sxx + syy), sxx * syy - sxy * sxy
+            disc = math.sqrt(max(0.0, half_tr * half_tr - det))
+            lo, hi = half_tr - disc, half_tr + disc
+            if lo <= 0.0 or hi / lo > 1e6:
+                out.append((0.0, 0.0))
+                continue
+            sx, sy = (syy * bx - sxy * by) / det, (sxx * by - sxy * bx) / det
+            out.append((-float(sx), -float(sy)))
+        return out
 
 
 def image_shift(r: np.ndarray, a: np.ndarray, sigma: float = 1.5) -> tuple[float, float]:
@@ -257,22 +269,26 @@ def detect_markers(frames: list[Any], n_leds: int, roi: dict[str, Any] | None = 
         if cands:
             ctr, inside = _centres(cands, n_leds, (org[0], org[1]), r.shape)
             boxes = _search_boxes(ctr, inside, r.shape, g + _LOCAL_PX + 1 + 2 * _blur_radius(spot_sigma_px))
-        gains = _medians(np.stack([_stack(fl, sy, sx, 4) for _, fl in lit]).reshape(len(lit), -1))
+        # image quality and similarity across the sequence: gains, then the shifts of all LED images
+        gains = [float(x) / max(med_r, 1e-6)
+                 for x in _medians(np.stack([_stack(fl, sy, sx, 4) for _, fl in lit]).reshape(len(lit), -1))]
         shifter = ShiftEstimator(r)
         sy_c, sx_c = shifter.crop(sy, sx)
+        crops = np.stack([_stack(fl, sy_c, sx_c) for _, fl in lit])
+        for k, gain in enumerate(gains):
+            if abs(gain - 1.0) > gain_tol:
+                crops[k] /= np.float32(gain)
+        shifts = shifter.shifts(crops)
         maps = {}
         for k, (led, fl) in enumerate(lit):
-            # image quality and similarity across the sequence
-            gain = float(gains[k]) / max(med_r, 1e-6)
+            gain = gains[k]
             det.quality.setdefault("gain", {}).setdefault(cam, {})[led] = gain
-            a_c = _stack(fl, sy_c, sx_c)
             y0, y1, x0, x1 = boxes.get(led, (0, r.shape[0], 0, r.shape[1]))
             a = _stack(fl, slice(sy.start + y0, sy.start + y1), slice(sx.start + x0, sx.start + x1))
             if abs(gain - 1.0) > gain_tol:
                 det.flag(f"illumination change in the sequence ({(gain - 1) * 100:+.0f}% in {cam} LED {led} image)")
-                a_c /= np.float32(gain)
                 a /= np.float32(gain)
-            dx, dy = shifter.shift(a_c)
+            dx, dy = shifts[k]
             shift = math.hypot(dx, dy)
             det.quality.setdefault("shift_px", {}).setdefault(cam, {})[led] = shift
             if shift > shift_tol_px:
@@ -360,6 +376,10 @@ def _constellation(det, cam, maps, cands, ctr, inside, org, g, min_snr, saturati
     the candidates' centres (:func:`_centres`)."""
     k = 2 * g + 1
     nc = len(cands)
+    big = np.iinfo(int).max
+    lo = np.where(inside[..., None], ctr, big).min(axis=0).tolist()
+    hi = np.where(inside[..., None], ctr, -big).max(axis=0).tolist()
+    bounds = list(zip(lo, hi))
     # each candidate's windows (+-g about its centres) summed over the LEDs, of s/ss with zeros
     # outside the ROI (what a g-pixel zero border around the whole ROI gave)
     acc = np.zeros((nc, k, k), np.float32)
@@ -369,17 +389,17 @@ def _constellation(det, cam, maps, cands, ctr, inside, org, g, min_snr, saturati
         if not ok.any():
             continue
         used += ok
-        cx, cy = ctr[:, led, 0] - ox, ctr[:, led, 1] - oy      # in the box
-        x0, y0 = int(cx[ok].min()) - g, int(cy[ok].min()) - g
-        x1, y1 = int(cx[ok].max()) + g + 1, int(cy[ok].max()) + g + 1
+        (lx, ly), (hx, hy) = bounds[led]                        # of the valid centres, in the ROI
+        x0, y0, x1, y1 = lx - ox - g, ly - oy - g, hx - ox + g + 1, hy - oy + g + 1   # in the box
         xa, ya, xb, yb = max(0, x0), max(0, y0), min(s.shape[1], x1), min(s.shape[0], y1)
         buf = np.zeros((y1 - y0, x1 - x0), np.float32)
         buf[ya - y0:yb - y0, xa - x0:xb - x0] = s[ya:yb, xa:xb] / ss
-        # all (k, k) windows of buf as a view; the candidates' ones gathered (indices in range:
-        # buf spans every valid centre +- g)
-        views = np.lib.stride_tricks.as_strided(buf, (buf.shape[0] - k + 1, buf.shape[1] - k + 1, k, k),
-                                                buf.strides * 2, writeable=False)
-        win = views[np.where(ok, cy - g - y0, 0), np.where(ok, cx - g - x0, 0)]
+        # all (k, k) windows of buf as a view (4-byte float32 strides); the candidates' ones
+        # gathered (indices in range: buf spans every valid centre +- g)
+        w4 = 4 * buf.shape[1]
+        views = np.ndarray((buf.shape[0] - k + 1, buf.shape[1] - k + 1, k, k), np.float32, buf,
+                           strides=(w4, 4, w4, 4))
+        win = views[np.where(ok, ctr[:, led, 1] - oy - g - y0, 0), np.where(ok, ctr[:, led, 0] - ox - g - x0, 0)]
         win[~ok] = 0.0
         acc += win
     flat = acc.reshape(nc, -1)
