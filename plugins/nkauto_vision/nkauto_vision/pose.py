@@ -626,6 +626,10 @@ def estimate_pose(rig: Any, X_ocs: np.ndarray, centroids: dict[str, dict[int, tu
     level = 10.0 * (sols[0].cost + flip_chi2 * max(sigma_px ** 2, sols[0].cost / max(1, n_rows - 6)))
     for v0 in others if check_flip or len(both) < 3 else ():
         if all(_rot_deg(v0, s.v) > 2.0 for s in sols):  # a start in another basin
+            r0 = prob.residuals(v0)
+            if float(r0 @ r0) > 10.0 * level:  # to compete it would have to fall 100x below its start
+                info["starts_skipped"] = info.get("starts_skipped", 0) + 1
+                continue
             sols.append(_gauss_newton(prob, v0, jacobian, tol=1e-6, stop_above=level))
     sols = [s for s in sols if np.isfinite(s.v).all()]
     if not sols:
