@@ -69,20 +69,31 @@ class ShiftEstimator:
     """Global translation of an image against a reference (pixels): one Lucas-Kanade step on
     smoothed images over a central crop, with the brightest differences (lit markers) left out."""
 
-    def __init__(self, r: np.ndarray, sigma: float = 1.5, crop: int = 128):
-        h, w = r.shape
-        self.ys = slice(max(0, h // 2 - crop // 2), min(h, h // 2 + crop // 2))
-        self.xs = slice(max(0, w // 2 - crop // 2), min(w, w // 2 + crop // 2))
+    def __init__(self, r: np.ndarray | None, sigma: float = 1.5, crop: int = 128, *,
+                 shape: tuple[int, int] | None = None, r_crop: np.ndarray | None = None):
+        """``r``: the reference image; or its ``shape`` and only the central crop ``r_crop``
+        (what :meth:`central` gives for that shape)."""
+        self.ys, self.xs = self.central(r.shape if r is not None else shape, crop)
         self.sigma = sigma
-        self.rs = cv2.GaussianBlur(r[self.ys, self.xs], (0, 0), sigma)
+        rc = r[self.ys, self.xs] if r is not None else r_crop
+        assert rc is not None, "ShiftEstimator needs r, or shape and r_crop"
+        self.rs = cv2.GaussianBlur(rc, (0, 0), sigma)
         b = self.b = 3
         # gradients (Sobel / 8) inside a b-pixel frame, zero on it: the frame drops out of the sums
         gx = np.zeros_like(self.rs)
         gy = np.zeros_like(self.rs)
         gx[b:-b, b:-b] = (cv2.Sobel(self.rs, cv2.CV_32F, 1, 0, ksize=3) / 8.0)[b:-b, b:-b]
         gy[b:-b, b:-b] = (cv2.Sobel(self.rs, cv2.CV_32F, 0, 1, ksize=3) / 8.0)[b:-b, b:-b]
-        self.g = np.array([gx.ravel(), gy.ravel()])                                   # (2, N)
-        self.gg = np.array([(gx * gx).ravel(), (gx * gy).ravel(), (gy * gy).ravel()])  # (3, N)
+        # flat vectors, one per product (kept apart: stacked they are large temporaries)
+        self.gx, self.gy = gx.ravel(), gy.ravel()
+        self.gxx, self.gxy, self.gyy = self.gx * self.gx, self.gx * self.gy, self.gy * self.gy
+
+    @staticmethod
+    def central(shape: Any, crop: int = 128) -> tuple[slice, slice]:
+        """The central crop (at most ``crop`` square) of an image of ``shape``."""
+        h, w = shape
+        return (slice(max(0, h // 2 - crop // 2), min(h, h // 2 + crop // 2)),
+                slice(max(0, w // 2 - crop // 2), min(w, w // 2 + crop // 2)))
 
     def crop(self, sy: slice, sx: slice) -> tuple[slice, slice]:
         """The frame slices of the central crop, for an image whose ROI is ``sy, sx``."""
@@ -93,35 +104,24 @@ class ShiftEstimator:
         return self.shift(a[self.ys, self.xs])
 
     def shift(self, a_crop: np.ndarray) -> tuple[float, float]:
-        """The shift from the central crop alone (what :meth:`crop` cuts out)."""
-        return self.shifts(a_crop[None])[0]
-
-    def shifts(self, crops: np.ndarray) -> list[tuple[float, float]]:
-        """The shifts of a stack of central crops (n, h, w), all at once."""
+        """The shift from the central crop alone (what :meth:`crop` cuts out). One image at a
+        time: batching the LED images costs more here than it saves (large temporaries)."""
         b = self.b
-        n = len(crops)
-        D = np.empty_like(crops)
-        for k in range(n):
-            cv2.GaussianBlur(crops[k], (0, 0), self.sigma, dst=D[k])
-        D -= self.rs
-        ad = np.abs(D)
-        thr = 4.0 * 1.4826 * (_medians(ad[:, b:-b:3, b:-b:3].reshape(n, -1)).astype(float) + 1e-3)
-        W = (ad < thr.astype(np.float32)[:, None, None]).astype(np.float32).reshape(n, -1)
-        S = W @ self.gg.T                                  # (n, 3): sxx, sxy, syy
-        W *= D.reshape(n, -1)
-        Bv = W @ self.g.T                                  # (n, 2)
-        out = []
-        for (sxx, sxy, syy), (bx, by) in zip(S.tolist(), Bv.tolist()):
-            # closed-form 2 x 2: the condition number (2-norm) and the solution
-            half_tr, det = 0.5 * (sxx + syy), sxx * syy - sxy * sxy
-            disc = math.sqrt(max(0.0, half_tr * half_tr - det))
-            lo, hi = half_tr - disc, half_tr + disc
-            if lo <= 0.0 or hi / lo > 1e6:
-                out.append((0.0, 0.0))
-                continue
-            sx, sy = (syy * bx - sxy * by) / det, (sxx * by - sxy * bx) / det
-            out.append((-float(sx), -float(sy)))
-        return out
+        d: np.ndarray = cv2.GaussianBlur(a_crop, (0, 0), self.sigma)
+        d -= self.rs
+        ad = np.abs(d)
+        w = (ad < np.float32(4.0 * 1.4826 * (float(_median(ad[b:-b:3, b:-b:3])) + 1e-3))).astype(np.float32).ravel()
+        sxx, sxy, syy = float(self.gxx @ w), float(self.gxy @ w), float(self.gyy @ w)
+        w *= d.ravel()
+        bx, by = float(self.gx @ w), float(self.gy @ w)
+        # closed-form 2 x 2: the condition number (2-norm) and the solution
+        half_tr, det = 0.5 * (sxx + syy), sxx * syy - sxy * sxy
+        disc = math.sqrt(max(0.0, half_tr * half_tr - det))
+        lo, hi = half_tr - disc, half_tr + disc
+        if lo <= 0.0 or hi / lo > 1e6:
+            return 0.0, 0.0
+        sx, sy = (syy * bx - sxy * by) / det, (sxx * by - sxy * bx) / det
+        return -float(sx), -float(sy)
 
 
 def image_shift(r: np.ndarray, a: np.ndarray, sigma: float = 1.5) -> tuple[float, float]:
@@ -244,10 +244,10 @@ def detect_markers(frames: list[Any], n_leds: int, roi: dict[str, Any] | None = 
             continue
         sy, sx, org = cl
         det.roi[cam] = (org[0], org[1], sx.stop - sx.start, sy.stop - sy.start)
-        r = _stack(refs, sy, sx)
+        shape = (sy.stop - sy.start, sx.stop - sx.start)
         if len(refs) > 1:
             det.quality.setdefault("stacked", {})[cam] = len(refs)
-        med_r = float(_median(r[::4, ::4]))
+        med_r = float(_median(_stack(refs, sy, sx, 4)))
         det.centroids[cam], det.snr[cam] = {}, {}
         lit: list[tuple[int, list[Any]]] = []
         for led in range(n_leds):
@@ -267,33 +267,33 @@ def detect_markers(frames: list[Any], n_leds: int, roi: dict[str, Any] | None = 
         # local search, the sub-pixel step and the filter's reach around the predicted markers)
         boxes: dict[int, tuple[int, int, int, int]] = {}
         if cands:
-            ctr, inside = _centres(cands, n_leds, (org[0], org[1]), r.shape)
-            boxes = _search_boxes(ctr, inside, r.shape, g + _LOCAL_PX + 1 + 2 * _blur_radius(spot_sigma_px))
-        # image quality and similarity across the sequence: gains, then the shifts of all LED images
+            ctr, inside = _centres(cands, n_leds, (org[0], org[1]), shape)
+            boxes = _search_boxes(ctr, inside, shape, g + _LOCAL_PX + 1 + 2 * _blur_radius(spot_sigma_px))
+        # image quality and similarity across the sequence
         gains = [float(x) / max(med_r, 1e-6)
                  for x in _medians(np.stack([_stack(fl, sy, sx, 4) for _, fl in lit]).reshape(len(lit), -1))]
-        shifter = ShiftEstimator(r)
-        sy_c, sx_c = shifter.crop(sy, sx)
-        crops = np.stack([_stack(fl, sy_c, sx_c) for _, fl in lit])
-        for k, gain in enumerate(gains):
-            if abs(gain - 1.0) > gain_tol:
-                crops[k] /= np.float32(gain)
-        shifts = shifter.shifts(crops)
+        ys, xs = ShiftEstimator.central(shape)
+        sy_c, sx_c = slice(sy.start + ys.start, sy.start + ys.stop), slice(sx.start + xs.start, sx.start + xs.stop)
+        shifter = ShiftEstimator(None, shape=shape, r_crop=_stack(refs, sy_c, sx_c))
+        r_full = None if all(led in boxes for led, _ in lit) else _stack(refs, sy, sx)
         maps = {}
         for k, (led, fl) in enumerate(lit):
             gain = gains[k]
             det.quality.setdefault("gain", {}).setdefault(cam, {})[led] = gain
-            y0, y1, x0, x1 = boxes.get(led, (0, r.shape[0], 0, r.shape[1]))
-            a = _stack(fl, slice(sy.start + y0, sy.start + y1), slice(sx.start + x0, sx.start + x1))
+            y0, y1, x0, x1 = boxes.get(led, (0, shape[0], 0, shape[1]))
+            by, bx = slice(sy.start + y0, sy.start + y1), slice(sx.start + x0, sx.start + x1)
+            a = _stack(fl, by, bx)
+            a_c = _stack(fl, sy_c, sx_c)
             if abs(gain - 1.0) > gain_tol:
                 det.flag(f"illumination change in the sequence ({(gain - 1) * 100:+.0f}% in {cam} LED {led} image)")
+                a_c /= np.float32(gain)
                 a /= np.float32(gain)
-            dx, dy = shifts[k]
+            dx, dy = shifter.shift(a_c)
             shift = math.hypot(dx, dy)
             det.quality.setdefault("shift_px", {}).setdefault(cam, {})[led] = shift
             if shift > shift_tol_px:
                 det.flag(f"images not aligned: Imaging Head vibration? ({shift:.2f} px shift in {cam} LED {led} image)")
-            a -= r[y0:y1, x0:x1]
+            a -= _stack(refs, by, bx) if r_full is None else r_full[y0:y1, x0:x1]
             s = cv2.GaussianBlur(a, (0, 0), spot_sigma_px)
             ss = _robust_sigma(s)
             sig = ss * 2.0 * math.sqrt(math.pi) * spot_sigma_px  # white noise: sigma_s = sigma_d / (2 sqrt(pi) sigma_f)
