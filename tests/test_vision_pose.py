@@ -120,3 +120,32 @@ def test_flip_ambiguity_is_flagged_and_the_inclinometer_removes_it():
         elif res.ok:  # never a confident flipped pose
             assert math.degrees(cm.rotation_angle(res.R, R)) < 10.0
     assert found >= 1
+
+
+def test_general_distortion_and_unequal_cameras_project_and_differentiate_exactly():
+    """The vectorised projection and both Jacobians against the camera model itself, with every
+    distortion coefficient set and different intrinsics in the two cameras (the general path)."""
+    base = cm.stereo_rig(dist=(-0.05, 0.02, 0.001, -0.0015, 0.003))
+    K2 = base.right.K.copy()
+    K2[0, 0], K2[1, 1], K2[0, 1], K2[0, 2] = 2450.0, 2460.0, 0.5, 515.0
+    right = cm.Camera(K2, [-0.04, 0.01, -0.0008, 0.0012, 0.0], base.right.R, base.right.t, base.right.image_size)
+    rig = cm.StereoRig(base.left, right)
+    _, _, body, R, p, v = scenario(2.5, rig=rig)
+    X = body.markers_ocs
+    uv = P.project_poses(rig, v, X)[0]
+    Xs = X @ R.T + p
+    assert np.allclose(uv[0], rig.left.project(Xs), atol=1e-9)
+    assert np.allclose(uv[1], rig.right.project(Xs), atol=1e-9)
+    m = np.ones((2, 4), bool)
+    m[0, 2] = False
+    prior = P.gravity_prior(np.eye(3), 0.01, 0.02, 0.003, 0.3)
+    for pr in (None, prior):
+        Jn = P._jacobian_numeric(rig, v + 0.01, X, uv, m, pr)
+        Ja = P._jacobian_analytic(rig, v + 0.01, X, uv, m, pr)
+        assert Jn.shape == (14 + (3 if pr else 0), 6)
+        assert np.allclose(Jn, Ja, rtol=1e-5, atol=1e-4)
+    c = cents(uv)
+    del c["left"][2]
+    res = P.estimate_pose(rig, X, c)
+    assert res.ok, res.status
+    assert np.allclose(res.p, p, atol=1e-8) and np.allclose(res.R, R, atol=1e-8)

@@ -24,8 +24,6 @@ import numpy as np
 from nkauto.api import camera as cm
 
 CAMERAS = ("left", "right")
-_GZ = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
-_GX = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 
 # -- vectorised geometry -----------------------------------------------------------------------
@@ -43,13 +41,6 @@ def euler_zxz_batch(a: np.ndarray, b: np.ndarray, g: np.ndarray) -> np.ndarray:
     R[..., 2, 1] = sb * cg
     R[..., 2, 2] = cb
     return R
-
-
-def _euler_derivs(v: np.ndarray) -> list[np.ndarray]:
-    """dR/dalpha, dR/dbeta, dR/dgamma at pose vector v."""
-    a, b, g = v[:3]
-    Rz_a, Rx_b, Rz_g = cm.rot_z(a), cm.rot_x(b), cm.rot_z(g)
-    return [_GZ @ Rz_a @ Rx_b @ Rz_g, Rz_a @ _GX @ Rx_b @ Rz_g, Rz_a @ Rx_b @ _GZ @ Rz_g]
 
 
 def _rot_and_derivs(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
