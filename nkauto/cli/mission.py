@@ -56,24 +56,40 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 class _Progress:
-    """A one-line progress display on a terminal, a line per reached site otherwise."""
+    """A one-line progress display on a terminal; otherwise a line per reached site, per
+    localisation note and change of mode, and a heartbeat every ``HEARTBEAT_S`` of wall time."""
+
+    HEARTBEAT_S = 60.0
 
     def __init__(self, live: bool, stream: Any = None):
         self.live = live
         self.stream = sys.stderr if stream is None else stream
         self.tty = self.stream.isatty()
         self.last = 0.0
+        self.beat = time.perf_counter()
         self.reached = 0
+        self.notes_said = self.handovers_said = 0  # localisation notes and handovers printed
 
     def __call__(self, run: Any) -> None:
         now = time.perf_counter()
         ctx = run.ctx
+        lines = not self.tty and not self.live
         if len(ctx.sites_reached) != self.reached:
             self.reached = len(ctx.sites_reached)
-            if not self.tty and not self.live:
+            if lines:
                 site = list(ctx.sites_reached)[-1]
                 print(f"  t={ctx.t_s:8.0f} s  reached {site} ({self.reached}/{len(run.sites_planned)})",
                       file=self.stream, flush=True)
+        news = ctx.localisation_notes[self.notes_said:] + [
+            f"localisation mode {h['from']} -> {h['to']}" for h in ctx.handovers[self.handovers_said:]
+            if h["from"] is not None]
+        self.notes_said, self.handovers_said = len(ctx.localisation_notes), len(ctx.handovers)
+        for text in news if lines else []:
+            print(f"  t={ctx.t_s:8.0f} s  {text}", file=self.stream, flush=True)
+        if lines and now - self.beat >= self.HEARTBEAT_S:
+            self.beat = now
+            print(f"  t={ctx.t_s:8.0f} s  sites {self.reached}/{len(run.sites_planned)}  ticks {run.tick_count}"
+                  f"  {self._mode(ctx)}", file=self.stream, flush=True)
         if now - self.last < (0.25 if self.live else 0.5):
             return
         self.last = now
@@ -85,7 +101,11 @@ class _Progress:
                   file=self.stream, flush=True)
         elif self.tty:
             print(f"\r  t={ctx.t_s:8.0f} s  sites {self.reached}/{len(run.sites_planned)}  "
-                  f"ticks {run.tick_count}", end="", file=self.stream, flush=True)
+                  f"ticks {run.tick_count}  {self._mode(ctx)}   ", end="", file=self.stream, flush=True)
+
+    @staticmethod
+    def _mode(ctx: Any) -> str:
+        return f"localisation {ctx.handovers[-1]['to']}" if ctx.handovers else ""
 
     def close(self) -> None:
         if self.tty and not self.live:

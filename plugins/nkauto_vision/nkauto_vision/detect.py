@@ -381,7 +381,11 @@ def _constellation(det, cam, maps, cands, ctr, inside, org, g, min_snr, saturati
     hi = np.where(inside[..., None], ctr, -big).max(axis=0).tolist()
     bounds = list(zip(lo, hi))
     # each candidate's windows (+-g about its centres) summed over the LEDs, of s/ss with zeros
-    # outside the ROI (what a g-pixel zero border around the whole ROI gave)
+    # outside the ROI (what a g-pixel zero border around the whole ROI gave). Each LED's SNR is
+    # capped (plus a hundredth of it, to find the peak on the plateau): the score counts the
+    # markers a candidate lines up, so that one bright marker alone, lined up by a wrong heading
+    # and a wide gate, does not beat the whole constellation
+    cap = np.float32(max(2.0 * min_snr, 10.0))
     acc = np.zeros((nc, k, k), np.float32)
     used = np.zeros(nc, int)
     for led, (s, ss, _f, (ox, oy)) in maps.items():
@@ -393,7 +397,8 @@ def _constellation(det, cam, maps, cands, ctr, inside, org, g, min_snr, saturati
         x0, y0, x1, y1 = lx - ox - g, ly - oy - g, hx - ox + g + 1, hy - oy + g + 1   # in the box
         xa, ya, xb, yb = max(0, x0), max(0, y0), min(s.shape[1], x1), min(s.shape[0], y1)
         buf = np.zeros((y1 - y0, x1 - x0), np.float32)
-        buf[ya - y0:yb - y0, xa - x0:xb - x0] = s[ya:yb, xa:xb] / ss
+        snr_map = s[ya:yb, xa:xb] / ss
+        buf[ya - y0:yb - y0, xa - x0:xb - x0] = np.minimum(snr_map, cap) + np.float32(0.01) * snr_map
         # all (k, k) windows of buf as a view (4-byte float32 strides); the candidates' ones
         # gathered (indices in range: buf spans every valid centre +- g)
         w4 = 4 * buf.shape[1]

@@ -132,8 +132,12 @@ class Localisation:
         else:
             out.update(position_m=None, R=None, euler_zxz_deg=None,
                        markers_used=[] if p is None else list(p.markers_used), residual_px=None, covariance=None)
+        if p is not None and p.detail:
+            out["detail"] = p.detail
         if self.detection is not None and self.detection.flags:
             out["flags"] = list(self.detection.flags)
+        if self.detection is not None and self.detection.notes:
+            out["notes"] = list(self.detection.notes)
         return out
 
 
@@ -190,7 +194,7 @@ class StereoPoseEstimator:
                 g = cm.rot_x(-gravity["roll"]) @ cm.rot_y(-gravity["pitch"]) @ np.array([0.0, 0.0, 1.0])
                 prior = (up, g, self.sigma_px / self.incl_sigma)
         pose = estimate_pose(rig, markers, det.centroids, sigma_px=self.sigma_px, prior=prior,
-                             jacobian=self.jacobian, up_world_scs=up)
+                             jacobian=self.jacobian, up_world_scs=up, v_pred=v_pred)
         t2 = time.perf_counter()
         loc = Localisation(pose.status, pose, det, ms={"detect": (t1 - t0) * 1e3, "pose": (t2 - t1) * 1e3})
         if det.flags:
