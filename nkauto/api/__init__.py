@@ -71,6 +71,7 @@ from nkauto.mission.model import (
     SoilPatchModel,
     WorldModel,
 )
+from nkauto.run.prepare import Prepared, load_prepared
 from nkauto.terrain.dem import (
     DEM,
     dem_from_world,
@@ -115,6 +116,8 @@ __all__ = [
     "dem_from_world", "load_dem", "save_dem", "with_rover_start", "world_model_from_dem",
     # errors and side files (read one way: located YAML checked by a spec)
     "MissionError", "UserError", "load_npy", "read_checked", "write_text_atomic",
+    # a mission file checked against the installed plugins (plugin commands that run parts of one)
+    "Prepared", "load_prepared",
     # shared algorithms
     "camera", "PilotingCommand", "PilotingParams", "piloting_command", "rotation_command", "segment_errors",
     "track_speeds", "wrap_angle", "detour", "remaining_error", "rotate_fix", "DEFAULT_MAX_MISSED",

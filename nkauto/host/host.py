@@ -27,7 +27,7 @@ import pluggy
 
 from nkauto.contract import hookspecs
 from nkauto.contract.version import API_VERSION, DECLARATION, compatibility_problem
-from nkauto.errors import did_you_mean
+from nkauto.errors import UserError, did_you_mean
 
 from .registry import CURRENT_PLUGIN, Registry
 
@@ -77,7 +77,12 @@ class PluginHost:
     api_versions: dict[str, str] = field(default_factory=dict)  # plugin name -> the API it declares
 
     def registry(self, kind: str) -> Registry:
-        return self.registries[kind]
+        """The registry of one kind of part ("rover interface", "localiser", "leaf type", ...)."""
+        try:
+            return self.registries[kind]
+        except KeyError:
+            raise UserError(f"no registry of {kind!r} parts (there are: {', '.join(sorted(self.registries))})") \
+                from None
 
     def describe(self) -> list[dict[str, Any]]:
         """One record per plugin: its name, distribution, the API it declares, its hooks and what

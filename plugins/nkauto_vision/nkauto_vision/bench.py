@@ -23,7 +23,7 @@ import numpy as np
 from nkauto.api import Commands
 from nkauto.api import camera as cm
 from nkauto.api import sim as sim_render
-from nkauto_vision import make_perception, pose
+from nkauto_vision import bench_policy, make_perception, pose
 from nkauto_vision.localiser import Localisation, StereoPoseEstimator
 
 
@@ -258,7 +258,39 @@ def bench_localisation(args: argparse.Namespace) -> int:
         _bench_faults(args, cm, scene, base_rig, markers, est_incl, rng, est_pf if args.passive else None)
     if args.stacked:
         _bench_stacked(args, cm, scene, base_rig, markers, est, rng)
+    if args.policy:
+        _policy_goals(bench_policy.policy_table(args, scene, markers, _Scenario, _table,
+                                                {"am": est_incl, "passive": est_pf}, rng))
+    if args.heads:
+        _head_goals(bench_policy.head_table(args, _table))
     return 0
+
+
+def _policy_goals(out: dict[str, Any]) -> None:
+    print("goals (the policy's modes, measured in this run):")
+    print("  a fix in every trial: " + ", ".join(f"{d:g} m {ok:.0f}%" for d, ok in out["ok"].items())
+          + "  (goal 100% everywhere)")
+    print("  marker modes, median position error / joint optimum: "
+          + ", ".join(f"{d:g} m {r:.2f}" for d, r in out["ratios"].items()) + "  (goal <= 1.2)")
+    if out["passive_20"] is not None:
+        med, yaw5 = out["passive_20"]
+        print(f"  passive features at 20 m: median {med / 10:.1f} cm (goal <= 10 cm), yaw errors > 5 deg "
+              f"{yaw5:.1f}% (goal <= 1%)")
+    if out["am_ms"]:
+        print(f"  single-sequence AM fix, detection + pose: median {statistics.median(out['am_ms']):.1f} ms "
+              f"(goal <= 10 ms)")
+    if out["passive_ms"]:
+        print(f"  passive fix, detection + pose: median {statistics.median(out['passive_ms']):.1f} ms "
+              f"(goal <= 100 ms)")
+
+
+def _head_goals(out: dict[Any, float]) -> None:
+    print("goals (the head, measured in this run):")
+    for d in sorted({d for d, _ in out}):
+        cal, nom, true = out[(d, "calibrated")], out[(d, "nominal")], out[(d, "true")]
+        print(f"  {d:g} m: median position error calibrated {cal:.1f} mm, nominal {nom:.1f} mm, true {true:.1f} mm; "
+              f"calibrated / true {cal / true:.2f} (goal <= 1.2), nominal / true {nom / true:.2f} "
+              f"(must be measurably worse; no fix counts as worse)")
 
 
 def _ippe_left(rig, markers, centroids: dict[int, Any]) -> tuple[np.ndarray, np.ndarray]:
@@ -385,3 +417,16 @@ def add_commands(commands: Commands) -> None:
                         "e.g. 5:8,7.5:25 (slow: K renderings per fix)")
     b.add_argument("--stack-noise", type=float, default=8.0, help="pixel noise of the stacked table (DN)")
     b.add_argument("--stack-trials", type=int, default=6)
+    b.add_argument("--no-policy", dest="policy", action="store_false",
+                   help="skip the range-policy table (the mode stereo_pose picks at each distance)")
+    b.add_argument("--policy-distances", default="1.6,3,5,7.5,10,15,20", metavar="D,...")
+    b.add_argument("--policy-trials", type=int, default=20)
+    b.add_argument("--policy-noise", type=float, default=8.0, help="pixel noise of the policy table (DN)")
+    b.add_argument("--min-snr", type=float, default=3.0, help="the policy's min_snr (stereo_pose option)")
+    b.add_argument("--max-sequences", type=int, default=16, help="the policy's max_sequences")
+    b.add_argument("--no-heads", dest="heads", action="store_false",
+                   help="skip the calibrated / nominal / true head table (in the loop, slow)")
+    b.add_argument("--head-mission", default="missions/far_sites.yaml", metavar="MISSION.yaml",
+                   help="the mission whose perturbed head and calibration the head table uses")
+    b.add_argument("--head-distances", default="5,10", metavar="D,...")
+    b.add_argument("--head-trials", type=int, default=10)
