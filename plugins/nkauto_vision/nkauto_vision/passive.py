@@ -1,11 +1,18 @@
-"""Passive features (seed §6.5, Table 1): the rover's silhouette and crease edges fitted to the
-image edges of both cameras (OpenCV Canny + distance transform, chamfer least squares).
+"""Passive features (seed §6.5, Table 1): the rover's silhouette in both cameras, no markers, so
+it works where the LEDs fade (beyond ~7.5 m, seed §6.5.2) and with dead or occluded LEDs.
 
-No markers, so it works where the LEDs fade (beyond ~7.5 m) and with dead LEDs; it costs more
-computation, needs a prediction (it refines, it does not search) and depends on illumination.
+Two estimators:
+
+- ``search=True`` (default): :mod:`.passive_search` searches yaw and position from a prediction
+  that may be off by ``pred_error_m`` / ``pred_error_deg`` (0.3 m, 20 deg), fits the box's faces
+  photometrically in both cameras with the inclinometer (:mod:`.silhouette`), returns a covariance
+  and refuses implausible or ambiguous poses;
+- ``search=False``: the older chamfer refinement of Canny edges (distance transform, soft-L1
+  least squares) of a close prediction; kept as the benchmark's reference.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -15,7 +22,10 @@ from scipy.ndimage import map_coordinates
 from scipy.optimize import least_squares
 
 from nkauto.api import camera as cm
+from nkauto_vision.passive_search import SearchOptions, prediction_windows, search_pose
 from nkauto_vision.pose import PoseResult, euler_zxz_batch
+
+__all__ = ["PassiveFeaturePerception", "SearchOptions", "prediction_windows"]
 
 EDGES = [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7)]
 # box faces: (outward normal in OCS, corner ids); corners: x in (-L, L), y in (-W, W), z in (0, H)
@@ -30,8 +40,53 @@ class PassiveFeaturePerception:
     kind = "pose"
 
     def __init__(self, samples_per_edge: int = 12, truncate_px: float = 25.0, margin_px: float = 40.0,
-                 prior_m: float = 0.05):
+                 prior_m: float = 0.05, *, search: bool = True, pred_error_m: float = 0.3,
+                 pred_error_deg: float = 20.0, options: SearchOptions | None = None):
         self.k, self.trunc, self.margin, self.prior_m = samples_per_edge, truncate_px, margin_px, prior_m
+        self.search = search
+        self.options = dataclasses.replace(options or SearchOptions(), pred_error_m=pred_error_m,
+                                           pred_error_deg=pred_error_deg)
+
+    def localise(self, frames, rig, markers, *, v_pred=None, gravity=None, R_ws=None, P_h=None, sigma_px=0.3,
+                 search: bool | None = None, pred_error_m: float | None = None,
+                 pred_error_deg: float | None = None):
+        """The rover's pose from the LED-off reference frames of both cameras (``localiser.Localisation``).
+
+        ``v_pred``: the predicted SCS pose (z-x-z vector), required; ``gravity``: the inclinometer
+        (``up_scs``, ``roll``, ``pitch``), strongly recommended (without it the tilt comes from the
+        prediction, held to 3 deg); ``pred_error_m`` / ``pred_error_deg``: how far the prediction
+        may be off (defaults from the constructor); ``search=False``: the chamfer refinement."""
+        if not (self.search if search is None else search):
+            return self.localise_refine(frames, rig, markers, v_pred=v_pred, gravity=gravity, R_ws=R_ws, P_h=P_h,
+                                        sigma_px=sigma_px)
+        from nkauto_vision.localiser import Localisation, to_world, world_covariance
+
+        t0 = time.perf_counter()
+        if v_pred is None:
+            return Localisation("passive features need a predicted pose (the search starts from it)")
+        opts = self.options
+        if pred_error_m is not None or pred_error_deg is not None:
+            opts = dataclasses.replace(opts, pred_error_m=opts.pred_error_m if pred_error_m is None else pred_error_m,
+                                       pred_error_deg=opts.pred_error_deg if pred_error_deg is None
+                                       else pred_error_deg)
+        out = search_pose(frames, rig, np.asarray(v_pred, float), gravity, R_ws, opts)
+        pose = None
+        if out.theta is not None and out.att is not None:
+            R, p = out.att.R(out.theta), np.asarray(out.theta[3:6], float)
+            v = cm.pose_to_vector(R, p)
+            cov = None
+            if out.cov_theta is not None:
+                G = out.att.vector_jacobian(out.theta)
+                cov = G @ out.cov_theta @ G.T
+            fit = out.fit
+            rms = math.sqrt(fit.chi2 / max(1, fit.n)) if fit is not None else float("nan")
+            pose = PoseResult(out.status, R, p, v, cov, rms, [], fit.iterations if fit is not None else 0, out.info)
+        loc = Localisation(out.status, pose, None, ms={"passive": (time.perf_counter() - t0) * 1e3})
+        if R_ws is not None and pose is not None and pose.v is not None:
+            loc.world = tuple(to_world(R_ws, P_h, pose.v))
+            if pose.cov is not None:
+                loc.world_cov = world_covariance(R_ws, P_h, pose.v, pose.cov)
+        return loc
 
     def _edges(self, frames, cam, roi):
         ref = [f for f in frames if f.camera == cam and not f.leds_on][0]
@@ -44,7 +99,9 @@ class PassiveFeaturePerception:
         dt = cv2.distanceTransform(255 - edges, cv2.DIST_L2, 5)
         return np.minimum(dt, self.trunc).astype(np.float64), org
 
-    def localise(self, frames, rig, markers, *, v_pred=None, gravity=None, R_ws=None, P_h=None, sigma_px=0.3):
+    def localise_refine(self, frames, rig, markers, *, v_pred=None, gravity=None, R_ws=None, P_h=None, sigma_px=0.3):
+        """The chamfer refinement of a close prediction (the estimator before the search; kept
+        as ``search=False`` and as the benchmark's reference for the computing time)."""
         from nkauto_vision.localiser import (
             Localisation,
             box_corners_ocs,

@@ -1,0 +1,656 @@
+"""The rover's appearance model for passive features: a box of uniformly shaded faces (dark
+tracks on the sides, bright cab top) over a locally constant terrain, seen by both cameras.
+
+Pure numpy/OpenCV, no plugin wiring (that is :mod:`.passive`):
+
+- :class:`Attitude`: the inclinometer's roll and pitch fix the rover's tilt; what is left is
+  ``theta = (yaw, ex, ey, px, py, pz)``: the heading about the measured vertical, two small
+  tilt corrections (held by the inclinometer prior) and the OCS origin in the SCS (metres).
+- :class:`Level`: a region of interest of a reference image, block-averaged by ``2**k``.
+- :func:`face_lines` / :func:`design`: the visible faces projected as convex quads, each pixel's
+  anti-aliased coverage (a linear ramp across every edge, products at the corners) and the
+  painter's composite ``I = b prod(1 - c_g) + sum_f a_f c_f prod_{g after f}(1 - c_g)``, whose
+  columns are linear in the unknown intensities (``b`` terrain, ``a_f`` per face), with the
+  analytic derivative of every column with respect to ``theta``.
+- :func:`fit`: photometric Levenberg-Marquardt over both cameras (variable projection: the
+  intensities are solved in closed form at every step), per-pixel weights from the read noise
+  and the terrain texture, Huber loss, inclinometer prior; it returns the covariance.
+- :func:`region_score_maps`: the same model as templates shifted over the image (region
+  contrast R^2 for every translation, one correlation per face), for the coarse search.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+from nkauto.api import camera as cm
+
+# corners k = 4 ix + 2 iy + iz of localiser.box_corners_ocs; faces in painting order (the
+# renderer draws the end faces, then the long sides, then the cab top over them)
+FACES: tuple[tuple[str, tuple[int, int, int, int], tuple[float, float, float]], ...] = (
+    ("+x", (4, 6, 7, 5), (1.0, 0.0, 0.0)), ("-x", (0, 1, 3, 2), (-1.0, 0.0, 0.0)),
+    ("+y", (2, 3, 7, 6), (0.0, 1.0, 0.0)), ("-y", (0, 4, 5, 1), (0.0, -1.0, 0.0)),
+    ("top", (1, 5, 7, 3), (0.0, 0.0, 1.0)))
+TOP = 4
+DEBUG = False
+COUNT = [0]
+# absolute steps of the numerical derivative of the projected corners (rad, rad, rad, m, m, m)
+STEPS = np.array([1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4])
+
+
+def box_points(length=0.25, width=0.16, height=0.085, ocs_h=0.09) -> np.ndarray:
+    """The box's 8 corners in the OCS (as ``localiser.box_corners_ocs``) and its centre (9th)."""
+    L, W = length / 2, width / 2
+    c = np.array([[x, y, z - ocs_h] for x in (-L, L) for y in (-W, W) for z in (0.0, height)])
+    return np.vstack([c, c.mean(axis=0)])
+
+
+class Attitude:
+    """Rover attitude in the SCS from the measured vertical: ``R = A Rz(yaw) Ry(ey) Rx(ex) T``,
+    ``A`` a frame whose z is world up (x: the head's boresight projected on the ground), ``T``
+    the inclinometer's roll and pitch (``Ry(pitch) Rx(roll)``)."""
+
+    def __init__(self, up_scs, roll: float, pitch: float):
+        up = np.asarray(up_scs, float)
+        up = up / np.linalg.norm(up)
+        fwd = np.array([0.0, 0.0, 1.0]) - up[2] * up
+        if np.linalg.norm(fwd) < 1e-6:  # looking straight down
+            fwd = np.array([1.0, 0.0, 0.0]) - up[0] * up
+        fwd /= np.linalg.norm(fwd)
+        self.A = np.column_stack([fwd, np.cross(up, fwd), up])
+        self.T = cm.rot_y(pitch) @ cm.rot_x(roll)
+        self.up = up
+
+    def R(self, th) -> np.ndarray:
+        return self.A @ cm.rot_z(th[0]) @ cm.rot_y(th[2]) @ cm.rot_x(th[1]) @ self.T
+
+    def R_batch(self, TH: np.ndarray) -> np.ndarray:
+        """(m, >=3) -> (m, 3, 3)."""
+        TH = np.atleast_2d(TH)
+        m = len(TH)
+        c, s = np.cos(TH[:, :3]), np.sin(TH[:, :3])
+        Rz = np.zeros((m, 3, 3))
+        Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c[:, 0], -s[:, 0], s[:, 0], c[:, 0], 1
+        Rx = np.zeros((m, 3, 3))
+        Rx[:, 0, 0], Rx[:, 1, 1], Rx[:, 1, 2], Rx[:, 2, 1], Rx[:, 2, 2] = 1, c[:, 1], -s[:, 1], s[:, 1], c[:, 1]
+        Ry = np.zeros((m, 3, 3))
+        Ry[:, 0, 0], Ry[:, 0, 2], Ry[:, 1, 1], Ry[:, 2, 0], Ry[:, 2, 2] = c[:, 2], s[:, 2], 1, -s[:, 2], c[:, 2]
+        return self.A @ Rz @ Ry @ Rx @ self.T
+
+    def yaw_of(self, R: np.ndarray) -> float:
+        M = self.A.T @ R @ self.T.T
+        return math.atan2(M[1, 0], M[0, 0])
+
+    def theta_of(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """The parameters of an arbitrary pose, tilt corrections projected away."""
+        return np.array([self.yaw_of(R), 0.0, 0.0, *np.asarray(p, float)])
+
+    def vector(self, th) -> np.ndarray:
+        """The z-x-z pose vector of ``theta``."""
+        return cm.pose_to_vector(self.R(th), np.asarray(th[3:6], float))
+
+    def vector_jacobian(self, th) -> np.ndarray:
+        """d(z-x-z pose vector) / d theta (6 x 6), for the covariance."""
+        G = np.zeros((6, 6))
+        for i in range(6):
+            a, b = np.array(th, float), np.array(th, float)
+            a[i] += 1e-6
+            b[i] -= 1e-6
+            d = self.vector(a) - self.vector(b)
+            d[:3] = (d[:3] + math.pi) % (2 * math.pi) - math.pi
+            G[:, i] = d / 2e-6
+        return G
+
+
+@dataclass
+class Level:
+    """A block-averaged region of interest: level pixel (i, j) is the mean of full-resolution
+    pixels ``x0 + s j .. x0 + s j + s - 1`` (and the same in y)."""
+
+    img: np.ndarray   # float32 (h, w)
+    x0: int
+    y0: int
+    s: int
+
+    def to_level(self, uv: np.ndarray) -> np.ndarray:
+        return (np.asarray(uv, float) - [self.x0 + (self.s - 1) / 2, self.y0 + (self.s - 1) / 2]) / self.s
+
+    def to_full(self, uv: np.ndarray) -> np.ndarray:
+        return np.asarray(uv, float) * self.s + [self.x0 + (self.s - 1) / 2, self.y0 + (self.s - 1) / 2]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.img.shape[0], self.img.shape[1]
+
+
+def make_level(image: np.ndarray, origin: tuple[int, int], window: tuple[int, int, int, int], s: int) -> Level | None:
+    """Crop ``window`` (full-resolution x0, y0, w, h) from an image whose top-left pixel is at
+    ``origin`` and block-average it by ``s``; None when nothing of it is in the image."""
+    ox, oy = origin
+    H, W = image.shape
+    x0, y0, w, h = window
+    xa, ya = max(x0, ox), max(y0, oy)
+    xb, yb = min(x0 + w, ox + W), min(y0 + h, oy + H)
+    nw, nh = (xb - xa) // s, (yb - ya) // s
+    if nw < 4 or nh < 4:
+        return None
+    sub: np.ndarray = image[ya - oy:ya - oy + nh * s, xa - ox:xa - ox + nw * s].astype(np.float32)
+    if s > 1:
+        sub = np.asarray(cv2.resize(sub, (nw, nh), interpolation=cv2.INTER_AREA), np.float32)
+    return Level(np.ascontiguousarray(sub), int(xa), int(ya), int(s))
+
+
+def project_corners(att: Attitude, cam, TH: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """(m, 6) parameters -> (m, n, 2) full-resolution pixels."""
+    TH = np.atleast_2d(TH)
+    R = att.R_batch(TH)
+    X = np.einsum("mij,nj->mni", R, corners) + TH[:, None, 3:6]
+    return cam.project(X)
+
+
+_FACE_IDX = np.array([f[1] for f in FACES])             # (5, 4) corner ids
+_FACE_NEXT = np.roll(_FACE_IDX, -1, axis=1)
+_FACE_N = np.array([f[2] for f in FACES])               # (5, 3) outward normals (OCS)
+
+
+def visible_faces(att: Attitude, cam, th, corners: np.ndarray, uv: np.ndarray, min_area_px: float = 0.3
+                  ) -> list[int]:
+    """Faces turned to the camera whose image is not degenerate (painting order; never the bottom)."""
+    R = att.R(th)
+    ctr = corners[_FACE_IDX].mean(axis=1) @ R.T + th[3:6]          # (5, 3)
+    facing = np.einsum("ij,ij->i", _FACE_N @ R.T, cam.centre_scs - ctr) > 0
+    q, qn = uv[_FACE_IDX], uv[_FACE_NEXT]
+    area = 0.5 * np.abs(np.sum(q[..., 0] * qn[..., 1] - qn[..., 0] * q[..., 1], axis=1))
+    return [int(k) for k in np.flatnonzero(facing & (area >= min_area_px))]
+
+
+def _lines(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Convex quads, corners ``a`` and the next corners ``b`` (..., 4, 2) -> edge lines
+    (..., 4, 3): ``(nx, ny, c)``, ``nx x + ny y + c`` the signed distance, positive inside."""
+    d = b - a
+    L = np.maximum(np.hypot(d[..., 0], d[..., 1]), 1e-9)
+    sgn = np.where(np.sum(a[..., 0] * b[..., 1] - b[..., 0] * a[..., 1], axis=-1) < 0, -1.0, 1.0)
+    k = sgn[..., None] / L
+    nx, ny = -d[..., 1] * k, d[..., 0] * k
+    return np.stack([nx, ny, -(nx * a[..., 0] + ny * a[..., 1])], axis=-1)
+
+
+@dataclass
+class FaceGeometry:
+    """Edge lines of the visible faces in level pixels, and their derivatives by ``theta``."""
+
+    faces: list[int]
+    lines: np.ndarray                  # (nf, 4, 3)
+    dlines: np.ndarray | None = None   # (nf, 4, 3, 6)
+    uv: np.ndarray = field(default_factory=lambda: np.zeros((9, 2)))  # model points, level pixels
+
+
+_STEP_POSES = np.vstack([np.zeros(6), np.diag(STEPS)])    # the pose, then one forward step per parameter
+
+
+def pose_points(att: Attitude, TH: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(m, 6) parameters -> (m, n, 3) SCS points."""
+    TH = np.atleast_2d(TH)
+    return np.einsum("mij,nj->mni", att.R_batch(TH), points) + TH[:, None, 3:6]
+
+
+def face_geometry(att: Attitude, cam, level: Level, th, corners: np.ndarray, jac: bool = True,
+                  faces: list[int] | None = None, X3: np.ndarray | None = None) -> FaceGeometry:
+    """``X3``: the model points at ``th`` (and its forward steps, with ``jac``), when known."""
+    th = np.asarray(th, float)
+    if X3 is None:
+        X3 = pose_points(att, th[None] + _STEP_POSES if jac else th[None], corners)
+    uv_full = cam.project(X3)
+    if faces is None:
+        faces = visible_faces(att, cam, th, corners, uv_full[0])
+    uv = level.to_level(uv_full)
+    if not faces:
+        return FaceGeometry([], np.zeros((0, 4, 3)), np.zeros((0, 4, 3, 6)) if jac else None, uv[0])
+    lines = _lines(uv[:, _FACE_IDX[faces]], uv[:, _FACE_NEXT[faces]])   # (m, nf, 4, 3)
+    dl = None
+    if jac:
+        dl = np.moveaxis((lines[1:] - lines[:1]) / STEPS[:, None, None, None], 0, -1)
+    return FaceGeometry(list(faces), lines[0], dl, uv[0])
+
+
+def coverage(geo: FaceGeometry, X: np.ndarray, delta: float, omega: float = 1.0):
+    """Per-face coverage (N, nf) of pixels ``X`` and the ramp arguments (N, 4 nf)."""
+    nf = len(geo.faces)
+    ln = geo.lines.reshape(nf * 4, 3)
+    S = (X @ ln[:, :2].T + ln[:, 2] + delta) / omega + 0.5
+    r = np.clip(S, 0.0, 1.0)
+    return r.reshape(len(X), nf, 4).prod(axis=2), S, r
+
+
+def composite(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Painter's composite columns (N, 1 + nf): terrain, then each face; and the suffix
+    products ``after[:, f] = prod_{g >= f} (1 - c_g)`` (N, nf + 1)."""
+    N, nf = cov.shape
+    one_m = 1.0 - cov
+    after = np.ones((N, nf + 1))
+    for f in range(nf - 1, -1, -1):
+        after[:, f] = after[:, f + 1] * one_m[:, f]
+    D = np.empty((N, nf + 1))
+    D[:, 0] = after[:, 0]
+    D[:, 1:] = cov * after[:, 1:]
+    return D, after
+
+
+def design_jacobian(dl: np.ndarray, X: np.ndarray, cov: np.ndarray, S: np.ndarray, r: np.ndarray,
+                    after: np.ndarray, omega: float = 1.0, line_base: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """d(composite columns)/d theta on the pixels where some edge ramp is partial: returns
+    ``rows`` (nb,) and ``dD`` (nb, 1 + nf, 6); all other pixels do not move with theta.
+
+    ``dl`` (lines, 3, 6): the edge lines' derivatives; column ``j`` of ``S`` of pixel ``i`` is line
+    ``line_base[i] + j`` (``line_base`` None: line ``j``)."""
+    N, nf = cov.shape
+    # partial ramps of faces whose other ramps are not 0 (elsewhere the coverage stays 0)
+    part = (S > 0.0) & (S < 1.0) & np.repeat(cov > 0.0, 4, axis=1)
+    pix, lid = np.nonzero(part)                             # sorted by pixel, then line
+    if len(pix) == 0:
+        return pix, np.zeros((0, nf + 1, 6))
+    new = np.empty(len(pix), bool)
+    new[0] = True
+    np.not_equal(pix[1:], pix[:-1], out=new[1:])
+    rows = pix[new]
+    nb = len(rows)
+    f_of = lid >> 2
+    loo = cov[pix, f_of] / r[pix, lid]                     # product of the face's other ramps
+    d = dl[lid if line_base is None else line_base[pix] + lid]   # (P, 3, 6)
+    ds = (X[pix, :1] * d[:, 0] + X[pix, 1:] * d[:, 1] + d[:, 2]) * (loo / omega)[:, None]
+    key = (np.cumsum(new) - 1) * nf + f_of                  # non-decreasing
+    knew = np.empty(len(key), bool)
+    knew[0] = True
+    np.not_equal(key[1:], key[:-1], out=knew[1:])
+    starts = np.flatnonzero(knew)
+    dcov = np.zeros((nb * nf, 6))
+    dcov[key[starts]] = np.add.reduceat(ds, starts, axis=0)
+    dcov = dcov.reshape(nb, nf, 6)
+    c = cov[rows]
+    om = 1.0 - c
+    aft = after[rows]
+    dD = np.zeros((nb, nf + 1, 6))
+    for h in range(nf):
+        dh = dcov[:, h]
+        not_h = np.ones(nb)
+        for g in range(nf):
+            if g != h:
+                not_h = not_h * om[:, g]
+        dD[:, 0] -= not_h[:, None] * dh
+        dD[:, h + 1] += aft[:, h + 1, None] * dh
+        for f in range(h):
+            q = c[:, f]
+            for g in range(f + 1, nf):
+                if g != h:
+                    q = q * om[:, g]
+            dD[:, f + 1] -= q[:, None] * dh
+    return rows, dD
+
+
+# -- the photometric fit ------------------------------------------------------------------------
+@dataclass
+class View:
+    """One camera's share of a fit: its level image and the pixels used."""
+
+    name: str
+    cam: Any
+    level: Level
+    X: np.ndarray          # (N, 2) level pixel coordinates
+    I: np.ndarray          # (N,) grey values
+    noise: float           # read noise at this level (DN)
+    img: np.ndarray | None = None   # the (filtered) level image the grey values come from
+    xc: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # centred coordinates (terrain plane)
+
+    def __post_init__(self):
+        self.xc = (self.X - self.X.mean(axis=0)) / max(1.0, float(np.ptp(self.X[:, 0])))
+
+
+def window_view(name: str, cam, level: Level, box: tuple[float, float, float, float], noise_dn: float,
+                img: np.ndarray | None = None) -> View | None:
+    """The pixels of ``level`` (or of ``img``, a filtered copy) inside ``box`` (level x0, y0, x1, y1)."""
+    h, w = level.shape
+    x0, y0 = max(0, int(math.floor(box[0]))), max(0, int(math.floor(box[1])))
+    x1, y1 = min(w, int(math.ceil(box[2])) + 1), min(h, int(math.ceil(box[3])) + 1)
+    if x1 - x0 < 3 or y1 - y0 < 3:
+        return None
+    yy, xx = np.mgrid[y0:y1, x0:x1]
+    X = np.column_stack([xx.ravel(), yy.ravel()]).astype(float)
+    src = level.img if img is None else img
+    return View(name, cam, level, X, src[y0:y1, x0:x1].ravel().astype(float), noise_dn / level.s, img=src)
+
+
+@dataclass
+class FitResult:
+    theta: np.ndarray
+    cost: float                    # half the sum of squared weighted residuals, prior included
+    chi2: float                    # sum of squared weighted residuals of the pixels
+    n: int                         # pixels
+    cov: np.ndarray | None         # over theta (unscaled: inverse of the Gauss-Newton matrix)
+    iterations: int
+    per_view: dict[str, dict] = field(default_factory=dict)
+    converged: bool = False
+    textures: list[float] = field(default_factory=list)
+
+
+def texture_sigma(I: np.ndarray, xc: np.ndarray, noise: float, mask: np.ndarray | None = None) -> float:
+    """Robust spread (DN) of terrain pixels around a plane (read noise included)."""
+    if mask is not None:
+        I, xc = I[mask], xc[mask]
+    if len(I) < 8:
+        return max(float(np.std(I)) if len(I) else 1.0, 2.0 * noise)
+    P = np.column_stack([np.ones(len(I)), xc])
+    cf = np.linalg.solve(P.T @ P + 1e-9 * np.eye(3), P.T @ I)
+    res = I - P @ cf
+    return max(1.4826 * float(np.median(np.abs(res - np.median(res)))), 2.0 * noise)
+
+
+class StereoModel:
+    """The photometric model of both cameras' pixels at once (one set of array operations per
+    pose, whatever the number of views): per view a terrain plane and one intensity per visible
+    face, solved in closed form; residuals weighted by the view's terrain texture.
+
+    All pixels of a view weigh the same: a weight that followed the model (read noise on the
+    rover, texture on the terrain) would favour a smaller silhouette for its own sake."""
+
+    def __init__(self, att: Attitude, views: list[View], points: np.ndarray, th0, delta_full: float,
+                 omega: float = 1.0, textures: list[float] | None = None, faces: list[list[int]] | None = None):
+        self.att, self.views, self.P, self.omega = att, views, points, omega
+        th0 = np.asarray(th0, float)
+        if faces is None:
+            faces = [visible_faces(att, v.cam, th0, points, v.cam.project(pose_points(att, th0[None], points))[0])
+                     for v in views]
+        self.faces = faces
+        self.nf = nf = max(1, max(len(f) for f in faces))
+        nv = len(views)
+        self.fidx = np.zeros((nv, nf), int)
+        self.fmask = np.zeros((nv, nf), bool)
+        for i, f in enumerate(faces):
+            self.fidx[i, :len(f)] = f
+            self.fmask[i, :len(f)] = True
+        self.Rc = np.stack([v.cam.R for v in views])
+        self.tc = np.stack([v.cam.t for v in views])
+        self.K = np.stack([v.cam.K for v in views])
+        self.dist = np.stack([v.cam.dist for v in views])
+        self.off = np.array([[v.level.x0 + (v.level.s - 1) / 2, v.level.y0 + (v.level.s - 1) / 2] for v in views])
+        self.scale = np.array([float(v.level.s) for v in views])
+        self.delta = np.array([delta_full / v.level.s for v in views])
+        self.n = np.array([len(v.I) for v in views])
+        self.start = np.concatenate([[0], np.cumsum(self.n)])
+        self.X = np.vstack([v.X for v in views])
+        self.I = np.concatenate([v.I for v in views])
+        self.vid = np.repeat(np.arange(nv), self.n)
+        self.line_base = self.vid * (4 * nf)
+        if textures is None:
+            textures = []
+            for v, f in zip(views, faces):
+                th = th0
+                m = self._outside(v, f, th)
+                textures.append(texture_sigma(v.I, v.xc, v.noise, m))
+        self.textures = list(textures)
+        self.w = np.repeat(1.0 / np.array(self.textures), self.n)
+        # linear columns: per view [terrain, terrain x, terrain y, faces ...] in its own block
+        self.k = 3 + nf
+        xc = np.vstack([v.xc for v in views])
+        self.xc = xc
+        self.col0 = self.vid * self.k
+        self.Iw = self.I * self.w
+
+    def _outside(self, v: View, faces: list[int], th) -> np.ndarray:
+        if not faces:
+            return np.ones(len(v.I), bool)
+        geo = face_geometry(self.att, v.cam, v.level, th, self.P, jac=False, faces=faces)
+        cov, _, _ = coverage(geo, v.X, 0.0)
+        return cov.sum(axis=1) < 0.01
+
+    def _project(self, X3: np.ndarray) -> np.ndarray:
+        """SCS points (m, n, 3) -> level pixels of every view (nv, m, n, 2)."""
+        Xc = np.einsum("vij,mnj->vmni", self.Rc, X3) + self.tc[:, None, None, :]
+        x, y = Xc[..., 0] / Xc[..., 2], Xc[..., 1] / Xc[..., 2]
+        k1, k2, p1, p2, k3 = (self.dist[:, i, None, None] for i in range(5))
+        r2 = x * x + y * y
+        rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        xy = x * y
+        xd = x * rad + 2.0 * p1 * xy + p2 * (r2 + 2.0 * x * x)
+        yd = y * rad + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * xy
+        K = self.K
+        u = K[:, 0, 0, None, None] * xd + K[:, 0, 1, None, None] * yd + K[:, 0, 2, None, None]
+        w = K[:, 1, 1, None, None] * yd + K[:, 1, 2, None, None]
+        return np.stack([(u - self.off[:, 0, None, None]) / self.scale[:, None, None],
+                         (w - self.off[:, 1, None, None]) / self.scale[:, None, None]], axis=-1)
+
+    def evaluate(self, th, jac: bool = True) -> dict:
+        th = np.asarray(th, float)
+        X3 = pose_points(self.att, th[None] + _STEP_POSES if jac else th[None], self.P)
+        uv = self._project(X3)                                           # (nv, m, 9, 2)
+        nv, nf = len(self.views), self.nf
+        # per view its own faces: a[v, m, f, e, 2]
+        a = np.stack([uv[v][:, _FACE_IDX[self.fidx[v]]] for v in range(nv)])
+        b = np.stack([uv[v][:, _FACE_NEXT[self.fidx[v]]] for v in range(nv)])
+        lines = _lines(a, b)                                             # (nv, m, nf, 4, 3)
+        if not self.fmask.all():                                         # padding faces: never covered
+            pad = np.broadcast_to(~self.fmask[:, None, :], lines.shape[:3])
+            lines[pad] = np.array([0.0, 0.0, -1e6])
+        ln0 = lines[:, 0]                                                # (nv, nf, 4, 3)
+        S = np.empty((len(self.I), 4 * nf))
+        for v in range(nv):
+            sl = slice(self.start[v], self.start[v + 1])
+            L = ln0[v].reshape(4 * nf, 3)
+            # (elementwise: numpy's matmul of an (N, 2) by a (2, 12) is slow)
+            S[sl] = self.X[sl, :1] * (L[:, 0] / self.omega) + self.X[sl, 1:] * (L[:, 1] / self.omega) \
+                + ((L[:, 2] + self.delta[v]) / self.omega + 0.5)
+        r = np.clip(S, 0.0, 1.0)
+        cov = r[:, 0::4] * r[:, 1::4] * r[:, 2::4] * r[:, 3::4]
+        D, after = composite(cov)
+        N = len(self.I)
+        B = np.zeros((N, nv * self.k))
+        d0 = D[:, 0]
+        for v in range(nv):
+            sl = slice(self.start[v], self.start[v + 1])
+            c = v * self.k
+            B[sl, c] = d0[sl]
+            B[sl, c + 1] = d0[sl] * self.xc[sl, 0]
+            B[sl, c + 2] = d0[sl] * self.xc[sl, 1]
+            B[sl, c + 3:c + 3 + nf] = D[sl, 1:]
+        Bw = B * self.w[:, None]
+        G = Bw.T @ Bw
+        G += (1e-9 * np.trace(G) + 1e-12) * np.eye(len(G))
+        coef = np.linalg.solve(G, Bw.T @ self.Iw)
+        res = self.Iw - Bw @ coef
+        out = {"res": res, "cost": 0.5 * float(res @ res), "coef": coef, "D": D}
+        if jac:
+            dl = np.moveaxis((lines[:, 1:] - lines[:, :1]) / STEPS[None, :, None, None, None], 1, -1)
+            dl = dl.reshape(nv * nf * 4, 3, 6)
+            rows, dD = design_jacobian(dl, self.X, cov, S, r, after, self.omega, self.line_base)
+            cf = coef.reshape(nv, self.k)[self.vid[rows]]                 # each row's own view's intensities
+            xr = self.xc[rows]
+            dM = dD[:, 0] * (cf[:, 0] + cf[:, 1] * xr[:, 0] + cf[:, 2] * xr[:, 1])[:, None] + \
+                np.einsum("nfk,nf->nk", dD[:, 1:], cf[:, 3:])
+            Jb = -self.w[rows, None] * dM
+            C = Bw[rows].T @ Jb
+            out["H"] = Jb.T @ Jb - C.T @ np.linalg.solve(G, C)
+            out["g"] = Jb.T @ res[rows]
+        return out
+
+    def diagnostics(self, ev: dict) -> dict[str, dict]:
+        per = {}
+        coef = ev["coef"].reshape(len(self.views), self.k)
+        for i, v in enumerate(self.views):
+            sl = slice(self.start[i], self.start[i + 1])
+            D = ev["D"][sl]
+            inside = D[:, 0] < 0.01
+            resid = ev["res"][sl] * self.textures[i]
+            ss_tot = float(np.sum((v.I - v.I.mean()) ** 2))
+            nfv = len(self.faces[i])
+            per[v.name] = {"r2": 1.0 - float(np.sum(resid ** 2)) / max(ss_tot, 1e-9), "texture": self.textures[i],
+                           "face_std": float(np.std(resid[inside])) if inside.sum() > 4 else float("nan"),
+                           "terrain": float(coef[i, 0]), "faces": [float(c) for c in coef[i, 3:3 + nfv]],
+                           "face_ids": list(self.faces[i]), "chi2_per_px": float(np.mean(ev["res"][sl] ** 2)),
+                           "n": len(v.I)}
+        return per
+
+
+def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_full: float, incl_sigma: float,
+        max_iter: int = 15, free: tuple[int, ...] = (0, 1, 2, 3, 4, 5), omega: float = 1.0,
+        textures: list[float] | None = None, tol: float = 0.05) -> FitResult:
+    """Levenberg-Marquardt on the photometric residuals of ``views``; ``free``: the parameters
+    fitted (the others stay); ``omega``: the width of the edge ramps (level pixels; > 1 on
+    blurred images, for a wider basin). The visible faces are those at ``th0``."""
+    th = np.array(th0, float)
+    free_idx = np.array(free)
+    lam = 1e-3
+    Hp = np.zeros((6, 6))
+    Hp[1, 1] = Hp[2, 2] = 1.0 / incl_sigma ** 2
+    model = StereoModel(att, views, corners, th, delta_full, omega, textures)
+    if not any(model.faces):
+        return FitResult(th, math.inf, math.inf, 0, None, 0)
+
+    def evaluate(t):
+        COUNT[0] += 1
+        ev = model.evaluate(t)
+        gp = np.zeros(6)
+        gp[1:3] = t[1:3] / incl_sigma ** 2
+        ev["cost"] += 0.5 * float(t[1] ** 2 + t[2] ** 2) / incl_sigma ** 2
+        ev["H"] = ev["H"] + Hp
+        ev["g"] = ev["g"] + gp
+        return ev
+
+    ev = evaluate(th)
+    it = 0
+    converged = False
+    for it in range(1, max_iter + 1):
+        Hf, gf = ev["H"][np.ix_(free_idx, free_idx)], ev["g"][free_idx]
+        accepted = False
+        step = np.zeros(len(free_idx))
+        for _ in range(6):
+            try:
+                step = -np.linalg.solve(Hf + lam * np.diag(np.diag(Hf) + 1e-12), gf)
+            except np.linalg.LinAlgError:
+                lam *= 10
+                continue
+            t_new = th.copy()
+            t_new[free_idx] += step
+            ev_new = evaluate(t_new)
+            if ev_new["cost"] < ev["cost"]:
+                accepted = True
+                break
+            lam *= 4
+        if not accepted:
+            converged = True
+            break
+        th, ev = t_new, ev_new
+        lam = max(lam / 3, 1e-7)
+        if DEBUG:
+            print("it", it, "cost", round(ev["cost"], 1), "lam", lam, "step", np.round(step, 4), "th", np.round(th, 4))
+        try:
+            sd = np.sqrt(np.maximum(np.diag(np.linalg.inv(Hf)), 1e-30))
+        except np.linalg.LinAlgError:
+            continue
+        if np.all(np.abs(step) < tol * sd):
+            converged = True
+            break
+    cov = None
+    try:
+        cov = np.zeros((6, 6))
+        cov[np.ix_(free_idx, free_idx)] = np.linalg.inv(ev["H"][np.ix_(free_idx, free_idx)])
+    except np.linalg.LinAlgError:
+        cov = None
+    chi2 = float(ev["res"] @ ev["res"])
+    return FitResult(th, ev["cost"], chi2, len(model.I), cov, it, model.diagnostics(ev), converged, model.textures)
+
+
+def cost_at(att: Attitude, views: list[View], th, corners: np.ndarray, delta_full: float,
+            textures: list[float]) -> float:
+    """Cost of a hypothesis on given pixels (to compare hypotheses on the same pixels)."""
+    model = StereoModel(att, views, corners, th, delta_full, 1.0, textures)
+    if not any(model.faces):
+        return math.inf
+    return model.evaluate(th, jac=False)["cost"]
+
+
+# -- coarse search: region contrast of templates shifted over the image ---------------------------
+@dataclass
+class ScoreMap:
+    """Region contrast R^2 of one template at every shift; ``score[i, j]`` is for the template's
+    reference point (the projected OCS origin) at level pixel ``(j + ref[0], i + ref[1])``."""
+
+    score: np.ndarray
+    ref: tuple[float, float]
+
+
+def _integral_box(ii: np.ndarray, h: int, w: int) -> np.ndarray:
+    return ii[h:, w:] - ii[:-h, w:] - ii[h:, :-w] + ii[:-h, :-w]
+
+
+def region_score_maps(level: Level, integrals: tuple[np.ndarray, np.ndarray], geo: FaceGeometry, delta: float,
+                      ring_px: float, dark_sides: bool = True) -> ScoreMap | None:
+    """R^2 of the piecewise-constant model (terrain box ring, each face) for all shifts of the
+    template ``geo`` (level pixels) over ``level``. With ``dark_sides`` the sides must be darker
+    than the terrain around them and the top brighter than the sides (tracks dark, cab top
+    bright); other shifts score 0."""
+    if not geo.faces:
+        return None
+    pts = geo.uv[[i for k in geo.faces for i in FACES[k][1]]]
+    lo = np.floor(pts.min(axis=0) - ring_px).astype(int)
+    hi = np.ceil(pts.max(axis=0) + ring_px).astype(int)
+    w, h = int(hi[0] - lo[0] + 1), int(hi[1] - lo[1] + 1)
+    H, W = level.shape
+    if w >= W or h >= H or w < 3 or h < 3:
+        return None
+    yy, xx = np.mgrid[lo[1]:lo[1] + h, lo[0]:lo[0] + w]
+    X = np.column_stack([xx.ravel(), yy.ravel()]).astype(float)
+    D, _ = composite(coverage(geo, X, delta)[0])
+    ii, ii2 = integrals
+    S = _integral_box(ii, h, w)
+    Q = _integral_box(ii2, h, w)
+    n_box = float(h * w)
+    sums: list[np.ndarray | None] = []
+    ns: list[float] = []
+    for f in range(len(geo.faces)):
+        t = D[:, f + 1].reshape(h, w).astype(np.float32)
+        nf = float(t.sum())
+        if nf < 0.5:
+            sums.append(None)
+            ns.append(nf)
+            continue
+        sums.append(cv2.matchTemplate(level.img, t, cv2.TM_CCORR).astype(np.float64))
+        ns.append(nf)
+    n_ring = n_box - sum(ns)
+    if n_ring < 2:
+        return None
+    S_ring = S.copy()
+    expl = np.zeros_like(S)
+    for sm, nf in zip(sums, ns):
+        if sm is not None:
+            S_ring -= sm
+            expl += sm * sm / nf
+    expl += S_ring * S_ring / n_ring - S * S / n_box
+    tot = Q - S * S / n_box
+    score = expl / np.maximum(tot, 1e-6 * n_box)
+    if dark_sides:
+        ring_mean = S_ring / n_ring
+        side_ok = np.ones_like(S, dtype=bool)
+        top_mean = None
+        side_means = []
+        for k, sm, nf in zip(geo.faces, sums, ns):
+            if sm is None:
+                continue
+            if k == TOP:
+                top_mean = sm / nf
+            else:
+                side_means.append(sm / nf)
+                side_ok &= sm / nf < ring_mean
+        if top_mean is not None and side_means:
+            side_ok &= top_mean > np.minimum.reduce(side_means)
+        score = np.where(side_ok, score, 0.0)
+    ref = (float(geo_ref(geo)[0] - lo[0]), float(geo_ref(geo)[1] - lo[1]))
+    return ScoreMap(score, ref)
+
+
+def geo_ref(geo: FaceGeometry) -> np.ndarray:
+    """The template's reference point: the image of the box centre (the 9th model point)."""
+    return geo.uv[8] if len(geo.uv) > 8 else geo.uv.mean(axis=0)
