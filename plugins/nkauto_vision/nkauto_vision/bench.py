@@ -48,7 +48,11 @@ def _wrap(a):
 class _Scenario:
     """One synthetic trial: a rover at a slant distance, the PTU on its predicted pose."""
 
-    def __init__(self, cm, scene, rig, d, rng, pred_sigma_m=0.01, pred_sigma_deg=1.0, head_h=1.5):
+    def __init__(self, cm, scene, rig, d, rng, pred_sigma_m=0.01, pred_sigma_deg=1.0, head_h=1.5,
+                 pred_offset_m: float | None = None, pred_offset_deg: float | None = None):
+        """``pred_offset_m`` / ``pred_offset_deg``: instead of the 1 cm / 1 deg Gaussian error, a
+        prediction exactly this far off (horizontal position in a uniformly random direction, on
+        the ground there; yaw to a random side), as a lost or far rover's prediction would be."""
         self.P_h = np.array([0.0, 0.0, scene.ground_height(0.0, 0.0) + head_h])
         for _ in range(20):
             az = rng.uniform(-0.6, 0.6)
@@ -65,8 +69,15 @@ class _Scenario:
         incl_noise = math.radians(0.05)
         roll_m, pitch_m = body.roll + rng.normal(0, incl_noise), body.pitch + rng.normal(0, incl_noise)
         # the prediction: last fix (1 cm, 1 deg off) with the inclinometer's roll and pitch
-        pred = cm.RoverBody(x + rng.normal(0, pred_sigma_m), y + rng.normal(0, pred_sigma_m), z, roll_m, pitch_m,
-                            body.yaw + math.radians(rng.normal(0, pred_sigma_deg)))
+        if pred_offset_m is None and pred_offset_deg is None:
+            pred = cm.RoverBody(x + rng.normal(0, pred_sigma_m), y + rng.normal(0, pred_sigma_m), z, roll_m,
+                                pitch_m, body.yaw + math.radians(rng.normal(0, pred_sigma_deg)))
+        else:
+            phi = rng.uniform(-math.pi, math.pi)
+            xp, yp = x + (pred_offset_m or 0.0) * math.cos(phi), y + (pred_offset_m or 0.0) * math.sin(phi)
+            sign = 1.0 if rng.uniform() < 0.5 else -1.0
+            pred = cm.RoverBody(xp, yp, scene.ground_height(xp, yp), roll_m, pitch_m,
+                                body.yaw + sign * math.radians(pred_offset_deg or 0.0))
         ptu = cm.PTU()
         self.R_ws = ptu.R_world_scs(*ptu.point_at(self.P_h, pred.ocs_origin_world))
         Rt = self.R_ws.T @ body.R_world
@@ -226,11 +237,124 @@ def bench_localisation(args: argparse.Namespace) -> int:
     ja = statistics.median(b for _, b in goals["jac_ms"])
     print(f"  pose estimator alone, numerical vs analytic Jacobian: {jn:.2f} vs {ja:.2f} ms median "
           f"(same optimum: max position difference {goals.get('jac_diff_m', 0.0) * 1e9:.1f} nm)")
+    if args.passive and args.passive_distances:
+        _bench_passive_search(args, cm, base_rig, markers)
     if args.faults:
         _bench_faults(args, cm, scene, base_rig, markers, est_incl, rng, est_pf if args.passive else None)
     if args.stacked:
         _bench_stacked(args, cm, scene, base_rig, markers, est, rng)
     return 0
+
+
+def _passive_terrain(seed: int) -> tuple[np.ndarray, tuple[float, float]]:
+    """Terrain for the far passive-feature trials: the same relief as :func:`_terrain` (a few cm,
+    ~0.8 m features) on 30 x 26 m, so that a rover 20 m out stands on terrain, not on its border."""
+    import cv2
+
+    rng = np.random.default_rng(seed + 1000)
+    n = rng.standard_normal((33, 38)).astype(np.float32)
+    return cv2.resize(n, (601, 521), interpolation=cv2.INTER_CUBIC) * 0.04, (-3.0, -13.0)
+
+
+def passive_scene(seed: int):
+    """The scene of the passive-feature search trials (bench and tests)."""
+    heights, origin = _passive_terrain(seed)
+    return sim_render.SceneRenderer(heights, 0.05, origin, [], seed=seed)
+
+
+def passive_trial(cm, scene, rig, d: float, rng, pred_error: tuple[float, float] = (0.3, 20.0)):
+    """One search trial: a scenario whose prediction is ``pred_error`` (m, deg) off and its LED-off
+    frames, rendered in the region of interest the prediction and its uncertainty give."""
+    from nkauto_vision.passive import prediction_windows
+
+    sc = _Scenario(cm, scene, rig, d, rng, pred_offset_m=pred_error[0], pred_offset_deg=pred_error[1])
+    wins = prediction_windows(rig, sc.v_pred, sc.gravity, pred_error_m=pred_error[0], pred_error_deg=pred_error[1])
+    frames = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng, windows=wins, n_leds=0)
+    return sc, frames
+
+
+def _bench_passive_search(args, cm, base_rig, markers) -> None:
+    """(e) The passive-feature search from a prediction ``--prediction-error`` off, at
+    ``--passive-distances``, nominal noise, inclinometer; (e0) the chamfer refinement it replaces,
+    on the same frames (its time is the reference of the goal "<= 100 ms a fix")."""
+    from nkauto_vision.passive import PassiveFeaturePerception
+
+    err_m, err_deg = (float(x) for x in args.prediction_error.split(","))
+    rig = cm.with_noise(base_rig, 8.0)
+    scene = passive_scene(args.seed)
+    rng = np.random.default_rng(args.seed + 7)
+    new = PassiveFeaturePerception(pred_error_m=err_m, pred_error_deg=err_deg)
+    old = PassiveFeaturePerception(search=False)
+    trials = args.passive_trials or args.trials
+    rows = [("dist m", "method", "trials", "fix %", "pos med mm", "pos p95 mm", "yaw med deg", ">5deg %",
+             "NEES pos med", "|yaw|/sig med", "ms/fix")]
+    ratios: list[tuple[float, float, float]] = []
+    refusals: dict[float, list[str]] = {}
+    print(f"passive search: {trials} trials per distance, prediction {err_m:g} m / {err_deg:g} deg off, 8 DN, "
+          "inclinometer", file=sys.stderr)
+    for d in (float(x) for x in args.passive_distances.split(",")):
+        res: dict[str, list] = {"e": [], "e0": []}
+        ms: dict[str, list[float]] = {"e": [], "e0": []}
+        for _ in range(trials):
+            sc, frames = passive_trial(cm, scene, rig, d, rng, (err_m, err_deg))
+            for k, per in (("e", new), ("e0", old)):
+                if k == "e0" and not args.passive_baseline:
+                    continue
+                t0 = time.perf_counter()
+                loc = per.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity, R_ws=sc.R_ws,
+                                   P_h=sc.P_h)
+                ms[k].append((time.perf_counter() - t0) * 1e3)
+                err = _fix_errors(sc, loc)
+                if err is None:
+                    res[k].append(None)
+                    if k == "e":
+                        refusals.setdefault(d, []).append(loc.status)
+                    continue
+                nees = yaw_n = float("nan")
+                if loc.pose is not None and loc.pose.cov is not None and loc.pose.p is not None:
+                    e = np.asarray(loc.pose.p) - sc.p_true
+                    nees = float(e @ np.linalg.solve(loc.pose.cov[3:6, 3:6], e))
+                if loc.world_cov is not None and loc.world is not None:
+                    yaw_n = abs(_wrap(loc.world[2] - sc.body.yaw)) / math.sqrt(loc.world_cov[2, 2])
+                res[k].append((*err, nees, yaw_n))
+            print(".", end="", file=sys.stderr, flush=True)
+        for k, lab in (("e", "(e) passive search"), ("e0", "(e0) chamfer refine (before)")):
+            if not res[k]:
+                continue
+            good = [r for r in res[k] if r is not None]
+            pos = np.array([g[0] for g in good]) * 1e3
+            yaw = np.array([g[1] for g in good])
+            nees = np.array([g[2] for g in good])
+            yn = np.array([g[3] for g in good])
+            nan = float("nan")
+            rows.append((f"{d:g}", lab, str(len(res[k])), f"{100 * len(good) / len(res[k]):.0f}",
+                         f"{np.median(pos) if len(pos) else nan:.1f}", f"{_pct(pos, 95):.1f}",
+                         f"{np.median(yaw) if len(yaw) else nan:.2f}",
+                         f"{100 * np.mean(yaw > 5) if len(yaw) else nan:.1f}",
+                         f"{np.nanmedian(nees) if k == 'e' and len(nees) else nan:.2f}",
+                         f"{np.nanmedian(yn) if k == 'e' and len(yn) else nan:.2f}",
+                         f"{statistics.median(ms[k]):.0f}"))
+        if ms["e"] and ms["e0"]:
+            ratios.append((d, statistics.median(ms["e"]), statistics.median(ms["e0"])))
+        print(f" {d:g} m done", file=sys.stderr)
+    print()
+    print(f"passive-feature search: prediction {err_m:g} m / {err_deg:g} deg off (random directions), nominal noise "
+          f"8 DN, inclinometer; LED-off frames in the prediction's region of interest; NEES: position error "
+          f"squared over its covariance (3 dof: median 2.37 if honest); |yaw|/sig: median 0.67 if honest")
+    print(_table(rows))
+    for d, a, b in ratios:
+        print(f"  {d:g} m: search {a:.0f} ms vs chamfer refinement {b:.0f} ms a fix in the same run: ratio {a / b:.2f}")
+    if ratios:
+        a = statistics.median(r[1] for r in ratios)
+        b = statistics.median(r[2] for r in ratios)
+        print(f"  all distances: median {a:.0f} vs {b:.0f} ms, ratio {a / b:.2f} (goal <= 100 ms where the "
+              f"refinement took 550-850 ms: ratio <= ~0.15)")
+    for d, st in refusals.items():
+        kinds: dict[str, int] = {}
+        for x in st:
+            kinds[x.split(":")[0]] = kinds.get(x.split(":")[0], 0) + 1
+        print(f"  {d:g} m: no fix in {len(st)} trial(s): " + ", ".join(f"{n} x {k}" for k, n in kinds.items())
+              + f" (e.g. '{st[0][:90]}')")
 
 
 def _ippe_left(rig, markers, centroids: dict[int, Any]) -> tuple[np.ndarray, np.ndarray]:
@@ -339,7 +463,17 @@ def add_commands(commands: Commands) -> None:
     b.add_argument("--distances", default="1.6,3,5,7.5")
     b.add_argument("--noise", default="2,8", help="pixel noise levels (grey levels), comma-separated; 8 is the "
                    "nominal camera (marker SNR 1 at 7.5 m), 2 a four times quieter one (e.g. 16 frames averaged)")
-    b.add_argument("--no-passive", dest="passive", action="store_false", help="skip (d) passive features")
+    b.add_argument("--no-passive", dest="passive", action="store_false",
+                   help="skip (d) passive features and the passive search table (e)")
+    b.add_argument("--passive-distances", default="10,15,20", metavar="D,...",
+                   help="slant distances (m) of the passive-feature search table (e), e.g. 1.6,3,5,7.5,10,15,20; "
+                        "empty: no table")
+    b.add_argument("--prediction-error", default="0.3,20", metavar="M,DEG",
+                   help="how far the prediction of table (e) is off: metres (random horizontal direction), degrees "
+                        "of yaw (random side)")
+    b.add_argument("--passive-trials", type=int, default=0, help="trials per distance of table (e) (default --trials)")
+    b.add_argument("--no-passive-baseline", dest="passive_baseline", action="store_false",
+                   help="table (e) without the chamfer refinement (e0) it is timed against")
     b.add_argument("--no-faults", dest="faults", action="store_false", help="skip the injected-fault table")
     b.add_argument("--fault-trials", type=int, default=10)
     b.add_argument("--stacked", metavar="D:K,...", default="",

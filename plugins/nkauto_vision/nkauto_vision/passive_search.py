@@ -23,6 +23,7 @@ window (30 deg by default), so the prediction resolves the 180 deg ambiguity.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import cv2
@@ -39,15 +40,18 @@ class SearchOptions:
     search_scale: float = 1.5          # search radius = search_scale * pred_error_m
     yaw_margin_deg: float = 10.0       # yaw window = pred_error_deg + this
     yaw_step_deg: float = 15.0         # coarse yaw step of the templates
-    coarse_px: float = 24.0            # rover length (px) on the coarse level
+    template_px: float = 16.0          # rover length (px) on the level of the template search
+    coarse_px: float = 24.0            # ... of the first fits
     fine_px: float = 60.0              # ... on the refinement level (at most)
     edge_offset_px: float = 0.7        # the image's edges lie this far outside the true ones (camera edge response)
     incl_sigma_deg: float = 0.2        # inclinometer (roll, pitch) 1 sigma
-    candidates: int = 3                # template hypotheses ranked ...
-    rival_chi2: float = 40.0           # ... the best refined, and its mirror image too when closer than this
-    rival_score: float = 0.9           # ... and a template hypothesis elsewhere scoring this share of the best
+    inner: float = 0.5                 # the faces' pixel sigma: max(read noise, this * terrain texture)
+    candidates: int = 4                # distinct template hypotheses kept ...
+    rival_chi2: float = 40.0           # ... the best refined with its mirror image, the runner-up too when closer
+    yaw_seeds_deg: tuple[float, ...] = (-8.0, 8.0)   # ... with its mirror image and fits this far in yaw
+    attempts: int = 3                  # template hypotheses tried in turn while the fits are implausible
     max_plain_px: int = 400            # pixels away from the model's edges kept per view (subsampled)
-    cov_inflation: float = 3.0         # correlated terrain texture: the Gauss-Newton covariance is too small by this
+    cov_inflation: float = 5.5         # correlated terrain texture: the Gauss-Newton covariance is too small by this
     min_contrast: float = 1.5          # darkest side vs terrain, in terrain-texture sigmas
     max_face_std: float = 0.45         # residual spread on the faces / terrain texture
     min_r2: float = 0.5                # variance of the window the model explains, per camera
@@ -139,8 +143,9 @@ def _contains(L: sil.Level, win: tuple[int, int, int, int]) -> bool:
             and win[1] + win[3] <= L.y0 + h * L.s)
 
 
-def _peaks(score: np.ndarray, n: int, rad: int = 2) -> list[tuple[float, float, float]]:
-    """Up to ``n`` local maxima (value, x, y) with sub-pixel (parabolic) positions."""
+def _peaks(score: np.ndarray, n: int, rad: int = 2, rel: float = 0.5) -> list[tuple[float, float, float]]:
+    """Up to ``n`` local maxima (value, x, y) above ``rel`` times the highest, with sub-pixel
+    (parabolic) positions."""
     if score.size == 0:
         return []
     sc = score.astype(np.float32)
@@ -148,7 +153,7 @@ def _peaks(score: np.ndarray, n: int, rad: int = 2) -> list[tuple[float, float, 
     top = float(sc.max())
     if top <= 0:
         return []
-    ys, xs = np.nonzero((sc >= dil) & (sc > 0.5 * top))
+    ys, xs = np.nonzero((sc >= dil) & (sc >= rel * top))
     order = np.argsort(-sc[ys, xs])[:n]
     out = []
     H, W = sc.shape
@@ -212,6 +217,7 @@ class _Hyp:
 
 
 def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOptions | None = None) -> SearchOutcome:
+    t_start = time.perf_counter()
     o = opts or SearchOptions()
     att, have_incl = attitude_from(gravity, R_ws, v_pred)
     incl_sigma = math.radians(o.incl_sigma_deg if have_incl else 3.0)
@@ -224,7 +230,8 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
     rho0 = float(np.linalg.norm(p0))
     f = rig.f_px
     L_px = 0.3 * f / max(rho0, 0.3)
-    lc = int(np.clip(math.floor(math.log2(max(L_px / o.coarse_px, 1.0))), 0, 6))
+    lt = int(np.clip(math.floor(math.log2(max(L_px / o.template_px, 1.0))), 0, 6))
+    lc = int(np.clip(math.floor(math.log2(max(L_px / o.coarse_px, 1.0))), 0, lt))
     lf = int(np.clip(math.floor(math.log2(max(L_px / o.fine_px, 1.0))), 0, lc))
     radius = o.search_scale * o.pred_error_m
     yaw_win = math.radians(o.pred_error_deg + o.yaw_margin_deg)
@@ -233,11 +240,11 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
     levels: dict[int, dict[str, sil.Level]] = {}
 
     def level(k: int, th=None) -> dict[str, sil.Level] | None:
-        """Level ``k`` of the search windows; below the coarse level only a window around the
+        """Level ``k`` of the search windows; below the coarse-fit level only a window around the
         model at ``th`` (rebuilt when the model leaves it)."""
         have = levels.get(k)
         need = None
-        if k != lc and th is not None:
+        if k < lc and th is not None:
             need = {}
             for c in ("left", "right"):
                 uv = sil.project_corners(att, rig.cameras[c], th, P)[0]
@@ -256,12 +263,12 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
         return levels[k]
 
     blurred: dict[tuple[int, float], dict[str, np.ndarray]] = {}
-    Lc = level(lc)
-    if Lc is None:
+    t_lv = time.perf_counter()
+    Lc = level(lt)
+    if Lc is None or level(lc) is None:
         return SearchOutcome("the search region is not in the images (prediction outside the field of view?)")
-    info: dict = {"level_coarse": lc, "level_fine": lf}
-    import time as _t
-    T = [_t.perf_counter()]
+    info: dict = {"levels": (lt, lc, lf), "ms_prep": round((t_lv - t_start) * 1e3, 1),
+                  "ms_levels": round((time.perf_counter() - t_lv) * 1e3, 1)}
     # -- coarse search: templates over yaw (and depth, near the head) -----------------------------
     n_yaw = int(round(yaw_win / math.radians(o.yaw_step_deg)))
     yaws = th_pred[0] + math.radians(o.yaw_step_deg) * np.arange(-n_yaw, n_yaw + 1)
@@ -270,7 +277,7 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
     scales = np.linspace(1 - radius / rho0, 1 + radius / rho0, n_sl + 2)[1:-1] if n_sl > 1 else np.array([1.0])
     integ = {c: cv2.integral2(L.img, sdepth=cv2.CV_64F, sqdepth=cv2.CV_64F) for c, L in Lc.items()}
     ring = 2.0 + 0.05 * o.coarse_px
-    delta_c = o.edge_offset_px / 2 ** lc
+    delta_c = o.edge_offset_px / 2 ** lt
     hyps: list[_Hyp] = []
     c_box = P[8]
     cams = rig.cameras
@@ -287,7 +294,7 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
                 continue
             R = att.R(th)
             for a, b in (("left", "right"), ("right", "left")):
-                for val, x, y in _peaks(maps[a].score, 2):
+                for val, x, y in _peaks(maps[a].score, 2, rel=0.9):
                     uvA = np.array([x + maps[a].ref[0], y + maps[a].ref[1]])
                     rc = float(np.linalg.norm(R @ c_box + th[3:6] - cams[a].centre_scs))
                     rng = (max(0.2, rc - 1.2 * radius), rc + 1.2 * radius)
@@ -295,6 +302,7 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
                     if vb <= 0:
                         continue
                     hyps.append(_Hyp(val + vb, np.array([yaw, 0.0, 0.0, *(X - R @ c_box)])))
+    info["ms_templates"] = round((time.perf_counter() - t_start) * 1e3, 1)
     if not hyps:
         return SearchOutcome("rover not found: no silhouette of the expected contrast in both images", info=info)
     hyps.sort(key=lambda h: -h.score)
@@ -306,7 +314,6 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
         if len(chosen) >= o.candidates:
             break
     info["coarse_scores"] = [round(h.score, 3) for h in chosen]
-    T.append(_t.perf_counter())
     # -- photometric refinement of each hypothesis on the coarse level -------------------------------
 
     def views_at(k: int, th, omega: float, margin: float) -> list[sil.View] | None:
@@ -325,92 +332,117 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
             out.append(v)
         return out
 
+    textures: dict[tuple[int, float], list[float]] = {}   # per level and blur: the terrain's texture
+
     def refine(th, k: int, stages) -> sil.FitResult | None:
         res = None
         for omega, free, iters in stages:
             vs = views_at(k, th, omega, 1.5 + 1.5 * omega)
             if vs is None:
                 return res
+            key = (k, omega)
             r = sil.fit(att, vs, th, P, delta_full=o.edge_offset_px, incl_sigma=incl_sigma, omega=omega,
-                        free=free, max_iter=iters, tol=0.1 if omega > 1 else 0.05)
+                        free=free, max_iter=iters, tol=0.1 if omega > 1 else 0.05, inner=o.inner,
+                        textures=textures.get(key))
             if not np.isfinite(r.cost):
                 return res
+            textures.setdefault(key, r.textures)
             res, th = r, r.theta
         return res
 
     four = (0, 3, 4, 5)
     six = (0, 1, 2, 3, 4, 5)
-    # the best template hypothesis is fitted; rivals are fitted too and compared with it on the
-    # same pixels: its mirror image about the line of sight (a box seen from low elevation looks
-    # nearly the same at yaw psi and 2 psi_view - psi) when that fits nearly as well before any
-    # fit, and a template hypothesis elsewhere that scored nearly as well
-    best = chosen[0]
-    best.fit = refine(best.theta, lc, [(2.0, four, 5)])
-    rivals: list[_Hyp] = []
-    if best.fit is not None:
-        tb = best.fit.theta
-        ym = _mirror_yaw(att, tb, th_pred[0])
-        if abs(_wrap(ym - th_pred[0])) <= yaw_win and abs(_wrap(ym - tb[0])) > math.radians(5.0):
-            tm = np.array([ym, 0.0, 0.0, *tb[3:6]])
-            c_b, c_m = _costs(att, [tb, tm], lambda th: views_at(lc, th, 2.0, 5.0), P, o)
-            info["mirror_dchi2"] = _dchi2(c_m, c_b, o)
-            if _dchi2(c_m, c_b, o) < o.rival_chi2:
-                rivals.append(_Hyp(0.0, tm))
-        cl = rig.left
-        ub = cl.project(att.R(tb) @ c_box + tb[3:6])
-        for h in chosen[1:]:
-            uh = cl.project(att.R(h.theta) @ c_box + h.theta[3:6])
-            if h.score > o.rival_score * best.score and np.linalg.norm(uh - ub) > 0.5 * L_px:
-                rivals.append(h)
-                break
-    for h in rivals:
-        h.fit = refine(h.theta, lc, [(2.0, four, 5)])
-    done = [h for h in [best] + rivals if h.fit is not None]
-    T.append(_t.perf_counter())
-    info["its"] = [h.fit.iterations for h in done if h.fit is not None]
-    if not done:
-        return SearchOutcome("rover not found: no hypothesis could be fitted", info=info)
-    if len(done) > 1:
-        for hd, cost in zip(done, _costs(att, [hd.fit.theta for hd in done if hd.fit is not None],
-                                         lambda th: views_at(lc, th, 2.0, 5.0), P, o)):
-            hd.cost = cost
-        done.sort(key=lambda h: h.cost)
-        info["coarse_costs"] = [round(h.cost, 1) for h in done]
-    winner = done[0]
-    assert winner.fit is not None
-    # -- final refinement on the fine level ---------------------------------------------------------
-    stages = [(1.0, six, 7)] if lf == lc else [(1.5, four, 3), (1.0, six, 6)]
-    final = refine(winner.fit.theta, lf, stages)
-    if final is None:
-        return SearchOutcome("rover not found: the refinement left the images", info=info)
-    T.append(_t.perf_counter())
-    out = SearchOutcome("ok", final.theta, att, None, final, info)
-    s2 = max(1.0, final.chi2 / max(1, final.n)) * o.cov_inflation
-    if final.cov is not None:
-        out.cov_theta = final.cov * s2
-    info.update(levels=(lc, lf), iterations=final.iterations, chi2_per_px=final.chi2 / max(1, final.n),
-                per_view=final.per_view)
-    # a distinct runner-up that fits nearly as well on the coarse level is refined on the fine one
-    # and compared with the winner on the same pixels
-    for h in done[1:]:
-        assert h.fit is not None
-        if _dchi2(h.cost, winner.cost, o) > o.rival_chi2 or not _distinct(h.fit.theta, final.theta, out.cov_theta):
+    def attempt(best: _Hyp, info: dict) -> SearchOutcome:
+        """Fit ``best``, its mirror image about the line of sight (a box seen from low elevation
+        looks nearly the same at yaw psi and 2 psi_view - psi) and fits started at nearby yaws;
+        keep the best on the same pixels, refine it on the fine level, check a distinct runner-up
+        and plausibility."""
+        best.fit = refine(best.theta, lc, [(2.0, four, 5)])
+        rivals: list[_Hyp] = []
+        if best.fit is not None:
+            tb = best.fit.theta
+            ym = _mirror_yaw(att, tb, th_pred[0])
+            if abs(_wrap(ym - th_pred[0])) <= yaw_win and abs(_wrap(ym - tb[0])) > math.radians(5.0):
+                rivals.append(_Hyp(0.0, np.array([ym, 0.0, 0.0, *tb[3:6]])))
+            for dy in o.yaw_seeds_deg:   # nearby yaw basins (far out, yaw trades against depth)
+                t = best.theta.copy()
+                t[0] += math.radians(dy)
+                if abs(_wrap(t[0] - th_pred[0])) <= yaw_win:
+                    rivals.append(_Hyp(0.0, t))
+        for h in rivals:   # probes: a few iterations tell the basin
+            h.fit = refine(h.theta, lc, [(2.0, four, 2)])
+        done = [h for h in [best] + rivals if h.fit is not None]
+        info["ms_coarse"] = round((time.perf_counter() - t_start) * 1e3, 1)
+        info["fits"] = [(np.round(h.fit.theta, 4).tolist(), round(h.fit.cost, 1)) for h in done if h.fit]
+        if not done:
+            return SearchOutcome("rover not found: no hypothesis could be fitted", info=info)
+        if len(done) > 1:
+            for hd, cost in zip(done, _costs(att, [hd.fit.theta for hd in done if hd.fit is not None],
+                                             lambda th: views_at(lc, th, 2.0, 5.0), P, o)):
+                hd.cost = cost
+            done.sort(key=lambda h: h.cost)
+        winner = done[0]
+        assert winner.fit is not None
+        stages = [(1.0, six, 4)] if lf == lc else [(1.5, four, 3), (1.0, six, 4)]
+        final = refine(winner.fit.theta, lf, stages)
+        if final is None:
+            return SearchOutcome("rover not found: the refinement left the images", info=info)
+        info["ms_fine"] = round((time.perf_counter() - t_start) * 1e3, 1)
+        out = SearchOutcome("ok", final.theta, att, None, final, info)
+        if final.cov is not None:
+            out.cov_theta = final.cov * max(1.0, final.chi2 / max(1, final.n)) * o.cov_inflation
+        info.update(iterations=final.iterations, chi2_per_px=final.chi2 / max(1, final.n), per_view=final.per_view)
+        # a distinct runner-up that fits nearly as well on the coarse level is refined on the fine
+        # one and compared with the winner on the same pixels
+        for h in done[1:]:
+            assert h.fit is not None
+            if _dchi2(h.cost, winner.cost, o) > o.rival_chi2 or not _distinct(h.fit.theta, final.theta,
+                                                                              out.cov_theta):
+                continue
+            f2 = refine(h.fit.theta, lf, [(1.0, four, 5)])
+            if f2 is None or not _distinct(f2.theta, final.theta, out.cov_theta):
+                continue
+            c1, c2 = _costs(att, [final.theta, f2.theta], lambda th: views_at(lf, th, 1.0, 4.0), P, o)
+            if c2 < c1:   # the runner-up is the better on the fine level: it wins (refined in six parameters)
+                f3 = refine(f2.theta, lf, [(1.0, six, 5)])
+                if f3 is not None:
+                    final, f2 = f3, final
+                    out = SearchOutcome("ok", final.theta, att, None, final, info)
+                    if final.cov is not None:
+                        out.cov_theta = final.cov * max(1.0, final.chi2 / max(1, final.n)) * o.cov_inflation
+                    info.update(iterations=final.iterations, chi2_per_px=final.chi2 / max(1, final.n),
+                                per_view=final.per_view, swapped=True)
+                    c1, c2 = _costs(att, [final.theta, f2.theta], lambda th: views_at(lf, th, 1.0, 4.0), P, o)
+            d2 = _dchi2(c2, c1, o)
+            info["second"] = {"theta": f2.theta.tolist(), "dchi2": d2}
+            if d2 < o.ambiguity_chi2:
+                out.status = (f"ambiguous: a second pose {math.degrees(abs(_wrap(f2.theta[0] - final.theta[0]))):.0f}"
+                              f" deg / {np.linalg.norm(f2.theta[3:6] - final.theta[3:6]) * 100:.0f} cm away fits "
+                              f"nearly as well (chi2 difference {d2:.1f})")
+                return out
+        out.status = _plausibility(final, th_pred, radius, yaw_win, o)
+        return out
+
+    # the best template hypothesis first; when its pose is implausible (a wrong yaw basin, a dark
+    # stone), the next ones of another yaw or place
+    tried: list[_Hyp] = []
+    first = None
+    for h in chosen:
+        if len(tried) >= o.attempts:
+            break
+        if any(abs(_wrap(h.theta[0] - g.theta[0])) < math.radians(10.0) and
+               np.linalg.norm(h.theta[3:6] - g.theta[3:6]) < 0.1 for g in tried):
             continue
-        f2 = refine(h.fit.theta, lf, [(1.0, four, 5)])
-        if f2 is None or not _distinct(f2.theta, final.theta, out.cov_theta):
-            continue
-        c1, c2 = _costs(att, [final.theta, f2.theta], lambda th: views_at(lf, th, 1.0, 4.0), P, o)
-        d2 = _dchi2(c2, c1, o)
-        info["second"] = {"theta": f2.theta.tolist(), "dchi2": d2}
-        if d2 < o.ambiguity_chi2:
-            out.status = (f"ambiguous: a second pose {math.degrees(abs(_wrap(f2.theta[0] - final.theta[0]))):.0f}"
-                          f" deg / {np.linalg.norm(f2.theta[3:6] - final.theta[3:6]) * 100:.0f} cm away fits "
-                          f"nearly as well (chi2 difference {d2:.1f})")
-            return out
-    out.status = _plausibility(final, th_pred, radius, yaw_win, o)
-    T.append(_t.perf_counter())
-    info["t_ms"] = [round((b - a) * 1e3) for a, b in zip(T[:-1], T[1:])]
-    return out
+        tried.append(h)
+        res = attempt(h, dict(info))
+        info.setdefault("attempt_status", []).append(res.status[:80])
+        first = first or res
+        if res.status == "ok" or res.status.startswith("ambiguous"):
+            first = res
+            break
+    assert first is not None
+    first.info.update(attempts=len(tried), ms=round((time.perf_counter() - t_start) * 1e3, 1))
+    return first
 
 
 def _mirror_yaw(att: sil.Attitude, th, yaw_ref: float) -> float:
@@ -444,23 +476,22 @@ def _distinct(a, b, cov) -> bool:
     return dyaw > max(math.radians(5.0), 3 * s_yaw) or dpos > max(0.05, 3 * s_pos)
 
 
-def _costs(att, thetas: list[np.ndarray], views_for, P, o: SearchOptions) -> list[float]:
-    """Cost of each hypothesis on the same pixels: the window that holds all their windows."""
-    per = [views_for(th) for th in thetas]
-    per = [v for v in per if v is not None]
-    if not per:
+def _costs(att, thetas: list[np.ndarray], views_for, P, o: SearchOptions, margin: float = 4.0) -> list[float]:
+    """Cost of each hypothesis on the same pixels: per camera the window that holds all of them."""
+    base = views_for(thetas[0])
+    if base is None:
         return [math.inf] * len(thetas)
     union = []
-    for k, v0 in enumerate(per[0]):
-        lo = np.min([vs[k].X.min(axis=0) for vs in per], axis=0)
-        hi = np.max([vs[k].X.max(axis=0) for vs in per], axis=0)
-        src = v0.img if v0.img is not None else v0.level.img
-        u = sil.window_view(v0.name, v0.cam, v0.level, (lo[0], lo[1], hi[0], hi[1]), v0.noise * v0.level.s, src)
+    TH = np.array(thetas, float)
+    for v0 in base:
+        uv = v0.level.to_level(sil.project_corners(att, v0.cam, TH, P).reshape(-1, 2))
+        lo, hi = uv.min(axis=0) - margin, uv.max(axis=0) + margin
+        u = sil.window_view(v0.name, v0.cam, v0.level, (lo[0], lo[1], hi[0], hi[1]), v0.noise * v0.level.s, v0.img)
         if u is None:
             return [math.inf] * len(thetas)
         union.append(u)
     tex = [sil.texture_sigma(v.I, v.xc, v.noise) for v in union]
-    return [sil.cost_at(att, union, th, P, o.edge_offset_px, tex) for th in thetas]
+    return [sil.cost_at(att, union, th, P, o.edge_offset_px, tex, o.inner) for th in thetas]
 
 
 def band_view(name: str, cam, L: sil.Level, att: sil.Attitude, th, P: np.ndarray, margin: float, noise: float,
@@ -477,7 +508,7 @@ def band_view(name: str, cam, L: sil.Level, att: sil.Attitude, th, P: np.ndarray
         return v
     nf = len(geo.faces)
     ln = geo.lines.reshape(nf * 4, 3)
-    d = (v.X @ ln[:, :2].T + ln[:, 2]).reshape(len(v.X), nf, 4).min(axis=2)   # inside distance per face
+    d = (v.X[:, :1] * ln[:, 0] + v.X[:, 1:] * ln[:, 1] + ln[:, 2]).reshape(len(v.X), nf, 4).min(axis=2)
     near = np.any(np.abs(d) < margin, axis=1)
     rest = np.flatnonzero(~near)
     k = max(1, math.ceil(len(rest) / max_plain))

@@ -221,7 +221,8 @@ def coverage(geo: FaceGeometry, X: np.ndarray, delta: float, omega: float = 1.0)
     """Per-face coverage (N, nf) of pixels ``X`` and the ramp arguments (N, 4 nf)."""
     nf = len(geo.faces)
     ln = geo.lines.reshape(nf * 4, 3)
-    S = (X @ ln[:, :2].T + ln[:, 2] + delta) / omega + 0.5
+    # (elementwise: numpy's matmul of an (N, 2) by a (2, 12) is slow)
+    S = X[:, :1] * (ln[:, 0] / omega) + X[:, 1:] * (ln[:, 1] / omega) + ((ln[:, 2] + delta) / omega + 0.5)
     r = np.clip(S, 0.0, 1.0)
     return r.reshape(len(X), nf, 4).prod(axis=2), S, r
 
@@ -352,13 +353,17 @@ def texture_sigma(I: np.ndarray, xc: np.ndarray, noise: float, mask: np.ndarray 
 class StereoModel:
     """The photometric model of both cameras' pixels at once (one set of array operations per
     pose, whatever the number of views): per view a terrain plane and one intensity per visible
-    face, solved in closed form; residuals weighted by the view's terrain texture.
+    face, solved in closed form.
 
-    All pixels of a view weigh the same: a weight that followed the model (read noise on the
-    rover, texture on the terrain) would favour a smaller silhouette for its own sake."""
+    Noise model: a pixel's sigma^2 is ``s_in^2 + t^2 (share of terrain)^2`` (the terrain's texture
+    ``t`` behind the rover's edge, the read noise floored at ``inner * t`` on the faces, which are
+    uniform but not exactly as modelled); the cost is the negative log-likelihood (the log sigma
+    term keeps a smaller silhouette from looking better merely by turning pixels into terrain).
+    ``inner >= 1``: every pixel weighs ``1 / t``."""
 
     def __init__(self, att: Attitude, views: list[View], points: np.ndarray, th0, delta_full: float,
-                 omega: float = 1.0, textures: list[float] | None = None, faces: list[list[int]] | None = None):
+                 omega: float = 1.0, textures: list[float] | None = None, faces: list[list[int]] | None = None,
+                 inner: float = 1.0, tie_cam_dn: float = 20.0, tie_side_dn: float = 400.0):
         self.att, self.views, self.P, self.omega = att, views, points, omega
         th0 = np.asarray(th0, float)
         if faces is None:
@@ -392,13 +397,34 @@ class StereoModel:
                 m = self._outside(v, f, th)
                 textures.append(texture_sigma(v.I, v.xc, v.noise, m))
         self.textures = list(textures)
-        self.w = np.repeat(1.0 / np.array(self.textures), self.n)
+        self.t2 = np.repeat(np.array(self.textures) ** 2, self.n)
+        s_in = np.array([max(v.noise, inner * t) for v, t in zip(views, self.textures)])
+        self.weighted = inner < 1.0
+        self.s_in2 = np.repeat(s_in ** 2, self.n) if self.weighted else self.t2
         # linear columns: per view [terrain, terrain x, terrain y, faces ...] in its own block
         self.k = 3 + nf
         xc = np.vstack([v.xc for v in views])
         self.xc = xc
-        self.col0 = self.vid * self.k
-        self.Iw = self.I * self.w
+        # priors on the intensities: a face looks the same in both cameras (Lambertian, the same
+        # gain: sigma tie_cam_dn), the dark sides alike (sigma tie_side_dn); they keep a face seen
+        # edge-on from taking the terrain's grey
+        rows = []
+        for i in range(nv):
+            for fi, fa in enumerate(faces[i]):
+                for j in range(i + 1, nv):
+                    if fa in faces[j]:
+                        r = np.zeros(nv * self.k)
+                        r[i * self.k + 3 + fi] = 1.0 / tie_cam_dn
+                        r[j * self.k + 3 + faces[j].index(fa)] = -1.0 / tie_cam_dn
+                        rows.append(r)
+                for gi in range(fi + 1, len(faces[i])):
+                    if fa != TOP and faces[i][gi] != TOP:
+                        r = np.zeros(nv * self.k)
+                        r[i * self.k + 3 + fi] = 1.0 / tie_side_dn
+                        r[i * self.k + 3 + gi] = -1.0 / tie_side_dn
+                        rows.append(r)
+        T = np.array(rows) if rows else np.zeros((0, nv * self.k))
+        self.TT = T.T @ T
 
     def _outside(self, v: View, faces: list[int], th) -> np.ndarray:
         if not faces:
@@ -456,12 +482,18 @@ class StereoModel:
             B[sl, c + 1] = d0[sl] * self.xc[sl, 0]
             B[sl, c + 2] = d0[sl] * self.xc[sl, 1]
             B[sl, c + 3:c + 3 + nf] = D[sl, 1:]
-        Bw = B * self.w[:, None]
-        G = Bw.T @ Bw
+        # per-pixel sigma: read noise (floored at inner * texture) on the rover, texture on the terrain
+        s_in2 = self.s_in2
+        sig2 = s_in2 + d0 * d0 * (self.t2 - s_in2)
+        w = 1.0 / np.sqrt(sig2)
+        Bw = B * w[:, None]
+        G = Bw.T @ Bw + self.TT
         G += (1e-9 * np.trace(G) + 1e-12) * np.eye(len(G))
-        coef = np.linalg.solve(G, Bw.T @ self.Iw)
-        res = self.Iw - Bw @ coef
-        out = {"res": res, "cost": 0.5 * float(res @ res), "coef": coef, "D": D}
+        coef = np.linalg.solve(G, Bw.T @ (self.I * w))
+        res = self.I * w - Bw @ coef
+        logs = 0.5 * float(np.sum(np.log(sig2 / self.t2)))          # the likelihood's normalisation
+        tie = float(coef @ self.TT @ coef)
+        out = {"res": res, "cost": 0.5 * float(res @ res) + 0.5 * tie + logs, "coef": coef, "D": D, "w": w}
         if jac:
             dl = np.moveaxis((lines[:, 1:] - lines[:, :1]) / STEPS[None, :, None, None, None], 1, -1)
             dl = dl.reshape(nv * nf * 4, 3, 6)
@@ -470,10 +502,17 @@ class StereoModel:
             xr = self.xc[rows]
             dM = dD[:, 0] * (cf[:, 0] + cf[:, 1] * xr[:, 0] + cf[:, 2] * xr[:, 1])[:, None] + \
                 np.einsum("nfk,nf->nk", dD[:, 1:], cf[:, 3:])
-            Jb = -self.w[rows, None] * dM
+            Jb = -w[rows, None] * dM
             C = Bw[rows].T @ Jb
-            out["H"] = Jb.T @ Jb - C.T @ np.linalg.solve(G, C)
-            out["g"] = Jb.T @ res[rows]
+            rr = res[rows]
+            H = Jb.T @ Jb - C.T @ np.linalg.solve(G, C)
+            g = Jb.T @ rr
+            if self.weighted:
+                # d log sigma / d theta, its gradient term (1 - r^2) and its Fisher information 2 dl dl^T
+                dls = (d0[rows] * (self.t2[rows] - s_in2[rows]) / sig2[rows])[:, None] * dD[:, 0]
+                g = g + dls.T @ (1.0 - rr * rr)
+                H = H + 2.0 * dls.T @ dls
+            out["H"], out["g"] = H, g
         return out
 
     def diagnostics(self, ev: dict) -> dict[str, dict]:
@@ -483,20 +522,21 @@ class StereoModel:
             sl = slice(self.start[i], self.start[i + 1])
             D = ev["D"][sl]
             inside = D[:, 0] < 0.01
-            resid = ev["res"][sl] * self.textures[i]
+            resid = ev["res"][sl] / ev["w"][sl]
             ss_tot = float(np.sum((v.I - v.I.mean()) ** 2))
             nfv = len(self.faces[i])
             per[v.name] = {"r2": 1.0 - float(np.sum(resid ** 2)) / max(ss_tot, 1e-9), "texture": self.textures[i],
                            "face_std": float(np.std(resid[inside])) if inside.sum() > 4 else float("nan"),
                            "terrain": float(coef[i, 0]), "faces": [float(c) for c in coef[i, 3:3 + nfv]],
-                           "face_ids": list(self.faces[i]), "chi2_per_px": float(np.mean(ev["res"][sl] ** 2)),
+                           "face_ids": list(self.faces[i]),
+                           "chi2_per_px": float(np.mean((resid / self.textures[i]) ** 2)),
                            "n": len(v.I)}
         return per
 
 
 def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_full: float, incl_sigma: float,
         max_iter: int = 15, free: tuple[int, ...] = (0, 1, 2, 3, 4, 5), omega: float = 1.0,
-        textures: list[float] | None = None, tol: float = 0.05) -> FitResult:
+        textures: list[float] | None = None, tol: float = 0.05, inner: float = 1.0) -> FitResult:
     """Levenberg-Marquardt on the photometric residuals of ``views``; ``free``: the parameters
     fitted (the others stay); ``omega``: the width of the edge ramps (level pixels; > 1 on
     blurred images, for a wider basin). The visible faces are those at ``th0``."""
@@ -505,7 +545,7 @@ def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_ful
     lam = 1e-3
     Hp = np.zeros((6, 6))
     Hp[1, 1] = Hp[2, 2] = 1.0 / incl_sigma ** 2
-    model = StereoModel(att, views, corners, th, delta_full, omega, textures)
+    model = StereoModel(att, views, corners, th, delta_full, omega, textures, inner=inner)
     if not any(model.faces):
         return FitResult(th, math.inf, math.inf, 0, None, 0)
 
@@ -564,9 +604,9 @@ def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_ful
 
 
 def cost_at(att: Attitude, views: list[View], th, corners: np.ndarray, delta_full: float,
-            textures: list[float]) -> float:
+            textures: list[float], inner: float = 1.0) -> float:
     """Cost of a hypothesis on given pixels (to compare hypotheses on the same pixels)."""
-    model = StereoModel(att, views, corners, th, delta_full, 1.0, textures)
+    model = StereoModel(att, views, corners, th, delta_full, 1.0, textures, inner=inner)
     if not any(model.faces):
         return math.inf
     return model.evaluate(th, jac=False)["cost"]
@@ -622,31 +662,21 @@ def region_score_maps(level: Level, integrals: tuple[np.ndarray, np.ndarray], ge
     n_ring = n_box - sum(ns)
     if n_ring < 2:
         return None
-    S_ring = S.copy()
-    expl = np.zeros_like(S)
-    for sm, nf in zip(sums, ns):
-        if sm is not None:
-            S_ring -= sm
-            expl += sm * sm / nf
-    expl += S_ring * S_ring / n_ring - S * S / n_box
-    tot = Q - S * S / n_box
-    score = expl / np.maximum(tot, 1e-6 * n_box)
+    S_ring = S - sum(sm for sm in sums if sm is not None)
+    expl = sum(sm * (sm / nf) for sm, nf in zip(sums, ns) if sm is not None)
+    S2n = S * (S / n_box)
+    score = (expl + S_ring * (S_ring / n_ring) - S2n) / np.maximum(Q - S2n, 1e-6 * n_box)
     if dark_sides:
-        ring_mean = S_ring / n_ring
-        side_ok = np.ones_like(S, dtype=bool)
-        top_mean = None
-        side_means = []
-        for k, sm, nf in zip(geo.faces, sums, ns):
-            if sm is None:
-                continue
-            if k == TOP:
-                top_mean = sm / nf
-            else:
-                side_means.append(sm / nf)
-                side_ok &= sm / nf < ring_mean
-        if top_mean is not None and side_means:
-            side_ok &= top_mean > np.minimum.reduce(side_means)
-        score = np.where(side_ok, score, 0.0)
+        # the sides darker than the ring of terrain, the top brighter than the darkest side
+        ring_mean = S_ring * (1.0 / n_ring)
+        side_means = [sm * (1.0 / nf) for k, sm, nf in zip(geo.faces, sums, ns) if sm is not None and k != TOP]
+        tops = [sm * (1.0 / nf) for k, sm, nf in zip(geo.faces, sums, ns) if sm is not None and k == TOP]
+        if side_means:
+            darkest = np.minimum.reduce(side_means) if len(side_means) > 1 else side_means[0]
+            ok = np.maximum.reduce(side_means) < ring_mean if len(side_means) > 1 else darkest < ring_mean
+            if tops:
+                ok &= tops[0] > darkest
+            score = np.where(ok, score, 0.0)
     ref = (float(geo_ref(geo)[0] - lo[0]), float(geo_ref(geo)[1] - lo[1]))
     return ScoreMap(score, ref)
 
