@@ -324,15 +324,15 @@ def _bench_passive_search(args, cm, base_rig, markers) -> None:
             good = [r for r in res[k] if r is not None]
             pos = np.array([g[0] for g in good]) * 1e3
             yaw = np.array([g[1] for g in good])
-            nees = np.array([g[2] for g in good])
-            yn = np.array([g[3] for g in good])
+            nees_a = np.array([g[2] for g in good])
+            yn_a = np.array([g[3] for g in good])
             nan = float("nan")
             rows.append((f"{d:g}", lab, str(len(res[k])), f"{100 * len(good) / len(res[k]):.0f}",
                          f"{np.median(pos) if len(pos) else nan:.1f}", f"{_pct(pos, 95):.1f}",
                          f"{np.median(yaw) if len(yaw) else nan:.2f}",
                          f"{100 * np.mean(yaw > 5) if len(yaw) else nan:.1f}",
-                         f"{np.nanmedian(nees) if k == 'e' and len(nees) else nan:.2f}",
-                         f"{np.nanmedian(yn) if k == 'e' and len(yn) else nan:.2f}",
+                         f"{np.nanmedian(nees_a) if k == 'e' and len(nees_a) else nan:.2f}",
+                         f"{np.nanmedian(yn_a) if k == 'e' and len(yn_a) else nan:.2f}",
                          f"{statistics.median(ms[k]):.0f}"))
         if ms["e"] and ms["e0"]:
             ratios.append((d, statistics.median(ms["e"]), statistics.median(ms["e0"])))

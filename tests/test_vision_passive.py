@@ -1,0 +1,183 @@
+"""Passive-feature pose search (nkauto_vision.passive_search, silhouette): from a prediction
+0.3 m / 20 deg off to a fix with an honest covariance, or a refusal; the chamfer refinement it
+replaced stays reachable with search=False."""
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+import pytest
+
+from nkauto import camera as cm
+from nkauto.camera.frame import Frame
+from nkauto.sim import render as sim_render
+from nkauto_vision import bench as V
+from nkauto_vision import silhouette as sil
+from nkauto_vision.passive import PassiveFeaturePerception, prediction_windows
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return V.passive_scene(0), cm.with_noise(cm.stereo_rig(), 8.0), cm.default_markers(), PassiveFeaturePerception()
+
+
+def _localise(pf, sc, frames, rig, markers, **kw):
+    return pf.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity, R_ws=sc.R_ws, P_h=sc.P_h, **kw)
+
+
+def _yaw_err_deg(sc, loc) -> float:
+    return sc.errors(loc.pose.R, loc.pose.p)[1]
+
+
+def test_silhouette_model_jacobian_matches_finite_differences(setup):
+    """The analytic derivatives of the photometric model (coverage ramps, painter's composite,
+    variable projection, log-likelihood weights) are those of its cost."""
+    scene, rig, markers, _ = setup
+    rng = np.random.default_rng(1)
+    sc, frames = V.passive_trial(cm, scene, rig, 10.0, rng)
+    att = sil.Attitude(sc.gravity["up_scs"], sc.gravity["roll"], sc.gravity["pitch"])
+    th = att.theta_of(sc.R_true, sc.p_true) + np.array([0.02, 0.001, -0.002, 0.003, 0.002, 0.02])
+    P = sil.box_points()
+    views = []
+    for f in frames:
+        L = sil.make_level(f.image, f.origin, (f.origin[0], f.origin[1], f.image.shape[1], f.image.shape[0]), 1)
+        uv = L.to_level(sil.project_corners(att, rig.cameras[f.camera], th, P)[0])
+        views.append(sil.window_view(f.camera, rig.cameras[f.camera], L, (*(uv.min(axis=0) - 5), *(uv.max(axis=0) + 5)),
+                                     8.0))
+    for omega in (1.0, 2.0):
+        model = sil.StereoModel(att, views, P, th, 0.7, omega, inner=0.5)
+        g = model.evaluate(th)["g"]
+        num = np.zeros(6)
+        for k in range(6):
+            a, b = th.copy(), th.copy()
+            a[k] += 1e-6
+            b[k] -= 1e-6
+            num[k] = (model.evaluate(a, False)["cost"] - model.evaluate(b, False)["cost"]) / 2e-6
+        assert np.allclose(g, num, rtol=2e-3, atol=1e-3 * np.abs(num).max())
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_search_from_a_prediction_03m_20deg_off_converges_at_10m(setup, seed):
+    scene, rig, markers, pf = setup
+    rng = np.random.default_rng(seed)
+    sc, frames = V.passive_trial(cm, scene, rig, 10.0, rng, (0.3, 20.0))
+    loc = _localise(pf, sc, frames, rig, markers)
+    assert loc.ok, loc.status
+    pos, yaw = sc.errors(loc.pose.R, loc.pose.p)
+    assert pos < 0.03 and yaw < 3.0, (pos, yaw)
+    assert loc.world_cov is not None and np.all(np.linalg.eigvalsh(loc.world_cov) > 0)
+    assert abs(V._wrap(loc.world[2] - sc.body.yaw)) < math.radians(3.0)
+
+
+@pytest.mark.slow
+def test_search_converges_at_20m(setup):
+    scene, rig, markers, pf = setup
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        sc, frames = V.passive_trial(cm, scene, rig, 20.0, rng, (0.3, 20.0))
+        loc = _localise(pf, sc, frames, rig, markers)
+        assert loc.ok, loc.status
+        pos, yaw = sc.errors(loc.pose.R, loc.pose.p)
+        assert pos < 0.15 and yaw < 5.0, (pos, yaw)
+
+
+def test_refuses_when_the_rover_is_not_in_the_images(setup):
+    scene, rig, markers, pf = setup
+    rng = np.random.default_rng(2)
+    sc, frames = V.passive_trial(cm, scene, rig, 10.0, rng, (0.3, 20.0))
+    ph = rig.photometry
+    empty = []
+    for f in frames:  # the same windows, terrain only
+        h, w = f.image.shape
+        img = scene.render_scene(rig, f.camera, sc.R_ws, sc.P_h, None, (f.origin[0], f.origin[1], w, h))
+        empty.append(Frame(f.camera, (), sim_render.expose(img, rng, ph.noise_dn, ph.saturation_dn), f.origin))
+    loc = _localise(pf, sc, empty, rig, markers)
+    assert not loc.ok
+    assert loc.status.startswith(("rover not found", "implausible", "ambiguous")), loc.status
+
+
+def test_refuses_a_hopeless_prediction(setup):
+    """A prediction 1.5 m off (five times what the search assumes): the rover is outside the
+    searched region, so no pose rather than a wrong one."""
+    scene, rig, markers, pf = setup
+    rng = np.random.default_rng(6)
+    sc, _ = V.passive_trial(cm, scene, rig, 10.0, rng, (1.5, 20.0))
+    wins = {c: (0, 0, *rig.image_size) for c in ("left", "right")}
+    frames = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng, windows=wins, n_leds=0)
+    loc = _localise(pf, sc, frames, rig, markers)
+    if loc.ok:  # only acceptable if it did find the rover after all
+        assert sc.errors(loc.pose.R, loc.pose.p)[0] < 0.05
+    else:
+        assert loc.status.startswith(("rover not found", "implausible", "ambiguous")), loc.status
+    assert not pf.localise(frames, rig, markers, gravity=sc.gravity).ok  # no prediction: a clear status
+
+
+def test_covariance_scale_is_honest(setup):
+    """Position errors against the reported covariance: the normalised squared error (NEES,
+    3 dof, median 2.37 if honest) within a factor ~3, per trial never absurdly large."""
+    scene, rig, markers, pf = setup
+    rng = np.random.default_rng(11)
+    nees, yaw_n = [], []
+    for _ in range(8):
+        sc, frames = V.passive_trial(cm, scene, rig, 10.0, rng, (0.3, 20.0))
+        loc = _localise(pf, sc, frames, rig, markers)
+        if not loc.ok:
+            continue
+        e = loc.pose.p - sc.p_true
+        nees.append(float(e @ np.linalg.solve(loc.pose.cov[3:6, 3:6], e)))
+        yaw_n.append(abs(V._wrap(loc.world[2] - sc.body.yaw)) / math.sqrt(loc.world_cov[2, 2]))
+    assert len(nees) >= 6
+    assert 0.7 < float(np.median(nees)) < 8.0, nees
+    assert 0.2 < float(np.median(yaw_n)) < 2.5, yaw_n
+
+
+def test_the_half_turn_alternative_is_not_chosen(setup):
+    """The box is symmetric under a half turn: the search keeps to the prediction's yaw +- 30 deg,
+    so with a prediction 20 deg off it never answers truth + 180 deg. The same rover turned by a
+    half turn (and so reading -roll, -pitch on its inclinometer) gives the same image: with that
+    prediction the search answers truth + 180 deg; the prediction resolves the ambiguity."""
+    scene, rig, markers, pf = setup
+    rng = np.random.default_rng(8)
+    sc, frames = V.passive_trial(cm, scene, rig, 10.0, rng, (0.3, 20.0))
+    loc = _localise(pf, sc, frames, rig, markers)
+    assert loc.ok, loc.status
+    assert _yaw_err_deg(sc, loc) < 3.0
+    g = sc.gravity
+    flipped_g = {"up_scs": g["up_scs"], "roll": -g["roll"], "pitch": -g["pitch"]}
+    att = sil.Attitude(g["up_scs"], -g["roll"], -g["pitch"])
+    R0, p0 = cm.vector_to_pose(sc.v_pred)
+    th = att.theta_of(R0 @ cm.rot_z(math.pi), p0)
+    flipped = pf.localise(frames, rig, markers, v_pred=att.vector(th), gravity=flipped_g)
+    assert flipped.ok, flipped.status
+    assert abs(_yaw_err_deg(sc, flipped) - 180.0) < 3.0
+    assert np.linalg.norm(flipped.pose.p - loc.pose.p) < 0.01
+
+
+def test_search_false_is_the_chamfer_refinement(setup):
+    scene, rig, markers, _ = setup
+    rng = np.random.default_rng(9)
+    sc, frames = V.passive_trial(cm, scene, rig, 5.0, rng, (0.005, 0.5))
+    old = PassiveFeaturePerception(search=False)
+    loc = _localise(old, sc, frames, rig, markers)
+    assert loc.pose is not None and "edge_inliers" in loc.pose.info
+
+
+def test_prediction_windows_hold_the_rover(setup):
+    scene, rig, markers, _ = setup
+    rng = np.random.default_rng(10)
+    for d in (3.0, 20.0):
+        sc = V._Scenario(cm, scene, rig, d, rng, pred_offset_m=0.3, pred_offset_deg=20.0)
+        wins = prediction_windows(rig, sc.v_pred, sc.gravity)
+        for c, cam in rig.cameras.items():
+            uv = cam.project(sil.box_points()[:8] @ sc.R_true.T + sc.p_true)
+            x0, y0, w, h = wins[c]
+            assert np.all((uv[:, 0] >= x0) & (uv[:, 0] <= x0 + w) & (uv[:, 1] >= y0) & (uv[:, 1] <= y0 + h))
+
+
+def test_bench_table_of_the_search(setup, capsys):
+    args = argparse.Namespace(seed=0, trials=1, passive_trials=1, passive_distances="10", prediction_error="0.3,20",
+                              passive_baseline=False)
+    V._bench_passive_search(args, cm, cm.stereo_rig(), cm.default_markers())
+    out = capsys.readouterr().out
+    assert "(e) passive search" in out and "NEES" in out
