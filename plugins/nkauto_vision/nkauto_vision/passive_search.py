@@ -42,19 +42,22 @@ class SearchOptions:
     yaw_step_deg: float = 15.0         # coarse yaw step of the templates
     template_px: float = 16.0          # rover length (px) on the level of the template search
     coarse_px: float = 24.0            # ... of the first fits
-    fine_px: float = 60.0              # ... on the refinement level (at most)
+    fine_px: float = 36.0              # ... on the refinement level (at most)
     edge_offset_px: float = 0.7        # the image's edges lie this far outside the true ones (camera edge response)
     incl_sigma_deg: float = 0.2        # inclinometer (roll, pitch) 1 sigma
     inner: float = 0.5                 # the faces' pixel sigma: max(read noise, this * terrain texture)
     candidates: int = 4                # distinct template hypotheses kept ...
     rival_chi2: float = 40.0           # ... the best refined with its mirror image, the runner-up too when closer
     yaw_seeds_deg: tuple[float, ...] = (-8.0, 8.0)   # ... with its mirror image and fits this far in yaw
+    probe_iterations: int = 2          # ... of that many steps
     attempts: int = 3                  # template hypotheses tried in turn while the fits are implausible
     max_plain_px: int = 400            # pixels away from the model's edges kept per view (subsampled)
     cov_inflation: float = 5.5         # correlated terrain texture: the Gauss-Newton covariance is too small by this
+    edge_floor_px: float = 0.03        # ... and the edge model is not better than this (fine-level px)
     min_contrast: float = 1.5          # darkest side vs terrain, in terrain-texture sigmas
     max_face_std: float = 0.45         # residual spread on the faces / terrain texture
     min_r2: float = 0.5                # variance of the window the model explains, per camera
+    min_side_px: float = 15.0          # a view with fewer pixels of the sides (fine level) is not checked
     ambiguity_chi2: float = 9.0        # a distinct second hypothesis closer than this (chi^2, inflated) refuses
 
 
@@ -263,12 +266,16 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
         return levels[k]
 
     blurred: dict[tuple[int, float], dict[str, np.ndarray]] = {}
-    t_lv = time.perf_counter()
-    Lc = level(lt)
-    if Lc is None or level(lc) is None:
+    Lt = level(lt)
+    if Lt is None or level(lc) is None:
         return SearchOutcome("the search region is not in the images (prediction outside the field of view?)")
-    info: dict = {"levels": (lt, lc, lf), "ms_prep": round((t_lv - t_start) * 1e3, 1),
-                  "ms_levels": round((time.perf_counter() - t_lv) * 1e3, 1)}
+    info: dict = {"levels": (lt, lc, lf)}
+    # templates may hang over the image border (near the head the rover is often partly out of
+    # view): the template level padded with the terrain's median grey
+    pad = int(math.ceil(0.6 * L_px / 2 ** lt)) + 4
+    Lc = {c: sil.Level(cv2.copyMakeBorder(L.img, pad, pad, pad, pad, cv2.BORDER_CONSTANT,
+                                          value=float(np.median(L.img))),
+                       L.x0 - pad * L.s, L.y0 - pad * L.s, L.s) for c, L in Lt.items()}
     # -- coarse search: templates over yaw (and depth, near the head) -----------------------------
     n_yaw = int(round(yaw_win / math.radians(o.yaw_step_deg)))
     yaws = th_pred[0] + math.radians(o.yaw_step_deg) * np.arange(-n_yaw, n_yaw + 1)
@@ -352,11 +359,29 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
 
     four = (0, 3, 4, 5)
     six = (0, 1, 2, 3, 4, 5)
+    baseline = rig.baseline_m
+
+    def covariance(res: sil.FitResult, k: int) -> np.ndarray | None:
+        """The Gauss-Newton covariance scaled by the residual and by ``cov_inflation`` (the terrain
+        texture is correlated over pixels), plus a floor for the edge model's own accuracy
+        (``edge_floor_px`` on level ``k``: across the line of sight and, through the disparity,
+        along it)."""
+        if res.cov is None:
+            return None
+        cov = res.cov * max(1.0, res.chi2 / max(1, res.n)) * o.cov_inflation
+        rho = float(np.linalg.norm(res.theta[3:6]))
+        u = np.asarray(res.theta[3:6]) / rho
+        e = o.edge_floor_px * 2 ** k
+        s_lat, s_dep = e * rho / f, math.sqrt(2.0) * e * rho * rho / (f * baseline)
+        cov = cov.copy()
+        cov[3:6, 3:6] += s_lat ** 2 * (np.eye(3) - np.outer(u, u)) + s_dep ** 2 * np.outer(u, u)
+        return cov
+
     def attempt(best: _Hyp, info: dict) -> SearchOutcome:
-        """Fit ``best``, its mirror image about the line of sight (a box seen from low elevation
-        looks nearly the same at yaw psi and 2 psi_view - psi) and fits started at nearby yaws;
-        keep the best on the same pixels, refine it on the fine level, check a distinct runner-up
-        and plausibility."""
+        """Fit ``best``; probe other yaws at its place with a few steps each (its mirror image about
+        the line of sight: a box seen from low elevation looks nearly the same at yaw psi and
+        2 psi_view - psi; +-8 deg, as far out yaw trades against depth); keep the best on the same
+        pixels, refine it on the fine level, check a distinct runner-up and plausibility."""
         best.fit = refine(best.theta, lc, [(2.0, four, 5)])
         rivals: list[_Hyp] = []
         if best.fit is not None:
@@ -364,14 +389,15 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
             ym = _mirror_yaw(att, tb, th_pred[0])
             if abs(_wrap(ym - th_pred[0])) <= yaw_win and abs(_wrap(ym - tb[0])) > math.radians(5.0):
                 rivals.append(_Hyp(0.0, np.array([ym, 0.0, 0.0, *tb[3:6]])))
-            for dy in o.yaw_seeds_deg:   # nearby yaw basins (far out, yaw trades against depth)
+            for dy in o.yaw_seeds_deg:   # from the template's place and yaw
                 t = best.theta.copy()
                 t[0] += math.radians(dy)
                 if abs(_wrap(t[0] - th_pred[0])) <= yaw_win:
                     rivals.append(_Hyp(0.0, t))
-        for h in rivals:   # probes: a few iterations tell the basin
-            h.fit = refine(h.theta, lc, [(2.0, four, 2)])
-        done = [h for h in [best] + rivals if h.fit is not None]
+        for h in rivals:   # probes: a few steps tell the basin
+            h.fit = refine(h.theta, lc, [(2.0, four, o.probe_iterations)])
+        probed = rivals
+        done = [h for h in [best] + probed if h.fit is not None]
         info["ms_coarse"] = round((time.perf_counter() - t_start) * 1e3, 1)
         info["fits"] = [(np.round(h.fit.theta, 4).tolist(), round(h.fit.cost, 1)) for h in done if h.fit]
         if not done:
@@ -389,8 +415,7 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
             return SearchOutcome("rover not found: the refinement left the images", info=info)
         info["ms_fine"] = round((time.perf_counter() - t_start) * 1e3, 1)
         out = SearchOutcome("ok", final.theta, att, None, final, info)
-        if final.cov is not None:
-            out.cov_theta = final.cov * max(1.0, final.chi2 / max(1, final.n)) * o.cov_inflation
+        out.cov_theta = covariance(final, lf)
         info.update(iterations=final.iterations, chi2_per_px=final.chi2 / max(1, final.n), per_view=final.per_view)
         # a distinct runner-up that fits nearly as well on the coarse level is refined on the fine
         # one and compared with the winner on the same pixels
@@ -408,8 +433,7 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
                 if f3 is not None:
                     final, f2 = f3, final
                     out = SearchOutcome("ok", final.theta, att, None, final, info)
-                    if final.cov is not None:
-                        out.cov_theta = final.cov * max(1.0, final.chi2 / max(1, final.n)) * o.cov_inflation
+                    out.cov_theta = covariance(final, lf)
                     info.update(iterations=final.iterations, chi2_per_px=final.chi2 / max(1, final.n),
                                 per_view=final.per_view, swapped=True)
                     c1, c2 = _costs(att, [final.theta, f2.theta], lambda th: views_at(lf, th, 1.0, 4.0), P, o)
@@ -420,7 +444,7 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
                               f" deg / {np.linalg.norm(f2.theta[3:6] - final.theta[3:6]) * 100:.0f} cm away fits "
                               f"nearly as well (chi2 difference {d2:.1f})")
                 return out
-        out.status = _plausibility(final, th_pred, radius, yaw_win, o)
+        out.status = _plausibility(final, att, th_pred, radius, yaw_win, o)
         return out
 
     # the best template hypothesis first; when its pose is implausible (a wrong yaw basin, a dark
@@ -435,7 +459,7 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
             continue
         tried.append(h)
         res = attempt(h, dict(info))
-        info.setdefault("attempt_status", []).append(res.status[:80])
+        info.setdefault("attempt_status", []).append(res.status[:80])   # (diagnostics)
         first = first or res
         if res.status == "ok" or res.status.startswith("ambiguous"):
             first = res
@@ -516,16 +540,23 @@ def band_view(name: str, cam, L: sil.Level, att: sil.Attitude, th, P: np.ndarray
     return sil.View(name, cam, L, v.X[keep], v.I[keep], v.noise, img=img)
 
 
-def _plausibility(res: sil.FitResult, th_pred, radius: float, yaw_win: float, o: SearchOptions) -> str:
+def _plausibility(res: sil.FitResult, att: sil.Attitude, th_pred, radius: float, yaw_win: float,
+                  o: SearchOptions) -> str:
     if res.cov is None or not np.all(np.isfinite(res.cov)):
         return "implausible: singular pose geometry"
-    dpos = float(np.linalg.norm(res.theta[3:5] - np.asarray(th_pred)[3:5]))
-    if dpos > 1.15 * radius:
-        return f"implausible: {dpos:.2f} m from the prediction (searched {radius:.2f} m)"
+    dp = np.asarray(res.theta[3:6]) - np.asarray(th_pred)[3:6]
+    dz = float(dp @ att.up)
+    dh = float(np.linalg.norm(dp - dz * att.up))
+    if dh > 1.15 * radius or abs(dz) > 0.1 + 0.15 * radius:
+        return f"implausible: {np.linalg.norm(dp):.2f} m from the prediction (searched {radius:.2f} m)"
     dyaw = abs(_wrap(res.theta[0] - th_pred[0]))
     if dyaw > yaw_win + math.radians(3):
         return f"implausible: heading {math.degrees(dyaw):.0f} deg from the prediction"
+    seen = 0
     for name, pv in res.per_view.items():
+        if pv["side_px"] < o.min_side_px:   # the rover's sides (nearly) out of this view: nothing to check
+            continue
+        seen += 1
         tex = pv["texture"]
         sides = [a for a, k in zip(pv["faces"], pv["face_ids"]) if k != sil.TOP]
         contrast = (pv["terrain"] - min(sides)) / tex if sides else 0.0
@@ -536,4 +567,6 @@ def _plausibility(res: sil.FitResult, th_pred, radius: float, yaw_win: float, o:
                     f"({pv['face_std']:.0f} DN against terrain {tex:.0f} DN)")
         if pv["r2"] < o.min_r2:
             return f"implausible: the silhouette explains {100 * pv['r2']:.0f}% of the {name} window"
+    if not seen:
+        return "implausible: the rover's sides are out of both views"
     return "ok"

@@ -36,8 +36,6 @@ FACES: tuple[tuple[str, tuple[int, int, int, int], tuple[float, float, float]], 
     ("+y", (2, 3, 7, 6), (0.0, 1.0, 0.0)), ("-y", (0, 4, 5, 1), (0.0, -1.0, 0.0)),
     ("top", (1, 5, 7, 3), (0.0, 0.0, 1.0)))
 TOP = 4
-DEBUG = False
-COUNT = [0]
 # absolute steps of the numerical derivative of the projected corners (rad, rad, rad, m, m, m)
 STEPS = np.array([1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4])
 
@@ -232,10 +230,10 @@ def composite(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     products ``after[:, f] = prod_{g >= f} (1 - c_g)`` (N, nf + 1)."""
     N, nf = cov.shape
     one_m = 1.0 - cov
-    after = np.ones((N, nf + 1))
+    after = np.ones((N, nf + 1), cov.dtype)
     for f in range(nf - 1, -1, -1):
         after[:, f] = after[:, f + 1] * one_m[:, f]
-    D = np.empty((N, nf + 1))
+    D = np.empty((N, nf + 1), cov.dtype)
     D[:, 0] = after[:, 0]
     D[:, 1:] = cov * after[:, 1:]
     return D, after
@@ -387,6 +385,7 @@ class StereoModel:
         self.n = np.array([len(v.I) for v in views])
         self.start = np.concatenate([[0], np.cumsum(self.n)])
         self.X = np.vstack([v.X for v in views])
+        self.X32 = self.X.astype(np.float32)
         self.I = np.concatenate([v.I for v in views])
         self.vid = np.repeat(np.arange(nv), self.n)
         self.line_base = self.vid * (4 * nf)
@@ -462,13 +461,16 @@ class StereoModel:
             pad = np.broadcast_to(~self.fmask[:, None, :], lines.shape[:3])
             lines[pad] = np.array([0.0, 0.0, -1e6])
         ln0 = lines[:, 0]                                                # (nv, nf, 4, 3)
-        S = np.empty((len(self.I), 4 * nf))
+        # the ramp arguments in float32 (the pixel-sized arrays dominate the time; 1e-5 px is plenty)
+        S = np.empty((len(self.I), 4 * nf), np.float32)
         for v in range(nv):
             sl = slice(self.start[v], self.start[v + 1])
             L = ln0[v].reshape(4 * nf, 3)
             # (elementwise: numpy's matmul of an (N, 2) by a (2, 12) is slow)
-            S[sl] = self.X[sl, :1] * (L[:, 0] / self.omega) + self.X[sl, 1:] * (L[:, 1] / self.omega) \
-                + ((L[:, 2] + self.delta[v]) / self.omega + 0.5)
+            ca = (L[:, 0] / self.omega).astype(np.float32)
+            cb = (L[:, 1] / self.omega).astype(np.float32)
+            cc = ((L[:, 2] + self.delta[v]) / self.omega + 0.5).astype(np.float32)
+            S[sl] = self.X32[sl, :1] * ca + self.X32[sl, 1:] * cb + cc
         r = np.clip(S, 0.0, 1.0)
         cov = r[:, 0::4] * r[:, 1::4] * r[:, 2::4] * r[:, 3::4]
         D, after = composite(cov)
@@ -525,7 +527,9 @@ class StereoModel:
             resid = ev["res"][sl] / ev["w"][sl]
             ss_tot = float(np.sum((v.I - v.I.mean()) ** 2))
             nfv = len(self.faces[i])
+            sides = [f + 1 for f, k in enumerate(self.faces[i]) if k != TOP]
             per[v.name] = {"r2": 1.0 - float(np.sum(resid ** 2)) / max(ss_tot, 1e-9), "texture": self.textures[i],
+                           "side_px": float(D[:, sides].sum()) if sides else 0.0,
                            "face_std": float(np.std(resid[inside])) if inside.sum() > 4 else float("nan"),
                            "terrain": float(coef[i, 0]), "faces": [float(c) for c in coef[i, 3:3 + nfv]],
                            "face_ids": list(self.faces[i]),
@@ -550,7 +554,6 @@ def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_ful
         return FitResult(th, math.inf, math.inf, 0, None, 0)
 
     def evaluate(t):
-        COUNT[0] += 1
         ev = model.evaluate(t)
         gp = np.zeros(6)
         gp[1:3] = t[1:3] / incl_sigma ** 2
@@ -562,7 +565,8 @@ def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_ful
     ev = evaluate(th)
     it = 0
     converged = False
-    for it in range(1, max_iter + 1):
+    while it < max_iter:
+        it += 1
         Hf, gf = ev["H"][np.ix_(free_idx, free_idx)], ev["g"][free_idx]
         accepted = False
         step = np.zeros(len(free_idx))
@@ -584,8 +588,6 @@ def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_ful
             break
         th, ev = t_new, ev_new
         lam = max(lam / 3, 1e-7)
-        if DEBUG:
-            print("it", it, "cost", round(ev["cost"], 1), "lam", lam, "step", np.round(step, 4), "th", np.round(th, 4))
         try:
             sd = np.sqrt(np.maximum(np.diag(np.linalg.inv(Hf)), 1e-30))
         except np.linalg.LinAlgError:
