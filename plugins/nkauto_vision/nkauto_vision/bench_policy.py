@@ -55,6 +55,7 @@ def policy_table(args: argparse.Namespace, scene: Any, markers: np.ndarray, scen
     rows = [("dist m", "mode", "K", "ok %", "pos med mm", "pos p95 mm", ">5deg %", "opt med mm", "/opt",
              "detect ms", "pose ms", "render ms")]
     out: dict[str, Any] = {"ratios": {}, "ok": {}, "passive_20": None, "am_ms": [], "passive_ms": []}
+    refusals: dict[float, list[str]] = {}
     for d in [float(x) for x in args.policy_distances.split(",")]:
         policy.forget()
         mode = policy.choose(d)
@@ -80,6 +81,8 @@ def policy_table(args: argparse.Namespace, scene: Any, markers: np.ndarray, scen
             detect_ms.append(loc.ms.get("detect", total))
             pose_ms.append(loc.ms.get("pose", 0.0))
             errs.append(sc.errors(loc.pose.R, loc.pose.p) if loc.ok and loc.pose is not None else None)
+            if errs[-1] is None:
+                refusals.setdefault(d, []).append(loc.status)
             if mode.name != "passive" and loc.ok and loc.detection is not None:
                 for cam in ("left", "right"):
                     for i, uv in loc.detection.centroids.get(cam, {}).items():
@@ -113,6 +116,12 @@ def policy_table(args: argparse.Namespace, scene: Any, markers: np.ndarray, scen
           f"{single:.1f} m, stacked to {stacked:.1f} m, passive beyond), {args.policy_noise:g} DN, "
           f"{args.policy_trials} trials per distance; detect/pose ms exclude rendering")
     print(table(rows))
+    for d, statuses in refusals.items():
+        kinds: dict[str, int] = {}
+        for st in statuses:
+            kinds[st.split(":")[0]] = kinds.get(st.split(":")[0], 0) + 1
+        print(f"  {d:g} m: no fix in {len(statuses)} trial(s): " + ", ".join(f"{n} x {k}" for k, n in kinds.items())
+              + f" (e.g. '{statuses[0][:100]}')")
     return out
 
 

@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import cv2
 import numpy as np
 
 from nkauto.api import Build, CaptureRequest, Fix, ImagingHead, Mission, RoverInterface
@@ -173,15 +174,18 @@ class StereoPoseEstimator:
         self.jacobian, self.max_jump_m = jacobian, max_jump_m
 
     def localise(self, frames, rig, markers, *, v_pred=None, gravity=None, R_ws=None, P_h=None,
-                 search: dict[str, float] | None = None) -> Localisation:
+                 search: dict[str, float] | None = None,
+                 occluders: dict[str, list[np.ndarray]] | None = None) -> Localisation:
         """``gravity``: dict(up_scs, roll, pitch) from the inclinometer and the PTU, or None;
-        ``search``: a wider search round the prediction (``gate_m``, ``heading_span_deg``) for
-        the active-marker perception."""
+        ``search``: a wider search round the prediction (``gate_m``, ``heading_span_deg``);
+        ``occluders``: image polygons of known rocks in front of the rover (passive features)."""
         markers = np.asarray(markers, float)
         t0 = time.perf_counter()
         if getattr(self.perception, "kind", "markers") == "pose":
+            err = passive_prediction_error(search)
             return self.perception.localise(frames, rig, markers, v_pred=v_pred, gravity=gravity,
-                                            R_ws=R_ws, P_h=P_h, sigma_px=self.sigma_px)
+                                            R_ws=R_ws, P_h=P_h, sigma_px=self.sigma_px,
+                                            pred_error_m=err[0], pred_error_deg=err[1], occluders=occluders)
         widen = search if search and isinstance(self.perception, ActiveMarkerPerception) else {}
         det = self.perception.measure(frames, rig, markers, v_pred,
                                       None if gravity is None else gravity["up_scs"], **widen)
@@ -301,21 +305,20 @@ class StereoPoseLocaliser:
             gate = self.search["gate_m"] * self.rig.f_px / max(0.3, float(np.linalg.norm(v_pred[3:])))
             _, roi = predict_image(self.rig, v_pred, self.markers, margin_px=gate + 40.0, body=False)
             measure_baseline = self.baseline_pending and dist <= BASELINE_MAX_RANGE_M
-            if measure_baseline:
-                request = CaptureRequest(repeats=max(mode.sequences, BASELINE_SEQUENCES), windows=roi,
-                                         exposure_s=self.exposure_s, readout_s=self.readout_s)
+            repeats = max(mode.sequences, BASELINE_SEQUENCES) if measure_baseline else mode.sequences
             if mode.name == "am_stacked" or measure_baseline or self.search["gate_m"] > STAND_TO_SEARCH_M:
                 # the off-line maximum-precision fix, or a wide search for a rover not seen for a
                 # while: the rover stands while the images are taken (a driving rover's edges
                 # light up the difference images, and a wide gate would take them for markers)
                 rover.stop()
-            request = CaptureRequest(repeats=mode.sequences, windows=roi, exposure_s=self.exposure_s,
+            request = CaptureRequest(repeats=repeats, windows=roi, exposure_s=self.exposure_s,
                                      readout_s=self.readout_s)
         seq = rover.capture_sequence(request)
         R_ws = self.ptu.R_world_scs(*seq.ptu_rad)
         gravity = {"up_scs": R_ws.T @ np.array([0.0, 0.0, 1.0]), "roll": roll, "pitch": pitch}
+        occluders = self._occluders(R_ws, pred_body, dist) if passive else None
         loc = estimator.localise(seq.frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
-                                 R_ws=R_ws, P_h=self.P_h, search=self.search)
+                                 R_ws=R_ws, P_h=self.P_h, search=self.search, occluders=occluders)
         if not passive and self.baseline_pending and dist <= BASELINE_MAX_RANGE_M and self._measure_baseline(loc):
             loc = estimator.localise(seq.frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
                                      R_ws=R_ws, P_h=self.P_h, search=self.search)
@@ -356,10 +359,69 @@ class StereoPoseLocaliser:
                           f"now {b * 1e3:.2f} mm, from {res.markers} markers in both cameras")
         return True
 
+    def _occluders(self, R_ws: np.ndarray, body: Any, dist: float) -> dict[str, list[np.ndarray]]:
+        """Per camera, the image outlines of the mission's rocks that stand between the Imaging
+        Head and the predicted rover (within the search's reach of the line of sight): the
+        passive fit leaves their pixels out. The rocks are the terrain model's, not the images'."""
+        target = body.ocs_origin_world
+        los = target - self.P_h
+        reach = passive_prediction_error(self.search)[0] + 0.5
+        out: dict[str, list[np.ndarray]] = {"left": [], "right": []}
+        if self.mission is None:
+            return out
+        world = self.mission.world
+        for rock in world.rocks:
+            outline = rock_outline(rock)
+            if outline is None:
+                continue
+            c = outline.mean(axis=0)
+            along = float(np.dot(np.append(c, 0.0)[:2] - self.P_h[:2], los[:2]) / max(np.dot(los[:2], los[:2]), 1e-9))
+            if not 0.0 < along < 1.0:
+                continue   # behind the head or beyond the rover
+            off = np.linalg.norm(c - (self.P_h[:2] + along * los[:2]))
+            if off > reach + float(np.max(np.linalg.norm(outline - c, axis=1))):
+                continue
+            base = world.terrain.height_at(float(c[0]), float(c[1]))
+            top = base + float(getattr(rock, "height_m", 0.1))
+            pts = np.vstack([np.column_stack([outline, np.full(len(outline), z)]) for z in (base - 0.02, top)])
+            scs = (pts - self.P_h) @ R_ws   # world -> SCS (R_ws maps SCS to world)
+            for name, cam in (("left", self.rig.left), ("right", self.rig.right)):
+                if np.any(cam.to_camera(scs)[:, 2] <= 0.05):
+                    continue   # (partly) behind the camera: not in front of the rover
+                uv = cam.project(scs)
+                out[name].append(cv2.convexHull(np.asarray(uv, np.float32)).reshape(-1, 2).astype(float))
+        return out
+
     def _search_margin_px(self, dist: float) -> float:
-        """How far round the predicted silhouette the passive search looks: 0.3 m of position
-        error at this range, at least 40 px."""
-        return max(40.0, 0.3 * self.rig.f_px / max(dist, 0.5))
+        """How far round the predicted silhouette the passive search looks: the prediction's
+        position error (:func:`passive_prediction_error`) at this range, at least 40 px."""
+        err_m = passive_prediction_error(self.search)[0]
+        return max(40.0, 1.5 * err_m * self.rig.f_px / max(dist, 0.5))
+
+
+#: the smallest prediction error the passive search assumes (m, deg): what it is qualified for on
+#: the bench (table (e)); a wider dead-reckoned gate widens it
+PASSIVE_MIN_ERROR = (0.3, 20.0)
+
+
+def passive_prediction_error(search: dict[str, float] | None) -> tuple[float, float]:
+    """(m, deg) the passive search must allow the prediction to be off: the dead-reckoned
+    search window, at least :data:`PASSIVE_MIN_ERROR`."""
+    search = search or {}
+    return (max(PASSIVE_MIN_ERROR[0], float(search.get("gate_m", 0.0))),
+            max(PASSIVE_MIN_ERROR[1], float(search.get("heading_span_deg", 0.0))))
+
+
+def rock_outline(rock: Any, n: int = 16) -> np.ndarray | None:
+    """A rock's footprint as an (n, 2) ring of world points (circle or polygon rocks)."""
+    poly = getattr(rock, "polygon_m", None)
+    if poly is not None:
+        return np.asarray(poly, float)
+    c, r = getattr(rock, "center_m", None), getattr(rock, "radius_m", None)
+    if c is None or r is None:
+        return None
+    a = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    return np.column_stack([c[0] + r * np.cos(a), c[1] + r * np.sin(a)])
 
 
 def attitude_in_world(R_ws: np.ndarray, P_h: np.ndarray, v: np.ndarray, ocs_h: float = OCS_HEIGHT_M

@@ -219,9 +219,15 @@ class _Hyp:
     cost: float = math.inf
 
 
-def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOptions | None = None) -> SearchOutcome:
+def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOptions | None = None,
+                occluders: dict[str, list[np.ndarray]] | None = None) -> SearchOutcome:
+    """The search (module doc). ``occluders``: per camera, convex image polygons (full-resolution
+    pixels) of what is known to stand in front of the rover (rocks of the terrain model); their
+    pixels are left out of the fits, so a rock hiding a corner of the rover neither biases the
+    pose nor makes the faces look non-uniform."""
     t_start = time.perf_counter()
     o = opts or SearchOptions()
+    occluders = occluders or {}
     att, have_incl = attitude_from(gravity, R_ws, v_pred)
     incl_sigma = math.radians(o.incl_sigma_deg if have_incl else 3.0)
     P = sil.box_points()
@@ -336,8 +342,12 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
             v = band_view(c, cams[c], L, att, th, P, margin, noise, blurred[key][c], o.max_plain_px)
             if v is None:
                 return None
+            if occluders.get(c):   # pixels where a known rock hides the rover (or its terrain): left out
+                keep = ~_inside_any(L.to_full(v.X), occluders[c])
+                v = sil.View(v.name, v.cam, v.level, v.X[keep], v.I[keep], v.noise, img=v.img)
             out.append(v)
         return out
+
 
     textures: dict[tuple[int, float], list[float]] = {}   # per level and blur: the terrain's texture
 
@@ -516,6 +526,18 @@ def _costs(att, thetas: list[np.ndarray], views_for, P, o: SearchOptions, margin
         union.append(u)
     tex = [sil.texture_sigma(v.I, v.xc, v.noise) for v in union]
     return [sil.cost_at(att, union, th, P, o.edge_offset_px, tex, o.inner) for th in thetas]
+
+
+def _inside_any(uv: np.ndarray, polygons: list[np.ndarray]) -> np.ndarray:
+    """Which of the points ``uv`` (N, 2) lie inside any of the convex ``polygons`` (K, 2)."""
+    inside = np.zeros(len(uv), bool)
+    for poly in polygons:
+        a = np.asarray(poly, float)
+        b = np.roll(a, -1, axis=0)
+        cross = ((b[:, 0] - a[:, 0])[None] * (uv[:, 1:2] - a[:, 1][None])
+                 - (b[:, 1] - a[:, 1])[None] * (uv[:, :1] - a[:, 0][None]))
+        inside |= np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
+    return inside
 
 
 def band_view(name: str, cam, L: sil.Level, att: sil.Attitude, th, P: np.ndarray, margin: float, noise: float,

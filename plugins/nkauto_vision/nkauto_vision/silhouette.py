@@ -530,12 +530,19 @@ class StereoModel:
             sides = [f + 1 for f, k in enumerate(self.faces[i]) if k != TOP]
             per[v.name] = {"r2": 1.0 - float(np.sum(resid ** 2)) / max(ss_tot, 1e-9), "texture": self.textures[i],
                            "side_px": float(D[:, sides].sum()) if sides else 0.0,
-                           "face_std": float(np.std(resid[inside])) if inside.sum() > 4 else float("nan"),
+                           "face_std": _robust_std(resid[inside]) if inside.sum() > 4 else float("nan"),
                            "terrain": float(coef[i, 0]), "faces": [float(c) for c in coef[i, 3:3 + nfv]],
                            "face_ids": list(self.faces[i]),
                            "chi2_per_px": float(np.mean((resid / self.textures[i]) ** 2)),
                            "n": len(v.I)}
         return per
+
+
+def _robust_std(x: np.ndarray) -> float:
+    """Spread of the residuals on the rover's faces that a quarter of them may exceed: a rock
+    or the terrain hiding a corner of the rover from one camera leaves the rest uniform (the
+    75th percentile of |x - median| is 1.15 sigma for Gaussian residuals)."""
+    return float(np.percentile(np.abs(x - np.median(x)), 75) / 1.15)
 
 
 def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_full: float, incl_sigma: float,
