@@ -59,6 +59,7 @@ control:
   tolerance_m: 0.04
   heading_tolerance_deg: 3
   time_limit_s: 12000
+  fix_interval_s: 3               # dead reckoning between fixes (a passive fix costs ~0.3 s of computing)
 
 plugins:
   rover: pymunk_world

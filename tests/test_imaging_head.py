@@ -533,7 +533,8 @@ def test_no_flight_code_reads_the_true_head():
     readers = []
     for path in sorted([*(ROOT / "nkauto").rglob("*.py"), *(ROOT / "plugins").rglob("*.py")]):
         rel = path.relative_to(ROOT)
-        if rel.parts[:2] == ("plugins", "nkauto_sim") or path.name == "bench.py" or "bench" in rel.parts:
+        if rel.parts[:2] == ("plugins", "nkauto_sim") or path.stem == "bench" or path.stem.startswith("bench_") \
+                or "bench" in rel.parts:
             continue
         if "head_truth" in path.read_text():
             readers.append(str(rel))

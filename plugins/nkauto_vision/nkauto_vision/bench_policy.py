@@ -56,6 +56,7 @@ def policy_table(args: argparse.Namespace, scene: Any, markers: np.ndarray, scen
              "detect ms", "pose ms", "render ms")]
     out: dict[str, Any] = {"ratios": {}, "ok": {}, "passive_20": None, "am_ms": [], "passive_ms": []}
     refusals: dict[float, list[str]] = {}
+    fallbacks: dict[float, int] = {}   # stacked fixes whose markers failed: passive on the same capture
     for d in [float(x) for x in args.policy_distances.split(",")]:
         policy.forget()
         mode = policy.choose(d)
@@ -77,6 +78,12 @@ def policy_table(args: argparse.Namespace, scene: Any, markers: np.ndarray, scen
             est = estimators["passive" if mode.name == "passive" else "am"]
             t0 = time.perf_counter()
             loc = est.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
+            if mode.name == "am_stacked" and not loc.ok:   # as stereo_pose: passive on the reference frames
+                alt = estimators["passive"].localise([f for f in frames if not f.leds_on], rig, markers,
+                                                     v_pred=sc.v_pred, gravity=sc.gravity)
+                fallbacks[d] = fallbacks.get(d, 0) + 1
+                if alt.ok:
+                    loc = alt
             total = (time.perf_counter() - t0) * 1e3
             detect_ms.append(loc.ms.get("detect", total))
             pose_ms.append(loc.ms.get("pose", 0.0))
@@ -116,6 +123,9 @@ def policy_table(args: argparse.Namespace, scene: Any, markers: np.ndarray, scen
           f"{single:.1f} m, stacked to {stacked:.1f} m, passive beyond), {args.policy_noise:g} DN, "
           f"{args.policy_trials} trials per distance; detect/pose ms exclude rendering")
     print(table(rows))
+    for d, n in fallbacks.items():
+        print(f"  {d:g} m: the markers failed in {n} stacked fix(es): passive features on the same capture "
+              f"(counted in the row; as stereo_pose does)")
     for d, statuses in refusals.items():
         kinds: dict[str, int] = {}
         for st in statuses:

@@ -303,7 +303,11 @@ class StereoPoseLocaliser:
             request = CaptureRequest(leds=((),), windows=roi, exposure_s=self.exposure_s, readout_s=self.readout_s)
         else:
             gate = self.search["gate_m"] * self.rig.f_px / max(0.3, float(np.linalg.norm(v_pred[3:])))
-            _, roi = predict_image(self.rig, v_pred, self.markers, margin_px=gate + 40.0, body=False)
+            # a stacked capture reads out the whole rover too: its reference frames are the
+            # passive fallback's images should the markers fail
+            stacked = mode.name == "am_stacked"
+            _, roi = predict_image(self.rig, v_pred, self.markers, body=stacked,
+                                   margin_px=max(gate + 40.0, self._search_margin_px(dist)) if stacked else gate + 40.0)
             measure_baseline = self.baseline_pending and dist <= BASELINE_MAX_RANGE_M
             repeats = max(mode.sequences, BASELINE_SEQUENCES) if measure_baseline else mode.sequences
             if mode.name == "am_stacked" or measure_baseline or self.search["gate_m"] > STAND_TO_SEARCH_M:
@@ -323,8 +327,18 @@ class StereoPoseLocaliser:
             loc = estimator.localise(seq.frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
                                      R_ws=R_ws, P_h=self.P_h, search=self.search)
         self.policy.report(mode, loc.ok and loc.world is not None)
+        used, status = mode.name, "ok"
+        if mode.name == "am_stacked" and not (loc.ok and loc.world is not None):
+            # the markers failed on a standing rover: passive features on the same capture's
+            # reference frames, at no extra capture time
+            alt = self.passive.localise([f for f in seq.frames if not f.leds_on], self.rig, self.markers,
+                                        v_pred=v_pred, gravity=gravity, R_ws=R_ws, P_h=self.P_h, search=self.search,
+                                        occluders=self._occluders(R_ws, pred_body, dist))
+            if alt.ok and alt.world is not None:
+                status = f"ok (passive features on the stacked capture; markers: {loc.status})"
+                used, estimator, loc = "passive", self.passive, alt
         self.fixes += 1
-        self.modes.append(mode.name)
+        self.modes.append(used)
         self.ms.append((time.perf_counter() - t0) * 1e3)
         t_fix = 0.5 * (seq.t_start_s + seq.t_end_s)  # the images' mid time: a driving rover's average pose
         src = f"stereo_pose/{estimator.perception.name}"
@@ -336,7 +350,7 @@ class StereoPoseLocaliser:
         # a stacked fix stops the rover: it then drives a while on dead reckoning (the run's)
         wait = self.stacked_interval_s if mode.name == "am_stacked" else 0.0
         return Fix(t_fix, loc.world[0], loc.world[1], loc.world[2], covariance=loc.world_cov, source=src,
-                   z=z, roll=fix_roll, pitch=fix_pitch, mode=mode.name, next_fix_s=wait)
+                   z=z, roll=fix_roll, pitch=fix_pitch, mode=used, next_fix_s=wait, status=status)
 
     def _measure_baseline(self, loc: Localisation) -> bool:
         """Scale the believed head's baseline to what the markers of a standing, near rover
