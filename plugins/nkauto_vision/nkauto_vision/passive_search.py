@@ -58,7 +58,9 @@ class SearchOptions:
     max_face_std: float = 0.45         # residual spread on the faces / terrain texture
     min_r2: float = 0.5                # variance of the window the model explains, per camera
     min_side_px: float = 15.0          # a view with fewer pixels of the sides (fine level) is not checked
-    ambiguity_chi2: float = 9.0        # a distinct second hypothesis closer than this (chi^2, inflated) refuses
+    ambiguity_chi2: float = 9.0        # a distinct second hypothesis closer than this (chi^2, inflated) refuses ...
+    broad_yaw_deg: float = 3.0         # ... unless within this yaw ...
+    broad_m: float = 0.12              # ... and distance: one broad minimum, the covariance spans both
 
 
 @dataclass
@@ -449,6 +451,16 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
                     c1, c2 = _costs(att, [final.theta, f2.theta], lambda th: views_at(lf, th, 1.0, 4.0), P, o)
             d2 = _dchi2(c2, c1, o)
             info["second"] = {"theta": f2.theta.tolist(), "dchi2": d2}
+            gap = f2.theta - final.theta
+            gap[0] = _wrap(gap[0])
+            if d2 < o.ambiguity_chi2 and abs(gap[0]) <= math.radians(o.broad_yaw_deg) and \
+                    float(np.linalg.norm(gap[3:6])) <= o.broad_m:
+                # one broad minimum (far out, along the line of sight), not two poses: a fix whose
+                # covariance spans both
+                if out.cov_theta is not None:
+                    out.cov_theta = out.cov_theta + np.outer(gap, gap)
+                info["broad"] = {"yaw_deg": math.degrees(abs(gap[0])), "m": float(np.linalg.norm(gap[3:6]))}
+                continue
             if d2 < o.ambiguity_chi2:
                 out.status = (f"ambiguous: a second pose {math.degrees(abs(_wrap(f2.theta[0] - final.theta[0]))):.0f}"
                               f" deg / {np.linalg.norm(f2.theta[3:6] - final.theta[3:6]) * 100:.0f} cm away fits "
