@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import statistics
-import time
 import types
 from pathlib import Path
 
@@ -20,7 +19,6 @@ import pytest
 
 from nkauto.api import Build, CapturedSequence, CaptureRequest, ImagingHead
 from nkauto.api import camera as cm
-from nkauto.api import sim as nksim
 from nkauto.errors import MissionError
 from nkauto.mission import load_mission, mission_json_schema
 from nkauto_sim.rover import SimRover
@@ -496,35 +494,6 @@ def test_the_catalogue_has_one_entry_per_kind_with_valid_parameters():
     registry = _host().registry("fault type")
     for f in faults:
         check_args(f"fault '{f.kind}'", registry.get(f.kind).params, f.params, f.mark, lambda s, v, m: s.check(v, m))
-
-
-# ------------------------------------------------------------------------------- speed
-
-
-@pytest.mark.slow
-def test_a_capture_costs_milliseconds(mission, capsys):
-    """One AM capture (both cameras' ROIs, 5 exposures) at 3 m against the renderer's own
-    flashing sequence of the same windows (median of 20 each, interleaved)."""
-    rover = make_rover(mission())
-    req = CaptureRequest(windows=roi(rover))
-    rig, ptu = rover.head_truth()
-    head = rover._head
-    R_ws = ptu.R_world_scs(*rover.ptu)
-    body = head.body(rover.ground_truth())
-    rng = np.random.default_rng(0)
-    rover.capture_sequence(req)
-    a, b = [], []
-    for _ in range(20):
-        t0 = time.perf_counter()
-        rover.capture_sequence(req)
-        a.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        nksim.render_sequence(head.scene, rig, R_ws, head.position_m, body, rng, windows=req.windows)
-        b.append(time.perf_counter() - t0)
-    capture, sequence = statistics.median(a) * 1e3, statistics.median(b) * 1e3
-    with capsys.disabled():
-        print(f"\ncapture {capture:.1f} ms, render_sequence {sequence:.1f} ms (median of 20)")
-    assert capture < 1.3 * sequence + 2.0
 
 
 def test_no_flight_code_reads_the_true_head():

@@ -2,7 +2,7 @@
 physics."""
 from __future__ import annotations
 
-from nkauto.api import Build, Registrar, hookimpl
+from nkauto.api import Build, Commands, Registrar, hookimpl
 from nkauto_sim import faults
 from nkauto_sim.rover import SimRover
 
@@ -24,3 +24,10 @@ def nkauto_register_rover_interfaces(registry: Registrar) -> None:
 @hookimpl
 def nkauto_register_fault_types(registry: Registrar) -> None:
     faults.register(registry)
+
+
+@hookimpl
+def nkauto_add_commands(commands: Commands) -> None:
+    from nkauto_sim import bench
+
+    bench.add_commands(commands)
