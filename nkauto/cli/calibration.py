@@ -87,6 +87,10 @@ def cmd_calibrate(args: Any) -> int:
     return 0
 
 
+#: the Imaging Head's sensor (seed Tables 2 and 3): a mission's head is calibrated at this size
+FULL_SENSOR = "1024x1024"
+
+
 def cmd_panorama(args: Any) -> int:
     from nkauto.camera.panorama import save_panorama
     from nkauto.camera.rig import stereo_rig
@@ -101,8 +105,9 @@ def cmd_panorama(args: Any) -> int:
     if not target:
         raise UserError("nkauto panorama: name the output directory (PANORAMA_DIR or -o PANORAMA_DIR)")
 
+    size = args.size or (FULL_SENSOR if args.mission else "512x512")
     try:
-        w, h = (int(x) for x in args.size.lower().split("x"))
+        w, h = (int(x) for x in size.lower().split("x"))
     except ValueError:
         raise UserError(f"--size: expected WxH, e.g. 512x512, got {args.size!r}") from None
     if w < 32 or h < 32 or args.segments < 1 or args.rings not in (1, 2):
@@ -158,7 +163,9 @@ def add_commands(commands: Commands) -> None:
     a.add_argument("--terrain", choices=("relief", "planar"), default="relief")
     a.add_argument("--rings", type=int, default=2)
     a.add_argument("--segments", type=int, default=6, help="segments per ring, 15 deg apart")
-    a.add_argument("--size", default="512x512", metavar="WxH")
+    a.add_argument("--size", metavar="WxH", help="image size (default 512x512, renders in seconds; with --mission "
+                   f"the head's own sensor, {FULL_SENSOR}: at full resolution the calibration's weak mode, the "
+                   "cameras' vergence, is several times better, which triangulation far out needs)")
     a.add_argument("--f", type=float, help="focal length in pixels (default: 23.2 deg field of view)")
     a.add_argument("--no-truth", action="store_true", help="leave out truth.yaml")
 
