@@ -1,7 +1,11 @@
 # demo_vision: the demo mission localised by the Imaging Head (stereo_pose, active markers).
 #   nkauto dry-run missions/demo_vision.yaml --report out/demo_vision
 # Every control tick (1 Hz) takes a real fix: the LEDs flash, a region of interest around the
-# predicted rover is rendered for both cameras, detected and estimated (about 10-20 ms a fix).
+# predicted rover is captured by both cameras, detected and estimated (about 20 ms a fix).
+# The head the localiser believes is calibration/demo_vision.yaml, made from this mission's head
+# (at half resolution; the near sites do not need more, docs/calibration.md):
+#   nkauto panorama --mission missions/demo_vision.yaml --size 512x512 out/pano_demo && \
+#   nkauto calibrate out/pano_demo -o missions/calibration/demo_vision.yaml
 nkauto: 1
 name: demo_vision
 description: Three sites near the lander on gentle terrain, a loose-sand patch and a few rocks off the path.
