@@ -566,8 +566,8 @@ def band_view(name: str, cam, L: sil.Level, att: sil.Attitude, th, P: np.ndarray
         return v
     nf = len(geo.faces)
     ln = geo.lines.reshape(nf * 4, 3)
-    d = (v.X[:, :1] * ln[:, 0] + v.X[:, 1:] * ln[:, 1] + ln[:, 2]).reshape(len(v.X), nf, 4).min(axis=2)
-    near = np.any(np.abs(d) < margin, axis=1)
+    d = (v.X[:, 0] * ln[:, :1] + v.X[:, 1] * ln[:, 1:2] + ln[:, 2:]).reshape(nf, 4, len(v.X)).min(axis=1)
+    near = np.any(np.abs(d) < margin, axis=0)
     rest = np.flatnonzero(~near)
     k = max(1, math.ceil(len(rest) / max_plain))
     keep = np.sort(np.concatenate([np.flatnonzero(near), rest[::k]]))

@@ -216,78 +216,77 @@ def face_geometry(att: Attitude, cam, level: Level, th, corners: np.ndarray, jac
 
 
 def coverage(geo: FaceGeometry, X: np.ndarray, delta: float, omega: float = 1.0):
-    """Per-face coverage (N, nf) of pixels ``X`` and the ramp arguments (N, 4 nf)."""
+    """Per-face coverage (nf, N) of pixels ``X`` (N, 2) and the ramp arguments (4 nf, N).
+
+    The pixel-sized arrays keep the pixels on their last axis here and in the model below:
+    numpy broadcasts a short axis over a long contiguous one several times faster than the
+    other way round."""
     nf = len(geo.faces)
     ln = geo.lines.reshape(nf * 4, 3)
-    # (elementwise: numpy's matmul of an (N, 2) by a (2, 12) is slow)
-    S = X[:, :1] * (ln[:, 0] / omega) + X[:, 1:] * (ln[:, 1] / omega) + ((ln[:, 2] + delta) / omega + 0.5)
+    S = X[:, 0] * (ln[:, :1] / omega) + X[:, 1] * (ln[:, 1:2] / omega) + ((ln[:, 2:] + delta) / omega + 0.5)
     r = np.clip(S, 0.0, 1.0)
-    return r.reshape(len(X), nf, 4).prod(axis=2), S, r
+    return r.reshape(nf, 4, len(X)).prod(axis=1), S, r
 
 
 def composite(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Painter's composite columns (N, 1 + nf): terrain, then each face; and the suffix
-    products ``after[:, f] = prod_{g >= f} (1 - c_g)`` (N, nf + 1)."""
-    N, nf = cov.shape
+    """Painter's composite columns (1 + nf, N): terrain, then each face; and the suffix
+    products ``after[f] = prod_{g >= f} (1 - c_g)`` (nf + 1, N)."""
+    nf, N = cov.shape
     one_m = 1.0 - cov
-    after = np.ones((N, nf + 1), cov.dtype)
+    after = np.ones((nf + 1, N), cov.dtype)
     for f in range(nf - 1, -1, -1):
-        after[:, f] = after[:, f + 1] * one_m[:, f]
-    D = np.empty((N, nf + 1), cov.dtype)
-    D[:, 0] = after[:, 0]
-    D[:, 1:] = cov * after[:, 1:]
+        np.multiply(after[f + 1], one_m[f], out=after[f])
+    D = np.empty((nf + 1, N), cov.dtype)
+    D[0] = after[0]
+    np.multiply(cov, after[1:], out=D[1:])
     return D, after
 
 
 def design_jacobian(dl: np.ndarray, X: np.ndarray, cov: np.ndarray, S: np.ndarray, r: np.ndarray,
-                    after: np.ndarray, omega: float = 1.0, line_base: np.ndarray | None = None
+                    after: np.ndarray, omega: float = 1.0, start: np.ndarray | None = None
                     ) -> tuple[np.ndarray, np.ndarray]:
     """d(composite columns)/d theta on the pixels where some edge ramp is partial: returns
-    ``rows`` (nb,) and ``dD`` (nb, 1 + nf, 6); all other pixels do not move with theta.
+    ``rows`` (nb,) and ``dD`` (1 + nf, 6, nb); all other pixels do not move with theta.
 
-    ``dl`` (lines, 3, 6): the edge lines' derivatives; column ``j`` of ``S`` of pixel ``i`` is line
-    ``line_base[i] + j`` (``line_base`` None: line ``j``)."""
-    N, nf = cov.shape
+    ``X`` (2, N): the pixels; ``dl`` (nv, 4 nf, 3, 6): the edge lines' derivatives of each view,
+    whose pixels are ``start[v]:start[v + 1]`` (``start`` None: one view)."""
+    nf, N = cov.shape
     # partial ramps of faces whose other ramps are not 0 (elsewhere the coverage stays 0)
-    part = (S > 0.0) & (S < 1.0) & np.repeat(cov > 0.0, 4, axis=1)
-    pix, lid = np.nonzero(part)                             # sorted by pixel, then line
-    if len(pix) == 0:
-        return pix, np.zeros((0, nf + 1, 6))
-    new = np.empty(len(pix), bool)
-    new[0] = True
-    np.not_equal(pix[1:], pix[:-1], out=new[1:])
-    rows = pix[new]
+    part = (S > 0.0) & (S < 1.0) & np.repeat(cov > 0.0, 4, axis=0)
+    rows = np.flatnonzero(part.any(axis=0))
     nb = len(rows)
-    f_of = lid >> 2
-    loo = cov[pix, f_of] / r[pix, lid]                     # product of the face's other ramps
-    d = dl[lid if line_base is None else line_base[pix] + lid]   # (P, 3, 6)
-    ds = (X[pix, :1] * d[:, 0] + X[pix, 1:] * d[:, 1] + d[:, 2]) * (loo / omega)[:, None]
-    key = (np.cumsum(new) - 1) * nf + f_of                  # non-decreasing
-    knew = np.empty(len(key), bool)
-    knew[0] = True
-    np.not_equal(key[1:], key[:-1], out=knew[1:])
-    starts = np.flatnonzero(knew)
-    dcov = np.zeros((nb * nf, 6))
-    dcov[key[starts]] = np.add.reduceat(ds, starts, axis=0)
-    dcov = dcov.reshape(nb, nf, 6)
-    c = cov[rows]
+    if nb == 0:
+        return rows, np.zeros((nf + 1, 6, 0))
+    p = part[:, rows]
+    c = cov[:, rows]
+    # product of the face's other ramps, 0 where the ramp is not partial
+    loo = np.repeat(c, 4, axis=0) / np.where(p, r[:, rows], 1.0) * (p * (1.0 / omega))
+    # d cov_f = sum over its edges e of loo_e (x dl_e,x + y dl_e,y + dl_e,c): per view one
+    # (nf, 6, 12) @ (nf, 12, nb) product over (edge, line coefficient)
+    xr = X[:, rows]
+    Z = np.stack([loo * xr[0], loo * xr[1], loo], axis=1).reshape(nf, 12, nb)
+    bounds = [0, nb] if start is None else np.searchsorted(rows, start)
+    dcov = np.empty((nf, 6, nb))
+    for v in range(len(bounds) - 1):
+        a, b = bounds[v], bounds[v + 1]
+        dcov[:, :, a:b] = dl[v].reshape(nf, 12, 6).transpose(0, 2, 1) @ Z[:, :, a:b]
     om = 1.0 - c
-    aft = after[rows]
-    dD = np.zeros((nb, nf + 1, 6))
+    aft = after[:, rows]
+    dD = np.zeros((nf + 1, 6, nb))
     for h in range(nf):
-        dh = dcov[:, h]
+        dh = dcov[h]
         not_h = np.ones(nb)
         for g in range(nf):
             if g != h:
-                not_h = not_h * om[:, g]
-        dD[:, 0] -= not_h[:, None] * dh
-        dD[:, h + 1] += aft[:, h + 1, None] * dh
+                not_h = not_h * om[g]
+        dD[0] -= not_h * dh
+        dD[h + 1] += aft[h + 1] * dh
         for f in range(h):
-            q = c[:, f]
+            q = c[f]
             for g in range(f + 1, nf):
                 if g != h:
-                    q = q * om[:, g]
-            dD[:, f + 1] -= q[:, None] * dh
+                    q = q * om[g]
+            dD[f + 1] -= q * dh
     return rows, dD
 
 
@@ -384,11 +383,10 @@ class StereoModel:
         self.delta = np.array([delta_full / v.level.s for v in views])
         self.n = np.array([len(v.I) for v in views])
         self.start = np.concatenate([[0], np.cumsum(self.n)])
-        self.X = np.vstack([v.X for v in views])
+        self.X = np.ascontiguousarray(np.vstack([v.X for v in views]).T)   # (2, N): pixels last (see coverage)
         self.X32 = self.X.astype(np.float32)
         self.I = np.concatenate([v.I for v in views])
         self.vid = np.repeat(np.arange(nv), self.n)
-        self.line_base = self.vid * (4 * nf)
         if textures is None:
             textures = []
             for v, f in zip(views, faces):
@@ -402,8 +400,7 @@ class StereoModel:
         self.s_in2 = np.repeat(s_in ** 2, self.n) if self.weighted else self.t2
         # linear columns: per view [terrain, terrain x, terrain y, faces ...] in its own block
         self.k = 3 + nf
-        xc = np.vstack([v.xc for v in views])
-        self.xc = xc
+        self.xc = np.ascontiguousarray(np.vstack([v.xc for v in views]).T)   # (2, N)
         # priors on the intensities: a face looks the same in both cameras (Lambertian, the same
         # gain: sigma tie_cam_dn), the dark sides alike (sigma tie_side_dn); they keep a face seen
         # edge-on from taking the terrain's grey
@@ -430,7 +427,7 @@ class StereoModel:
             return np.ones(len(v.I), bool)
         geo = face_geometry(self.att, v.cam, v.level, th, self.P, jac=False, faces=faces)
         cov, _, _ = coverage(geo, v.X, 0.0)
-        return cov.sum(axis=1) < 0.01
+        return cov.sum(axis=0) < 0.01
 
     def _project(self, X3: np.ndarray) -> np.ndarray:
         """SCS points (m, n, 3) -> level pixels of every view (nv, m, n, 2)."""
@@ -462,58 +459,57 @@ class StereoModel:
             lines[pad] = np.array([0.0, 0.0, -1e6])
         ln0 = lines[:, 0]                                                # (nv, nf, 4, 3)
         # the ramp arguments in float32 (the pixel-sized arrays dominate the time; 1e-5 px is plenty)
-        S = np.empty((len(self.I), 4 * nf), np.float32)
+        N = len(self.I)
+        S = np.empty((4 * nf, N), np.float32)
         for v in range(nv):
             sl = slice(self.start[v], self.start[v + 1])
             L = ln0[v].reshape(4 * nf, 3)
-            # (elementwise: numpy's matmul of an (N, 2) by a (2, 12) is slow)
-            ca = (L[:, 0] / self.omega).astype(np.float32)
-            cb = (L[:, 1] / self.omega).astype(np.float32)
-            cc = ((L[:, 2] + self.delta[v]) / self.omega + 0.5).astype(np.float32)
-            S[sl] = self.X32[sl, :1] * ca + self.X32[sl, 1:] * cb + cc
+            ca = (L[:, :1] / self.omega).astype(np.float32)
+            cb = (L[:, 1:2] / self.omega).astype(np.float32)
+            cc = ((L[:, 2:] + self.delta[v]) / self.omega + 0.5).astype(np.float32)
+            S[:, sl] = self.X32[0, sl] * ca + self.X32[1, sl] * cb + cc
         r = np.clip(S, 0.0, 1.0)
-        cov = r[:, 0::4] * r[:, 1::4] * r[:, 2::4] * r[:, 3::4]
+        cov = r[0::4] * r[1::4] * r[2::4] * r[3::4]                     # (nf, N)
         D, after = composite(cov)
-        N = len(self.I)
-        B = np.zeros((N, nv * self.k))
-        d0 = D[:, 0]
+        # the linear columns, transposed: (nv k, N)
+        B = np.zeros((nv * self.k, N))
+        d0 = D[0]
         for v in range(nv):
             sl = slice(self.start[v], self.start[v + 1])
             c = v * self.k
-            B[sl, c] = d0[sl]
-            B[sl, c + 1] = d0[sl] * self.xc[sl, 0]
-            B[sl, c + 2] = d0[sl] * self.xc[sl, 1]
-            B[sl, c + 3:c + 3 + nf] = D[sl, 1:]
+            B[c, sl] = d0[sl]
+            B[c + 1, sl] = d0[sl] * self.xc[0, sl]
+            B[c + 2, sl] = d0[sl] * self.xc[1, sl]
+            B[c + 3:c + 3 + nf, sl] = D[1:, sl]
         # per-pixel sigma: read noise (floored at inner * texture) on the rover, texture on the terrain
         s_in2 = self.s_in2
         sig2 = s_in2 + d0 * d0 * (self.t2 - s_in2)
         w = 1.0 / np.sqrt(sig2)
-        Bw = B * w[:, None]
-        G = Bw.T @ Bw + self.TT
+        Bw = B * w
+        G = Bw @ Bw.T + self.TT
         G += (1e-9 * np.trace(G) + 1e-12) * np.eye(len(G))
-        coef = np.linalg.solve(G, Bw.T @ (self.I * w))
-        res = self.I * w - Bw @ coef
+        coef = np.linalg.solve(G, Bw @ (self.I * w))
+        res = self.I * w - coef @ Bw
         logs = 0.5 * float(np.sum(np.log(sig2 / self.t2)))          # the likelihood's normalisation
         tie = float(coef @ self.TT @ coef)
         out = {"res": res, "cost": 0.5 * float(res @ res) + 0.5 * tie + logs, "coef": coef, "D": D, "w": w}
         if jac:
             dl = np.moveaxis((lines[:, 1:] - lines[:, :1]) / STEPS[None, :, None, None, None], 1, -1)
-            dl = dl.reshape(nv * nf * 4, 3, 6)
-            rows, dD = design_jacobian(dl, self.X, cov, S, r, after, self.omega, self.line_base)
-            cf = coef.reshape(nv, self.k)[self.vid[rows]]                 # each row's own view's intensities
-            xr = self.xc[rows]
-            dM = dD[:, 0] * (cf[:, 0] + cf[:, 1] * xr[:, 0] + cf[:, 2] * xr[:, 1])[:, None] + \
-                np.einsum("nfk,nf->nk", dD[:, 1:], cf[:, 3:])
-            Jb = -w[rows, None] * dM
-            C = Bw[rows].T @ Jb
+            dl = dl.reshape(nv, nf * 4, 3, 6)
+            rows, dD = design_jacobian(dl, self.X, cov, S, r, after, self.omega, self.start)
+            cf = coef.reshape(nv, self.k)[self.vid[rows]].T                # each row's own view's intensities
+            xr = self.xc[:, rows]
+            dM = dD[0] * (cf[0] + cf[1] * xr[0] + cf[2] * xr[1]) + np.einsum("fkn,fn->kn", dD[1:], cf[3:])
+            Jb = -w[rows] * dM                                               # (6, nb)
+            C = Bw[:, rows] @ Jb.T
             rr = res[rows]
-            H = Jb.T @ Jb - C.T @ np.linalg.solve(G, C)
-            g = Jb.T @ rr
+            H = Jb @ Jb.T - C.T @ np.linalg.solve(G, C)
+            g = Jb @ rr
             if self.weighted:
                 # d log sigma / d theta, its gradient term (1 - r^2) and its Fisher information 2 dl dl^T
-                dls = (d0[rows] * (self.t2[rows] - s_in2[rows]) / sig2[rows])[:, None] * dD[:, 0]
-                g = g + dls.T @ (1.0 - rr * rr)
-                H = H + 2.0 * dls.T @ dls
+                dls = (d0[rows] * (self.t2[rows] - s_in2[rows]) / sig2[rows]) * dD[0]
+                g = g + dls @ (1.0 - rr * rr)
+                H = H + 2.0 * dls @ dls.T
             out["H"], out["g"] = H, g
         return out
 
@@ -522,14 +518,14 @@ class StereoModel:
         coef = ev["coef"].reshape(len(self.views), self.k)
         for i, v in enumerate(self.views):
             sl = slice(self.start[i], self.start[i + 1])
-            D = ev["D"][sl]
-            inside = D[:, 0] < 0.01
+            D = ev["D"][:, sl]
+            inside = D[0] < 0.01
             resid = ev["res"][sl] / ev["w"][sl]
             ss_tot = float(np.sum((v.I - v.I.mean()) ** 2))
             nfv = len(self.faces[i])
             sides = [f + 1 for f, k in enumerate(self.faces[i]) if k != TOP]
             per[v.name] = {"r2": 1.0 - float(np.sum(resid ** 2)) / max(ss_tot, 1e-9), "texture": self.textures[i],
-                           "side_px": float(D[:, sides].sum()) if sides else 0.0,
+                           "side_px": float(D[sides].sum()) if sides else 0.0,
                            "face_std": _robust_std(resid[inside]) if inside.sum() > 4 else float("nan"),
                            "terrain": float(coef[i, 0]), "faces": [float(c) for c in coef[i, 3:3 + nfv]],
                            "face_ids": list(self.faces[i]),
@@ -660,7 +656,7 @@ def region_score_maps(level: Level, integrals: tuple[np.ndarray, np.ndarray], ge
     sums: list[np.ndarray | None] = []
     ns: list[float] = []
     for f in range(len(geo.faces)):
-        t = D[:, f + 1].reshape(h, w).astype(np.float32)
+        t = D[f + 1].reshape(h, w).astype(np.float32)
         nf = float(t.sum())
         if nf < 0.5:
             sums.append(None)
