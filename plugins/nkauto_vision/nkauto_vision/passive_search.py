@@ -353,16 +353,18 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
 
     textures: dict[tuple[int, float], list[float]] = {}   # per level and blur: the terrain's texture
 
-    def refine(th, k: int, stages) -> sil.FitResult | None:
+    def refine(th, k: int, stages, want_cov: bool = False) -> sil.FitResult | None:
+        """Fit from ``th`` on level ``k``, stage after stage (``omega``, parameters, iterations); the
+        covariance of the last one with ``want_cov``."""
         res = None
-        for omega, free, iters in stages:
+        for i, (omega, free, iters) in enumerate(stages):
             vs = views_at(k, th, omega, 1.5 + 1.5 * omega)
             if vs is None:
                 return res
             key = (k, omega)
             r = sil.fit(att, vs, th, P, delta_full=o.edge_offset_px, incl_sigma=incl_sigma, omega=omega,
                         free=free, max_iter=iters, tol=0.1 if omega > 1 else 0.05, inner=o.inner,
-                        textures=textures.get(key))
+                        textures=textures.get(key), want_cov=want_cov and i == len(stages) - 1)
             if not np.isfinite(r.cost):
                 return res
             textures.setdefault(key, r.textures)
@@ -422,7 +424,7 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
         winner = done[0]
         assert winner.fit is not None
         stages = [(1.0, six, 4)] if lf == lc else [(1.5, four, 3), (1.0, six, 4)]
-        final = refine(winner.fit.theta, lf, stages)
+        final = refine(winner.fit.theta, lf, stages, want_cov=True)
         if final is None:
             return SearchOutcome("rover not found: the refinement left the images", info=info)
         info["ms_fine"] = round((time.perf_counter() - t_start) * 1e3, 1)
@@ -441,7 +443,7 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
                 continue
             c1, c2 = _costs(att, [final.theta, f2.theta], lambda th: views_at(lf, th, 1.0, 4.0), P, o)
             if c2 < c1:   # the runner-up is the better on the fine level: it wins (refined in six parameters)
-                f3 = refine(f2.theta, lf, [(1.0, six, 5)])
+                f3 = refine(f2.theta, lf, [(1.0, six, 5)], want_cov=True)
                 if f3 is not None:
                     final, f2 = f3, final
                     out = SearchOutcome("ok", final.theta, att, None, final, info)
@@ -556,22 +558,23 @@ def band_view(name: str, cam, L: sil.Level, att: sil.Attitude, th, P: np.ndarray
               img: np.ndarray, max_plain: int) -> sil.View | None:
     """The pixels of the window around the model at ``th`` that lie within ``margin`` of an edge of
     a visible face, plus a regular subsample of the others (at most ``max_plain``)."""
-    uv = L.to_level(sil.project_corners(att, cam, th, P)[0])
-    box = (uv[:, 0].min() - margin, uv[:, 1].min() - margin, uv[:, 0].max() + margin, uv[:, 1].max() + margin)
-    v = sil.window_view(name, cam, L, box, noise, img)
-    if v is None or len(v.I) <= max_plain:
-        return v
     geo = sil.face_geometry(att, cam, L, th, P, jac=False)
-    if not geo.faces:
-        return v
-    nf = len(geo.faces)
-    ln = geo.lines.reshape(nf * 4, 3)
-    d = (v.X[:, 0] * ln[:, :1] + v.X[:, 1] * ln[:, 1:2] + ln[:, 2:]).reshape(nf, 4, len(v.X)).min(axis=1)
-    near = np.any(np.abs(d) < margin, axis=0)
-    rest = np.flatnonzero(~near)
-    k = max(1, math.ceil(len(rest) / max_plain))
-    keep = np.sort(np.concatenate([np.flatnonzero(near), rest[::k]]))
-    return sil.View(name, cam, L, v.X[keep], v.I[keep], v.noise, img=img)
+    uv = geo.uv
+    box = (uv[:, 0].min() - margin, uv[:, 1].min() - margin, uv[:, 0].max() + margin, uv[:, 1].max() + margin)
+    px = sil.window_pixels(L, box, img)
+    if px is None:
+        return None
+    X, I = px
+    if len(I) > max_plain and geo.faces:
+        nf = len(geo.faces)
+        ln = geo.lines.reshape(nf * 4, 3)
+        d = (X[:, 0] * ln[:, :1] + X[:, 1] * ln[:, 1:2] + ln[:, 2:]).reshape(nf, 4, len(X)).min(axis=1)
+        near = np.any(np.abs(d) < margin, axis=0)
+        rest = np.flatnonzero(~near)
+        k = max(1, math.ceil(len(rest) / max_plain))
+        keep = np.sort(np.concatenate([np.flatnonzero(near), rest[::k]]))
+        X, I = X[keep], I[keep]
+    return sil.View(name, cam, L, X, I, noise / L.s, img=img)
 
 
 def _plausibility(res: sil.FitResult, att: sil.Attitude, th_pred, radius: float, yaw_win: float,

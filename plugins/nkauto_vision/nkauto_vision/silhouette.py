@@ -20,7 +20,9 @@ Pure numpy/OpenCV, no plugin wiring (that is :mod:`.passive`):
 """
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -70,13 +72,11 @@ class Attitude:
         """(m, >=3) -> (m, 3, 3)."""
         TH = np.atleast_2d(TH)
         m = len(TH)
-        c, s = np.cos(TH[:, :3]), np.sin(TH[:, :3])
-        Rz = np.zeros((m, 3, 3))
-        Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c[:, 0], -s[:, 0], s[:, 0], c[:, 0], 1
-        Rx = np.zeros((m, 3, 3))
-        Rx[:, 0, 0], Rx[:, 1, 1], Rx[:, 1, 2], Rx[:, 2, 1], Rx[:, 2, 2] = 1, c[:, 1], -s[:, 1], s[:, 1], c[:, 1]
-        Ry = np.zeros((m, 3, 3))
-        Ry[:, 0, 0], Ry[:, 0, 2], Ry[:, 1, 1], Ry[:, 2, 0], Ry[:, 2, 2] = c[:, 2], s[:, 2], 1, -s[:, 2], c[:, 2]
+        c, s = np.cos(TH[:, :3].T), np.sin(TH[:, :3].T)
+        z, o = np.zeros(m), np.ones(m)
+        Rz = np.stack([c[0], -s[0], z, s[0], c[0], z, z, z, o], axis=-1).reshape(m, 3, 3)
+        Rx = np.stack([o, z, z, z, c[1], -s[1], z, s[1], c[1]], axis=-1).reshape(m, 3, 3)
+        Ry = np.stack([c[2], z, s[2], z, o, z, -s[2], z, c[2]], axis=-1).reshape(m, 3, 3)
         return self.A @ Rz @ Ry @ Rx @ self.T
 
     def yaw_of(self, R: np.ndarray) -> float:
@@ -246,33 +246,34 @@ def design_jacobian(dl: np.ndarray, X: np.ndarray, cov: np.ndarray, S: np.ndarra
                     after: np.ndarray, omega: float = 1.0, start: np.ndarray | None = None
                     ) -> tuple[np.ndarray, np.ndarray]:
     """d(composite columns)/d theta on the pixels where some edge ramp is partial: returns
-    ``rows`` (nb,) and ``dD`` (1 + nf, 6, nb); all other pixels do not move with theta.
+    ``rows`` (nb,) and ``dD`` (1 + nf, np, nb); all other pixels do not move with theta.
 
-    ``X`` (2, N): the pixels; ``dl`` (nv, 4 nf, 3, 6): the edge lines' derivatives of each view,
+    ``X`` (2, N): the pixels; ``dl`` (nv, 4 nf, 3, np): the edge lines' derivatives of each view,
     whose pixels are ``start[v]:start[v + 1]`` (``start`` None: one view)."""
     nf, N = cov.shape
+    npar = dl.shape[-1]
     # partial ramps of faces whose other ramps are not 0 (elsewhere the coverage stays 0)
     part = (S > 0.0) & (S < 1.0) & np.repeat(cov > 0.0, 4, axis=0)
     rows = np.flatnonzero(part.any(axis=0))
     nb = len(rows)
     if nb == 0:
-        return rows, np.zeros((nf + 1, 6, 0))
+        return rows, np.zeros((nf + 1, npar, 0))
     p = part[:, rows]
     c = cov[:, rows]
     # product of the face's other ramps, 0 where the ramp is not partial
     loo = np.repeat(c, 4, axis=0) / np.where(p, r[:, rows], 1.0) * (p * (1.0 / omega))
     # d cov_f = sum over its edges e of loo_e (x dl_e,x + y dl_e,y + dl_e,c): per view one
-    # (nf, 6, 12) @ (nf, 12, nb) product over (edge, line coefficient)
+    # (nf, np, 12) @ (nf, 12, nb) product over (edge, line coefficient)
     xr = X[:, rows]
     Z = np.stack([loo * xr[0], loo * xr[1], loo], axis=1).reshape(nf, 12, nb)
     bounds = [0, nb] if start is None else np.searchsorted(rows, start)
-    dcov = np.empty((nf, 6, nb))
+    dcov = np.empty((nf, npar, nb))
     for v in range(len(bounds) - 1):
         a, b = bounds[v], bounds[v + 1]
-        dcov[:, :, a:b] = dl[v].reshape(nf, 12, 6).transpose(0, 2, 1) @ Z[:, :, a:b]
+        dcov[:, :, a:b] = dl[v].reshape(nf, 12, npar).transpose(0, 2, 1) @ Z[:, :, a:b]
     om = 1.0 - c
     aft = after[:, rows]
-    dD = np.zeros((nf + 1, 6, nb))
+    dD = np.zeros((nf + 1, npar, nb))
     for h in range(nf):
         dh = dcov[h]
         not_h = np.ones(nb)
@@ -308,18 +309,29 @@ class View:
         self.xc = (self.X - self.X.mean(axis=0)) / max(1.0, float(np.ptp(self.X[:, 0])))
 
 
-def window_view(name: str, cam, level: Level, box: tuple[float, float, float, float], noise_dn: float,
-                img: np.ndarray | None = None) -> View | None:
-    """The pixels of ``level`` (or of ``img``, a filtered copy) inside ``box`` (level x0, y0, x1, y1)."""
+def window_pixels(level: Level, box: tuple[float, float, float, float], img: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Coordinates (N, 2) and grey values (N,) of the pixels of ``level`` (or of ``img``, a filtered
+    copy) inside ``box`` (level x0, y0, x1, y1); None when fewer than 3 x 3."""
     h, w = level.shape
     x0, y0 = max(0, int(math.floor(box[0]))), max(0, int(math.floor(box[1])))
     x1, y1 = min(w, int(math.ceil(box[2])) + 1), min(h, int(math.ceil(box[3])) + 1)
     if x1 - x0 < 3 or y1 - y0 < 3:
         return None
-    yy, xx = np.mgrid[y0:y1, x0:x1]
-    X = np.column_stack([xx.ravel(), yy.ravel()]).astype(float)
+    X = np.empty(((y1 - y0) * (x1 - x0), 2))
+    X[:, 0] = np.tile(np.arange(x0, x1, dtype=float), y1 - y0)
+    X[:, 1] = np.repeat(np.arange(y0, y1, dtype=float), x1 - x0)
     src = level.img if img is None else img
-    return View(name, cam, level, X, src[y0:y1, x0:x1].ravel().astype(float), noise_dn / level.s, img=src)
+    return X, src[y0:y1, x0:x1].ravel().astype(float)
+
+
+def window_view(name: str, cam, level: Level, box: tuple[float, float, float, float], noise_dn: float,
+                img: np.ndarray | None = None) -> View | None:
+    """The pixels of ``level`` (or of ``img``, a filtered copy) inside ``box`` (level x0, y0, x1, y1)."""
+    px = window_pixels(level, box, img)
+    if px is None:
+        return None
+    return View(name, cam, level, px[0], px[1], noise_dn / level.s, img=level.img if img is None else img)
 
 
 @dataclass
@@ -330,9 +342,15 @@ class FitResult:
     n: int                         # pixels
     cov: np.ndarray | None         # over theta (unscaled: inverse of the Gauss-Newton matrix)
     iterations: int
-    per_view: dict[str, dict] = field(default_factory=dict)
     converged: bool = False
     textures: list[float] = field(default_factory=list)
+    diagnose: Callable[[], dict[str, dict]] | None = field(default=None, repr=False)
+
+    @functools.cached_property
+    def per_view(self) -> dict[str, dict]:
+        """Per camera what the plausibility checks need (:meth:`StereoModel.diagnostics`): worked
+        out when asked, as only the final fit of a search is checked."""
+        return self.diagnose() if self.diagnose is not None else {}
 
 
 def texture_sigma(I: np.ndarray, xc: np.ndarray, noise: float, mask: np.ndarray | None = None) -> float:
@@ -360,8 +378,12 @@ class StereoModel:
 
     def __init__(self, att: Attitude, views: list[View], points: np.ndarray, th0, delta_full: float,
                  omega: float = 1.0, textures: list[float] | None = None, faces: list[list[int]] | None = None,
-                 inner: float = 1.0, tie_cam_dn: float = 20.0, tie_side_dn: float = 400.0):
+                 inner: float = 1.0, tie_cam_dn: float = 20.0, tie_side_dn: float = 400.0,
+                 free: tuple[int, ...] = (0, 1, 2, 3, 4, 5)):
         self.att, self.views, self.P, self.omega = att, views, points, omega
+        # derivatives only by the parameters fitted: the pose and one forward step for each
+        self.free = np.array(free)
+        self.steps = _STEP_POSES[np.concatenate([[0], self.free + 1])]
         th0 = np.asarray(th0, float)
         if faces is None:
             faces = [visible_faces(att, v.cam, th0, points, v.cam.project(pose_points(att, th0[None], points))[0])
@@ -374,6 +396,9 @@ class StereoModel:
         for i, f in enumerate(faces):
             self.fidx[i, :len(f)] = f
             self.fmask[i, :len(f)] = True
+        # each view's faces' corner ids, then the next corners' (2, nv, nf, 4), for one gather
+        self.corner_ids = np.stack([_FACE_IDX[self.fidx], _FACE_NEXT[self.fidx]])
+        self.vix = np.arange(nv)[None, :, None, None]
         self.Rc = np.stack([v.cam.R for v in views])
         self.tc = np.stack([v.cam.t for v in views])
         self.K = np.stack([v.cam.K for v in views])
@@ -447,13 +472,12 @@ class StereoModel:
 
     def evaluate(self, th, jac: bool = True) -> dict:
         th = np.asarray(th, float)
-        X3 = pose_points(self.att, th[None] + _STEP_POSES if jac else th[None], self.P)
+        X3 = pose_points(self.att, th[None] + self.steps if jac else th[None], self.P)
         uv = self._project(X3)                                           # (nv, m, 9, 2)
         nv, nf = len(self.views), self.nf
-        # per view its own faces: a[v, m, f, e, 2]
-        a = np.stack([uv[v][:, _FACE_IDX[self.fidx[v]]] for v in range(nv)])
-        b = np.stack([uv[v][:, _FACE_NEXT[self.fidx[v]]] for v in range(nv)])
-        lines = _lines(a, b)                                             # (nv, m, nf, 4, 3)
+        # per view its own faces: the corners and the next corners (2, nv, m, nf, 4, 2)
+        ab = np.moveaxis(uv[self.vix, :, self.corner_ids], -2, 2)
+        lines = _lines(ab[0], ab[1])                                     # (nv, m, nf, 4, 3)
         if not self.fmask.all():                                         # padding faces: never covered
             pad = np.broadcast_to(~self.fmask[:, None, :], lines.shape[:3])
             lines[pad] = np.array([0.0, 0.0, -1e6])
@@ -461,13 +485,12 @@ class StereoModel:
         # the ramp arguments in float32 (the pixel-sized arrays dominate the time; 1e-5 px is plenty)
         N = len(self.I)
         S = np.empty((4 * nf, N), np.float32)
+        L = ln0.reshape(nv, 4 * nf, 3) * (1.0 / self.omega)
+        L[:, :, 2] += self.delta[:, None] / self.omega + 0.5
+        L32 = L.astype(np.float32)[..., None]                            # (nv, 4 nf, 3, 1)
         for v in range(nv):
             sl = slice(self.start[v], self.start[v + 1])
-            L = ln0[v].reshape(4 * nf, 3)
-            ca = (L[:, :1] / self.omega).astype(np.float32)
-            cb = (L[:, 1:2] / self.omega).astype(np.float32)
-            cc = ((L[:, 2:] + self.delta[v]) / self.omega + 0.5).astype(np.float32)
-            S[:, sl] = self.X32[0, sl] * ca + self.X32[1, sl] * cb + cc
+            S[:, sl] = self.X32[0, sl] * L32[v, :, 0] + self.X32[1, sl] * L32[v, :, 1] + L32[v, :, 2]
         r = np.clip(S, 0.0, 1.0)
         cov = r[0::4] * r[1::4] * r[2::4] * r[3::4]                     # (nf, N)
         D, after = composite(cov)
@@ -487,20 +510,20 @@ class StereoModel:
         w = 1.0 / np.sqrt(sig2)
         Bw = B * w
         G = Bw @ Bw.T + self.TT
-        G += (1e-9 * np.trace(G) + 1e-12) * np.eye(len(G))
+        G.flat[::len(G) + 1] += 1e-9 * np.trace(G) + 1e-12
         coef = np.linalg.solve(G, Bw @ (self.I * w))
         res = self.I * w - coef @ Bw
         logs = 0.5 * float(np.sum(np.log(sig2 / self.t2)))          # the likelihood's normalisation
         tie = float(coef @ self.TT @ coef)
         out = {"res": res, "cost": 0.5 * float(res @ res) + 0.5 * tie + logs, "coef": coef, "D": D, "w": w}
         if jac:
-            dl = np.moveaxis((lines[:, 1:] - lines[:, :1]) / STEPS[None, :, None, None, None], 1, -1)
-            dl = dl.reshape(nv, nf * 4, 3, 6)
+            dl = np.moveaxis((lines[:, 1:] - lines[:, :1]) / STEPS[self.free][None, :, None, None, None], 1, -1)
+            dl = dl.reshape(nv, nf * 4, 3, len(self.free))
             rows, dD = design_jacobian(dl, self.X, cov, S, r, after, self.omega, self.start)
             cf = coef.reshape(nv, self.k)[self.vid[rows]].T                # each row's own view's intensities
             xr = self.xc[:, rows]
             dM = dD[0] * (cf[0] + cf[1] * xr[0] + cf[2] * xr[1]) + np.einsum("fkn,fn->kn", dD[1:], cf[3:])
-            Jb = -w[rows] * dM                                               # (6, nb)
+            Jb = -w[rows] * dM                                               # (np, nb)
             C = Bw[:, rows] @ Jb.T
             rr = res[rows]
             H = Jb @ Jb.T - C.T @ np.linalg.solve(G, C)
@@ -510,7 +533,11 @@ class StereoModel:
                 dls = (d0[rows] * (self.t2[rows] - s_in2[rows]) / sig2[rows]) * dD[0]
                 g = g + dls @ (1.0 - rr * rr)
                 H = H + 2.0 * dls @ dls.T
-            out["H"], out["g"] = H, g
+            if len(self.free) < 6:   # zero rows and columns for the parameters held
+                out["H"], out["g"] = np.zeros((6, 6)), np.zeros(6)
+                out["H"][np.ix_(self.free, self.free)], out["g"][self.free] = H, g
+            else:
+                out["H"], out["g"] = H, g
         return out
 
     def diagnostics(self, ev: dict) -> dict[str, dict]:
@@ -543,26 +570,29 @@ def _robust_std(x: np.ndarray) -> float:
 
 def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_full: float, incl_sigma: float,
         max_iter: int = 15, free: tuple[int, ...] = (0, 1, 2, 3, 4, 5), omega: float = 1.0,
-        textures: list[float] | None = None, tol: float = 0.05, inner: float = 1.0) -> FitResult:
+        textures: list[float] | None = None, tol: float = 0.05, inner: float = 1.0,
+        want_cov: bool = True) -> FitResult:
     """Levenberg-Marquardt on the photometric residuals of ``views``; ``free``: the parameters
     fitted (the others stay); ``omega``: the width of the edge ramps (level pixels; > 1 on
-    blurred images, for a wider basin). The visible faces are those at ``th0``."""
+    blurred images, for a wider basin). The visible faces are those at ``th0``. Without
+    ``want_cov`` the result has no covariance (the last step's derivatives are not worked out)."""
     th = np.array(th0, float)
     free_idx = np.array(free)
     lam = 1e-3
     Hp = np.zeros((6, 6))
     Hp[1, 1] = Hp[2, 2] = 1.0 / incl_sigma ** 2
-    model = StereoModel(att, views, corners, th, delta_full, omega, textures, inner=inner)
+    model = StereoModel(att, views, corners, th, delta_full, omega, textures, inner=inner, free=free)
     if not any(model.faces):
         return FitResult(th, math.inf, math.inf, 0, None, 0)
 
-    def evaluate(t):
-        ev = model.evaluate(t)
-        gp = np.zeros(6)
-        gp[1:3] = t[1:3] / incl_sigma ** 2
+    def evaluate(t, jac: bool = True):
+        ev = model.evaluate(t, jac)
         ev["cost"] += 0.5 * float(t[1] ** 2 + t[2] ** 2) / incl_sigma ** 2
-        ev["H"] = ev["H"] + Hp
-        ev["g"] = ev["g"] + gp
+        if jac:
+            gp = np.zeros(6)
+            gp[1:3] = t[1:3] / incl_sigma ** 2
+            ev["H"] = ev["H"] + Hp
+            ev["g"] = ev["g"] + gp
         return ev
 
     ev = evaluate(th)
@@ -581,7 +611,7 @@ def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_ful
                 continue
             t_new = th.copy()
             t_new[free_idx] += step
-            ev_new = evaluate(t_new)
+            ev_new = evaluate(t_new, want_cov or it < max_iter)
             if ev_new["cost"] < ev["cost"]:
                 accepted = True
                 break
@@ -599,13 +629,15 @@ def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_ful
             converged = True
             break
     cov = None
-    try:
-        cov = np.zeros((6, 6))
-        cov[np.ix_(free_idx, free_idx)] = np.linalg.inv(ev["H"][np.ix_(free_idx, free_idx)])
-    except np.linalg.LinAlgError:
-        cov = None
+    if "H" in ev:
+        try:
+            cov = np.zeros((6, 6))
+            cov[np.ix_(free_idx, free_idx)] = np.linalg.inv(ev["H"][np.ix_(free_idx, free_idx)])
+        except np.linalg.LinAlgError:
+            cov = None
     chi2 = float(ev["res"] @ ev["res"])
-    return FitResult(th, ev["cost"], chi2, len(model.I), cov, it, model.diagnostics(ev), converged, model.textures)
+    return FitResult(th, ev["cost"], chi2, len(model.I), cov, it, converged, model.textures,
+                     functools.partial(model.diagnostics, ev))
 
 
 def cost_at(att: Attitude, views: list[View], th, corners: np.ndarray, delta_full: float,
