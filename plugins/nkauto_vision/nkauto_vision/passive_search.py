@@ -353,9 +353,9 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
 
     textures: dict[tuple[int, float], list[float]] = {}   # per level and blur: the terrain's texture
 
-    def refine(th, k: int, stages, want_cov: bool = False) -> sil.FitResult | None:
+    def refine(th, k: int, stages, want_cov: bool = False, stop=None) -> sil.FitResult | None:
         """Fit from ``th`` on level ``k``, stage after stage (``omega``, parameters, iterations); the
-        covariance of the last one with ``want_cov``."""
+        covariance of the last one with ``want_cov``; ``stop``: see :func:`.silhouette.fit`."""
         res = None
         for i, (omega, free, iters) in enumerate(stages):
             vs = views_at(k, th, omega, 1.5 + 1.5 * omega)
@@ -364,7 +364,7 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
             key = (k, omega)
             r = sil.fit(att, vs, th, P, delta_full=o.edge_offset_px, incl_sigma=incl_sigma, omega=omega,
                         free=free, max_iter=iters, tol=0.1 if omega > 1 else 0.05, inner=o.inner,
-                        textures=textures.get(key), want_cov=want_cov and i == len(stages) - 1)
+                        textures=textures.get(key), want_cov=want_cov and i == len(stages) - 1, stop=stop)
             if not np.isfinite(r.cost):
                 return res
             textures.setdefault(key, r.textures)
@@ -438,7 +438,9 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
             if _dchi2(h.cost, winner.cost, o) > o.rival_chi2 or not _distinct(h.fit.theta, final.theta,
                                                                               out.cov_theta):
                 continue
-            f2 = refine(h.fit.theta, lf, [(1.0, four, 5)])
+            # (a runner-up that reaches the winner is the winner: no need to fit it further)
+            f2 = refine(h.fit.theta, lf, [(1.0, four, 5)],
+                        stop=lambda th: not _distinct(th, final.theta, out.cov_theta))
             if f2 is None or not _distinct(f2.theta, final.theta, out.cov_theta):
                 continue
             c1, c2 = _costs(att, [final.theta, f2.theta], lambda th: views_at(lf, th, 1.0, 4.0), P, o)

@@ -571,11 +571,12 @@ def _robust_std(x: np.ndarray) -> float:
 def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_full: float, incl_sigma: float,
         max_iter: int = 15, free: tuple[int, ...] = (0, 1, 2, 3, 4, 5), omega: float = 1.0,
         textures: list[float] | None = None, tol: float = 0.05, inner: float = 1.0,
-        want_cov: bool = True) -> FitResult:
+        want_cov: bool = True, stop: Callable[[np.ndarray], bool] | None = None) -> FitResult:
     """Levenberg-Marquardt on the photometric residuals of ``views``; ``free``: the parameters
     fitted (the others stay); ``omega``: the width of the edge ramps (level pixels; > 1 on
     blurred images, for a wider basin). The visible faces are those at ``th0``. Without
-    ``want_cov`` the result has no covariance (the last step's derivatives are not worked out)."""
+    ``want_cov`` the result has no covariance (the last step's derivatives are not worked out);
+    ``stop(theta)`` true after a step ends the fit there (not converged)."""
     th = np.array(th0, float)
     free_idx = np.array(free)
     lam = 1e-3
@@ -621,6 +622,8 @@ def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_ful
             break
         th, ev = t_new, ev_new
         lam = max(lam / 3, 1e-7)
+        if stop is not None and stop(th):
+            break
         try:
             sd = np.sqrt(np.maximum(np.diag(np.linalg.inv(Hf)), 1e-30))
         except np.linalg.LinAlgError:
