@@ -300,8 +300,9 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
         for yaw in yaws:
             th = np.array([yaw, 0.0, 0.0, *(p0 * sc)])
             maps = {}
+            X3 = sil.pose_points(att, th[None], P)
             for c in ("left", "right"):
-                geo = sil.face_geometry(att, cams[c], Lc[c], th, P, jac=False)
+                geo = sil.face_geometry(att, cams[c], Lc[c], th, P, jac=False, X3=X3)
                 m = sil.region_score_maps(Lc[c], integ[c], geo, delta_c, ring)
                 if m is not None:
                     maps[c] = m
@@ -340,8 +341,9 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
         if key not in blurred:
             blurred[key] = {c: (cv2.GaussianBlur(L.img, (0, 0), sb) if sb > 0.05 else L.img) for c, L in Ls.items()}
         out = []
+        X3 = sil.pose_points(att, np.asarray(th, float)[None], P)   # the model, for both cameras
         for c, L in Ls.items():
-            v = band_view(c, cams[c], L, att, th, P, margin, noise, blurred[key][c], o.max_plain_px)
+            v = band_view(c, cams[c], L, att, th, P, margin, noise, blurred[key][c], o.max_plain_px, X3)
             if v is None:
                 return None
             if occluders.get(c):   # pixels where a known rock hides the rover (or its terrain): left out
@@ -440,7 +442,7 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
                 continue
             # (a runner-up that reaches the winner is the winner: no need to fit it further)
             f2 = refine(h.fit.theta, lf, [(1.0, four, 5)],
-                        stop=lambda th: not _distinct(th, final.theta, out.cov_theta))
+                        stop=lambda th, t=final.theta, c=out.cov_theta: not _distinct(th, t, c))
             if f2 is None or not _distinct(f2.theta, final.theta, out.cov_theta):
                 continue
             c1, c2 = _costs(att, [final.theta, f2.theta], lambda th: views_at(lf, th, 1.0, 4.0), P, o)
@@ -557,10 +559,11 @@ def _inside_any(uv: np.ndarray, polygons: list[np.ndarray]) -> np.ndarray:
 
 
 def band_view(name: str, cam, L: sil.Level, att: sil.Attitude, th, P: np.ndarray, margin: float, noise: float,
-              img: np.ndarray, max_plain: int) -> sil.View | None:
+              img: np.ndarray, max_plain: int, X3: np.ndarray | None = None) -> sil.View | None:
     """The pixels of the window around the model at ``th`` that lie within ``margin`` of an edge of
-    a visible face, plus a regular subsample of the others (at most ``max_plain``)."""
-    geo = sil.face_geometry(att, cam, L, th, P, jac=False)
+    a visible face, plus a regular subsample of the others (at most ``max_plain``); ``X3``: the
+    model points at ``th``, when known."""
+    geo = sil.face_geometry(att, cam, L, th, P, jac=False, X3=X3)
     uv = geo.uv
     box = (uv[:, 0].min() - margin, uv[:, 1].min() - margin, uv[:, 0].max() + margin, uv[:, 1].max() + margin)
     px = sil.window_pixels(L, box, img)

@@ -155,10 +155,11 @@ _FACE_NEXT = np.roll(_FACE_IDX, -1, axis=1)
 _FACE_N = np.array([f[2] for f in FACES])               # (5, 3) outward normals (OCS)
 
 
-def visible_faces(att: Attitude, cam, th, corners: np.ndarray, uv: np.ndarray, min_area_px: float = 0.3
-                  ) -> list[int]:
-    """Faces turned to the camera whose image is not degenerate (painting order; never the bottom)."""
-    R = att.R(th)
+def visible_faces(att: Attitude, cam, th, corners: np.ndarray, uv: np.ndarray, min_area_px: float = 0.3,
+                  R: np.ndarray | None = None) -> list[int]:
+    """Faces turned to the camera whose image is not degenerate (painting order; never the bottom);
+    ``R``: the rotation at ``th``, when known."""
+    R = att.R(th) if R is None else R
     ctr = corners[_FACE_IDX].mean(axis=1) @ R.T + th[3:6]          # (5, 3)
     facing = np.einsum("ij,ij->i", _FACE_N @ R.T, cam.centre_scs - ctr) > 0
     q, qn = uv[_FACE_IDX], uv[_FACE_NEXT]
@@ -200,11 +201,14 @@ def face_geometry(att: Attitude, cam, level: Level, th, corners: np.ndarray, jac
                   faces: list[int] | None = None, X3: np.ndarray | None = None) -> FaceGeometry:
     """``X3``: the model points at ``th`` (and its forward steps, with ``jac``), when known."""
     th = np.asarray(th, float)
+    R = None
     if X3 is None:
-        X3 = pose_points(att, th[None] + _STEP_POSES if jac else th[None], corners)
+        Rs = att.R_batch(th[None] + _STEP_POSES if jac else th[None])
+        R = Rs[0]
+        X3 = np.einsum("mij,nj->mni", Rs, corners) + th[None, None, 3:6]
     uv_full = cam.project(X3)
     if faces is None:
-        faces = visible_faces(att, cam, th, corners, uv_full[0])
+        faces = visible_faces(att, cam, th, corners, uv_full[0], R=R)
     uv = level.to_level(uv_full)
     if not faces:
         return FaceGeometry([], np.zeros((0, 4, 3)), np.zeros((0, 4, 3, 6)) if jac else None, uv[0])
@@ -385,9 +389,10 @@ class StereoModel:
         self.free = np.array(free)
         self.steps = _STEP_POSES[np.concatenate([[0], self.free + 1])]
         th0 = np.asarray(th0, float)
+        X3 = pose_points(att, th0[None], points)     # the model at th0, for every view
         if faces is None:
-            faces = [visible_faces(att, v.cam, th0, points, v.cam.project(pose_points(att, th0[None], points))[0])
-                     for v in views]
+            R0 = att.R_batch(th0[None])[0]
+            faces = [visible_faces(att, v.cam, th0, points, v.cam.project(X3)[0], R=R0) for v in views]
         self.faces = faces
         self.nf = nf = max(1, max(len(f) for f in faces))
         nv = len(views)
@@ -415,8 +420,7 @@ class StereoModel:
         if textures is None:
             textures = []
             for v, f in zip(views, faces):
-                th = th0
-                m = self._outside(v, f, th)
+                m = self._outside(v, f, th0, X3)
                 textures.append(texture_sigma(v.I, v.xc, v.noise, m))
         self.textures = list(textures)
         self.t2 = np.repeat(np.array(self.textures) ** 2, self.n)
@@ -447,10 +451,10 @@ class StereoModel:
         T = np.array(rows) if rows else np.zeros((0, nv * self.k))
         self.TT = T.T @ T
 
-    def _outside(self, v: View, faces: list[int], th) -> np.ndarray:
+    def _outside(self, v: View, faces: list[int], th, X3: np.ndarray) -> np.ndarray:
         if not faces:
             return np.ones(len(v.I), bool)
-        geo = face_geometry(self.att, v.cam, v.level, th, self.P, jac=False, faces=faces)
+        geo = face_geometry(self.att, v.cam, v.level, th, self.P, jac=False, faces=faces, X3=X3)
         cov, _, _ = coverage(geo, v.X, 0.0)
         return cov.sum(axis=0) < 0.01
 
