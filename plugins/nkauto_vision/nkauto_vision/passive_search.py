@@ -300,8 +300,9 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
         for yaw in yaws:
             th = np.array([yaw, 0.0, 0.0, *(p0 * sc)])
             maps = {}
+            X3 = sil.pose_points(att, th[None], P)
             for c in ("left", "right"):
-                geo = sil.face_geometry(att, cams[c], Lc[c], th, P, jac=False)
+                geo = sil.face_geometry(att, cams[c], Lc[c], th, P, jac=False, X3=X3)
                 m = sil.region_score_maps(Lc[c], integ[c], geo, delta_c, ring)
                 if m is not None:
                     maps[c] = m
@@ -340,8 +341,9 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
         if key not in blurred:
             blurred[key] = {c: (cv2.GaussianBlur(L.img, (0, 0), sb) if sb > 0.05 else L.img) for c, L in Ls.items()}
         out = []
+        X3 = sil.pose_points(att, np.asarray(th, float)[None], P)   # the model, for both cameras
         for c, L in Ls.items():
-            v = band_view(c, cams[c], L, att, th, P, margin, noise, blurred[key][c], o.max_plain_px)
+            v = band_view(c, cams[c], L, att, th, P, margin, noise, blurred[key][c], o.max_plain_px, X3)
             if v is None:
                 return None
             if occluders.get(c):   # pixels where a known rock hides the rover (or its terrain): left out
@@ -353,16 +355,18 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
 
     textures: dict[tuple[int, float], list[float]] = {}   # per level and blur: the terrain's texture
 
-    def refine(th, k: int, stages) -> sil.FitResult | None:
+    def refine(th, k: int, stages, want_cov: bool = False, stop=None) -> sil.FitResult | None:
+        """Fit from ``th`` on level ``k``, stage after stage (``omega``, parameters, iterations); the
+        covariance of the last one with ``want_cov``; ``stop``: see :func:`.silhouette.fit`."""
         res = None
-        for omega, free, iters in stages:
+        for i, (omega, free, iters) in enumerate(stages):
             vs = views_at(k, th, omega, 1.5 + 1.5 * omega)
             if vs is None:
                 return res
             key = (k, omega)
             r = sil.fit(att, vs, th, P, delta_full=o.edge_offset_px, incl_sigma=incl_sigma, omega=omega,
                         free=free, max_iter=iters, tol=0.1 if omega > 1 else 0.05, inner=o.inner,
-                        textures=textures.get(key))
+                        textures=textures.get(key), want_cov=want_cov and i == len(stages) - 1, stop=stop)
             if not np.isfinite(r.cost):
                 return res
             textures.setdefault(key, r.textures)
@@ -422,7 +426,7 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
         winner = done[0]
         assert winner.fit is not None
         stages = [(1.0, six, 4)] if lf == lc else [(1.5, four, 3), (1.0, six, 4)]
-        final = refine(winner.fit.theta, lf, stages)
+        final = refine(winner.fit.theta, lf, stages, want_cov=True)
         if final is None:
             return SearchOutcome("rover not found: the refinement left the images", info=info)
         info["ms_fine"] = round((time.perf_counter() - t_start) * 1e3, 1)
@@ -436,12 +440,14 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
             if _dchi2(h.cost, winner.cost, o) > o.rival_chi2 or not _distinct(h.fit.theta, final.theta,
                                                                               out.cov_theta):
                 continue
-            f2 = refine(h.fit.theta, lf, [(1.0, four, 5)])
+            # (a runner-up that reaches the winner is the winner: no need to fit it further)
+            f2 = refine(h.fit.theta, lf, [(1.0, four, 5)],
+                        stop=lambda th, t=final.theta, c=out.cov_theta: not _distinct(th, t, c))
             if f2 is None or not _distinct(f2.theta, final.theta, out.cov_theta):
                 continue
             c1, c2 = _costs(att, [final.theta, f2.theta], lambda th: views_at(lf, th, 1.0, 4.0), P, o)
             if c2 < c1:   # the runner-up is the better on the fine level: it wins (refined in six parameters)
-                f3 = refine(f2.theta, lf, [(1.0, six, 5)])
+                f3 = refine(f2.theta, lf, [(1.0, six, 5)], want_cov=True)
                 if f3 is not None:
                     final, f2 = f3, final
                     out = SearchOutcome("ok", final.theta, att, None, final, info)
@@ -553,25 +559,27 @@ def _inside_any(uv: np.ndarray, polygons: list[np.ndarray]) -> np.ndarray:
 
 
 def band_view(name: str, cam, L: sil.Level, att: sil.Attitude, th, P: np.ndarray, margin: float, noise: float,
-              img: np.ndarray, max_plain: int) -> sil.View | None:
+              img: np.ndarray, max_plain: int, X3: np.ndarray | None = None) -> sil.View | None:
     """The pixels of the window around the model at ``th`` that lie within ``margin`` of an edge of
-    a visible face, plus a regular subsample of the others (at most ``max_plain``)."""
-    uv = L.to_level(sil.project_corners(att, cam, th, P)[0])
+    a visible face, plus a regular subsample of the others (at most ``max_plain``); ``X3``: the
+    model points at ``th``, when known."""
+    geo = sil.face_geometry(att, cam, L, th, P, jac=False, X3=X3)
+    uv = geo.uv
     box = (uv[:, 0].min() - margin, uv[:, 1].min() - margin, uv[:, 0].max() + margin, uv[:, 1].max() + margin)
-    v = sil.window_view(name, cam, L, box, noise, img)
-    if v is None or len(v.I) <= max_plain:
-        return v
-    geo = sil.face_geometry(att, cam, L, th, P, jac=False)
-    if not geo.faces:
-        return v
-    nf = len(geo.faces)
-    ln = geo.lines.reshape(nf * 4, 3)
-    d = (v.X[:, :1] * ln[:, 0] + v.X[:, 1:] * ln[:, 1] + ln[:, 2]).reshape(len(v.X), nf, 4).min(axis=2)
-    near = np.any(np.abs(d) < margin, axis=1)
-    rest = np.flatnonzero(~near)
-    k = max(1, math.ceil(len(rest) / max_plain))
-    keep = np.sort(np.concatenate([np.flatnonzero(near), rest[::k]]))
-    return sil.View(name, cam, L, v.X[keep], v.I[keep], v.noise, img=img)
+    px = sil.window_pixels(L, box, img)
+    if px is None:
+        return None
+    X, I = px
+    if len(I) > max_plain and geo.faces:
+        nf = len(geo.faces)
+        ln = geo.lines.reshape(nf * 4, 3)
+        d = (X[:, 0] * ln[:, :1] + X[:, 1] * ln[:, 1:2] + ln[:, 2:]).reshape(nf, 4, len(X)).min(axis=1)
+        near = np.any(np.abs(d) < margin, axis=0)
+        rest = np.flatnonzero(~near)
+        k = max(1, math.ceil(len(rest) / max_plain))
+        keep = np.sort(np.concatenate([np.flatnonzero(near), rest[::k]]))
+        X, I = X[keep], I[keep]
+    return sil.View(name, cam, L, X, I, noise / L.s, img=img)
 
 
 def _plausibility(res: sil.FitResult, att: sil.Attitude, th_pred, radius: float, yaw_win: float,

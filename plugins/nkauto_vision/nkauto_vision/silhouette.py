@@ -20,7 +20,9 @@ Pure numpy/OpenCV, no plugin wiring (that is :mod:`.passive`):
 """
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -70,13 +72,11 @@ class Attitude:
         """(m, >=3) -> (m, 3, 3)."""
         TH = np.atleast_2d(TH)
         m = len(TH)
-        c, s = np.cos(TH[:, :3]), np.sin(TH[:, :3])
-        Rz = np.zeros((m, 3, 3))
-        Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c[:, 0], -s[:, 0], s[:, 0], c[:, 0], 1
-        Rx = np.zeros((m, 3, 3))
-        Rx[:, 0, 0], Rx[:, 1, 1], Rx[:, 1, 2], Rx[:, 2, 1], Rx[:, 2, 2] = 1, c[:, 1], -s[:, 1], s[:, 1], c[:, 1]
-        Ry = np.zeros((m, 3, 3))
-        Ry[:, 0, 0], Ry[:, 0, 2], Ry[:, 1, 1], Ry[:, 2, 0], Ry[:, 2, 2] = c[:, 2], s[:, 2], 1, -s[:, 2], c[:, 2]
+        c, s = np.cos(TH[:, :3].T), np.sin(TH[:, :3].T)
+        z, o = np.zeros(m), np.ones(m)
+        Rz = np.stack([c[0], -s[0], z, s[0], c[0], z, z, z, o], axis=-1).reshape(m, 3, 3)
+        Rx = np.stack([o, z, z, z, c[1], -s[1], z, s[1], c[1]], axis=-1).reshape(m, 3, 3)
+        Ry = np.stack([c[2], z, s[2], z, o, z, -s[2], z, c[2]], axis=-1).reshape(m, 3, 3)
         return self.A @ Rz @ Ry @ Rx @ self.T
 
     def yaw_of(self, R: np.ndarray) -> float:
@@ -155,10 +155,11 @@ _FACE_NEXT = np.roll(_FACE_IDX, -1, axis=1)
 _FACE_N = np.array([f[2] for f in FACES])               # (5, 3) outward normals (OCS)
 
 
-def visible_faces(att: Attitude, cam, th, corners: np.ndarray, uv: np.ndarray, min_area_px: float = 0.3
-                  ) -> list[int]:
-    """Faces turned to the camera whose image is not degenerate (painting order; never the bottom)."""
-    R = att.R(th)
+def visible_faces(att: Attitude, cam, th, corners: np.ndarray, uv: np.ndarray, min_area_px: float = 0.3,
+                  R: np.ndarray | None = None) -> list[int]:
+    """Faces turned to the camera whose image is not degenerate (painting order; never the bottom);
+    ``R``: the rotation at ``th``, when known."""
+    R = att.R(th) if R is None else R
     ctr = corners[_FACE_IDX].mean(axis=1) @ R.T + th[3:6]          # (5, 3)
     facing = np.einsum("ij,ij->i", _FACE_N @ R.T, cam.centre_scs - ctr) > 0
     q, qn = uv[_FACE_IDX], uv[_FACE_NEXT]
@@ -200,11 +201,14 @@ def face_geometry(att: Attitude, cam, level: Level, th, corners: np.ndarray, jac
                   faces: list[int] | None = None, X3: np.ndarray | None = None) -> FaceGeometry:
     """``X3``: the model points at ``th`` (and its forward steps, with ``jac``), when known."""
     th = np.asarray(th, float)
+    R = None
     if X3 is None:
-        X3 = pose_points(att, th[None] + _STEP_POSES if jac else th[None], corners)
+        Rs = att.R_batch(th[None] + _STEP_POSES if jac else th[None])
+        R = Rs[0]
+        X3 = np.einsum("mij,nj->mni", Rs, corners) + th[None, None, 3:6]
     uv_full = cam.project(X3)
     if faces is None:
-        faces = visible_faces(att, cam, th, corners, uv_full[0])
+        faces = visible_faces(att, cam, th, corners, uv_full[0], R=R)
     uv = level.to_level(uv_full)
     if not faces:
         return FaceGeometry([], np.zeros((0, 4, 3)), np.zeros((0, 4, 3, 6)) if jac else None, uv[0])
@@ -216,78 +220,78 @@ def face_geometry(att: Attitude, cam, level: Level, th, corners: np.ndarray, jac
 
 
 def coverage(geo: FaceGeometry, X: np.ndarray, delta: float, omega: float = 1.0):
-    """Per-face coverage (N, nf) of pixels ``X`` and the ramp arguments (N, 4 nf)."""
+    """Per-face coverage (nf, N) of pixels ``X`` (N, 2) and the ramp arguments (4 nf, N).
+
+    The pixel-sized arrays keep the pixels on their last axis here and in the model below:
+    numpy broadcasts a short axis over a long contiguous one several times faster than the
+    other way round."""
     nf = len(geo.faces)
     ln = geo.lines.reshape(nf * 4, 3)
-    # (elementwise: numpy's matmul of an (N, 2) by a (2, 12) is slow)
-    S = X[:, :1] * (ln[:, 0] / omega) + X[:, 1:] * (ln[:, 1] / omega) + ((ln[:, 2] + delta) / omega + 0.5)
+    S = X[:, 0] * (ln[:, :1] / omega) + X[:, 1] * (ln[:, 1:2] / omega) + ((ln[:, 2:] + delta) / omega + 0.5)
     r = np.clip(S, 0.0, 1.0)
-    return r.reshape(len(X), nf, 4).prod(axis=2), S, r
+    return r.reshape(nf, 4, len(X)).prod(axis=1), S, r
 
 
 def composite(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Painter's composite columns (N, 1 + nf): terrain, then each face; and the suffix
-    products ``after[:, f] = prod_{g >= f} (1 - c_g)`` (N, nf + 1)."""
-    N, nf = cov.shape
+    """Painter's composite columns (1 + nf, N): terrain, then each face; and the suffix
+    products ``after[f] = prod_{g >= f} (1 - c_g)`` (nf + 1, N)."""
+    nf, N = cov.shape
     one_m = 1.0 - cov
-    after = np.ones((N, nf + 1), cov.dtype)
+    after = np.ones((nf + 1, N), cov.dtype)
     for f in range(nf - 1, -1, -1):
-        after[:, f] = after[:, f + 1] * one_m[:, f]
-    D = np.empty((N, nf + 1), cov.dtype)
-    D[:, 0] = after[:, 0]
-    D[:, 1:] = cov * after[:, 1:]
+        np.multiply(after[f + 1], one_m[f], out=after[f])
+    D = np.empty((nf + 1, N), cov.dtype)
+    D[0] = after[0]
+    np.multiply(cov, after[1:], out=D[1:])
     return D, after
 
 
 def design_jacobian(dl: np.ndarray, X: np.ndarray, cov: np.ndarray, S: np.ndarray, r: np.ndarray,
-                    after: np.ndarray, omega: float = 1.0, line_base: np.ndarray | None = None
+                    after: np.ndarray, omega: float = 1.0, start: np.ndarray | None = None
                     ) -> tuple[np.ndarray, np.ndarray]:
     """d(composite columns)/d theta on the pixels where some edge ramp is partial: returns
-    ``rows`` (nb,) and ``dD`` (nb, 1 + nf, 6); all other pixels do not move with theta.
+    ``rows`` (nb,) and ``dD`` (1 + nf, np, nb); all other pixels do not move with theta.
 
-    ``dl`` (lines, 3, 6): the edge lines' derivatives; column ``j`` of ``S`` of pixel ``i`` is line
-    ``line_base[i] + j`` (``line_base`` None: line ``j``)."""
-    N, nf = cov.shape
+    ``X`` (2, N): the pixels; ``dl`` (nv, 4 nf, 3, np): the edge lines' derivatives of each view,
+    whose pixels are ``start[v]:start[v + 1]`` (``start`` None: one view)."""
+    nf, N = cov.shape
+    npar = dl.shape[-1]
     # partial ramps of faces whose other ramps are not 0 (elsewhere the coverage stays 0)
-    part = (S > 0.0) & (S < 1.0) & np.repeat(cov > 0.0, 4, axis=1)
-    pix, lid = np.nonzero(part)                             # sorted by pixel, then line
-    if len(pix) == 0:
-        return pix, np.zeros((0, nf + 1, 6))
-    new = np.empty(len(pix), bool)
-    new[0] = True
-    np.not_equal(pix[1:], pix[:-1], out=new[1:])
-    rows = pix[new]
+    part = (S > 0.0) & (S < 1.0) & np.repeat(cov > 0.0, 4, axis=0)
+    rows = np.flatnonzero(part.any(axis=0))
     nb = len(rows)
-    f_of = lid >> 2
-    loo = cov[pix, f_of] / r[pix, lid]                     # product of the face's other ramps
-    d = dl[lid if line_base is None else line_base[pix] + lid]   # (P, 3, 6)
-    ds = (X[pix, :1] * d[:, 0] + X[pix, 1:] * d[:, 1] + d[:, 2]) * (loo / omega)[:, None]
-    key = (np.cumsum(new) - 1) * nf + f_of                  # non-decreasing
-    knew = np.empty(len(key), bool)
-    knew[0] = True
-    np.not_equal(key[1:], key[:-1], out=knew[1:])
-    starts = np.flatnonzero(knew)
-    dcov = np.zeros((nb * nf, 6))
-    dcov[key[starts]] = np.add.reduceat(ds, starts, axis=0)
-    dcov = dcov.reshape(nb, nf, 6)
-    c = cov[rows]
+    if nb == 0:
+        return rows, np.zeros((nf + 1, npar, 0))
+    p = part[:, rows]
+    c = cov[:, rows]
+    # product of the face's other ramps, 0 where the ramp is not partial
+    loo = np.repeat(c, 4, axis=0) / np.where(p, r[:, rows], 1.0) * (p * (1.0 / omega))
+    # d cov_f = sum over its edges e of loo_e (x dl_e,x + y dl_e,y + dl_e,c): per view one
+    # (nf, np, 12) @ (nf, 12, nb) product over (edge, line coefficient)
+    xr = X[:, rows]
+    Z = np.stack([loo * xr[0], loo * xr[1], loo], axis=1).reshape(nf, 12, nb)
+    bounds = [0, nb] if start is None else np.searchsorted(rows, start)
+    dcov = np.empty((nf, npar, nb))
+    for v in range(len(bounds) - 1):
+        a, b = bounds[v], bounds[v + 1]
+        dcov[:, :, a:b] = dl[v].reshape(nf, 12, npar).transpose(0, 2, 1) @ Z[:, :, a:b]
     om = 1.0 - c
-    aft = after[rows]
-    dD = np.zeros((nb, nf + 1, 6))
+    aft = after[:, rows]
+    dD = np.zeros((nf + 1, npar, nb))
     for h in range(nf):
-        dh = dcov[:, h]
+        dh = dcov[h]
         not_h = np.ones(nb)
         for g in range(nf):
             if g != h:
-                not_h = not_h * om[:, g]
-        dD[:, 0] -= not_h[:, None] * dh
-        dD[:, h + 1] += aft[:, h + 1, None] * dh
+                not_h = not_h * om[g]
+        dD[0] -= not_h * dh
+        dD[h + 1] += aft[h + 1] * dh
         for f in range(h):
-            q = c[:, f]
+            q = c[f]
             for g in range(f + 1, nf):
                 if g != h:
-                    q = q * om[:, g]
-            dD[:, f + 1] -= q[:, None] * dh
+                    q = q * om[g]
+            dD[f + 1] -= q * dh
     return rows, dD
 
 
@@ -309,18 +313,29 @@ class View:
         self.xc = (self.X - self.X.mean(axis=0)) / max(1.0, float(np.ptp(self.X[:, 0])))
 
 
-def window_view(name: str, cam, level: Level, box: tuple[float, float, float, float], noise_dn: float,
-                img: np.ndarray | None = None) -> View | None:
-    """The pixels of ``level`` (or of ``img``, a filtered copy) inside ``box`` (level x0, y0, x1, y1)."""
+def window_pixels(level: Level, box: tuple[float, float, float, float], img: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Coordinates (N, 2) and grey values (N,) of the pixels of ``level`` (or of ``img``, a filtered
+    copy) inside ``box`` (level x0, y0, x1, y1); None when fewer than 3 x 3."""
     h, w = level.shape
     x0, y0 = max(0, int(math.floor(box[0]))), max(0, int(math.floor(box[1])))
     x1, y1 = min(w, int(math.ceil(box[2])) + 1), min(h, int(math.ceil(box[3])) + 1)
     if x1 - x0 < 3 or y1 - y0 < 3:
         return None
-    yy, xx = np.mgrid[y0:y1, x0:x1]
-    X = np.column_stack([xx.ravel(), yy.ravel()]).astype(float)
+    X = np.empty(((y1 - y0) * (x1 - x0), 2))
+    X[:, 0] = np.tile(np.arange(x0, x1, dtype=float), y1 - y0)
+    X[:, 1] = np.repeat(np.arange(y0, y1, dtype=float), x1 - x0)
     src = level.img if img is None else img
-    return View(name, cam, level, X, src[y0:y1, x0:x1].ravel().astype(float), noise_dn / level.s, img=src)
+    return X, src[y0:y1, x0:x1].ravel().astype(float)
+
+
+def window_view(name: str, cam, level: Level, box: tuple[float, float, float, float], noise_dn: float,
+                img: np.ndarray | None = None) -> View | None:
+    """The pixels of ``level`` (or of ``img``, a filtered copy) inside ``box`` (level x0, y0, x1, y1)."""
+    px = window_pixels(level, box, img)
+    if px is None:
+        return None
+    return View(name, cam, level, px[0], px[1], noise_dn / level.s, img=level.img if img is None else img)
 
 
 @dataclass
@@ -331,9 +346,15 @@ class FitResult:
     n: int                         # pixels
     cov: np.ndarray | None         # over theta (unscaled: inverse of the Gauss-Newton matrix)
     iterations: int
-    per_view: dict[str, dict] = field(default_factory=dict)
     converged: bool = False
     textures: list[float] = field(default_factory=list)
+    diagnose: Callable[[], dict[str, dict]] | None = field(default=None, repr=False)
+
+    @functools.cached_property
+    def per_view(self) -> dict[str, dict]:
+        """Per camera what the plausibility checks need (:meth:`StereoModel.diagnostics`): worked
+        out when asked, as only the final fit of a search is checked."""
+        return self.diagnose() if self.diagnose is not None else {}
 
 
 def texture_sigma(I: np.ndarray, xc: np.ndarray, noise: float, mask: np.ndarray | None = None) -> float:
@@ -361,12 +382,17 @@ class StereoModel:
 
     def __init__(self, att: Attitude, views: list[View], points: np.ndarray, th0, delta_full: float,
                  omega: float = 1.0, textures: list[float] | None = None, faces: list[list[int]] | None = None,
-                 inner: float = 1.0, tie_cam_dn: float = 20.0, tie_side_dn: float = 400.0):
+                 inner: float = 1.0, tie_cam_dn: float = 20.0, tie_side_dn: float = 400.0,
+                 free: tuple[int, ...] = (0, 1, 2, 3, 4, 5)):
         self.att, self.views, self.P, self.omega = att, views, points, omega
+        # derivatives only by the parameters fitted: the pose and one forward step for each
+        self.free = np.array(free)
+        self.steps = _STEP_POSES[np.concatenate([[0], self.free + 1])]
         th0 = np.asarray(th0, float)
+        X3 = pose_points(att, th0[None], points)     # the model at th0, for every view
         if faces is None:
-            faces = [visible_faces(att, v.cam, th0, points, v.cam.project(pose_points(att, th0[None], points))[0])
-                     for v in views]
+            R0 = att.R_batch(th0[None])[0]
+            faces = [visible_faces(att, v.cam, th0, points, v.cam.project(X3)[0], R=R0) for v in views]
         self.faces = faces
         self.nf = nf = max(1, max(len(f) for f in faces))
         nv = len(views)
@@ -375,6 +401,9 @@ class StereoModel:
         for i, f in enumerate(faces):
             self.fidx[i, :len(f)] = f
             self.fmask[i, :len(f)] = True
+        # each view's faces' corner ids, then the next corners' (2, nv, nf, 4), for one gather
+        self.corner_ids = np.stack([_FACE_IDX[self.fidx], _FACE_NEXT[self.fidx]])
+        self.vix = np.arange(nv)[None, :, None, None]
         self.Rc = np.stack([v.cam.R for v in views])
         self.tc = np.stack([v.cam.t for v in views])
         self.K = np.stack([v.cam.K for v in views])
@@ -384,16 +413,14 @@ class StereoModel:
         self.delta = np.array([delta_full / v.level.s for v in views])
         self.n = np.array([len(v.I) for v in views])
         self.start = np.concatenate([[0], np.cumsum(self.n)])
-        self.X = np.vstack([v.X for v in views])
+        self.X = np.ascontiguousarray(np.vstack([v.X for v in views]).T)   # (2, N): pixels last (see coverage)
         self.X32 = self.X.astype(np.float32)
         self.I = np.concatenate([v.I for v in views])
         self.vid = np.repeat(np.arange(nv), self.n)
-        self.line_base = self.vid * (4 * nf)
         if textures is None:
             textures = []
             for v, f in zip(views, faces):
-                th = th0
-                m = self._outside(v, f, th)
+                m = self._outside(v, f, th0, X3)
                 textures.append(texture_sigma(v.I, v.xc, v.noise, m))
         self.textures = list(textures)
         self.t2 = np.repeat(np.array(self.textures) ** 2, self.n)
@@ -402,8 +429,7 @@ class StereoModel:
         self.s_in2 = np.repeat(s_in ** 2, self.n) if self.weighted else self.t2
         # linear columns: per view [terrain, terrain x, terrain y, faces ...] in its own block
         self.k = 3 + nf
-        xc = np.vstack([v.xc for v in views])
-        self.xc = xc
+        self.xc = np.ascontiguousarray(np.vstack([v.xc for v in views]).T)   # (2, N)
         # priors on the intensities: a face looks the same in both cameras (Lambertian, the same
         # gain: sigma tie_cam_dn), the dark sides alike (sigma tie_side_dn); they keep a face seen
         # edge-on from taking the terrain's grey
@@ -425,12 +451,12 @@ class StereoModel:
         T = np.array(rows) if rows else np.zeros((0, nv * self.k))
         self.TT = T.T @ T
 
-    def _outside(self, v: View, faces: list[int], th) -> np.ndarray:
+    def _outside(self, v: View, faces: list[int], th, X3: np.ndarray) -> np.ndarray:
         if not faces:
             return np.ones(len(v.I), bool)
-        geo = face_geometry(self.att, v.cam, v.level, th, self.P, jac=False, faces=faces)
+        geo = face_geometry(self.att, v.cam, v.level, th, self.P, jac=False, faces=faces, X3=X3)
         cov, _, _ = coverage(geo, v.X, 0.0)
-        return cov.sum(axis=1) < 0.01
+        return cov.sum(axis=0) < 0.01
 
     def _project(self, X3: np.ndarray) -> np.ndarray:
         """SCS points (m, n, 3) -> level pixels of every view (nv, m, n, 2)."""
@@ -450,71 +476,72 @@ class StereoModel:
 
     def evaluate(self, th, jac: bool = True) -> dict:
         th = np.asarray(th, float)
-        X3 = pose_points(self.att, th[None] + _STEP_POSES if jac else th[None], self.P)
+        X3 = pose_points(self.att, th[None] + self.steps if jac else th[None], self.P)
         uv = self._project(X3)                                           # (nv, m, 9, 2)
         nv, nf = len(self.views), self.nf
-        # per view its own faces: a[v, m, f, e, 2]
-        a = np.stack([uv[v][:, _FACE_IDX[self.fidx[v]]] for v in range(nv)])
-        b = np.stack([uv[v][:, _FACE_NEXT[self.fidx[v]]] for v in range(nv)])
-        lines = _lines(a, b)                                             # (nv, m, nf, 4, 3)
+        # per view its own faces: the corners and the next corners (2, nv, m, nf, 4, 2)
+        ab = np.moveaxis(uv[self.vix, :, self.corner_ids], -2, 2)
+        lines = _lines(ab[0], ab[1])                                     # (nv, m, nf, 4, 3)
         if not self.fmask.all():                                         # padding faces: never covered
             pad = np.broadcast_to(~self.fmask[:, None, :], lines.shape[:3])
             lines[pad] = np.array([0.0, 0.0, -1e6])
         ln0 = lines[:, 0]                                                # (nv, nf, 4, 3)
         # the ramp arguments in float32 (the pixel-sized arrays dominate the time; 1e-5 px is plenty)
-        S = np.empty((len(self.I), 4 * nf), np.float32)
+        N = len(self.I)
+        S = np.empty((4 * nf, N), np.float32)
+        L = ln0.reshape(nv, 4 * nf, 3) * (1.0 / self.omega)
+        L[:, :, 2] += self.delta[:, None] / self.omega + 0.5
+        L32 = L.astype(np.float32)[..., None]                            # (nv, 4 nf, 3, 1)
         for v in range(nv):
             sl = slice(self.start[v], self.start[v + 1])
-            L = ln0[v].reshape(4 * nf, 3)
-            # (elementwise: numpy's matmul of an (N, 2) by a (2, 12) is slow)
-            ca = (L[:, 0] / self.omega).astype(np.float32)
-            cb = (L[:, 1] / self.omega).astype(np.float32)
-            cc = ((L[:, 2] + self.delta[v]) / self.omega + 0.5).astype(np.float32)
-            S[sl] = self.X32[sl, :1] * ca + self.X32[sl, 1:] * cb + cc
+            S[:, sl] = self.X32[0, sl] * L32[v, :, 0] + self.X32[1, sl] * L32[v, :, 1] + L32[v, :, 2]
         r = np.clip(S, 0.0, 1.0)
-        cov = r[:, 0::4] * r[:, 1::4] * r[:, 2::4] * r[:, 3::4]
+        cov = r[0::4] * r[1::4] * r[2::4] * r[3::4]                     # (nf, N)
         D, after = composite(cov)
-        N = len(self.I)
-        B = np.zeros((N, nv * self.k))
-        d0 = D[:, 0]
+        # the linear columns, transposed: (nv k, N)
+        B = np.zeros((nv * self.k, N))
+        d0 = D[0]
         for v in range(nv):
             sl = slice(self.start[v], self.start[v + 1])
             c = v * self.k
-            B[sl, c] = d0[sl]
-            B[sl, c + 1] = d0[sl] * self.xc[sl, 0]
-            B[sl, c + 2] = d0[sl] * self.xc[sl, 1]
-            B[sl, c + 3:c + 3 + nf] = D[sl, 1:]
+            B[c, sl] = d0[sl]
+            B[c + 1, sl] = d0[sl] * self.xc[0, sl]
+            B[c + 2, sl] = d0[sl] * self.xc[1, sl]
+            B[c + 3:c + 3 + nf, sl] = D[1:, sl]
         # per-pixel sigma: read noise (floored at inner * texture) on the rover, texture on the terrain
         s_in2 = self.s_in2
         sig2 = s_in2 + d0 * d0 * (self.t2 - s_in2)
         w = 1.0 / np.sqrt(sig2)
-        Bw = B * w[:, None]
-        G = Bw.T @ Bw + self.TT
-        G += (1e-9 * np.trace(G) + 1e-12) * np.eye(len(G))
-        coef = np.linalg.solve(G, Bw.T @ (self.I * w))
-        res = self.I * w - Bw @ coef
+        Bw = B * w
+        G = Bw @ Bw.T + self.TT
+        G.flat[::len(G) + 1] += 1e-9 * np.trace(G) + 1e-12
+        coef = np.linalg.solve(G, Bw @ (self.I * w))
+        res = self.I * w - coef @ Bw
         logs = 0.5 * float(np.sum(np.log(sig2 / self.t2)))          # the likelihood's normalisation
         tie = float(coef @ self.TT @ coef)
         out = {"res": res, "cost": 0.5 * float(res @ res) + 0.5 * tie + logs, "coef": coef, "D": D, "w": w}
         if jac:
-            dl = np.moveaxis((lines[:, 1:] - lines[:, :1]) / STEPS[None, :, None, None, None], 1, -1)
-            dl = dl.reshape(nv * nf * 4, 3, 6)
-            rows, dD = design_jacobian(dl, self.X, cov, S, r, after, self.omega, self.line_base)
-            cf = coef.reshape(nv, self.k)[self.vid[rows]]                 # each row's own view's intensities
-            xr = self.xc[rows]
-            dM = dD[:, 0] * (cf[:, 0] + cf[:, 1] * xr[:, 0] + cf[:, 2] * xr[:, 1])[:, None] + \
-                np.einsum("nfk,nf->nk", dD[:, 1:], cf[:, 3:])
-            Jb = -w[rows, None] * dM
-            C = Bw[rows].T @ Jb
+            dl = np.moveaxis((lines[:, 1:] - lines[:, :1]) / STEPS[self.free][None, :, None, None, None], 1, -1)
+            dl = dl.reshape(nv, nf * 4, 3, len(self.free))
+            rows, dD = design_jacobian(dl, self.X, cov, S, r, after, self.omega, self.start)
+            cf = coef.reshape(nv, self.k)[self.vid[rows]].T                # each row's own view's intensities
+            xr = self.xc[:, rows]
+            dM = dD[0] * (cf[0] + cf[1] * xr[0] + cf[2] * xr[1]) + np.einsum("fkn,fn->kn", dD[1:], cf[3:])
+            Jb = -w[rows] * dM                                               # (np, nb)
+            C = Bw[:, rows] @ Jb.T
             rr = res[rows]
-            H = Jb.T @ Jb - C.T @ np.linalg.solve(G, C)
-            g = Jb.T @ rr
+            H = Jb @ Jb.T - C.T @ np.linalg.solve(G, C)
+            g = Jb @ rr
             if self.weighted:
                 # d log sigma / d theta, its gradient term (1 - r^2) and its Fisher information 2 dl dl^T
-                dls = (d0[rows] * (self.t2[rows] - s_in2[rows]) / sig2[rows])[:, None] * dD[:, 0]
-                g = g + dls.T @ (1.0 - rr * rr)
-                H = H + 2.0 * dls.T @ dls
-            out["H"], out["g"] = H, g
+                dls = (d0[rows] * (self.t2[rows] - s_in2[rows]) / sig2[rows]) * dD[0]
+                g = g + dls @ (1.0 - rr * rr)
+                H = H + 2.0 * dls @ dls.T
+            if len(self.free) < 6:   # zero rows and columns for the parameters held
+                out["H"], out["g"] = np.zeros((6, 6)), np.zeros(6)
+                out["H"][np.ix_(self.free, self.free)], out["g"][self.free] = H, g
+            else:
+                out["H"], out["g"] = H, g
         return out
 
     def diagnostics(self, ev: dict) -> dict[str, dict]:
@@ -522,14 +549,14 @@ class StereoModel:
         coef = ev["coef"].reshape(len(self.views), self.k)
         for i, v in enumerate(self.views):
             sl = slice(self.start[i], self.start[i + 1])
-            D = ev["D"][sl]
-            inside = D[:, 0] < 0.01
+            D = ev["D"][:, sl]
+            inside = D[0] < 0.01
             resid = ev["res"][sl] / ev["w"][sl]
             ss_tot = float(np.sum((v.I - v.I.mean()) ** 2))
             nfv = len(self.faces[i])
             sides = [f + 1 for f, k in enumerate(self.faces[i]) if k != TOP]
             per[v.name] = {"r2": 1.0 - float(np.sum(resid ** 2)) / max(ss_tot, 1e-9), "texture": self.textures[i],
-                           "side_px": float(D[:, sides].sum()) if sides else 0.0,
+                           "side_px": float(D[sides].sum()) if sides else 0.0,
                            "face_std": _robust_std(resid[inside]) if inside.sum() > 4 else float("nan"),
                            "terrain": float(coef[i, 0]), "faces": [float(c) for c in coef[i, 3:3 + nfv]],
                            "face_ids": list(self.faces[i]),
@@ -547,26 +574,30 @@ def _robust_std(x: np.ndarray) -> float:
 
 def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_full: float, incl_sigma: float,
         max_iter: int = 15, free: tuple[int, ...] = (0, 1, 2, 3, 4, 5), omega: float = 1.0,
-        textures: list[float] | None = None, tol: float = 0.05, inner: float = 1.0) -> FitResult:
+        textures: list[float] | None = None, tol: float = 0.05, inner: float = 1.0,
+        want_cov: bool = True, stop: Callable[[np.ndarray], bool] | None = None) -> FitResult:
     """Levenberg-Marquardt on the photometric residuals of ``views``; ``free``: the parameters
     fitted (the others stay); ``omega``: the width of the edge ramps (level pixels; > 1 on
-    blurred images, for a wider basin). The visible faces are those at ``th0``."""
+    blurred images, for a wider basin). The visible faces are those at ``th0``. Without
+    ``want_cov`` the result has no covariance (the last step's derivatives are not worked out);
+    ``stop(theta)`` true after a step ends the fit there (not converged)."""
     th = np.array(th0, float)
     free_idx = np.array(free)
     lam = 1e-3
     Hp = np.zeros((6, 6))
     Hp[1, 1] = Hp[2, 2] = 1.0 / incl_sigma ** 2
-    model = StereoModel(att, views, corners, th, delta_full, omega, textures, inner=inner)
+    model = StereoModel(att, views, corners, th, delta_full, omega, textures, inner=inner, free=free)
     if not any(model.faces):
         return FitResult(th, math.inf, math.inf, 0, None, 0)
 
-    def evaluate(t):
-        ev = model.evaluate(t)
-        gp = np.zeros(6)
-        gp[1:3] = t[1:3] / incl_sigma ** 2
+    def evaluate(t, jac: bool = True):
+        ev = model.evaluate(t, jac)
         ev["cost"] += 0.5 * float(t[1] ** 2 + t[2] ** 2) / incl_sigma ** 2
-        ev["H"] = ev["H"] + Hp
-        ev["g"] = ev["g"] + gp
+        if jac:
+            gp = np.zeros(6)
+            gp[1:3] = t[1:3] / incl_sigma ** 2
+            ev["H"] = ev["H"] + Hp
+            ev["g"] = ev["g"] + gp
         return ev
 
     ev = evaluate(th)
@@ -585,7 +616,7 @@ def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_ful
                 continue
             t_new = th.copy()
             t_new[free_idx] += step
-            ev_new = evaluate(t_new)
+            ev_new = evaluate(t_new, want_cov or it < max_iter)
             if ev_new["cost"] < ev["cost"]:
                 accepted = True
                 break
@@ -595,6 +626,8 @@ def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_ful
             break
         th, ev = t_new, ev_new
         lam = max(lam / 3, 1e-7)
+        if stop is not None and stop(th):
+            break
         try:
             sd = np.sqrt(np.maximum(np.diag(np.linalg.inv(Hf)), 1e-30))
         except np.linalg.LinAlgError:
@@ -603,13 +636,15 @@ def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_ful
             converged = True
             break
     cov = None
-    try:
-        cov = np.zeros((6, 6))
-        cov[np.ix_(free_idx, free_idx)] = np.linalg.inv(ev["H"][np.ix_(free_idx, free_idx)])
-    except np.linalg.LinAlgError:
-        cov = None
+    if "H" in ev:
+        try:
+            cov = np.zeros((6, 6))
+            cov[np.ix_(free_idx, free_idx)] = np.linalg.inv(ev["H"][np.ix_(free_idx, free_idx)])
+        except np.linalg.LinAlgError:
+            cov = None
     chi2 = float(ev["res"] @ ev["res"])
-    return FitResult(th, ev["cost"], chi2, len(model.I), cov, it, model.diagnostics(ev), converged, model.textures)
+    return FitResult(th, ev["cost"], chi2, len(model.I), cov, it, converged, model.textures,
+                     functools.partial(model.diagnostics, ev))
 
 
 def cost_at(att: Attitude, views: list[View], th, corners: np.ndarray, delta_full: float,
@@ -660,7 +695,7 @@ def region_score_maps(level: Level, integrals: tuple[np.ndarray, np.ndarray], ge
     sums: list[np.ndarray | None] = []
     ns: list[float] = []
     for f in range(len(geo.faces)):
-        t = D[:, f + 1].reshape(h, w).astype(np.float32)
+        t = D[f + 1].reshape(h, w).astype(np.float32)
         nf = float(t.sum())
         if nf < 0.5:
             sums.append(None)
