@@ -59,8 +59,8 @@ class SearchOptions:
     min_r2: float = 0.5                # variance of the window the model explains, per camera
     min_side_px: float = 15.0          # a view with fewer pixels of the sides (fine level) is not checked
     ambiguity_chi2: float = 9.0        # a distinct second hypothesis closer than this (chi^2, inflated) refuses ...
-    broad_yaw_deg: float = 5.0         # ... unless within this yaw ...
-    broad_m: float = 0.15              # ... and distance: one broad minimum, the covariance spans both
+    broad_yaw_deg: float = 10.0        # ... unless within this yaw ...
+    broad_m: float = 0.2               # ... and distance: one broad minimum, the covariance spans both
 
 
 @dataclass
