@@ -95,3 +95,24 @@ def test_render_sequence_spots_and_truth(rig):
     win = scene.render_scene(rig, "left", R, P_h, body, window=(400, 300, 200, 150))
     diff = np.abs(win - full[300:450, 400:600])
     assert np.mean(diff < 0.5) > 0.99, (diff.max(), np.argwhere(diff > 0.5)[:5])
+
+
+def test_a_rock_beside_the_head_is_not_folded_into_the_view():
+    """The lens polynomial folds points far outside the field of view back into the image: a
+    rock 80 deg off the boresight once drew a band across the rover. Outlines are clipped
+    before the distortion; a rock in view keeps its outline."""
+    cam = cm.stereo_rig().left
+    W, H = cam.image_size
+    a = math.radians(84.0)
+    centre = np.array([math.sin(a), 0.1, math.cos(a)]) * 2.6   # camera frame, in front (z > 0)
+    box = centre + np.array([[dx, dy, dz] for dx in (-0.15, 0.15) for dy in (-0.1, 0.1) for dz in (-0.15, 0.15)])
+    assert np.all(box[:, 2] > 0.05)
+    folded = cam.project_camera(box)
+    assert folded[:, 0].min() < 0 and folded[:, 0].max() > W   # unclipped, its outline spans the image
+    out = cam.project_outline(box)
+    assert out is None or out[:, 0].min() > W   # clipped: nothing of it in the image
+    near = np.array([0.0, 0.3, 4.0]) + (box - centre)
+    outline = cam.project_outline(near)
+    hull = cv2.convexHull(cam.project_camera(near).astype(np.float32)).reshape(-1, 2)
+    assert outline is not None and len(outline) == len(hull)
+    assert np.allclose(np.sort(outline, axis=0), np.sort(hull, axis=0), atol=0.05)

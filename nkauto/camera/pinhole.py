@@ -6,6 +6,7 @@ Pixel centres are at integer coordinates (OpenCV's convention).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import cv2
@@ -67,6 +68,23 @@ class Camera:
         K = self.K
         return np.stack([K[0, 0] * xd + K[0, 1] * yd + K[0, 2], K[1, 1] * yd + K[1, 2]], axis=-1)
 
+    def project_outline(self, Xc: np.ndarray, margin: float = 1.5) -> np.ndarray | None:
+        """Image outline (pixels) of the convex hull of camera-frame points ``Xc`` (all in
+        front), clipped before the lens distortion to ``margin`` times the image's half diagonal
+        in the undistorted normalised plane: the distortion polynomial folds points far outside
+        the field of view back across the image (a rock beside the Imaging Head drew a band
+        over the rover). None when nothing of it is left."""
+        W, H = self.image_size
+        lim = margin * math.hypot(W, H) / (2.0 * min(self.K[0, 0], self.K[1, 1]))
+        n = (Xc[:, :2] / Xc[:, 2:3]).astype(np.float32)
+        poly = cv2.convexHull(n).reshape(-1, 2).astype(float)
+        for axis in (0, 1):
+            for sign in (1.0, -1.0):
+                poly = _clip_half_plane(poly, axis, sign, lim)
+                if len(poly) < 3:
+                    return None
+        return self.project_camera(np.column_stack([poly, np.ones(len(poly))]))
+
     def project(self, X_scs: np.ndarray) -> np.ndarray:
         """SCS points (..., 3) -> pixels (..., 2)."""
         return self.project_camera(self.to_camera(X_scs))
@@ -115,3 +133,17 @@ class Camera:
 def intrinsics(f_px: float, image_size: tuple[int, int]) -> np.ndarray:
     w, h = image_size
     return np.array([[f_px, 0.0, (w - 1) / 2.0], [0.0, f_px, (h - 1) / 2.0], [0.0, 0.0, 1.0]])
+
+
+def _clip_half_plane(poly: np.ndarray, axis: int, sign: float, lim: float) -> np.ndarray:
+    """Sutherland-Hodgman: the part of the convex polygon ``poly`` where ``sign * p[axis] <= lim``."""
+    out = []
+    n = len(poly)
+    for i in range(n):
+        a, b = poly[i], poly[(i + 1) % n]
+        da, db = sign * a[axis] - lim, sign * b[axis] - lim
+        if da <= 0:
+            out.append(a)
+        if da * db < 0:
+            out.append(a + (b - a) * (da / (da - db)))
+    return np.array(out).reshape(-1, 2)

@@ -245,14 +245,20 @@ class SceneView:
         self.C = R_ws @ cam.centre_scs + P_h
         self.terrain = scene._background(cam, R_ws, P_h, self.window, self.level)
         x0, y0, w, h = self.window
-        self.rocks: list[tuple[float, np.ndarray]] = []  # distance, image points (base then top) in view
+        self.rocks: list[tuple[float, np.ndarray, np.ndarray]] = []  # distance, outline, top face outline
         for poly, height in list(scene.rocks) + list(extra_rocks):
             P = scene._prism(poly, height)
-            uv, z = self.project(P)
-            if np.all(z > 0.05):
-                if uv[:, 0].max() < x0 or uv[:, 0].min() > x0 + w or uv[:, 1].max() < y0 or uv[:, 1].min() > y0 + h:
-                    continue
-                self.rocks.append((float(np.linalg.norm(P.mean(axis=0) - self.C)), uv))
+            Xc = cam.to_camera((P - self.P_h) @ self.R_ws)
+            if not np.all(Xc[:, 2] > 0.05):
+                continue
+            outline = cam.project_outline(Xc)   # clipped to the field of view before the lens
+            top = cam.project_outline(Xc[len(Xc) // 2:])
+            if outline is None or top is None:
+                continue
+            if outline[:, 0].max() < x0 or outline[:, 0].min() > x0 + w or outline[:, 1].max() < y0 \
+                    or outline[:, 1].min() > y0 + h:
+                continue
+            self.rocks.append((float(np.linalg.norm(P.mean(axis=0) - self.C)), outline, top))
 
     def project(self, Xw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World points -> pixels and depth along the camera axis."""
@@ -262,13 +268,13 @@ class SceneView:
     def image(self, rover: RoverBody | None) -> np.ndarray:
         """Noise-free image (float32 DN) of the terrain, the rocks and ``rover``, LEDs off."""
         img = self.terrain.copy()
-        objects: list[tuple[float, np.ndarray | None]] = list(self.rocks)
+        objects: list[tuple[float, np.ndarray | None, np.ndarray | None]] = list(self.rocks)
         if rover is not None:
-            objects.append((float(np.linalg.norm(np.array([rover.x, rover.y, rover.z]) - self.C)), None))
-        for _dist, uv in sorted(objects, key=lambda o: -o[0]):
-            if uv is not None:
-                self.scene._fill(img, uv, 0.55 * self.level, self.window)
-                self.scene._fill(img, uv[len(uv) // 2:], 0.95 * self.level, self.window)
+            objects.append((float(np.linalg.norm(np.array([rover.x, rover.y, rover.z]) - self.C)), None, None))
+        for _dist, outline, top in sorted(objects, key=lambda o: -o[0]):
+            if outline is not None and top is not None:
+                self.scene._fill(img, outline, 0.55 * self.level, self.window)
+                self.scene._fill(img, top, 0.95 * self.level, self.window)
             elif rover is not None:  # the one "rover" object
                 self.scene._draw_rover(img, rover, self.project, self.C, self.level, self.window)
         return img

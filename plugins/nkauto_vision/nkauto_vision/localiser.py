@@ -15,7 +15,6 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-import cv2
 import numpy as np
 
 from nkauto.api import Build, CaptureRequest, Fix, ImagingHead, Mission, RoverInterface
@@ -400,10 +399,12 @@ class StereoPoseLocaliser:
             pts = np.vstack([np.column_stack([outline, np.full(len(outline), z)]) for z in (base - 0.02, top)])
             scs = (pts - self.P_h) @ R_ws   # world -> SCS (R_ws maps SCS to world)
             for name, cam in (("left", self.rig.left), ("right", self.rig.right)):
-                if np.any(cam.to_camera(scs)[:, 2] <= 0.05):
+                Xc = cam.to_camera(scs)
+                if np.any(Xc[:, 2] <= 0.05):
                     continue   # (partly) behind the camera: not in front of the rover
-                uv = cam.project(scs)
-                out[name].append(cv2.convexHull(np.asarray(uv, np.float32)).reshape(-1, 2).astype(float))
+                outline = cam.project_outline(Xc)
+                if outline is not None:
+                    out[name].append(outline)
         return out
 
     def _search_margin_px(self, dist: float) -> float:
