@@ -283,8 +283,12 @@ def _policy_goals(out: dict[str, Any]) -> None:
     print("goals (the policy's modes, measured in this run):")
     print("  a fix in every trial: " + ", ".join(f"{d:g} m {ok:.0f}%" for d, ok in out["ok"].items())
           + "  (goal 100% everywhere)")
+    def ratio(d: float, r: float) -> str:
+        iv = out["intervals"].get(d)
+        return f"{d:g} m {r:.2f}" + (f" (90% {iv[0]:.2f}-{iv[1]:.2f})" if iv else "")
+
     print("  marker modes, median position error / joint optimum: "
-          + ", ".join(f"{d:g} m {r:.2f}" for d, r in out["ratios"].items()) + "  (goal <= 1.2)")
+          + ", ".join(ratio(d, r) for d, r in out["ratios"].items()) + "  (goal <= 1.2)")
     if out["passive_20"] is not None:
         med, yaw5 = out["passive_20"]
         print(f"  passive features at 20 m: median {med / 10:.1f} cm (goal <= 10 cm), yaw errors > 5 deg "

@@ -45,6 +45,20 @@ def _row_stats(errors: list[tuple[float, float] | None]) -> tuple[str, str, str,
             list(pos))
 
 
+#: noise draws per trial for the joint-stereo optimum (its median is then ~3x steadier than the
+#: pipeline's, whose trials are rendered)
+OPTIMUM_DRAWS = 10
+
+
+def _ratio_interval(pos: list[float], optimum_median: float, draws: int = 2000) -> tuple[float, float]:
+    """5-95 % bootstrap interval of median(pos) / ``optimum_median``: how much of a ratio is the
+    chance of a median over few trials (seeded: the same figures every run)."""
+    rs = np.random.default_rng(0)
+    a = np.asarray(pos, float)
+    meds = np.median(a[rs.integers(0, len(a), (draws, len(a)))], axis=1) / optimum_median
+    return float(np.percentile(meds, 5)), float(np.percentile(meds, 95))
+
+
 def policy_table(args: argparse.Namespace, scene: Any, markers: np.ndarray, scenario: Any,
                  table: Any, estimators: dict[str, Any], rng: np.random.Generator) -> dict[str, Any]:
     """The policy's mode at each of ``args.policy_distances`` (see the module doc); returns the
@@ -53,8 +67,9 @@ def policy_table(args: argparse.Namespace, scene: Any, markers: np.ndarray, scen
     policy = RangePolicy(rig, min_snr=args.min_snr, max_sequences=args.max_sequences)
     single, stacked = policy.limits_m()
     rows = [("dist m", "mode", "K", "ok %", "pos med mm", "pos p95 mm", ">5deg %", "opt med mm", "/opt",
-             "detect ms", "pose ms", "render ms")]
-    out: dict[str, Any] = {"ratios": {}, "ok": {}, "passive_20": None, "am_ms": [], "passive_ms": []}
+             "/opt 90%", "detect ms", "pose ms", "render ms")]
+    out: dict[str, Any] = {"ratios": {}, "ok": {}, "passive_20": None, "am_ms": [], "passive_ms": [],
+                           "intervals": {}}
     refusals: dict[float, list[str]] = {}
     fallbacks: dict[float, int] = {}   # stacked fixes whose markers failed: passive on the same capture
     for d in [float(x) for x in args.policy_distances.split(",")]:
@@ -98,19 +113,23 @@ def policy_table(args: argparse.Namespace, scene: Any, markers: np.ndarray, scen
         if mode.name != "passive":
             sig = float(np.sqrt(np.mean(np.square(cerr)))) if len(cerr) > 8 else float("nan")
             for sc, truth in truths if math.isfinite(sig) else []:
-                meas = (np.array([[truth[c][i] for i in range(len(markers))] for c in ("left", "right")])
-                        + rng.normal(0, sig, (2, len(markers), 2)))
-                Ro, po = cm.vector_to_pose(pose.joint_optimum(rig, markers, meas, sc.v_true))
-                opt.append(sc.errors(Ro, po)[0] * 1e3)
+                true_uv = np.array([[truth[c][i] for i in range(len(markers))] for c in ("left", "right")])
+                for _ in range(OPTIMUM_DRAWS):
+                    meas = true_uv + rng.normal(0, sig, (2, len(markers), 2))
+                    Ro, po = cm.vector_to_pose(pose.joint_optimum(rig, markers, meas, sc.v_true))
+                    opt.append(sc.errors(Ro, po)[0] * 1e3)
         ok, med, p95, yaw5, pos = _row_stats(errs)
         om = statistics.median(opt) if opt else float("nan")
         ratio = float(np.median(pos)) / om if pos and opt else float("nan")
+        spread = _ratio_interval(pos, om) if pos and opt else None
         rows.append((f"{d:g}", mode.name, str(k), ok, med, p95, yaw5, f"{om:.2f}" if opt else "-",
-                     f"{ratio:.2f}" if opt and pos else "-", f"{statistics.median(detect_ms):.1f}",
+                     f"{ratio:.2f}" if opt and pos else "-",
+                     f"{spread[0]:.2f}-{spread[1]:.2f}" if spread else "-", f"{statistics.median(detect_ms):.1f}",
                      f"{statistics.median(pose_ms):.1f}", f"{statistics.median(render_ms):.0f}"))
         out["ok"][d] = float(ok)
         if mode.name != "passive":
             out["ratios"][d] = ratio
+            out["intervals"][d] = spread
             if mode.name == "am":
                 out["am_ms"].extend(a + b for a, b in zip(detect_ms, pose_ms))
         else:
