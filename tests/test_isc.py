@@ -77,6 +77,23 @@ def test_slip_estimate_from_the_predictor():
     assert w.ratio_history[-1] == pytest.approx(0.6 / 0.6 * 0.6, abs=0.1)  # 10-step progress ratio
 
 
+def test_no_progress_ratio_from_fixes_noisier_than_the_travel():
+    """Far out (passive fixes of ~2 cm) and slowing down at 1.5 mm/s, ten steps travel less
+    than the fixes' noise: the predictor takes no progress ratio (it would read the noise as a
+    fading rover, the sinkage test's evidence) - with fixes of 1 mm it does."""
+    commands = [(0.3 * V, 0.3 * V)] * 60
+    counts = {}
+    for label, sigma in (("far", 0.02), ("near", None)):
+        _, fixes = simulate(1.0, 1.0, commands, noise_m=sigma or 0.001, seed=3)
+        pred = Predictor(B, V, sigma_m=0.001, sigma_rad=math.radians(0.1))
+        pred.observe(0.0, fixes[0], sigma_m=sigma)
+        for t, ((l, r), fix) in enumerate(zip(commands, fixes[1:]), start=1):
+            pred.command(t - 1, l, r)
+            pred.observe(float(t), fix, sigma_m=sigma)
+        counts[label] = len(pred.close_window(60.0).ratio_history)
+    assert counts["far"] == 0 and counts["near"] > 40
+
+
 def test_lateral_drift_is_filtered():
     pred = Predictor(B, V, sigma_m=0.001, sigma_rad=math.radians(0.1))
     commands = [(V, V)] * 150

@@ -65,6 +65,11 @@ class WindowFeatures:
         return max(0.0, 1.0 - 0.5 * (self.fl + self.fr))
 
 
+#: the expected travel over a progress-ratio window must exceed this many sigmas of the
+#: difference of two fixes, or the ratio is not taken (it would be the fixes' noise)
+RATIO_MIN_SNR = 3.0
+
+
 class Predictor:
     """See the module docstring. ``b``: track separation (m); ``sigma_m``/``sigma_rad``: fix noise;
     ``ih_xy``: the Imaging Head's position (for the jump test)."""
@@ -73,6 +78,7 @@ class Predictor:
                  ih_xy: tuple[float, float] = (0.0, 0.0), window: int = 5, gross_sigma: float = 8.0):
         self.b, self.vmax = b, vmax
         self.sigma_m, self.sigma_rad = max(sigma_m, 1e-4), max(sigma_rad, 1e-4)
+        self._fix_sigma = self.sigma_m  # the latest fix's position sigma (at least sigma_m)
         self.ih = ih_xy
         self.window = window
         self.gross = gross_sigma
@@ -141,11 +147,15 @@ class Predictor:
         window, so that windows close at the same pace, but neither as a fix nor as a missing one."""
         self._win.steps += 1
 
-    def observe(self, t: float, pose: tuple[float, float, float] | None, status: str = "ok"
-                ) -> tuple[str, tuple[float, float, float] | None]:
-        """A fix (``pose`` None: no usable fix, ``status`` says why). Returns (verdict, pose to
-        use): verdict "ok", "first", "outlier" (rejected when gating: the prediction is
-        returned instead), "suspect" (gross, not yet decided) or "missing"."""
+    def observe(self, t: float, pose: tuple[float, float, float] | None, status: str = "ok",
+                sigma_m: float | None = None) -> tuple[str, tuple[float, float, float] | None]:
+        """A fix (``pose`` None: no usable fix, ``status`` says why); ``sigma_m``: its own
+        position sigma when the localiser gives one (far fixes are noisier than the predictor's
+        nominal ``sigma_m``). Returns (verdict, pose to use): verdict "ok", "first", "outlier"
+        (rejected when gating: the prediction is returned instead), "suspect" (gross, not yet
+        decided) or "missing"."""
+        self._fix_sigma = max(self.sigma_m, sigma_m) if sigma_m is not None and math.isfinite(sigma_m) \
+            else self.sigma_m
         w = self._win
         w.steps += 1
         if pose is None:
@@ -158,7 +168,7 @@ class Predictor:
             return "first", pose
         pred = self._predict_from(self.pose, t)
         res = body_residual(pred, pose, pred[2])
-        gross = (math.hypot(res[0], res[1]) > self.gross * self.sigma_m + 0.002 * (t - self.t_pose)
+        gross = (math.hypot(res[0], res[1]) > self.gross * self._fix_sigma + 0.002 * (t - self.t_pose)
                  or abs(res[2]) > self.gross * self.sigma_rad + 0.01)
         if self._suspect is not None:
             (sx, spred), self._suspect = self._suspect, None
@@ -223,8 +233,10 @@ class Predictor:
                 # progress ratio over the last 10 translating steps (fix noise averaged out)
                 self._cum_cmd += abs(expected)
                 self._track.append((self._cum_cmd, pose[0], pose[1]))
-                if len(self._track) >= 6:
-                    c0, x0, y0 = self._track[0]
+                c0, x0, y0 = self._track[0]
+                # a ratio only where the expected travel is well above the two fixes' noise: far
+                # out, or slowing down at a site, the fixes cannot tell a slowdown from their noise
+                if len(self._track) >= 6 and self._cum_cmd - c0 >= RATIO_MIN_SNR * math.sqrt(2) * self._fix_sigma:
                     got = math.hypot(pose[0] - x0, pose[1] - y0)
                     self._ratios.append(min(got / max(self._cum_cmd - c0, 1e-9), 2.0))
                     self._win.ratios_added += 1

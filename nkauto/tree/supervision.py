@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from nkauto.isc import Evidence, HypothesisTracker, Link, Predictor
 from nkauto.types import DEAD_RECKONED_SOURCE, PREDICTED_SOURCE, SUSPECT_SUFFIX, Fix
 
@@ -78,7 +80,8 @@ class IscSupervisor:
         if callable(inclinometer):  # roll and pitch are watched, not controlled (seed 6.4)
             roll, pitch = inclinometer()
             p.attitude(float(roll), float(pitch))
-        verdict, pose = p.observe(ctx.t_s, (fix.x, fix.y, fix.yaw) if fix.ok else None, fix.status)
+        verdict, pose = p.observe(ctx.t_s, (fix.x, fix.y, fix.yaw) if fix.ok else None, fix.status,
+                                  sigma_m=position_sigma(fix))
         if verdict == "suspect":  # gross, not yet confirmed by the next fix: flagged
             fix = dataclasses.replace(fix, source=fix.source + SUSPECT_SUFFIX)
         if verdict == "outlier" and pose is not None:
@@ -208,3 +211,14 @@ def rotate_fix(fix: Any, angle: float, centre: tuple[float, float]) -> Any:
     dx, dy = fix.x - centre[0], fix.y - centre[1]
     return dataclasses.replace(fix, x=centre[0] + c * dx - s * dy, y=centre[1] + s * dx + c * dy,
                                yaw=(fix.yaw + angle + math.pi) % (2 * math.pi) - math.pi)
+
+
+def position_sigma(fix: Any) -> float | None:
+    """A fix's horizontal position sigma (m) from its covariance (the larger axis), or None."""
+    cov = getattr(fix, "covariance", None)
+    if cov is None:
+        return None
+    c = np.asarray(cov, float)[:2, :2]
+    if not np.all(np.isfinite(c)):
+        return None
+    return float(math.sqrt(max(0.0, float(np.linalg.eigvalsh(c)[-1]))))
