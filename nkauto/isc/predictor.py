@@ -234,9 +234,12 @@ class Predictor:
                 self._cum_cmd += abs(expected)
                 self._track.append((self._cum_cmd, pose[0], pose[1]))
                 c0, x0, y0 = self._track[0]
-                # a ratio only where the expected travel is well above the two fixes' noise: far
-                # out, or slowing down at a site, the fixes cannot tell a slowdown from their noise
-                if len(self._track) >= 6 and self._cum_cmd - c0 >= RATIO_MIN_SNR * math.sqrt(2) * self._fix_sigma:
+                # fixes noisier than the nominal sigma the tests are tuned for (far out): a ratio
+                # only where the expected travel is well above the two fixes' noise, or a rover
+                # slowing down at its site reads as one digging in
+                noisy = self._fix_sigma > self.sigma_m
+                if len(self._track) >= 6 and (not noisy or
+                                              self._cum_cmd - c0 >= RATIO_MIN_SNR * math.sqrt(2) * self._fix_sigma):
                     got = math.hypot(pose[0] - x0, pose[1] - y0)
                     self._ratios.append(min(got / max(self._cum_cmd - c0, 1e-9), 2.0))
                     self._win.ratios_added += 1
