@@ -1,0 +1,56 @@
+"""The stereo_pose localiser's own decisions: how far the passive search must allow the
+prediction to be off, and which known rocks it masks in front of the rover."""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from nkauto.api import Build, load_prepared
+from nkauto.api import camera as cm
+from nkauto_vision.localiser import PASSIVE_MIN_ERROR, StereoPoseLocaliser, passive_prediction_error
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_passive_search_allows_at_least_its_qualified_error_and_the_dead_reckoned_window():
+    assert passive_prediction_error(None) == PASSIVE_MIN_ERROR
+    assert passive_prediction_error({"gate_m": 0.05, "heading_span_deg": 12.0}) == PASSIVE_MIN_ERROR
+    assert passive_prediction_error({"gate_m": 0.8, "heading_span_deg": 35.0}) == (0.8, 35.0)
+
+
+def _localiser_and_view(rocks=None):
+    """far_sites' localiser and the view of a rover 11 m out whose near corner a rock of the
+    mission hides from the left camera (the case that once lost the rover)."""
+    prepared = load_prepared(ROOT / "missions" / "far_sites.yaml")
+    mission = prepared.mission
+    if rocks is not None:
+        mission = dataclasses.replace(mission, world=dataclasses.replace(mission.world, rocks=rocks))
+    options = {**prepared.options["stereo_pose"], "baseline_from_markers": False}
+    loc = StereoPoseLocaliser(Build("stereo_pose", options, mission, np.random.default_rng(0)))
+    loc.search = {"gate_m": 0.03, "heading_span_deg": 12.0}
+    x, y, yaw = 8.854, 6.649, 1.285
+    body = cm.RoverBody(x, y, mission.world.terrain.height_at(x, y), 0.0, 0.0, yaw)
+    R_ws = loc.ptu.R_world_scs(*loc.ptu.point_at(loc.P_h, body.ocs_origin_world))
+    v = cm.pose_to_vector(R_ws.T @ body.R_world, R_ws.T @ (body.ocs_origin_world - loc.P_h))
+    dist = float(np.linalg.norm(body.ocs_origin_world - loc.P_h))
+    return loc, R_ws, body, dist, v
+
+
+def test_a_known_rock_in_front_of_the_rover_is_masked_and_the_rest_are_not():
+    loc, R_ws, body, dist, v = _localiser_and_view()
+    occluders = loc._occluders(R_ws, body, dist)
+    rover_uv = loc.rig.left.project(np.asarray(cm.vector_to_pose(v)[1])[None])[0]
+    W, H = loc.rig.left.image_size
+    def near_rover(p: np.ndarray, margin: float = 60.0) -> bool:
+        return bool(p[:, 0].min() - margin < rover_uv[0] < p[:, 0].max() + margin
+                    and p[:, 1].min() - margin < rover_uv[1] < p[:, 1].max() + margin)
+
+    hits = [p for p in occluders["left"] if near_rover(p)]
+    assert hits, "the rock beside the rover's near corner must be masked"
+    for polys in occluders.values():   # outlines stay near the view (none folded across it by the lens model)
+        for p in polys:
+            assert p[:, 0].max() > -W and p[:, 0].min() < 2 * W and p[:, 1].max() > -H and p[:, 1].min() < 2 * H
+    none, R2, b2, d2, _ = _localiser_and_view(rocks=[])
+    assert none._occluders(R2, b2, d2) == {"left": [], "right": []}
