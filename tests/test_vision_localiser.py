@@ -34,13 +34,12 @@ def _localiser_and_view(rocks=None):
     body = cm.RoverBody(x, y, mission.world.terrain.height_at(x, y), 0.0, 0.0, yaw)
     R_ws = loc.ptu.R_world_scs(*loc.ptu.point_at(loc.P_h, body.ocs_origin_world))
     v = cm.pose_to_vector(R_ws.T @ body.R_world, R_ws.T @ (body.ocs_origin_world - loc.P_h))
-    dist = float(np.linalg.norm(body.ocs_origin_world - loc.P_h))
-    return loc, R_ws, body, dist, v
+    return loc, R_ws, body, v
 
 
 def test_a_known_rock_in_front_of_the_rover_is_masked_and_the_rest_are_not():
-    loc, R_ws, body, dist, v = _localiser_and_view()
-    occluders = loc._occluders(R_ws, body, dist)
+    loc, R_ws, body, v = _localiser_and_view()
+    occluders = loc._occluders(R_ws, body)
     rover_uv = loc.rig.left.project(np.asarray(cm.vector_to_pose(v)[1])[None])[0]
     W, H = loc.rig.left.image_size
     def near_rover(p: np.ndarray, margin: float = 60.0) -> bool:
@@ -52,5 +51,5 @@ def test_a_known_rock_in_front_of_the_rover_is_masked_and_the_rest_are_not():
     for polys in occluders.values():   # outlines stay near the view (none folded across it by the lens model)
         for p in polys:
             assert p[:, 0].max() > -W and p[:, 0].min() < 2 * W and p[:, 1].max() > -H and p[:, 1].min() < 2 * H
-    none, R2, b2, d2, _ = _localiser_and_view(rocks=[])
-    assert none._occluders(R2, b2, d2) == {"left": [], "right": []}
+    none, R2, b2, _ = _localiser_and_view(rocks=[])
+    assert none._occluders(R2, b2) == {"left": [], "right": []}

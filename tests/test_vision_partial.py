@@ -6,25 +6,10 @@ import math
 
 import numpy as np
 import pytest
+from test_vision_pose import cents, scenario  # the same rover-and-PTU geometry
 
 from nkauto import camera as cm
 from nkauto_vision import pose as P
-
-
-def scenario(d=3.0, yaw=1.0, roll=0.04, pitch=-0.03, rig=None):
-    """As tests/test_vision_pose.py: the rover at slant distance d, the PTU on it."""
-    rig = rig or cm.stereo_rig()
-    P_h = np.array([0.0, 0.0, 1.5])
-    body = cm.RoverBody(math.sqrt(d * d - 1.41 ** 2), 0.2, 0.0, roll, pitch, yaw)
-    ptu = cm.PTU()
-    R_ws = ptu.R_world_scs(*ptu.point_at(P_h, body.ocs_origin_world))
-    R = R_ws.T @ body.R_world
-    p = R_ws.T @ (body.ocs_origin_world - P_h)
-    return rig, R_ws, body, R, p, cm.pose_to_vector(R, p)
-
-
-def cents(uv):
-    return {c: {i: tuple(uv[k, i]) for i in range(uv.shape[1])} for k, c in enumerate(("left", "right"))}
 
 
 def observed(uv, left, right):

@@ -53,16 +53,21 @@ def test_am_pipeline_from_images_is_accurate(parts, d):
         assert abs(loc.world[2] - sc.body.yaw) < math.radians(1.0)
 
 
-@pytest.mark.parametrize("fault", ["vibration", "illumination", "overexposure"])
-def test_each_injected_image_fault_is_flagged(parts, fault):
+def fault_fixes(parts, fault, trials=2):
+    """(scenario, injected faults, AM fix with the inclinometer) of sequences rendered at 3 m."""
     cls, am, scene, rig, markers = parts
     est = estimator_for(am, inclinometer=True)
     rng = np.random.default_rng(11)
-    for _ in range(2):
+    for _ in range(trials):
         sc = V._Scenario(cm, scene, rig, 3.0, rng)
         faults = V.make_fault(cm, fault, sc, rng)
         frames = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng, faults=faults)
-        loc = est.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
+        yield sc, faults, est.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
+
+
+@pytest.mark.parametrize("fault", ["vibration", "illumination", "overexposure"])
+def test_each_injected_image_fault_is_flagged(parts, fault):
+    for _, _, loc in fault_fixes(parts, fault):
         assert not loc.ok and loc.status.startswith("flagged"), (fault, loc.status)
 
 
@@ -70,14 +75,7 @@ def test_each_injected_image_fault_is_flagged(parts, fault):
 def test_a_missing_marker_is_noted_and_the_other_three_give_the_fix(parts, fault):
     """A dead LED or a rock in front of one marker is no image-quality flag: the detector keeps
     the markers it found, the pose uses them and says which."""
-    cls, am, scene, rig, markers = parts
-    est = estimator_for(am, inclinometer=True)
-    rng = np.random.default_rng(11)
-    for _ in range(2):
-        sc = V._Scenario(cm, scene, rig, 3.0, rng)
-        faults = V.make_fault(cm, fault, sc, rng)
-        frames = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng, faults=faults)
-        loc = est.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
+    for sc, faults, loc in fault_fixes(parts, fault):
         det = loc.detection
         assert not det.flags and det.missing and det.notes, (det.flags, det.missing)
         assert loc.ok, loc.status

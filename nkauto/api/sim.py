@@ -32,7 +32,7 @@ from nkauto.sim.render import (
 )
 from nkauto.sim.scene import make_scene
 from nkauto.sim.validation import SegmentCheck, simulate_segment
-from nkauto.sim.world import World
+from nkauto.sim.world import Pose3D, World
 
 
 def sim_world(ctx: Any) -> World:
@@ -44,7 +44,8 @@ def sim_world(ctx: Any) -> World:
     return world
 
 
-__all__ = ["Exposure", "ImageFaults", "PANO_F_PX", "PANO_IMAGE_SIZE", "SceneRenderer", "SegmentCheck", "World",
+__all__ = ["Exposure", "ImageFaults", "PANO_F_PX", "PANO_IMAGE_SIZE", "Pose3D", "SceneRenderer", "SegmentCheck",
+           "World",
            "acquire_panorama", "add_spot", "cast_terrain", "clip_window", "expose", "make_scene",
            "panorama_terrain", "perturbed_rig_and_ptu", "render_exposures", "render_sequence", "sim_world",
            "simulate_segment", "true_head_of"]

@@ -224,21 +224,11 @@ def _check(request: CaptureRequest) -> None:
                 raise ValueError(f"capture: no LED {i} (0..3)")
 
 
-def _interpolate(times: list[float], poses: list[tuple[float, ...]], at: list[float]) -> list[Any]:
+def _interpolate(times: list[float], poses: list[tuple[float, ...]], at: list[float]) -> list[nksim.Pose3D]:
     """The poses (x, y, z, roll, pitch, yaw) at times ``at``, linear between the samples (the
     yaw unwrapped), held beyond them."""
     P = np.asarray(poses, float)
     P[:, 5] = np.unwrap(P[:, 5])
     T = np.asarray(times, float)
     cols = [np.interp(at, T, P[:, j]) for j in range(6)]
-    return [_Pose(*(float(c[k]) for c in cols)) for k in range(len(at))]
-
-
-@dataclass
-class _Pose:
-    x: float
-    y: float
-    z: float
-    roll: float
-    pitch: float
-    yaw: float
+    return [nksim.Pose3D(*(float(c[k]) for c in cols)) for k in range(len(at))]

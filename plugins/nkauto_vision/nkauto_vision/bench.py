@@ -413,12 +413,7 @@ def _bench_passive_search(args, cm, base_rig, markers) -> None:
         b = statistics.median(r[2] for r in ratios)
         print(f"  all distances: median {a:.0f} vs {b:.0f} ms, ratio {a / b:.2f} (goal <= 100 ms where the "
               f"refinement took 550-850 ms: ratio <= ~0.15)")
-    for d, st in refusals.items():
-        kinds: dict[str, int] = {}
-        for x in st:
-            kinds[x.split(":")[0]] = kinds.get(x.split(":")[0], 0) + 1
-        print(f"  {d:g} m: no fix in {len(st)} trial(s): " + ", ".join(f"{n} x {k}" for k, n in kinds.items())
-              + f" (e.g. '{st[0][:90]}')")
+    bench_policy.print_refusals(refusals, example_chars=90)
 
 
 def _ippe_left(rig, markers, centroids: dict[int, Any]) -> tuple[np.ndarray, np.ndarray]:

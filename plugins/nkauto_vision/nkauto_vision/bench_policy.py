@@ -145,13 +145,19 @@ def policy_table(args: argparse.Namespace, scene: Any, markers: np.ndarray, scen
     for d, n in fallbacks.items():
         print(f"  {d:g} m: the markers failed in {n} stacked fix(es): passive features on the same capture "
               f"(counted in the row; as stereo_pose does)")
+    print_refusals(refusals)
+    return out
+
+
+def print_refusals(refusals: dict[float, list[str]], example_chars: int = 100) -> None:
+    """One line per distance: how many trials gave no fix, by the kind of their status
+    (the text before its first colon), with an example status."""
     for d, statuses in refusals.items():
         kinds: dict[str, int] = {}
         for st in statuses:
             kinds[st.split(":")[0]] = kinds.get(st.split(":")[0], 0) + 1
         print(f"  {d:g} m: no fix in {len(statuses)} trial(s): " + ", ".join(f"{n} x {k}" for k, n in kinds.items())
-              + f" (e.g. '{statuses[0][:100]}')")
-    return out
+              + f" (e.g. '{statuses[0][:example_chars]}')")
 
 
 def head_table(args: argparse.Namespace, table: Any) -> dict[tuple[float, str], float]:

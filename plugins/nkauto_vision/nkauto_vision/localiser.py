@@ -319,7 +319,7 @@ class StereoPoseLocaliser:
         seq = rover.capture_sequence(request)
         R_ws = self.ptu.R_world_scs(*seq.ptu_rad)
         gravity = {"up_scs": R_ws.T @ np.array([0.0, 0.0, 1.0]), "roll": roll, "pitch": pitch}
-        occluders = self._occluders(R_ws, pred_body, dist) if passive else None
+        occluders = self._occluders(R_ws, pred_body) if passive else None
         loc = estimator.localise(seq.frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
                                  R_ws=R_ws, P_h=self.P_h, search=self.search, occluders=occluders)
         if not passive and self.baseline_pending and dist <= BASELINE_MAX_RANGE_M and self._measure_baseline(loc):
@@ -332,7 +332,7 @@ class StereoPoseLocaliser:
             # reference frames, at no extra capture time
             alt = self.passive.localise([f for f in seq.frames if not f.leds_on], self.rig, self.markers,
                                         v_pred=v_pred, gravity=gravity, R_ws=R_ws, P_h=self.P_h, search=self.search,
-                                        occluders=self._occluders(R_ws, pred_body, dist))
+                                        occluders=self._occluders(R_ws, pred_body))
             if alt.ok and alt.world is not None:
                 status = f"ok (passive features on the stacked capture; markers: {loc.status})"
                 used, estimator, loc = "passive", self.passive, alt
@@ -372,39 +372,36 @@ class StereoPoseLocaliser:
                           f"now {b * 1e3:.2f} mm, from {res.markers} markers in both cameras")
         return True
 
-    def _occluders(self, R_ws: np.ndarray, body: Any, dist: float) -> dict[str, list[np.ndarray]]:
+    def _occluders(self, R_ws: np.ndarray, body: Any) -> dict[str, list[np.ndarray]]:
         """Per camera, the image outlines of the mission's rocks that stand between the Imaging
         Head and the predicted rover (within the search's reach of the line of sight): the
         passive fit leaves their pixels out. The rocks are the terrain model's, not the images'."""
-        target = body.ocs_origin_world
-        los = target - self.P_h
+        los = (body.ocs_origin_world - self.P_h)[:2]
         reach = passive_prediction_error(self.search)[0] + 0.5
         out: dict[str, list[np.ndarray]] = {"left": [], "right": []}
         if self.mission is None:
             return out
         world = self.mission.world
         for rock in world.rocks:
-            outline = rock_outline(rock)
-            if outline is None:
-                continue
-            c = outline.mean(axis=0)
-            along = float(np.dot(np.append(c, 0.0)[:2] - self.P_h[:2], los[:2]) / max(np.dot(los[:2], los[:2]), 1e-9))
+            footprint = np.asarray(rock.polygon_m, float)
+            c = footprint.mean(axis=0)
+            along = float(np.dot(c - self.P_h[:2], los) / max(float(np.dot(los, los)), 1e-9))
             if not 0.0 < along < 1.0:
                 continue   # behind the head or beyond the rover
-            off = np.linalg.norm(c - (self.P_h[:2] + along * los[:2]))
-            if off > reach + float(np.max(np.linalg.norm(outline - c, axis=1))):
+            off = np.linalg.norm(c - (self.P_h[:2] + along * los))
+            if off > reach + float(np.max(np.linalg.norm(footprint - c, axis=1))):
                 continue
             base = world.terrain.height_at(float(c[0]), float(c[1]))
-            top = base + float(getattr(rock, "height_m", 0.1))
-            pts = np.vstack([np.column_stack([outline, np.full(len(outline), z)]) for z in (base - 0.02, top)])
+            pts = np.vstack([np.column_stack([footprint, np.full(len(footprint), z)])
+                             for z in (base - 0.02, base + float(rock.height_m))])
             scs = (pts - self.P_h) @ R_ws   # world -> SCS (R_ws maps SCS to world)
             for name, cam in (("left", self.rig.left), ("right", self.rig.right)):
                 Xc = cam.to_camera(scs)
                 if np.any(Xc[:, 2] <= 0.05):
                     continue   # (partly) behind the camera: not in front of the rover
-                outline = cam.project_outline(Xc)
-                if outline is not None:
-                    out[name].append(outline)
+                image_outline = cam.project_outline(Xc)
+                if image_outline is not None:
+                    out[name].append(image_outline)
         return out
 
     def _search_margin_px(self, dist: float) -> float:
@@ -425,18 +422,6 @@ def passive_prediction_error(search: dict[str, float] | None) -> tuple[float, fl
     search = search or {}
     return (max(PASSIVE_MIN_ERROR[0], float(search.get("gate_m", 0.0))),
             max(PASSIVE_MIN_ERROR[1], float(search.get("heading_span_deg", 0.0))))
-
-
-def rock_outline(rock: Any, n: int = 16) -> np.ndarray | None:
-    """A rock's footprint as an (n, 2) ring of world points (circle or polygon rocks)."""
-    poly = getattr(rock, "polygon_m", None)
-    if poly is not None:
-        return np.asarray(poly, float)
-    c, r = getattr(rock, "center_m", None), getattr(rock, "radius_m", None)
-    if c is None or r is None:
-        return None
-    a = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
-    return np.column_stack([c[0] + r * np.cos(a), c[1] + r * np.sin(a)])
 
 
 def attitude_in_world(R_ws: np.ndarray, P_h: np.ndarray, v: np.ndarray, ocs_h: float = OCS_HEIGHT_M
