@@ -111,6 +111,9 @@ def _terrain(seed):
 
 
 def bench_localisation(args: argparse.Namespace) -> int:
+    from nkauto.api import load_prepared
+
+    head_mission = load_prepared(args.head_mission) if args.heads else None   # bad input fails before any table
     am, pf = make_perception("active_marker"), make_perception("passive_feature")
     est = StereoPoseEstimator(am, use_inclinometer=False)
     est_incl = StereoPoseEstimator(am, use_inclinometer=True)
@@ -275,7 +278,7 @@ def bench_localisation(args: argparse.Namespace) -> int:
         _policy_goals(bench_policy.policy_table(args, scene, markers, _Scenario, _table,
                                                 {"am": est_incl, "passive": est_pf}, rng))
     if args.heads:
-        _head_goals(bench_policy.head_table(args, _table))
+        _head_goals(bench_policy.head_table(args, _table, head_mission))
     return 0
 
 

@@ -160,12 +160,12 @@ def print_refusals(refusals: dict[float, list[str]], example_chars: int = 100) -
               + f" (e.g. '{statuses[0][:example_chars]}')")
 
 
-def head_table(args: argparse.Namespace, table: Any) -> dict[tuple[float, str], float]:
-    """Calibrated, nominal and true head on the mission's perturbed head (see the module doc)."""
-    from nkauto.api import UserError, load_prepared
+def head_table(args: argparse.Namespace, table: Any, prepared: Any) -> dict[tuple[float, str], float]:
+    """Calibrated, nominal and true head on the mission's perturbed head (see the module doc);
+    ``prepared``: ``args.head_mission`` loaded before the other tables run, so a bad file fails at once."""
+    from nkauto.api import UserError
     from nkauto_vision.localiser import StereoPoseLocaliser
 
-    prepared = load_prepared(args.head_mission)
     mission = prepared.mission
     options = dict(prepared.options.get("stereo_pose") or {})
     if not options.get("calibration"):
