@@ -92,15 +92,13 @@ class ActiveMarkerPerception:
             up = np.array([0.0, -1.0, 0.0]) if up_scs is None else np.asarray(up_scs, float)
             R0, p0 = cm.vector_to_pose(v_pred)
             K = np.array([[0, -up[2], up[1]], [up[2], 0, -up[0]], [-up[1], up[0], 0]])
-            cands: dict[str, list[Constellation]] = {c: [] for c in centre}
             step = self.step * max(1.0, span / self.span / 2.0)  # a wide search: coarser headings, wider gate
-            for d in np.radians(np.arange(-span, span + 1e-9, step)):
-                Rz = np.eye(3) + math.sin(d) * K + (1 - math.cos(d)) * K @ K
-                # rotate about the rover's own vertical axis through its OCS origin
-                e, _ = predict_image(rig, cm.pose_to_vector(Rz @ R0, p0), markers, margin, body=False)
-                for c in e:
-                    cands[c].append(e[c])
-            expected = cands
+            # rotate about the rover's own vertical axis through its OCS origin; all headings at once
+            V = np.array([cm.pose_to_vector((np.eye(3) + math.sin(d) * K + (1 - math.cos(d)) * K @ K) @ R0, p0)
+                          for d in np.radians(np.arange(-span, span + 1e-9, step))])
+            uv = project_poses(rig, V, markers)                      # (headings, 2 cameras, LEDs, 2)
+            expected = {cam: [{i: (float(u), float(v)) for i, (u, v) in enumerate(h[ci].tolist())} for h in uv]
+                        for ci, cam in enumerate(centre)}
         ph = rig.photometry
         return detect_markers(frames, len(markers), roi, expected, noise_dn=ph.noise_dn,
                               saturation_dn=ph.saturation_dn, gate_px=gate, min_snr=self.min_snr)
