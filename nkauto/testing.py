@@ -76,9 +76,12 @@ class Outcome:
         return math.hypot(x - px, y - py)
 
 
-def make_fault(kind: str, start_s: float = 0.0, duration_s: float | None = None, **params: Any) -> FaultDef:
-    """A fault as a test writes it: keyword parameters in the units of the YAML names."""
-    return FaultDef(kind=kind, start_s=float(start_s), duration_s=duration_s, params=dict(params))
+def make_fault(kind: str, start_s: float = 0.0, duration_s: float | None = None, *,
+               start_frac: float | None = None, **params: Any) -> FaultDef:
+    """A fault as a test writes it: keyword parameters in the units of the YAML names;
+    ``start_frac`` places it by share of the fault-free run instead of ``start_s``."""
+    start = math.nan if start_frac is not None else float(start_s)
+    return FaultDef(kind=kind, start_s=start, duration_s=duration_s, params=dict(params), start_frac=start_frac)
 
 
 def run_mission(mission: Any, *, faults: Iterable[FaultDef] = (), seed: int | None = None,
@@ -131,7 +134,7 @@ def nk_mission_text(tmp_path):
 
 @pytest.fixture
 def nk_fault():
-    """``nk_fault(kind, start_s=0, duration_s=None, **params)``: a fault to inject."""
+    """``nk_fault(kind, start_s=0, duration_s=None, start_frac=None, **params)``: a fault to inject."""
     return make_fault
 
 

@@ -93,3 +93,22 @@ def test_the_same_campaign_on_a_dask_local_cluster(capsys, tmp_path):
                                   dashboard_address=None) as cluster:
         on_dask = campaign(capsys, tmp_path / "dask", "--scheduler", cluster.scheduler_address, runs=3)
     assert on_dask == reference
+
+
+def test_success_per_fault_kind_counts_only_faults_that_fired(capsys, tmp_path):
+    faults = tmp_path / "late.yaml"
+    faults.write_text("nkauto: 1\nfaults:\n"
+                      "  - {kind: degraded_track, start_s: 900000, track: left, factor: 0.6}\n"
+                      "  - {kind: localisation_dropout, start_frac: 0.5, duration_s: 5}\n")
+    code = main(["campaign", MISSION, "--faults", str(faults), "--runs", "4", "--seed", "5",
+                 "--out", str(tmp_path / "late"), "-q"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert "start_frac faults placed against the fault-free run" in captured.err
+    rows = {line.split()[0]: line.split() for line in captured.out.splitlines() if line.split()}
+    # kind, runs, fired, success/fired, not fired
+    assert rows["degraded_track"][1:3] == ["2", "0"] and rows["degraded_track"][3] == "0/0"
+    assert rows["degraded_track"][4] == "2"
+    assert rows["localisation_dropout"][1:3] == ["2", "2"] and rows["localisation_dropout"][4] == "0"
+    assert any(line.startswith("faults that never fired") and "degraded_track in run(s) 0, 2" in line
+               for line in captured.out.splitlines())

@@ -30,3 +30,12 @@ def test_time_limit_ends_the_run_as_timeout(nk_mission, nk_run):
     assert outcome.summary["outcome"] == "TIMEOUT"
     assert outcome.summary["sim_time_s"] == 200
     assert outcome.summary["sites_reached"] == []
+
+
+def test_a_run_on_a_test_double_says_so_and_the_real_chain_does_not(nk_mission, nk_run):
+    double = nk_run(nk_mission(DEMO), seed=7, time_limit_s=20)
+    assert {"role": "localiser", "plugin": "truth_noise"} in [
+        {k: d[k] for k in ("role", "plugin")} for d in double.summary["test_doubles"]]
+    real = nk_run(nk_mission(ROOT / "missions" / "far_sites.yaml"), seed=7, time_limit_s=20)
+    assert real.summary["plugins"]["localiser"] == "stereo_pose"
+    assert real.summary["test_doubles"] == []

@@ -138,3 +138,34 @@ def test_off_track_margin_breach_stops_the_rover(fault_mission, nk_fault, nk_run
     assert moved < 0.003
     slid.assert_strategy_ran("relocalise_and_retry")
     slid.assert_no_safety_violation()
+
+
+def test_a_fault_after_the_end_of_the_run_never_fires_and_is_not_counted(fault_mission, nk_fault, nk_run):
+    late = nk_run(fault_mission(), seed=1, faults=[nk_fault("degraded_track", start_s=9000.0, track="left")])
+    late.assert_reached("GOAL")
+    s = late.summary
+    assert s["faults_injected"] == [] and s["faults_not_fired"] == ["degraded_track"]
+    (record,) = s["faults"]
+    assert record["fired"] is False and record["start_s"] is None and record["effect"] is None
+    warnings = [d for _, _, d in late.events("warning")]
+    assert any("degraded_track" in d and "never fired" in d for d in warnings), warnings
+
+
+def test_a_fired_fault_records_when_and_what_followed(fault_mission, nk_fault, nk_run):
+    out = nk_run(fault_mission(), seed=1, faults=[nk_fault("localisation_dropout", start_s=20.0, duration_s=15.0)])
+    (record,) = out.summary["faults"]
+    assert record["fired"] and record["start_s"] == pytest.approx(20.0, abs=1.0)
+    assert record["ended_s"] == pytest.approx(35.0, abs=1.0)
+    assert record["effect"]["first_isc_event"] is not None, "a dropout while driving is seen on board"
+    assert record["effect"]["first_isc_event"]["t_s"] >= record["start_s"]
+
+
+def test_start_frac_places_a_fault_by_share_of_the_fault_free_run(fault_mission, nk_fault, nk_run):
+    clean = nk_run(fault_mission(), seed=1)
+    duration = clean.summary["sim_time_s"]
+    out = nk_run(fault_mission(), seed=1, faults=[nk_fault("localisation_dropout", duration_s=5.0,
+                                                           start_frac=0.5)])
+    (record,) = out.summary["faults"]
+    assert record["fired"] and record["start_frac"] == 0.5
+    assert record["start_s"] == pytest.approx(0.5 * duration, abs=1.5)   # within a tick (1 Hz)
+    assert record["planned_start_s"] == pytest.approx(0.5 * duration, abs=1e-3)

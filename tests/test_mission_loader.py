@@ -315,6 +315,19 @@ def test_load_faults(tmp_path):
         load_faults(path)
 
 
+def test_faults_placed_by_share_of_the_run(tmp_path):
+    path = write(tmp_path, "faults:\n  - {kind: lost, start_frac: 0.4}\n", "rel.yaml")
+    (lost,) = load_faults(path)
+    assert lost.start_frac == 0.4 and math.isnan(lost.start_s)   # placed before the run
+    path = write(tmp_path, "faults:\n  - {kind: lost, start_s: 10, start_frac: 0.4}\n", "both.yaml")
+    with pytest.raises(MissionError, match="start_s or start_frac, not both") as info:
+        load_faults(path)
+    assert info.value.mark is not None and info.value.mark.line == 2
+    path = write(tmp_path, "faults:\n  - {kind: lost, start_frac: 1.5}\n", "over.yaml")
+    with pytest.raises(MissionError, match="start_frac"):
+        load_faults(path)
+
+
 def test_json_schema():
     schema = mission_json_schema()
     json.dumps(schema)

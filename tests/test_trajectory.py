@@ -90,3 +90,24 @@ def test_rotation_command_converges_and_stops_at_tolerance():
         yaw += (right - left) / P.track_separation_m * 1.0
         steps += 1
     assert steps < 500 and abs(wrap_angle(1.0 - yaw)) < 0.2
+
+
+def test_arrival_radius_leaves_room_for_the_fix_error():
+    from nkauto.api import arrival_radius
+
+    assert arrival_radius(0.04, None) == pytest.approx(0.03)    # three quarters of the tolerance at most
+    assert arrival_radius(0.04, 0.002) == pytest.approx(0.03)
+    assert arrival_radius(0.04, 0.01) == pytest.approx(0.04 - 2.4477 * 0.01, abs=1e-5)
+    assert arrival_radius(0.04, 0.05) == pytest.approx(0.01)    # too uncertain: aim near the centre
+
+
+def test_reached_means_reached_in_truth(nk_mission, nk_run):
+    from pathlib import Path
+
+    demo = Path(__file__).resolve().parent.parent / "missions" / "demo.yaml"
+    arrivals = [a for seed in (0, 1) for a in nk_run(nk_mission(demo), seed=seed).summary["arrivals"]]
+    assert len(arrivals) == 6
+    # the rover stops where the estimate is inside the tolerance by what the fix may be off:
+    # every true final error is inside the tolerance (stopping at the tolerance's edge left
+    # most of them 1-5 mm outside)
+    assert all(a["true_error_m"] <= a["tolerance_m"] for a in arrivals), arrivals

@@ -50,6 +50,7 @@ from nkauto.control.detour import detour
 from nkauto.control.trajectory import (
     PilotingCommand,
     PilotingParams,
+    arrival_radius,
     piloting_command,
     rotation_command,
     segment_errors,
@@ -83,7 +84,7 @@ from nkauto.terrain.dem import (
 from nkauto.terrain.result import TerrainResult
 from nkauto.tree.context import Leaf, PluginFault, RunContext
 from nkauto.tree.nodes import remaining_error
-from nkauto.tree.supervision import DEFAULT_MAX_MISSED, rotate_fix
+from nkauto.tree.supervision import DEFAULT_MAX_MISSED, position_sigma, rotate_fix
 from nkauto.types import (
     FLASHING_SEQUENCE,
     ZONES,
@@ -119,7 +120,8 @@ __all__ = [
     # a mission file checked against the installed plugins (plugin commands that run parts of one)
     "Prepared", "load_prepared",
     # shared algorithms
-    "camera", "PilotingCommand", "PilotingParams", "piloting_command", "rotation_command", "segment_errors",
+    "camera", "PilotingCommand", "PilotingParams", "arrival_radius", "position_sigma",
+    "piloting_command", "rotation_command", "segment_errors",
     "track_speeds", "wrap_angle", "detour", "remaining_error", "rotate_fix", "DEFAULT_MAX_MISSED",
     "ISC_CATEGORIES", "Evidence", "WindowFeatures", "propagated_severity", "cross_track_growth",
 ]

@@ -26,6 +26,9 @@ class RunSpec:
     fault_index: int | None  # entry of the fault file, None = no fault
     fault_kind: str  # "none" for a clean run
     start_scale: float  # multiplies the entry's start_s
+    #: the fault-free run's duration (s) that ``start_frac`` entries are placed against; None:
+    #: each run times its own (a second run)
+    reference_s: float | None = None
 
 
 def plan_runs(n_runs: int, seed: int, fault_kinds: list[str]) -> list[RunSpec]:
@@ -59,6 +62,18 @@ def coverage_key(path: str) -> str:
     return name.split("(")[0]
 
 
+def reference_duration(mission_path: str, seed: int) -> float:
+    """Simulated seconds of the mission's fault-free run at ``seed``: what ``start_frac`` faults
+    of a campaign are placed against."""
+    from nkauto.host.host import create_host
+    from nkauto.mission import load_mission
+    from nkauto.run.dry_run import DryRun
+    from nkauto.run.prepare import prepare
+
+    return float(DryRun(prepare(load_mission(Path(mission_path)), create_host()), seed=seed).run()
+                 .summary["sim_time_s"])
+
+
 def run_one(mission_path: str, faults_path: str | None, spec: RunSpec) -> dict[str, Any]:
     """Execute one run (in whatever process) and return its result as plain data."""
     from nkauto.host.host import create_host
@@ -71,16 +86,23 @@ def run_one(mission_path: str, faults_path: str | None, spec: RunSpec) -> dict[s
     faults = []
     if faults_path is not None and spec.fault_index is not None:
         fault = copy.copy(load_faults(Path(faults_path))[spec.fault_index])
+        if fault.start_frac is not None and spec.reference_s is not None:
+            fault.start_s = fault.start_frac * spec.reference_s
         fault.start_s = fault.start_s * spec.start_scale
         faults.append(fault)
     result = DryRun(prepare(mission, create_host(), faults), seed=spec.seed).run()
     s = result.summary
+    mine = [f for f in s["faults"] if f["kind"] == spec.fault_kind][-1:] if spec.fault_index is not None else []
     coverage: dict[str, set[str]] = {}
     for path, statuses in result.coverage.items():
         coverage.setdefault(coverage_key(path), set()).update(statuses)
     return {
         "index": spec.index, "seed": spec.seed, "fault_kind": spec.fault_kind,
         "outcome": s["outcome"], "success": bool(s["success"]),
+        # the campaign's fault: did it fire, and when (a fault that never fired was not handled)
+        "fault_fired": spec.fault_index is None or any(f["fired"] for f in mine),
+        "fault_start_s": mine[0]["start_s"] if mine else None,
+        "fault_planned_s": mine[0]["planned_start_s"] if mine else None,
         "sites_reached": len(s["sites_reached"]), "sites_planned": len(s["sites_planned"]),
         "sim_time_s": s["sim_time_s"], "wall_s": round(time.perf_counter() - t0, 3),
         "recover_s": _time_to_recover(s, result.events),

@@ -24,12 +24,16 @@ class CampaignSummary:
 
     def lines(self) -> list[str]:
         """The printed summary; it ends with the runs, success and safety lines."""
-        out = ["fault kind            runs  success  recover_s (median)  strategies"]
+        out = ["fault kind            runs  fired  success (fired)  not fired  recover_s (median)  strategies"]
         for kind, row in sorted(self.per_fault.items()):
             rec = "-" if row["recover_s"] is None else f"{row['recover_s']:.0f}"
             strategies = ", ".join(f"{k} x{v}" for k, v in sorted(row["strategies"].items())) or "-"
-            out.append(f"{kind:<20} {row['runs']:>5}  {row['successes']:>3}/{row['runs']:<3}  "
-                       f"{rec:>18}  {strategies}")
+            out.append(f"{kind:<20} {row['runs']:>5}  {row['fired']:>5}  {row['successes']:>7}/{row['fired']:<7}  "
+                       f"{row['runs'] - row['fired']:>9}  {rec:>18}  {strategies}")
+        unfired = [(kind, row["not_fired"]) for kind, row in sorted(self.per_fault.items()) if row["not_fired"]]
+        if unfired:
+            out.append("faults that never fired (the run ended first; not counted as handled): "
+                       + "; ".join(f"{kind} in run(s) {', '.join(map(str, runs))}" for kind, runs in unfired))
         out.append("")
         out.append("tree coverage (node: runs in which it ran, statuses seen)")
         for name, row in sorted(self.coverage.items()):
@@ -47,11 +51,14 @@ def summarise(results: list[dict[str, Any]], strategies_defined: list[str]) -> C
     by_kind: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for r in sorted(results, key=lambda r: r["index"]):
         by_kind[r["fault_kind"]].append(r)
-    for kind, rows in by_kind.items():
+    for kind, all_rows in by_kind.items():
+        # success per fault kind counts only the runs in which the fault fired
+        rows = [r for r in all_rows if r.get("fault_fired", True)]
         recover = [r["recover_s"] for r in rows if r["recover_s"] is not None]
         per_fault[kind] = {
-            "runs": len(rows), "successes": sum(r["success"] for r in rows),
-            "success_rate": sum(r["success"] for r in rows) / len(rows),
+            "runs": len(all_rows), "fired": len(rows), "successes": sum(r["success"] for r in rows),
+            "success_rate": sum(r["success"] for r in rows) / len(rows) if rows else None,
+            "not_fired": [r["index"] for r in all_rows if not r.get("fault_fired", True)],
             "recover_s": statistics.median(recover) if recover else None,
             "strategies": dict(Counter(s for r in rows for s in r["strategies"])),
             "violations": sum(len(r["violations"]) for r in rows),
@@ -84,9 +91,13 @@ def write_campaign_report(summary: CampaignSummary, out_dir: Path, title: str) -
     fig = Figure(figsize=(max(5.0, 0.8 * len(kinds) + 2), 3.6), dpi=110)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
-    rates = [100 * summary.per_fault[k]["success_rate"] for k in kinds]
-    ax.bar(kinds, rates, color=["#2e7d32" if r >= 90 else "#f9a825" if r >= 50 else "#c62828" for r in rates])
-    ax.set_ylabel("success [%]")
+    rates = [100 * (summary.per_fault[k]["success_rate"] or 0.0) for k in kinds]
+    fired = [summary.per_fault[k]["fired"] for k in kinds]
+    ax.bar(kinds, rates, color=["#9e9e9e" if n == 0 else "#2e7d32" if r >= 90 else "#f9a825" if r >= 50
+                                else "#c62828" for r, n in zip(rates, fired)])
+    for i, n in enumerate(fired):
+        ax.annotate("never fired" if n == 0 else f"{n} fired", (i, 2), ha="center", fontsize=7, rotation=90)
+    ax.set_ylabel("success over fired faults [%]")
     ax.set_ylim(0, 105)
     ax.set_title(f"{title}: success per fault kind ({summary.runs} runs)")
     ax.tick_params(axis="x", rotation=30)

@@ -20,3 +20,8 @@ def add_commands(commands: Commands) -> None:
                            cmd_bench_report)
     b.add_argument("--rows", type=int, default=20_000)
     b.add_argument("--repeats", type=int, default=3)
+
+    from nkauto.bench.arrivals import add_arguments, cmd_bench_arrivals
+
+    add_arguments(commands.add_bench("arrivals", "true final error of every site arrival on the shipped missions",
+                                     cmd_bench_arrivals))

@@ -143,10 +143,16 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
     print(f"{s['mission']}: {s['outcome']}  sites {len(s['sites_reached'])}/{len(s['sites_planned'])}  "
           f"sim {s['sim_time_s']:.0f} s in {s['wall_s']:.2f} s wall ({s['realtime_factor']}x)  "
           f"path {s['path_length_m']:.2f} m  tether {s['tether_used_m']:.2f}/{s['tether_budget_m']:g} m")
+    for d in s["test_doubles"]:
+        print(f"  TEST DOUBLE: {d['role']} {d['plugin']} ({d['what']}): this run says nothing of the real chain")
     for site, err in s["final_position_error_m"].items():
         print(f"  {site}: final error {err * 1000:.1f} mm")
     if s["faults_injected"]:
         print(f"  faults: {', '.join(f['kind'] for f in s['faults_injected'])}")
+    for f in s["faults"]:
+        if not f["fired"]:
+            print(f"warning: fault {f['kind']} (start {f['planned_start_s']:g} s) never fired: the run ended at "
+                  f"{s['sim_time_s']:g} s", file=sys.stderr)
     if s["strategies_invoked"]:
         print(f"  strategies: {', '.join(x['strategy'] for x in s['strategies_invoked'])}")
     print(f"  safety violations: {len(s['safety_violations'])}")

@@ -41,6 +41,11 @@ class Fault:
     def stop(self, ctx: RunContext) -> None:
         """Undo the fault; the default leaves a lasting effect in place."""
 
+    def effect(self) -> str | None:
+        """What the fault did, in its own words (e.g. "12 LED images dark"), for the run's
+        record of it; None when it keeps no account."""
+        return None
+
     def describe(self) -> str:
         return ", ".join(f"{k}={v}" for k, v in self.params.items())
 

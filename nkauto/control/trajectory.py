@@ -10,7 +10,9 @@ Control law:
   proportional to the distance to ``b`` (temporary deviations accepted);
 - between the margins: autonomous correction, steering back onto the line;
 - within ``near_m`` of ``b``: precise rover/waypoint matching at reduced speed;
-- the segment is done inside the tolerance zone (radius ``tolerance_m``) around ``b``.
+- the segment is done inside the tolerance zone (radius ``tolerance_m``) around ``b``; at a
+  site the estimate must come closer, by what the fix's own error may add
+  (:func:`arrival_radius`), so that the rover is inside the tolerance in truth.
 """
 from __future__ import annotations
 
@@ -23,6 +25,28 @@ TWO_PI = 2.0 * math.pi
 def wrap_angle(angle: float) -> float:
     """Angle wrapped to [-pi, pi)."""
     return (angle + math.pi) % TWO_PI - math.pi
+
+
+#: the radius holding 95 % of a 2-D Gaussian error of sigma per axis is this many sigma (sqrt(-2 ln 0.05))
+RADIUS_95_SIGMAS = math.sqrt(-2.0 * math.log(0.05))
+#: an arrival aims within this share of the tolerance at most: what a fix's covariance leaves
+#: out (the head's calibration, a bias of the terrain) gets the rest (a tighter aim costs more
+#: than seconds: on a slipping side slope the rover may not close the last centimetres)
+ARRIVAL_SHARE = 0.75
+#: ... and at least this share of it (a fix too uncertain for the tolerance still stops near
+#: the centre rather than never)
+ARRIVAL_FLOOR = 0.25
+
+
+def arrival_radius(tolerance_m: float, sigma_m: float | None) -> float:
+    """How close the estimated position must come to a site for the true one to lie within
+    ``tolerance_m``: the tolerance less the 95 % radius of the fix's horizontal error
+    (``sigma_m`` per axis), at most :data:`ARRIVAL_SHARE` and at least :data:`ARRIVAL_FLOOR` of
+    the tolerance."""
+    radius = ARRIVAL_SHARE * tolerance_m
+    if sigma_m is not None and math.isfinite(sigma_m):
+        radius = min(radius, tolerance_m - RADIUS_95_SIGMAS * sigma_m)
+    return max(ARRIVAL_FLOOR * tolerance_m, radius)
 
 
 def segment_errors(x: float, y: float, a: tuple[float, float], b: tuple[float, float]) -> tuple[float, float, float]:

@@ -346,7 +346,10 @@ _ISC = Obj({"strategies": ListOf(_STRATEGY, default=[], doc="tried in order")}, 
 
 _FAULT = Obj({
     "kind": Str(IDENT, pattern_doc=_IDENT_DOC, doc="fault type (provided by a plugin)"),
-    "start_s": Num("s", min=0, default=0, doc="mission time it starts"),
+    "start_s": Num("s", min=0, default=None, doc="mission time it starts (default 0)"),
+    "start_frac": Num(min=0, max=1, default=None,
+                      doc="instead of start_s: the share of the mission's fault-free run (same seed) "
+                          "at which it starts, so that one fault file fits missions of any length"),
     "duration_s": Num("s", gt=0, default=None, doc="how long (default: to the end)"),
 }, required=("kind",), extra=Raw(doc="kind-specific parameter (checked by the fault type)"),
     doc="an injected fault")

@@ -619,8 +619,12 @@ def _faults(faults: LList) -> list[FaultDef]:
     for mark, f in _items(faults):
         params = LMap(mark=f.mark)
         for key, value in f.items():
-            if key not in ("kind", "start_s", "duration_s"):
+            if key not in ("kind", "start_s", "start_frac", "duration_s"):
                 params.set(key, value, f.key_marks.get(key), f.value_marks.get(key))
-        out.append(FaultDef(kind=f["kind"], start_s=f["start_s"], duration_s=f["duration_s"],
-                            params=params, mark=mark))
+        if f["start_frac"] is not None and f["start_s"] is not None:
+            raise MissionError(f"fault {f['kind']}: give start_s or start_frac, not both",
+                               f.key_marks.get("start_frac") or mark)
+        start = math.nan if f["start_frac"] is not None else f["start_s"] or 0.0   # NaN: placed before the run
+        out.append(FaultDef(kind=f["kind"], start_s=start, duration_s=f["duration_s"],
+                            params=params, mark=mark, start_frac=f["start_frac"]))
     return out

@@ -166,6 +166,9 @@ class FaultDef:
     duration_s: float | None
     params: Any  # located mapping; validated against the fault type's spec by the builder
     mark: Mark | None = None
+    #: the start as a share of the fault-free run's duration (``start_s`` is then set from it
+    #: before the run: :func:`nkauto.run.fault_schedule.resolve_fault_starts`)
+    start_frac: float | None = None
 
 
 @dataclass

@@ -20,7 +20,7 @@ from py_trees.common import Status
 from nkauto.contract.build import Build
 from nkauto.contract.keys import FIX_KEY
 from nkauto.errors import UserError
-from nkauto.run.fault_schedule import FaultSchedule
+from nkauto.run.fault_schedule import FaultSchedule, needs_reference_run, resolve_fault_starts
 from nkauto.run.prepare import ROLES, Prepared, plugin_choice
 from nkauto.run.safety import SafetyMonitor
 from nkauto.tree.builder import TreeBuilder
@@ -97,6 +97,9 @@ class DryRun:
             return None
         registry = self.prepared.host.registry(ROLES[role])
         part = registry.make(name, Build(name, self.prepared.options[name], self.mission, rng))
+        why = getattr(part, "test_double", None)   # a part that says it is a test double marks the run
+        if why:
+            self.test_doubles.append({"role": role, "plugin": name, "what": str(why)})
         for _, fault in self.prepared.faults:
             part = fault.wrap(role, part, self.mission)
         obj = Contained(part, registry.get(name).plugin, role)
@@ -128,6 +131,7 @@ class DryRun:
 
     def _run(self) -> RunResult:
         seeds = np.random.SeedSequence(self.seed).spawn(4)
+        self.test_doubles: list[dict[str, str]] = []
         rover = self._make("rover", np.random.default_rng(seeds[0]))
         self.ctx = RunContext(mission=self.mission, rover=rover,
                               localiser=self._make("localiser", np.random.default_rng(seeds[1])),
@@ -158,7 +162,10 @@ class DryRun:
         raw_rover = rover.wrapped
         control = self.mission.control
         period = 1.0 / control.rate_hz
-        schedule = FaultSchedule(self.prepared.faults, self._record)
+        faults = self.prepared.faults
+        if needs_reference_run([fdef for fdef, _ in faults]):
+            faults = self._place_relative_faults(faults)
+        schedule = FaultSchedule(faults, self._record)
         ctx.faults = schedule
         safety = SafetyMonitor(control.off_track_margin_m)
         driven, estimated = [], []
@@ -199,7 +206,8 @@ class DryRun:
                 raw_rover.advance(rest)
         self._snapshot("end")
         raw_rover.stop()
-        summary = self._summary(status, time.perf_counter() - wall0, schedule.injected, safety.violations)
+        schedule.finish(raw_rover.time_s, ctx.isc_events, ctx.strategies_invoked)
+        summary = self._summary(status, time.perf_counter() - wall0, schedule, safety.violations)
         return RunResult(summary, ctx, root, np.asarray(driven, dtype=float).reshape(-1, 2),
                          np.asarray(estimated, dtype=float).reshape(-1, 2), raw_rover,
                          self._snap_times, self.events,
@@ -220,7 +228,18 @@ class DryRun:
             "sinkage_m": st.get("sinkage_m"), "tether_m": st.get("tether_m"),
             "stuck": int(bool(st.get("stuck")))}
 
-    def _summary(self, status: Status, wall: float, injected: list[dict[str, Any]],
+    def _place_relative_faults(self, faults: list[tuple[Any, Any]]) -> list[tuple[Any, Any]]:
+        """Faults placed by ``start_frac``: timed against this mission's fault-free run at this
+        seed (run here first, so the dry run takes about twice as long)."""
+        import dataclasses
+
+        reference = DryRun(dataclasses.replace(self.prepared, faults=[]), seed=self.seed).run().summary
+        duration = float(reference["sim_time_s"])
+        resolved = resolve_fault_starts([fdef for fdef, _ in faults], duration)
+        self._record("fault", f"start_frac placed against the fault-free run at seed {self.seed}: {duration:g} s")
+        return [(fdef, fault) for fdef, (_, fault) in zip(resolved, faults)]
+
+    def _summary(self, status: Status, wall: float, schedule: FaultSchedule,
                  violations: list[dict[str, Any]]) -> dict[str, Any]:
         """What summary.json holds."""
         ctx, rover = self.ctx, self.ctx.rover.wrapped
@@ -234,6 +253,7 @@ class DryRun:
             "sites_planned": list(self.sites_planned),
             "sites_reached": [s for s in self.sites_planned if s in ctx.sites_reached],
             "final_position_error_m": {s: round(e, 4) for s, e in ctx.sites_reached.items()},
+            "arrivals": list(ctx.arrivals),
             "sim_time_s": round(sim, 3),
             "wall_s": round(wall, 3),
             "realtime_factor": round(sim / wall, 1) if wall > 0 else None,
@@ -242,7 +262,9 @@ class DryRun:
             "tether_used_m": round(float(st.get("tether_m", 0.0)), 3),
             "tether_budget_m": self.mission.world.tether_budget_m,
             "tether_crossings": int(st.get("tether_crossings", 0)),
-            "faults_injected": injected,
+            "faults_injected": schedule.injected,
+            "faults": schedule.records,
+            "faults_not_fired": [f["kind"] for f in schedule.records if not f["fired"]],
             "strategies_invoked": list(ctx.strategies_invoked),
             "isc_events": [{"t_s": round(e.t_s, 2), "kind": e.kind, "detail": e.detail} for e in ctx.isc_events],
             "plugin_errors": list(ctx.plugin_errors),
@@ -252,6 +274,9 @@ class DryRun:
             "operator_requests": list(ctx.isc.requests),
             "safety_violations": violations,
             "plugins": dict(self.mission.plugins),
+            # parts that are test doubles (truth_noise, straight_line): no figure of this run
+            # speaks for the real chain
+            "test_doubles": list(self.test_doubles),
         }
 
     def _transition(self, path: str, old: str, new: str) -> None:

@@ -7,12 +7,28 @@ from typing import Any
 
 
 class FaultSchedule:
-    """Faults as (FaultDef, Fault) pairs; :meth:`update` applies what is due at ``t_s``."""
+    """Faults as (FaultDef, Fault) pairs; :meth:`update` applies what is due at ``t_s``.
+
+    Every fault has a record (:attr:`records`, in the summary as ``faults``): whether it fired,
+    when, when it ended, and its effect (:meth:`finish`); one that never fired is a warning, not
+    a fault handled."""
 
     def __init__(self, faults: list[tuple[Any, Any]], record: Callable[[str, str], None]):
+        unresolved = [fdef.kind for fdef, _ in faults if math.isnan(fdef.start_s)]
+        if unresolved:
+            raise ValueError(f"faults placed by start_frac but not resolved: {unresolved} (resolve_fault_starts)")
         self.pending = sorted(faults, key=lambda f: f[0].start_s)
+        self._all = list(self.pending)
         self.active: list[tuple[float, Any, Any]] = []  # (end time, FaultDef, Fault)
-        self.injected: list[dict[str, Any]] = []  # what summary.json reports
+        self.injected: list[dict[str, Any]] = []  # the faults that fired (summary ``faults_injected``)
+        self.records: list[dict[str, Any]] = []
+        self._by_fault: dict[int, dict[str, Any]] = {}
+        for fdef, fault in self.pending:
+            rec = {"kind": fdef.kind, "planned_start_s": round(fdef.start_s, 3), "start_frac": fdef.start_frac,
+                   "duration_s": fdef.duration_s, "params": jsonable(fault.params), "fired": False,
+                   "start_s": None, "ended_s": None, "effect": None}
+            self.records.append(rec)
+            self._by_fault[id(fault)] = rec
         self.record = record
 
     def update(self, t_s: float, ctx: Any) -> None:
@@ -24,13 +40,31 @@ class FaultSchedule:
             self.active.append((end, fdef, fault))
             self.injected.append({"kind": fdef.kind, "start_s": round(t_s, 3), "duration_s": fdef.duration_s,
                                   "params": jsonable(fault.params)})
+            self._by_fault[id(fault)].update(fired=True, start_s=round(t_s, 3))
             self.record("fault", f"{fdef.kind} started ({fault.describe()})")
         for item in [a for a in self.active if a[0] <= t_s + 1e-9]:
             item[2].stop(ctx)
             item[2].active = False
             self.active.remove(item)
+            self._by_fault[id(item[2])]["ended_s"] = round(t_s, 3)
             self.record("fault", f"{item[1].kind} ended")
 
+    def finish(self, t_end_s: float, isc_events: list[Any], strategies: list[dict[str, Any]]) -> None:
+        """At the end of the run: each fired fault's effect (its own account, :meth:`Fault.effect`,
+        and what on-board supervision did from its start on); a warning for each that never fired."""
+        for rec, (fdef, fault) in zip(self.records, self._all):
+            if not rec["fired"]:
+                self.record("warning", f"fault {fdef.kind} (start {fdef.start_s:g} s) never fired: the run "
+                                       f"ended at {t_end_s:g} s; it is not counted as handled")
+                continue
+            t0 = rec["start_s"]
+            t1 = math.inf if rec["ended_s"] is None else rec["ended_s"]
+            after = [e for e in isc_events if e.t_s >= t0]
+            rec["effect"] = {
+                "fault": fault.effect(),
+                "isc_events_while_active": sum(1 for e in after if e.t_s <= t1),
+                "first_isc_event": None if not after else {"t_s": round(after[0].t_s, 2), "kind": after[0].kind},
+                "strategies_after": [x["strategy"] for x in strategies if x["t_s"] >= t0]}
 
     def active_faults(self, kind: str | None = None) -> list[Any]:
         """The faults active now (of ``kind``), e.g. for a simulated operator's view of the truth."""
@@ -50,3 +84,17 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, (np.floating, np.integer)):
         return value.item()
     return value
+
+
+def resolve_fault_starts(faults: list[Any], duration_s: float) -> list[Any]:
+    """The faults with each ``start_frac`` turned into a ``start_s`` of a run lasting
+    ``duration_s`` (the fault-free run's); the others as they are."""
+    import dataclasses
+
+    return [dataclasses.replace(f, start_s=f.start_frac * duration_s) if f.start_frac is not None else f
+            for f in faults]
+
+
+def needs_reference_run(faults: list[Any]) -> bool:
+    """True when a fault is placed by ``start_frac`` and not yet resolved."""
+    return any(math.isnan(f.start_s) for f in faults)

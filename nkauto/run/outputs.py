@@ -66,7 +66,9 @@ def write_run_report(result: RunResult, mission: Any, out: OutputDir) -> None:
     write_tree_files(result.root, out, final)
     png = out.path("trajectory.png")
     plot_run(result, mission, png)
-    report.write_report_html(out.path("report.html"), title=f"nkauto dry run: {mission.name}",
+    doubles = result.summary.get("test_doubles") or []
+    marked = f" [TEST DOUBLE: {', '.join(d['role'] + ' ' + d['plugin'] for d in doubles)}]" if doubles else ""
+    report.write_report_html(out.path("report.html"), title=f"nkauto dry run: {mission.name}{marked}",
                              summary=result.summary, snapshots=result.snapshots, root=result.root,
                              trajectory_png=png,
                              extra_sections=[("Localisation", _localisation_section(result.summary)),

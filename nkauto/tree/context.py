@@ -75,6 +75,8 @@ class RunContext:
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     record: Callable[[str, str], None] = lambda kind, detail: None
     sites_reached: dict[str, float] = field(default_factory=dict)  # site -> final error (m)
+    #: every arrival at a site: its true and estimated final error, the fix's sigma, the tolerance
+    arrivals: list[dict[str, Any]] = field(default_factory=list)
     strategies_invoked: list[dict[str, Any]] = field(default_factory=list)
     plugin_errors: list[dict[str, Any]] = field(default_factory=list)
     plans: list[Any] = field(default_factory=list)  # every PathPlan made, for the plot

@@ -1,7 +1,18 @@
 """Piloting level: one path segment driven under trajectory control (seed §6.1, §6.4)."""
 from __future__ import annotations
 
-from nkauto.api import PSL_KEY, SEGMENT_KEY, Registrar, Status, piloting_command, spec
+import dataclasses
+
+from nkauto.api import (
+    PSL_KEY,
+    SEGMENT_KEY,
+    Registrar,
+    Status,
+    arrival_radius,
+    piloting_command,
+    position_sigma,
+    spec,
+)
 from nkauto_builtin._common import DrivingLeaf, piloting_params, unconfirmed
 
 
@@ -11,7 +22,9 @@ class TrackSegment(DrivingLeaf):
     Each tick: take a fix (writes ``nav/fix``), then apply the trajectory control law of
     :func:`nkauto.api.piloting_command`. Beyond the off-track margin it stops at once and
     posts ISC event ``off_track``; no progress for ``stall_s`` while driving posts
-    ``no_progress`` (stuck); both end in FAILURE so that the ISC pool takes over.
+    ``no_progress`` (stuck); both end in FAILURE so that the ISC pool takes over. The last
+    segment (the site) ends only when the estimate is within :func:`nkauto.api.arrival_radius`
+    of it: the tolerance less what the fix's own error may add, so that "reached" holds in truth.
     """
 
     level = "piloting"
@@ -27,9 +40,12 @@ class TrackSegment(DrivingLeaf):
         fix, status = self.fix_or_status("on a segment")
         if fix is None:
             return status
-        a, b = self.read(PSL_KEY).segment(self.read(SEGMENT_KEY))
+        plan, index = self.read(PSL_KEY), self.read(SEGMENT_KEY)
+        a, b = plan.segment(index)
         self.ctx.isc.segment = (a, b)
         params = piloting_params(self.ctx)
+        if index == plan.n_segments - 1:   # the site: inside the tolerance in truth, not only in the estimate
+            params = dataclasses.replace(params, tolerance_m=arrival_radius(params.tolerance_m, position_sigma(fix)))
         cmd = piloting_command(fix.x, fix.y, fix.yaw, a, b, params)
         x, y, yaw = self.ctx.isc.control_pose(fix)  # with tendency supervision: where the drift leads
         if cmd.mode not in ("done", "off_track") and (x, y) != (fix.x, fix.y):

@@ -11,6 +11,7 @@ from nkauto.api import (
     Registrar,
     Status,
     detour,
+    position_sigma,
     spec,
 )
 from nkauto_builtin._common import distance, patient_fix, unconfirmed
@@ -69,6 +70,12 @@ class CheckAtSite(Leaf):
         truth = self.ctx.rover.ground_truth()
         x, y = (truth.x, truth.y) if truth is not None else (fix.x, fix.y)
         self.ctx.sites_reached[site.name] = distance(x, y, sx, sy)
+        sigma = position_sigma(fix)
+        self.ctx.arrivals.append({
+            "site": site.name, "t_s": round(self.ctx.t_s, 2), "tolerance_m": self.ctx.control.tolerance_m,
+            "true_error_m": None if truth is None else round(distance(x, y, sx, sy), 5),
+            "estimated_error_m": round(distance(fix.x, fix.y, sx, sy), 5),
+            "sigma_m": None if sigma is None else round(sigma, 5), "mode": fix.mode or fix.source})
         self.ctx.record("site_reached", f"{site.name} error {distance(x, y, sx, sy):.3f} m")
         return Status.SUCCESS
 

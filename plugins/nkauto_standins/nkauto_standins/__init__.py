@@ -33,6 +33,9 @@ NKAUTO_API = "1.0"
 class TruthNoiseLocaliser:
     """TEST DOUBLE: ground truth + Gaussian noise (sigma_m per axis, sigma_deg on yaw).
 
+    ``test_double`` says so to the run: its summary and report are marked (a figure made with
+    it says nothing of the vision chain).
+
     It honours the image faults of the simulated Imaging Head (the rover interface's
     ``image_faults``, :class:`nkauto.api.SimulatesImageFaults`) with a deliberately simple
     model - the stand-in's, not the vision pipeline's:
@@ -53,6 +56,8 @@ class TruthNoiseLocaliser:
 
     The simulated Imaging Head renders each of them into the pixels instead (``nkauto_sim``).
     """
+
+    test_double = "ground truth plus Gaussian noise: no images, no vision"
 
     def __init__(self, sigma_m: float, sigma_rad: float, rng: np.random.Generator):
         self.sigma_m, self.sigma_rad, self.rng = sigma_m, sigma_rad, rng
@@ -94,6 +99,8 @@ class TruthNoiseLocaliser:
 
 class StraightLinePlanner:
     """TEST DOUBLE: straight line from start to goal, in segments of at most max_segment_m."""
+
+    test_double = "straight segments without obstacle avoidance"
 
     def __init__(self, max_segment_m: float):
         self.max_segment_m = max_segment_m

@@ -367,9 +367,11 @@ def _bench_passive_search(args, cm, base_rig, markers) -> None:
             for k, per in (("e", new), ("e0", old)):
                 if k == "e0" and not args.passive_baseline:
                     continue
+                # the prior stereo_pose gives a prediction this far off: half its window
+                prior = (err_m / 2, err_deg / 2) if k == "e" else None
                 t0 = time.perf_counter()
                 loc = per.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity, R_ws=sc.R_ws,
-                                   P_h=sc.P_h)
+                                   P_h=sc.P_h, prior=prior)
                 ms[k].append((time.perf_counter() - t0) * 1e3)
                 err = _fix_errors(sc, loc)
                 if err is None:

@@ -6,7 +6,7 @@ distance the mode that :class:`~.policy.RangePolicy` picks for the nominal head 
 K stacked sequences of a standing rover, or passive features), its share of fixes, position and
 yaw errors, and the milliseconds of detection and pose (the rendering apart). For the marker
 modes the median is set against the joint stereo least-squares optimum for centroids as noisy as
-the detected ones.
+the detected ones. Each fix gets the search window stereo_pose has right after a good fix.
 
 **Heads** (in the loop: ``missions/far_sites.yaml``'s world and its perturbed Imaging Head,
 the ``stereo_pose`` localiser on the simulated rover interface, the rover driving at full
@@ -30,7 +30,12 @@ from nkauto.api import Build
 from nkauto.api import camera as cm
 from nkauto.api import sim as sim_render
 from nkauto_vision import pose
+from nkauto_vision.localiser import SEARCH_BASE_M, SEARCH_BASE_RAD
 from nkauto_vision.policy import RangePolicy
+
+#: the search window stereo_pose has right after a good fix (the trials' prediction is 1 cm / 1 deg
+#: off, inside it): the marker gate and headings as in a mission, and the passive search's prior
+FRESH_SEARCH = {"gate_m": SEARCH_BASE_M, "heading_span_deg": math.degrees(SEARCH_BASE_RAD)}
 
 
 def _row_stats(errors: list[tuple[float, float] | None]) -> tuple[str, str, str, str, list[float]]:
@@ -92,10 +97,10 @@ def policy_table(args: argparse.Namespace, scene: Any, markers: np.ndarray, scen
             render_ms.append((time.perf_counter() - t0) * 1e3)
             est = estimators["passive" if mode.name == "passive" else "am"]
             t0 = time.perf_counter()
-            loc = est.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity)
+            loc = est.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity, search=FRESH_SEARCH)
             if mode.name == "am_stacked" and not loc.ok:   # as stereo_pose: passive on the reference frames
                 alt = estimators["passive"].localise([f for f in frames if not f.leds_on], rig, markers,
-                                                     v_pred=sc.v_pred, gravity=sc.gravity)
+                                                     v_pred=sc.v_pred, gravity=sc.gravity, search=FRESH_SEARCH)
                 fallbacks[d] = fallbacks.get(d, 0) + 1
                 if alt.ok:
                     loc = alt

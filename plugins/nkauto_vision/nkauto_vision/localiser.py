@@ -182,7 +182,8 @@ class StereoPoseEstimator:
             err = passive_prediction_error(search)
             return self.perception.localise(frames, rig, markers, v_pred=v_pred, gravity=gravity,
                                             R_ws=R_ws, P_h=P_h, sigma_px=self.sigma_px,
-                                            pred_error_m=err[0], pred_error_deg=err[1], occluders=occluders)
+                                            pred_error_m=err[0], pred_error_deg=err[1], occluders=occluders,
+                                            prior=passive_prior(search))
         widen = search if search and isinstance(self.perception, ActiveMarkerPerception) else {}
         det = self.perception.measure(frames, rig, markers, v_pred,
                                       None if gravity is None else gravity["up_scs"], **widen)
@@ -420,6 +421,14 @@ def passive_prediction_error(search: dict[str, float] | None) -> tuple[float, fl
     search = search or {}
     return (max(PASSIVE_MIN_ERROR[0], float(search.get("gate_m", 0.0))),
             max(PASSIVE_MIN_ERROR[1], float(search.get("heading_span_deg", 0.0))))
+
+
+def passive_prior(search: dict[str, float] | None) -> tuple[float | None, float | None] | None:
+    """(m, deg): 1 sigma of the prediction for the passive search's prior, half the dead-reckoned
+    search window (which bounds the error); None without a window (nothing known of the prediction)."""
+    if not search:
+        return None
+    return 0.5 * float(search.get("gate_m", 0.0)) or None, 0.5 * float(search.get("heading_span_deg", 0.0)) or None
 
 
 def attitude_in_world(R_ws: np.ndarray, P_h: np.ndarray, v: np.ndarray, ocs_h: float = OCS_HEIGHT_M

@@ -61,6 +61,8 @@ class SearchOptions:
     ambiguity_chi2: float = 9.0        # a distinct second hypothesis closer than this (chi^2, inflated) refuses ...
     broad_yaw_deg: float = 10.0        # ... unless within this yaw ...
     broad_m: float = 0.2               # ... and distance: one broad minimum, the covariance spans both
+    prior_m: float | None = None       # the prediction as a Gaussian prior when hypotheses are compared:
+    prior_deg: float | None = None     # 1 sigma of its horizontal position and yaw (None: no prior)
 
 
 @dataclass
@@ -375,6 +377,24 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
 
     four = (0, 3, 4, 5)
     six = (0, 1, 2, 3, 4, 5)
+
+    def prior_cost(th) -> float:
+        """The prediction's prior (``prior_m``, ``prior_deg``) in the units of the photometric
+        cost (:func:`_dchi2` of two costs is then the chi^2 difference, prior included): among
+        poses that fit nearly as well, the one the dead reckoning expects wins."""
+        if not (o.prior_m or o.prior_deg):
+            return 0.0
+        chi2 = 0.0
+        if o.prior_deg:
+            chi2 += (_wrap(float(th[0]) - float(th_pred[0])) / math.radians(o.prior_deg)) ** 2
+        if o.prior_m:
+            dp = np.asarray(th[3:6], float) - np.asarray(th_pred[3:6], float)
+            dp = dp - float(dp @ att.up) * att.up
+            chi2 += float(dp @ dp) / o.prior_m ** 2
+        return 0.5 * o.cov_inflation * chi2
+
+    def costs_with_prior(thetas, views_for) -> list[float]:
+        return [c + prior_cost(th) for c, th in zip(_costs(att, thetas, views_for, P, o), thetas)]
     baseline = rig.baseline_m
 
     def covariance(res: sil.FitResult, k: int) -> np.ndarray | None:
@@ -419,8 +439,8 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
         if not done:
             return SearchOutcome("rover not found: no hypothesis could be fitted", info=info)
         if len(done) > 1:
-            for hd, cost in zip(done, _costs(att, [hd.fit.theta for hd in done if hd.fit is not None],
-                                             lambda th: views_at(lc, th, 2.0, 5.0), P, o)):
+            for hd, cost in zip(done, costs_with_prior([hd.fit.theta for hd in done if hd.fit is not None],
+                                                       lambda th: views_at(lc, th, 2.0, 5.0))):
                 hd.cost = cost
             done.sort(key=lambda h: h.cost)
         winner = done[0]
@@ -445,7 +465,7 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
                         stop=lambda th, t=final.theta, c=out.cov_theta: not _distinct(th, t, c))
             if f2 is None or not _distinct(f2.theta, final.theta, out.cov_theta):
                 continue
-            c1, c2 = _costs(att, [final.theta, f2.theta], lambda th: views_at(lf, th, 1.0, 4.0), P, o)
+            c1, c2 = costs_with_prior([final.theta, f2.theta], lambda th: views_at(lf, th, 1.0, 4.0))
             if c2 < c1:   # the runner-up is the better on the fine level: it wins (refined in six parameters)
                 f3 = refine(f2.theta, lf, [(1.0, six, 5)], want_cov=True)
                 if f3 is not None:
@@ -454,7 +474,7 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
                     out.cov_theta = covariance(final, lf)
                     info.update(iterations=final.iterations, chi2_per_px=final.chi2 / max(1, final.n),
                                 per_view=final.per_view, swapped=True)
-                    c1, c2 = _costs(att, [final.theta, f2.theta], lambda th: views_at(lf, th, 1.0, 4.0), P, o)
+                    c1, c2 = costs_with_prior([final.theta, f2.theta], lambda th: views_at(lf, th, 1.0, 4.0))
             d2 = _dchi2(c2, c1, o)
             info["second"] = {"theta": f2.theta.tolist(), "dchi2": d2}
             gap = f2.theta - final.theta
