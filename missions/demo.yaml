@@ -1,5 +1,14 @@
-# demo: three sites close to the lander, done in a few seconds of wall time.
+# demo: three sites near the lander, end to end on the real chain: the Imaging Head's stereo
+# images localise the rover (stereo_pose, active markers), the hierarchical A* plans on the
+# terrain, the pymunk world drives. About half a minute of wall time.
 #   nkauto dry-run missions/demo.yaml --report out/demo
+# A fix (the LEDs flash, both cameras capture a window round the predicted rover, detection and
+# pose) at least every control.fix_interval_s, dead reckoning between; arrivals and off-track
+# decisions always wait for a real fix. The head the localiser believes is calibration/demo.yaml,
+# made from this mission's (perturbed) head at half resolution (the near sites need no more,
+# docs/calibration.md):
+#   nkauto panorama --mission missions/demo.yaml --size 512x512 out/pano_demo && \
+#   nkauto calibrate out/pano_demo -o missions/calibration/demo.yaml
 nkauto: 1
 name: demo
 description: Three sites near the lander on gentle terrain, a loose-sand patch and a few rocks off the path.
@@ -36,13 +45,15 @@ control:
   tolerance_m: 0.04
   heading_tolerance_deg: 3
   time_limit_s: 6000
+  fix_interval_s: 5
 
 plugins:
   rover: pymunk_world
-  localiser: truth_noise      # test double until the vision plugin lands
+  localiser: stereo_pose       # nkauto_vision: Imaging Head stereo, range policy (docs/vision.md)
+  perception: active_marker
   planner: hierarchical_astar  # nkauto_planning: corridor + refinement + validated PSL
   options:
-    truth_noise: {sigma_m: 0.004, sigma_deg: 0.3}
+    stereo_pose: {calibration: calibration/demo.yaml}
 
 sites:
   A: {position_m: [2.0, 0.9], priority: 1, comment: "layered outcrop"}

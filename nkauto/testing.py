@@ -84,6 +84,18 @@ def make_fault(kind: str, start_s: float = 0.0, duration_s: float | None = None,
     return FaultDef(kind=kind, start_s=start, duration_s=duration_s, params=dict(params), start_frac=start_frac)
 
 
+def on_test_double(mission: Any, sigma_m: float = 0.004, sigma_deg: float = 0.3) -> Any:
+    """``mission`` localised by the ``truth_noise`` TEST DOUBLE (ground truth plus Gaussian
+    noise, no images) instead of its own localiser: for a unit test of a tree or a plugin that
+    needs a run in seconds and a known fix noise. Its runs say so (``summary["test_doubles"]``)."""
+    old = mission.plugins.get("localiser")
+    if old is not None:
+        mission.plugin_options.pop(old, None)
+    mission.plugins["localiser"] = "truth_noise"
+    mission.plugin_options["truth_noise"] = {"sigma_m": sigma_m, "sigma_deg": sigma_deg}
+    return mission
+
+
 def run_mission(mission: Any, *, faults: Iterable[FaultDef] = (), seed: int | None = None,
                 host: PluginHost | None = None, time_limit_s: float | None = None,
                 telemetry: Any = None) -> Outcome:

@@ -49,7 +49,7 @@ def test_the_plugin_guides_example_plugin_works_as_written(tmp_path, capsys):
     import numpy as np
 
     from nkauto.cli import main
-    from nkauto.testing import make_fault, run_mission
+    from nkauto.testing import make_fault, on_test_double, run_mission
 
     guide = (ROOT / "docs" / "plugins.md").read_text()
     code = re.findall(r"```python\n(# my_rover_plugin/__init__.py\n.*?)```", guide, flags=re.S)[0]
@@ -58,16 +58,18 @@ def test_the_plugin_guides_example_plugin_works_as_written(tmp_path, capsys):
     host = create_host([("my_rover_plugin", module)])
     assert not [e for e in host.load_errors if "my_rover_plugin" in e]
     assert host.api_versions["my_rover_plugin"] == "1.0"
-    mission = load_mission(ROOT / "missions" / "demo.yaml")
+    # on the truth_noise test double: the fault's 2 cm must stand out of a known 4 mm noise
+    mission = on_test_double(load_mission(ROOT / "missions" / "demo.yaml"))
     mission.plugins["planner"] = "dogleg"
-    mission.plugin_options = {"dogleg": {"corner_first": "y"}}
+    mission.plugin_options["dogleg"] = {"corner_first": "y"}
     excursion = mission.routines["excursion"]
     excursion.tree = {"sequence": [{"spin": {"seconds": 30}}, excursion.tree]}
     outcome = run_mission(mission, host=host, seed=7,
                           faults=[make_fault("shift_north", start_s=100, duration_s=200, shift_m="2 cm")])
     plans = outcome.ctx.plans
-    assert plans and all(p.planner == "dogleg" and len(p.waypoints) == 3 for p in plans)
-    first = plans[0].waypoints
+    assert plans and all(p.planner == "dogleg" for p in plans)
+    first = plans[0].waypoints   # (a later plan may carry an ISC detour's extra waypoints)
+    assert len(first) == 3
     assert first[1][0] == first[0][0]  # corner_first: y - the first leg keeps x
     assert np.hypot(*(outcome.driven[30] - outcome.driven[0])) < 0.01  # spun in place for 30 s
     shift = (outcome.estimated - outcome.driven)[120:280, 1]

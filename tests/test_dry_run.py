@@ -28,14 +28,17 @@ def test_same_seed_same_run_other_seed_other_noise(nk_mission, nk_run):
 def test_time_limit_ends_the_run_as_timeout(nk_mission, nk_run):
     outcome = nk_run(nk_mission(DEMO), seed=7, time_limit_s=200)
     assert outcome.summary["outcome"] == "TIMEOUT"
-    assert outcome.summary["sim_time_s"] == 200
+    # the run ends at the first tick at or after the limit (a capture in it takes its frames' time)
+    assert 200 <= outcome.summary["sim_time_s"] < 201
     assert outcome.summary["sites_reached"] == []
 
 
 def test_a_run_on_a_test_double_says_so_and_the_real_chain_does_not(nk_mission, nk_run):
-    double = nk_run(nk_mission(DEMO), seed=7, time_limit_s=20)
+    from nkauto.testing import on_test_double
+
+    double = nk_run(on_test_double(nk_mission(DEMO)), seed=7, time_limit_s=20)
     assert {"role": "localiser", "plugin": "truth_noise"} in [
         {k: d[k] for k in ("role", "plugin")} for d in double.summary["test_doubles"]]
-    real = nk_run(nk_mission(ROOT / "missions" / "far_sites.yaml"), seed=7, time_limit_s=20)
+    real = nk_run(nk_mission(DEMO), seed=7, time_limit_s=20)
     assert real.summary["plugins"]["localiser"] == "stereo_pose"
     assert real.summary["test_doubles"] == []

@@ -82,8 +82,9 @@ def commented(tmp_path) -> Path:
 
 @pytest.fixture
 def demo(tmp_path) -> Path:
-    """missions/demo.yaml with what it needs (its library and terrain) in a scratch directory."""
+    """missions/demo.yaml with what it needs (its library, terrain and head calibration) in a scratch directory."""
     shutil.copytree(ROOT / "missions" / "lib", tmp_path / "lib")
+    shutil.copytree(ROOT / "missions" / "calibration", tmp_path / "calibration")
     (tmp_path / "terrain").mkdir()
     shutil.copy(ROOT / "missions" / "terrain" / "demo.npy", tmp_path / "terrain")
     shutil.copy(ROOT / "missions" / "demo.yaml", tmp_path / "demo.yaml")

@@ -123,9 +123,11 @@ def test_the_ground_learns_of_every_event_no_sooner_than_a_light_time_later(sol)
     assert held and all(e.ground_s >= GAP[1] + DELAY_S for e in held)
     # the run's events reach the ground within the run's span + a light time (nothing invented)
     run = sol.summary["run"]
-    sites = [e for e in down if e.category == "site reached"]
+    # (a report the lossy link dropped is in the timeline as lost, not down)
+    sites = [e for e in sol.timeline if e.category == "site reached" and e.direction in ("down", "lost")]
     assert len(sites) == 2 and all(run["t0_mars_s"] <= e.mars_s <= run["t0_mars_s"] + run["sim_time_s"]
                                    for e in sites)
+    assert any(e.direction == "down" for e in sites)
 
 
 def test_bytes_up_and_down_agree_with_the_link(sol):

@@ -111,3 +111,21 @@ def test_reached_means_reached_in_truth(nk_mission, nk_run):
     # every true final error is inside the tolerance (stopping at the tolerance's edge left
     # most of them 1-5 mm outside)
     assert all(a["true_error_m"] <= a["tolerance_m"] for a in arrivals), arrivals
+
+
+def test_odometry_integrates_the_commanded_arc_exactly():
+    from nkauto.api import Odometry
+
+    sep = 0.1
+    spun = Odometry().advanced(-0.005, 0.005, 30.0, sep)        # on the spot: 0.1 rad/s for 30 s
+    assert (spun.x, spun.y) == pytest.approx((0.0, 0.0), abs=1e-12)
+    assert spun.yaw == pytest.approx(3.0) and spun.turn_rad == pytest.approx(3.0) and spun.distance_m == 0.0
+    # a quarter circle of radius 0.5 m (left track slower): ends at (0.5, 0.5), heading +90 deg
+    r, v = 0.5, 0.004
+    w = v / r
+    left, right = v - w * sep / 2, v + w * sep / 2
+    quarter = Odometry().advanced(left, right, (math.pi / 2) / w, sep)
+    assert (quarter.x, quarter.y, quarter.yaw) == pytest.approx((0.5, 0.5, math.pi / 2), abs=1e-9)
+    # the change since an earlier reading, turned into the frame of a fix's heading
+    dx, dy, dyaw = quarter.moved_since(Odometry(), heading_rad=math.pi / 2)
+    assert (dx, dy, dyaw) == pytest.approx((-0.5, 0.5, math.pi / 2), abs=1e-9)

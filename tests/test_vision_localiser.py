@@ -53,3 +53,30 @@ def test_a_known_rock_in_front_of_the_rover_is_masked_and_the_rest_are_not():
             assert p[:, 0].max() > -W and p[:, 0].min() < 2 * W and p[:, 1].max() > -H and p[:, 1].min() < 2 * H
     none, R2, b2, _ = _localiser_and_view(rocks=[])
     assert none._occluders(R2, b2) == {"left": [], "right": []}
+
+
+def test_a_spin_no_fix_saw_is_dead_reckoned_from_the_track_odometry():
+    """A leaf spins the rover for 30 s without taking a fix (the plugin guide's ``spin``); the
+    next fix must still find it: the prediction follows the rover's odometry (what was
+    commanded all along), not the command at the moment of the fix (stopped), and with the
+    heading that uncertain the markers are searched one by one, not as a shifted constellation."""
+    import math
+
+    from nkauto_sim.rover import SimRover
+
+    prepared = load_prepared(ROOT / "missions" / "demo.yaml")
+    mission = prepared.mission
+    loc = StereoPoseLocaliser(Build("stereo_pose", prepared.options["stereo_pose"], mission, np.random.default_rng(0)))
+    rover = SimRover(mission.world, rng=np.random.default_rng(1), seed=mission.seed)
+    v = rover.max_speed_m_s
+    rover.set_track_speeds(-v, v)
+    rover.advance(30.0)
+    rover.stop()
+    rover.advance(2.0)   # settled
+    truth = rover.ground_truth()
+    assert abs(math.remainder(truth.yaw - mission.world.rover.start_heading_rad, 2 * math.pi)) > math.radians(45)
+    fix = loc.fix(rover, rover.time_s)
+    assert loc.search["heading_span_deg"] > 45.0     # the dead reckoning knows the heading is uncertain
+    assert fix.ok, fix.status
+    assert math.hypot(fix.x - truth.x, fix.y - truth.y) < 0.01
+    assert abs(math.remainder(fix.yaw - truth.yaw, 2 * math.pi)) < math.radians(2.0)

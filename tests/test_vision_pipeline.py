@@ -152,7 +152,7 @@ def test_stereo_pose_localiser_on_the_simulated_rover():
     from nkauto.run.prepare import load_prepared
     from nkauto_sim.rover import SimRover
 
-    prepared = load_prepared(str(ROOT / "missions" / "demo_vision.yaml"))
+    prepared = load_prepared(str(ROOT / "missions" / "demo.yaml"))
     mission = prepared.mission
     loc = prepared.host.registry("localiser").make("stereo_pose",
                                                    Build("stereo_pose", prepared.options["stereo_pose"], mission))

@@ -47,6 +47,7 @@ from nkauto.contract.roles import (
 )
 from nkauto.contract.version import API_VERSION
 from nkauto.control.detour import detour
+from nkauto.control.odometry import Odometry
 from nkauto.control.trajectory import (
     PilotingCommand,
     PilotingParams,
@@ -120,7 +121,7 @@ __all__ = [
     # a mission file checked against the installed plugins (plugin commands that run parts of one)
     "Prepared", "load_prepared",
     # shared algorithms
-    "camera", "PilotingCommand", "PilotingParams", "arrival_radius", "position_sigma",
+    "camera", "Odometry", "PilotingCommand", "PilotingParams", "arrival_radius", "position_sigma",
     "piloting_command", "rotation_command", "segment_errors",
     "track_speeds", "wrap_angle", "detour", "remaining_error", "rotate_fix", "DEFAULT_MAX_MISSED",
     "ISC_CATEGORIES", "Evidence", "WindowFeatures", "propagated_severity", "cross_track_growth",

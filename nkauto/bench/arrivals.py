@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-SHIPPED = ("missions/demo.yaml", "missions/demo_vision.yaml", "missions/far_sites.yaml")
+SHIPPED = ("missions/demo.yaml", "missions/far_sites.yaml", "missions/ring_survey.yaml")
 
 
 def _one(mission_path: str, seed: int) -> dict[str, Any]:

@@ -55,6 +55,6 @@ def bench_capture(args: argparse.Namespace) -> int:
 
 def add_commands(commands: Commands) -> None:
     b = commands.add_bench("capture", "cost of an Imaging Head capture against the bare renderer", bench_capture)
-    b.add_argument("--mission", default="missions/demo_vision.yaml")
+    b.add_argument("--mission", default="missions/demo.yaml")
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--repeats", type=int, default=20)

@@ -5,7 +5,7 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.api import CapturedSequence, CaptureRequest, WorldModel
+from nkauto.api import CapturedSequence, CaptureRequest, Odometry, WorldModel
 from nkauto.api.sim import World
 from nkauto_sim.imaging import SimImagingHead
 
@@ -34,6 +34,7 @@ class SimRover:
         self.cab_levers_rad = 0.0
         self.images_taken = 0
         self.command = (0.0, 0.0)
+        self._odometry, self._odometry_t = Odometry(), 0.0
         self.image_faults: dict[str, dict[str, Any]] = {}
         self._head = SimImagingHead(self.world, world_model, seed,
                                     rng if rng is not None else np.random.default_rng(seed))
@@ -43,6 +44,7 @@ class SimRover:
         return self.world.time_s
 
     def set_track_speeds(self, left_m_s: float, right_m_s: float) -> None:
+        self.odometry()   # the old command up to now
         self.command = (left_m_s, right_m_s)
         self.world.set_track_speeds(left_m_s, right_m_s)
 
@@ -82,6 +84,14 @@ class SimRover:
 
     def advance(self, duration_s: float) -> None:
         self.world.step(max(1, int(round(duration_s / self._dt))))
+
+    def odometry(self) -> Odometry:
+        """The track odometry: the commanded track speeds integrated over time (what the motor
+        controllers report; slip and skid make it drift from the truth)."""
+        now = self.time_s
+        self._odometry = self._odometry.advanced(*self.command, now - self._odometry_t, self.track_separation_m)
+        self._odometry_t = now
+        return self._odometry
 
     def inclinometer(self) -> tuple[float, float]:
         pose = self.world.pose3d()

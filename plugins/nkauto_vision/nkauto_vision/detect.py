@@ -311,8 +311,9 @@ def detect_markers(frames: list[Any], n_leds: int, roi: dict[str, Any] | None = 
             if snr < min_snr:
                 continue
             # a second, comparable peak away from the first: a reflection or noise
-            tmp = s.copy()
-            cv2.circle(tmp, (px, py), 4, float(tmp.min()), -1)
+            tmp = s.copy()   # (the spot itself blanked: 3 sigma of the filtered spot round the peak)
+            spot = math.hypot(spot_sigma_px, spot_sigma_px)
+            cv2.circle(tmp, (px, py), max(4, int(math.ceil(3.0 * spot))), float(tmp.min()), -1)
             second = float(tmp.max()) / ss
             if second > max(min_snr, 0.7 * snr):
                 det.flag(f"ambiguous spot for LED {led} in {cam} (second peak SNR {second:.1f})")

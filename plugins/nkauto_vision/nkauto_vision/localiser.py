@@ -64,6 +64,15 @@ def predict_image(rig: Any, v_scs: np.ndarray, markers: np.ndarray, margin_px: f
     return expected, roi
 
 
+#: a heading this uncertain (deg either way) is no longer searched as shifted constellations
+MAX_HEADING_SPAN_DEG = 45.0
+
+
+def gate_m_px(rig: Any, v_pred: np.ndarray, gate_m: float) -> float:
+    """``gate_m`` (m) in pixels at the predicted range."""
+    return gate_m * rig.f_px / max(0.3, float(np.linalg.norm(v_pred[3:])))
+
+
 class ActiveMarkerPerception:
     """Active markers: flashing-sequence DIA with quality monitoring (perception ``active_marker``)."""
 
@@ -83,9 +92,19 @@ class ActiveMarkerPerception:
         roi: dict[str, tuple[int, int, int, int]] | None = None
         gate = self.gate_px
         span = max(self.span, heading_span_deg or 0.0)
+        if v_pred is not None and span > MAX_HEADING_SPAN_DEG:
+            # the heading is unknown (a long turn without fixes): no constellation to shift; each
+            # LED's spot is searched on its own in a window round the predicted place that holds
+            # the rover at any heading
+            _, roi = predict_image(rig, v_pred, markers, self.margin_px + gate_m_px(rig, v_pred, gate_m or 0.0),
+                                   body=True)
+            ph = rig.photometry
+            spot = rig.spot_sigma_px(float(np.linalg.norm(v_pred[3:])))
+            return detect_markers(frames, len(markers), roi, None, noise_dn=ph.noise_dn,
+                                  saturation_dn=ph.saturation_dn, min_snr=self.min_snr, spot_sigma_px=spot)
         if v_pred is not None:
             gate_m = max(self.gate_m, gate_m or 0.0)
-            gate = max(self.gate_px, gate_m * rig.f_px / max(0.3, float(np.linalg.norm(v_pred[3:]))))
+            gate = max(self.gate_px, gate_m_px(rig, v_pred, gate_m))
             margin = gate + 24.0
             centre, roi = predict_image(rig, v_pred, markers, margin, body=False)
             # the prediction's heading is the least certain: try a few headings about the vertical
@@ -250,6 +269,7 @@ class StereoPoseLocaliser:
         self.pred = [r.start_position_m[0], r.start_position_m[1], r.start_heading_rad]
         self.t_pred = 0.0
         self.travel_m = self.turn_rad = 0.0   # dead-reckoned since the last good fix
+        self.odometry_at_pred: Any = None     # the rover's odometry when ``pred`` was made
         self.search: dict[str, float] = {}
         self.track_separation_m = r.width_m - r.track_width_m
 
@@ -259,18 +279,29 @@ class StereoPoseLocaliser:
         return est.localise(seq.frames, seq.rig, seq.markers, v_pred=seq.extra.get("v_pred"), gravity=seq.gravity)
 
     def _predict(self, rover: Any, t_s: float) -> tuple[float, float, float]:
-        """The last good fix carried forward by the track command since (dead reckoning, for
-        the PTU and the search window); grows :attr:`search` with the distance and the turn
-        dead-reckoned, since tracks slip and skid."""
+        """The last good fix carried forward by the rover's track odometry since (dead reckoning,
+        for the PTU and the search window), or by its present track command where it reports
+        no odometry; grows :attr:`search` with the distance and the turn dead-reckoned, since
+        tracks slip and skid."""
         x, y, yaw = self.pred
-        dt = max(0.0, t_s - self.t_pred)
-        left, right = getattr(rover, "command", (0.0, 0.0))
-        v, w = 0.5 * (left + right), (right - left) / max(self.track_separation_m, 1e-3)
-        if dt > 0 and abs(v) + abs(w) > 0:
-            yaw_mid = yaw + 0.5 * w * dt
-            x, y, yaw = x + v * dt * math.cos(yaw_mid), y + v * dt * math.sin(yaw_mid), yaw + w * dt
-        self.travel_m += abs(v) * dt
-        self.turn_rad += abs(w) * dt
+        odometry = rover.odometry() if callable(getattr(rover, "odometry", None)) else None
+        if odometry is not None:
+            # (the odometry starts at zero with the rover interface, at the mission's start pose)
+            before = self.odometry_at_pred or type(odometry)()
+            dx, dy, dyaw = odometry.moved_since(before, yaw)
+            x, y, yaw = x + dx, y + dy, yaw + dyaw
+            self.travel_m += odometry.distance_m - before.distance_m
+            self.turn_rad += odometry.turn_rad - before.turn_rad
+        else:
+            dt = max(0.0, t_s - self.t_pred)
+            left, right = getattr(rover, "command", (0.0, 0.0))
+            v, w = 0.5 * (left + right), (right - left) / max(self.track_separation_m, 1e-3)
+            if dt > 0 and abs(v) + abs(w) > 0:
+                yaw_mid = yaw + 0.5 * w * dt
+                x, y, yaw = x + v * dt * math.cos(yaw_mid), y + v * dt * math.sin(yaw_mid), yaw + w * dt
+            self.travel_m += abs(v) * dt
+            self.turn_rad += abs(w) * dt
+        self.odometry_at_pred = odometry
         self.t_pred, self.pred = t_s, [x, y, yaw]
         self.search = {"gate_m": SEARCH_BASE_M + SEARCH_PER_M * self.travel_m + SEARCH_LEVER_M * self.turn_rad,
                        "heading_span_deg": math.degrees(SEARCH_BASE_RAD + SEARCH_PER_RAD * self.turn_rad)}
