@@ -95,5 +95,6 @@ operations:
     resolution_m: 0.05
   telemetry:
     housekeeping_s: 600
-  ground:
-    processing_s: 3600
+  ground:                     # from the last panorama file on the ground to the uplink:
+    computer_factor: 1.0      # the ground's measured computation (calibration, DEM, planning,
+    review_s: 1800            # qualification) x this, plus the operators' review

@@ -33,10 +33,13 @@ def small_variant(text: str) -> str:
     text = text.replace("segments: 6", "segments: 4").replace("pan_start_deg: -37.5", "pan_start_deg: -22.5")
     text = re.sub(r"delay_s: 1200\b", f"delay_s: {DELAY_S:g}", text)
     text = text.replace("S1, S2, S3, S4, S5, S6", "S1, S6")
+    # a fixed ground time: the passes and the gap below are placed against it
+    text = text.replace("    review_s: 1800 ", "    processing_s: 3600\n    review_s: 1800 ")
     text = text.replace("start_s: 1500, offset_deg: 2.0", "start_s: 500, offset_deg: 2.0")
     text = text.replace("{start_s: 11000, end_s: 11600}", "{start_s: 900, end_s: 1000}")
     text = text.replace("{start_s: 0, end_s: 15000}", f"{{start_s: 0, end_s: {GAP[0]:g}}}")
     text = text.replace("{start_s: 16800, end_s: 40000}", f"{{start_s: {GAP[1]:g}, end_s: 40000}}")
+    assert "processing_s: 3600" in text
     assert "S1, S6" in text and "256, 256" in text and f"delay_s: {DELAY_S:g}" in text and "end_s: 6500" in text
     return text
 
@@ -188,3 +191,22 @@ def test_a_bad_operations_section_is_one_located_line_and_exit_2(edit, words, fo
     assert len(lines) == 1 and re.match(rf"{re.escape(str(bad))}:\d+:\d+: ", lines[0]), err
     for w in words:
         assert w in lines[0], lines[0]
+
+
+def test_ground_time_is_the_measured_computation_scaled_plus_the_review():
+    from nkauto.mission.model import OperationsModel
+    from nkauto.ops.scenario import ground_time_s
+
+    timings = {"calibration": 40.0, "dem": 20.0, "planning": 5.0, "qualification": 15.0}
+    measured = ground_time_s(OperationsModel(ground_computer_factor=2.0, ground_review_s=600.0), timings)
+    assert measured["computation_wall_s"] == 80.0 and measured["charged_s"] == 2.0 * 80.0 + 600.0
+    fixed = ground_time_s(OperationsModel(ground_processing_s=3600.0), timings)
+    assert fixed["charged_s"] == 3600.0 and fixed["computation_s"] == 80.0   # measured, but not charged
+
+
+def test_the_sol_charges_the_ground_time_it_took(sol):
+    gt = sol.summary["ground"]["time_s"]
+    assert gt["charged_s"] == 3600.0 and gt["computation_wall_s"] == pytest.approx(
+        sum(sol.summary["ground"]["wall_s"].values()), abs=0.05)
+    # the uplink left no sooner than the ground time after the panorama came down
+    assert sol.summary["panorama"]["on_ground_s"] + gt["charged_s"] <= sol.summary["run"]["t0_mars_s"]

@@ -408,8 +408,13 @@ _OPERATIONS = Obj({
                               doc="period of the housekeeping reports (events go down when they happen)"),
     }, default={}, doc="telemetry from the lander"),
     "ground": Obj({
-        "processing_s": Num("s", min=0, default=_d(OperationsModel, "ground_processing_s"),
-                            doc="time the ground takes from the last panorama file to the uplink"),
+        "processing_s": Num("s", min=0, default=None,
+                            doc="a fixed time from the last panorama file to the uplink, for a reproducible "
+                                "sol (default: measured: computer_factor x the ground's computation + review_s)"),
+        "computer_factor": Num(gt=0, default=_d(OperationsModel, "ground_computer_factor"),
+                               doc="the ground computer's seconds per second of the machine running the sol"),
+        "review_s": Num("s", min=0, default=_d(OperationsModel, "ground_review_s"),
+                        doc="the operators' review of the ground's products before the uplink"),
     }, default={}, doc="the ground station"),
 }, default=None, doc="a sol of operations over the space link (nkauto sol-ops; docs/operations.md)")
 

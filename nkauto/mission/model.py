@@ -212,7 +212,11 @@ class OperationsModel:
     terrain_method: str = "seed_ncc_dp"  # a "terrain model" of the plugin host, or "true_dem"
     terrain_resolution_m: float = 0.05
     housekeeping_s: float = 600.0  # period of the housekeeping reports
-    ground_processing_s: float = 3600.0  # calibration, DEM, planning, qualification, review
+    #: a fixed ground time from the last panorama file to the uplink (a reproducible sol); None:
+    #: the ground's measured computation x ``ground_computer_factor`` + ``ground_review_s``
+    ground_processing_s: float | None = None
+    ground_computer_factor: float = 1.0  # the ground computer's seconds per second of this machine's
+    ground_review_s: float = 1800.0  # the operators' review of the plan before the uplink
     method_mark: Mark | None = None  # where terrain.method is written (the registry checks it later)
 
 

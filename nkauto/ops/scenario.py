@@ -223,8 +223,10 @@ class SolOps:
         ground = GroundStation(m, self.host, self.seed, progress=self.say)
         products = ground.process(link.ground.root / "downlink" / "panorama",
                                   ground_dir.base if ground_dir is not None else None)
-        self.clock.run_until(t_end_s=t_pano_down + ops.ground_processing_s)
+        ground_time = ground_time_s(ops, products.timings_s)
+        self.clock.run_until(t_end_s=t_pano_down + ground_time["charged_s"])
         t_up = self.clock.now_s
+        self.say(f"phase 2: ground time charged {ground_time['charged_s']:.0f} s ({ground_time['how']})")
         self.note("ground", f"ground: {products.dem_note}", None, t_up, "ground")
         summary["ground"] = {"calibration": products.calibration, "dem_path": products.dem_path,
                              "dem": products.dem_note, "dem_coverage": round(products.coverage, 4),
@@ -236,7 +238,8 @@ class SolOps:
                              "qualification": products.qualification, "unqualified": products.unqualified,
                              "refused": [{"task": n, "why": w} for n, w in products.refused],
                              "notes": ground.notes,
-                             "wall_s": {k: round(v, 2) for k, v in products.timings_s.items()}}
+                             "wall_s": {k: round(v, 2) for k, v in products.timings_s.items()},
+                             "time_s": ground_time}
         summary["dem_path"] = products.dem_path
         summary["ground"]["head_vs_truth"] = _head_errors(pano, truth, products.head)
         summary["ground"]["dem_vs_truth"] = _dem_errors(products.dem, m.world)
@@ -411,6 +414,23 @@ class SolOps:
         return SolResult(summary, list(self.timeline), list(self.phases), result, ok)
 
 
+def ground_time_s(ops: Any, timings_s: dict[str, float]) -> dict[str, Any]:
+    """The simulated time the ground takes from the last panorama file to the uplink: its measured
+    computation (calibration, DEM, planning, qualification: wall seconds here) scaled by the ground
+    computer's factor, plus the operators' review; or the mission's fixed ``processing_s``."""
+    computed = float(sum(timings_s.values()))
+    out: dict[str, Any] = {"computation_wall_s": round(computed, 2), "computer_factor": ops.ground_computer_factor,
+                           "computation_s": round(computed * ops.ground_computer_factor, 2),
+                           "review_s": ops.ground_review_s}
+    if ops.ground_processing_s is not None:
+        out.update(charged_s=float(ops.ground_processing_s), how=f"fixed processing_s {ops.ground_processing_s:g} s")
+    else:
+        out.update(charged_s=round(out["computation_s"] + ops.ground_review_s, 2),
+                   how=f"measured: {computed:.0f} s computation x {ops.ground_computer_factor:g} + "
+                       f"{ops.ground_review_s:g} s review")
+    return out
+
+
 def _head_errors(pano: Any, truth: dict[str, Any], head: tuple[Any, Any] | None) -> dict[str, Any]:
     """How far the cameras' orientations in the world are from the disturbed head's, over every
     image of the panorama: with the nominal head and with the ground's calibration (simulation
@@ -518,6 +538,10 @@ def summary_lines(s: dict[str, Any]) -> list[str]:
         out.append(f"  {s['ground']['dem']}")
         for note in s["ground"].get("notes", []):
             out.append(f"  note: {note}")
+        gt = s["ground"].get("time_s")
+        if gt:
+            out.append(f"  ground time: {gt['charged_s']:.0f} s ({gt['how']}; computation "
+                       f"{gt['computation_wall_s']:.1f} s wall here)")
         dv = s["ground"].get("dem_vs_truth", {})
         if dv:
             out.append(f"  DEM height error vs the simulated terrain: median {dv['median_abs_m'] * 1000:.1f} mm, "
