@@ -363,6 +363,26 @@ class Str(Spec):
         return self._annotate(schema)
 
 
+class File(Str):
+    """A path to an existing file, relative to the mission file (``prepare`` checks that it
+    exists, so ``nkauto validate`` names a missing one with its line and column)."""
+
+    def json_schema(self) -> dict:
+        return {**super().json_schema(), "format": "path relative to the mission file"}
+
+
+def missing_files(params: dict[str, Any], raw: Any, values: dict[str, Any], base: Any) -> list[tuple[str, Any]]:
+    """(text, mark) of each :class:`File` value in ``values`` that names no file under ``base``."""
+    from pathlib import Path
+
+    out = []
+    for name, pspec in params.items():
+        value = values.get(name)
+        if isinstance(pspec, File) and isinstance(value, str) and not (Path(base) / value).is_file():
+            out.append((f"'{value}': no such file (relative to the mission file)", mark_of(raw, name)))
+    return out
+
+
 def _same(a: Any, b: Any) -> bool:
     if isinstance(a, (dict, list)) or isinstance(b, (dict, list)):
         return False

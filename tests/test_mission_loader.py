@@ -390,3 +390,19 @@ def test_an_unknown_plugin_role_is_a_located_error(tmp_path):
         load_mission(tmp_path / "m.yaml")
     line = text.splitlines().index("  camera: foo") + 1
     assert info.value.mark.line == line and "unknown key 'camera'" in info.value.message
+
+
+def test_a_plugin_option_naming_a_missing_file_is_a_located_error(tmp_path):
+    from nkauto.run.prepare import load_prepared
+
+    shutil.copytree(ROOT / "missions" / "lib", tmp_path / "lib")
+    shutil.copytree(ROOT / "missions" / "terrain", tmp_path / "terrain")
+    shutil.copytree(ROOT / "missions" / "calibration", tmp_path / "calibration")
+    text = (ROOT / "missions" / "demo.yaml").read_text()
+    (tmp_path / "m.yaml").write_text(text)
+    load_prepared(tmp_path / "m.yaml")   # the calibration file is there
+    (tmp_path / "m.yaml").write_text(text.replace("calibration/demo.yaml", "calibration/nohead.yaml"))
+    with pytest.raises(MissionError) as info:
+        load_prepared(tmp_path / "m.yaml")
+    line = next(i for i, s in enumerate(text.splitlines(), 1) if "calibration: calibration/demo.yaml" in s)
+    assert info.value.mark.line == line and "'calibration/nohead.yaml': no such file" in info.value.message

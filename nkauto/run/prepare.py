@@ -14,7 +14,7 @@ from typing import Any
 from nkauto.contract.build import Build
 from nkauto.errors import MissionError, UserError
 from nkauto.host.host import PluginHost, create_host
-from nkauto.spec import check_args
+from nkauto.spec import check_args, missing_files
 from nkauto.tree.builder import TreeBuilder
 
 #: plugin roles of a mission and the registry each is looked up in; None = optional
@@ -54,6 +54,9 @@ def prepare(mission: Any, host: PluginHost, extra_faults: Iterable[Any] = ()) ->
         options[name] = check_args(f"options of {kind} '{name}'", entry.params, raw,
                                    getattr(raw, "mark", plugin_marks.get(role)),
                                    lambda pspec, v, m: pspec.check(v, m))
+        base = getattr(mission, "path", None)
+        for text, mark in missing_files(entry.params, raw, options[name], Path(base).parent) if base else ():
+            raise MissionError(f"options of {kind} '{name}': {text}", mark or getattr(raw, "mark", None))
     unused = set(mission.plugin_options) - set(options)
     for name in sorted(unused):
         raw = mission.plugin_options[name]

@@ -35,7 +35,7 @@ _LOC_PARAMS = {
                                 "passive_feature: never the markers)"),
     "inclinometer": spec.Bool(default=True, doc="fuse the rover's inclinometer roll and pitch"),
     "follow_ptu": spec.Bool(default=True, doc="point the PTU at the predicted rover before each fix"),
-    "calibration": spec.Str(default=None, doc="the head calibration to use (a file nkauto calibrate wrote, "
+    "calibration": spec.File(default=None, doc="the head calibration to use (a file nkauto calibrate wrote, "
                                               "relative to the mission file); default: the nominal head"),
     "noise_dn": spec.Num(min=0, default=None, doc="the cameras' pixel noise the detector assumes (grey levels; "
                                                   "default: the head model's, 8)"),
