@@ -181,3 +181,17 @@ def test_bench_table_of_the_search(setup, capsys):
     V._bench_passive_search(args, cm, cm.stereo_rig(), cm.default_markers())
     out = capsys.readouterr().out
     assert "(e) passive search" in out and "NEES" in out
+
+
+def test_the_predictions_prior_holds_the_yaw_the_images_leave_loose(setup):
+    """A prediction 4 deg off in yaw: without a prior the search finds the true yaw; with a
+    (deliberately far too confident) prior it stays near the prediction. A search that ignored
+    the prior in its fits would return the same yaw both times."""
+    scene, rig, markers, pf = setup
+    rng = np.random.default_rng(3)
+    sc, frames = V.passive_trial(cm, scene, rig, 10.0, rng, (0.01, 4.0))
+    free = _localise(pf, sc, frames, rig, markers)
+    held = _localise(pf, sc, frames, rig, markers, prior=(0.01, 0.05))
+    assert free.ok and held.ok, (free.status, held.status)
+    assert _yaw_err_deg(sc, free) < 1.5
+    assert _yaw_err_deg(sc, held) > 3.0    # pulled to the prediction, 4 deg off

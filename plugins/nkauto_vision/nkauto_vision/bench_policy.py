@@ -76,6 +76,7 @@ def policy_table(args: argparse.Namespace, scene: Any, markers: np.ndarray, scen
     out: dict[str, Any] = {"ratios": {}, "ok": {}, "passive_20": None, "am_ms": [], "passive_ms": [],
                            "intervals": {}}
     refusals: dict[float, list[str]] = {}
+    wrong: dict[float, list[str]] = {}   # ok fixes with a yaw error over 5 deg, and why
     fallbacks: dict[float, int] = {}   # stacked fixes whose markers failed: passive on the same capture
     for d in [float(x) for x in args.policy_distances.split(",")]:
         policy.forget()
@@ -110,6 +111,15 @@ def policy_table(args: argparse.Namespace, scene: Any, markers: np.ndarray, scen
             errs.append(sc.errors(loc.pose.R, loc.pose.p) if loc.ok and loc.pose is not None else None)
             if errs[-1] is None:
                 refusals.setdefault(d, []).append(loc.status)
+            elif errs[-1][1] > 5.0 and loc.pose is not None:   # what the search saw when it went wrong
+                info = loc.pose.detail or {}
+                second = info.get("second") or {}
+                wrong.setdefault(d, []).append(
+                    f"yaw {errs[-1][1]:.1f} deg, {errs[-1][0] * 1e3:.0f} mm off"
+                    + (f"; broad minimum {info['broad']['yaw_deg']:.0f} deg / {info['broad']['m'] * 100:.0f} cm"
+                       if info.get("broad") else "")
+                    + (f"; runner-up chi2 +{second['dchi2']:.1f}" if "dchi2" in second else "")
+                    + ("; the runner-up won on the fine level" if info.get("swapped") else ""))
             if mode.name != "passive" and loc.ok and loc.detection is not None:
                 for cam in ("left", "right"):
                     for i, uv in loc.detection.centroids.get(cam, {}).items():
@@ -151,6 +161,8 @@ def policy_table(args: argparse.Namespace, scene: Any, markers: np.ndarray, scen
         print(f"  {d:g} m: the markers failed in {n} stacked fix(es): passive features on the same capture "
               f"(counted in the row; as stereo_pose does)")
     print_refusals(refusals)
+    for d, lines in wrong.items():
+        print(f"  {d:g} m: yaw errors over 5 deg: " + " | ".join(lines))
     return out
 
 

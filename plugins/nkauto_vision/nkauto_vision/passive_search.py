@@ -368,7 +368,8 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
             key = (k, omega)
             r = sil.fit(att, vs, th, P, delta_full=o.edge_offset_px, incl_sigma=incl_sigma, omega=omega,
                         free=free, max_iter=iters, tol=0.1 if omega > 1 else 0.05, inner=o.inner,
-                        textures=textures.get(key), want_cov=want_cov and i == len(stages) - 1, stop=stop)
+                        textures=textures.get(key), want_cov=want_cov and i == len(stages) - 1, stop=stop,
+                        yaw_prior=yaw_prior)
             if not np.isfinite(r.cost):
                 return res
             textures.setdefault(key, r.textures)
@@ -377,6 +378,11 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
 
     four = (0, 3, 4, 5)
     six = (0, 1, 2, 3, 4, 5)
+
+    # the prediction's yaw as a prior of the fits too (MAP): where the images leave the yaw loose
+    # (a 31 px rover at 20 m) the dead reckoning holds it; in the cost's units, whose residuals
+    # are over-confident by cov_inflation
+    yaw_prior = (float(th_pred[0]), o.cov_inflation / math.radians(o.prior_deg) ** 2) if o.prior_deg else None
 
     def prior_cost(th) -> float:
         """The prediction's prior (``prior_m``, ``prior_deg``) in the units of the photometric
@@ -430,6 +436,10 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
                 t[0] += math.radians(dy)
                 if abs(_wrap(t[0] - th_pred[0])) <= yaw_win:
                     rivals.append(_Hyp(0.0, t))
+            if yaw_prior is not None and _distinct(th_pred, tb, None):
+                # with a prior the prediction itself is a hypothesis: a template that scored a
+                # wrong basin best must still beat the place the dead reckoning expects
+                rivals.append(_Hyp(0.0, np.array(th_pred, float)))
         for h in rivals:   # probes: a few steps tell the basin
             h.fit = refine(h.theta, lc, [(2.0, four, o.probe_iterations)])
         probed = rivals

@@ -575,12 +575,15 @@ def _robust_std(x: np.ndarray) -> float:
 def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_full: float, incl_sigma: float,
         max_iter: int = 15, free: tuple[int, ...] = (0, 1, 2, 3, 4, 5), omega: float = 1.0,
         textures: list[float] | None = None, tol: float = 0.05, inner: float = 1.0,
-        want_cov: bool = True, stop: Callable[[np.ndarray], bool] | None = None) -> FitResult:
+        want_cov: bool = True, stop: Callable[[np.ndarray], bool] | None = None,
+        yaw_prior: tuple[float, float] | None = None) -> FitResult:
     """Levenberg-Marquardt on the photometric residuals of ``views``; ``free``: the parameters
     fitted (the others stay); ``omega``: the width of the edge ramps (level pixels; > 1 on
     blurred images, for a wider basin). The visible faces are those at ``th0``. Without
     ``want_cov`` the result has no covariance (the last step's derivatives are not worked out);
-    ``stop(theta)`` true after a step ends the fit there (not converged)."""
+    ``stop(theta)`` true after a step ends the fit there (not converged); ``yaw_prior``: (yaw,
+    weight), a Gaussian prior on the yaw in the cost's units (weight = 1 / sigma^2, times the
+    cost's own over-confidence where the residuals are correlated)."""
     th = np.array(th0, float)
     free_idx = np.array(free)
     lam = 1e-3
@@ -590,12 +593,17 @@ def fit(att: Attitude, views: list[View], th0, corners: np.ndarray, *, delta_ful
     if not any(model.faces):
         return FitResult(th, math.inf, math.inf, 0, None, 0)
 
+    if yaw_prior is not None:
+        Hp[0, 0] = yaw_prior[1]
+
     def evaluate(t, jac: bool = True):
         ev = model.evaluate(t, jac)
-        ev["cost"] += 0.5 * float(t[1] ** 2 + t[2] ** 2) / incl_sigma ** 2
+        dyaw = 0.0 if yaw_prior is None else math.remainder(float(t[0]) - yaw_prior[0], 2 * math.pi)
+        ev["cost"] += 0.5 * float(t[1] ** 2 + t[2] ** 2) / incl_sigma ** 2 + 0.5 * Hp[0, 0] * dyaw ** 2
         if jac:
             gp = np.zeros(6)
             gp[1:3] = t[1:3] / incl_sigma ** 2
+            gp[0] = Hp[0, 0] * dyaw
             ev["H"] = ev["H"] + Hp
             ev["g"] = ev["g"] + gp
         return ev
