@@ -166,3 +166,14 @@ def test_dry_run_that_fails_midway_leaves_no_report(capsys, tmp_path, monkeypatc
     with pytest.raises(RuntimeError):
         main(["dry-run", str(MISSIONS / "demo.yaml"), "-q", "--report", str(tmp_path / "r")])
     assert list(tmp_path.iterdir()) == []
+
+
+def test_dry_run_warns_about_a_fault_that_never_fired_and_marks_the_test_double(capsys, tmp_path):
+    faults = tmp_path / "late.yaml"
+    faults.write_text("nkauto: 1\nfaults:\n  - {kind: degraded_track, start_s: 900000, track: left}\n")
+    mission = Path(__file__).resolve().parent / "data" / "semantic_base.yaml"
+    code, out, err = run(capsys, "dry-run", str(mission), "--seed", "5", "-q", "--faults", str(faults))
+    assert code == 0, out + err
+    assert "warning: fault degraded_track (start 900000 s) never fired" in err
+    assert "TEST DOUBLE: localiser truth_noise" in out and "TEST DOUBLE: planner straight_line" in out
+    assert "faults:" not in out   # nothing fired, nothing listed as injected
