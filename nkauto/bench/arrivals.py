@@ -16,7 +16,6 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ("missions/demo.yaml", "missions/far_sites.yaml", "missions/ring_survey.yaml")
 
 

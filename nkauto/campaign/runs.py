@@ -62,18 +62,6 @@ def coverage_key(path: str) -> str:
     return name.split("(")[0]
 
 
-def reference_duration(mission_path: str, seed: int) -> float:
-    """Simulated seconds of the mission's fault-free run at ``seed``: what ``start_frac`` faults
-    of a campaign are placed against."""
-    from nkauto.host.host import create_host
-    from nkauto.mission import load_mission
-    from nkauto.run.dry_run import DryRun
-    from nkauto.run.prepare import prepare
-
-    return float(DryRun(prepare(load_mission(Path(mission_path)), create_host()), seed=seed).run()
-                 .summary["sim_time_s"])
-
-
 def run_one(mission_path: str, faults_path: str | None, spec: RunSpec) -> dict[str, Any]:
     """Execute one run (in whatever process) and return its result as plain data."""
     from nkauto.host.host import create_host

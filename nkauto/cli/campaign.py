@@ -13,7 +13,7 @@ from nkauto.errors import UserError
 
 def cmd_campaign(args: Any) -> int:
     from nkauto.campaign.execute import run_campaign
-    from nkauto.campaign.runs import plan_runs, reference_duration
+    from nkauto.campaign.runs import plan_runs
     from nkauto.campaign.store import CampaignStore, file_digest
     from nkauto.campaign.summary import summarise, write_campaign_report
     from nkauto.run.prepare import load_prepared
@@ -33,7 +33,9 @@ def cmd_campaign(args: Any) -> int:
         specs = plan_runs(args.runs, args.seed, kinds)
         mission_path = os.path.abspath(args.mission)
         if any(f[0].start_frac is not None for f in prepared.faults[len(mission.faults):]):
-            reference = reference_duration(mission_path, args.seed)   # once, not per run
+            from nkauto.run.dry_run import fault_free_duration
+
+            reference = fault_free_duration(prepared, args.seed)   # once, not per run
             print(f"start_frac faults placed against the fault-free run at seed {args.seed}: {reference:g} s",
                   file=sys.stderr)
             specs = [dataclasses.replace(s, reference_s=reference) for s in specs]

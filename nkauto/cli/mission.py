@@ -149,10 +149,8 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
         print(f"  {site}: final error {err * 1000:.1f} mm")
     if s["faults_injected"]:
         print(f"  faults: {', '.join(f['kind'] for f in s['faults_injected'])}")
-    for f in s["faults"]:
-        if not f["fired"]:
-            print(f"warning: fault {f['kind']} (start {f['planned_start_s']:g} s) never fired: the run ended at "
-                  f"{s['sim_time_s']:g} s", file=sys.stderr)
+    for _, _, detail in (e for e in result.events if e[1] == "warning"):   # e.g. a fault that never fired
+        print(f"warning: {detail}", file=sys.stderr)
     if s["strategies_invoked"]:
         print(f"  strategies: {', '.join(x['strategy'] for x in s['strategies_invoked'])}")
     print(f"  safety violations: {len(s['safety_violations'])}")

@@ -231,10 +231,7 @@ class DryRun:
     def _place_relative_faults(self, faults: list[tuple[Any, Any]]) -> list[tuple[Any, Any]]:
         """Faults placed by ``start_frac``: timed against this mission's fault-free run at this
         seed (run here first, so the dry run takes about twice as long)."""
-        import dataclasses
-
-        reference = DryRun(dataclasses.replace(self.prepared, faults=[]), seed=self.seed).run().summary
-        duration = float(reference["sim_time_s"])
+        duration = fault_free_duration(self.prepared, self.seed)
         resolved = resolve_fault_starts([fdef for fdef, _ in faults], duration)
         self._record("fault", f"start_frac placed against the fault-free run at seed {self.seed}: {duration:g} s")
         return [(fdef, fault) for fdef, (_, fault) in zip(resolved, faults)]
@@ -297,3 +294,11 @@ class DryRun:
         self._snap_times.append((t, label, statuses))
         if len(self._snap_times) > self.max_snapshots:  # keep the first, the last, thin the middle
             del self._snap_times[1:-1:2]
+
+
+def fault_free_duration(prepared: Prepared, seed: int) -> float:
+    """Simulated seconds of ``prepared``'s run at ``seed`` without its faults: what faults placed
+    by ``start_frac`` are timed against (a dry run's own, or a campaign's for all its runs)."""
+    import dataclasses
+
+    return float(DryRun(dataclasses.replace(prepared, faults=[]), seed=seed).run().summary["sim_time_s"])

@@ -14,22 +14,23 @@ class FaultSchedule:
     a fault handled."""
 
     def __init__(self, faults: list[tuple[Any, Any]], record: Callable[[str, str], None]):
-        unresolved = [fdef.kind for fdef, _ in faults if math.isnan(fdef.start_s)]
-        if unresolved:
-            raise ValueError(f"faults placed by start_frac but not resolved: {unresolved} (resolve_fault_starts)")
+        if needs_reference_run([fdef for fdef, _ in faults]):
+            raise ValueError("faults placed by start_frac but not resolved (resolve_fault_starts)")
         self.pending = sorted(faults, key=lambda f: f[0].start_s)
-        self._all = list(self.pending)
+        self._all = list(self.pending)   # in the order of :attr:`records`
         self.active: list[tuple[float, Any, Any]] = []  # (end time, FaultDef, Fault)
-        self.injected: list[dict[str, Any]] = []  # the faults that fired (summary ``faults_injected``)
-        self.records: list[dict[str, Any]] = []
-        self._by_fault: dict[int, dict[str, Any]] = {}
-        for fdef, fault in self.pending:
-            rec = {"kind": fdef.kind, "planned_start_s": round(fdef.start_s, 3), "start_frac": fdef.start_frac,
-                   "duration_s": fdef.duration_s, "params": jsonable(fault.params), "fired": False,
-                   "start_s": None, "ended_s": None, "effect": None}
-            self.records.append(rec)
-            self._by_fault[id(fault)] = rec
+        self.records: list[dict[str, Any]] = [
+            {"kind": fdef.kind, "planned_start_s": round(fdef.start_s, 3), "start_frac": fdef.start_frac,
+             "duration_s": fdef.duration_s, "params": jsonable(fault.params), "fired": False,
+             "start_s": None, "ended_s": None, "effect": None} for fdef, fault in self.pending]
+        self._by_fault = {id(fault): rec for (_, fault), rec in zip(self.pending, self.records)}
         self.record = record
+
+    @property
+    def injected(self) -> list[dict[str, Any]]:
+        """The faults that fired, in the order they did (summary ``faults_injected``)."""
+        return [{k: rec[k] for k in ("kind", "start_s", "duration_s", "params")}
+                for rec in self.records if rec["fired"]]
 
     def update(self, t_s: float, ctx: Any) -> None:
         while self.pending and self.pending[0][0].start_s <= t_s + 1e-9:
@@ -38,9 +39,9 @@ class FaultSchedule:
             fault.start(ctx)
             end = math.inf if fdef.duration_s is None else fdef.start_s + fdef.duration_s
             self.active.append((end, fdef, fault))
-            self.injected.append({"kind": fdef.kind, "start_s": round(t_s, 3), "duration_s": fdef.duration_s,
-                                  "params": jsonable(fault.params)})
-            self._by_fault[id(fault)].update(fired=True, start_s=round(t_s, 3))
+            # (the parameters as the fault has them once started: a fault placed ahead of the
+            # rover adds where it went)
+            self._by_fault[id(fault)].update(fired=True, start_s=round(t_s, 3), params=jsonable(fault.params))
             self.record("fault", f"{fdef.kind} started ({fault.describe()})")
         for item in [a for a in self.active if a[0] <= t_s + 1e-9]:
             item[2].stop(ctx)

@@ -41,6 +41,7 @@ def prepare(mission: Any, host: PluginHost, extra_faults: Iterable[Any] = ()) ->
     faults. Raises :class:`MissionError` (located) on the first problem."""
     options: dict[str, dict[str, Any]] = {}
     plugin_marks = getattr(mission, "plugin_marks", {}) or {}
+    base = Path(mission.path).parent if getattr(mission, "path", None) else None   # of relative file options
     for role, kind in ROLES.items():
         name = plugin_choice(mission, role)
         if name is None:
@@ -54,8 +55,7 @@ def prepare(mission: Any, host: PluginHost, extra_faults: Iterable[Any] = ()) ->
         options[name] = check_args(f"options of {kind} '{name}'", entry.params, raw,
                                    getattr(raw, "mark", plugin_marks.get(role)),
                                    lambda pspec, v, m: pspec.check(v, m))
-        base = getattr(mission, "path", None)
-        for text, mark in missing_files(entry.params, raw, options[name], Path(base).parent) if base else ():
+        for text, mark in missing_files(entry.params, raw, options[name], base) if base else ():
             raise MissionError(f"options of {kind} '{name}': {text}", mark or getattr(raw, "mark", None))
     unused = set(mission.plugin_options) - set(options)
     for name in sorted(unused):

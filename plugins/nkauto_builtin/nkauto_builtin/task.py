@@ -69,14 +69,15 @@ class CheckAtSite(Leaf):
             return Status.FAILURE
         truth = self.ctx.rover.ground_truth()
         x, y = (truth.x, truth.y) if truth is not None else (fix.x, fix.y)
-        self.ctx.sites_reached[site.name] = distance(x, y, sx, sy)
+        error = distance(x, y, sx, sy)
+        self.ctx.sites_reached[site.name] = error
         sigma = position_sigma(fix)
         self.ctx.arrivals.append({
             "site": site.name, "t_s": round(self.ctx.t_s, 2), "tolerance_m": self.ctx.control.tolerance_m,
-            "true_error_m": None if truth is None else round(distance(x, y, sx, sy), 5),
+            "true_error_m": None if truth is None else round(error, 5),
             "estimated_error_m": round(distance(fix.x, fix.y, sx, sy), 5),
             "sigma_m": None if sigma is None else round(sigma, 5), "mode": fix.mode or fix.source})
-        self.ctx.record("site_reached", f"{site.name} error {distance(x, y, sx, sy):.3f} m")
+        self.ctx.record("site_reached", f"{site.name} error {error:.3f} m")
         return Status.SUCCESS
 
 

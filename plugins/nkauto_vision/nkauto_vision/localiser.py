@@ -331,7 +331,7 @@ class StereoPoseLocaliser:
             _, roi = predict_image(self.rig, v_pred, self.markers, margin_px=self._search_margin_px(dist), body=True)
             request = CaptureRequest(leds=((),), windows=roi, exposure_s=self.exposure_s, readout_s=self.readout_s)
         else:
-            gate = self.search["gate_m"] * self.rig.f_px / max(0.3, float(np.linalg.norm(v_pred[3:])))
+            gate = gate_m_px(self.rig, v_pred, self.search["gate_m"])
             # a stacked capture reads out the whole rover too: its reference frames are the
             # passive fallback's images should the markers fail
             stacked = mode.name == "am_stacked"

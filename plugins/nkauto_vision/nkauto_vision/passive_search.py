@@ -388,16 +388,14 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
         """The prediction's prior (``prior_m``, ``prior_deg``) in the units of the photometric
         cost (:func:`_dchi2` of two costs is then the chi^2 difference, prior included): among
         poses that fit nearly as well, the one the dead reckoning expects wins."""
-        if not (o.prior_m or o.prior_deg):
-            return 0.0
-        chi2 = 0.0
-        if o.prior_deg:
-            chi2 += (_wrap(float(th[0]) - float(th_pred[0])) / math.radians(o.prior_deg)) ** 2
+        cost = 0.0
+        if yaw_prior is not None:
+            cost += 0.5 * yaw_prior[1] * _wrap(float(th[0]) - yaw_prior[0]) ** 2
         if o.prior_m:
             dp = np.asarray(th[3:6], float) - np.asarray(th_pred[3:6], float)
             dp = dp - float(dp @ att.up) * att.up
-            chi2 += float(dp @ dp) / o.prior_m ** 2
-        return 0.5 * o.cov_inflation * chi2
+            cost += 0.5 * o.cov_inflation * float(dp @ dp) / o.prior_m ** 2
+        return cost
 
     def costs_with_prior(thetas, views_for) -> list[float]:
         return [c + prior_cost(th) for c, th in zip(_costs(att, thetas, views_for, P, o), thetas)]
