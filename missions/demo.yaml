@@ -9,6 +9,13 @@
 # docs/calibration.md):
 #   nkauto panorama --mission missions/demo.yaml --size 512x512 out/pano_demo && \
 #   nkauto calibrate out/pano_demo -o missions/calibration/demo.yaml
+# Plans are made on the ground's DEM, terrain/demo_ground.yaml, built from a panorama of this
+# mission's own world through the calibrated head (three rings, so that the ground beside the
+# lander is seen; ground it did not see cannot be planned through):
+#   nkauto panorama --mission missions/demo.yaml --world --size 512x512 --rings 3 \
+#     --tilt=-50,-36,-22 --segments 8 --pan-start=-60 out/pano_demo_world && \
+#   nkauto terrain out/pano_demo_world --calibration missions/calibration/demo.yaml \
+#     --resolution 0.05 --extent=-1,-3.5,5,3.5 -o missions/terrain/demo_ground.yaml
 nkauto: 1
 name: demo
 description: Three sites near the lander on gentle terrain, a loose-sand patch and a few rocks off the path.
@@ -62,3 +69,6 @@ sites:
 
 plan:
   - excursion: {sites: [A, B, C]}
+
+ground:
+  dem: terrain/demo_ground.yaml   # the DEM the ground built from the panorama (see the header)

@@ -7,6 +7,12 @@
 # The head the localiser believes is calibration/far_sites.yaml, made from this mission's head:
 #   nkauto panorama --mission missions/far_sites.yaml out/pano_far && \
 #   nkauto calibrate out/pano_far -o missions/calibration/far_sites.yaml
+# The plans are made on the ground's DEM, built from an all-round panorama of this mission's own
+# world (86 % of the cells seen; the rest are the shadows of rocks):
+#   nkauto panorama --mission missions/far_sites.yaml --world --rings 3 --tilt=-44,-26,-9 \
+#     --segments 24 --pan-start=0 out/pano_far_world && \
+#   nkauto terrain out/pano_far_world --calibration missions/calibration/far_sites.yaml \
+#     --resolution 0.05 --extent=-16,-16,16,16 -o missions/terrain/far_sites_ground.yaml
 nkauto: 1
 name: far_sites
 description: Four sites 8-18 m out along the north-east of the ring terrain, 26 rocks kept off the legs.
@@ -77,3 +83,6 @@ sites:
 
 plan:
   - excursion: {sites: [F1, F2, F3, F4]}
+
+ground:
+  dem: terrain/far_sites_ground.yaml   # the DEM the ground built from the all-round panorama (see the header)

@@ -2,6 +2,19 @@
 # visited in order around the ring under one tether budget.
 #   nkauto dry-run missions/ring_survey.yaml --report out/ring
 # Sites and rocks come from terrain/make_ring_layout.py (seeded).
+# The real chain: stereo_pose localises from the Imaging Head's images (the range policy picks
+# single or stacked marker sequences or passive features per fix, docs/vision.md) through the
+# head calibrated from a panorama of terrain only:
+#   nkauto panorama --mission missions/ring_survey.yaml out/pano_ring && \
+#   nkauto calibrate out/pano_ring -o missions/calibration/ring_survey.yaml
+# The plans are made on the ground's DEM, built from an all-round panorama of this mission's own
+# world (three rings, 24 segments; 91 % of the cells seen, the rest are the shadows of rocks;
+# S13 and S14 of the seeded layout lay in two of them and are moved 0.3 m to the nearest seen ground,
+# as an operator picking sites on the DEM would):
+#   nkauto panorama --mission missions/ring_survey.yaml --world --rings 3 --tilt=-44,-26,-9 \
+#     --segments 24 --pan-start=0 out/pano_ring_world && \
+#   nkauto terrain out/pano_ring_world --calibration missions/calibration/ring_survey.yaml \
+#     --resolution 0.05 --extent=-16,-16,16,16 -o missions/terrain/ring_ground.yaml
 nkauto: 1
 name: ring_survey
 description: Twenty sites around the lander in one sol-long excursion, 120 rocks kept off the legs.
@@ -155,13 +168,15 @@ control:
   tolerance_m: 0.04
   heading_tolerance_deg: 3
   time_limit_s: 40000
+  fix_interval_s: 5
 
 plugins:
   rover: pymunk_world
-  localiser: truth_noise      # test double until the vision plugin lands
+  localiser: stereo_pose        # nkauto_vision: Imaging Head stereo, range policy (docs/vision.md)
+  perception: active_marker
   planner: hierarchical_astar  # nkauto_planning: corridor + refinement + validated PSL
   options:
-    truth_noise: {sigma_m: 0.004, sigma_deg: 0.3}
+    stereo_pose: {calibration: calibration/ring_survey.yaml}
 
 sites:
   S01: {position_m: [9.74, 0.36], priority: 1}
@@ -176,8 +191,8 @@ sites:
   S10: {position_m: [-6.09, 1.84], priority: 1}
   S11: {position_m: [-8.68, -0.06], priority: 2}
   S12: {position_m: [-9.93, -3.73], priority: 3}
-  S13: {position_m: [-10.32, -7.84], priority: 1}
-  S14: {position_m: [-8.0, -10.28], priority: 2}
+  S13: {position_m: [-10.51, -7.61], priority: 1, comment: "moved 0.3 m out of a rock's shadow"}
+  S14: {position_m: [-8.19, -10.05], priority: 2, comment: "moved 0.3 m out of a rock's shadow"}
   S15: {position_m: [-2.67, -9.66], priority: 3}
   S16: {position_m: [0.2, -8.03], priority: 1}
   S17: {position_m: [2.12, -6.5], priority: 2}
@@ -188,3 +203,6 @@ sites:
 plan:
   - excursion: {sites: [S01, S02, S03, S04, S05, S06, S07, S08, S09, S10]}
   - excursion: {sites: [S11, S12, S13, S14, S15, S16, S17, S18, S19, S20]}
+
+ground:
+  dem: terrain/ring_ground.yaml   # the DEM the ground built from the all-round panorama (see the header)

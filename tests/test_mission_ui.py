@@ -87,6 +87,8 @@ def demo(tmp_path) -> Path:
     shutil.copytree(ROOT / "missions" / "calibration", tmp_path / "calibration")
     (tmp_path / "terrain").mkdir()
     shutil.copy(ROOT / "missions" / "terrain" / "demo.npy", tmp_path / "terrain")
+    for name in ("demo_ground.yaml", "demo_ground_heights.npy"):   # the ground's DEM it plans on
+        shutil.copy(ROOT / "missions" / "terrain" / name, tmp_path / "terrain")
     shutil.copy(ROOT / "missions" / "demo.yaml", tmp_path / "demo.yaml")
     return tmp_path / "demo.yaml"
 
@@ -247,24 +249,28 @@ def test_api_mission_terrain_plan(server):
     assert code == 200 and [s["name"] for s in m["sites"]] == ["A", "B", "C"]
     assert m["tether"] == {"anchor_m": [0.5, 0.0], "budget_m": 30.0}
     assert {r["kind"] for r in m["references"]} == {"lander", "anchor", "imaging_head", "rover_start"}
-    assert m["extent"] == pytest.approx([-6.0, 5.95, -6.0, 5.95]) and len(m["rocks"]) == 3
+    # the map is the ground's DEM (ground.dem), not the simulated terrain (-6..5.95 m)
+    assert m["extent"] == pytest.approx([-1.0, 5.0, -3.5, 3.5]) and len(m["rocks"]) == 3
 
     code, png = _request(url + "api/terrain.png?texture=0")
     img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
     assert code == 200 and img.shape[:2] == (m["image_px"][1], m["image_px"][0])
-    # the rock at (2.2, -0.2) is red on the ROG overlay, open ground at (-3, -3) is not
+    # the rock at (2.2, -0.2) is red on the ROG overlay, open ground at (4, 2.5) is not
     def px(x, y):
         (x0, x1, y0, y1), (w, h) = m["extent"], m["image_px"]
         return img[int((y1 - y) / (y1 - y0) * h), int((x - x0) / (x1 - x0) * w)].astype(int)  # BGR
-    rock, ground = px(2.2, -0.2), px(-3.0, -3.0)
+    rock, ground = px(2.2, -0.2), px(4.0, 2.5)
     assert rock[2] - rock[1] > 80 and not ground[2] - ground[1] > 80
 
-    sites = [{"name": "A", "position_m": [2.0, 0.9], "priority": 1}, {"name": "Z", "position_m": [-2.0, 2.0]},
-             {"name": "R", "position_m": [2.2, -0.2], "priority": 2}]  # R sits on a rock: no path
+    sites = [{"name": "A", "position_m": [2.0, 0.9], "priority": 1}, {"name": "Z", "position_m": [3.5, 2.5]},
+             {"name": "R", "position_m": [2.2, -0.2], "priority": 2},   # R sits on a rock: no path
+             {"name": "U", "position_m": [-2.0, 2.0], "priority": 2}]   # U: behind the lander, never seen
     code, body = _request(url + "api/plan", {"sites": sites})
     p = json.loads(body)
-    assert code == 200 and p["order"] == ["A", "Z"] and p["skipped"] == ["R"] and "red" in p["reasons"]["R"]
-    assert p["legs"][0]["polyline"][0] == [0.8, 0.0] and p["legs"][-1]["polyline"][-1] == [-2.0, 2.0]
+    assert code == 200 and p["order"] == ["A", "Z"] and set(p["skipped"]) == {"R", "U"}
+    assert "red" in p["reasons"]["R"] and p["zones"]["U"] == "unseen" and "outside the DEM" in p["reasons"]["U"]
+    # the rover's start (0.8, 0) is not seen by the panorama: the tour is still flown from it
+    assert p["legs"][0]["polyline"][0] == [0.8, 0.0] and p["legs"][-1]["polyline"][-1] == [3.5, 2.5]
     length = sum(np.hypot(*np.diff(np.array(leg["polyline"]), axis=0).T).sum() for leg in p["legs"])
     assert p["used_m"] == pytest.approx(length, abs=0.01) and p["left_m"] == pytest.approx(30.0 - length, abs=0.01)
     assert p["validated"] is False and p["zones"]["R"] == "red"
@@ -363,7 +369,7 @@ def test_browser_round_trip_add_two_sites_and_save(server):
                 svg, round((x - x0) / (x1 - x0) * w - w / 2), round((y1 - y) / (y1 - y0) * h - h / 2)).click().perform()
 
         driver.find_element(By.ID, "add-site").click()
-        targets = {"S01": (-2.5, 2.0), "S02": (3.0, -3.5)}
+        targets = {"S01": (4.0, 2.5), "S02": (3.0, -3.0)}   # on the ground DEM's seen ground
         for x, y in targets.values():
             click_at(x, y)
         wait.until(lambda d: len(d.find_elements(By.CSS_SELECTOR, "#site-list tbody tr")) == 5)

@@ -110,8 +110,11 @@ def cmd_panorama(args: Any) -> int:
         w, h = (int(x) for x in size.lower().split("x"))
     except ValueError:
         raise UserError(f"--size: expected WxH, e.g. 512x512, got {args.size!r}") from None
-    if w < 32 or h < 32 or args.segments < 1 or args.rings not in (1, 2):
-        raise UserError("--size must be at least 32x32, --segments >= 1, --rings 1 or 2")
+    tilts = _tilts(args.tilt, args.rings)
+    if w < 32 or h < 32 or args.segments < 1 or not 1 <= args.rings <= 4:
+        raise UserError("--size must be at least 32x32, --segments >= 1, --rings 1 to 4")
+    if args.world and not args.mission:
+        raise UserError("--world images a mission's own world: name it with --mission MISSION.yaml")
     f = args.f if args.f is not None else 1250.0 * w / 512.0
     head_m = (0.0, 0.0, 1.5)
     about = ""
@@ -126,15 +129,42 @@ def cmd_panorama(args: Any) -> int:
         about = f", the Imaging Head of {args.mission}"
     else:
         rt, pt, rn = perturbed_rig_and_ptu(args.seed, f_px=f, image_size=(w, h))
-    heights, res, origin = panorama_terrain(args.terrain, args.seed)
+    terrain = args.terrain
+    if args.world:
+        # the mission's own ground with its rocks, seen from the Imaging Head on the lander
+        from nkauto.terrain.dem import dem_from_world
+
+        dem = dem_from_world(world, min(0.05, world.terrain.resolution_m))
+        heights, res, origin = dem.heights.astype(np.float32), dem.resolution, dem.origin
+        lx, ly = world.lander.position_m
+        j, i = dem.cell(lx, ly)
+        head_m = (float(lx), float(ly), float(dem.heights[j, i]) + float(world.imaging_head_height_m))
+        terrain = "the mission's own"
+    else:
+        heights, res, origin = panorama_terrain(args.terrain, args.seed)
     pano = acquire_panorama(heights, res, origin, rings=args.rings, segments=args.segments, rig_true=rt, ptu_true=pt,
-                            rig_nominal=rn, seed=args.seed, image_size=(w, h), f_px=f, head_position_m=head_m)
+                            rig_nominal=rn, seed=args.seed, image_size=(w, h), f_px=f, head_position_m=head_m,
+                            pan_start_deg=args.pan_start, tilt_deg=tilts)
     if args.no_truth:
         pano.truth = None
     out = save_panorama(pano, target)
     print(f"wrote {out}: {len(pano.views)} stereo pairs ({args.rings} rings x {args.segments} segments), {w}x{h} px, "
-          f"f {f:.0f} px, {args.terrain} terrain{about}" + ("" if args.no_truth else ", with truth.yaml"))
+          f"f {f:.0f} px, {terrain} terrain{about}" + ("" if args.no_truth else ", with truth.yaml"))
     return 0
+
+
+def _tilts(text: str | None, rings: int) -> list[float]:
+    """The tilt of each ring in degrees from ``--tilt`` (default -35, -21 for two rings)."""
+    if text is None:
+        default = [-35.0, -21.0, -49.0, -7.0]
+        return default[:max(rings, 1)]
+    try:
+        tilts = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise UserError(f"--tilt: expected degrees separated by commas, e.g. -20,-8, got {text!r}") from None
+    if len(tilts) != rings or not all(-89.0 <= t <= 0.0 for t in tilts):
+        raise UserError(f"--tilt: one tilt per ring ({rings}), each from -89 to 0 degrees, got {text!r}")
+    return tilts
 
 
 def cmd_bench_calibration(args: Any) -> int:
@@ -162,7 +192,12 @@ def add_commands(commands: Commands) -> None:
                    "world.imaging_head perturbation and height) instead of one disturbed with --seed")
     a.add_argument("--terrain", choices=("relief", "planar"), default="relief")
     a.add_argument("--rings", type=int, default=2)
-    a.add_argument("--segments", type=int, default=6, help="segments per ring, 15 deg apart")
+    a.add_argument("--segments", type=int, default=6, help="segments per ring, 15 deg apart (24: all round)")
+    a.add_argument("--tilt", metavar="DEG,...", help="tilt of each ring in degrees, e.g. -20,-8 (default -35,-21)")
+    a.add_argument("--pan-start", type=float, default=-37.5, metavar="DEG", help="pan of the first segment")
+    a.add_argument("--world", action="store_true", help="image the mission's own world (its terrain and rocks, "
+                   "from its lander) instead of a calibration terrain: the panorama the ground builds its DEM "
+                   "from (`nkauto terrain`, then the mission's ground.dem)")
     a.add_argument("--size", metavar="WxH", help="image size (default 512x512, renders in seconds; with --mission "
                    f"the head's own sensor, {FULL_SENSOR}: at full resolution the calibration's weak mode, the "
                    "cameras' vergence, is several times better, which triangulation far out needs)")

@@ -69,6 +69,7 @@ class _Progress:
         self.beat = time.perf_counter()
         self.reached = 0
         self.notes_said = self.handovers_said = 0  # localisation notes and handovers printed
+        self.events_seen = 0  # run events looked at (warnings are printed as they happen)
 
     def __call__(self, run: Any) -> None:
         now = time.perf_counter()
@@ -84,6 +85,9 @@ class _Progress:
             f"localisation mode {h['from']} -> {h['to']}" for h in ctx.handovers[self.handovers_said:]
             if h["from"] is not None]
         self.notes_said, self.handovers_said = len(ctx.localisation_notes), len(ctx.handovers)
+        warned = [e for e in run.events[self.events_seen:] if e[1] == "warning"]
+        self.events_seen = len(run.events)
+        news += [f"warning: {detail}" for _, _, detail in warned]
         for text in news if lines else []:
             print(f"  t={ctx.t_s:8.0f} s  {text}", file=self.stream, flush=True)
         if lines and now - self.beat >= self.HEARTBEAT_S:
@@ -145,6 +149,7 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
           f"path {s['path_length_m']:.2f} m  tether {s['tether_used_m']:.2f}/{s['tether_budget_m']:g} m")
     for d in s["test_doubles"]:
         print(f"  TEST DOUBLE: {d['role']} {d['plugin']} ({d['what']}): this run says nothing of the real chain")
+    print(f"  plans made on {s['plans_on']}")
     for site, err in s["final_position_error_m"].items():
         print(f"  {site}: final error {err * 1000:.1f} mm")
     if s["faults_injected"]:

@@ -2,17 +2,28 @@
 
 A planner that is also a :class:`nkauto.api.TerrainPlanner` plans on a DEM (with its unseen
 cells); the ground front ends (operations, the Mission Interface, ``nkauto terrain --rog``) use the
-mission's planner when it is one, else the built-in ``hierarchical_astar``.
+mission's planner when it is one, else the built-in ``hierarchical_astar``. A dry run whose
+mission names the ground's DEM (``ground.dem``) plans through :class:`GroundModelPlanner`.
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
+import numpy as np
+
 from nkauto.contract.build import Build
-from nkauto.contract.roles import TerrainPlanner
+from nkauto.contract.roles import XY, LegPlanner, Pose2D, TerrainPlanner
 from nkauto.errors import UserError
 from nkauto.host.host import PluginHost
 from nkauto.spec import check_args
+from nkauto.types import PathPlan
+
+#: what a dry run's plans are made on when its mission names no ground DEM
+TRUE_WORLD_PLANS = "the simulated world's own terrain (the mission names no ground.dem)"
+
+#: how far from the rover a plan may start when the rover stands in ground the DEM has not seen
+RECOVERY_DEPARTURE_M = 1.0
 
 #: the terrain planner used when the mission's planner cannot plan on a terrain model
 DEFAULT_TERRAIN_PLANNER = "hierarchical_astar"
@@ -44,3 +55,87 @@ def terrain_planner(host: PluginHost, mission: Any = None, options: dict[str, di
     if not isinstance(part, TerrainPlanner):
         raise UserError(f"planner '{DEFAULT_TERRAIN_PLANNER}' cannot plan on a terrain model")
     return part
+
+
+def ground_model(mission: Any) -> tuple[Any, str]:
+    """(DEM, what it is) the ground plans on: the mission's ``ground.dem`` (the terrain model built
+    from the panorama, unseen cells NaN) completed with what the ground knows besides the images
+    (:func:`nkauto.ground.terrain.complete_dem`), else the simulated world's own terrain."""
+    from nkauto.ground.terrain import complete_dem
+    from nkauto.terrain.dem import dem_from_world, load_dem
+
+    path = getattr(mission, "ground_dem", None)
+    if path is None:
+        return dem_from_world(mission.world), TRUE_WORLD_PLANS
+    dem = complete_dem(load_dem(path), mission.world)
+    seen = float(np.isfinite(dem.heights).mean())
+    return dem, f"the ground's DEM {path.name} ({100 * seen:.0f} % of its cells seen)"
+
+
+class GroundModelPlanner:
+    """The planner of a dry run whose mission names the ground's terrain model (``ground.dem``).
+
+    Every plan, the first of each leg and every re-plan a recovery asks for, is made by the
+    mission's terrain planner on that DEM and validated by simulation on a world made from it;
+    the simulated world is never looked at. A start the DEM does not accept (unseen ground beside
+    the lander, a red band) is planned from the nearest accepted point and flown from the rover's
+    own position, as the ground's uplinked tour is; the tether paid out is counted from the plans."""
+
+    def __init__(self, legs: LegPlanner, mission: Any, source: str):
+        w = mission.world
+        self.legs = legs
+        self.source = source
+        ax, ay = w.lander.tether_anchor_m
+        sx, sy = w.rover.start_position_m
+        self.tether_used_m = math.hypot(sx - ax, sy - ay)
+        self.plans = 0
+
+    @classmethod
+    def for_mission(cls, host: PluginHost, mission: Any, options: dict[str, dict[str, Any]] | None = None
+                    ) -> GroundModelPlanner:
+        from nkauto.terrain.dem import world_model_from_dem
+
+        dem, source = ground_model(mission)
+        world = world_model_from_dem(dem, mission.world.rover)
+        return cls(terrain_planner(host, mission, options).on_terrain(dem, world, escape_start_m=0.15), mission,
+                   source)
+
+    def unseen_sites(self, mission: Any) -> list[str]:
+        """The mission's sites that lie in ground the DEM has not seen (or outside it)."""
+        return [name for name, s in mission.sites.items() if self.legs.zone(*s.position_m) == "unseen"]
+
+    def departures(self, x: float, y: float) -> list[XY]:
+        """Where a plan from (x, y) may start: (x, y) itself or the nearest point the DEM accepts
+        within 0.5 m, then (when the rover stands in ground the DEM has not seen, after a recovery
+        pushed it off its path) up to three seen points within ``RECOVERY_DEPARTURE_M`` in other
+        directions, nearest first: the nearest one may lie in a pocket the goal cannot be reached
+        from."""
+        first = self.legs.departure_point(x, y)
+        if first == (x, y):
+            return [first]
+        more: list[tuple[float, XY]] = []
+        for r in np.arange(0.2, RECOVERY_DEPARTURE_M + 1e-9, 0.2):
+            for a in np.arange(0.0, 2.0 * math.pi, math.pi / 4):
+                px, py = x + r * math.cos(a), y + r * math.sin(a)
+                if self.legs.zone(px, py) in ("green", "orange") and self.legs.departure_point(px, py, 0.0) == (px, py):
+                    more.append((float(r), (float(px), float(py))))
+        picked: list[XY] = [first]
+        for _, p in sorted(more, key=lambda m: m[0]):
+            if all(math.hypot(p[0] - q[0], p[1] - q[1]) > 0.3 for q in picked):
+                picked.append(p)
+            if len(picked) >= 4:
+                break
+        return picked
+
+    def plan(self, start: Pose2D, goal_xy: XY, mission: Any) -> PathPlan:
+        self.plans += 1
+        for sx, sy in self.departures(float(start[0]), float(start[1])):
+            plan = self.legs.plan_leg((sx, sy, float(start[2])), goal_xy, tether_used_m=self.tether_used_m)
+            plan.info["ground_model"] = self.source
+            if plan.status == "ok" and plan.waypoints:
+                break
+        if plan.status != "ok" or not plan.waypoints:
+            return plan
+        wps = [(float(start[0]), float(start[1]), float(start[2]))] + list(plan.waypoints[1:])
+        self.tether_used_m += float(plan.info.get("tether_m", plan.length_m))
+        return PathPlan(wps, cost=plan.cost, status=plan.status, planner=plan.planner, info=plan.info)

@@ -28,6 +28,7 @@ from nkauto.spec import (
     IDENT,
     Bool,
     Enum,
+    File,
     Int,
     ListOf,
     MapOf,
@@ -354,6 +355,14 @@ _FAULT = Obj({
 }, required=("kind",), extra=Raw(doc="kind-specific parameter (checked by the fault type)"),
     doc="an injected fault")
 
+_GROUND = Obj({
+    "dem": File(default=None,
+                doc="the ground's terrain model: a DEM.yaml as `nkauto terrain` writes it from the panorama "
+                    "(unseen cells NaN), relative to this file. Every plan of a dry run is made on it and "
+                    "validated by simulation on a world made from it, not on the simulated world "
+                    "(default: plans are made on the simulated world's own terrain, and the run says so)"),
+}, default={}, doc="what the ground plans on (docs/mission-format.md, 'The ground's terrain model')")
+
 _VERSION = Enum([FORMAT_VERSION], doc="format version")
 _INCLUDE = ListOf(Str(doc="path relative to this file"), default=[],
                   doc="routine libraries, relative to this file")
@@ -434,6 +443,7 @@ MISSION_SPEC = Obj({
                    doc="compound-task calls, run in order"),
     "faults": ListOf(_FAULT, default=[], doc="injected faults"),
     "operations": _OPERATIONS,
+    "ground": _GROUND,
 }, required=("nkauto", "name", "world", "plugins", "sites", "plan"),
     doc="An nkauto mission file (format 1).")
 

@@ -94,7 +94,19 @@ def load_mission(path: str | Path) -> Mission:
         plugin_marks={k: plugins_spec.value_marks.get(k) for k in plugins},
         plugins_mark=plugins_spec.mark,
         operations=_operations(m["operations"]),
+        ground_dem=_ground_dem(m["ground"], mission_path.parent),
     )
+
+
+def _ground_dem(g: LMap, base: Path) -> Path | None:
+    """``ground.dem`` resolved against the mission's folder; a missing file is located here."""
+    entry = g["dem"]
+    if entry is None:
+        return None
+    path = base / entry
+    if not path.is_file():
+        raise MissionError(f"ground.dem '{entry}': no such file (relative to the mission file)", mark_of(g, "dem"))
+    return path.resolve()
 
 
 def load_faults(path: str | Path) -> list[FaultDef]:

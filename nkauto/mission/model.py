@@ -239,3 +239,5 @@ class Mission:
     plugin_marks: dict[str, Mark] = field(default_factory=dict)  # role -> where its choice is written
     plugins_mark: Mark | None = None
     operations: OperationsModel | None = None  # only scenarios of nkauto sol-ops have one
+    #: the ground's terrain model (``ground.dem``, resolved): dry runs plan on it, not on ``world``
+    ground_dem: Path | None = None

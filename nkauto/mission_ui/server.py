@@ -116,17 +116,24 @@ class Session:
             self._texture = SceneRenderer(t.heights, t.resolution_m, t.origin_m, (), seed=self.mission.seed).texture
         return self._texture
 
+    def _grid(self) -> tuple[tuple[int, int], float, tuple[float, float]]:
+        """(shape, resolution, origin) of the map: the ground's DEM when the mission names one
+        (the page shows what the ground has), else the mission's terrain."""
+        if self.mission.ground_dem is not None:
+            dem = self.planner.dem
+            return dem.heights.shape, float(dem.resolution), (float(dem.origin[0]), float(dem.origin[1]))
+        t = self.mission.world.terrain
+        return t.heights.shape, float(t.resolution_m), (float(t.origin_m[0]), float(t.origin_m[1]))
+
     def map_size(self) -> tuple[int, int]:
         from nkauto.mission_ui.terrain import image_size
 
-        t = self.mission.world.terrain
-        return image_size(t.heights.shape, t.resolution_m)
+        shape, res, _ = self._grid()
+        return image_size(shape, res)
 
     def extent(self) -> list[float]:
-        t = self.mission.world.terrain
-        ny, nx = t.heights.shape
-        ox, oy = t.origin_m
-        return [float(ox), float(ox + (nx - 1) * t.resolution_m), float(oy), float(oy + (ny - 1) * t.resolution_m)]
+        (ny, nx), res, (ox, oy) = self._grid()
+        return [ox, ox + (nx - 1) * res, oy, oy + (ny - 1) * res]
 
     def terrain_png(self, rog: bool = True, texture: bool = True) -> bytes:
         from nkauto.mission_ui.terrain import png_bytes, render_map
@@ -134,7 +141,8 @@ class Session:
         k = (rog, texture)
         if k not in self._png:
             planner = self.planner
-            tex = self._texture_grid() if texture else None
+            # the simulated ground's appearance belongs to the simulated terrain, not to the ground's DEM
+            tex = self._texture_grid() if texture and self.mission.ground_dem is None else None
             # the DEM is resampled to at most 5 cm; the texture and extent are the terrain's
             self._png[k] = png_bytes(render_map(planner.dem, planner.zone_map() if rog else None, self.map_size(), tex))
         return self._png[k]

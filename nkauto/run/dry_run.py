@@ -20,6 +20,7 @@ from py_trees.common import Status
 from nkauto.contract.build import Build
 from nkauto.contract.keys import FIX_KEY
 from nkauto.errors import UserError
+from nkauto.ground.planning import TRUE_WORLD_PLANS, GroundModelPlanner
 from nkauto.run.fault_schedule import FaultSchedule, needs_reference_run, resolve_fault_starts
 from nkauto.run.prepare import ROLES, Prepared, plugin_choice
 from nkauto.run.safety import SafetyMonitor
@@ -96,7 +97,14 @@ class DryRun:
         if name is None:
             return None
         registry = self.prepared.host.registry(ROLES[role])
-        part = registry.make(name, Build(name, self.prepared.options[name], self.mission, rng))
+        if role == "planner" and self.mission.ground_dem is not None:   # plans made on the ground's DEM
+            part = GroundModelPlanner.for_mission(self.prepared.host, self.mission, self.prepared.options)
+            self.plans_on = part.source
+            for site in part.unseen_sites(self.mission):
+                self._record("warning", f"site {site} lies in ground that {part.source.split(' (')[0]} has not "
+                                        f"seen: it cannot be planned to (move it where the DEM has seen)")
+        else:
+            part = registry.make(name, Build(name, self.prepared.options[name], self.mission, rng))
         why = getattr(part, "test_double", None)   # a part that says it is a test double marks the run
         if why:
             self.test_doubles.append({"role": role, "plugin": name, "what": str(why)})
@@ -132,6 +140,7 @@ class DryRun:
     def _run(self) -> RunResult:
         seeds = np.random.SeedSequence(self.seed).spawn(4)
         self.test_doubles: list[dict[str, str]] = []
+        self.plans_on = TRUE_WORLD_PLANS
         rover = self._make("rover", np.random.default_rng(seeds[0]))
         self.ctx = RunContext(mission=self.mission, rover=rover,
                               localiser=self._make("localiser", np.random.default_rng(seeds[1])),
@@ -274,6 +283,8 @@ class DryRun:
             # parts that are test doubles (truth_noise, straight_line): no figure of this run
             # speaks for the real chain
             "test_doubles": list(self.test_doubles),
+            # what the plans were made on: the ground's DEM (ground.dem), or the simulated world
+            "plans_on": self.plans_on,
         }
 
     def _transition(self, path: str, old: str, new: str) -> None:

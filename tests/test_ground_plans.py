@@ -1,0 +1,68 @@
+"""A dry run whose mission names the ground's DEM (``ground.dem``) plans on that DEM, not on the
+simulated world: what the ground believes is there steers the rover, and what it has not seen
+cannot be planned through."""
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+DEMO = ROOT / "missions" / "demo.yaml"
+
+
+def _ground_dem_with(tmp_path: Path, change) -> Path:
+    """The demo's shipped ground DEM with ``change(dem, xx, yy)`` applied, saved under tmp_path."""
+    from nkauto.terrain.dem import load_dem, save_dem
+
+    dem = load_dem(ROOT / "missions" / "terrain" / "demo_ground.yaml")
+    ny, nx = dem.heights.shape
+    xx = dem.origin[0] + np.arange(nx)[None, :] * dem.resolution
+    yy = dem.origin[1] + np.arange(ny)[:, None] * dem.resolution
+    change(dem, np.broadcast_to(xx, (ny, nx)), np.broadcast_to(yy, (ny, nx)))
+    return save_dem(dem, tmp_path / "ground.yaml")
+
+
+def _first_leg(outcome):
+    return [(float(x), float(y)) for x, y in outcome.driven if math.isfinite(x)]
+
+
+def test_the_rover_drives_round_a_wall_only_the_ground_dem_has(tmp_path, nk_mission, nk_run):
+    from nkauto.testing import on_test_double
+
+    # a 0.5 m wall across the straight line from the start (0.8, 0) to site A (2.0, 0.9), 1 m long:
+    # the simulated world has nothing there, the ground's DEM has
+    def wall(dem, xx, yy):
+        near = (np.abs((xx - 1.4) - (yy - 0.45) * -1.33) < 0.08) & (np.hypot(xx - 1.4, yy - 0.45) < 0.5)
+        dem.heights[near] = np.nanmax(dem.heights) + 0.5
+
+    path = _ground_dem_with(tmp_path, wall)
+    mission = on_test_double(nk_mission(DEMO))
+    on_ground = nk_run(dataclasses.replace(mission, ground_dem=path), seed=7, time_limit_s=900)
+    on_world = nk_run(dataclasses.replace(mission, ground_dem=None), seed=7, time_limit_s=900)
+    assert on_ground.summary["plans_on"].startswith("the ground's DEM ground.yaml")
+    assert "no ground.dem" in on_world.summary["plans_on"]
+
+    def closest_to_wall(outcome):
+        return min(math.hypot(x - 1.4, y - 0.45) for x, y in _first_leg(outcome))
+
+    assert closest_to_wall(on_world) < 0.1          # the world is open: the direct line
+    assert closest_to_wall(on_ground) > 0.3         # the ground's plan goes round the wall it believes in
+    on_ground.assert_reached("A")
+
+
+def test_ground_that_was_not_seen_is_not_planned_through(tmp_path, nk_mission, nk_host):
+    from nkauto.ground.planning import GroundModelPlanner
+
+    def unseen_round_a(dem, xx, yy):
+        dem.heights[np.hypot(xx - 2.0, yy - 0.9) < 0.6] = np.nan
+
+    mission = dataclasses.replace(nk_mission(DEMO), ground_dem=_ground_dem_with(tmp_path, unseen_round_a))
+    planner = GroundModelPlanner.for_mission(nk_host, mission)
+    start = (*mission.world.rover.start_position_m, mission.world.rover.start_heading_rad)
+    assert planner.plan(start, (2.0, 0.9), mission).status != "ok"
+    ok = planner.plan(start, (2.9, -0.6), mission)      # site B, seen
+    assert ok.status == "ok" and ok.waypoints[0][:2] == start[:2]
+    assert "ground_model" in ok.info
