@@ -93,6 +93,10 @@ class SceneRenderer:
         self._h_median = np.float32(np.median(self.heights))
         #: per rock: (polygon as an OpenCV contour, top height, xy bounding box), for occlusion tests
         self._rock_tests = [self._rock_test(p, hh) for p, hh in self.rocks]
+        #: every rock's prism (world vertices), stacked once for the views' culling
+        self._prisms = [self._prism(p, hh) for p, hh in self.rocks]
+        self._prism_points = np.vstack(self._prisms) if self._prisms else np.zeros((0, 3))
+        self._prism_index = np.repeat(np.arange(len(self._prisms)), [len(q) for q in self._prisms])
 
     # -- geometry --------------------------------------------------------------------------
     def ground_height(self, x: float, y: float) -> float:
@@ -246,8 +250,8 @@ class SceneView:
         self.terrain = scene._background(cam, R_ws, P_h, self.window, self.level)
         x0, y0, w, h = self.window
         self.rocks: list[tuple[float, np.ndarray, np.ndarray]] = []  # distance, outline, top face outline
-        for poly, height in list(scene.rocks) + list(extra_rocks):
-            P = scene._prism(poly, height)
+        prisms = [scene._prisms[k] for k in _rocks_near_window(scene, cam, R_ws, P_h, self.window)]
+        for P in prisms + [scene._prism(np.asarray(poly, float), float(height)) for poly, height in extra_rocks]:
             Xc = cam.to_camera((P - self.P_h) @ self.R_ws)
             if not np.all(Xc[:, 2] > 0.05):
                 continue
@@ -278,6 +282,43 @@ class SceneView:
             elif rover is not None:  # the one "rover" object
                 self.scene._draw_rover(img, rover, self.project, self.C, self.level, self.window)
         return img
+
+
+def _rocks_near_window(scene: SceneRenderer, cam: Any, R_ws: np.ndarray, P_h: np.ndarray,
+                       window: tuple[int, ...]) -> list[int]:
+    """Indices of the scene's rocks that may show in ``window``: all prisms are moved into the
+    camera frame in one product, and a rock is dropped only when a vertex lies behind the camera
+    (the per-rock test would drop it too) or its bounding box in the undistorted normalised plane
+    misses the window's (taken from the window's undistorted border, doubled in size), which no
+    lens distortion brings back. What is kept goes through the exact per-rock test, so the image
+    is the same as without this."""
+    if not len(scene._prisms):
+        return []
+    Xc = cam.to_camera((scene._prism_points - P_h) @ R_ws)
+    idx = scene._prism_index
+    n = len(scene._prisms)
+    front = Xc[:, 2] > 0.05
+    nx = np.where(front, Xc[:, 0] / np.where(front, Xc[:, 2], 1.0), np.nan)
+    ny = np.where(front, Xc[:, 1] / np.where(front, Xc[:, 2], 1.0), np.nan)
+    x0, y0, w, h = window
+    t = np.linspace(0.0, 1.0, 9)
+    xs, ys = x0 + t * w, y0 + t * h
+    border = np.concatenate([np.column_stack([xs, np.full(9, y0)]), np.column_stack([xs, np.full(9, y0 + h)]),
+                             np.column_stack([np.full(9, x0), ys]), np.column_stack([np.full(9, x0 + w), ys])])
+    nb = cam.normalise(border)
+    (bx0, by0), (bx1, by1) = nb.min(axis=0), nb.max(axis=0)
+    mx, my = 0.5 * (bx1 - bx0), 0.5 * (by1 - by0)
+    lo_x, hi_x, lo_y, hi_y = (np.full(n, np.inf), np.full(n, -np.inf), np.full(n, np.inf), np.full(n, -np.inf))
+    ok = np.isfinite(nx)
+    np.minimum.at(lo_x, idx[ok], nx[ok])
+    np.maximum.at(hi_x, idx[ok], nx[ok])
+    np.minimum.at(lo_y, idx[ok], ny[ok])
+    np.maximum.at(hi_y, idx[ok], ny[ok])
+    behind_some = np.zeros(n, bool)
+    np.logical_or.at(behind_some, idx, ~front)
+    # a rock with a vertex at or behind 5 cm in front of the camera is not drawn (the exact test's rule)
+    keep = ~behind_some & (hi_x >= bx0 - mx) & (lo_x <= bx1 + mx) & (hi_y >= by0 - my) & (lo_y <= by1 + my)
+    return [int(k) for k in np.flatnonzero(keep)]
 
 
 def add_spot(img: np.ndarray, u: float, v: float, energy: float, sigma: float, origin=(0, 0)) -> None:

@@ -577,12 +577,22 @@ def _costs(att, thetas: list[np.ndarray], views_for, P, o: SearchOptions, margin
 def _inside_any(uv: np.ndarray, polygons: list[np.ndarray]) -> np.ndarray:
     """Which of the points ``uv`` (N, 2) lie inside any of the convex ``polygons`` (K, 2)."""
     inside = np.zeros(len(uv), bool)
+    if not len(uv):
+        return inside
+    lo_uv, hi_uv = uv.min(axis=0), uv.max(axis=0)
     for poly in polygons:
         a = np.asarray(poly, float)
+        lo, hi = a.min(axis=0), a.max(axis=0)
+        if np.any(lo > hi_uv) or np.any(hi < lo_uv):
+            continue   # the polygon's box misses every point
+        near = np.flatnonzero((uv[:, 0] >= lo[0]) & (uv[:, 0] <= hi[0]) & (uv[:, 1] >= lo[1]) & (uv[:, 1] <= hi[1]))
+        if not len(near):
+            continue
+        q = uv[near]
         b = np.roll(a, -1, axis=0)
-        cross = ((b[:, 0] - a[:, 0])[None] * (uv[:, 1:2] - a[:, 1][None])
-                 - (b[:, 1] - a[:, 1])[None] * (uv[:, :1] - a[:, 0][None]))
-        inside |= np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
+        cross = ((b[:, 0] - a[:, 0])[None] * (q[:, 1:2] - a[:, 1][None])
+                 - (b[:, 1] - a[:, 1])[None] * (q[:, :1] - a[:, 0][None]))
+        inside[near] |= np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
     return inside
 
 
