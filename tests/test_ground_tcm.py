@@ -68,6 +68,41 @@ def test_localisation_error_inflates_far_obstacles_more():
     assert far > near + 4  # 0.15 m more error at 18 m: at least 3 cells each side
 
 
+def test_the_localisers_model_sets_the_margins_and_makes_the_no_fix_zone_red():
+    from nkauto.ground.planning import with_localisation
+
+    class Model:  # 1 cm everywhere out to 8 m from the head, no fix beyond
+        def expected_error_m(self, r):
+            return np.where(np.asarray(r) > 8.0, np.inf, 0.01)
+
+        def mode_at(self, r):
+            return "none" if r > 8.0 else "am"
+
+    n, res = 400, 0.05
+    d = DEM(np.zeros((n, n)), res, (0.0, 0.0), imaging_head=(0.0, 10.0, 1.5))
+    d.heights[198:203, 358:363] = 0.3   # a tall rock 18 m from the head: inside the no-fix zone
+    d.heights[198:203, 98:103] = 0.3    # and one 5 m out
+    law = build_tcm(d, TCMConfig(loc_err_k=4.5e-4))
+    model = build_tcm(with_localisation(d, Model()), TCMConfig(loc_err_k=4.5e-4))
+    assert law.rog[200, 300] == GREEN and model.rog[200, 300] == RED     # 15 m out: no fix expected
+    assert not math.isfinite(model.cost[200, 300])
+    assert model.rog[220, 120] == GREEN and model.rog[200, 40] == GREEN   # inside 8 m, out of the shadow
+    # 1 cm instead of the law's 11 mm at 5 m: the same red band round the near rock, give or take a cell
+    assert abs(int((model.rog[200, 80:120] == RED).sum()) - int((law.rog[200, 80:120] == RED).sum())) <= 2
+
+
+def test_stereo_pose_expects_the_stereo_law_by_mode_and_no_fix_beyond_its_reach():
+    from nkauto_vision.accuracy import MAX_RANGE_M, StereoAccuracy
+
+    acc = StereoAccuracy(f_px=2500.0, baseline_m=0.515, single_limit_m=3.8, marker_limit_m=8.8)
+    assert [acc.mode_at(r) for r in (2.0, 6.0, 12.0, MAX_RANGE_M + 1)] == ["am", "am_stacked", "passive", "none"]
+    e = acc.expected_error_m(np.array([2.0, 4.0, 12.0, 24.0, MAX_RANGE_M + 1]))
+    assert e[1] == pytest.approx(4 * e[0])                # range squared within a mode
+    assert 0.005 < e[2] < 0.05 and np.isinf(e[4])         # a passive fix at 12 m: centimetres
+    passive = StereoAccuracy(2500.0, 0.515, 3.8, 8.8, passive_only=True)
+    assert passive.mode_at(2.0) == "passive" and passive.expected_error_m(2.0) < e[0]
+
+
 def test_rock_shadow_is_occluded_and_costs_more():
     n, res = 300, 0.05
     h = np.zeros((n, n))

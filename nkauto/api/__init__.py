@@ -34,6 +34,7 @@ from nkauto.contract.roles import (
     ImagingHead,
     LeafBehaviour,
     LegPlanner,
+    LocalisationModel,
     Localiser,
     Perception,
     Planner,
@@ -106,7 +107,7 @@ __all__ = [
     # the contract
     "API_VERSION", "Build", "Commands", "Factory", "Fault", "FaultType", "Hypothesis", "ImagingHead", "Leaf",
     "LeafBehaviour",
-    "LegPlanner", "Localiser", "PartWrapper", "Perception", "Planner", "PluginFault", "Registrar",
+    "LegPlanner", "LocalisationModel", "Localiser", "PartWrapper", "Perception", "Planner", "PluginFault", "Registrar",
     "RoverInterface", "RunContext", "SequenceLocaliser", "SimulatesImageFaults", "Status", "TerrainModel",
     "TerrainPlanner", "hookimpl",
     # blackboard keys and parameter specs

@@ -99,6 +99,22 @@ class Localiser(Protocol):
 
 
 @runtime_checkable
+class LocalisationModel(Protocol):
+    """What a localiser expects of its fixes by position, for the ground's cost map: a localiser
+    part that has one returns it from ``localisation_model()``. Ranges are horizontal distances
+    from the Imaging Head in metres."""
+
+    def expected_error_m(self, range_m: Any) -> Any:
+        """The fixes' 95 % position error at each range (array in, array out); ``inf`` where no fix
+        is expected (beyond the localiser's reach)."""
+        ...
+
+    def mode_at(self, range_m: float) -> str:
+        """The mode the localiser would use at ``range_m`` (e.g. am, am_stacked, passive, none)."""
+        ...
+
+
+@runtime_checkable
 class SequenceLocaliser(Protocol):
     """A localiser that can also work on a recorded flashing sequence (``nkauto localise``)."""
 

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from nkauto.contract.build import Build
-from nkauto.contract.roles import XY, LegPlanner, Pose2D, TerrainPlanner
+from nkauto.contract.roles import XY, LegPlanner, LocalisationModel, Pose2D, TerrainPlanner
 from nkauto.errors import UserError
 from nkauto.host.host import PluginHost
 from nkauto.spec import check_args
@@ -72,6 +72,19 @@ def ground_model(mission: Any) -> tuple[Any, str]:
     return dem, f"the ground's DEM {path.name} ({100 * seen:.0f} % of its cells seen)"
 
 
+def with_localisation(dem: Any, model: LocalisationModel) -> Any:
+    """Give ``dem`` the localiser's expected fix error at every cell (``DEM.loc_err_m``: inf where
+    it expects no fix), from each cell's horizontal range to the Imaging Head; the cost map then
+    widens its margins by it and makes the no-fix zone red. Returns ``dem``."""
+    if dem.imaging_head is None:
+        return dem
+    ny, nx = dem.shape
+    xs, ys = dem.xy(np.arange(ny)[:, None], np.arange(nx)[None, :])
+    rng = np.hypot(xs - dem.imaging_head[0], ys - dem.imaging_head[1])
+    dem.loc_err_m = np.asarray(model.expected_error_m(rng), dtype=np.float64)
+    return dem
+
+
 class GroundModelPlanner:
     """The planner of a dry run whose mission names the ground's terrain model (``ground.dem``).
 
@@ -91,11 +104,16 @@ class GroundModelPlanner:
         self.plans = 0
 
     @classmethod
-    def for_mission(cls, host: PluginHost, mission: Any, options: dict[str, dict[str, Any]] | None = None
-                    ) -> GroundModelPlanner:
+    def for_mission(cls, host: PluginHost, mission: Any, options: dict[str, dict[str, Any]] | None = None,
+                    localisation: LocalisationModel | None = None) -> GroundModelPlanner:
+        """The planner on the mission's ground DEM; with the localiser's ``localisation`` model the
+        cost map's localisation term is that model's (:func:`with_localisation`)."""
         from nkauto.terrain.dem import world_model_from_dem
 
         dem, source = ground_model(mission)
+        if localisation is not None:
+            with_localisation(dem, localisation)
+            source += ", localisation term from the localiser's model"
         world = world_model_from_dem(dem, mission.world.rover)
         return cls(terrain_planner(host, mission, options).on_terrain(dem, world, escape_start_m=0.15), mission,
                    source)

@@ -98,13 +98,16 @@ class DryRun:
             return None
         registry = self.prepared.host.registry(ROLES[role])
         if role == "planner" and self.mission.ground_dem is not None:   # plans made on the ground's DEM
-            part = GroundModelPlanner.for_mission(self.prepared.host, self.mission, self.prepared.options)
+            part = GroundModelPlanner.for_mission(self.prepared.host, self.mission, self.prepared.options,
+                                                  self._localisation_model)
             self.plans_on = part.source
             for site in part.unseen_sites(self.mission):
                 self._record("warning", f"site {site} lies in ground that {part.source.split(' (')[0]} has not "
                                         f"seen: it cannot be planned to (move it where the DEM has seen)")
         else:
             part = registry.make(name, Build(name, self.prepared.options[name], self.mission, rng))
+        if role == "localiser":
+            self._localisation_model = self._model_of(part, registry.get(name).plugin)
         why = getattr(part, "test_double", None)   # a part that says it is a test double marks the run
         if why:
             self.test_doubles.append({"role": role, "plugin": name, "what": str(why)})
@@ -112,6 +115,19 @@ class DryRun:
             part = fault.wrap(role, part, self.mission)
         obj = Contained(part, registry.get(name).plugin, role)
         return obj if self.wrap_component is None else self.wrap_component(role, obj)
+
+    def _model_of(self, localiser: Any, plugin: str) -> Any:
+        """The localiser's :class:`~nkauto.contract.roles.LocalisationModel` when it offers one
+        (``localisation_model()``), for the ground's cost map; a plugin that raises is noted."""
+        make = getattr(localiser, "localisation_model", None)
+        if not callable(make):
+            return None
+        try:
+            return make()
+        except Exception as exc:  # noqa: BLE001 - a plugin's failure is contained, the range law stays
+            self._record("warning", f"{plugin}: localisation_model() failed ({type(exc).__name__}: {exc}); "
+                                    "the cost map keeps its own range law")
+            return None
 
     def _hypothesis_tests(self) -> dict[str, Any]:
         tests = {}
@@ -140,6 +156,7 @@ class DryRun:
     def _run(self) -> RunResult:
         seeds = np.random.SeedSequence(self.seed).spawn(4)
         self.test_doubles: list[dict[str, str]] = []
+        self._localisation_model: Any = None
         self.plans_on = TRUE_WORLD_PLANS
         rover = self._make("rover", np.random.default_rng(seeds[0]))
         self.ctx = RunContext(mission=self.mission, rover=rover,

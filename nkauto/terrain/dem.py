@@ -45,6 +45,9 @@ class DEM:
     imaging_head: tuple[float, float, float] | None = None  # x, y, height above ground
     tether_anchor: tuple[float, float] | None = None
     tether_budget_m: float | None = None
+    #: (ny, nx) float: the localiser's expected 95 % fix error at each cell (inf: no fix expected
+    #: there), from its localisation model; None: the cost map's own range law
+    loc_err_m: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:

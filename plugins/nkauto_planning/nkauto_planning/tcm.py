@@ -4,8 +4,9 @@ Per cell (all vectorised numpy / scipy.ndimage):
 
 - **slope** of the terrain smoothed over the rover's footprint (the plane it rests on);
 - **step**: the largest height jump to a neighbouring cell, less what the slope explains;
-- **range** from the Imaging Head, the expected **localisation error** there
-  (``loc_err_k * range**2``, the stereo error law) and **occlusion**: cells whose terrain lies
+- **range** from the Imaging Head, the expected **localisation error** there (the localiser's
+  own model when the DEM carries it, ``DEM.loc_err_m``: red where it expects no fix; else
+  ``loc_err_k * range**2``, the stereo error law) and **occlusion**: cells whose terrain lies
   below the line of sight from the head (shadowed by rocks or ridges), by a polar viewshed;
 - **unseen** cells (NaN in the DEM);
 - **soil** properties from the thematic layer (traction, slip, sinkage).
@@ -216,7 +217,16 @@ def build_tcm(dem: DEM, config: TCMConfig | None = None, head: tuple[float, floa
     else:
         rng = np.zeros((ny, nx))
         occluded = np.zeros((ny, nx), dtype=bool)
-    loc_err = np.minimum(cfg.loc_err_k * rng**2, cfg.loc_err_max_m)
+    if getattr(dem, "loc_err_m", None) is not None:   # the localiser's own model of its fixes
+        expected = np.asarray(dem.loc_err_m, dtype=np.float64)
+        no_fix = ~np.isfinite(expected)
+        loc_err = np.minimum(np.where(no_fix, cfg.loc_err_max_m, expected), cfg.loc_err_max_m)
+        # the uncertainty criterion scaled so that the range law's error (k r^2) gives 0.5 (r / 10 m)^2
+        uncertainty = 0.5 * loc_err / (cfg.loc_err_k * 100.0)
+    else:
+        no_fix = np.zeros((ny, nx), dtype=bool)
+        loc_err = np.minimum(cfg.loc_err_k * rng**2, cfg.loc_err_max_m)
+        uncertainty = 0.5 * (rng / 10.0) ** 2
 
     # soil
     if dem.soil is not None:
@@ -237,7 +247,7 @@ def build_tcm(dem: DEM, config: TCMConfig | None = None, head: tuple[float, floa
     raw_red = (slope_deg > cfg.max_slope_deg) | (step > cfg.obstacle_height_m) | (stuck >= cfg.stuck_red)
     if dem.keepout is not None:
         raw_red |= dem.keepout
-    blocked = raw_red | unseen
+    blocked = raw_red | unseen | no_fix   # where no fix is expected the rover cannot be guided
     if blocked.any():
         dist = ndimage.distance_transform_edt(~blocked) * res
     else:
@@ -246,7 +256,7 @@ def build_tcm(dem: DEM, config: TCMConfig | None = None, head: tuple[float, floa
     red = dist < half_w + cfg.safety_margin_m + loc_err
     near = dist < 0.5 * cfg.length_m + cfg.safety_margin_m + loc_err
     obst = raw_red  # tall things a tether can wrap around (and the slope walls)
-    if not unseen.any():
+    if not (unseen.any() or no_fix.any()):
         odist = dist
     else:
         odist = ndimage.distance_transform_edt(~obst) * res if obst.any() else np.full((ny, nx), np.inf)
@@ -258,7 +268,7 @@ def build_tcm(dem: DEM, config: TCMConfig | None = None, head: tuple[float, floa
         "time": 1.0 / (1.0 - np.clip(slip, 0.0, 0.9)),
         "slide": np.clip(tan_slope / np.maximum(traction, 0.05), 0.0, 3.0),
         "stuck": stuck,
-        "uncertainty": 0.5 * (rng / 10.0) ** 2 + 2.0 * occluded,
+        "uncertainty": uncertainty + 2.0 * occluded,
     }
     floor = 0.05 if w["tether"] + w["time"] <= 0 else 0.0
     cost = np.full((ny, nx), floor)

@@ -19,6 +19,7 @@ import numpy as np
 
 from nkauto.api import Build, CaptureRequest, Fix, ImagingHead, Mission, RoverInterface
 from nkauto.api import camera as cm
+from nkauto_vision.accuracy import StereoAccuracy
 from nkauto_vision.baseline import estimate_baseline_scale, with_baseline_scale
 from nkauto_vision.detect import Constellation, Detection, detect_markers
 from nkauto_vision.policy import RangePolicy
@@ -272,6 +273,10 @@ class StereoPoseLocaliser:
         self.odometry_at_pred: Any = None     # the rover's odometry when ``pred`` was made
         self.search: dict[str, float] = {}
         self.track_separation_m = r.width_m - r.track_width_m
+
+    def localisation_model(self) -> StereoAccuracy:
+        """The expected fix error by range (:mod:`.accuracy`), for the ground's cost map."""
+        return StereoAccuracy.of(self.rig, self.policy)
 
     def localise_sequence(self, seq: Any, perception: Any, *, inclinometer: bool = True) -> Localisation:
         """The pose (Imaging Head frame, SCS) from a recorded sequence (:class:`nkauto.api.camera.SeqData`)."""
