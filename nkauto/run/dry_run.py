@@ -86,6 +86,7 @@ class DryRun:
         #: localiser, planner or perception the run makes (e.g. paths uplinked by the ground)
         self.wrap_component = wrap_component
         self.tick_count = 0
+        self._localisation_model: Any = None   # the localiser's model of its fixes, for the ground's cost map
         self.events: list[tuple[float, str, str]] = []
         self.coverage: dict[str, set[str]] = {}  # node path -> every status it took
 
@@ -156,7 +157,7 @@ class DryRun:
     def _run(self) -> RunResult:
         seeds = np.random.SeedSequence(self.seed).spawn(4)
         self.test_doubles: list[dict[str, str]] = []
-        self._localisation_model: Any = None
+        self._localisation_model = None
         self.plans_on = TRUE_WORLD_PLANS
         rover = self._make("rover", np.random.default_rng(seeds[0]))
         self.ctx = RunContext(mission=self.mission, rover=rover,
