@@ -54,13 +54,13 @@ def test_the_rover_drives_round_a_wall_only_the_ground_dem_has(tmp_path, nk_miss
 
 
 def test_ground_that_was_not_seen_is_not_planned_through(tmp_path, nk_mission, nk_host):
-    from nkauto.ground.planning import GroundModelPlanner
+    from nkauto.ground.planning import GroundModelPlanner, terrain_planner
 
     def unseen_round_a(dem, xx, yy):
         dem.heights[np.hypot(xx - 2.0, yy - 0.9) < 0.6] = np.nan
 
     mission = dataclasses.replace(nk_mission(DEMO), ground_dem=_ground_dem_with(tmp_path, unseen_round_a))
-    planner = GroundModelPlanner.for_mission(nk_host, mission)
+    planner = GroundModelPlanner.on_ground_dem(terrain_planner(nk_host, mission), mission)
     start = (*mission.world.rover.start_position_m, mission.world.rover.start_heading_rad)
     assert planner.plan(start, (2.0, 0.9), mission).status != "ok"
     ok = planner.plan(start, (2.9, -0.6), mission)      # site B, seen

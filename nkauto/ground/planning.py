@@ -104,10 +104,11 @@ class GroundModelPlanner:
         self.plans = 0
 
     @classmethod
-    def for_mission(cls, host: PluginHost, mission: Any, options: dict[str, dict[str, Any]] | None = None,
-                    localisation: LocalisationModel | None = None) -> GroundModelPlanner:
-        """The planner on the mission's ground DEM; with the localiser's ``localisation`` model the
-        cost map's localisation term is that model's (:func:`with_localisation`)."""
+    def on_ground_dem(cls, planner: TerrainPlanner, mission: Any,
+                      localisation: LocalisationModel | None = None) -> GroundModelPlanner:
+        """The mission's terrain ``planner`` on its ground DEM (``ground.dem``); with the localiser's
+        ``localisation`` model the cost map's localisation term is that model's
+        (:func:`with_localisation`)."""
         from nkauto.terrain.dem import world_model_from_dem
 
         dem, source = ground_model(mission)
@@ -115,8 +116,7 @@ class GroundModelPlanner:
             with_localisation(dem, localisation)
             source += ", localisation term from the localiser's model"
         world = world_model_from_dem(dem, mission.world.rover)
-        return cls(terrain_planner(host, mission, options).on_terrain(dem, world, escape_start_m=0.15), mission,
-                   source)
+        return cls(planner.on_terrain(dem, world, escape_start_m=0.15), mission, source)
 
     def unseen_sites(self, mission: Any) -> list[str]:
         """The mission's sites that lie in ground the DEM has not seen (or outside it)."""

@@ -19,6 +19,7 @@ from py_trees.common import Status
 
 from nkauto.contract.build import Build
 from nkauto.contract.keys import FIX_KEY
+from nkauto.contract.roles import TerrainPlanner
 from nkauto.errors import UserError
 from nkauto.ground.planning import TRUE_WORLD_PLANS, GroundModelPlanner
 from nkauto.run.fault_schedule import FaultSchedule, needs_reference_run, resolve_fault_starts
@@ -98,15 +99,9 @@ class DryRun:
         if name is None:
             return None
         registry = self.prepared.host.registry(ROLES[role])
-        if role == "planner" and self.mission.ground_dem is not None:   # plans made on the ground's DEM
-            part = GroundModelPlanner.for_mission(self.prepared.host, self.mission, self.prepared.options,
-                                                  self._localisation_model)
-            self.plans_on = part.source
-            for site in part.unseen_sites(self.mission):
-                self._record("warning", f"site {site} lies in ground that {part.source.split(' (')[0]} has not "
-                                        f"seen: it cannot be planned to (move it where the DEM has seen)")
-        else:
-            part = registry.make(name, Build(name, self.prepared.options[name], self.mission, rng))
+        part = registry.make(name, Build(name, self.prepared.options[name], self.mission, rng))
+        if role == "planner" and self.mission.ground_dem is not None:
+            part = self._on_ground_dem(name, part)
         if role == "localiser":
             self._localisation_model = self._model_of(part, registry.get(name).plugin)
         why = getattr(part, "test_double", None)   # a part that says it is a test double marks the run
@@ -116,6 +111,22 @@ class DryRun:
             part = fault.wrap(role, part, self.mission)
         obj = Contained(part, registry.get(name).plugin, role)
         return obj if self.wrap_component is None else self.wrap_component(role, obj)
+
+    def _on_ground_dem(self, name: str, planner: Any) -> Any:
+        """The mission's planner on the ground's DEM when it plans on terrain models
+        (:class:`~nkauto.ground.planning.GroundModelPlanner`); a planner that does not is used as
+        it is, and the run says so."""
+        if not isinstance(planner, TerrainPlanner):
+            self.plans_on = (f"planner '{name}' itself: it does not plan on terrain models, so the "
+                             f"ground's DEM ({self.mission.ground_dem.name}) is not used")
+            self._record("warning", self.plans_on)
+            return planner
+        part = GroundModelPlanner.on_ground_dem(planner, self.mission, self._localisation_model)
+        self.plans_on = part.source
+        for site in part.unseen_sites(self.mission):
+            self._record("warning", f"site {site} lies in ground that {part.source.split(' (')[0]} has not "
+                                    f"seen: it cannot be planned to (move it where the DEM has seen)")
+        return part
 
     def _model_of(self, localiser: Any, plugin: str) -> Any:
         """The localiser's :class:`~nkauto.contract.roles.LocalisationModel` when it offers one
