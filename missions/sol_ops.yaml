@@ -8,6 +8,11 @@
 # the sol the run's telemetry file goes down.
 # The ring_survey terrain and the rocks near the lander; the sites lie in the sector that the
 # panorama sees (1-4 m in front of the lander), so the ground plans on what it has seen.
+# On board the rover is localised by stereo_pose through the head calibrated at the previous
+# sol (calibration/sol_ops.yaml, from a panorama of terrain only:
+#   nkauto panorama --mission missions/sol_ops.yaml --size 512x512 out/pano_sol && \
+#   nkauto calibrate out/pano_sol -o missions/calibration/sol_ops.yaml);
+# a re-plan after a recovery is made on the ground's DEM of this sol, which went up with the task.
 nkauto: 1
 name: sol_ops
 description: A sol of six sites in front of the lander, planned on the DEM from the panorama, with a PTU offset.
@@ -47,13 +52,15 @@ control:
   tolerance_m: 0.04
   heading_tolerance_deg: 3
   time_limit_s: 30000
+  fix_interval_s: 5
 
 plugins:
   rover: pymunk_world
-  localiser: truth_noise
+  localiser: stereo_pose        # the real chain: the Imaging Head's images (docs/vision.md)
+  perception: active_marker
   planner: hierarchical_astar
   options:
-    truth_noise: {sigma_m: 0.004, sigma_deg: 0.3}
+    stereo_pose: {calibration: calibration/sol_ops.yaml}
 
 sites:
   S1: {position_m: [2.0, 0.3], priority: 1}

@@ -29,6 +29,9 @@ GAP = (6500.0, 7100.0)  # no contact: the execution goes on, the radios hold
 def small_variant(text: str) -> str:
     """sol_ops.yaml made small: 2 sites, 4 segments of 256 px, 5 min light time, PTU slip on the
     second leg."""
+    # on the truth_noise test double: the sol's plumbing in seconds (the real chain: docs/operations.md)
+    text = text.replace("localiser: stereo_pose", "localiser: truth_noise").replace(
+        "stereo_pose: {calibration: calibration/sol_ops.yaml}", "truth_noise: {sigma_m: 0.004, sigma_deg: 0.3}")
     text = text.replace("image_px: [512, 512]", "image_px: [256, 256]")
     text = text.replace("segments: 6", "segments: 4").replace("pan_start_deg: -37.5", "pan_start_deg: -22.5")
     text = re.sub(r"delay_s: 1200\b", f"delay_s: {DELAY_S:g}", text)
@@ -39,7 +42,7 @@ def small_variant(text: str) -> str:
     text = text.replace("{start_s: 11000, end_s: 11600}", "{start_s: 900, end_s: 1000}")
     text = text.replace("{start_s: 0, end_s: 15000}", f"{{start_s: 0, end_s: {GAP[0]:g}}}")
     text = text.replace("{start_s: 16800, end_s: 40000}", f"{{start_s: {GAP[1]:g}, end_s: 40000}}")
-    assert "processing_s: 3600" in text
+    assert "processing_s: 3600" in text and "localiser: truth_noise" in text
     assert "S1, S6" in text and "256, 256" in text and f"delay_s: {DELAY_S:g}" in text and "end_s: 6500" in text
     return text
 

@@ -15,6 +15,7 @@ sol. Every event is kept with its Mars time and the time the ground learned of i
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import shutil
@@ -221,8 +222,9 @@ class SolOps:
                  f"({down['bytes'] / 1e6:.2f} MB in {t_pano_down - t_pano:.0f} s)")
         # ---- phase 2: the ground -----------------------------------------------------------
         ground = GroundStation(m, self.host, self.seed, progress=self.say)
-        products = ground.process(link.ground.root / "downlink" / "panorama",
-                                  ground_dir.base if ground_dir is not None else None)
+        products_dir = ground_dir.base if ground_dir is not None else link.ground.root / "products"
+        products_dir.mkdir(parents=True, exist_ok=True)
+        products = ground.process(link.ground.root / "downlink" / "panorama", products_dir)
         ground_time = ground_time_s(ops, products.timings_s)
         self.clock.run_until(t_end_s=t_pano_down + ground_time["charged_s"])
         t_up = self.clock.now_s
@@ -275,7 +277,8 @@ class SolOps:
         self.say(f"phase 3: lander received '{name}' ({', '.join(doc['args'].get('sites', []))}); "
                  "executing autonomously")
         # ---- phase 3: autonomous execution ---------------------------------------------------
-        onboard = mission_for_task(m, doc)
+        # the ground's DEM of this sol goes up with the task: a re-plan on board is made on it
+        onboard = dataclasses.replace(mission_for_task(m, doc), ground_dem=products_dir / "DEM.yaml")
         prepared = prepare(onboard, self.host)
         run_dir = _SubDir(report.path("run")) if report is not None else None
         tel_path = run_dir.path("telemetry.sqlite") if run_dir is not None else \

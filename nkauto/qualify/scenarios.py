@@ -292,7 +292,7 @@ def bench_mission(mission: Mission, routine: RoutineDef, scenario: str, terrain:
     bench = dataclasses.replace(
         mission, name=f"qualify {routine.name} ({scenario})", world=world, control=control,
         sites={TARGET: SiteModel(TARGET, target)}, routines=routines, plan=plan,
-        faults=faults)
+        faults=faults, ground_dem=None)   # the bench plans on its own test terrain, not the mission's ground DEM
     return Bench(bench, hidden_soil, rocks)
 
 
