@@ -158,3 +158,26 @@ def test_calibration_file_round_trip(tiny, tmp_path):
         load_calibration(p)
     with pytest.raises(UserError, match="no such calibration file"):
         load_calibration(tmp_path / "missing.yaml")
+
+
+def test_a_panorama_of_the_missions_own_world_has_the_layout_asked_for(tmp_path, capsys):
+    """``--world``: the mission's own terrain and rocks, from its lander, with the rings, tilts
+    and pans asked for."""
+    root = Path(__file__).resolve().parent.parent
+    out = tmp_path / "pano"
+    assert main(["panorama", "--mission", str(root / "missions" / "demo.yaml"), "--world", "--size", "128x128",
+                 "--rings", "1", "--tilt=-32", "--segments", "3", "--pan-start=-40", str(out)]) == 0
+    assert "the mission's own terrain" in capsys.readouterr().out
+    pano = load_panorama(out)
+    assert len(pano.views) == 3
+    assert [round(math.degrees(v.tilt_rad)) for v in pano.views] == pytest.approx([-32] * 3, abs=1)
+    assert [math.degrees(v.pan_rad) for v in pano.views] == pytest.approx([-40, -25, -10], abs=1.5)
+
+
+def test_panorama_layout_errors_are_one_line_and_exit_2(tmp_path, capsys):
+    root = Path(__file__).resolve().parent.parent
+    _fails(capsys, ["panorama", "--world", str(tmp_path / "p")], "--world", "--mission")
+    _fails(capsys, ["panorama", "--rings", "2", "--tilt=-30", str(tmp_path / "p")], "--tilt", "one tilt per ring")
+    _fails(capsys, ["panorama", "--mission", str(root / "missions" / "demo.yaml"), "--tilt=x", str(tmp_path / "p")],
+           "--tilt")
+    assert not (tmp_path / "p").exists()
