@@ -47,6 +47,21 @@ def test_rog_class_next_to_a_step(height, zone):
         assert t.rog[40, 30] == GREEN
 
 
+def test_a_mound_higher_than_the_cab_clearance_is_red_though_no_step_or_slope_forbids_it():
+    """A 10 cm rock that stereo smeared into a smooth mound (no jump between cells above 2 cm, no
+    slope over the limit) would put the cab on it: the relief over the local ground makes it red."""
+    d = plane(0)
+    x = np.arange(80) * 0.05
+    d.heights += 0.10 * np.exp(-((x[None, :] - 2.0) ** 2 + (x[:, None] - 2.0) ** 2) / (2 * 0.15 ** 2))
+    t = build_tcm(d, TCMConfig(clearance_m=0.03, obstacle_height_m=0.08, max_slope_deg=25))
+    assert t.step_m[40, 40] < 0.03 and t.slope_deg.max() < 25
+    assert t.rog[40, 40] == RED and not math.isfinite(t.cost[40, 40])
+    assert t.rog[40, 5] == GREEN
+    low = plane(0)   # a 2 cm mound the cab clears: not red
+    low.heights += 0.02 * np.exp(-((x[None, :] - 2.0) ** 2 + (x[:, None] - 2.0) ** 2) / (2 * 0.15 ** 2))
+    assert build_tcm(low, TCMConfig(clearance_m=0.03)).rog[40, 40] != RED
+
+
 def test_unseen_cells_are_forbidden_with_a_band():
     d = plane(0)
     d.heights[30:50, 30:50] = np.nan

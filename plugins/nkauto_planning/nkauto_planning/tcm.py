@@ -4,6 +4,9 @@ Per cell (all vectorised numpy / scipy.ndimage):
 
 - **slope** of the terrain smoothed over the rover's footprint (the plane it rests on);
 - **step**: the largest height jump to a neighbouring cell, less what the slope explains;
+- **relief**: the height above the local ground (the median over twice the rover's length): red
+  above the cab's clearance (the cab would sit on it), so that a rock the DEM smoothed into a
+  mound still counts as an obstacle;
 - **range** from the Imaging Head, the expected **localisation error** there (the localiser's
   own model when the DEM carries it, ``DEM.loc_err_m``: red where it expects no fix; else
   ``loc_err_k * range**2``, the stereo error law) and **occlusion**: cells whose terrain lies
@@ -199,6 +202,12 @@ def build_tcm(dem: DEM, config: TCMConfig | None = None, head: tuple[float, floa
     jump[:-1, :] = np.maximum(jump[:-1, :], d_y)
     jump[1:, :] = np.maximum(jump[1:, :], d_y)
     step = np.maximum(0.0, jump - np.minimum(tan_slope, math.tan(math.radians(cfg.max_slope_deg))) * res)
+    # relief: height above the local ground (the median over twice the rover's length). Under the
+    # rover's centre a bump higher than the cab's clearance puts the cab on it (red); and a rock
+    # that stereo smeared into a smooth mound (a 20 cm rock at 10 m comes out as a 10 cm bump
+    # 30 cm across, no step in it) still stands out of the ground round it
+    k_rel = max(3, int(round(2.0 * cfg.length_m / res)) | 1)
+    relief = h - ndimage.median_filter(h, size=k_rel, mode="nearest")
 
     # Imaging Head: range, localisation error, occlusion
     head = head or dem.imaging_head
@@ -244,7 +253,8 @@ def build_tcm(dem: DEM, config: TCMConfig | None = None, head: tuple[float, floa
     stuck = np.minimum(slip * sink / 0.05, 6.0) + deep
 
     # forbidden cells and their inflation for the rover's centre
-    raw_red = (slope_deg > cfg.max_slope_deg) | (step > cfg.obstacle_height_m) | (stuck >= cfg.stuck_red)
+    raw_red = ((slope_deg > cfg.max_slope_deg) | (step > cfg.obstacle_height_m) | (relief > cfg.clearance_m)
+               | (stuck >= cfg.stuck_red))
     if dem.keepout is not None:
         raw_red |= dem.keepout
     blocked = raw_red | unseen | no_fix   # where no fix is expected the rover cannot be guided
@@ -277,7 +287,8 @@ def build_tcm(dem: DEM, config: TCMConfig | None = None, head: tuple[float, floa
             cost += w[name] * arr
     cost[red] = np.inf
     rog = np.zeros((ny, nx), dtype=np.uint8)
-    orange = (near | (slope_deg > cfg.risky_slope_deg) | (step > cfg.clearance_m) | (stuck >= 0.5) | occluded)
+    orange = (near | (slope_deg > cfg.risky_slope_deg) | (step > cfg.clearance_m) | (relief > 0.5 * cfg.clearance_m)
+              | (stuck >= 0.5) | occluded)
     rog[orange] = ORANGE
     rog[red] = RED
     rog[unseen] = UNSEEN
