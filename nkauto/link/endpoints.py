@@ -24,6 +24,7 @@ from __future__ import annotations
 import itertools
 import shutil
 import tempfile
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -277,6 +278,8 @@ class Ground(_Endpoint):
         self._tm_cbs: list[Callable[[dict, float], None]] = []
         self._file_cbs: list[Callable[[Path, TransferRecord], None]] = []
         self._operator: Callable[[dict], dict] | None = None
+        self._response_s: Callable[[dict, float], float] | None = None
+        self._pending: set[int] = set()   # requests whose answer is being worked out
         self._answers: dict[int, dict] = {}
 
     # -- public API ---------------------------------------------------------------------------
@@ -292,9 +295,14 @@ class Ground(_Endpoint):
         """``callback(values, t_generated_s)`` for each housekeeping report that arrives."""
         self._tm_cbs.append(callback)
 
-    def on_operator_request(self, callback: Callable[[dict], dict]) -> None:
-        """``callback(request) -> answer``: the operator in the loop; the answer is uplinked."""
+    def on_operator_request(self, callback: Callable[[dict], dict],
+                            response_s: Callable[[dict, float], float] | None = None) -> None:
+        """``callback(request) -> answer``: the operator in the loop; the answer is uplinked
+        ``response_s(request, computation_wall_s)`` seconds after the request arrived (the ground's
+        computation and the operator's response; default at once). A repeated request while the
+        answer is being worked out gets nothing; once it is ready, the answer again."""
         self._operator = callback
+        self._response_s = response_s
 
     def on_file(self, callback: Callable[[Path, TransferRecord], None]) -> None:
         """``callback(path, record)`` when a downlinked file is complete and verified."""
@@ -369,9 +377,27 @@ class Ground(_Endpoint):
         if not isinstance(obj, dict) or "id" not in obj:
             raise pk.PacketRejected("operator request without an id")
         rid = int(obj["id"])
+        if rid in self._pending:
+            return   # still being worked out: the answer goes up when it is ready
         if rid not in self._answers:
-            answer = self._operator(obj.get("request", {})) if self._operator else {"answer": None}
+            request = obj.get("request", {})
+            t0 = time.perf_counter()
+            answer = self._operator(request) if self._operator else {"answer": None}
+            delay = self._response_s(request, time.perf_counter() - t0) if self._response_s else 0.0
+            if delay > 0:
+                self._pending.add(rid)
+
+                def ready(rid: int = rid, answer: dict = answer) -> None:
+                    self._pending.discard(rid)
+                    self._answers[rid] = answer
+                    self._send_answer(rid)
+
+                self.clock.call_later(delay, ready)
+                return
             self._answers[rid] = answer
+        self._send_answer(rid)
+
+    def _send_answer(self, rid: int) -> None:
         body = pk.dumps({"id": rid, "answer": self._answers[rid]})
         self._send_all(pk.build_tcs(pk.SVC_OPERATOR, pk.ST_OPERATOR_ANSWER, rid, body, self.seq))
 
@@ -418,10 +444,11 @@ class RunBridge:
     on. An ISC leaf calls :meth:`ask` once and polls the returned exchange's ``answer``
     (None until it has come back over the link)."""
 
-    def __init__(self, link: SpaceLink, operator: Callable[[dict], dict] | None = None):
+    def __init__(self, link: SpaceLink, operator: Callable[[dict], dict] | None = None,
+                 response_s: Callable[[dict, float], float] | None = None):
         self.link = link
         if operator is not None:
-            link.ground.on_operator_request(operator)
+            link.ground.on_operator_request(operator, response_s)
 
     def advance_to(self, t_s: float) -> None:
         if t_s > self.link.clock.now_s:

@@ -422,6 +422,9 @@ _OPERATIONS = Obj({
                                 "sol (default: measured: computer_factor x the ground's computation + review_s)"),
         "computer_factor": Num(gt=0, default=_d(OperationsModel, "ground_computer_factor"),
                                doc="the ground computer's seconds per second of the machine running the sol"),
+        "operator_s": Num("s", min=0, default=_d(OperationsModel, "ground_operator_s"),
+                          doc="the operator's response to an ISC request (ask_operator), after the ground's "
+                              "computation on the request's data"),
         "review_s": Num("s", min=0, default=_d(OperationsModel, "ground_review_s"),
                         doc="the operators' review of the ground's products before the uplink"),
     }, default={}, doc="the ground station"),

@@ -624,6 +624,7 @@ def _operations(o: LMap | None) -> OperationsModel | None:
         terrain_method=o["terrain"]["method"], terrain_resolution_m=o["terrain"]["resolution_m"],
         housekeeping_s=o["telemetry"]["housekeeping_s"], ground_processing_s=o["ground"]["processing_s"],
         ground_computer_factor=o["ground"]["computer_factor"], ground_review_s=o["ground"]["review_s"],
+        ground_operator_s=o["ground"]["operator_s"],
         method_mark=o["terrain"].value_marks.get("method") or o["terrain"].mark)
 
 

@@ -103,8 +103,9 @@ class SolOps:
             with SpaceLink(up, down, seed=self.seed, workdir=work) as link:
                 self.link, self.clock = link, link.clock
                 self.ledger = LinkLedger(link)
-                self.bridge = RunBridge(link, self._operator)
+                self.bridge = RunBridge(link, self._operator, self._operator_time)
                 self._requests_at_ground: list[tuple[float, dict]] = []
+                self._answer_parts: list[dict[str, float]] = []   # per request: computation, operator
                 self._received: set[tuple] = set()
                 link.ground.on_telemetry(self._on_telemetry)
                 self._file_arrived: Callable[[Path, Any], None] | None = None
@@ -127,6 +128,16 @@ class SolOps:
                       float(values.get("t_mars_s", t_generated_s)), now)
         else:
             self.note("telemetry", str(values.get("what", kind)), t_generated_s, now)
+
+    def _operator_time(self, request: dict, computation_wall_s: float) -> float:
+        """Seconds from a request's arrival on the ground to its answer's uplink: the ground's
+        computation on the request (wall seconds here x ``ground.computer_factor``) plus the
+        operator's response (``ground.operator_s``); the parts go into the sol's summary."""
+        ops = self.ops
+        computation = computation_wall_s * ops.ground_computer_factor
+        self._answer_parts.append({"ground_computation_s": round(computation, 3),
+                                   "operator_s": float(ops.ground_operator_s)})
+        return computation + float(ops.ground_operator_s)
 
     def _operator(self, request: dict) -> dict:
         """The operator in the loop, on the ground. For a suspected PTU offset the ground
@@ -370,10 +381,16 @@ class SolOps:
         exchanges = []
         for k, ex in enumerate(self.execution.asker.exchanges):
             at_ground = self._requests_at_ground[k][0] if k < len(self._requests_at_ground) else None
+            parts = self._answer_parts[k] if k < len(self._answer_parts) else {}
+            trip = None if ex.answered_s is None else ex.answered_s - ex.asked_s
+            on_ground = sum(parts.values())
             exchanges.append({"hypothesis": ex.request.get("hypothesis"), "asked_mars_s": round(ex.asked_s, 3),
                               "received_on_ground_s": None if at_ground is None else round(at_ground, 3),
                               "answered_on_mars_s": None if ex.answered_s is None else round(ex.answered_s, 3),
-                              "round_trip_s": None if ex.answered_s is None else round(ex.answered_s - ex.asked_s, 3),
+                              "round_trip_s": None if trip is None else round(trip, 3),
+                              # the round trip's parts: on the ground, and the link (light time both ways,
+                              # frames, passes, retries) for the rest
+                              **parts, "link_s": None if trip is None else round(trip - on_ground, 3),
                               "tries": ex.tries, "answer": ex.answer})
             if at_ground is not None:
                 self.note("operator", f"operator request ({ex.request.get('hypothesis')})", ex.asked_s, at_ground)
@@ -553,8 +570,13 @@ def summary_lines(s: dict[str, Any]) -> list[str]:
         out.append(f"  fault {f['kind']} at Mars {f['start_mars_s']:.0f} s: "
                    + (f"handled by {f['handled_by']}" if f["handled"] else "NOT handled"))
     for ex in s.get("operator_exchanges", []):
+        if ex["answered_on_mars_s"] is None or ex["received_on_ground_s"] is None:
+            out.append(f"  operator: asked {ex['asked_mars_s']:.0f} s, no answer on Mars before the end")
+            continue
         out.append(f"  operator: asked {ex['asked_mars_s']:.0f} s, on ground {ex['received_on_ground_s']:.0f} s, "
-                   f"answer on Mars {ex['answered_on_mars_s']:.0f} s (round trip {ex['round_trip_s']:.0f} s)")
+                   f"answer on Mars {ex['answered_on_mars_s']:.0f} s (round trip {ex['round_trip_s']:.0f} s: "
+                   f"link {ex['link_s']:.0f} s, ground computation {ex.get('ground_computation_s', 0.0):.1f} s, "
+                   f"operator {ex.get('operator_s', 0.0):.0f} s)")
     if "legs" in s:
         lg = s["legs"]
         out.append(f"  legs flown on the uplinked ground path: {len(lg['flown_on_ground_path'])}/"
