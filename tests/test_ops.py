@@ -114,11 +114,11 @@ def test_the_operator_answer_comes_back_after_a_round_trip(sol):
     assert ex["received_on_ground_s"] >= ex["asked_mars_s"] + DELAY_S
     assert ex["answered_on_mars_s"] >= ex["asked_mars_s"] + 2 * DELAY_S
     assert ex["answered_on_mars_s"] >= ex["received_on_ground_s"] + DELAY_S
-    # the answer leaves the ground after the operator's response time (the default 600 s) and the
+    # the answer leaves the ground after the operator's response time (the default 300 s) and the
     # ground's computation; the round trip is those parts and the link's
-    assert ex["operator_s"] == 600.0 and ex["ground_computation_s"] >= 0.0
-    assert ex["answered_on_mars_s"] >= ex["received_on_ground_s"] + 600.0 + DELAY_S
-    assert ex["link_s"] == pytest.approx(ex["round_trip_s"] - 600.0 - ex["ground_computation_s"], abs=1e-3)
+    assert ex["operator_s"] == 300.0 and ex["ground_computation_s"] >= 0.0
+    assert ex["answered_on_mars_s"] >= ex["received_on_ground_s"] + 300.0 + DELAY_S
+    assert ex["link_s"] == pytest.approx(ex["round_trip_s"] - 300.0 - ex["ground_computation_s"], abs=1e-3)
     assert ex["link_s"] >= 2 * DELAY_S
 
 

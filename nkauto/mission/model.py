@@ -218,7 +218,7 @@ class OperationsModel:
     ground_computer_factor: float = 1.0  # the ground computer's seconds per second of this machine's
     ground_review_s: float = 1800.0  # the operators' review of the plan before the uplink
     #: the operator's response to an ISC request, after the ground's computation on its data
-    ground_operator_s: float = 600.0
+    ground_operator_s: float = 300.0
     method_mark: Mark | None = None  # where terrain.method is written (the registry checks it later)
 
 
