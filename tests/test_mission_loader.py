@@ -60,6 +60,7 @@ BROKEN_CASES = {
                                           "(radius 0.5 m around (0, 0))"),
     "site_outside_terrain.yaml": (None, 13, 21, "site 'far' at (12, 1) is outside the terrain"),
     "missing_heightmap.yaml": (None, 5, 16, "heightmap file 'terrain/missing.npy' not found"),
+    "missing_ground_dem.yaml": (None, 16, 8, "ground.dem 'terrain/no_such_dem.yaml': no such file"),
     "bad_version.yaml": (None, 1, 9, "unsupported format version 2"),
     "empty.yaml": (None, 1, 1, "the file is empty"),
     "duplicate_routine.yaml": (None, 17, 11, "routine 'reach_site' is defined twice: here and "
