@@ -66,3 +66,21 @@ def test_ground_that_was_not_seen_is_not_planned_through(tmp_path, nk_mission, n
     ok = planner.plan(start, (2.9, -0.6), mission)      # site B, seen
     assert ok.status == "ok" and ok.waypoints[0][:2] == start[:2]
     assert "ground_model" in ok.info
+
+
+def test_a_recovery_that_left_the_rover_in_a_pocket_is_replanned_from_seen_ground(nk_mission, nk_host):
+    """Found on the real chain (ring_survey, seed 1): a back-off left the rover 0.45 m from S14 in a
+    pocket between rock shadows of the ground's DEM, where no plan can start; the ground plans from
+    a seen point nearby instead, and the rover drives there first."""
+    from nkauto.ground.planning import RECOVERY_DEPARTURE_M, GroundModelPlanner, terrain_planner
+
+    mission = nk_mission(ROOT / "missions" / "ring_survey.yaml")
+    planner = GroundModelPlanner.on_ground_dem(terrain_planner(nk_host, mission), mission)
+    planner.tether_used_m = 81.0
+    pocket = (-8.456, -10.420, 0.935)
+    assert planner.legs.plan_leg(pocket, mission.sites["S15"].position_m, tether_used_m=81.0).status != "ok"
+    plan = planner.plan(pocket, mission.sites["S15"].position_m, mission)
+    assert plan.status == "ok" and plan.waypoints[0] == pocket
+    hop = math.hypot(plan.waypoints[1][0] - pocket[0], plan.waypoints[1][1] - pocket[1])
+    assert 0.2 <= hop <= RECOVERY_DEPARTURE_M
+    assert planner.legs.zone(*plan.waypoints[1][:2]) in ("green", "orange")

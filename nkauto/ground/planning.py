@@ -8,6 +8,7 @@ mission names the ground's DEM (``ground.dem``) plans through :class:`GroundMode
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -122,15 +123,14 @@ class GroundModelPlanner:
         """The mission's sites that lie in ground the DEM has not seen (or outside it)."""
         return [name for name, s in mission.sites.items() if self.legs.zone(*s.position_m) == "unseen"]
 
-    def departures(self, x: float, y: float) -> list[XY]:
-        """Where a plan from (x, y) may start: (x, y) itself or the nearest point the DEM accepts
-        within 0.5 m, then (when the rover stands in ground the DEM has not seen, after a recovery
-        pushed it off its path) up to three seen points within ``RECOVERY_DEPARTURE_M`` in other
-        directions, nearest first: the nearest one may lie in a pocket the goal cannot be reached
-        from."""
+    def departures(self, x: float, y: float) -> Iterator[XY]:
+        """Where a plan from (x, y) may start, tried in turn until one gives a path: (x, y) itself or
+        the nearest point the DEM accepts within 0.5 m; then up to three seen points within
+        ``RECOVERY_DEPARTURE_M`` in other directions, nearest first. A recovery that backed the
+        rover off its path may leave it in unseen ground, or in a pocket between rock shadows
+        where it cannot turn: the rover came from seen ground a moment ago."""
         first = self.legs.departure_point(x, y)
-        if first == (x, y):
-            return [first]
+        yield first
         more: list[tuple[float, XY]] = []
         for r in np.arange(0.2, RECOVERY_DEPARTURE_M + 1e-9, 0.2):
             for a in np.arange(0.0, 2.0 * math.pi, math.pi / 4):
@@ -141,19 +141,23 @@ class GroundModelPlanner:
         for _, p in sorted(more, key=lambda m: m[0]):
             if all(math.hypot(p[0] - q[0], p[1] - q[1]) > 0.3 for q in picked):
                 picked.append(p)
+                yield p
             if len(picked) >= 4:
                 break
-        return picked
 
     def plan(self, start: Pose2D, goal_xy: XY, mission: Any) -> PathPlan:
         self.plans += 1
-        for sx, sy in self.departures(float(start[0]), float(start[1])):
-            plan = self.legs.plan_leg((sx, sy, float(start[2])), goal_xy, tether_used_m=self.tether_used_m)
+        here = (float(start[0]), float(start[1]), float(start[2]))
+        k = 0
+        for k, (sx, sy) in enumerate(self.departures(here[0], here[1])):  # noqa: B007 - k is used below
+            plan = self.legs.plan_leg((sx, sy, here[2]), goal_xy, tether_used_m=self.tether_used_m)
             plan.info["ground_model"] = self.source
             if plan.status == "ok" and plan.waypoints:
                 break
         if plan.status != "ok" or not plan.waypoints:
             return plan
-        wps = [(float(start[0]), float(start[1]), float(start[2]))] + list(plan.waypoints[1:])
+        # the nearest accepted point (k = 0) is a short hop: flown straight from the rover's own
+        # position; another departure is driven to first, back onto the ground the DEM has seen
+        wps = [here] + list(plan.waypoints[1:] if k == 0 else plan.waypoints)
         self.tether_used_m += float(plan.info.get("tether_m", plan.length_m))
         return PathPlan(wps, cost=plan.cost, status=plan.status, planner=plan.planner, info=plan.info)
