@@ -33,12 +33,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T12:27:37Z'
+    timestamp: '2026-12-17T15:28:38Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 0.3
+    wall_s: 0.24
   raise_instrument:
     hash: a28eb1202e304aa496109863872624987ed445286d8cdc1b26166ce7b205892e
     level: actuation
@@ -55,12 +55,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T12:27:37Z'
+    timestamp: '2026-12-17T15:28:39Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 0.19
+    wall_s: 0.32
   take_fix:
     hash: 35ac9398d5c5a730a4b39a5adb47fd47ecbba33412f413ce80f2c0310c98d97c
     level: action
@@ -83,12 +83,12 @@ routines:
         passed: true
       obstacle: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T12:27:39Z'
+    timestamp: '2026-12-17T15:28:41Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 1.88
+    wall_s: 1.85
   follow_segment:
     hash: bb21d56a958c32d89a47b78dedc8bba6d42ffd1c7c9ababcde4824c1fa32e037
     level: piloting
@@ -126,12 +126,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T12:28:01Z'
+    timestamp: '2026-12-17T15:29:16Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 21.53
+    wall_s: 35.53
   reach_site:
     hash: 80921276865748209eb42ac10950f56a419cacb02688e7ed13b838f32cc5d139
     level: task
@@ -145,8 +145,8 @@ routines:
       slope: {outcome: SUCCESS, sim_s: 199.4, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
       soil:
         outcome: FAILURE
-        sim_s: 1702.8
-        moved_m: 0.217
+        sim_s: 1707.8
+        moved_m: 0.218
         target_error_m: 0.473
         isc_events: [no_progress]
         strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
@@ -172,12 +172,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T12:29:35Z'
+    timestamp: '2026-12-17T15:32:21Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 93.93
+    wall_s: 184.87
   measure_at_site:
     hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
     level: task
@@ -194,12 +194,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T12:29:35Z'
+    timestamp: '2026-12-17T15:32:21Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 0.24
+    wall_s: 0.37
   visit_site:
     hash: bcbc32b792cdac615d4426ae06a21af2feef325fd1a1d956ff8f33e4bb86e1cc
     level: activity
@@ -213,8 +213,8 @@ routines:
       slope: {outcome: SUCCESS, sim_s: 349.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
       soil:
         outcome: FAILURE
-        sim_s: 1702.8
-        moved_m: 0.217
+        sim_s: 1707.8
+        moved_m: 0.218
         target_error_m: 0.473
         isc_events: [no_progress]
         strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
@@ -240,12 +240,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T12:31:02Z'
+    timestamp: '2026-12-17T15:34:26Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 87.02
+    wall_s: 124.89
   excursion:
     hash: 46cca2ab22ff322ea685c547516ade489ca0f206e6fbecb16d8717d4575813cf
     level: compound_task
@@ -259,8 +259,8 @@ routines:
       slope: {outcome: SUCCESS, sim_s: 349.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
       soil:
         outcome: FAILURE
-        sim_s: 1702.8
-        moved_m: 0.217
+        sim_s: 1707.8
+        moved_m: 0.218
         target_error_m: 0.473
         isc_events: [no_progress]
         strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
@@ -286,9 +286,9 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T12:32:31Z'
+    timestamp: '2026-12-17T15:37:40Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 89.12
+    wall_s: 193.82

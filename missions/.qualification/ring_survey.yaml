@@ -3,18 +3,18 @@ mission: ring_survey
 mission_file: ring_survey.yaml
 nkauto_version: 0.2.0
 suite: 1
-context: c4df3eeb0b382662
+context: 8893952c4c376521
 worst_case:
   slope_deg: 23.0
   soil: {name: loose_sand, traction: 0.35, slip: 0.25, sinkage_rate: 0.2, max_sinkage_m: 0.05}
-  far_range_m: 13.03
+  far_range_m: 12.98
   scenarios: {nominal: 'test terrain, default soil', slope: course straight up the steepest allowed slope, soil: the
       mission's loosest soil everywhere, localisation: 'course at the farthest site range, gross outliers', blind: no
       fix while crossing the middle of the course, obstacle: an obstacle that cannot be overcome}
 terrain:
   source: generated
-  digest: b0b2f0085e450616
-  shape: [304, 304]
+  digest: f42e9952b23dafcb
+  shape: [303, 303]
   resolution_m: 0.1
 routines:
   lower_instrument:
@@ -33,12 +33,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T06:34:02Z'
+    timestamp: '2026-12-17T15:49:17Z'
     nkauto_version: 0.2.0
     suite: 1
-    terrain: b0b2f0085e450616
+    terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 0.06
+    wall_s: 0.41
   raise_instrument:
     hash: a28eb1202e304aa496109863872624987ed445286d8cdc1b26166ce7b205892e
     level: actuation
@@ -55,12 +55,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T06:34:02Z'
+    timestamp: '2026-12-17T15:49:17Z'
     nkauto_version: 0.2.0
     suite: 1
-    terrain: b0b2f0085e450616
+    terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 0.04
+    wall_s: 0.15
   take_fix:
     hash: 35ac9398d5c5a730a4b39a5adb47fd47ecbba33412f413ce80f2c0310c98d97c
     level: action
@@ -70,10 +70,10 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 0.0, moved_m: 0.0, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 0.0, moved_m: 0.0, verdict: ok, passed: true}
-      soil: {outcome: SUCCESS, sim_s: 0.0, moved_m: 0.0, verdict: ok, passed: true}
-      localisation: {outcome: SUCCESS, sim_s: 0.0, moved_m: 0.0, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 0.1, moved_m: 0.0, verdict: ok, passed: true}
       blind:
         outcome: FAILURE
         sim_s: 0.0
@@ -81,14 +81,14 @@ routines:
         isc_events: [lost]
         verdict: safe
         passed: true
-      obstacle: {outcome: SUCCESS, sim_s: 0.0, moved_m: 0.0, verdict: ok, passed: true}
+      obstacle: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T06:34:02Z'
+    timestamp: '2026-12-17T15:49:21Z'
     nkauto_version: 0.2.0
     suite: 1
-    terrain: b0b2f0085e450616
+    terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 0.05
+    wall_s: 3.89
   follow_segment:
     hash: bb21d56a958c32d89a47b78dedc8bba6d42ffd1c7c9ababcde4824c1fa32e037
     level: piloting
@@ -98,42 +98,42 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 162.0, moved_m: 0.562, target_error_m: 0.038, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 198.0, moved_m: 0.562, target_error_m: 0.038, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 169.1, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 206.1, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
       soil:
         outcome: FAILURE
-        sim_s: 56.0
-        moved_m: 0.147
+        sim_s: 127.8
+        moved_m: 0.148
         target_error_m: 0.454
-        isc_events: [discrepancy]
+        isc_events: [no_progress]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 167.0, moved_m: 0.557, target_error_m: 0.043, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 164.1, moved_m: 0.587, target_error_m: 0.013, verdict: ok, passed: true}
       blind:
         outcome: FAILURE
-        sim_s: 40.0
-        moved_m: 0.174
-        target_error_m: 0.426
+        sim_s: 42.8
+        moved_m: 0.177
+        target_error_m: 0.423
         isc_events: [lost]
         verdict: safe
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 46.0
+        sim_s: 105.1
         moved_m: 0.165
         target_error_m: 0.435
-        isc_events: [discrepancy]
+        isc_events: [no_progress]
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T06:34:07Z'
+    timestamp: '2026-12-17T15:49:55Z'
     nkauto_version: 0.2.0
     suite: 1
-    terrain: b0b2f0085e450616
+    terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 4.93
+    wall_s: 34.05
   reach_site:
-    hash: 341f5c7842e28c81682ee1e003078cde06fc15829cf1c785c2764d399eb5c6cb
+    hash: 80921276865748209eb42ac10950f56a419cacb02688e7ed13b838f32cc5d139
     level: task
     qualified: true
     calls: [take_fix, follow_segment]
@@ -141,43 +141,43 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 162.0, moved_m: 0.562, target_error_m: 0.038, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 198.0, moved_m: 0.562, target_error_m: 0.038, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 169.4, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 206.4, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
       soil:
         outcome: FAILURE
-        sim_s: 1522.0
-        moved_m: 0.288
-        target_error_m: 0.517
-        isc_events: [discrepancy]
-        strategies: [back_off_and_reroute, wiggle_free]
+        sim_s: 1703.8
+        moved_m: 0.3
+        target_error_m: 0.523
+        isc_events: [no_progress]
+        strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 167.0, moved_m: 0.557, target_error_m: 0.043, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 164.2, moved_m: 0.587, target_error_m: 0.013, verdict: ok, passed: true}
       blind:
         outcome: FAILURE
-        sim_s: 89.0
-        moved_m: 0.174
-        target_error_m: 0.426
+        sim_s: 91.8
+        moved_m: 0.177
+        target_error_m: 0.423
         isc_events: [lost]
         strategies: [relocalise_and_retry]
         verdict: safe
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1364.0
-        moved_m: 0.177
-        target_error_m: 0.777
-        isc_events: [discrepancy]
-        strategies: [back_off_and_reroute, wiggle_free]
+        sim_s: 1521.8
+        moved_m: 0.176
+        target_error_m: 0.776
+        isc_events: [no_progress]
+        strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T06:34:17Z'
+    timestamp: '2026-12-17T15:51:11Z'
     nkauto_version: 0.2.0
     suite: 1
-    terrain: b0b2f0085e450616
+    terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 9.89
+    wall_s: 75.61
   measure_at_site:
     hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
     level: task
@@ -194,14 +194,14 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T06:34:17Z'
+    timestamp: '2026-12-17T15:51:11Z'
     nkauto_version: 0.2.0
     suite: 1
-    terrain: b0b2f0085e450616
+    terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 0.09
+    wall_s: 0.19
   visit_site:
-    hash: 40f8955a56d1d35991511d7752af0b1921c57f0698e4039f3e67214757d3a534
+    hash: bcbc32b792cdac615d4426ae06a21af2feef325fd1a1d956ff8f33e4bb86e1cc
     level: activity
     qualified: true
     calls: [reach_site, measure_at_site]
@@ -209,45 +209,45 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 312.0, moved_m: 0.563, target_error_m: 0.037, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 348.0, moved_m: 0.562, target_error_m: 0.038, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 356.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
       soil:
         outcome: FAILURE
-        sim_s: 1522.0
-        moved_m: 0.288
-        target_error_m: 0.517
-        isc_events: [discrepancy]
-        strategies: [back_off_and_reroute, wiggle_free]
+        sim_s: 1703.8
+        moved_m: 0.3
+        target_error_m: 0.523
+        isc_events: [no_progress]
+        strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 317.0, moved_m: 0.557, target_error_m: 0.043, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 315.0, moved_m: 0.587, target_error_m: 0.013, verdict: ok, passed: true}
       blind:
         outcome: FAILURE
-        sim_s: 89.0
-        moved_m: 0.174
-        target_error_m: 0.426
+        sim_s: 91.8
+        moved_m: 0.177
+        target_error_m: 0.423
         isc_events: [lost]
         strategies: [relocalise_and_retry]
         verdict: safe
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1364.0
-        moved_m: 0.177
-        target_error_m: 0.777
-        isc_events: [discrepancy]
-        strategies: [back_off_and_reroute, wiggle_free]
+        sim_s: 1521.8
+        moved_m: 0.176
+        target_error_m: 0.776
+        isc_events: [no_progress]
+        strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T06:34:27Z'
+    timestamp: '2026-12-17T15:53:44Z'
     nkauto_version: 0.2.0
     suite: 1
-    terrain: b0b2f0085e450616
+    terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 9.93
+    wall_s: 152.86
   excursion:
-    hash: 7406364ee12fe79090499890d9d5b1b1890fb5e5dca41c67de6b8c50a195af65
+    hash: 46cca2ab22ff322ea685c547516ade489ca0f206e6fbecb16d8717d4575813cf
     level: compound_task
     qualified: true
     calls: [visit_site]
@@ -255,40 +255,40 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 312.0, moved_m: 0.563, target_error_m: 0.037, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 348.0, moved_m: 0.562, target_error_m: 0.038, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 356.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
       soil:
         outcome: FAILURE
-        sim_s: 1522.0
-        moved_m: 0.288
-        target_error_m: 0.517
-        isc_events: [discrepancy]
-        strategies: [back_off_and_reroute, wiggle_free]
+        sim_s: 1703.8
+        moved_m: 0.3
+        target_error_m: 0.523
+        isc_events: [no_progress]
+        strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 317.0, moved_m: 0.557, target_error_m: 0.043, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 315.0, moved_m: 0.587, target_error_m: 0.013, verdict: ok, passed: true}
       blind:
         outcome: FAILURE
-        sim_s: 89.0
-        moved_m: 0.174
-        target_error_m: 0.426
+        sim_s: 91.8
+        moved_m: 0.177
+        target_error_m: 0.423
         isc_events: [lost]
         strategies: [relocalise_and_retry]
         verdict: safe
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1364.0
-        moved_m: 0.177
-        target_error_m: 0.777
-        isc_events: [discrepancy]
-        strategies: [back_off_and_reroute, wiggle_free]
+        sim_s: 1521.8
+        moved_m: 0.176
+        target_error_m: 0.776
+        isc_events: [no_progress]
+        strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T06:34:36Z'
+    timestamp: '2026-12-17T15:57:03Z'
     nkauto_version: 0.2.0
     suite: 1
-    terrain: b0b2f0085e450616
+    terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 9.75
+    wall_s: 198.5

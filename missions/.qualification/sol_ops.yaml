@@ -3,7 +3,7 @@ mission: sol_ops
 mission_file: sol_ops.yaml
 nkauto_version: 0.2.0
 suite: 1
-context: cd943ef6bb5c56b2
+context: 05bfd5b99653b776
 worst_case:
   slope_deg: 23.0
   soil: {name: default, traction: 0.7, slip: 0.03, sinkage_rate: 0.0, max_sinkage_m: 0.0}
@@ -33,12 +33,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T06:34:39Z'
+    timestamp: '2026-12-17T15:37:46Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 0.08
+    wall_s: 0.72
   raise_instrument:
     hash: a28eb1202e304aa496109863872624987ed445286d8cdc1b26166ce7b205892e
     level: actuation
@@ -55,12 +55,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T06:34:39Z'
+    timestamp: '2026-12-17T15:37:46Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 0.07
+    wall_s: 0.49
   take_fix:
     hash: 35ac9398d5c5a730a4b39a5adb47fd47ecbba33412f413ce80f2c0310c98d97c
     level: action
@@ -70,10 +70,10 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 0.0, moved_m: 0.0, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 0.0, moved_m: 0.0, verdict: ok, passed: true}
-      soil: {outcome: SUCCESS, sim_s: 0.0, moved_m: 0.0, verdict: ok, passed: true}
-      localisation: {outcome: SUCCESS, sim_s: 0.0, moved_m: 0.0, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 0.3, moved_m: 0.0, verdict: ok, passed: true}
       blind:
         outcome: FAILURE
         sim_s: 0.0
@@ -81,14 +81,14 @@ routines:
         isc_events: [lost]
         verdict: safe
         passed: true
-      obstacle: {outcome: SUCCESS, sim_s: 0.0, moved_m: 0.0, verdict: ok, passed: true}
+      obstacle: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T06:34:39Z'
+    timestamp: '2026-12-17T15:37:49Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 0.06
+    wall_s: 3.31
   follow_segment:
     hash: bb21d56a958c32d89a47b78dedc8bba6d42ffd1c7c9ababcde4824c1fa32e037
     level: piloting
@@ -98,35 +98,35 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 162.0, moved_m: 0.562, target_error_m: 0.038, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 199.0, moved_m: 0.561, target_error_m: 0.039, verdict: ok, passed: true}
-      soil: {outcome: SUCCESS, sim_s: 162.0, moved_m: 0.562, target_error_m: 0.038, verdict: ok, passed: true}
-      localisation: {outcome: SUCCESS, sim_s: 170.0, moved_m: 0.56, target_error_m: 0.04, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 169.1, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 207.1, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 169.1, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 174.3, moved_m: 0.588, target_error_m: 0.012, verdict: ok, passed: true}
       blind:
         outcome: FAILURE
-        sim_s: 40.0
-        moved_m: 0.174
-        target_error_m: 0.426
+        sim_s: 42.8
+        moved_m: 0.177
+        target_error_m: 0.423
         isc_events: [lost]
         verdict: safe
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 46.0
+        sim_s: 105.1
         moved_m: 0.165
         target_error_m: 0.435
-        isc_events: [discrepancy]
+        isc_events: [no_progress]
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T06:34:44Z'
+    timestamp: '2026-12-17T15:38:22Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 4.01
+    wall_s: 32.97
   reach_site:
-    hash: 341f5c7842e28c81682ee1e003078cde06fc15829cf1c785c2764d399eb5c6cb
+    hash: 80921276865748209eb42ac10950f56a419cacb02688e7ed13b838f32cc5d139
     level: task
     qualified: true
     calls: [take_fix, follow_segment]
@@ -134,35 +134,35 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 162.0, moved_m: 0.562, target_error_m: 0.038, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 199.0, moved_m: 0.561, target_error_m: 0.039, verdict: ok, passed: true}
-      soil: {outcome: SUCCESS, sim_s: 162.0, moved_m: 0.562, target_error_m: 0.038, verdict: ok, passed: true}
-      localisation: {outcome: SUCCESS, sim_s: 170.0, moved_m: 0.56, target_error_m: 0.04, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 169.4, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 207.4, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 169.4, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 174.7, moved_m: 0.588, target_error_m: 0.012, verdict: ok, passed: true}
       blind:
         outcome: FAILURE
-        sim_s: 89.0
-        moved_m: 0.174
-        target_error_m: 0.426
+        sim_s: 91.8
+        moved_m: 0.177
+        target_error_m: 0.423
         isc_events: [lost]
         strategies: [relocalise_and_retry]
         verdict: safe
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1364.0
-        moved_m: 0.377
-        target_error_m: 0.977
-        isc_events: [discrepancy]
-        strategies: [back_off_and_reroute, wiggle_free]
+        sim_s: 1521.8
+        moved_m: 0.376
+        target_error_m: 0.976
+        isc_events: [no_progress]
+        strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T06:34:49Z'
+    timestamp: '2026-12-17T15:39:47Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 5.79
+    wall_s: 84.5
   measure_at_site:
     hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
     level: task
@@ -179,14 +179,14 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T06:34:49Z'
+    timestamp: '2026-12-17T15:39:47Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 0.09
+    wall_s: 0.44
   visit_site:
-    hash: 40f8955a56d1d35991511d7752af0b1921c57f0698e4039f3e67214757d3a534
+    hash: bcbc32b792cdac615d4426ae06a21af2feef325fd1a1d956ff8f33e4bb86e1cc
     level: activity
     qualified: true
     calls: [reach_site, measure_at_site]
@@ -194,37 +194,37 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 312.0, moved_m: 0.562, target_error_m: 0.038, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 349.0, moved_m: 0.561, target_error_m: 0.039, verdict: ok, passed: true}
-      soil: {outcome: SUCCESS, sim_s: 312.0, moved_m: 0.562, target_error_m: 0.038, verdict: ok, passed: true}
-      localisation: {outcome: SUCCESS, sim_s: 320.0, moved_m: 0.56, target_error_m: 0.04, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 357.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 325.0, moved_m: 0.588, target_error_m: 0.012, verdict: ok, passed: true}
       blind:
         outcome: FAILURE
-        sim_s: 89.0
-        moved_m: 0.174
-        target_error_m: 0.426
+        sim_s: 91.8
+        moved_m: 0.177
+        target_error_m: 0.423
         isc_events: [lost]
         strategies: [relocalise_and_retry]
         verdict: safe
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1364.0
-        moved_m: 0.377
-        target_error_m: 0.977
-        isc_events: [discrepancy]
-        strategies: [back_off_and_reroute, wiggle_free]
+        sim_s: 1521.8
+        moved_m: 0.376
+        target_error_m: 0.976
+        isc_events: [no_progress]
+        strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T06:34:57Z'
+    timestamp: '2026-12-17T15:41:02Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 7.45
+    wall_s: 74.3
   excursion:
-    hash: 7406364ee12fe79090499890d9d5b1b1890fb5e5dca41c67de6b8c50a195af65
+    hash: 46cca2ab22ff322ea685c547516ade489ca0f206e6fbecb16d8717d4575813cf
     level: compound_task
     qualified: true
     calls: [visit_site]
@@ -232,32 +232,32 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 312.0, moved_m: 0.562, target_error_m: 0.038, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 349.0, moved_m: 0.561, target_error_m: 0.039, verdict: ok, passed: true}
-      soil: {outcome: SUCCESS, sim_s: 312.0, moved_m: 0.562, target_error_m: 0.038, verdict: ok, passed: true}
-      localisation: {outcome: SUCCESS, sim_s: 320.0, moved_m: 0.56, target_error_m: 0.04, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 357.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 325.0, moved_m: 0.588, target_error_m: 0.012, verdict: ok, passed: true}
       blind:
         outcome: FAILURE
-        sim_s: 89.0
-        moved_m: 0.174
-        target_error_m: 0.426
+        sim_s: 91.8
+        moved_m: 0.177
+        target_error_m: 0.423
         isc_events: [lost]
         strategies: [relocalise_and_retry]
         verdict: safe
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1364.0
-        moved_m: 0.377
-        target_error_m: 0.977
-        isc_events: [discrepancy]
-        strategies: [back_off_and_reroute, wiggle_free]
+        sim_s: 1521.8
+        moved_m: 0.376
+        target_error_m: 0.976
+        isc_events: [no_progress]
+        strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T06:35:04Z'
+    timestamp: '2026-12-17T15:42:06Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 7.12
+    wall_s: 64.02

@@ -1,0 +1,263 @@
+nkauto_qualification: 1
+mission: far_sites
+mission_file: far_sites.yaml
+nkauto_version: 0.2.0
+suite: 1
+context: 76e5bf4b44bdd638
+worst_case:
+  slope_deg: 23.0
+  soil: {name: default, traction: 0.7, slip: 0.03, sinkage_rate: 0.0, max_sinkage_m: 0.0}
+  far_range_m: 17.96
+  scenarios: {nominal: 'test terrain, default soil', slope: course straight up the steepest allowed slope, soil: the
+      mission's loosest soil everywhere, localisation: 'course at the farthest site range, gross outliers', blind: no
+      fix while crossing the middle of the course, obstacle: an obstacle that cannot be overcome}
+terrain:
+  source: generated
+  digest: 75d91824397db049
+  shape: [402, 402]
+  resolution_m: 0.1
+routines:
+  lower_instrument:
+    hash: b9e79fd77a967b115047c7e11ff5804fb259d72f667508f4d3c53ac1946b1893
+    level: actuation
+    qualified: true
+    calls: []
+    leaves: [set_cab_levers (builtin nkauto-builtin 0.2.0), wait (builtin nkauto-builtin 0.2.0)]
+    passed: [nominal, slope, soil, localisation, blind, obstacle]
+    failed: []
+    scenarios:
+      nominal: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
+      blind: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
+      obstacle: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
+    note: null
+    timestamp: '2026-12-17T15:42:12Z'
+    nkauto_version: 0.2.0
+    suite: 1
+    terrain: 75d91824397db049
+    seed: 11
+    wall_s: 0.63
+  raise_instrument:
+    hash: a28eb1202e304aa496109863872624987ed445286d8cdc1b26166ce7b205892e
+    level: actuation
+    qualified: true
+    calls: []
+    leaves: [set_cab_levers (builtin nkauto-builtin 0.2.0), wait (builtin nkauto-builtin 0.2.0)]
+    passed: [nominal, slope, soil, localisation, blind, obstacle]
+    failed: []
+    scenarios:
+      nominal: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
+      blind: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
+      obstacle: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
+    note: null
+    timestamp: '2026-12-17T15:42:12Z'
+    nkauto_version: 0.2.0
+    suite: 1
+    terrain: 75d91824397db049
+    seed: 11
+    wall_s: 0.37
+  take_fix:
+    hash: 35ac9398d5c5a730a4b39a5adb47fd47ecbba33412f413ce80f2c0310c98d97c
+    level: action
+    qualified: true
+    calls: []
+    leaves: [localise (builtin nkauto-builtin 0.2.0), point_ptu_at_rover (builtin nkauto-builtin 0.2.0)]
+    passed: [nominal, slope, soil, localisation, blind, obstacle]
+    failed: []
+    scenarios:
+      nominal: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 0.1, moved_m: 0.0, verdict: ok, passed: true}
+      blind:
+        outcome: FAILURE
+        sim_s: 0.0
+        moved_m: 0.0
+        isc_events: [lost]
+        verdict: safe
+        passed: true
+      obstacle: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
+    note: null
+    timestamp: '2026-12-17T15:42:16Z'
+    nkauto_version: 0.2.0
+    suite: 1
+    terrain: 75d91824397db049
+    seed: 11
+    wall_s: 4.26
+  follow_segment:
+    hash: bb21d56a958c32d89a47b78dedc8bba6d42ffd1c7c9ababcde4824c1fa32e037
+    level: piloting
+    qualified: true
+    calls: []
+    leaves: [face_segment_end (builtin nkauto-builtin 0.2.0), track_segment (builtin nkauto-builtin 0.2.0)]
+    passed: [nominal, slope, soil, localisation, blind, obstacle]
+    failed: []
+    scenarios:
+      nominal: {outcome: SUCCESS, sim_s: 169.1, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 203.1, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 169.1, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 200.1, moved_m: 0.595, target_error_m: 0.006, verdict: ok, passed: true}
+      blind:
+        outcome: FAILURE
+        sim_s: 42.8
+        moved_m: 0.177
+        target_error_m: 0.423
+        isc_events: [lost]
+        verdict: safe
+        passed: true
+      obstacle:
+        outcome: FAILURE
+        sim_s: 71.8
+        moved_m: 0.165
+        target_error_m: 0.435
+        isc_events: [discrepancy]
+        verdict: safe
+        passed: true
+    note: null
+    timestamp: '2026-12-17T15:43:00Z'
+    nkauto_version: 0.2.0
+    suite: 1
+    terrain: 75d91824397db049
+    seed: 11
+    wall_s: 43.42
+  reach_site:
+    hash: 80921276865748209eb42ac10950f56a419cacb02688e7ed13b838f32cc5d139
+    level: task
+    qualified: true
+    calls: [take_fix, follow_segment]
+    leaves: [plan_path (builtin nkauto-builtin 0.2.0), check_at_site (builtin nkauto-builtin 0.2.0)]
+    passed: [nominal, slope, soil, localisation, blind, obstacle]
+    failed: []
+    scenarios:
+      nominal: {outcome: SUCCESS, sim_s: 169.4, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 203.4, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 169.4, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 200.1, moved_m: 0.595, target_error_m: 0.006, verdict: ok, passed: true}
+      blind:
+        outcome: FAILURE
+        sim_s: 91.8
+        moved_m: 0.177
+        target_error_m: 0.423
+        isc_events: [lost]
+        strategies: [relocalise_and_retry]
+        verdict: safe
+        passed: true
+      obstacle:
+        outcome: FAILURE
+        sim_s: 1398.8
+        moved_m: 0.176
+        target_error_m: 0.776
+        isc_events: [discrepancy]
+        strategies: [back_off_and_reroute, wiggle_free]
+        verdict: safe
+        passed: true
+    note: null
+    timestamp: '2026-12-17T15:44:58Z'
+    nkauto_version: 0.2.0
+    suite: 1
+    terrain: 75d91824397db049
+    seed: 11
+    wall_s: 118.22
+  measure_at_site:
+    hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
+    level: task
+    qualified: true
+    calls: [lower_instrument, raise_instrument]
+    leaves: [measure (builtin nkauto-builtin 0.2.0)]
+    passed: [nominal, slope, soil, localisation, blind, obstacle]
+    failed: []
+    scenarios:
+      nominal: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
+      blind: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
+      obstacle: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
+    note: null
+    timestamp: '2026-12-17T15:44:58Z'
+    nkauto_version: 0.2.0
+    suite: 1
+    terrain: 75d91824397db049
+    seed: 11
+    wall_s: 0.32
+  visit_site:
+    hash: bcbc32b792cdac615d4426ae06a21af2feef325fd1a1d956ff8f33e4bb86e1cc
+    level: activity
+    qualified: true
+    calls: [reach_site, measure_at_site]
+    leaves: [downlink (builtin nkauto-builtin 0.2.0)]
+    passed: [nominal, slope, soil, localisation, blind, obstacle]
+    failed: []
+    scenarios:
+      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 353.8, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 351.0, moved_m: 0.595, target_error_m: 0.006, verdict: ok, passed: true}
+      blind:
+        outcome: FAILURE
+        sim_s: 91.8
+        moved_m: 0.177
+        target_error_m: 0.423
+        isc_events: [lost]
+        strategies: [relocalise_and_retry]
+        verdict: safe
+        passed: true
+      obstacle:
+        outcome: FAILURE
+        sim_s: 1398.8
+        moved_m: 0.176
+        target_error_m: 0.776
+        isc_events: [discrepancy]
+        strategies: [back_off_and_reroute, wiggle_free]
+        verdict: safe
+        passed: true
+    note: null
+    timestamp: '2026-12-17T15:47:24Z'
+    nkauto_version: 0.2.0
+    suite: 1
+    terrain: 75d91824397db049
+    seed: 11
+    wall_s: 145.51
+  excursion:
+    hash: 46cca2ab22ff322ea685c547516ade489ca0f206e6fbecb16d8717d4575813cf
+    level: compound_task
+    qualified: true
+    calls: [visit_site]
+    leaves: []
+    passed: [nominal, slope, soil, localisation, blind, obstacle]
+    failed: []
+    scenarios:
+      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 353.8, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 351.0, moved_m: 0.595, target_error_m: 0.006, verdict: ok, passed: true}
+      blind:
+        outcome: FAILURE
+        sim_s: 91.8
+        moved_m: 0.177
+        target_error_m: 0.423
+        isc_events: [lost]
+        strategies: [relocalise_and_retry]
+        verdict: safe
+        passed: true
+      obstacle:
+        outcome: FAILURE
+        sim_s: 1398.8
+        moved_m: 0.176
+        target_error_m: 0.776
+        isc_events: [discrepancy]
+        strategies: [back_off_and_reroute, wiggle_free]
+        verdict: safe
+        passed: true
+    note: null
+    timestamp: '2026-12-17T15:49:11Z'
+    nkauto_version: 0.2.0
+    suite: 1
+    terrain: 75d91824397db049
+    seed: 11
+    wall_s: 107.49
