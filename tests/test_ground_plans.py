@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 DEMO = ROOT / "missions" / "demo.yaml"
@@ -84,3 +85,22 @@ def test_a_recovery_that_left_the_rover_in_a_pocket_is_replanned_from_seen_groun
     hop = math.hypot(plan.waypoints[1][0] - pocket[0], plan.waypoints[1][1] - pocket[1])
     assert 0.2 <= hop <= RECOVERY_DEPARTURE_M
     assert planner.legs.zone(*plan.waypoints[1][:2]) in ("green", "orange")
+
+
+def test_a_replan_on_the_way_does_not_count_the_leg_twice(tmp_path, nk_mission, nk_host):
+    from nkauto.ground.planning import GroundModelPlanner, terrain_planner
+
+    mission = nk_mission(DEMO)
+    planner = GroundModelPlanner.on_ground_dem(terrain_planner(nk_host, mission), mission)
+    w = mission.world
+    start = (*w.rover.start_position_m, w.rover.start_heading_rad)
+    at_start = math.hypot(start[0] - w.lander.tether_anchor_m[0], start[1] - w.lander.tether_anchor_m[1])
+    first = planner.plan(start, (2.0, 0.9), mission)                 # to A
+    path = [(x, y) for x, y, _ in first.waypoints]
+    mid = ((path[-2][0] + path[-1][0]) / 2, (path[-2][1] + path[-1][1]) / 2)
+    length = sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(path, path[1:]))
+    planner.plan((*mid, 0.0), (2.0, 0.9), mission)                    # a re-plan half-way on the last segment
+    planner.plan((2.0, 0.9, 0.0), (2.9, -0.6), mission)               # A reached: on to B
+    half = math.hypot(path[-1][0] - mid[0], path[-1][1] - mid[1])
+    assert planner.tether_used_m == pytest.approx(at_start + length, abs=0.02)   # leg A once, not 1.5 times
+    assert half > 0.05

@@ -93,7 +93,11 @@ class GroundModelPlanner:
     mission's terrain planner on that DEM and validated by simulation on a world made from it;
     the simulated world is never looked at. A start the DEM does not accept (unseen ground beside
     the lander, a red band) is planned from the nearest accepted point and flown from the rover's
-    own position, as the ground's uplinked tour is; the tether paid out is counted from the plans."""
+    own position, as the ground's uplinked tour is.
+
+    The tether paid out when a plan is asked for (:attr:`tether_used_m`) is that of the legs
+    finished before, each along its first plan, plus how far along the present leg's first plan
+    the rover has come. A re-plan on the way does not count the leg twice."""
 
     def __init__(self, legs: LegPlanner, mission: Any, source: str):
         w = mission.world
@@ -101,8 +105,32 @@ class GroundModelPlanner:
         self.source = source
         ax, ay = w.lander.tether_anchor_m
         sx, sy = w.rover.start_position_m
-        self.tether_used_m = math.hypot(sx - ax, sy - ay)
+        self._done_m = math.hypot(sx - ax, sy - ay)   # tether of the legs finished (and to the start)
+        self._goal: tuple[float, float] | None = None   # the present leg's goal
+        self._path: list[tuple[float, float]] = []      # the present leg's first plan
         self.plans = 0
+
+    @property
+    def tether_used_m(self) -> float:
+        return self._done_m
+
+    @tether_used_m.setter
+    def tether_used_m(self, value: float) -> None:
+        self._done_m = float(value)
+
+    def _along(self, x: float, y: float) -> float:
+        """Tether laid on the present leg with the rover at (x, y): the length of its first plan up
+        to the point nearest (x, y), plus the distance from there."""
+        best, laid, run = math.inf, 0.0, 0.0
+        for (ax, ay), (bx, by) in zip(self._path, self._path[1:]):
+            dx, dy = bx - ax, by - ay
+            seg = math.hypot(dx, dy)
+            t = 0.0 if seg < 1e-9 else min(1.0, max(0.0, ((x - ax) * dx + (y - ay) * dy) / seg ** 2))
+            off = math.hypot(ax + t * dx - x, ay + t * dy - y)
+            if off < best:
+                best, laid = off, run + t * seg + off
+            run += seg
+        return laid
 
     @classmethod
     def on_ground_dem(cls, planner: TerrainPlanner, mission: Any,
@@ -148,9 +176,14 @@ class GroundModelPlanner:
     def plan(self, start: Pose2D, goal_xy: XY, mission: Any) -> PathPlan:
         self.plans += 1
         here = (float(start[0]), float(start[1]), float(start[2]))
+        goal = (round(float(goal_xy[0]), 6), round(float(goal_xy[1]), 6))
+        if goal != self._goal:   # a new leg: the previous one ended here
+            self._done_m += self._along(here[0], here[1])
+            self._goal, self._path = goal, []
+        used = self._done_m + self._along(here[0], here[1])
         k = 0
         for k, (sx, sy) in enumerate(self.departures(here[0], here[1])):  # noqa: B007 - k is used below
-            plan = self.legs.plan_leg((sx, sy, here[2]), goal_xy, tether_used_m=self.tether_used_m)
+            plan = self.legs.plan_leg((sx, sy, here[2]), goal_xy, tether_used_m=used)
             plan.info["ground_model"] = self.source
             if plan.status == "ok" and plan.waypoints:
                 break
@@ -159,5 +192,6 @@ class GroundModelPlanner:
         # the nearest accepted point (k = 0) is a short hop: flown straight from the rover's own
         # position; another departure is driven to first, back onto the ground the DEM has seen
         wps = [here] + list(plan.waypoints[1:] if k == 0 else plan.waypoints)
-        self.tether_used_m += float(plan.info.get("tether_m", plan.length_m))
+        if not self._path:
+            self._path = [(w[0], w[1]) for w in wps]
         return PathPlan(wps, cost=plan.cost, status=plan.status, planner=plan.planner, info=plan.info)
