@@ -95,9 +95,9 @@ class GroundModelPlanner:
     the lander, a red band) is planned from the nearest accepted point and flown from the rover's
     own position, as the ground's uplinked tour is.
 
-    The tether paid out when a plan is asked for (:attr:`tether_used_m`) is that of the legs
-    finished before, each along its first plan, plus how far along the present leg's first plan
-    the rover has come. A re-plan on the way does not count the leg twice."""
+    The tether paid out when a plan is asked for is :attr:`tether_used_m`, that of the legs
+    finished before (each along its first plan, from the anchor), plus how far along the present
+    leg's first plan the rover has come. A re-plan on the way does not count the leg twice."""
 
     def __init__(self, legs: LegPlanner, mission: Any, source: str):
         w = mission.world
@@ -105,18 +105,10 @@ class GroundModelPlanner:
         self.source = source
         ax, ay = w.lander.tether_anchor_m
         sx, sy = w.rover.start_position_m
-        self._done_m = math.hypot(sx - ax, sy - ay)   # tether of the legs finished (and to the start)
+        self.tether_used_m = math.hypot(sx - ax, sy - ay)   # of the legs finished (and to the start)
         self._goal: tuple[float, float] | None = None   # the present leg's goal
         self._path: list[tuple[float, float]] = []      # the present leg's first plan
         self.plans = 0
-
-    @property
-    def tether_used_m(self) -> float:
-        return self._done_m
-
-    @tether_used_m.setter
-    def tether_used_m(self, value: float) -> None:
-        self._done_m = float(value)
 
     def _along(self, x: float, y: float) -> float:
         """Tether laid on the present leg with the rover at (x, y): the length of its first plan up
@@ -178,9 +170,9 @@ class GroundModelPlanner:
         here = (float(start[0]), float(start[1]), float(start[2]))
         goal = (round(float(goal_xy[0]), 6), round(float(goal_xy[1]), 6))
         if goal != self._goal:   # a new leg: the previous one ended here
-            self._done_m += self._along(here[0], here[1])
+            self.tether_used_m += self._along(here[0], here[1])
             self._goal, self._path = goal, []
-        used = self._done_m + self._along(here[0], here[1])
+        used = self.tether_used_m + self._along(here[0], here[1])
         k = 0
         for k, (sx, sy) in enumerate(self.departures(here[0], here[1])):  # noqa: B007 - k is used below
             plan = self.legs.plan_leg((sx, sy, here[2]), goal_xy, tether_used_m=used)

@@ -124,8 +124,9 @@ class DryRun:
         part = GroundModelPlanner.on_ground_dem(planner, self.mission, self._localisation_model)
         self.plans_on = part.source
         for site in part.unseen_sites(self.mission):
-            self._record("warning", f"site {site} lies in ground that {part.source.split(' (')[0]} has not "
-                                    f"seen: it cannot be planned to (move it where the DEM has seen)")
+            self._record("warning", f"site {site} lies in ground that the ground's DEM "
+                                    f"{self.mission.ground_dem.name} has not seen: it cannot be planned to "
+                                    "(move it where the DEM has seen)")
         return part
 
     def _model_of(self, localiser: Any, plugin: str) -> Any:
@@ -168,7 +169,6 @@ class DryRun:
     def _run(self) -> RunResult:
         seeds = np.random.SeedSequence(self.seed).spawn(4)
         self.test_doubles: list[dict[str, str]] = []
-        self._localisation_model = None
         self.plans_on = TRUE_WORLD_PLANS
         rover = self._make("rover", np.random.default_rng(seeds[0]))
         self.ctx = RunContext(mission=self.mission, rover=rover,

@@ -96,7 +96,7 @@ class SceneRenderer:
         #: every rock's prism (world vertices), stacked once for the views' culling
         self._prisms = [self._prism(p, hh) for p, hh in self.rocks]
         self._prism_points = np.vstack(self._prisms) if self._prisms else np.zeros((0, 3))
-        self._prism_index = np.repeat(np.arange(len(self._prisms)), [len(q) for q in self._prisms])
+        self._prism_starts = np.cumsum([0] + [len(q) for q in self._prisms[:-1]])  # each rock's first vertex
 
     # -- geometry --------------------------------------------------------------------------
     def ground_height(self, x: float, y: float) -> float:
@@ -295,11 +295,10 @@ def _rocks_near_window(scene: SceneRenderer, cam: Any, R_ws: np.ndarray, P_h: np
     if not len(scene._prisms):
         return []
     Xc = cam.to_camera((scene._prism_points - P_h) @ R_ws)
-    idx = scene._prism_index
-    n = len(scene._prisms)
+    starts = scene._prism_starts
     front = Xc[:, 2] > 0.05
-    nx = np.where(front, Xc[:, 0] / np.where(front, Xc[:, 2], 1.0), np.nan)
-    ny = np.where(front, Xc[:, 1] / np.where(front, Xc[:, 2], 1.0), np.nan)
+    z = np.where(front, Xc[:, 2], 1.0)   # a rock with a vertex behind is dropped below, whatever its box
+    nx, ny = Xc[:, 0] / z, Xc[:, 1] / z
     x0, y0, w, h = window
     t = np.linspace(0.0, 1.0, 9)
     xs, ys = x0 + t * w, y0 + t * h
@@ -308,14 +307,9 @@ def _rocks_near_window(scene: SceneRenderer, cam: Any, R_ws: np.ndarray, P_h: np
     nb = cam.normalise(border)
     (bx0, by0), (bx1, by1) = nb.min(axis=0), nb.max(axis=0)
     mx, my = 0.5 * (bx1 - bx0), 0.5 * (by1 - by0)
-    lo_x, hi_x, lo_y, hi_y = (np.full(n, np.inf), np.full(n, -np.inf), np.full(n, np.inf), np.full(n, -np.inf))
-    ok = np.isfinite(nx)
-    np.minimum.at(lo_x, idx[ok], nx[ok])
-    np.maximum.at(hi_x, idx[ok], nx[ok])
-    np.minimum.at(lo_y, idx[ok], ny[ok])
-    np.maximum.at(hi_y, idx[ok], ny[ok])
-    behind_some = np.zeros(n, bool)
-    np.logical_or.at(behind_some, idx, ~front)
+    lo_x, hi_x = np.minimum.reduceat(nx, starts), np.maximum.reduceat(nx, starts)
+    lo_y, hi_y = np.minimum.reduceat(ny, starts), np.maximum.reduceat(ny, starts)
+    behind_some = np.logical_or.reduceat(~front, starts)
     # a rock with a vertex at or behind 5 cm in front of the camera is not drawn (the exact test's rule)
     keep = ~behind_some & (hi_x >= bx0 - mx) & (lo_x <= bx1 + mx) & (hi_y >= by0 - my) & (lo_y <= by1 + my)
     return [int(k) for k in np.flatnonzero(keep)]

@@ -59,7 +59,7 @@ class StereoAccuracy:
 
     def expected_error_m(self, range_m):
         r = np.asarray(range_m, dtype=np.float64)
-        markers = (~self.passive_only) & (r <= self.marker_limit_m)
+        markers = np.logical_and(not self.passive_only, r <= self.marker_limit_m)
         sigma = np.where(markers, MARKER_SIGMA_PX, PASSIVE_SIGMA_PX)
         err = r ** 2 * sigma / (self.f_px * self.baseline_m)
         return np.where(r > self.max_range_m, np.inf, err)
