@@ -34,7 +34,9 @@ class RoverBody:
         return np.array([self.x, self.y, self.z]) + self.R_world[:, 2] * self.ocs_height_m
 
     def markers_world(self) -> np.ndarray:
-        return self.ocs_origin_world + np.asarray(self.markers_ocs) @ self.R_world.T
+        R = self.R_world
+        origin = np.array([self.x, self.y, self.z]) + R[:, 2] * self.ocs_height_m  # ocs_origin_world
+        return origin + np.asarray(self.markers_ocs) @ R.T
 
 
 def default_markers(half_x: float = 0.05, half_y: float = 0.05) -> np.ndarray:

@@ -22,6 +22,14 @@ from nkauto.camera.rig import StereoRig
 
 SUN = np.array([0.45, -0.35, 0.82]) / np.linalg.norm([0.45, -0.35, 0.82])
 
+#: the rover's box in units of (half length, half width, height): corners, the faces drawn (front,
+#: back, left, right, top: the bottom is never seen) as corner indices, their normals and albedos
+#: (dark tracks, bright cab top)
+_BOX_UNIT = np.array([(x, y, z) for z in (0.0, 1.0) for x, y in ((1, -1), (1, 1), (-1, 1), (-1, -1))], float)
+_BOX_FACES = np.array([(0, 1, 5, 4), (3, 2, 6, 7), (2, 1, 5, 6), (3, 0, 4, 7), (7, 4, 5, 6)])
+_BOX_NORMALS = np.array([(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1)], float)
+_BOX_ALBEDO = (0.35, 0.35, 0.45, 0.45, 1.25)
+
 
 @dataclass
 class ImageFaults:
@@ -93,10 +101,15 @@ class SceneRenderer:
         self._h_median = np.float32(np.median(self.heights))
         #: per rock: (polygon as an OpenCV contour, top height, xy bounding box), for occlusion tests
         self._rock_tests = [self._rock_test(p, hh) for p, hh in self.rocks]
+        #: the same tops and boxes as arrays, so that a line of sight is tested against all boxes at once
+        self._rock_tops = np.array([top for _, top, _ in self._rock_tests], float)
+        self._rock_boxes = np.array([box for _, _, box in self._rock_tests], float).reshape(-1, 4)
         #: every rock's prism (world vertices), stacked once for the views' culling
         self._prisms = [self._prism(p, hh) for p, hh in self.rocks]
-        self._prism_points = np.vstack(self._prisms) if self._prisms else np.zeros((0, 3))
-        self._prism_starts = np.cumsum([0] + [len(q) for q in self._prisms[:-1]])  # each rock's first vertex
+        #: every rock's bounding sphere (centre, radius), for the views' culling
+        self._rock_centres = np.array([q.mean(axis=0) for q in self._prisms], float).reshape(-1, 3)
+        self._rock_radii = np.array([np.linalg.norm(q - c, axis=1).max()
+                                     for q, c in zip(self._prisms, self._rock_centres, strict=True)], float)
 
     # -- geometry --------------------------------------------------------------------------
     def ground_height(self, x: float, y: float) -> float:
@@ -105,10 +118,11 @@ class SceneRenderer:
                         borderMode=cv2.BORDER_REPLICATE)
         return float(out[0, 0])
 
-    def _background(self, cam: Camera, R_ws: np.ndarray, P_h: np.ndarray, window, level: float) -> np.ndarray:
-        x0, y0, w, h = window
+    def _background(self, cam: Camera, R_ws: np.ndarray, P_h: np.ndarray, rays: np.ndarray, level: float) -> np.ndarray:
+        """The terrain (texture under the sun) where each of ``rays`` (the camera's, (h, w, 3))
+        meets the heightmap, the sky above the horizon."""
         M = (R_ws @ cam.R.T).astype(np.float32)
-        d = cv2.transform(cam.rays(x0, y0, w, h), M)  # world directions (h, w, 3)
+        d = cv2.transform(rays, M)  # world directions (h, w, 3)
         dx, dy, dz = cv2.split(d)
         C = (R_ws @ cam.centre_scs + P_h).astype(np.float32)
         down = dz < -1e-4
@@ -132,20 +146,22 @@ class SceneRenderer:
     def _fill(img: np.ndarray, pts: np.ndarray, value: float, window) -> None:
         """Anti-aliased convex polygon (pixel coords of the full image) blended into ``img``."""
         x0, y0, w, h = window
-        p = pts - [x0, y0]
-        lo = np.floor(p.min(axis=0)).astype(int) - 1
-        hi = np.ceil(p.max(axis=0)).astype(int) + 2
-        lo = np.maximum(lo, 0)
-        hi = np.minimum(hi, [w, h])
-        if np.any(hi <= lo):
+        p = pts - (x0, y0)
+        lo_x = max(math.floor(float(p[:, 0].min())) - 1, 0)
+        lo_y = max(math.floor(float(p[:, 1].min())) - 1, 0)
+        hi_x = min(math.ceil(float(p[:, 0].max())) + 2, w)
+        hi_y = min(math.ceil(float(p[:, 1].max())) + 2, h)
+        if hi_x <= lo_x or hi_y <= lo_y:
             return
-        sub = img[lo[1]:hi[1], lo[0]:hi[0]]
+        sub = img[lo_y:hi_y, lo_x:hi_x]
         mask = np.zeros(sub.shape, np.uint8)
-        q = np.round((p - lo) * 16).astype(np.int32)
+        q = np.round((p - (lo_x, lo_y)) * 16).astype(np.int32)
         cv2.fillConvexPoly(mask, cv2.convexHull(q), 255, cv2.LINE_AA, 4)
-        m = mask.astype(np.float32) / 255.0
+        m = mask.astype(np.float32)
+        m /= 255.0
         sub *= 1.0 - m
-        sub += m * value
+        m *= value
+        sub += m
 
     def _prism(self, poly: np.ndarray, height: float) -> np.ndarray:
         base = np.array([self.ground_height(*poly.mean(axis=0))] * len(poly))
@@ -160,14 +176,23 @@ class SceneRenderer:
 
     def occluded(self, a: np.ndarray, b: np.ndarray, extra: Sequence[tuple[np.ndarray, float]] = ()) -> bool:
         """Whether the segment a-b (world) passes through a rock prism."""
+        tests, tops, boxes = self._rock_tests, self._rock_tops, self._rock_boxes
+        if extra:
+            more = [self._rock_test(p, hh) for p, hh in extra]
+            tests = tests + more
+            tops = np.concatenate([tops, [top for _, top, _ in more]])
+            boxes = np.vstack([boxes, [box for _, _, box in more]])
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        # the segment's box misses a prism's: no point of it is inside (the exact test below agrees)
+        near_box = (lo[2] < tops) & (lo[0] <= boxes[:, 2]) & (hi[0] >= boxes[:, 0]) \
+            & (lo[1] <= boxes[:, 3]) & (hi[1] >= boxes[:, 1])
+        candidates = np.flatnonzero(near_box)
+        if not len(candidates):
+            return False
         s = np.linspace(0.0, 1.0, 200)[:, None]
         pts = a + s * (b - a)
-        lo, hi = np.minimum(a, b), np.maximum(a, b)
-        tests = self._rock_tests + [self._rock_test(p, hh) for p, hh in extra]
-        for path, top, box in tests:
-            # the segment's box misses the prism's: no point of it is inside (the exact test below agrees)
-            if lo[2] >= top or lo[0] > box[2] or hi[0] < box[0] or lo[1] > box[3] or hi[1] < box[1]:
-                continue
+        for k in candidates:
+            path, top, _box = tests[k]
             near = pts[pts[:, 2] < top]
             if len(near) == 0:
                 continue
@@ -189,24 +214,19 @@ class SceneRenderer:
         return SceneView(self, rig, camera, R_ws, P_h, window, extra_rocks, level)
 
     def _draw_rover(self, img, rover: RoverBody, proj, C, level, window) -> None:
-        L, Wd, Ht = rover.length_m / 2, rover.width_m / 2, rover.height_m
+        """The rover's box (four sides and the cab top, no bottom), each face that looks towards
+        the camera filled with its albedo under the sun."""
         R = rover.R_world
         o = np.array([rover.x, rover.y, rover.z])
-        faces = [((1, 0, 0), [(L, -Wd, 0), (L, Wd, 0), (L, Wd, Ht), (L, -Wd, Ht)]),
-                 ((-1, 0, 0), [(-L, -Wd, 0), (-L, Wd, 0), (-L, Wd, Ht), (-L, -Wd, Ht)]),
-                 ((0, 1, 0), [(-L, Wd, 0), (L, Wd, 0), (L, Wd, Ht), (-L, Wd, Ht)]),
-                 ((0, -1, 0), [(-L, -Wd, 0), (L, -Wd, 0), (L, -Wd, Ht), (-L, -Wd, Ht)]),
-                 ((0, 0, 1), [(-L, -Wd, Ht), (L, -Wd, Ht), (L, Wd, Ht), (-L, Wd, Ht)])]
-        albedo = {0: 0.35, 1: 0.35, 2: 0.45, 3: 0.45, 4: 1.25}  # dark tracks, bright cab top
-        for k, (n, corners) in enumerate(faces):
-            nw = R @ np.array(n, float)
-            Pw = o + np.array(corners) @ R.T
-            if nw @ (C - Pw.mean(axis=0)) <= 0:
-                continue
-            uv, z = proj(Pw)
-            if np.any(z <= 0.05):
-                continue
-            self._fill(img, uv, level * albedo[k] * (0.3 + 0.7 * max(0.0, float(nw @ SUN))), window)
+        corners = o + (_BOX_UNIT * [rover.length_m / 2, rover.width_m / 2, rover.height_m]) @ R.T  # world (8, 3)
+        normals = _BOX_NORMALS @ R.T
+        uv, z = proj(corners)
+        centres = corners[_BOX_FACES].mean(axis=1)
+        facing = np.einsum("ij,ij->i", normals, C - centres) > 0
+        in_front = (z[_BOX_FACES] > 0.05).all(axis=1)
+        sun = np.maximum(0.0, normals @ SUN)
+        for k in np.flatnonzero(facing & in_front):
+            self._fill(img, uv[_BOX_FACES[k]], level * _BOX_ALBEDO[k] * (0.3 + 0.7 * float(sun[k])), window)
 
     def led_spots(self, rig: StereoRig, camera: str, R_ws, P_h, rover: RoverBody, leds: Sequence[int],
                   extra_rocks=()) -> list[tuple[int, float, float, float, float]]:
@@ -247,10 +267,11 @@ class SceneView:
         self.level = rig.photometry.background_dn if level is None else level
         self.R_ws, self.P_h = R_ws, P_h
         self.C = R_ws @ cam.centre_scs + P_h
-        self.terrain = scene._background(cam, R_ws, P_h, self.window, self.level)
         x0, y0, w, h = self.window
+        rays = cam.rays(x0, y0, w, h)
+        self.terrain = scene._background(cam, R_ws, P_h, rays, self.level)
         self.rocks: list[tuple[float, np.ndarray, np.ndarray]] = []  # distance, outline, top face outline
-        prisms = [scene._prisms[k] for k in _rocks_near_window(scene, cam, R_ws, P_h, self.window)]
+        prisms = [scene._prisms[k] for k in _rocks_near_window(scene, cam, R_ws, P_h, rays)]
         for P in prisms + [scene._prism(np.asarray(poly, float), float(height)) for poly, height in extra_rocks]:
             Xc = cam.to_camera((P - self.P_h) @ self.R_ws)
             if not np.all(Xc[:, 2] > 0.05):
@@ -285,34 +306,28 @@ class SceneView:
 
 
 def _rocks_near_window(scene: SceneRenderer, cam: Any, R_ws: np.ndarray, P_h: np.ndarray,
-                       window: tuple[int, ...]) -> list[int]:
-    """Indices of the scene's rocks that may show in ``window``: all prisms are moved into the
-    camera frame in one product, and a rock is dropped only when a vertex lies behind the camera
-    (the per-rock test would drop it too) or its bounding box in the undistorted normalised plane
-    misses the window's (taken from the window's undistorted border, doubled in size), which no
-    lens distortion brings back. What is kept goes through the exact per-rock test, so the image
-    is the same as without this."""
-    if not len(scene._prisms):
+                       rays: np.ndarray) -> list[int]:
+    """Indices of the scene's rocks that may show in the window whose rays (camera frame,
+    (h, w, 3)) are ``rays``: a rock is dropped only when its bounding sphere lies outside the
+    cone round the window's centre ray that holds all of its border rays (no ray inside the
+    window is further from the centre ray than the furthest on its border), widened by four
+    pixels. What is kept goes through the exact per-rock test, so the image is the same as
+    without this."""
+    if not len(scene._rock_radii) or not rays.size:
         return []
-    Xc = cam.to_camera((scene._prism_points - P_h) @ R_ws)
-    starts = scene._prism_starts
-    front = Xc[:, 2] > 0.05
-    z = np.where(front, Xc[:, 2], 1.0)   # a rock with a vertex behind is dropped below, whatever its box
-    nx, ny = Xc[:, 0] / z, Xc[:, 1] / z
-    x0, y0, w, h = window
-    t = np.linspace(0.0, 1.0, 9)
-    xs, ys = x0 + t * w, y0 + t * h
-    border = np.concatenate([np.column_stack([xs, np.full(9, y0)]), np.column_stack([xs, np.full(9, y0 + h)]),
-                             np.column_stack([np.full(9, x0), ys]), np.column_stack([np.full(9, x0 + w), ys])])
-    nb = cam.normalise(border)
-    (bx0, by0), (bx1, by1) = nb.min(axis=0), nb.max(axis=0)
-    mx, my = 0.5 * (bx1 - bx0), 0.5 * (by1 - by0)
-    lo_x, hi_x = np.minimum.reduceat(nx, starts), np.maximum.reduceat(nx, starts)
-    lo_y, hi_y = np.minimum.reduceat(ny, starts), np.maximum.reduceat(ny, starts)
-    behind_some = np.logical_or.reduceat(~front, starts)
-    # a rock with a vertex at or behind 5 cm in front of the camera is not drawn (the exact test's rule)
-    keep = ~behind_some & (hi_x >= bx0 - mx) & (lo_x <= bx1 + mx) & (hi_y >= by0 - my) & (lo_y <= by1 + my)
-    return [int(k) for k in np.flatnonzero(keep)]
+    h, w = rays.shape[:2]
+    border = np.concatenate([rays[0], rays[-1], rays[:, 0], rays[:, -1]]).astype(float)
+    border /= np.linalg.norm(border, axis=1, keepdims=True)
+    axis = rays[h // 2, w // 2].astype(float)
+    axis /= np.linalg.norm(axis)
+    half_angle = math.acos(min(1.0, float((border @ axis).min()))) + 4.0 / float(cam.K[0, 0])
+    Xc = cam.to_camera((scene._rock_centres - P_h) @ R_ws)
+    dist = np.linalg.norm(Xc, axis=1)
+    inside = dist <= scene._rock_radii
+    safe = np.where(inside, 1.0, dist)
+    off_axis = np.arccos(np.clip((Xc @ axis) / safe, -1.0, 1.0))
+    spread = np.arcsin(np.clip(scene._rock_radii / safe, 0.0, 1.0))
+    return [int(k) for k in np.flatnonzero(inside | (off_axis - spread <= half_angle))]
 
 
 def add_spot(img: np.ndarray, u: float, v: float, energy: float, sigma: float, origin=(0, 0)) -> None:
