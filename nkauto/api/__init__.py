@@ -84,6 +84,7 @@ from nkauto.terrain.dem import (
     world_model_from_dem,
 )
 from nkauto.terrain.result import TerrainResult
+from nkauto.terrain.visibility import hidden_from_head
 from nkauto.tree.context import Leaf, PluginFault, RunContext
 from nkauto.tree.nodes import remaining_error
 from nkauto.tree.supervision import DEFAULT_MAX_MISSED, position_sigma, rotate_fix
@@ -126,4 +127,5 @@ __all__ = [
     "piloting_command", "rotation_command", "segment_errors",
     "track_speeds", "wrap_angle", "detour", "remaining_error", "rotate_fix", "DEFAULT_MAX_MISSED",
     "ISC_CATEGORIES", "Evidence", "WindowFeatures", "propagated_severity", "cross_track_growth",
+    "hidden_from_head",
 ]

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.api import DEM, UserError, load_npy, read_checked, spec
+from nkauto.api import DEM, UserError, hidden_from_head, load_npy, read_checked, spec
 
 GREEN, ORANGE, RED, UNSEEN = 0, 1, 2, 3
 ROG_NAMES = {GREEN: "green", ORANGE: "orange", RED: "red", UNSEEN: "unseen"}
@@ -138,41 +138,9 @@ def _filled(h: np.ndarray) -> np.ndarray:
 def viewshed(h: np.ndarray, res: float, origin: tuple[float, float], head: tuple[float, float, float],
              tol_m: float = 0.01) -> np.ndarray:
     """Boolean map of cells shadowed from the Imaging Head (x, y, height above the ground there):
-    terrain more than ``tol_m`` below the highest line of sight towards it. Polar sweep: resample
-    along rays, running maximum of the elevation slope, map back to the grid."""
-    ny, nx = h.shape
-    ox, oy = origin
-    hx, hy, hh = head
-    hj = int(np.clip(round((hy - oy) / res), 0, ny - 1))
-    hi = int(np.clip(round((hx - ox) / res), 0, nx - 1))
-    hz = float(h[hj, hi]) + hh
-    corners = np.array([[ox, oy], [ox + (nx - 1) * res, oy], [ox, oy + (ny - 1) * res],
-                        [ox + (nx - 1) * res, oy + (ny - 1) * res]])
-    rmax = float(np.max(np.hypot(corners[:, 0] - hx, corners[:, 1] - hy))) + res
-    dr = res
-    nr = int(math.ceil(rmax / dr))
-    nth = int(min(8192, max(64, math.ceil(2 * math.pi * rmax / (1.5 * res)))))
-    r = ((np.arange(nr) + 0.5) * dr).astype(np.float32)
-    th = (np.arange(nth) * (2 * math.pi / nth)).astype(np.float32)
-    ci = np.rint((hx - ox + np.cos(th)[:, None] * r[None, :]) / res).astype(np.int32)
-    cj = np.rint((hy - oy + np.sin(th)[:, None] * r[None, :]) / res).astype(np.int32)
-    inside = (ci >= 0) & (ci < nx) & (cj >= 0) & (cj < ny)
-    np.clip(ci, 0, nx - 1, out=ci)
-    np.clip(cj, 0, ny - 1, out=cj)
-    hp = h[cj, ci].astype(np.float32)
-    slope = (hp - hz) / r[None, :]
-    slope[~inside] = -np.inf
-    prev = np.maximum.accumulate(slope, axis=1)
-    prev = np.concatenate([np.full((nth, 1), -np.inf, np.float32), prev[:, :-1]], axis=1)
-    with np.errstate(invalid="ignore"):  # -inf - -inf outside the map or at unseen (NaN) cells: not a shadow
-        shadow_p = (prev - slope) * r[None, :] > tol_m
-    jj, ii = np.mgrid[0:ny, 0:nx]
-    dx = ox + ii * res - hx
-    dy = oy + jj * res - hy
-    rr = np.hypot(dx, dy)
-    ri = np.clip((rr / dr - 0.5).round().astype(np.int32), 0, nr - 1)
-    ti = (np.rint(np.arctan2(dy, dx) * (nth / (2 * math.pi))).astype(np.int32)) % nth
-    return shadow_p[ti, ri]
+    terrain more than ``tol_m`` below the highest line of sight towards it
+    (:func:`nkauto.api.hidden_from_head`, a polar sweep)."""
+    return hidden_from_head(h, res, origin, head, target_height_m=tol_m)
 
 
 def build_tcm(dem: DEM, config: TCMConfig | None = None, head: tuple[float, float, float] | None = None) -> TCM:
