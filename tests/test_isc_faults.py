@@ -279,6 +279,21 @@ def test_localisation_dropout_relocalises(isc_mission, nk_fault, nk_run):
     failed(nk_run(isc_mission(without=("relocalise_and_retry",)), seed=1, faults=[fault]))
 
 
+def test_a_blind_spot_is_backed_out_of_and_gone_round(isc_mission, nk_fault, nk_run):
+    """The plan leads into a place the Imaging Head cannot see (behind a rock the ground's DEM
+    smoothed away): the fixes stop, standing and relocalising does not help, the rover reverses
+    blind until it is seen again and goes round; without that strategy it stays lost."""
+    fault = nk_fault("blind_spot", center_m=[0.3, 0.0], radius_m=0.25)
+    fixed = nk_run(isc_mission(), seed=1, faults=[fault])
+    assert "lost" in fixed.isc_kinds()
+    recovered(fixed, "back_into_view")
+    # (a) it went in and (b) came out round the spot: after the strategy no true pose is in it
+    t_fix = next(s["t_s"] for s in fixed.ctx.strategies_invoked if s["strategy"] == "back_into_view")
+    inside = np.hypot(fixed.driven[:, 0] - 0.3, fixed.driven[:, 1]) <= 0.25
+    assert inside[: int(t_fix)].any() and not inside[int(t_fix) + 200:].any()
+    failed(nk_run(isc_mission(without=("back_into_view",)), seed=1, faults=[fault]))
+
+
 def test_plugin_that_raises_is_restarted(isc_mission, nk_fault, nk_run):
     fault = nk_fault("plugin_raises", start_s=200, duration_s=120)
     fixed = nk_run(isc_mission(), seed=1, faults=[fault])

@@ -226,6 +226,17 @@ isc:
         sequence:
           - stop_rover
           - relocalise: {fixes: 5}
+    - name: back_into_view
+      doc: out of the Imaging Head's sight (a rock or a ridge between them, the fixes stopped) - keep away from here, reverse until seen again, go round
+      events: [lost]
+      max_attempts: 2
+      cost: 65
+      tree:
+        sequence:
+          - stop_rover
+          - avoid_here: {radius_m: 0.35, ahead_m: 0.2}
+          - back_into_view: {distance_m: 0.6, min_distance_m: 0.2}
+          - relocalise: {fixes: 5}
     - name: back_off_and_retry
       doc: back off a little and try again (stuck, no hypothesis yet)
       events: [no_progress]

@@ -8,6 +8,7 @@ image faults give the simulated Imaging Head an image fault (a rover interface t
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from nkauto.api import (
@@ -52,6 +53,22 @@ class LocalisationDropout(_LocaliserFault):
 
     def fix(self, localiser: Any, rover: Any, t_s: float, mission: Mission) -> Fix:
         return Fix(t_s, ok=False, status="dropout")
+
+
+class BlindSpot(_LocaliserFault):
+    """No fix while the rover's true footprint centre is within ``radius_m`` of ``center_m``: a
+    place hidden from the Imaging Head (behind a rock or a ridge the ground's terrain model
+    smoothed away), so the plan leads into it. Needs a simulated rover (its ground truth)."""
+
+    def fix(self, localiser: Any, rover: Any, t_s: float, mission: Mission) -> Fix:
+        truth = getattr(rover, "ground_truth", None)
+        if truth is None:
+            raise UserError("fault 'blind_spot' needs a simulated rover (its true position)")
+        pose = truth()
+        cx, cy = self.params["center_m"]
+        if math.hypot(pose.x - cx, pose.y - cy) <= self.params["radius_m"]:
+            return Fix(t_s, ok=False, status="blind spot: the rover is hidden from the Imaging Head")
+        return localiser.fix(rover, t_s)
 
 
 class PluginRaises(_LocaliserFault):
@@ -132,6 +149,10 @@ def register(registry: Registrar) -> None:
     registry.add("link_blackout", LinkBlackout, params={}, doc="the ground link is down (messages wait)")
     registry.add("link_delay", LinkDelay, params={"extra_s": spec.Num(unit="s", min=0, default=600.0)},
                  doc="extra one-way delay on the ground link")
+    registry.add("blind_spot", BlindSpot,
+                 params={"center_m": spec.Vec2(unit="m", doc="the hidden place's centre (world x, y)"),
+                         "radius_m": spec.Num(unit="m", min=0.01, default=0.3)},
+                 doc="no fix while the rover is in a place hidden from the Imaging Head")
     registry.add("plugin_raises", PluginRaises, params={}, doc="the localiser plugin raises while active")
     register_image_faults(registry)
 

@@ -117,6 +117,39 @@ class BackOff(DrivingLeaf):
         return Status.RUNNING
 
 
+class BackIntoView(DrivingLeaf):
+    """Reverse straight, blind, until the localiser sees the rover again: out of a place where a
+    rock or a ridge hides it from the Imaging Head (the fixes stopped, ISC event ``lost``). The
+    tracks run backwards at full speed for at most ``distance_m`` worth of time; SUCCESS on the
+    first fix from the images (not dead-reckoned) after ``min_distance_m`` worth, FAILURE if none
+    came by then and ``wait_ticks`` more standing ticks."""
+
+    level = "piloting"
+    obeys_alarms = False
+
+    def initialise(self) -> None:
+        super().initialise()
+        self._t0 = self.ctx.t_s
+        self._stopped_ticks = 0
+
+    def step(self) -> Status:
+        rover = self.ctx.rover
+        elapsed = self.ctx.t_s - self._t0
+        fix = fresh_fix(self, allow_dead_reckoning=True)
+        seen = fix.ok and not fix.dead_reckoned
+        if seen and elapsed >= self.args["min_distance_m"] / rover.max_speed_m_s:
+            self.ctx.stop()
+            return Status.SUCCESS
+        if elapsed < self.args["distance_m"] / rover.max_speed_m_s:
+            v = rover.max_speed_m_s
+            self.ctx.drive(*track_speeds(-v, 0.0, rover.track_separation_m, v))
+            return Status.RUNNING
+        self.ctx.stop()
+        self.ctx.want_fix()
+        self._stopped_ticks += 1
+        return Status.FAILURE if self._stopped_ticks > self.args["wait_ticks"] else Status.RUNNING
+
+
 class Wiggle(DrivingLeaf):
     """Wiggle free: turn on the spot alternately ``angle_deg`` left and right of the heading it
     started with, ``cycles`` times, then back to it. Turning the payload cab off a narrow rock
@@ -363,6 +396,13 @@ def register(registry: Registrar) -> None:
                  params={"distance_m": spec.Num(unit="m", min=0.01, default=0.15),
                          "time_factor": spec.Num(min=1, default=3.0,
                                                  doc="give up after this many times the nominal time")})
+    registry.add("back_into_view", BackIntoView, level="piloting",
+                 params={"distance_m": spec.Num(unit="m", min=0.01, default=0.6,
+                                                doc="reverse at most this far (timed at full speed)"),
+                         "min_distance_m": spec.Num(unit="m", min=0.0, default=0.05,
+                                                    doc="a fix before this much reversing does not end it"),
+                         "wait_ticks": spec.Int(min=0, default=10,
+                                                doc="standing ticks waiting for a fix at the end")})
     registry.add("wiggle", Wiggle, level="piloting",
                  params={"angle_deg": spec.Num(unit="deg", min=1, max=90, default=20),
                          "cycles": spec.Int(min=1, max=10, default=2)})
