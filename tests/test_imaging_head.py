@@ -508,3 +508,21 @@ def test_no_flight_code_reads_the_true_head():
         if "head_truth" in path.read_text():
             readers.append(str(rel))
     assert readers == []
+
+
+def test_bench_render_times_a_fix_per_range_and_rejects_bad_ranges(capsys):
+    """``nkauto bench render``: a row per range with both cameras' windows (smaller further out)
+    and the driving and standing times; a bad ``--ranges`` is one line and exit 2."""
+    from nkauto.cli import main
+
+    assert main(["bench", "render", "--mission", str(ROOT / "missions" / "demo.yaml"), "--repeats", "1",
+                 "--ranges", "2,8"]) == 0
+    rows = [line.split() for line in capsys.readouterr().out.splitlines() if line.strip()[:1].isdigit()]
+    assert [float(r[0]) for r in rows] == [2.0, 8.0]
+    widths = [int(r[1].split("x")[0]) for r in rows]
+    assert widths[0] > widths[1]                     # the rover looks smaller at 8 m
+    assert all(float(r[3]) > 0 and float(r[4]) > 0 for r in rows)
+    with pytest.raises(SystemExit) as e:
+        main(["bench", "render", "--ranges", "two"])
+    assert e.value.code == 2
+    assert "expected ranges in metres" in capsys.readouterr().err

@@ -1,8 +1,10 @@
 """``nkauto bench capture``: what a capture through the Imaging Head seam costs against the
-renderer's own flashing sequence of the same windows (the seam must not make fixes dearer)."""
+renderer's own flashing sequence of the same windows (the seam must not make fixes dearer).
+``nkauto bench render``: what the image synthesis of one active-marker fix costs, by range."""
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import time
 
@@ -11,6 +13,20 @@ import numpy as np
 from nkauto.api import Build, CaptureRequest, Commands, load_prepared
 from nkauto.api import camera as cm
 from nkauto.api import sim as nksim
+
+#: the gate round the projected markers of the benches' windows, pixels
+GATE_PX = 40.0
+
+
+def _marker_windows(rig, R_ws: np.ndarray, P_h: np.ndarray, body) -> dict[str, tuple[int, int, int, int]]:
+    """Per camera the window round the projected markers of ``body``, ``GATE_PX`` each side."""
+    windows = {}
+    for cam in ("left", "right"):
+        uv = rig.cameras[cam].project((body.markers_world() - P_h) @ R_ws)
+        x0, y0 = np.floor(uv.min(axis=0) - GATE_PX).astype(int)
+        x1, y1 = np.ceil(uv.max(axis=0) + GATE_PX).astype(int)
+        windows[cam] = (int(x0), int(y0), int(x1 - x0), int(y1 - y0))
+    return windows
 
 
 def bench_capture(args: argparse.Namespace) -> int:
@@ -27,12 +43,7 @@ def bench_capture(args: argparse.Namespace) -> int:
     rover.set_ptu(*cm.PTU().point_at(head.position_m, body.ocs_origin_world))
     rig, ptu = rover.head_truth()
     R_ws = ptu.R_world_scs(*rover.ptu)
-    windows = {}
-    for cam in ("left", "right"):
-        uv = cm.stereo_rig().cameras[cam].project((body.markers_world() - head.position_m) @ R_ws)
-        x0, y0 = np.floor(uv.min(axis=0) - 40.0).astype(int)
-        x1, y1 = np.ceil(uv.max(axis=0) + 40.0).astype(int)
-        windows[cam] = (int(x0), int(y0), int(x1 - x0), int(y1 - y0))
+    windows = _marker_windows(cm.stereo_rig(), R_ws, head.position_m, body)
     req = CaptureRequest(windows=windows)
     rng = np.random.default_rng(args.seed)
     rover.capture_sequence(req)  # builds the scene and the ray table
@@ -53,8 +64,73 @@ def bench_capture(args: argparse.Namespace) -> int:
     return 0
 
 
+def bench_render(args: argparse.Namespace) -> int:
+    """Median time to synthesise one active-marker fix (both cameras' windows, the five
+    exposures of a flashing sequence: reference and four LEDs, noise and quantisation) of the
+    mission's rover at each of ``--ranges`` from the Imaging Head, driving (5 mm/s: the rover is
+    redrawn per exposure) and standing (drawn once)."""
+    import dataclasses
+
+    prepared = load_prepared(args.mission)
+    from nkauto_sim.rover import SimRover
+
+    rover = prepared.host.registry("rover interface").make(
+        "pymunk_world", Build("pymunk_world", {}, prepared.mission, np.random.default_rng(args.seed)))
+    assert isinstance(rover, SimRover)
+    head = rover._head
+    scene, P_h = head.scene, head.position_m
+    rig, _ = rover.head_truth()
+    start = head.body(rover.ground_truth())
+    away = start.ocs_origin_world[:2] - P_h[:2]
+    away = away / max(float(np.linalg.norm(away)), 1e-9)
+    leds = [(), (0,), (1,), (2,), (3,)]
+    period_s = 0.07   # exposure 20 ms + readout 50 ms (CaptureRequest's defaults)
+    rng = np.random.default_rng(args.seed)
+    print(f"{args.mission}: one AM fix = 2 cameras x {len(leds)} exposures, windows the markers "
+          f"+ {GATE_PX:.0f} px; median of {args.repeats} (goal: 3 ms)")
+    print(f"{'range m':>8} {'windows (px)':>22} {'driving ms':>11} {'standing ms':>12}")
+    for r in args.ranges:
+        x, y = (P_h[:2] + r * away).tolist()
+        body = dataclasses.replace(start, x=x, y=y, z=scene.ground_height(x, y))
+        rover.set_ptu(*cm.PTU().point_at(P_h, body.ocs_origin_world))
+        _, ptu = rover.head_truth()
+        R_ws = ptu.R_world_scs(*rover.ptu)
+        windows = _marker_windows(rig, R_ws, P_h, body)
+        c, sn = math.cos(body.yaw), math.sin(body.yaw)
+        step = 0.005 * period_s
+        driving = [nksim.Exposure(on, dataclasses.replace(body, x=x + k * step * c, y=y + k * step * sn), k * period_s)
+                   for k, on in enumerate(leds)]
+        standing = [nksim.Exposure(on, body, k * period_s) for k, on in enumerate(leds)]
+        nksim.render_exposures(scene, rig, R_ws, P_h, standing, rng, windows=windows)  # the ray table
+        times: dict[str, list[float]] = {"driving": [], "standing": []}
+        for _ in range(args.repeats):
+            for name, exposures in (("driving", driving), ("standing", standing)):
+                t0 = time.perf_counter()
+                nksim.render_exposures(scene, rig, R_ws, P_h, exposures, rng, windows=windows)
+                times[name].append(time.perf_counter() - t0)
+        sizes = ", ".join(f"{w[2]}x{w[3]}" for w in windows.values())
+        print(f"{r:8.1f} {sizes:>22} {statistics.median(times['driving']) * 1e3:11.1f} "
+              f"{statistics.median(times['standing']) * 1e3:12.1f}")
+    return 0
+
+
+def _ranges(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected ranges in metres like 2,5,10; got {text!r}") from None
+    if not values or any(not (0.5 <= v <= 50.0) for v in values):
+        raise argparse.ArgumentTypeError(f"ranges must lie in 0.5-50 m; got {text!r}")
+    return values
+
+
 def add_commands(commands: Commands) -> None:
     b = commands.add_bench("capture", "cost of an Imaging Head capture against the bare renderer", bench_capture)
     b.add_argument("--mission", default="missions/demo.yaml")
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--repeats", type=int, default=20)
+    b = commands.add_bench("render", "image synthesis time of one active-marker fix, by range", bench_render)
+    b.add_argument("--mission", default="missions/ring_survey.yaml")
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--repeats", type=int, default=20)
+    b.add_argument("--ranges", type=_ranges, default=_ranges("2,5,10,15"), help="metres, e.g. 2,5,10,15")
