@@ -35,6 +35,25 @@ def test_runs_are_planned_deterministically_with_equal_shares():
     assert a != plan_runs(9, 6, ["x", "y", "z"])
 
 
+def test_runs_go_to_the_workers_longest_expected_first():
+    """Unknown fault kinds first (index order), then by the mean wall time of their kind so far:
+    a long kind is started before the short ones, not left to the tail."""
+    from nkauto.campaign.execute import LongestFirst
+
+    specs = plan_runs(6, seed=3, fault_kinds=["short", "long"])   # kinds alternate: short, long, ...
+    order = LongestFirst(specs)
+    first, second = order.next(), order.next()
+    assert first is not None and second is not None and (first.index, second.index) == (0, 1)
+    order.done({"fault_kind": "short", "wall_s": 2.0})
+    order.done({"fault_kind": "long", "wall_s": 30.0})
+    rest = [order.next() for _ in range(len(order))]
+    assert [s.fault_kind for s in rest if s] == ["long", "long", "short", "short"]
+    assert order.next() is None
+    resumed = LongestFirst(plan_runs(4, seed=3, fault_kinds=["short", "long"]), {"short": [5.0], "long": [1.0]})
+    nxt = resumed.next()
+    assert nxt is not None and nxt.fault_kind == "short"     # the store's history decides on a resume
+
+
 def test_same_summary_with_one_or_two_workers(capsys, tmp_path):
     one = campaign(capsys, tmp_path / "one")
     two = campaign(capsys, tmp_path / "two", "--workers", "2")

@@ -1,15 +1,15 @@
 """Executes a campaign's runs: a local process pool by default, or a Dask cluster.
 
-Results are stored as they arrive, whatever the order; everything reported is computed
-from the stored rows sorted by run index, so it does not depend on the number of workers.
+Runs go to the workers longest expected first (:class:`LongestFirst`). Results are stored as
+they arrive, whatever the order; everything reported is computed from the stored rows sorted
+by run index, so it depends neither on the number of workers nor on the order.
 """
 from __future__ import annotations
 
-import itertools
 import sys
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
 from nkauto.campaign.runs import RunSpec, run_one
@@ -17,22 +17,64 @@ from nkauto.campaign.store import CampaignStore
 from nkauto.errors import UserError
 
 
-def _local(mission: str, faults: str | None, specs: list[RunSpec], workers: int,
+class LongestFirst:
+    """The order runs are handed to workers: longest expected first, so that no worker is left
+    idle while another finishes a long run at the tail. A run's expected wall time is the mean
+    of the finished runs of its fault kind (clean runs are a kind, "none"); kinds not seen yet
+    come first (their first run teaches the estimate), in index order. The order does not
+    change any result: reports are computed from the stored rows sorted by run index."""
+
+    def __init__(self, specs: list[RunSpec], history: dict[str, list[float]] | None = None):
+        self._todo = list(specs)
+        self._walls: dict[str, list[float]] = {k: list(v) for k, v in (history or {}).items()}
+
+    def __len__(self) -> int:
+        return len(self._todo)
+
+    def expected_s(self, spec: RunSpec) -> float:
+        walls = self._walls.get(spec.fault_kind)
+        return sum(walls) / len(walls) if walls else float("inf")
+
+    def done(self, result: dict[str, Any]) -> None:
+        self._walls.setdefault(str(result["fault_kind"]), []).append(float(result["wall_s"]))
+
+    def next(self) -> RunSpec | None:
+        if not self._todo:
+            return None
+        k = min(range(len(self._todo)), key=lambda i: (-self.expected_s(self._todo[i]), self._todo[i].index))
+        return self._todo.pop(k)
+
+
+def _local(mission: str, faults: str | None, order: LongestFirst, workers: int,
            on_result: Callable[[dict[str, Any]], None]) -> None:
     if workers == 1:
-        for spec in specs:
-            on_result(run_one(mission, faults, spec))
+        while (spec := order.next()) is not None:
+            result = run_one(mission, faults, spec)
+            order.done(result)
+            on_result(result)
         return
     from nkauto.host.host import create_host
 
     create_host()  # import the plugins once here: forked workers inherit them instead of each importing
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(run_one, mission, faults, spec) for spec in specs]
-        for future in as_completed(futures):
-            on_result(future.result())
+        # one run per worker in flight, the next chosen when one finishes (longest expected first)
+        running = set()
+        for _ in range(workers):
+            spec = order.next()
+            if spec is not None:
+                running.add(pool.submit(run_one, mission, faults, spec))
+        while running:
+            finished, running = wait(running, return_when=FIRST_COMPLETED)
+            for future in finished:
+                result = future.result()
+                order.done(result)
+                on_result(result)
+                spec = order.next()
+                if spec is not None:
+                    running.add(pool.submit(run_one, mission, faults, spec))
 
 
-def _dask(address: str, mission: str, faults: str | None, specs: list[RunSpec],
+def _dask(address: str, mission: str, faults: str | None, order: LongestFirst,
           on_result: Callable[[dict[str, Any]], None]) -> None:
     try:
         from distributed import Client
@@ -47,12 +89,13 @@ def _dask(address: str, mission: str, faults: str | None, specs: list[RunSpec],
         # keep one run per worker thread in flight: the scheduler would otherwise pre-assign
         # queued runs to workers, and a worker left with two long runs at the end idles the others
         slots = max(1, sum(client.nthreads().values()))
-        pending = iter(specs)
-        running = dask_completed([client.submit(run_one, mission, faults, spec, pure=False)
-                                  for spec in itertools.islice(pending, slots)])
+        first = [spec for spec in (order.next() for _ in range(slots)) if spec is not None]
+        running = dask_completed([client.submit(run_one, mission, faults, spec, pure=False) for spec in first])
         for future in running:
-            on_result(future.result())
-            spec = next(pending, None)
+            result = future.result()
+            order.done(result)
+            on_result(result)
+            spec = order.next()
             if spec is not None:
                 running.add(client.submit(run_one, mission, faults, spec, pure=False))
     finally:
@@ -75,8 +118,9 @@ def run_campaign(store: CampaignStore, mission: str, faults: str | None, specs: 
             print(f"  run {finished}/{total}: #{result['index']} {result['fault_kind']}: {result['outcome']}",
                   file=sys.stderr, flush=True)
 
+    order = LongestFirst(todo, store.walls_by_kind())
     if scheduler:
-        _dask(scheduler, mission, faults, todo, on_result)
+        _dask(scheduler, mission, faults, order, on_result)
     else:
-        _local(mission, faults, todo, workers, on_result)
+        _local(mission, faults, order, workers, on_result)
     return time.perf_counter() - t0

@@ -60,6 +60,13 @@ class CampaignStore:
                          result["recover_s"], json.dumps(result)))
         self.db.commit()
 
+    def walls_by_kind(self) -> dict[str, list[float]]:
+        """The wall times of the stored runs by fault kind (what a resumed campaign schedules by)."""
+        out: dict[str, list[float]] = {}
+        for kind, wall in self.db.execute("SELECT fault_kind, wall_s FROM runs WHERE wall_s IS NOT NULL"):
+            out.setdefault(kind, []).append(float(wall))
+        return out
+
     def results(self) -> list[dict[str, Any]]:
         return [json.loads(r[0]) for r in self.db.execute("SELECT result FROM runs ORDER BY idx")]
 
