@@ -57,7 +57,8 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 class _Progress:
     """A one-line progress display on a terminal; otherwise a line per reached site, per
-    localisation note and change of mode, and a heartbeat every ``HEARTBEAT_S`` of wall time."""
+    localisation note, change of mode, warning, ISC event and strategy, and a heartbeat every
+    ``HEARTBEAT_S`` of wall time."""
 
     HEARTBEAT_S = 60.0
 
@@ -85,9 +86,9 @@ class _Progress:
             f"localisation mode {h['from']} -> {h['to']}" for h in ctx.handovers[self.handovers_said:]
             if h["from"] is not None]
         self.notes_said, self.handovers_said = len(ctx.localisation_notes), len(ctx.handovers)
-        warned = [e for e in run.events[self.events_seen:] if e[1] == "warning"]
+        said = {"warning": "warning: ", "isc_event": "ISC event ", "strategy": "strategy "}
+        news += [said[kind] + detail for _, kind, detail in run.events[self.events_seen:] if kind in said]
         self.events_seen = len(run.events)
-        news += [f"warning: {detail}" for _, _, detail in warned]
         for text in news if lines else []:
             print(f"  t={ctx.t_s:8.0f} s  {text}", file=self.stream, flush=True)
         if lines and now - self.beat >= self.HEARTBEAT_S:

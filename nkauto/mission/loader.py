@@ -163,7 +163,7 @@ class _Library:
             target_display = os.path.normpath(os.path.join(os.path.dirname(display), entry))
             if not target.is_relative_to(self.root):
                 raise MissionError(f"include escapes the mission directory: '{entry}' is "
-                                   f"outside {self.root_display}", emark)
+                                   f"outside {self.root} (copy the file into it)", emark)
             if target in stack:
                 chain = stack[stack.index(target):] + [target]
                 raise MissionError("include cycle: " + " -> ".join(self.rel(p) for p in chain),

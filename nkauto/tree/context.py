@@ -150,7 +150,7 @@ class RunContext:
 
     def _note_mode(self, fix: Fix) -> None:
         """Count fixes per localisation mode and record every handover between modes."""
-        mode = fix.mode or fix.source or "?"
+        mode = fix.mode or fix.source or ("no fix" if not fix.ok else "?")
         self.fixes_by_mode[mode] = self.fixes_by_mode.get(mode, 0) + 1
         last = self.handovers[-1]["to"] if self.handovers else None
         if mode != last:

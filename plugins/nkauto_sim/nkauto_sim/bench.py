@@ -130,7 +130,8 @@ def add_commands(commands: Commands) -> None:
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--repeats", type=int, default=20)
     b = commands.add_bench("render", "image synthesis time of one active-marker fix, by range", bench_render)
-    b.add_argument("--mission", default="missions/ring_survey.yaml")
-    b.add_argument("--seed", type=int, default=0)
-    b.add_argument("--repeats", type=int, default=20)
+    b.add_argument("--mission", default="missions/ring_survey.yaml",
+                   help="whose world, rover and Imaging Head (default: %(default)s)")
+    b.add_argument("--seed", type=int, default=0, help="pixel noise seed (default: %(default)s)")
+    b.add_argument("--repeats", type=int, default=20, help="fixes timed per range and case (default: %(default)s)")
     b.add_argument("--ranges", type=_ranges, default=_ranges("2,5,10,15"), help="metres, e.g. 2,5,10,15")
