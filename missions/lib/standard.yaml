@@ -235,7 +235,7 @@ isc:
         sequence:
           - stop_rover
           - avoid_here: {radius_m: 0.35, ahead_m: 0.2}
-          - back_into_view: {distance_m: 0.6, min_distance_m: 0.2}
+          - back_into_view: {distance_m: 0.8, min_distance_m: 0.4}
           - relocalise: {fixes: 5}
     - name: back_off_and_retry
       doc: back off a little and try again (stuck, no hypothesis yet)
