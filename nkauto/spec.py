@@ -708,20 +708,21 @@ class Raw(Spec):
 
 
 def check_args(what: str, params: dict[str, Any], raw: Any, mark: Mark | None,
-               check_value: Any, skip: Any = None) -> dict[str, Any]:
+               check_value: Any, skip: Any = None, also: tuple[str, ...] = ()) -> dict[str, Any]:
     """Check a mapping of arguments against parameter specs: unknown names (with a
     did-you-mean), missing required ones, each value by ``check_value(spec, value, mark)``.
-    Values for which ``skip(value, mark)`` is true are left unchecked. Returns converted values
-    with defaults filled in."""
+    Values for which ``skip(value, mark)`` is true are left unchecked. ``also``: names the
+    caller has taken out of ``raw`` already (listed in the unknown-name message). Returns
+    converted values with defaults filled in."""
     if raw is None:
         raw = {}
     if not isinstance(raw, dict):
         raise MissionError(f"arguments of {what} must be a mapping of parameter: value", mark)
     for key in raw:
         if key not in params:
-            known = ", ".join(params) or "none"
+            known = ", ".join(list(params) + list(also)) or "none"
             raise MissionError(f"{what} has no parameter '{key}' (parameters: {known})",
-                               key_mark_of(raw, key), did_you_mean(key, params))
+                               key_mark_of(raw, key), did_you_mean(key, list(params) + list(also)))
     args: dict[str, Any] = {}
     for pname, pspec in params.items():
         if pname not in raw:

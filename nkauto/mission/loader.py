@@ -628,12 +628,16 @@ def _operations(o: LMap | None) -> OperationsModel | None:
         method_mark=o["terrain"].value_marks.get("method") or o["terrain"].mark)
 
 
+#: what every fault entry may give besides its kind's own parameters
+FAULT_TIMING_KEYS = ("start_s", "start_frac", "duration_s")
+
+
 def _faults(faults: LList) -> list[FaultDef]:
     out = []
     for mark, f in _items(faults):
         params = LMap(mark=f.mark)
         for key, value in f.items():
-            if key not in ("kind", "start_s", "start_frac", "duration_s"):
+            if key != "kind" and key not in FAULT_TIMING_KEYS:
                 params.set(key, value, f.key_marks.get(key), f.value_marks.get(key))
         if f["start_frac"] is not None and f["start_s"] is not None:
             raise MissionError(f"fault {f['kind']}: give start_s or start_frac, not both",

@@ -14,6 +14,7 @@ from typing import Any
 from nkauto.contract.build import Build
 from nkauto.errors import MissionError, UserError
 from nkauto.host.host import PluginHost, create_host
+from nkauto.mission.loader import FAULT_TIMING_KEYS
 from nkauto.spec import check_args, missing_files
 from nkauto.tree.builder import TreeBuilder
 
@@ -70,7 +71,7 @@ def prepare(mission: Any, host: PluginHost, extra_faults: Iterable[Any] = ()) ->
     for fdef in list(mission.faults) + list(extra_faults):
         entry = registry.get(fdef.kind, fdef.mark)
         params = check_args(f"fault '{fdef.kind}'", entry.params, fdef.params, fdef.mark,
-                            lambda pspec, v, m: pspec.check(v, m))
+                            lambda pspec, v, m: pspec.check(v, m), also=FAULT_TIMING_KEYS)
         faults.append((fdef, registry.make(fdef.kind, Build(fdef.kind, params, mission), fdef.mark)))
     return Prepared(mission, host, faults, options)
 
