@@ -526,3 +526,15 @@ def test_bench_render_times_a_fix_per_range_and_rejects_bad_ranges(capsys):
         main(["bench", "render", "--ranges", "two"])
     assert e.value.code == 2
     assert "expected ranges in metres" in capsys.readouterr().err
+
+
+def test_bench_hidden_compares_the_dems_viewsheds_with_the_renderers_lines_of_sight(capsys):
+    """``nkauto bench hidden``: a row per DEM (the ground's, the world's) and margin, with the
+    seen points, the truly hidden ones and the predicted ones."""
+    from nkauto.cli import main
+
+    assert main(["bench", "hidden", "--mission", str(ROOT / "missions" / "ring_survey.yaml"), "--points", "300"]) == 0
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith(("ground DEM", "simulated"))]
+    assert len(rows) == 4
+    seen = [int(r.split()[-5]) for r in rows]
+    assert seen[2] == 300 and 0 < seen[0] <= 300      # the ground's DEM has unseen ground, the world none

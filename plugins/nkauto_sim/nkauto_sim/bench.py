@@ -114,6 +114,56 @@ def bench_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def bench_hidden(args: argparse.Namespace) -> int:
+    """Where the rover's markers are hidden from the Imaging Head by rocks (the renderer's line of
+    sight against the rock prisms, at random points 2-15.5 m out), and how much of that a
+    marker-height viewshed (:func:`nkauto.api.hidden_from_head`) predicts from the ground's DEM
+    (the mission's ``ground.dem``) and from the simulated world's own DEM (rocks as prisms)."""
+    from scipy import ndimage
+
+    from nkauto.api import dem_from_world, hidden_from_head
+
+    prepared = load_prepared(args.mission)
+    mission = prepared.mission
+    from nkauto_sim.rover import SimRover
+
+    rover = prepared.host.registry("rover interface").make(
+        "pymunk_world", Build("pymunk_world", {}, mission, np.random.default_rng(args.seed)))
+    assert isinstance(rover, SimRover)
+    head = rover._head
+    scene, P_h = head.scene, head.position_m
+    g = np.random.default_rng(args.seed)
+    r = np.sqrt(g.uniform(2.0 ** 2, 15.5 ** 2, args.points))
+    a = g.uniform(-math.pi, math.pi, args.points)
+    xy = P_h[:2] + np.c_[r * np.cos(a), r * np.sin(a)]
+    height = args.marker_height
+    truth = np.array([scene.occluded(np.array([x, y, scene.ground_height(x, y) + height]), P_h) for x, y in xy])
+    dems = [("simulated world (rocks as prisms)", dem_from_world(mission.world, 0.05))]
+    if mission.ground_dem is not None:
+        from nkauto.api import load_dem
+
+        dems.insert(0, (f"ground DEM {mission.ground_dem.name}", load_dem(mission.ground_dem)))
+    print(f"{args.mission}: {args.points} points 2-15.5 m out, marker plane {height * 100:.0f} cm up")
+    print(f"{'DEM':44s} {'margin':>7s} {'seen pts':>9s} {'hidden':>7s} {'predicted':>10s} {'recall':>7s} "
+          f"{'precision':>10s}")
+    for name, dem in dems:
+        h = np.asarray(dem.heights, float)
+        unseen = np.isnan(h)
+        filled = h[tuple(ndimage.distance_transform_edt(unseen, return_distances=False, return_indices=True))]
+        j = np.rint((xy[:, 1] - dem.origin[1]) / dem.resolution).astype(int)
+        i = np.rint((xy[:, 0] - dem.origin[0]) / dem.resolution).astype(int)
+        ok = (j >= 0) & (j < h.shape[0]) & (i >= 0) & (i < h.shape[1])
+        ok[ok] &= ~unseen[j[ok], i[ok]]
+        head_xyz = dem.imaging_head or (float(P_h[0]), float(P_h[1]), mission.world.imaging_head_height_m)
+        for margin in (0.0, 0.05):
+            pred = hidden_from_head(filled, dem.resolution, dem.origin, head_xyz, height, margin)[j[ok], i[ok]]
+            t = truth[ok]
+            hit = int((pred & t).sum())
+            print(f"{name[:44]:44s} {margin * 100:5.0f}cm {int(ok.sum()):9d} {int(t.sum()):7d} {int(pred.sum()):10d} "
+                  f"{hit / max(1, int(t.sum())):7.2f} {hit / max(1, int(pred.sum())):10.2f}")
+    return 0
+
+
 def _ranges(text: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
@@ -135,3 +185,11 @@ def add_commands(commands: Commands) -> None:
     b.add_argument("--seed", type=int, default=0, help="pixel noise seed (default: %(default)s)")
     b.add_argument("--repeats", type=int, default=20, help="fixes timed per range and case (default: %(default)s)")
     b.add_argument("--ranges", type=_ranges, default=_ranges("2,5,10,15"), help="metres, e.g. 2,5,10,15")
+    b = commands.add_bench("hidden", "where rocks hide the rover from the head, and what a DEM viewshed predicts",
+                           bench_hidden)
+    b.add_argument("--mission", default="missions/ring_survey.yaml",
+                   help="whose world, head and ground DEM (default: %(default)s)")
+    b.add_argument("--points", type=int, default=20000, help="random test points (default: %(default)s)")
+    b.add_argument("--marker-height", type=float, default=0.09,
+                   help="height of the marker plane above the ground, m (default: %(default)s)")
+    b.add_argument("--seed", type=int, default=0, help="where the points fall (default: %(default)s)")
