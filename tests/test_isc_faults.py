@@ -268,7 +268,9 @@ def test_blooming_is_waited_out(isc_mission, nk_fault, nk_run):
     fixed = nk_run(isc_mission(), seed=1, faults=[fault])
     assert "lost" in fixed.isc_kinds()  # (a) saturated spots: no fix while it lasts
     recovered(fixed, "tolerate_dropouts")
-    failed(nk_run(isc_mission(without=("tolerate_dropouts",)), seed=1, faults=[fault]))
+    # back_into_view, the other fallback for 'lost', would outlast the fault too (it reverses 80 s,
+    # then retries): left out with it, so that the run shows what the pool has without waiting
+    failed(nk_run(isc_mission(without=("tolerate_dropouts", "back_into_view")), seed=1, faults=[fault]))
 
 
 def test_localisation_dropout_relocalises(isc_mission, nk_fault, nk_run):
@@ -276,7 +278,8 @@ def test_localisation_dropout_relocalises(isc_mission, nk_fault, nk_run):
     fixed = nk_run(isc_mission(), seed=1, faults=[fault])
     assert "lost" in fixed.isc_kinds()
     recovered(fixed, "relocalise_and_retry")
-    failed(nk_run(isc_mission(without=("relocalise_and_retry",)), seed=1, faults=[fault]))
+    # (back_into_view, the dearer fallback for 'lost', also outlasts a 30 s dropout: both left out)
+    failed(nk_run(isc_mission(without=("relocalise_and_retry", "back_into_view")), seed=1, faults=[fault]))
 
 
 def test_a_blind_spot_is_backed_out_of_and_gone_round(isc_mission, nk_fault, nk_run):
