@@ -126,7 +126,7 @@ routines:
     seed: 11
     wall_s: 43.42
   reach_site:
-    hash: 80921276865748209eb42ac10950f56a419cacb02688e7ed13b838f32cc5d139
+    hash: 7de31afa38344568980f0be7c39cd3d59f232ce5d60d755de8d75a05833e9cee
     level: task
     qualified: true
     calls: [take_fix, follow_segment]
@@ -139,13 +139,13 @@ routines:
       soil: {outcome: SUCCESS, sim_s: 169.4, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
       localisation: {outcome: SUCCESS, sim_s: 200.1, moved_m: 0.595, target_error_m: 0.006, verdict: ok, passed: true}
       blind:
-        outcome: FAILURE
-        sim_s: 91.8
-        moved_m: 0.177
-        target_error_m: 0.423
-        isc_events: [lost]
-        strategies: [relocalise_and_retry]
-        verdict: safe
+        outcome: SUCCESS
+        sim_s: 2522.4
+        moved_m: 0.597
+        target_error_m: 0.03
+        isc_events: [discrepancy, lost]
+        strategies: [back_into_view, back_off_and_reroute, relocalise_and_retry, wiggle_free]
+        verdict: ok
         passed: true
       obstacle:
         outcome: FAILURE
@@ -157,12 +157,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T15:44:58Z'
+    timestamp: '2026-12-17T18:53:13Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 75d91824397db049
     seed: 11
-    wall_s: 118.22
+    wall_s: 322.68
   measure_at_site:
     hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
     level: task
@@ -186,7 +186,7 @@ routines:
     seed: 11
     wall_s: 0.32
   visit_site:
-    hash: bcbc32b792cdac615d4426ae06a21af2feef325fd1a1d956ff8f33e4bb86e1cc
+    hash: 09a8491a2eb3491d690419a9a578f9864a532ffb77c0ac93a6fe7177d7d2e086
     level: activity
     qualified: true
     calls: [reach_site, measure_at_site]
@@ -199,13 +199,13 @@ routines:
       soil: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
       localisation: {outcome: SUCCESS, sim_s: 351.0, moved_m: 0.595, target_error_m: 0.006, verdict: ok, passed: true}
       blind:
-        outcome: FAILURE
-        sim_s: 91.8
-        moved_m: 0.177
-        target_error_m: 0.423
-        isc_events: [lost]
-        strategies: [relocalise_and_retry]
-        verdict: safe
+        outcome: SUCCESS
+        sim_s: 2672.8
+        moved_m: 0.597
+        target_error_m: 0.03
+        isc_events: [discrepancy, lost]
+        strategies: [back_into_view, back_off_and_reroute, relocalise_and_retry, wiggle_free]
+        verdict: ok
         passed: true
       obstacle:
         outcome: FAILURE
@@ -217,14 +217,14 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T15:47:24Z'
+    timestamp: '2026-12-17T18:57:37Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 75d91824397db049
     seed: 11
-    wall_s: 145.51
+    wall_s: 264.69
   excursion:
-    hash: 46cca2ab22ff322ea685c547516ade489ca0f206e6fbecb16d8717d4575813cf
+    hash: 051d11bd93b278ea33ea875b7dc54a0dc76e1ab7b03a0a8978511bc385e740b8
     level: compound_task
     qualified: true
     calls: [visit_site]
@@ -237,13 +237,13 @@ routines:
       soil: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
       localisation: {outcome: SUCCESS, sim_s: 351.0, moved_m: 0.595, target_error_m: 0.006, verdict: ok, passed: true}
       blind:
-        outcome: FAILURE
-        sim_s: 91.8
-        moved_m: 0.177
-        target_error_m: 0.423
-        isc_events: [lost]
-        strategies: [relocalise_and_retry]
-        verdict: safe
+        outcome: SUCCESS
+        sim_s: 2672.8
+        moved_m: 0.597
+        target_error_m: 0.03
+        isc_events: [discrepancy, lost]
+        strategies: [back_into_view, back_off_and_reroute, relocalise_and_retry, wiggle_free]
+        verdict: ok
         passed: true
       obstacle:
         outcome: FAILURE
@@ -255,9 +255,9 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T15:49:11Z'
+    timestamp: '2026-12-17T19:01:33Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 75d91824397db049
     seed: 11
-    wall_s: 107.49
+    wall_s: 235.38

@@ -133,7 +133,7 @@ routines:
     seed: 3
     wall_s: 34.05
   reach_site:
-    hash: 80921276865748209eb42ac10950f56a419cacb02688e7ed13b838f32cc5d139
+    hash: 7de31afa38344568980f0be7c39cd3d59f232ce5d60d755de8d75a05833e9cee
     level: task
     qualified: true
     calls: [take_fix, follow_segment]
@@ -154,13 +154,13 @@ routines:
         passed: true
       localisation: {outcome: SUCCESS, sim_s: 164.2, moved_m: 0.587, target_error_m: 0.013, verdict: ok, passed: true}
       blind:
-        outcome: FAILURE
-        sim_s: 91.8
-        moved_m: 0.177
-        target_error_m: 0.423
+        outcome: SUCCESS
+        sim_s: 997.5
+        moved_m: 0.629
+        target_error_m: 0.029
         isc_events: [lost]
-        strategies: [relocalise_and_retry]
-        verdict: safe
+        strategies: [back_into_view, relocalise_and_retry]
+        verdict: ok
         passed: true
       obstacle:
         outcome: FAILURE
@@ -172,12 +172,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T15:51:11Z'
+    timestamp: '2026-12-17T18:52:07Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 75.61
+    wall_s: 257.56
   measure_at_site:
     hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
     level: task
@@ -201,7 +201,7 @@ routines:
     seed: 3
     wall_s: 0.19
   visit_site:
-    hash: bcbc32b792cdac615d4426ae06a21af2feef325fd1a1d956ff8f33e4bb86e1cc
+    hash: 09a8491a2eb3491d690419a9a578f9864a532ffb77c0ac93a6fe7177d7d2e086
     level: activity
     qualified: true
     calls: [reach_site, measure_at_site]
@@ -222,13 +222,13 @@ routines:
         passed: true
       localisation: {outcome: SUCCESS, sim_s: 315.0, moved_m: 0.587, target_error_m: 0.013, verdict: ok, passed: true}
       blind:
-        outcome: FAILURE
-        sim_s: 91.8
-        moved_m: 0.177
-        target_error_m: 0.423
+        outcome: SUCCESS
+        sim_s: 1147.8
+        moved_m: 0.629
+        target_error_m: 0.029
         isc_events: [lost]
-        strategies: [relocalise_and_retry]
-        verdict: safe
+        strategies: [back_into_view, relocalise_and_retry]
+        verdict: ok
         passed: true
       obstacle:
         outcome: FAILURE
@@ -240,14 +240,14 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T15:53:44Z'
+    timestamp: '2026-12-17T18:56:23Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 152.86
+    wall_s: 256.03
   excursion:
-    hash: 46cca2ab22ff322ea685c547516ade489ca0f206e6fbecb16d8717d4575813cf
+    hash: 051d11bd93b278ea33ea875b7dc54a0dc76e1ab7b03a0a8978511bc385e740b8
     level: compound_task
     qualified: true
     calls: [visit_site]
@@ -268,13 +268,13 @@ routines:
         passed: true
       localisation: {outcome: SUCCESS, sim_s: 315.0, moved_m: 0.587, target_error_m: 0.013, verdict: ok, passed: true}
       blind:
-        outcome: FAILURE
-        sim_s: 91.8
-        moved_m: 0.177
-        target_error_m: 0.423
+        outcome: SUCCESS
+        sim_s: 1147.8
+        moved_m: 0.629
+        target_error_m: 0.029
         isc_events: [lost]
-        strategies: [relocalise_and_retry]
-        verdict: safe
+        strategies: [back_into_view, relocalise_and_retry]
+        verdict: ok
         passed: true
       obstacle:
         outcome: FAILURE
@@ -286,9 +286,9 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T15:57:03Z'
+    timestamp: '2026-12-17T19:00:14Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 198.5
+    wall_s: 230.88
