@@ -720,9 +720,9 @@ def check_args(what: str, params: dict[str, Any], raw: Any, mark: Mark | None,
         raise MissionError(f"arguments of {what} must be a mapping of parameter: value", mark)
     for key in raw:
         if key not in params:
-            known = ", ".join(list(params) + list(also)) or "none"
-            raise MissionError(f"{what} has no parameter '{key}' (parameters: {known})",
-                               key_mark_of(raw, key), did_you_mean(key, list(params) + list(also)))
+            names = list(params) + list(also)
+            raise MissionError(f"{what} has no parameter '{key}' (parameters: {', '.join(names) or 'none'})",
+                               key_mark_of(raw, key), did_you_mean(key, names))
     args: dict[str, Any] = {}
     for pname, pspec in params.items():
         if pname not in raw:

@@ -78,6 +78,7 @@ from nkauto.run.prepare import Prepared, load_prepared
 from nkauto.terrain.dem import (
     DEM,
     dem_from_world,
+    fill_unseen,
     load_dem,
     save_dem,
     with_rover_start,
@@ -117,7 +118,7 @@ __all__ = [
     "CaptureRequest", "CapturedSequence", "DEM", "FLASHING_SEQUENCE", "Fix", "IscEvent", "Mission", "Panorama",
     "PathPlan", "Pose2D", "RockModel", "RoverModel",
     "SoilPatchModel", "TerrainResult", "TourLeg", "TourPlan", "TourSite", "View", "WorldModel", "XY", "ZONES",
-    "dem_from_world", "load_dem", "save_dem", "with_rover_start", "world_model_from_dem",
+    "dem_from_world", "fill_unseen", "load_dem", "save_dem", "with_rover_start", "world_model_from_dem",
     # errors and side files (read one way: located YAML checked by a spec)
     "MissionError", "UserError", "load_npy", "read_checked", "write_text_atomic",
     # a mission file checked against the installed plugins (plugin commands that run parts of one)

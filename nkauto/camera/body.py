@@ -31,12 +31,14 @@ class RoverBody:
 
     @property
     def ocs_origin_world(self) -> np.ndarray:
-        return np.array([self.x, self.y, self.z]) + self.R_world[:, 2] * self.ocs_height_m
+        return self._ocs_origin(self.R_world)
 
     def markers_world(self) -> np.ndarray:
-        R = self.R_world
-        origin = np.array([self.x, self.y, self.z]) + R[:, 2] * self.ocs_height_m  # ocs_origin_world
-        return origin + np.asarray(self.markers_ocs) @ R.T
+        R = self.R_world   # built once for both terms
+        return self._ocs_origin(R) + np.asarray(self.markers_ocs) @ R.T
+
+    def _ocs_origin(self, R: np.ndarray) -> np.ndarray:
+        return np.array([self.x, self.y, self.z]) + R[:, 2] * self.ocs_height_m
 
 
 def default_markers(half_x: float = 0.05, half_y: float = 0.05) -> np.ndarray:

@@ -49,9 +49,7 @@ def _local(mission: str, faults: str | None, order: LongestFirst, workers: int,
            on_result: Callable[[dict[str, Any]], None]) -> None:
     if workers == 1:
         while (spec := order.next()) is not None:
-            result = run_one(mission, faults, spec)
-            order.done(result)
-            on_result(result)
+            on_result(run_one(mission, faults, spec))
         return
     from nkauto.host.host import create_host
 
@@ -66,9 +64,7 @@ def _local(mission: str, faults: str | None, order: LongestFirst, workers: int,
         while running:
             finished, running = wait(running, return_when=FIRST_COMPLETED)
             for future in finished:
-                result = future.result()
-                order.done(result)
-                on_result(result)
+                on_result(future.result())
                 spec = order.next()
                 if spec is not None:
                     running.add(pool.submit(run_one, mission, faults, spec))
@@ -92,9 +88,7 @@ def _dask(address: str, mission: str, faults: str | None, order: LongestFirst,
         first = [spec for spec in (order.next() for _ in range(slots)) if spec is not None]
         running = dask_completed([client.submit(run_one, mission, faults, spec, pure=False) for spec in first])
         for future in running:
-            result = future.result()
-            order.done(result)
-            on_result(result)
+            on_result(future.result())
             spec = order.next()
             if spec is not None:
                 running.add(client.submit(run_one, mission, faults, spec, pure=False))
@@ -110,15 +104,17 @@ def run_campaign(store: CampaignStore, mission: str, faults: str | None, specs: 
     total, finished = len(specs), len(done)
     t0 = time.perf_counter()
 
+    order = LongestFirst(todo, store.walls_by_kind())
+
     def on_result(result: dict[str, Any]) -> None:
         nonlocal finished
+        order.done(result)   # the next run is chosen knowing this one's wall time
         store.add(result)
         finished += 1
         if progress:
             print(f"  run {finished}/{total}: #{result['index']} {result['fault_kind']}: {result['outcome']}",
                   file=sys.stderr, flush=True)
 
-    order = LongestFirst(todo, store.walls_by_kind())
     if scheduler:
         _dask(scheduler, mission, faults, order, on_result)
     else:

@@ -65,7 +65,7 @@ def load_mission(path: str | Path) -> Mission:
     doc = load_yaml(mission_path, display)
     m = _check_file(doc, display, MISSION_SPEC, "mission", "nkauto:, name:, world:, plan:")
     resolved = mission_path.resolve()
-    library = _Library(resolved.parent, os.path.dirname(display) or ".")
+    library = _Library(resolved.parent)
     library.files.append(resolved)
     library.add_file(m, resolved, display, [resolved])
 
@@ -140,9 +140,8 @@ def _check_file(doc: Any, display: str, spec: Any, what: str, keys: str) -> LMap
 class _Library:
     """Routines and strategies gathered from a file and its includes, depth first."""
 
-    def __init__(self, root: Path, root_display: str):
+    def __init__(self, root: Path):
         self.root = root
-        self.root_display = root_display
         self.routines: dict[str, RoutineDef] = {}
         self.strategies: list[StrategyDef] = []
         self.strategy_marks: dict[str, Mark | None] = {}

@@ -274,18 +274,26 @@ def _rectangles(mask: np.ndarray) -> list[tuple[int, int, int, int]]:
     return [(r[0], r[1], r[2], r[3]) for r in rects]
 
 
+def fill_unseen(heights: np.ndarray) -> np.ndarray:
+    """``heights`` with every unseen (NaN) cell given the height of its nearest seen cell (the
+    array itself when none is unseen): what the cost map, the viewshed and the validation world
+    need, which cannot take NaN."""
+    from scipy import ndimage
+
+    unseen = np.isnan(heights)
+    if not unseen.any():
+        return heights
+    idx = ndimage.distance_transform_edt(unseen, return_distances=False, return_indices=True)
+    return heights[tuple(idx)]
+
+
 def world_model_from_dem(dem: DEM, rover=None, block_m: float = 0.1) -> WorldModel:
     """A simulation world for validating PSL segments on a DEM-only terrain: heights (unseen cells
     filled from their nearest seen neighbour) as the terrain, soil classes as rectangular patches
     (at ``block_m``), the keep-out as a lander disc, no separate rocks (they are in the heights)."""
-    from scipy import ndimage
-
     from nkauto.mission.model import LanderModel, RoverModel
 
-    h = dem.heights
-    if np.isnan(h).any():
-        idx = ndimage.distance_transform_edt(np.isnan(h), return_distances=False, return_indices=True)
-        h = h[tuple(idx)]
+    h = fill_unseen(dem.heights)
     terrain = TerrainModel(np.ascontiguousarray(h, dtype=np.float64), dem.resolution, dem.origin)
     c0 = dem.soil_classes[0]
     default = SoilPatchModel("default", np.zeros((0, 2)), c0["traction"], c0["slip"], c0["sinkage_rate"],

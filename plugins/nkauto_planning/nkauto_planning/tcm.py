@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.api import DEM, UserError, hidden_from_head, load_npy, read_checked, spec
+from nkauto.api import DEM, UserError, fill_unseen, hidden_from_head, load_npy, read_checked, spec
 
 GREEN, ORANGE, RED, UNSEEN = 0, 1, 2, 3
 ROG_NAMES = {GREEN: "green", ORANGE: "orange", RED: "red", UNSEEN: "unseen"}
@@ -125,16 +125,6 @@ class TCM:
         return {ROG_NAMES[k]: int(np.count_nonzero(self.rog == k)) for k in ROG_NAMES}
 
 
-def _filled(h: np.ndarray) -> np.ndarray:
-    from scipy import ndimage
-
-    nan = np.isnan(h)
-    if not nan.any():
-        return h
-    idx = ndimage.distance_transform_edt(nan, return_distances=False, return_indices=True)
-    return h[tuple(idx)]
-
-
 def viewshed(h: np.ndarray, res: float, origin: tuple[float, float], head: tuple[float, float, float],
              tol_m: float = 0.01) -> np.ndarray:
     """Boolean map of cells shadowed from the Imaging Head (x, y, height above the ground there):
@@ -153,7 +143,7 @@ def build_tcm(dem: DEM, config: TCMConfig | None = None, head: tuple[float, floa
     res = dem.resolution
     ny, nx = dem.shape
     unseen = np.isnan(dem.heights)
-    h = _filled(np.asarray(dem.heights, dtype=np.float64))
+    h = fill_unseen(np.asarray(dem.heights, dtype=np.float64))
 
     # slope of the plane under the footprint
     k_fp = max(3, int(round(cfg.length_m / res)) | 1)

@@ -119,9 +119,7 @@ def bench_hidden(args: argparse.Namespace) -> int:
     sight against the rock prisms, at random points 2-15.5 m out), and how much of that a
     marker-height viewshed (:func:`nkauto.api.hidden_from_head`) predicts from the ground's DEM
     (the mission's ``ground.dem``) and from the simulated world's own DEM (rocks as prisms)."""
-    from scipy import ndimage
-
-    from nkauto.api import dem_from_world, hidden_from_head
+    from nkauto.api import dem_from_world, fill_unseen, hidden_from_head, load_dem
 
     prepared = load_prepared(args.mission)
     mission = prepared.mission
@@ -140,8 +138,6 @@ def bench_hidden(args: argparse.Namespace) -> int:
     truth = np.array([scene.occluded(np.array([x, y, scene.ground_height(x, y) + height]), P_h) for x, y in xy])
     dems = [("simulated world (rocks as prisms)", dem_from_world(mission.world, 0.05))]
     if mission.ground_dem is not None:
-        from nkauto.api import load_dem
-
         dems.insert(0, (f"ground DEM {mission.ground_dem.name}", load_dem(mission.ground_dem)))
     print(f"{args.mission}: {args.points} points 2-15.5 m out, marker plane {height * 100:.0f} cm up")
     print(f"{'DEM':44s} {'margin':>7s} {'seen pts':>9s} {'hidden':>7s} {'predicted':>10s} {'recall':>7s} "
@@ -149,7 +145,7 @@ def bench_hidden(args: argparse.Namespace) -> int:
     for name, dem in dems:
         h = np.asarray(dem.heights, float)
         unseen = np.isnan(h)
-        filled = h[tuple(ndimage.distance_transform_edt(unseen, return_distances=False, return_indices=True))]
+        filled = fill_unseen(h)
         j = np.rint((xy[:, 1] - dem.origin[1]) / dem.resolution).astype(int)
         i = np.rint((xy[:, 0] - dem.origin[0]) / dem.resolution).astype(int)
         ok = (j >= 0) & (j < h.shape[0]) & (i >= 0) & (i < h.shape[1])
