@@ -160,6 +160,26 @@ def bench_hidden(args: argparse.Namespace) -> int:
     return 0
 
 
+def _count(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1; got {text!r}")
+    return n
+
+
+def _height(text: str) -> float:
+    try:
+        h = float(text)
+    except ValueError:
+        h = -1.0
+    if not (0.0 <= h <= 1.0):
+        raise argparse.ArgumentTypeError(f"expected a height in metres, 0-1; got {text!r}")
+    return h
+
+
 def _ranges(text: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
@@ -174,18 +194,18 @@ def add_commands(commands: Commands) -> None:
     b = commands.add_bench("capture", "cost of an Imaging Head capture against the bare renderer", bench_capture)
     b.add_argument("--mission", default="missions/demo.yaml")
     b.add_argument("--seed", type=int, default=0)
-    b.add_argument("--repeats", type=int, default=20)
+    b.add_argument("--repeats", type=_count, default=20)
     b = commands.add_bench("render", "image synthesis time of one active-marker fix, by range", bench_render)
     b.add_argument("--mission", default="missions/ring_survey.yaml",
                    help="whose world, rover and Imaging Head (default: %(default)s)")
     b.add_argument("--seed", type=int, default=0, help="pixel noise seed (default: %(default)s)")
-    b.add_argument("--repeats", type=int, default=20, help="fixes timed per range and case (default: %(default)s)")
+    b.add_argument("--repeats", type=_count, default=20, help="fixes timed per range and case (default: %(default)s)")
     b.add_argument("--ranges", type=_ranges, default=_ranges("2,5,10,15"), help="metres, e.g. 2,5,10,15")
     b = commands.add_bench("hidden", "where rocks hide the rover from the head, and what a DEM viewshed predicts",
                            bench_hidden)
     b.add_argument("--mission", default="missions/ring_survey.yaml",
                    help="whose world, head and ground DEM (default: %(default)s)")
-    b.add_argument("--points", type=int, default=20000, help="random test points (default: %(default)s)")
-    b.add_argument("--marker-height", type=float, default=0.09,
+    b.add_argument("--points", type=_count, default=20000, help="random test points (default: %(default)s)")
+    b.add_argument("--marker-height", type=_height, default=0.09,
                    help="height of the marker plane above the ground, m (default: %(default)s)")
     b.add_argument("--seed", type=int, default=0, help="where the points fall (default: %(default)s)")
