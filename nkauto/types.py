@@ -40,6 +40,10 @@ class Fix:
     #: the localiser's advice: no new fix is worth taking for this long (s); a stacked fix,
     #: taken with the rover standing, sets it so that the rover drives between such fixes
     next_fix_s: float = 0.0
+    #: 1 sigma (m) of the error that this fix shares with every fix near here, so that neither
+    #: averaging nor the outlier gate sees it: the head's calibration (its vergence moves a far
+    #: rover along the line of sight). Arrivals allow for it; ``covariance`` leaves it out.
+    systematic_m: float = 0.0
 
     @property
     def dead_reckoned(self) -> bool:

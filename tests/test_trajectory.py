@@ -99,6 +99,10 @@ def test_arrival_radius_leaves_room_for_the_fix_error():
     assert arrival_radius(0.04, 0.002) == pytest.approx(0.03)
     assert arrival_radius(0.04, 0.01) == pytest.approx(0.04 - 2.4477 * 0.01, abs=1e-5)
     assert arrival_radius(0.04, 0.05) == pytest.approx(0.01)    # too uncertain: aim near the centre
+    # an error the fix shares with those before it (the head's calibration) counts as much as its own
+    assert arrival_radius(0.04, 0.002, 0.006) == pytest.approx(0.04 - 2.4477 * math.hypot(0.002, 0.006), abs=1e-5)
+    assert arrival_radius(0.04, None, 0.03) == pytest.approx(0.01)
+    assert arrival_radius(0.04, 0.002, 0.0) == arrival_radius(0.04, 0.002)
 
 
 def test_reached_means_reached_in_truth(nk_mission, nk_run):

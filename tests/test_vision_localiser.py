@@ -6,6 +6,7 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from nkauto.api import Build, load_prepared
 from nkauto.api import camera as cm
@@ -80,3 +81,47 @@ def test_a_spin_no_fix_saw_is_dead_reckoned_from_the_track_odometry():
     assert fix.ok, fix.status
     assert math.hypot(fix.x - truth.x, fix.y - truth.y) < 0.01
     assert abs(math.remainder(fix.yaw - truth.yaw, 2 * math.pi)) < math.radians(2.0)
+
+
+def test_a_far_fix_says_how_far_the_heads_calibration_may_carry_it():
+    """ring_survey's calibrated head is 0.08 mrad off in vergence (the calibration's weak mode):
+    a passive fix 13 m out lands ~25 mm too far along the line of sight whatever its own
+    covariance says. The fix's ``systematic_m`` must cover that, so that an arrival there aims
+    near the site's centre (the floor of the arrival radius)."""
+    import math
+
+    from nkauto.api import arrival_radius, position_sigma
+    from nkauto_sim.rover import SimRover
+    from nkauto_vision.baseline import with_baseline_scale
+    from nkauto_vision.bench_policy import _place
+
+    prepared = load_prepared(ROOT / "missions" / "ring_survey.yaml")
+    mission = prepared.mission
+    world = _place(mission.world, 13.0, np.random.default_rng(4))
+    placed = dataclasses.replace(mission, world=world)
+    options = {**prepared.options["stereo_pose"], "baseline_from_markers": False}
+    loc = StereoPoseLocaliser(Build("stereo_pose", options, placed, np.random.default_rng(0)))
+    rover = SimRover(world, rng=np.random.default_rng(2), seed=mission.seed)
+    rover.advance(1.0)
+    # the baseline as the markers measure it near the lander (here: exactly the true one)
+    true_rig, _ = rover.head_truth()
+    def baseline(rig) -> float:
+        return float(np.linalg.norm(rig.left.centre_scs - rig.right.centre_scs))
+    loc.rig = with_baseline_scale(loc.rig, baseline(true_rig) / baseline(loc.rig))
+    truth = rover.ground_truth()
+    along, shared = [], []
+    for _ in range(3):
+        loc.pred = [truth.x, truth.y, truth.yaw]
+        fix = loc.fix(rover, rover.time_s)
+        assert fix.ok and fix.mode == "passive", fix.status
+        los = np.array([truth.x, truth.y]) - loc.P_h[:2]
+        los /= np.linalg.norm(los)
+        along.append(float(np.dot([fix.x - truth.x, fix.y - truth.y], los)))
+        shared.append(fix.systematic_m)
+    bias = float(np.mean(along))
+    assert bias > 0.01                      # the head's vergence error shows ...
+    assert bias < 2.0 * min(shared)         # ... and the fix says it may
+    r = float(np.linalg.norm(np.array([truth.x, truth.y, 0.0]) - loc.P_h))
+    assert shared[0] == pytest.approx(r * r * 1e-4 / baseline(loc.rig), rel=0.05)
+    assert position_sigma(fix) < bias < math.inf   # the covariance alone would not
+    assert arrival_radius(0.04, position_sigma(fix), fix.systematic_m) == pytest.approx(0.01)

@@ -38,14 +38,17 @@ ARRIVAL_SHARE = 0.75
 ARRIVAL_FLOOR = 0.25
 
 
-def arrival_radius(tolerance_m: float, sigma_m: float | None) -> float:
+def arrival_radius(tolerance_m: float, sigma_m: float | None, systematic_m: float = 0.0) -> float:
     """How close the estimated position must come to a site for the true one to lie within
     ``tolerance_m``: the tolerance less the 95 % radius of the fix's horizontal error
-    (``sigma_m`` per axis), at most :data:`ARRIVAL_SHARE` and at least :data:`ARRIVAL_FLOOR` of
-    the tolerance."""
+    (``sigma_m`` per axis, and ``systematic_m``, the 1 sigma of the error it shares with the fixes
+    before it, :attr:`nkauto.types.Fix.systematic_m`), at most :data:`ARRIVAL_SHARE` and at least
+    :data:`ARRIVAL_FLOOR` of the tolerance."""
     radius = ARRIVAL_SHARE * tolerance_m
-    if sigma_m is not None and math.isfinite(sigma_m):
-        radius = min(radius, tolerance_m - RADIUS_95_SIGMAS * sigma_m)
+    random = sigma_m if sigma_m is not None and math.isfinite(sigma_m) else 0.0
+    shared = systematic_m if math.isfinite(systematic_m) else 0.0
+    if random > 0.0 or shared > 0.0:
+        radius = min(radius, tolerance_m - RADIUS_95_SIGMAS * math.hypot(random, shared))
     return max(ARRIVAL_FLOOR * tolerance_m, radius)
 
 

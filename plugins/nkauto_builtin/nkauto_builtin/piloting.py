@@ -45,7 +45,8 @@ class TrackSegment(DrivingLeaf):
         self.ctx.isc.segment = (a, b)
         params = piloting_params(self.ctx)
         if index == plan.n_segments - 1:   # the site: inside the tolerance in truth, not only in the estimate
-            params = dataclasses.replace(params, tolerance_m=arrival_radius(params.tolerance_m, position_sigma(fix)))
+            radius = arrival_radius(params.tolerance_m, position_sigma(fix), fix.systematic_m)
+            params = dataclasses.replace(params, tolerance_m=radius)
         cmd = piloting_command(fix.x, fix.y, fix.yaw, a, b, params)
         x, y, yaw = self.ctx.isc.control_pose(fix)  # with tendency supervision: where the drift leads
         if cmd.mode not in ("done", "off_track") and (x, y) != (fix.x, fix.y):

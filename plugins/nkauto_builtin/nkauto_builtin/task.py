@@ -76,7 +76,8 @@ class CheckAtSite(Leaf):
             "site": site.name, "t_s": round(self.ctx.t_s, 2), "tolerance_m": self.ctx.control.tolerance_m,
             "true_error_m": None if truth is None else round(error, 5),
             "estimated_error_m": round(distance(fix.x, fix.y, sx, sy), 5),
-            "sigma_m": None if sigma is None else round(sigma, 5), "mode": fix.mode or fix.source})
+            "sigma_m": None if sigma is None else round(sigma, 5), "systematic_m": round(fix.systematic_m, 5),
+            "mode": fix.mode or fix.source})
         self.ctx.record("site_reached", f"{site.name} error {error:.3f} m")
         return Status.SUCCESS
 

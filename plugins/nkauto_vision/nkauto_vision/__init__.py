@@ -46,6 +46,9 @@ _LOC_PARAMS = {
                                        "fix within 3 m (the rover stands for 4 stacked sequences); docs/vision.md"),
     "stacked_interval_s": spec.Num(unit="s", min=0, default=10.0, doc="how long the rover drives on dead "
                                    "reckoning after a stacked fix (it stands for those)"),
+    "vergence_sigma_mrad": spec.Num(unit="mrad", min=0, default=0.1, doc="1 sigma of the believed head's "
+                                    "vergence error (the calibration's weak mode): a fix at range r shares an error "
+                                    "r^2 sigma / b along the line of sight, which arrivals allow for"),
     "max_sequences": spec.Int(min=2, max=64, default=16, doc="the most flashing sequences stacked for one fix"),
     "exposure_s": spec.Num(unit="s", gt=0, default=0.02, doc="exposure of each image"),
     "readout_s": spec.Num(unit="s", min=0, default=0.05, doc="readout of each image's region of interest"),

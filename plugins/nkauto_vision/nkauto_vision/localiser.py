@@ -29,6 +29,9 @@ OCS_HEIGHT_M = 0.09
 #: how far round the dead-reckoned prediction the markers are searched for: a base, plus a share
 #: of the distance driven and of the turn commanded since the last good fix (skid on turns makes
 #: the real turn differ from the commanded one by up to half, slip the distance by ~10 %)
+#: 1 sigma of a calibrated head's vergence error, rad: calibrations from 1024 px panoramas came
+#: out 0.058-0.099 mrad off the true heads (docs/calibration.md); the option vergence_sigma_mrad
+VERGENCE_SIGMA_RAD = 1e-4
 SEARCH_BASE_M, SEARCH_PER_M, SEARCH_LEVER_M = 0.03, 0.1, 0.15
 SEARCH_BASE_RAD, SEARCH_PER_RAD = math.radians(12.0), 0.5
 #: how long the rover drives on dead reckoning after a stacked fix (which it stood for), s
@@ -258,6 +261,9 @@ class StereoPoseLocaliser:
         self.exposure_s = options.get("exposure_s") or CaptureRequest.exposure_s
         self.readout_s = options.get("readout_s") or CaptureRequest.readout_s
         self.stacked_interval_s = float(options.get("stacked_interval_s", STACKED_INTERVAL_S))
+        # (the option's spec gives it in SI: radians)
+        vergence = options.get("vergence_sigma_mrad")
+        self.vergence_sigma_rad = VERGENCE_SIGMA_RAD if vergence is None else float(vergence)
         self.fixes = 0
         self.ms: list[float] = []
         self.modes: list[str] = []
@@ -384,7 +390,15 @@ class StereoPoseLocaliser:
         # a stacked fix stops the rover: it then drives a while on dead reckoning (the run's)
         wait = self.stacked_interval_s if mode.name == "am_stacked" else 0.0
         return Fix(t_fix, loc.world[0], loc.world[1], loc.world[2], covariance=loc.world_cov, source=src,
-                   z=z, roll=fix_roll, pitch=fix_pitch, mode=used, next_fix_s=wait, status=status)
+                   z=z, roll=fix_roll, pitch=fix_pitch, mode=used, next_fix_s=wait, status=status,
+                   systematic_m=self.calibration_error_m(dist))
+
+    def calibration_error_m(self, range_m: float) -> float:
+        """1 sigma of the error along the line of sight that every fix at ``range_m`` shares:
+        the believed head's vergence error (``vergence_sigma_mrad``; terrain images fix the
+        vergence least well, docs/calibration.md) moves a triangulated point by r^2 sigma / b."""
+        b = float(np.linalg.norm(self.rig.left.centre_scs - self.rig.right.centre_scs))
+        return range_m * range_m * self.vergence_sigma_rad / max(b, 1e-6)
 
     def _measure_baseline(self, loc: Localisation) -> bool:
         """Scale the believed head's baseline to what the markers of a standing, near rover
