@@ -20,7 +20,7 @@ nkauto: 1
 name: demo
 description: Three sites near the lander on gentle terrain, a loose-sand patch and a few rocks off the path.
 seed: 7
-include: [lib/standard.yaml]
+include: [nkauto:standard]
 
 world:
   terrain:

@@ -17,7 +17,7 @@ nkauto: 1
 name: far_sites
 description: Four sites 8-18 m out along the north-east of the ring terrain, 26 rocks kept off the legs.
 seed: 11
-include: [lib/standard.yaml]
+include: [nkauto:standard]
 
 world:
   terrain:

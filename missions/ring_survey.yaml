@@ -19,7 +19,7 @@ nkauto: 1
 name: ring_survey
 description: Twenty sites around the lander in one sol-long excursion, 120 rocks kept off the legs.
 seed: 3
-include: [lib/standard.yaml]
+include: [nkauto:standard]
 
 world:
   terrain:

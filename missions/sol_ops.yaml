@@ -17,7 +17,7 @@ nkauto: 1
 name: sol_ops
 description: A sol of six sites in front of the lander, planned on the DEM from the panorama, with a PTU offset.
 seed: 3
-include: [lib/standard.yaml]
+include: [nkauto:standard]
 
 world:
   terrain:

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import re
-import shutil
 from pathlib import Path
 
 import pytest
@@ -19,9 +18,15 @@ def yaml_blocks(doc: str) -> list[str]:
     return re.findall(r"```yaml\n(.*?)```", (ROOT / "docs" / doc).read_text(), flags=re.S)
 
 
-def test_mission_format_example_validates_and_runs(tmp_path):
-    shutil.copytree(ROOT / "missions" / "lib", tmp_path / "lib")
+def test_mission_format_example_validates_and_runs(tmp_path, monkeypatch, capsys):
+    """From an empty folder outside the repository: the example includes ``nkauto:standard``."""
+    from nkauto.cli import main
+
+    assert not tmp_path.resolve().is_relative_to(ROOT)
     (tmp_path / "example.yaml").write_text(yaml_blocks("mission-format.md")[0])
+    monkeypatch.chdir(tmp_path)
+    assert main(["validate", "example.yaml"]) == 0
+    assert "example.yaml: ok" in capsys.readouterr().out
     mission = load_mission(tmp_path / "example.yaml")
     mission.control.time_limit_s = 300
     prepared = prepare(mission, create_host())

@@ -487,7 +487,7 @@ def test_the_catalogue_has_one_entry_per_kind_with_valid_parameters():
     from nkauto.mission import load_faults
     from nkauto.spec import check_args
 
-    faults = load_faults(ROOT / "missions" / "faults" / "catalogue.yaml")
+    faults = load_faults(ROOT / "nkauto" / "library" / "catalogue.yaml")
     kinds = [f.kind for f in faults]
     assert len(kinds) == len(set(kinds)) == 15
     assert {"blooming", "occluding_rock", "lever_shadow"} <= set(kinds)

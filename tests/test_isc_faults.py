@@ -2,7 +2,7 @@
 strategy of the standard pool recovers (site reached, no safety violation), and (c) without
 that strategy in the pool the same run fails.
 
-All runs use one short mission (a 3 m leg) that includes the real ``missions/lib/standard.yaml``,
+All runs use one short mission (a 3 m leg) that includes the real ``nkauto:standard``,
 so the pool under test is the shipped one. Seeds are fixed; assertions are on simulated time.
 """
 from __future__ import annotations
@@ -16,13 +16,13 @@ import pytest
 pytestmark = pytest.mark.slow  # whole dry runs: pytest -m 'not slow' leaves them out
 
 ROOT = Path(__file__).resolve().parents[1]
-STANDARD = (ROOT / "missions" / "lib" / "standard.yaml").read_text()
+STANDARD = (ROOT / "nkauto" / "library" / "standard.yaml").read_text()
 
 MISSION = """
 nkauto: 1
 name: isc_fault_test
 seed: 1
-include: [lib/standard.yaml]
+include: [nkauto:standard]
 world:
   terrain:
     generate: {{size_m: [10, 8], resolution_m: 0.1, relief_m: 0.0, slope_deg: [0, {slope_deg}]}}
@@ -76,7 +76,7 @@ def isc_mission(nk_mission_text):
     the strategies named in ``without``."""
 
     def make(without: tuple[str, ...] = (), slope_deg: float = 0.0):
-        mission = nk_mission_text(MISSION.format(slope_deg=slope_deg), files={"lib/standard.yaml": STANDARD})
+        mission = nk_mission_text(MISSION.format(slope_deg=slope_deg))
         names = [s.name for s in mission.strategies]
         for name in without:
             assert name in names, f"{name} is not in the standard pool"
@@ -326,8 +326,7 @@ def test_a_tip_over_risk_stops_the_rover_before_the_safety_limit(nk_mission_text
     roll and pitch (the inclinometer), stops the rover at 80 % of its limit, backs it off and goes
     round; without the strategy it tips over."""
     def mission(without=()):
-        m = nk_mission_text(HILL_MISSION.format(slope_deg=0), files={"lib/standard.yaml": STANDARD,
-                                                                      "hill.npy": _hill()})
+        m = nk_mission_text(HILL_MISSION.format(slope_deg=0), files={"hill.npy": _hill()})
         m.strategies = [st for st in m.strategies if st.name not in without]
         return m
 
@@ -353,18 +352,18 @@ def _whole_module_ran(request) -> None:
 
 
 def test_every_fault_kind_of_the_catalogue_fired_in_a_test_here(request):
-    """Every kind of missions/faults/catalogue.yaml was injected, and fired, in a run above."""
+    """Every kind of nkauto:catalogue was injected, and fired, in a run above."""
     from nkauto.mission import load_faults
 
     _whole_module_ran(request)
-    kinds = {f.kind for f in load_faults(ROOT / "missions" / "faults" / "catalogue.yaml")}
+    kinds = {f.kind for f in load_faults(ROOT / "nkauto" / "library" / "catalogue.yaml")}
     assert len(kinds) == 15
     missing = sorted(kinds - set(FIRED))
     assert not missing, f"fault kinds of the catalogue that no test here injected: {missing}"
 
 
 def test_every_strategy_of_the_standard_pool_ran_in_a_test_here(request):
-    """Every strategy of missions/lib/standard.yaml ran (was chosen by the pool) in a run above,
+    """Every strategy of nkauto:standard ran (was chosen by the pool) in a run above,
     except the generic fallback, which tests/test_faults.py exercises."""
     import yaml
 

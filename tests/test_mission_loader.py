@@ -273,6 +273,26 @@ def test_include_symlink_escape(tmp_path):
         load_mission(write(tmp_path, text, "mission/m.yaml"))
 
 
+def test_a_shipped_library_is_included_by_name_from_anywhere(tmp_path):
+    """``nkauto:standard`` is the package's own file, found from a folder outside the repo; an
+    unknown name and a path leaving the folder are located errors that say what nkauto ships."""
+    from nkauto import library
+
+    text = BASE.replace("{TERRAIN}", GENERATED) + "include: [nkauto:standard]\n"
+    m = load_mission(write(tmp_path, text))
+    assert {"reach_site", "visit_site", "excursion"} <= set(m.routines)
+    assert m.routines["reach_site"].source == library.DIRECTORY / "standard.yaml"
+    assert "back_into_view" in {s.name for s in m.strategies}
+    for entry, fragment in (("nkauto:standrd", "nkauto ships no such file (it ships nkauto:catalogue, "
+                                               "nkauto:standard)"),
+                            ("nkauto:../x", "nkauto ships no such file"),
+                            ("../outside.yaml", "or include a file nkauto ships by name: nkauto:catalogue")):
+        text = BASE.replace("{TERRAIN}", GENERATED) + f"include: ['{entry}']\n"
+        with pytest.raises(MissionError) as info:
+            load_mission(write(tmp_path, text))
+        assert fragment in str(info.value) and info.value.mark is not None and info.value.mark.line > 1
+
+
 def test_an_include_must_be_a_library(tmp_path):
     write(tmp_path, "nkauto: 1\nname: nope\n", "lib.yaml")
     text = BASE.replace("{TERRAIN}", GENERATED) + "include: [lib.yaml]\n"
@@ -384,7 +404,6 @@ def test_strategy_guard_fields_are_loaded_and_checked(tmp_path):
 def test_an_unknown_plugin_role_is_a_located_error(tmp_path):
     text = (ROOT / "missions" / "demo.yaml").read_text().replace("  rover: pymunk_world\n",
                                                                   "  rover: pymunk_world\n  camera: foo\n")
-    shutil.copytree(ROOT / "missions" / "lib", tmp_path / "lib")
     shutil.copytree(ROOT / "missions" / "terrain", tmp_path / "terrain")
     (tmp_path / "m.yaml").write_text(text)
     with pytest.raises(MissionError) as info:
@@ -396,7 +415,6 @@ def test_an_unknown_plugin_role_is_a_located_error(tmp_path):
 def test_a_plugin_option_naming_a_missing_file_is_a_located_error(tmp_path):
     from nkauto.run.prepare import load_prepared
 
-    shutil.copytree(ROOT / "missions" / "lib", tmp_path / "lib")
     shutil.copytree(ROOT / "missions" / "terrain", tmp_path / "terrain")
     shutil.copytree(ROOT / "missions" / "calibration", tmp_path / "calibration")
     text = (ROOT / "missions" / "demo.yaml").read_text()

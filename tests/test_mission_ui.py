@@ -37,7 +37,7 @@ COMMENTED = """\
 # edit_me: a mission whose comments must survive the Mission Interface
 nkauto: 1
 name: edit_me   # the name
-include: [lib/standard.yaml]
+include: [nkauto:standard]
 
 world:
   terrain:
@@ -74,7 +74,6 @@ def _comments(text: str) -> list[str]:
 
 @pytest.fixture
 def commented(tmp_path) -> Path:
-    shutil.copytree(ROOT / "missions" / "lib", tmp_path / "lib")
     p = tmp_path / "edit_me.yaml"
     p.write_text(COMMENTED)
     return p
@@ -83,7 +82,6 @@ def commented(tmp_path) -> Path:
 @pytest.fixture
 def demo(tmp_path) -> Path:
     """missions/demo.yaml with what it needs (its library, terrain and head calibration) in a scratch directory."""
-    shutil.copytree(ROOT / "missions" / "lib", tmp_path / "lib")
     shutil.copytree(ROOT / "missions" / "calibration", tmp_path / "calibration")
     (tmp_path / "terrain").mkdir()
     shutil.copy(ROOT / "missions" / "terrain" / "demo.npy", tmp_path / "terrain")
@@ -160,7 +158,7 @@ def test_invalid_edit_writes_nothing(commented, edit, message):
     assert message in str(err.value) and "nothing written" in str(err.value)
     assert str(commented) in str(err.value)  # the error names the mission file, not a temp file
     assert commented.read_bytes() == before
-    assert sorted(p.name for p in commented.parent.iterdir()) == ["edit_me.yaml", "lib"]  # no temp file left
+    assert sorted(p.name for p in commented.parent.iterdir()) == ["edit_me.yaml"]  # no temp file left
 
 
 def test_flow_style_sites_mapping_is_rewritten_in_block_style(commented):

@@ -50,8 +50,6 @@ def small_variant(text: str) -> str:
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory):
     d = tmp_path_factory.mktemp("solops")
-    (d / "lib").mkdir()
-    (d / "lib" / "standard.yaml").write_text((ROOT / "missions" / "lib" / "standard.yaml").read_text())
     (d / "terrain").mkdir()
     (d / "terrain" / "ring.npy").write_bytes((ROOT / "missions" / "terrain" / "ring.npy").read_bytes())
     (d / "sol.yaml").write_text(small_variant((ROOT / "missions" / "sol_ops.yaml").read_text()))

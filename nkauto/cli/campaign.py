@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from nkauto import library
 from nkauto.contract.roles import Commands
 from nkauto.errors import UserError
 
@@ -58,7 +59,7 @@ def cmd_campaign(args: Any) -> int:
 def add_commands(commands: Commands) -> None:
     p = commands.add("campaign", "many seeded dry runs with injected faults, in parallel", cmd_campaign)
     p.add_argument("mission")
-    p.add_argument("--faults", help="fault file: run i injects entry i mod K")
+    p.add_argument("--faults", type=library.file_argument, help="fault file: run i injects entry i mod K")
     p.add_argument("--runs", type=int, required=True)
     p.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask cluster instead")
@@ -71,7 +72,8 @@ def add_commands(commands: Commands) -> None:
 
     b = commands.add_bench("campaign", "campaign throughput: 1 and 2 workers, Dask LocalCluster", bench_campaign)
     b.add_argument("mission", nargs="?", default="missions/ring_survey.yaml")
-    b.add_argument("--faults", default="missions/faults/catalogue.yaml", help="fault file ('' for none)")
+    b.add_argument("--faults", type=library.file_argument, default="nkauto:catalogue",
+                   help="fault file ('' for none; default: the catalogue nkauto ships)")
     b.add_argument("--runs", type=int, default=8, help="runs per setting (the same runs each time)")
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--no-dask", action="store_true", help="skip the Dask LocalCluster row")

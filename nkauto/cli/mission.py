@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from nkauto import library
 from nkauto.contract.roles import Commands
 from nkauto.errors import UserError
 from nkauto.run.prepare import load_prepared
@@ -176,7 +177,7 @@ def cmd_schema(args: argparse.Namespace) -> int:
 def add_commands(commands: Commands) -> None:
     p = commands.add("validate", "check a mission file against the installed plugins", cmd_validate)
     p.add_argument("mission")
-    p.add_argument("--faults", help="an extra fault file to check with it")
+    p.add_argument("--faults", type=library.file_argument, help="an extra fault file to check with it")
 
     p = commands.add("render", "draw a mission's behaviour tree (.txt, .dot or .svg)", cmd_render)
     p.add_argument("mission")
@@ -186,7 +187,8 @@ def add_commands(commands: Commands) -> None:
     p = commands.add("dry-run", "run a mission in the simulated world", cmd_dry_run)
     p.add_argument("mission")
     p.add_argument("--seed", type=int, help="random seed (default: the mission's)")
-    p.add_argument("--faults", help="a fault file to inject on top of the mission's own faults")
+    p.add_argument("--faults", type=library.file_argument,
+                   help="a fault file to inject on top of the mission's own faults (nkauto:catalogue: the shipped one)")
     p.add_argument("--live", action="store_true", help="draw the live tree in the terminal")
     p.add_argument("--report", metavar="DIR", help="write summary, telemetry, plots and report.html here")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from nkauto import library as packaged
 from nkauto.errors import Mark, MissionError, UserError
 from nkauto.files import npy_header
 from nkauto.mission.format import (
@@ -156,13 +157,23 @@ class _Library:
 
     def add_file(self, checked: LMap, path: Path, display: str, stack: list[Path]) -> None:
         includes = checked["include"]
+        # a shipped library includes only shipped files; a mission's files stay in its folder
+        root = packaged.DIRECTORY if path.is_relative_to(packaged.DIRECTORY) else self.root
         for i, entry in enumerate(includes):
             emark = mark_of(includes, i)
-            target = (path.parent / entry).resolve()
-            target_display = os.path.normpath(os.path.join(os.path.dirname(display), entry))
-            if not target.is_relative_to(self.root):
-                raise MissionError(f"include escapes the mission directory: '{entry}' is "
-                                   f"outside {self.root} (copy the file into it)", emark)
+            if packaged.is_packaged(entry):
+                found = packaged.packaged_path(entry)
+                if found is None:
+                    raise MissionError(f"include '{entry}': nkauto ships no such file (it ships "
+                                       f"{', '.join(packaged.names())})", emark)
+                target, target_display = found, entry
+            else:
+                target = (path.parent / entry).resolve()
+                target_display = os.path.normpath(os.path.join(os.path.dirname(display), entry))
+                if not target.is_relative_to(root):
+                    raise MissionError(f"include escapes the mission directory: '{entry}' is "
+                                       f"outside {root} (copy the file into it, or include a file "
+                                       f"nkauto ships by name: {', '.join(packaged.names())})", emark)
             if target in stack:
                 chain = stack[stack.index(target):] + [target]
                 raise MissionError("include cycle: " + " -> ".join(self.rel(p) for p in chain),

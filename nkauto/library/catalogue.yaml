@@ -1,6 +1,6 @@
 # The ISC fault catalogue, one entry per fault kind (docs/isc.md), for campaigns over any mission:
-#   nkauto campaign missions/demo.yaml --faults missions/faults/catalogue.yaml --runs 45 --workers 2
-#   nkauto campaign missions/ring_survey.yaml --faults missions/faults/catalogue.yaml --runs 200 --workers 2
+#   nkauto campaign missions/demo.yaml --faults nkauto:catalogue --runs 45 --workers 2
+#   nkauto campaign missions/ring_survey.yaml --faults nkauto:catalogue --runs 200 --workers 2
 # Each fault starts at a share of the mission's fault-free run (start_frac; the campaign simulates
 # that run once), so the catalogue fits missions of any length (the shares were the ring's
 # 2 000-12 000 s of a 24 000 s run). Run i injects entry i mod 15; its start is jittered by

@@ -1,6 +1,6 @@
 # The standard routine library: one readable file per default tree, lowest level first.
 # A routine may use leaves of its own level or below and routines of lower levels only;
-# `nkauto validate` enforces it. Include it from a mission with `include: [lib/standard.yaml]`.
+# `nkauto validate` enforces it. Include it from any mission with `include: [nkauto:standard]`.
 nkauto: 1
 routines:
   # ---------------------------------------------------------------- actuation
