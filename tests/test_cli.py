@@ -72,6 +72,19 @@ def test_validate_loader_errors_are_one_located_line(capsys, monkeypatch, path):
     assert re.match(r"^tests/broken/[\w/]+\.yaml:\d+:\d+: \S", err), err
 
 
+def test_a_routine_library_validates_on_its_own(capsys, tmp_path, monkeypatch):
+    """``nkauto validate`` on a library (no name, no world) checks its routines and strategies
+    against the plugins, as a mission including it would; a bad tree is one located line."""
+    code, out, err = run(capsys, "validate", "nkauto:standard")
+    assert code == 0 and "routine library, 8 routines, 13 ISC strategies" in out, err
+    (tmp_path / "lib.yaml").write_text("nkauto: 1\nroutines:\n  - name: hop\n    level: actuation\n"
+                                       "    tree: {sequence: [{wait: {seconds: 1}}, {no_such_leaf: {}}]}\n")
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run(capsys, "validate", "lib.yaml")
+    assert code == 2 and out == "" and err.count("\n") == 1, err
+    assert err.startswith("lib.yaml:5:46:") and "unknown leaf type or routine 'no_such_leaf' in routine 'hop'" in err
+
+
 @pytest.mark.slow
 def test_validate_in_a_fresh_process_prints_no_traceback():
     for rel in ("tests/broken/billion_laughs.yaml", "tests/broken_semantic/semantic_leaf_level.yaml",

@@ -11,10 +11,13 @@ from typing import Any
 from nkauto import library
 from nkauto.contract.roles import Commands
 from nkauto.errors import UserError
+from nkauto.mission.loader import is_library_file, load_library
 from nkauto.run.prepare import load_prepared
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
+    if Path(args.mission).is_file() and is_library_file(args.mission):
+        return _validate_library(args)
     prepared = load_prepared(args.mission, args.faults)
     m = prepared.mission
     print(f"{args.mission}: ok — {len(m.routines)} routines, {len(m.sites)} sites, "
@@ -25,6 +28,23 @@ def cmd_validate(args: argparse.Namespace) -> int:
     )
 
     print(stale_summary(m, prepared.host))
+    return 0
+
+
+def _validate_library(args: argparse.Namespace) -> int:
+    """A routine library on its own: its routines and strategies checked against the plugins,
+    as a mission that includes it would check them."""
+    from nkauto.host.host import create_host
+    from nkauto.tree.builder import TreeBuilder
+
+    if args.faults:
+        raise UserError(f"{args.mission}: a routine library has no faults to check --faults with")
+    lib = load_library(args.mission)
+    host = create_host()
+    TreeBuilder(lib, host.registry("leaf type"), host.registry("strategy"),
+                hypotheses=host.registry("hypothesis")).check()
+    print(f"{args.mission}: ok — routine library, {len(lib.routines)} routines, {len(lib.strategies)} ISC "
+          f"strateg{'y' if len(lib.strategies) == 1 else 'ies'}, {len(lib.files)} file(s)")
     return 0
 
 
@@ -175,8 +195,10 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 
 def add_commands(commands: Commands) -> None:
-    p = commands.add("validate", "check a mission file against the installed plugins", cmd_validate)
-    p.add_argument("mission")
+    p = commands.add("validate", "check a mission file (or a routine library) against the installed plugins",
+                     cmd_validate)
+    p.add_argument("mission", type=library.file_argument,
+                   help="a mission file, or a routine library (nkauto:standard: the shipped one)")
     p.add_argument("--faults", type=library.file_argument, help="an extra fault file to check with it")
 
     p = commands.add("render", "draw a mission's behaviour tree (.txt, .dot or .svg)", cmd_render)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +58,43 @@ ROCK_FIELD_CLEARANCE_M = 0.4
 _ROCK_FIELD_MISSES = 2000
 _ROCK_CIRCLE_SIDES = 12
 _SOIL_CIRCLE_SIDES = 24
+
+
+@dataclass
+class RoutineLibrary:
+    """A routine library loaded on its own (:func:`load_library`): what a mission including it gets."""
+
+    path: Path
+    routines: dict[str, RoutineDef]
+    strategies: list[StrategyDef]
+    files: list[Path]
+    # what the tree builder's checks read of a mission: a library has no plan and no sites
+    plan: tuple = ()
+    sites: dict = field(default_factory=dict)
+    name: str = ""
+
+
+def is_library_file(path: str | Path) -> bool:
+    """True when the YAML file at ``path`` reads as a routine library, not a mission: a mapping
+    with routines, strategies or includes but neither ``name`` nor ``world``."""
+    doc = load_yaml(Path(path), str(path))
+    return isinstance(doc, LMap) and "name" not in doc and "world" not in doc and \
+        any(key in doc for key in ("routines", "isc", "include"))
+
+
+def load_library(path: str | Path) -> RoutineLibrary:
+    """Load and check a routine library file on its own, with its includes (``nkauto validate
+    lib.yaml``); its trees are checked against the plugins by :func:`nkauto.api.load_prepared`'s
+    tree checks when validated."""
+    display = str(path)
+    doc = load_yaml(Path(path), display)
+    checked = _check_file(doc, display, LIBRARY_SPEC, "routine library", "nkauto:, include:, routines:")
+    resolved = Path(path).resolve()
+    library = _Library(resolved.parent)
+    library.files.append(resolved)
+    library.add_file(checked, resolved, display, [resolved])
+    return RoutineLibrary(resolved, library.routines, library.strategies, library.files,
+                          name=resolved.stem)
 
 
 def load_mission(path: str | Path) -> Mission:
