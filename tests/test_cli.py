@@ -190,3 +190,18 @@ def test_dry_run_warns_about_a_fault_that_never_fired_and_marks_the_test_double(
     assert "warning: fault degraded_track (start 900000 s) never fired" in err
     assert "TEST DOUBLE: localiser truth_noise" in out and "TEST DOUBLE: planner straight_line" in out
     assert "faults:" not in out   # nothing fired, nothing listed as injected
+
+
+def test_negative_coordinates_are_values_not_options():
+    """``plan --start -2,0,0`` (and a negative float anywhere) is the option's value; an
+    option-like word after an option still is a usage error."""
+    from nkauto.cli import build_parser
+
+    parser = build_parser()
+    args = parser.parse_args(["plan", "--dem", "d.yaml", "--start", "-2,0,0", "--goal", "-3.5,1e-2,-90"])
+    assert (args.start, args.goal) == ("-2,0,0", "-3.5,1e-2,-90")
+    args = parser.parse_args(["panorama", "out", "--pan-start", "-37.5"])
+    assert args.pan_start == -37.5
+    with pytest.raises(SystemExit) as info:
+        parser.parse_args(["plan", "--dem", "d.yaml", "--start", "--goal", "1,1"])
+    assert info.value.code == 2

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import re
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -28,8 +29,18 @@ BUILTIN_COMMAND_MODULES: tuple[str, ...] = (
 )
 
 
+#: a negative number or comma-separated coordinates that start with one (``-2,0,0``, ``-1.5e-3``):
+#: an option's value, not an option (argparse alone takes ``--start -2,0,0`` for a missing value)
+NEGATIVE_VALUE = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?(,\s*-?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?)*$")
+
+
 class Parser(argparse.ArgumentParser):
-    """argparse with nkauto's usage errors: one line, exit status 2."""
+    """argparse with nkauto's usage errors (one line, exit status 2) and negative values
+    (``--start -2,0,0``) read as values."""
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_VALUE
 
     def error(self, message: str) -> Any:  # one line, exit 2, like every other user error
         self.exit(EXIT_USAGE, f"{self.prog}: {message} (see '{self.prog} --help')\n")
