@@ -24,6 +24,7 @@ from nkauto.host.host import PluginHost, create_host
 from nkauto.mission.model import FaultDef
 from nkauto.run.dry_run import DryRun, RunResult
 from nkauto.run.prepare import prepare
+from nkauto.spec import Num
 
 
 class Outcome:
@@ -55,6 +56,8 @@ class Outcome:
         return [e for e in self.result.events if e[1] == kind]
 
     def assert_reached(self, site: str, within_s: float | None = None, max_error_m: float | None = None) -> None:
+        sites = self.ctx.mission.sites
+        assert site in sites, f"the mission has no site {site!r} (its sites: {', '.join(sites) or 'none'})"
         assert self.reached(site), (f"site {site} not reached; outcome {self.summary['outcome']}, "
                                     f"ISC events {self.isc_kinds()}")
         if within_s is not None:
@@ -76,12 +79,15 @@ class Outcome:
         return math.hypot(x - px, y - py)
 
 
-def make_fault(kind: str, start_s: float = 0.0, duration_s: float | None = None, *,
+def make_fault(kind: str, start_s: float | str = 0.0, duration_s: float | str | None = None, *,
                start_frac: float | None = None, **params: Any) -> FaultDef:
-    """A fault as a test writes it: keyword parameters in the units of the YAML names;
+    """A fault as a test writes it: ``start_s``, ``duration_s`` and keyword parameters as the
+    YAML would write them (a number in the name's unit, or a quantity: ``"2 min"``);
     ``start_frac`` places it by share of the fault-free run instead of ``start_s``."""
-    start = math.nan if start_frac is not None else float(start_s)
-    return FaultDef(kind=kind, start_s=start, duration_s=duration_s, params=dict(params), start_frac=start_frac)
+    seconds = Num("s", min=0)
+    start = math.nan if start_frac is not None else seconds.check(start_s, path=f"fault '{kind}': start_s")
+    duration = None if duration_s is None else seconds.check(duration_s, path=f"fault '{kind}': duration_s")
+    return FaultDef(kind=kind, start_s=start, duration_s=duration, params=dict(params), start_frac=start_frac)
 
 
 def on_test_double(mission: Any, sigma_m: float = 0.004, sigma_deg: float = 0.3) -> Any:

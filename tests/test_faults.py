@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from nkauto.control.trajectory import segment_errors
+from nkauto.errors import MissionError
 
 MISSION = """
 nkauto: 1
@@ -82,6 +83,8 @@ def fault_mission(nk_mission_text):
 def test_loose_soil_on_the_path_gets_the_rover_stuck_there(fault_mission, nk_fault, nk_run):
     clean = nk_run(fault_mission(), seed=1)
     clean.assert_reached("GOAL")
+    with pytest.raises(AssertionError, match="the mission has no site 'GAOL' \\(its sites: GOAL\\)"):
+        clean.assert_reached("GAOL")   # a typo is not "not reached"
 
     patch_center, radius = (0.5, 0.0), 0.35
     stuck = nk_run(fault_mission(), seed=1,
@@ -169,3 +172,10 @@ def test_start_frac_places_a_fault_by_share_of_the_fault_free_run(fault_mission,
     assert record["fired"] and record["start_frac"] == 0.5
     assert record["start_s"] == pytest.approx(0.5 * duration, abs=1.5)   # within a tick (1 Hz)
     assert record["planned_start_s"] == pytest.approx(0.5 * duration, abs=1e-3)
+
+
+def test_nk_fault_takes_times_as_the_yaml_writes_them(nk_fault):
+    fault = nk_fault("loose_soil", start_s="2 min", duration_s="30 s", radius_m="40 cm")
+    assert (fault.start_s, fault.duration_s, fault.params["radius_m"]) == (120.0, 30.0, "40 cm")
+    with pytest.raises(MissionError, match="start_s: expected a time"):
+        nk_fault("loose_soil", start_s="100 m")
