@@ -76,6 +76,48 @@ def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
     return Path(path)
 
 
+#: in every hidden staging folder: the id of the process that writes it, so that a later run can
+#: tell the folder of a killed one (whose process is gone) from one still being written
+OWNER_FILE = ".nkauto-owner"
+
+
+def _claim(folder: Path) -> None:
+    (folder / OWNER_FILE).write_text(f"{os.getpid()}\n")
+
+
+def _owner_gone(folder: Path) -> bool:
+    """True when ``folder``'s owner file names a process that no longer runs (a SIGKILLed or
+    crashed writer); False while it runs, or when the folder has no owner file."""
+    try:
+        pid = int((folder / OWNER_FILE).read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return False
+    if pid == os.getpid():
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:   # (another user's process: it runs)
+        return False
+    return False
+
+
+def sweep_stale_staging(parent: Path, name: str) -> list[Path]:
+    """Remove the hidden staging folders of ``name`` in ``parent`` (``.NAME.*``) that a killed
+    writer left behind; folders of writers still running are kept. Returns what was removed."""
+    removed: list[Path] = []
+    try:
+        candidates = [p for p in parent.glob(f".{name}.*") if p.is_dir() and not p.is_symlink()]
+    except OSError:
+        return removed
+    for folder in candidates:
+        if _owner_gone(folder):
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+    return removed
+
+
 class StagingDir:
     """Files written into a hidden sibling folder of ``target`` (:meth:`path`), moved into
     ``target`` by :meth:`commit` (in ``last``-last order: e.g. the YAML that names the .npy files
@@ -87,7 +129,9 @@ class StagingDir:
         self.target = Path(target)
         where = Path(within) if within is not None else self.target.parent
         where.mkdir(parents=True, exist_ok=True)
+        sweep_stale_staging(where, prefix or self.target.name)
         self.tmp = Path(tempfile.mkdtemp(prefix=f".{prefix or self.target.name}.", dir=where))
+        _claim(self.tmp)
 
     def path(self, name: str) -> Path:
         return self.tmp / name
@@ -95,6 +139,7 @@ class StagingDir:
     def commit(self, last: Sequence[str] = ()) -> Path:
         """Move every staged file into ``target`` (the suffixes in ``last`` after the others)."""
         self.target.mkdir(parents=True, exist_ok=True)
+        (self.tmp / OWNER_FILE).unlink(missing_ok=True)
         for item in sorted(self.tmp.iterdir(), key=lambda p: p.suffix in last):
             os.replace(item, self.target / item.name)
         self.tmp.rmdir()
@@ -119,9 +164,12 @@ def replace_dir(target: str | os.PathLike[str]) -> Iterator[Path]:
     (a folder already there is replaced whole); on an exception nothing changes."""
     root = Path(target)
     root.parent.mkdir(parents=True, exist_ok=True)
+    sweep_stale_staging(root.parent, root.name)
     tmp = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
+    _claim(tmp)
     try:
         yield tmp
+        (tmp / OWNER_FILE).unlink(missing_ok=True)
         os.chmod(tmp, 0o777 & ~_umask())
         if root.exists():
             old = root.with_name(f".{root.name}.{secrets.token_hex(4)}.old")
