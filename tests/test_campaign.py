@@ -54,6 +54,30 @@ def test_runs_go_to_the_workers_longest_expected_first():
     assert nxt is not None and nxt.fault_kind == "short"     # the store's history decides on a resume
 
 
+def test_workers_are_bounded_by_the_runs_and_the_cpus():
+    from nkauto.campaign.execute import worker_count
+
+    assert worker_count(64, runs=1, cpus=16) == 1
+    assert worker_count(64, runs=200, cpus=2) == 2
+    assert worker_count(64, runs=200, cpus=2, oversubscribe=True) == 64
+    assert worker_count(3, runs=0, cpus=None) == 1
+
+
+def test_one_run_with_64_workers_starts_no_pool(capsys, tmp_path, monkeypatch):
+    """``--runs 1 --workers 64`` runs the one run in-process: no pool of 64 processes."""
+    import nkauto.campaign.execute as execute
+
+    def no_pool(*_a, **_k):
+        raise AssertionError("a process pool was started for a single run")
+
+    monkeypatch.setattr(execute, "ProcessPoolExecutor", no_pool)
+    code = main(["campaign", MISSION, "--faults", FAULTS, "--runs", "1", "--seed", "5", "--workers", "64",
+                 "--out", str(tmp_path / "c")])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "1 worker(s), not 64: as many as there are runs left" in err
+
+
 def test_same_summary_with_one_or_two_workers(capsys, tmp_path):
     one = campaign(capsys, tmp_path / "one")
     two = campaign(capsys, tmp_path / "two", "--workers", "2")

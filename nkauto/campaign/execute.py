@@ -96,6 +96,15 @@ def _dask(address: str, mission: str, faults: str | None, order: LongestFirst,
         client.close()
 
 
+def worker_count(requested: int, runs: int, cpus: int | None, oversubscribe: bool = False) -> int:
+    """How many local worker processes a campaign starts: never more than the runs left, nor
+    (unless ``oversubscribe``) than the machine's CPUs; at least one."""
+    count = min(requested, max(1, runs))
+    if not oversubscribe and cpus:
+        count = min(count, cpus)
+    return max(1, count)
+
+
 def run_campaign(store: CampaignStore, mission: str, faults: str | None, specs: list[RunSpec], *,
                  workers: int = 1, scheduler: str | None = None, progress: bool = True) -> float:
     """Run the specs not yet in ``store``; returns the wall time spent (s)."""
@@ -118,5 +127,5 @@ def run_campaign(store: CampaignStore, mission: str, faults: str | None, specs: 
     if scheduler:
         _dask(scheduler, mission, faults, order, on_result)
     else:
-        _local(mission, faults, order, workers, on_result)
+        _local(mission, faults, order, min(workers, max(1, len(todo))), on_result)
     return time.perf_counter() - t0

@@ -13,7 +13,7 @@ from nkauto.errors import UserError
 
 
 def cmd_campaign(args: Any) -> int:
-    from nkauto.campaign.execute import run_campaign
+    from nkauto.campaign.execute import run_campaign, worker_count
     from nkauto.campaign.runs import plan_runs
     from nkauto.campaign.store import CampaignStore, file_digest
     from nkauto.campaign.summary import summarise, write_campaign_report
@@ -41,7 +41,14 @@ def cmd_campaign(args: Any) -> int:
                   file=sys.stderr)
             specs = [dataclasses.replace(s, reference_s=reference) for s in specs]
         faults_path = os.path.abspath(args.faults) if args.faults else None
-        wall = run_campaign(store, mission_path, faults_path, specs, workers=args.workers,
+        workers = args.workers
+        if not args.scheduler:
+            left = len([s for s in specs if s.index not in store.done()])
+            workers = worker_count(args.workers, left, os.cpu_count(), args.oversubscribe)
+            if workers < args.workers and not args.quiet:
+                why = "runs left" if workers == max(1, left) else "CPUs here (--oversubscribe for more)"
+                print(f"{workers} worker(s), not {args.workers}: as many as there are {why}", file=sys.stderr)
+        wall = run_campaign(store, mission_path, faults_path, specs, workers=workers,
                             scheduler=args.scheduler, progress=not args.quiet)
         results = store.results()
     finally:
@@ -61,7 +68,9 @@ def add_commands(commands: Commands) -> None:
     p.add_argument("mission")
     p.add_argument("--faults", type=library.file_argument, help="fault file: run i injects entry i mod K")
     p.add_argument("--runs", type=int, required=True)
-    p.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="local processes (default 1; at most one per run left and per CPU)")
+    p.add_argument("--oversubscribe", action="store_true", help="allow more local workers than CPUs")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask cluster instead")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", action="store_true", help="continue a killed campaign in --out")
