@@ -91,11 +91,27 @@ def test_same_summary_with_one_or_two_workers(capsys, tmp_path):
     assert (tmp_path / "one" / "success.png").stat().st_size > 5000
 
 
+def _children(pid: int) -> list[int]:
+    """The process ids whose parent is ``pid`` (Linux /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
 def test_a_killed_campaign_resumes_to_the_same_result(capsys, tmp_path):
+    """SIGKILLed midway with two workers: the workers end with it, and a resume gives the same
+    summary as an uninterrupted campaign."""
     reference = campaign(capsys, tmp_path / "reference")
     out = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, "-m", "nkauto", "campaign", MISSION, "--faults", FAULTS,
-                             "--runs", "6", "--seed", "5", "--out", str(out), "-q"],
+                             "--runs", "6", "--seed", "5", "--out", str(out), "-q", "--workers", "2",
+                             "--oversubscribe"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     db = out / "campaign.sqlite"
     deadline = time.time() + 60
@@ -110,9 +126,15 @@ def test_a_killed_campaign_resumes_to_the_same_result(capsys, tmp_path):
             if done >= 2:
                 break
         time.sleep(0.05)
+    workers = _children(proc.pid)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert 2 <= done < 6, "the campaign should have been killed midway"
+    assert workers, "the campaign should have had its two workers"
+    deadline = time.time() + 15
+    while time.time() < deadline and any(Path(f"/proc/{pid}").exists() for pid in workers):
+        time.sleep(0.1)
+    assert not [pid for pid in workers if Path(f"/proc/{pid}").exists()], "workers outlived the killed campaign"
     resumed = campaign(capsys, out, "--resume")
     assert resumed == reference
 

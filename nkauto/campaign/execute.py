@@ -6,6 +6,7 @@ by run index, so it depends neither on the number of workers nor on the order.
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -45,6 +46,19 @@ class LongestFirst:
         return self._todo.pop(k)
 
 
+def _die_with_parent(parent_pid: int, period_s: float = 1.0) -> None:
+    """A pool worker's initialiser: a daemon thread ends the worker once its parent is gone (a
+    SIGKILLed campaign gives its workers no chance to stop them; they would run on, orphaned)."""
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(period_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="nkauto-parent-watch", daemon=True).start()
+
+
 def _local(mission: str, faults: str | None, order: LongestFirst, workers: int,
            on_result: Callable[[dict[str, Any]], None]) -> None:
     if workers == 1:
@@ -54,7 +68,7 @@ def _local(mission: str, faults: str | None, order: LongestFirst, workers: int,
     from nkauto.host.host import create_host
 
     create_host()  # import the plugins once here: forked workers inherit them instead of each importing
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=_die_with_parent, initargs=(os.getpid(),)) as pool:
         # one run per worker in flight, the next chosen when one finishes (longest expected first)
         running = set()
         for _ in range(workers):
