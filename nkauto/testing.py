@@ -119,12 +119,18 @@ def nk_host() -> PluginHost:
 
 
 @pytest.fixture
-def nk_mission():
-    """``nk_mission(path)``: a freshly loaded mission (tests may change it before running)."""
+def nk_mission(request):
+    """``nk_mission(path)``: a freshly loaded mission (tests may change it before running); a
+    relative ``path`` is looked up beside the test file, then in pytest's rootdir, then in the
+    current directory."""
     from nkauto.mission import load_mission
 
     def load(path: str | Path) -> Any:
-        return load_mission(Path(path))
+        p = Path(path)
+        if not p.is_absolute():
+            bases = (Path(str(request.path)).parent, Path(str(request.config.rootpath)), Path.cwd())
+            p = next((b / p for b in bases if (b / p).is_file()), p)
+        return load_mission(p)
 
     return load
 

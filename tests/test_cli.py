@@ -192,6 +192,19 @@ def test_dry_run_warns_about_a_fault_that_never_fired_and_marks_the_test_double(
     assert "faults:" not in out   # nothing fired, nothing listed as injected
 
 
+def test_a_fault_file_validates_on_its_own_and_shipped_files_keep_to_their_kind(capsys, tmp_path, monkeypatch):
+    code, out, err = run(capsys, "validate", "nkauto:catalogue")
+    assert code == 0 and "fault file (use it with --faults), 15 fault(s) of 15 kind(s)" in out, err
+    (tmp_path / "f.yaml").write_text("faults:\n  - {kind: loose_soil, radius_m: 3 kg}\n")
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run(capsys, "validate", "f.yaml")
+    assert code == 2 and err.startswith("f.yaml:2:") and "'kg' is a mass" in err, err
+    with pytest.raises(SystemExit) as info:   # argparse's one-line usage error
+        main(["validate", str(ROOT / "missions" / "demo.yaml"), "--faults", "nkauto:standard"])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and "'nkauto:standard' is a routine library (for include:), not a fault file" in err
+
+
 def test_negative_coordinates_are_values_not_options():
     """``plan --start -2,0,0`` (and a negative float anywhere) is the option's value; an
     option-like word after an option still is a usage error."""

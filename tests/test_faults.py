@@ -179,3 +179,9 @@ def test_nk_fault_takes_times_as_the_yaml_writes_them(nk_fault):
     assert (fault.start_s, fault.duration_s, fault.params["radius_m"]) == (120.0, 30.0, "40 cm")
     with pytest.raises(MissionError, match="start_s: expected a time"):
         nk_fault("loose_soil", start_s="100 m")
+
+
+def test_nk_mission_finds_a_path_beside_the_test_or_in_the_rootdir(nk_mission, monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)                       # not the repository
+    assert nk_mission("data/minimal.yaml").name == "minimal"   # beside this test file
+    assert nk_mission("missions/demo.yaml").name == "demo"     # in the rootdir

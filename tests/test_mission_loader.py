@@ -283,10 +283,10 @@ def test_a_shipped_library_is_included_by_name_from_anywhere(tmp_path):
     assert {"reach_site", "visit_site", "excursion"} <= set(m.routines)
     assert m.routines["reach_site"].source == library.DIRECTORY / "standard.yaml"
     assert "back_into_view" in {s.name for s in m.strategies}
-    for entry, fragment in (("nkauto:standrd", "nkauto ships no such file (it ships nkauto:catalogue, "
-                                               "nkauto:standard)"),
+    for entry, fragment in (("nkauto:standrd", "nkauto ships no such file (it ships nkauto:standard)"),
                             ("nkauto:../x", "nkauto ships no such file"),
-                            ("../outside.yaml", "or include a file nkauto ships by name: nkauto:catalogue")):
+                            ("nkauto:catalogue", "that is a fault file (for --faults), not a routine library"),
+                            ("../outside.yaml", "or include a library nkauto ships by name: nkauto:standard")):
         text = BASE.replace("{TERRAIN}", GENERATED) + f"include: ['{entry}']\n"
         with pytest.raises(MissionError) as info:
             load_mission(write(tmp_path, text))

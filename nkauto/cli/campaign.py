@@ -66,7 +66,7 @@ def cmd_campaign(args: Any) -> int:
 def add_commands(commands: Commands) -> None:
     p = commands.add("campaign", "many seeded dry runs with injected faults, in parallel", cmd_campaign)
     p.add_argument("mission")
-    p.add_argument("--faults", type=library.file_argument, help="fault file: run i injects entry i mod K")
+    p.add_argument("--faults", type=library.fault_file_argument, help="fault file: run i injects entry i mod K")
     p.add_argument("--runs", type=int, required=True)
     p.add_argument("--workers", type=int, default=1,
                    help="local processes (default 1; at most one per run left and per CPU)")
@@ -81,7 +81,7 @@ def add_commands(commands: Commands) -> None:
 
     b = commands.add_bench("campaign", "campaign throughput: 1 and 2 workers, Dask LocalCluster", bench_campaign)
     b.add_argument("mission", nargs="?", default="missions/ring_survey.yaml")
-    b.add_argument("--faults", type=library.file_argument, default="nkauto:catalogue",
+    b.add_argument("--faults", type=library.fault_file_argument, default="nkauto:catalogue",
                    help="fault file ('' for none; default: the catalogue nkauto ships)")
     b.add_argument("--runs", type=int, default=8, help="runs per setting (the same runs each time)")
     b.add_argument("--seed", type=int, default=0)

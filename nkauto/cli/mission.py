@@ -11,13 +11,15 @@ from typing import Any
 from nkauto import library
 from nkauto.contract.roles import Commands
 from nkauto.errors import UserError
-from nkauto.mission.loader import is_library_file, load_library
+from nkauto.mission.loader import is_faults_file, is_library_file, load_library
 from nkauto.run.prepare import load_prepared
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
     if Path(args.mission).is_file() and is_library_file(args.mission):
         return _validate_library(args)
+    if Path(args.mission).is_file() and is_faults_file(args.mission):
+        return _validate_faults(args)
     prepared = load_prepared(args.mission, args.faults)
     m = prepared.mission
     print(f"{args.mission}: ok — {len(m.routines)} routines, {len(m.sites)} sites, "
@@ -45,6 +47,25 @@ def _validate_library(args: argparse.Namespace) -> int:
                 hypotheses=host.registry("hypothesis")).check()
     print(f"{args.mission}: ok — routine library, {len(lib.routines)} routines, {len(lib.strategies)} ISC "
           f"strateg{'y' if len(lib.strategies) == 1 else 'ies'}, {len(lib.files)} file(s)")
+    return 0
+
+
+def _validate_faults(args: argparse.Namespace) -> int:
+    """A fault file on its own (what ``--faults`` takes): every fault's kind and parameters
+    checked against the installed fault types."""
+    from nkauto.host.host import create_host
+    from nkauto.mission import load_faults
+    from nkauto.run.prepare import check_fault
+
+    if args.faults:
+        raise UserError(f"{args.mission}: a fault file is checked alone; give a mission to check --faults with")
+    faults = load_faults(args.mission)
+    host = create_host()
+    for fdef in faults:
+        check_fault(fdef, host)
+    kinds = sorted({f.kind for f in faults})
+    print(f"{args.mission}: ok — fault file (use it with --faults), {len(faults)} fault(s) of {len(kinds)} "
+          f"kind(s): {', '.join(kinds)}")
     return 0
 
 
@@ -195,11 +216,13 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 
 def add_commands(commands: Commands) -> None:
-    p = commands.add("validate", "check a mission file (or a routine library) against the installed plugins",
+    p = commands.add("validate", "check a mission file (or a routine library, or a fault file) against the "
+                                 "installed plugins",
                      cmd_validate)
     p.add_argument("mission", type=library.file_argument,
-                   help="a mission file, or a routine library (nkauto:standard: the shipped one)")
-    p.add_argument("--faults", type=library.file_argument, help="an extra fault file to check with it")
+                   help="a mission file, a routine library or a fault file (nkauto:standard, nkauto:catalogue: "
+                        "the shipped ones)")
+    p.add_argument("--faults", type=library.fault_file_argument, help="an extra fault file to check with it")
 
     p = commands.add("render", "draw a mission's behaviour tree (.txt, .dot or .svg)", cmd_render)
     p.add_argument("mission")
@@ -209,7 +232,7 @@ def add_commands(commands: Commands) -> None:
     p = commands.add("dry-run", "run a mission in the simulated world", cmd_dry_run)
     p.add_argument("mission")
     p.add_argument("--seed", type=int, help="random seed (default: the mission's)")
-    p.add_argument("--faults", type=library.file_argument,
+    p.add_argument("--faults", type=library.fault_file_argument,
                    help="a fault file to inject on top of the mission's own faults (nkauto:catalogue: the shipped one)")
     p.add_argument("--live", action="store_true", help="draw the live tree in the terminal")
     p.add_argument("--report", metavar="DIR", help="write summary, telemetry, plots and report.html here")

@@ -82,6 +82,13 @@ def is_library_file(path: str | Path) -> bool:
         any(key in doc for key in ("routines", "isc", "include"))
 
 
+def is_faults_file(path: str | Path) -> bool:
+    """True when the YAML file at ``path`` reads as a fault file (``--faults``): a mapping with
+    ``faults`` but neither ``name`` nor ``world``."""
+    doc = load_yaml(Path(path), str(path))
+    return isinstance(doc, LMap) and "faults" in doc and "name" not in doc and "world" not in doc
+
+
 def load_library(path: str | Path) -> RoutineLibrary:
     """Load and check a routine library file on its own, with its includes (``nkauto validate
     lib.yaml``); its trees are checked against the plugins by :func:`nkauto.api.load_prepared`'s
@@ -203,15 +210,18 @@ class _Library:
                 found = packaged.packaged_path(entry)
                 if found is None:
                     raise MissionError(f"include '{entry}': nkauto ships no such file (it ships "
-                                       f"{', '.join(packaged.names())})", emark)
-                target, target_display = found, entry
+                                       f"{', '.join(packaged.names('library'))})", emark)
+                if packaged.kind_of(entry) != "library":
+                    raise MissionError(f"include '{entry}': that is a {packaged.describe(packaged.kind_of(entry))}, "
+                                       f"not a routine library", emark)
+                target, target_display = found, str(found)
             else:
                 target = (path.parent / entry).resolve()
                 target_display = os.path.normpath(os.path.join(os.path.dirname(display), entry))
                 if not target.is_relative_to(root):
                     raise MissionError(f"include escapes the mission directory: '{entry}' is "
-                                       f"outside {root} (copy the file into it, or include a file "
-                                       f"nkauto ships by name: {', '.join(packaged.names())})", emark)
+                                       f"outside {root} (copy the file into it, or include a library "
+                                       f"nkauto ships by name: {', '.join(packaged.names('library'))})", emark)
             if target in stack:
                 chain = stack[stack.index(target):] + [target]
                 raise MissionError("include cycle: " + " -> ".join(self.rel(p) for p in chain),

@@ -69,11 +69,17 @@ def prepare(mission: Any, host: PluginHost, extra_faults: Iterable[Any] = ()) ->
     faults = []
     registry = host.registry("fault type")
     for fdef in list(mission.faults) + list(extra_faults):
-        entry = registry.get(fdef.kind, fdef.mark)
-        params = check_args(f"fault '{fdef.kind}'", entry.params, fdef.params, fdef.mark,
-                            lambda pspec, v, m: pspec.check(v, m), also=FAULT_TIMING_KEYS)
+        params = check_fault(fdef, host)
         faults.append((fdef, registry.make(fdef.kind, Build(fdef.kind, params, mission), fdef.mark)))
     return Prepared(mission, host, faults, options)
+
+
+def check_fault(fdef: Any, host: PluginHost) -> dict[str, Any]:
+    """A fault's kind and parameters checked against the installed fault types; its parameters
+    in SI. Raises a located :class:`MissionError`."""
+    entry = host.registry("fault type").get(fdef.kind, fdef.mark)
+    return check_args(f"fault '{fdef.kind}'", entry.params, fdef.params, fdef.mark,
+                      lambda pspec, v, m: pspec.check(v, m), also=FAULT_TIMING_KEYS)
 
 
 
