@@ -218,3 +218,31 @@ def test_negative_coordinates_are_values_not_options():
     with pytest.raises(SystemExit) as info:
         parser.parse_args(["plan", "--dem", "d.yaml", "--start", "--goal", "1,1"])
     assert info.value.code == 2
+
+
+def test_every_seed_option_refuses_a_negative_or_huge_seed(capsys):
+    """Every command's ``--seed`` (the built-in ones and the plugins') is checked by argparse: one
+    line and exit 2, not numpy's traceback at the first random draw."""
+    import argparse
+
+    from nkauto.cli import build_parser
+
+    parser = build_parser()
+    seeded = []
+
+    def walk(p: argparse.ArgumentParser, path: list[str]) -> None:
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    walk(sub, path + [name])
+            elif "--seed" in action.option_strings:
+                seeded.append((path, action))
+
+    walk(parser, [])
+    assert len(seeded) >= 15 and {"dry-run", "campaign", "qualify", "sol-ops"} <= {p[0] for p, _ in seeded}
+    for path, action in seeded:
+        assert action.type is not int, f"nkauto {' '.join(path)} --seed is an unchecked int"
+        for bad in ("-1", "9" * 30, "x"):
+            with pytest.raises(argparse.ArgumentTypeError):
+                action.type(bad)
+        assert action.type("0") == 0 and action.type("42") == 42

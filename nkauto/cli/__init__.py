@@ -34,13 +34,35 @@ BUILTIN_COMMAND_MODULES: tuple[str, ...] = (
 NEGATIVE_VALUE = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?(,\s*-?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?)*$")
 
 
+#: numpy's generators take seeds from 0 up; a run's seed is stored as a 64-bit integer
+MAX_SEED = 2**63 - 1
+
+
+def seed_value(text: str) -> int:
+    """A ``--seed``: a whole number from 0 to :data:`MAX_SEED` (a negative or huge seed was a
+    traceback from numpy)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number from 0 to 2**63-1, got {text[:40]!r}") from None
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be from 0 to 2**63-1, got {text[:40]}")
+    return value
+
+
 class Parser(argparse.ArgumentParser):
-    """argparse with nkauto's usage errors (one line, exit status 2) and negative values
-    (``--start -2,0,0``) read as values."""
+    """argparse with nkauto's usage errors (one line, exit status 2), negative values
+    (``--start -2,0,0``) read as values, and every command's integer ``--seed`` checked
+    (:func:`seed_value`)."""
 
     def __init__(self, *args: Any, **kwargs: Any):
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = NEGATIVE_VALUE
+
+    def add_argument(self, *names: Any, **kwargs: Any) -> Any:
+        if "--seed" in names and kwargs.get("type") is int:
+            kwargs["type"] = seed_value
+        return super().add_argument(*names, **kwargs)
 
     def error(self, message: str) -> Any:  # one line, exit 2, like every other user error
         self.exit(EXIT_USAGE, f"{self.prog}: {message} (see '{self.prog} --help')\n")
