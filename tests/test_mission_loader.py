@@ -60,6 +60,8 @@ BROKEN_CASES = {
                                           "(radius 0.5 m around (0, 0))"),
     "site_outside_terrain.yaml": (None, 13, 21, "site 'far' at (12, 1) is outside the terrain"),
     "missing_heightmap.yaml": (None, 5, 16, "heightmap file 'terrain/missing.npy' not found"),
+    "tiny_resolution.yaml": (None, 5, 48, "is too many cells (at most 4000000); use a coarser resolution_m"),
+    "negative_seed.yaml": (None, 6, 33, "world.rock_field.seed: must be at least 0; got -3"),
     "missing_ground_dem.yaml": (None, 16, 8, "ground.dem 'terrain/no_such_dem.yaml': no such file"),
     "bad_version.yaml": (None, 1, 9, "unsupported format version 2"),
     "empty.yaml": (None, 1, 1, "the file is empty"),

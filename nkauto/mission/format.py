@@ -44,6 +44,9 @@ from nkauto.spec import (
 )
 from nkauto.yaml_source import LMap, key_mark_of, mark_of
 
+#: seeds are whole numbers 0 .. 2**63-1 (numpy takes no negative seed; runs store them in 64 bits)
+MAX_SEED = 2**63 - 1
+
 __all__ = [
     "FORMAT_VERSION", "LEVELS", "PARAM_TYPES", "MISSION_SPEC", "LIBRARY_SPEC", "FAULTS_SPEC",
     "mission_json_schema", "library_json_schema", "faults_json_schema",
@@ -154,7 +157,7 @@ def _patch(shape_key: str, shape: Spec, extra: Mapping[str, Spec], required: tup
 
 
 _PERTURBATION = Obj({
-    "seed": Int(default=None, doc="random seed of the perturbation (default: the mission seed)"),
+    "seed": Int(min=0, max=MAX_SEED, default=None, doc="random seed of the perturbation (default: the mission seed)"),
     "rotation_deg": Num("deg", min=0, max=10, default=_rad(HeadPerturbation, "rotation_rad"),
                         doc="each camera turned by this angle about a random axis"),
     "translation_mm": Num("mm", min=0, max=100, default=_d(HeadPerturbation, "translation_m") * 1e3,
@@ -203,7 +206,7 @@ _ROCK = OneOf({
 
 _ROCK_FIELD = Obj({
     "count": Int(min=0, max=10000, doc="number of rocks"),
-    "seed": Int(default=None, doc="random seed (default: derived from the mission seed)"),
+    "seed": Int(min=0, max=MAX_SEED, default=None, doc="random seed (default: derived from the mission seed)"),
     "radius_m": Vec2("m", min=0, default=[0.03, 0.15], doc="rock radius range [min, max]"),
     "height_m": Vec2("m", min=0, default=[0.02, 0.2], doc="rock height range [min, max]"),
     "annulus_m": Vec2("m", min=0, default=[2, 14],
@@ -228,7 +231,7 @@ _GENERATE = Obj({
         "wavelength_m": Num("m", gt=0, default=4, doc="typical wavelength of the relief"),
         "slope_deg": Vec2("deg", min=-60, max=60, default=[0, 0],
                           doc="plane tilt [along x, along y]"),
-        "seed": Int(default=None, doc="random seed (default: derived from the mission seed)"),
+        "seed": Int(min=0, max=MAX_SEED, default=None, doc="random seed (default: derived from the mission seed)"),
     }, required=("size_m",), doc="smooth seeded random relief plus a tilt, centred on 0, 0"),
 }, required=("generate",), doc="generated terrain")
 
@@ -434,7 +437,7 @@ MISSION_SPEC = Obj({
     "nkauto": _VERSION,
     "name": Str(r"\S(?:.*\S)?", pattern_doc="a non-empty name", doc="mission name"),
     "description": Str(default="", doc="free text"),
-    "seed": Int(min=0, default=0, doc="random seed of everything generated or noisy"),
+    "seed": Int(min=0, max=MAX_SEED, default=0, doc="random seed of everything generated or noisy"),
     "include": _INCLUDE,
     "world": _WORLD,
     "control": _CONTROL,

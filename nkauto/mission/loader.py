@@ -390,7 +390,12 @@ def _terrain(t: LMap, base: Path, seed: int) -> TerrainModel:
 def _generate_terrain(g: LMap, mark: Mark | None, seed: int) -> TerrainModel:
     sx, sy = g["size_m"]
     res = g["resolution_m"]
-    nx, ny = int(round(sx / res)) + 1, int(round(sy / res)) + 1
+    cells_x, cells_y = sx / res, sy / res
+    if not (math.isfinite(cells_x) and math.isfinite(cells_y)) or cells_x * cells_y > MAX_TERRAIN_CELLS:
+        raise MissionError(f"world.terrain.generate: {sx:g} x {sy:g} m at {res:g} m is too many cells (at most "
+                           f"{MAX_TERRAIN_CELLS}); use a coarser resolution_m or a smaller size_m",
+                           mark_of(g, "resolution_m") or mark)
+    nx, ny = int(round(cells_x)) + 1, int(round(cells_y)) + 1
     if nx < 2 or ny < 2:
         raise MissionError("world.terrain.generate: size_m must span at least one "
                            "resolution_m in x and y", mark_of(g, "size_m") or mark)
