@@ -180,6 +180,8 @@ def load_yaml_text(text: str, filename: str = "<string>") -> Any:
 
 _NULL_RE = re.compile(r"^(?:~|null|Null|NULL|)$")
 _BOOL_RE = re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$")
+#: the longest whole number a file may write (any quantity or seed nkauto reads fits in 2**63)
+MAX_INT_DIGITS = 30
 _INT_RE = re.compile(r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$")
 _FLOAT_RE = re.compile(
     r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
@@ -409,6 +411,9 @@ class _Builder:
                 return text.lower() == "true"
         elif tag == _INT:
             if _INT_RE.match(text):
+                if len(text.lstrip("+-")) > MAX_INT_DIGITS:
+                    raise MissionError(f"a whole number of {len(text.lstrip('+-'))} digits is out of range "
+                                       f"(at most {MAX_INT_DIGITS} digits)", self.mark(node))
                 if text.startswith("0o"):
                     return int(text[2:], 8)
                 if text.startswith("0x"):

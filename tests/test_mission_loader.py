@@ -62,6 +62,7 @@ BROKEN_CASES = {
     "missing_heightmap.yaml": (None, 5, 16, "heightmap file 'terrain/missing.npy' not found"),
     "tiny_resolution.yaml": (None, 5, 48, "is too many cells (at most 4000000); use a coarser resolution_m"),
     "negative_seed.yaml": (None, 6, 33, "world.rock_field.seed: must be at least 0; got -3"),
+    "huge_number.yaml": (None, 9, 22, "a whole number of 400 digits is out of range (at most 30 digits)"),
     "missing_ground_dem.yaml": (None, 16, 8, "ground.dem 'terrain/no_such_dem.yaml': no such file"),
     "bad_version.yaml": (None, 1, 9, "unsupported format version 2"),
     "empty.yaml": (None, 1, 1, "the file is empty"),
