@@ -428,3 +428,34 @@ def test_a_plugin_option_naming_a_missing_file_is_a_located_error(tmp_path):
         load_prepared(tmp_path / "m.yaml")
     line = next(i for i, s in enumerate(text.splitlines(), 1) if "calibration: calibration/demo.yaml" in s)
     assert info.value.mark.line == line and "'calibration/nohead.yaml': no such file" in info.value.message
+
+
+@pytest.mark.parametrize("case, fragment", [
+    ("nul", "a file name cannot contain a NUL byte"),
+    ("long", "cannot be opened: File name too long"),
+    ("loop", "cannot be opened: Too many levels of symbolic links"),
+    ("fifo", "is not a regular file (a FIFO, socket or device)"),
+    ("folder", "is a folder"),
+])
+def test_unusable_file_names_are_located_errors_not_tracebacks_or_hangs(tmp_path, case, fragment):
+    """Issue 16's mutations: a NUL byte or a 300-character include, an include that is a symlink
+    loop, a FIFO as heightmap (np.load would block on it for ever), a folder as heightmap."""
+    import os
+
+    include, terrain = "", GENERATED
+    if case == "nul":
+        include = 'include: ["lib\\0.yaml"]\n'
+    elif case == "long":
+        include = f"include: [{'a' * 300}.yaml]\n"
+    elif case == "loop":
+        os.symlink("loop.yaml", tmp_path / "loop.yaml")
+        include = "include: [loop.yaml]\n"
+    elif case == "fifo":
+        os.mkfifo(tmp_path / "h.npy")
+        terrain = "{heightmap: h.npy, resolution_m: 0.1}"
+    else:
+        (tmp_path / "h.npy").mkdir()
+        terrain = "{heightmap: h.npy, resolution_m: 0.1}"
+    with pytest.raises(MissionError) as info:
+        load_mission(write(tmp_path, BASE.replace("{TERRAIN}", terrain) + include))
+    assert fragment in str(info.value) and info.value.mark is not None and info.value.mark.line > 1

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -168,6 +169,26 @@ def load_faults(path: str | Path) -> list[FaultDef]:
 # ---------------------------------------------------------------------- files & includes
 
 
+def _regular_file(path: Path, entry: str, what: str, mark: Mark | None) -> Path:
+    """``path`` (named ``entry`` in the file) when it is an existing regular file; else a located
+    error that says why: not found, not a regular file (a folder, a FIFO that would block the
+    read, a device), or a name the system cannot open (a NUL byte, too long, a symlink loop)."""
+    if "\0" in entry:
+        raise MissionError(f"{what} {entry[:60]!r}: a file name cannot contain a NUL byte", mark)
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        raise MissionError(f"{what} '{entry}' not found (paths are relative to the file that names "
+                           f"them)", mark) from None
+    except (OSError, RuntimeError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise MissionError(f"{what} '{entry[:80]}' cannot be opened: {reason}", mark) from None
+    if not stat.S_ISREG(mode):
+        kind = "a folder" if stat.S_ISDIR(mode) else "not a regular file (a FIFO, socket or device)"
+        raise MissionError(f"{what} '{entry}' is {kind}", mark)
+    return path
+
+
 def _check_file(doc: Any, display: str, spec: Any, what: str, keys: str) -> LMap:
     if not isinstance(doc, LMap):
         raise MissionError(f"a {what} file must be a mapping of keys ({keys} ...); "
@@ -216,7 +237,11 @@ class _Library:
                                        f"not a routine library", emark)
                 target, target_display = found, str(found)
             else:
-                target = (path.parent / entry).resolve()
+                try:
+                    target = (path.parent / entry).resolve()
+                except (OSError, RuntimeError, ValueError):   # a NUL byte, a symlink loop: say which
+                    _regular_file(path.parent / entry, entry, "include file", emark)
+                    raise
                 target_display = os.path.normpath(os.path.join(os.path.dirname(display), entry))
                 if not target.is_relative_to(root):
                     raise MissionError(f"include escapes the mission directory: '{entry}' is "
@@ -228,10 +253,7 @@ class _Library:
                                    emark)
             if target in self.done:
                 continue
-            if not target.exists():
-                raise MissionError(f"include file '{entry}' not found", emark)
-            if not target.is_file():
-                raise MissionError(f"include '{entry}' is not a file", emark)
+            _regular_file(target, entry, "include file", emark)
             doc = load_yaml(target, target_display)
             lib = _check_file(doc, target_display, LIBRARY_SPEC, "routine library",
                               "nkauto:, include:, routines:")
@@ -336,8 +358,8 @@ def _terrain(t: LMap, base: Path, seed: int) -> TerrainModel:
         return _generate_terrain(t["generate"], mark_of(t, "generate"), seed)
     entry = t["heightmap"]
     mark = mark_of(t, "heightmap")
-    file = base / entry
-    if file.is_file() and file.suffix == ".npy":  # the size before the data: a header may claim anything
+    file = _regular_file(base / entry, entry, "heightmap file", mark)
+    if file.suffix == ".npy":  # the size before the data: a header may claim anything
         try:
             shape, _ = npy_header(file)
         except UserError as exc:
