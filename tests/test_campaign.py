@@ -177,3 +177,23 @@ def test_success_per_fault_kind_counts_only_faults_that_fired(capsys, tmp_path):
     assert rows["localisation_dropout"][1:3] == ["2", "2"] and rows["localisation_dropout"][4] == "0"
     assert any(line.startswith("faults that never fired") and "degraded_track in run(s) 0, 2" in line
                for line in captured.out.splitlines())
+
+
+def test_a_corrupt_or_foreign_store_is_refused_not_adopted(capsys, tmp_path):
+    """``--resume`` on a file that is no SQLite database, or an SQLite file nkauto did not write:
+    one line, exit 2, and the foreign file is left as it was."""
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "campaign.sqlite").write_text("garbage")
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    with sqlite3.connect(foreign / "campaign.sqlite") as conn:
+        conn.execute("CREATE TABLE notes (x TEXT)")
+    for out, fragment in ((bad, "is not a campaign store (file is not a database)"),
+                          (foreign, "is not a campaign store nkauto wrote (tables: notes)")):
+        code = main(["campaign", MISSION, "--faults", FAULTS, "--runs", "2", "--out", str(out), "--resume"])
+        err = capsys.readouterr().err
+        assert code == 2 and fragment in err and err.count("\n") == 1, err
+    with sqlite3.connect(foreign / "campaign.sqlite") as conn:
+        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    assert tables == {"notes"}

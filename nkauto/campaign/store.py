@@ -24,6 +24,10 @@ CREATE TABLE IF NOT EXISTS runs (
 """
 
 
+#: the columns of the runs table, in order (what a store to resume must have)
+RUN_COLUMNS = ["idx", "seed", "fault_kind", "outcome", "success", "sim_time_s", "wall_s", "recover_s", "result"]
+
+
 def file_digest(path: str | None) -> str:
     return "none" if path is None else hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
@@ -38,10 +42,15 @@ class CampaignStore:
         if resume and not path.exists():
             raise UserError(f"{path}: nothing to resume")
         path.parent.mkdir(parents=True, exist_ok=True)
-        self.db = sqlite3.connect(path)
-        self.db.executescript(SCHEMA)
-        stored = dict(self.db.execute("SELECT key, value FROM meta"))
         wanted = {k: json.dumps(v) for k, v in identity.items()}
+        try:
+            self.db = sqlite3.connect(path)
+            if resume:
+                self._check_is_a_store(set(wanted))
+            self.db.executescript(SCHEMA)
+            stored = dict(self.db.execute("SELECT key, value FROM meta"))
+        except sqlite3.DatabaseError as exc:
+            raise UserError(f"{path} is not a campaign store ({exc}); use another --out") from None
         if stored and stored != wanted:
             diff = sorted(k for k in wanted if stored.get(k) != wanted[k])
             raise UserError(f"{path} holds another campaign (different {', '.join(diff)}); "
@@ -49,6 +58,16 @@ class CampaignStore:
         if not stored:
             self.db.executemany("INSERT INTO meta VALUES (?, ?)", wanted.items())
             self.db.commit()
+
+    def _check_is_a_store(self, keys: set[str]) -> None:
+        """A file to resume must be one this class wrote: its two tables, the runs' columns, and
+        a campaign identity with the same keys (a foreign SQLite file is refused, not written into)."""
+        tables = {row[0] for row in self.db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        columns = [row[1] for row in self.db.execute("PRAGMA table_info(runs)")] if "runs" in tables else []
+        meta = {row[0] for row in self.db.execute("SELECT key FROM meta")} if "meta" in tables else set()
+        if columns != RUN_COLUMNS or meta != keys:
+            raise UserError(f"{self.path} is not a campaign store nkauto wrote (tables: "
+                            f"{', '.join(sorted(tables)) or 'none'}); use another --out")
 
     def done(self) -> set[int]:
         return {row[0] for row in self.db.execute("SELECT idx FROM runs")}
