@@ -118,6 +118,12 @@ def sweep_stale_staging(parent: Path, name: str) -> list[Path]:
     return removed
 
 
+def unwritable(target: Path, exc: OSError) -> UserError:
+    """The one-line error for an output that cannot be written where the user asked (a missing
+    or read-only folder, a file in the way, a full disk)."""
+    return UserError(f"{target}: cannot write there ({exc.strerror or exc})")
+
+
 class StagingDir:
     """Files written into a hidden sibling folder of ``target`` (:meth:`path`), moved into
     ``target`` by :meth:`commit` (in ``last``-last order: e.g. the YAML that names the .npy files
@@ -128,10 +134,13 @@ class StagingDir:
         """Stage in a hidden folder in ``within`` (default: beside ``target``)."""
         self.target = Path(target)
         where = Path(within) if within is not None else self.target.parent
-        where.mkdir(parents=True, exist_ok=True)
-        sweep_stale_staging(where, prefix or self.target.name)
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{prefix or self.target.name}.", dir=where))
-        _claim(self.tmp)
+        try:
+            where.mkdir(parents=True, exist_ok=True)
+            sweep_stale_staging(where, prefix or self.target.name)
+            self.tmp = Path(tempfile.mkdtemp(prefix=f".{prefix or self.target.name}.", dir=where))
+            _claim(self.tmp)
+        except OSError as exc:
+            raise unwritable(self.target, exc) from None
 
     def path(self, name: str) -> Path:
         return self.tmp / name
@@ -163,10 +172,13 @@ def replace_dir(target: str | os.PathLike[str]) -> Iterator[Path]:
     """``with replace_dir(d) as tmp:`` fill ``tmp``; on leaving the block ``tmp`` becomes ``d``
     (a folder already there is replaced whole); on an exception nothing changes."""
     root = Path(target)
-    root.parent.mkdir(parents=True, exist_ok=True)
-    sweep_stale_staging(root.parent, root.name)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
-    _claim(tmp)
+    try:
+        root.parent.mkdir(parents=True, exist_ok=True)
+        sweep_stale_staging(root.parent, root.name)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
+        _claim(tmp)
+    except OSError as exc:
+        raise unwritable(root, exc) from None
     try:
         yield tmp
         (tmp / OWNER_FILE).unlink(missing_ok=True)

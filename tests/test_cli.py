@@ -246,3 +246,19 @@ def test_every_seed_option_refuses_a_negative_or_huge_seed(capsys):
             with pytest.raises(argparse.ArgumentTypeError):
                 action.type(bad)
         assert action.type("0") == 0 and action.type("42") == 42
+
+
+@pytest.mark.parametrize("argv", [
+    ["dry-run", "{MISSION}", "--report", "{BLOCKED}/report"],
+    ["render", "{MISSION}", "-o", "{BLOCKED}/tree.svg"],
+    ["campaign", "{MISSION}", "--runs", "1", "--out", "{BLOCKED}/campaign"],
+], ids=["dry-run", "render", "campaign"])
+def test_an_output_that_cannot_be_written_is_one_line(capsys, tmp_path, argv):
+    """An output path under a plain file (nothing can be created there): the path and the
+    reason, exit 2, no traceback (issue 16: unwritable output paths gave tracebacks)."""
+    blocked = tmp_path / "a_file"
+    blocked.write_text("in the way")
+    mission = str(ROOT / "tests" / "data" / "semantic_base.yaml")
+    code, out, err = run(capsys, *[a.replace("{MISSION}", mission).replace("{BLOCKED}", str(blocked)) for a in argv])
+    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert str(blocked) in err

@@ -134,12 +134,19 @@ def main(argv: Sequence[str] | None = None, host: Any = None) -> int:
     except UserError as err:
         print(str(err), file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
     except BrokenPipeError:  # e.g. `nkauto plugins | head`
         sys.stderr.close()
         return 0
+    except OSError as err:
+        if err.filename is None:   # not about a path the user gave: a real fault, shown whole
+            raise
+        # an output where nothing can be written (a missing or read-only folder, a file in the
+        # way, a full disk) or an input that cannot be read: the path and the reason, one line
+        print(f"{err.filename}: {err.strerror or err}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover
