@@ -21,6 +21,7 @@ SEMANTIC = ROOT / "tests" / "broken_semantic"
 #: the plugin registries can find (the loader's own broken files are in tests/broken)
 SEMANTIC_EXPECTED = {
     "semantic_bad_fault_param": (55, 48, "fault 'degraded_track' parameter 'track': 'middle' is not one of"),
+    "semantic_for_each_items": (47, 25, "'for_each' items must be a list or a $parameter; got -1"),
     "semantic_leaf_level": (22, 11, "level violation: 'track_segment' is a piloting leaf"),
     "semantic_missing_arg": (40, 23, "routine 'reach_site' needs parameter 'site'"),
     "semantic_plan_not_compound": (55, 5, "the plan lists compound tasks only"),

@@ -258,7 +258,10 @@ class TreeBuilder:
         inner_params[var] = "any"
         imark = mark_of(value, "items")
         items, items_mark = self._resolve(value["items"], scope, imark)
-        if scope.args is None:  # checking only
+        if scope.args is None:  # checking only: a literal must be a list now, not when the run gets there
+            raw = value["items"]
+            if not isinstance(raw, list) and not (isinstance(raw, str) and raw.startswith("$")):
+                raise MissionError(f"'for_each' items must be a list or a $parameter; got {raw!r}", imark or vmark)
             self._node(value["child"], Scope(scope.level, scope.owner, inner_params, None, scope.in_isc,
                                              scope.stack), mark_of(value, "child"))
             return None
