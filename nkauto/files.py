@@ -124,6 +124,19 @@ def unwritable(target: Path, exc: OSError) -> UserError:
     return UserError(f"{target}: cannot write there ({exc.strerror or exc})")
 
 
+def _new_staging(where: Path, name: str, target: Path) -> Path:
+    """A fresh hidden staging folder ``.NAME.*`` in ``where`` (made if missing), claimed by this
+    process, after sweeping the ones killed writers left; an unwritable place is a UserError."""
+    try:
+        where.mkdir(parents=True, exist_ok=True)
+        sweep_stale_staging(where, name)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{name}.", dir=where))
+        _claim(tmp)
+    except OSError as exc:
+        raise unwritable(target, exc) from None
+    return tmp
+
+
 class StagingDir:
     """Files written into a hidden sibling folder of ``target`` (:meth:`path`), moved into
     ``target`` by :meth:`commit` (in ``last``-last order: e.g. the YAML that names the .npy files
@@ -134,13 +147,7 @@ class StagingDir:
         """Stage in a hidden folder in ``within`` (default: beside ``target``)."""
         self.target = Path(target)
         where = Path(within) if within is not None else self.target.parent
-        try:
-            where.mkdir(parents=True, exist_ok=True)
-            sweep_stale_staging(where, prefix or self.target.name)
-            self.tmp = Path(tempfile.mkdtemp(prefix=f".{prefix or self.target.name}.", dir=where))
-            _claim(self.tmp)
-        except OSError as exc:
-            raise unwritable(self.target, exc) from None
+        self.tmp = _new_staging(where, prefix or self.target.name, self.target)
 
     def path(self, name: str) -> Path:
         return self.tmp / name
@@ -172,13 +179,7 @@ def replace_dir(target: str | os.PathLike[str]) -> Iterator[Path]:
     """``with replace_dir(d) as tmp:`` fill ``tmp``; on leaving the block ``tmp`` becomes ``d``
     (a folder already there is replaced whole); on an exception nothing changes."""
     root = Path(target)
-    try:
-        root.parent.mkdir(parents=True, exist_ok=True)
-        sweep_stale_staging(root.parent, root.name)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
-        _claim(tmp)
-    except OSError as exc:
-        raise unwritable(root, exc) from None
+    tmp = _new_staging(root.parent, root.name, root)
     try:
         yield tmp
         (tmp / OWNER_FILE).unlink(missing_ok=True)

@@ -141,5 +141,5 @@ def run_campaign(store: CampaignStore, mission: str, faults: str | None, specs: 
     if scheduler:
         _dask(scheduler, mission, faults, order, on_result)
     else:
-        _local(mission, faults, order, min(workers, max(1, len(todo))), on_result)
+        _local(mission, faults, order, workers, on_result)
     return time.perf_counter() - t0

@@ -34,13 +34,11 @@ BUILTIN_COMMAND_MODULES: tuple[str, ...] = (
 NEGATIVE_VALUE = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?(,\s*-?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?)*$")
 
 
-#: numpy's generators take seeds from 0 up; a run's seed is stored as a 64-bit integer
-MAX_SEED = 2**63 - 1
-
-
 def seed_value(text: str) -> int:
-    """A ``--seed``: a whole number from 0 to :data:`MAX_SEED` (a negative or huge seed was a
-    traceback from numpy)."""
+    """A ``--seed``: a whole number from 0 to ``MAX_SEED``, as a mission file's seed (a negative
+    or huge seed was a traceback from numpy)."""
+    from nkauto.mission.format import MAX_SEED
+
     try:
         value = int(text)
     except ValueError:

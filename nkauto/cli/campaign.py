@@ -43,7 +43,8 @@ def cmd_campaign(args: Any) -> int:
         faults_path = os.path.abspath(args.faults) if args.faults else None
         workers = args.workers
         if not args.scheduler:
-            left = len([s for s in specs if s.index not in store.done()])
+            done = store.done()
+            left = sum(s.index not in done for s in specs)
             workers = worker_count(args.workers, left, os.cpu_count(), args.oversubscribe)
             if workers < args.workers and not args.quiet:
                 why = "runs left" if workers == max(1, left) else "CPUs here (--oversubscribe for more)"

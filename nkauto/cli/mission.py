@@ -11,14 +11,15 @@ from typing import Any
 from nkauto import library
 from nkauto.contract.roles import Commands
 from nkauto.errors import UserError
-from nkauto.mission.loader import is_faults_file, is_library_file, load_library
+from nkauto.mission.loader import file_kind, load_library
 from nkauto.run.prepare import load_prepared
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    if Path(args.mission).is_file() and is_library_file(args.mission):
+    kind = file_kind(args.mission) if Path(args.mission).is_file() else "mission"
+    if kind == "library":
         return _validate_library(args)
-    if Path(args.mission).is_file() and is_faults_file(args.mission):
+    if kind == "faults":
         return _validate_faults(args)
     prepared = load_prepared(args.mission, args.faults)
     m = prepared.mission

@@ -75,19 +75,16 @@ class RoutineLibrary:
     name: str = ""
 
 
-def is_library_file(path: str | Path) -> bool:
-    """True when the YAML file at ``path`` reads as a routine library, not a mission: a mapping
-    with routines, strategies or includes but neither ``name`` nor ``world``."""
+def file_kind(path: str | Path) -> str:
+    """What the YAML file at ``path`` reads as: "library" (routines, strategies or includes),
+    "faults" (a fault file for ``--faults``: a mapping with ``faults``), both without ``name`` and
+    ``world``; else "mission" (whose loader then says what is wrong with it)."""
     doc = load_yaml(Path(path), str(path))
-    return isinstance(doc, LMap) and "name" not in doc and "world" not in doc and \
-        any(key in doc for key in ("routines", "isc", "include"))
-
-
-def is_faults_file(path: str | Path) -> bool:
-    """True when the YAML file at ``path`` reads as a fault file (``--faults``): a mapping with
-    ``faults`` but neither ``name`` nor ``world``."""
-    doc = load_yaml(Path(path), str(path))
-    return isinstance(doc, LMap) and "faults" in doc and "name" not in doc and "world" not in doc
+    if not isinstance(doc, LMap) or "name" in doc or "world" in doc:
+        return "mission"
+    if any(key in doc for key in ("routines", "isc", "include")):
+        return "library"
+    return "faults" if "faults" in doc else "mission"
 
 
 def load_library(path: str | Path) -> RoutineLibrary:
@@ -370,11 +367,6 @@ def _terrain(t: LMap, base: Path, seed: int) -> TerrainModel:
                                f"{MAX_TERRAIN_CELLS} are allowed", mark)
     try:
         heights = np.load(file, allow_pickle=False)
-    except FileNotFoundError:
-        raise MissionError(f"heightmap file '{entry}' not found (paths are relative to the "
-                           f"mission file)", mark) from None
-    except IsADirectoryError:
-        raise MissionError(f"heightmap '{entry}' is a directory, not a .npy file", mark) from None
     except PermissionError:
         raise MissionError(f"heightmap file '{entry}': permission denied", mark) from None
     except (ValueError, OSError, EOFError) as exc:

@@ -1,4 +1,5 @@
-"""ISC strategy steps (seed §6.3); the pool in ``nkauto:standard` (`nkauto/library/standard.yaml`)` is built from these.
+"""ISC strategy steps (seed §6.3); the pool in ``nkauto:standard`` (``nkauto/library/standard.yaml``) is built
+from these.
 
 Every step keeps the boundary conditions: it stops the rover before it reconfigures or waits,
 it drives only short distances (back off, wiggle) under fixes, and it never lays more tether

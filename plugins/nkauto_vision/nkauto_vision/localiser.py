@@ -26,12 +26,12 @@ from nkauto_vision.policy import RangePolicy
 from nkauto_vision.pose import PoseResult, estimate_pose, project_poses
 
 OCS_HEIGHT_M = 0.09
-#: how far round the dead-reckoned prediction the markers are searched for: a base, plus a share
-#: of the distance driven and of the turn commanded since the last good fix (skid on turns makes
-#: the real turn differ from the commanded one by up to half, slip the distance by ~10 %)
 #: 1 sigma of a calibrated head's vergence error, rad: calibrations from 1024 px panoramas came
 #: out 0.058-0.099 mrad off the true heads (docs/calibration.md); the option vergence_sigma_mrad
 VERGENCE_SIGMA_RAD = 1e-4
+#: how far round the dead-reckoned prediction the markers are searched for: a base, plus a share
+#: of the distance driven and of the turn commanded since the last good fix (skid on turns makes
+#: the real turn differ from the commanded one by up to half, slip the distance by ~10 %)
 SEARCH_BASE_M, SEARCH_PER_M, SEARCH_LEVER_M = 0.03, 0.1, 0.15
 SEARCH_BASE_RAD, SEARCH_PER_RAD = math.radians(12.0), 0.5
 #: how long the rover drives on dead reckoning after a stacked fix (which it stood for), s
