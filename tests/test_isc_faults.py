@@ -324,7 +324,8 @@ def _hill() -> np.ndarray:
 def test_a_tip_over_risk_stops_the_rover_before_the_safety_limit(nk_mission_text, nk_run):
     """A top-heavy rover (tip limit 25 deg) on a straight path over a hill's flank: ISC watches
     roll and pitch (the inclinometer), stops the rover at 80 % of its limit, backs it off and goes
-    round; without the strategy it tips over."""
+    round; without the strategy the safety interlock is the backstop: it stops the rover at 90 %
+    of the limit, so the rover does not tip over, but it does not reach the site either."""
     def mission(without=()):
         m = nk_mission_text(HILL_MISSION.format(slope_deg=0), files={"hill.npy": _hill()})
         m.strategies = [st for st in m.strategies if st.name not in without]
@@ -334,9 +335,10 @@ def test_a_tip_over_risk_stops_the_rover_before_the_safety_limit(nk_mission_text
     recovered(fixed, "back_off_the_slope")
     hyp = next(h for h in fixed.summary["isc_hypotheses"] if h["kind"] == "tip_risk")
     assert 20.0 <= hyp["estimate"]["tilt_deg"] < 23.0  # stopped just past the warning (20 deg)
-    tipped = nk_run(mission(without=("back_off_the_slope",)), seed=1)
-    assert "tip_over" in [v["kind"] for v in tipped.summary["safety_violations"]]
-    assert not tipped.reached("GOAL")
+    unguarded = nk_run(mission(without=("back_off_the_slope",)), seed=1)
+    assert "attitude" in [s["kind"] for s in unguarded.summary["safety_stops"]]
+    assert "tip_over" not in [v["kind"] for v in unguarded.summary["safety_violations"]]
+    assert not unguarded.reached("GOAL")
 
 
 def _whole_module_ran(request) -> None:

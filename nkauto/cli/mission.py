@@ -202,7 +202,13 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
         print(f"warning: {detail}", file=sys.stderr)
     if s["strategies_invoked"]:
         print(f"  strategies: {', '.join(x['strategy'] for x in s['strategies_invoked'])}")
-    print(f"  safety violations: {len(s['safety_violations'])}")
+    print(f"  safety violations: {len(s['safety_violations'])}"
+          + (" (UNSAFE: the tree succeeded, the truth says otherwise)" if s["outcome"] == "UNSAFE" else ""))
+    if s["safety_stops"]:
+        kinds = sorted({x["kind"] for x in s["safety_stops"]})
+        first = s["safety_stops"][0]
+        print(f"  safety stops: {len(s['safety_stops'])} ({', '.join(kinds)}); first at {first['t_s']:.0f} s: "
+              f"{first['kind']}: {first['detail']}")
     if args.report:
         print(f"  report: {Path(args.report) / 'report.html'}")
     return 0 if s["success"] else 1

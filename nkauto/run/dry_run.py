@@ -27,6 +27,7 @@ from nkauto.run.prepare import ROLES, Prepared, plugin_choice
 from nkauto.run.safety import SafetyMonitor
 from nkauto.tree.builder import TreeBuilder
 from nkauto.tree.context import Contained, RunContext
+from nkauto.tree.interlock import InterlockedPlanner, InterlockedRover, SafetyInterlock, map_bounds
 from nkauto.types import Fix
 
 log = logging.getLogger("nkauto.run")
@@ -152,6 +153,23 @@ class DryRun:
                 log.warning("%s", exc)
         return tests
 
+    def _interlock(self, ctx: RunContext) -> SafetyInterlock:
+        """The on-board safety interlock, put between the tree and the rover and planner."""
+        def on_stop(stop: dict[str, Any]) -> None:
+            self._record("safety_stop", f"{stop['kind']}: {stop['detail']}")
+            ctx.post_isc_event("safety_stop", f"{stop['kind']}: {stop['detail']}")
+
+        planner = ctx.planner
+        legs = getattr(planner, "legs", None) if planner is not None else None
+        zone = getattr(legs, "zone", None) if legs is not None else None
+        interlock = SafetyInterlock(self.mission, ctx.rover, lambda: ctx.isc.latest_pose, on_stop,
+                                    zone=zone if callable(zone) else None, segment=lambda: ctx.isc.segment)
+        ctx.interlock = interlock
+        ctx.rover = InterlockedRover(ctx.rover, interlock)
+        if planner is not None:
+            ctx.planner = InterlockedPlanner(planner, interlock)
+        return interlock
+
     def _record(self, kind: str, detail: str) -> None:
         t = self.ctx.rover.time_s if hasattr(self, "ctx") else 0.0
         self.events.append((t, kind, detail))
@@ -178,6 +196,7 @@ class DryRun:
                               rng=np.random.default_rng(seeds[3]), record=self._record,
                               hypothesis_tests=self._hypothesis_tests())
         ctx = self.ctx
+        interlock = self._interlock(ctx)
         builder = TreeBuilder(self.mission, self.prepared.host.registry("leaf type"),
                               self.prepared.host.registry("strategy"), ctx)
         root = builder.build()
@@ -205,13 +224,14 @@ class DryRun:
             faults = self._place_relative_faults(faults)
         schedule = FaultSchedule(faults, self._record)
         ctx.faults = schedule
-        safety = SafetyMonitor(control.off_track_margin_m)
+        safety = SafetyMonitor(control.off_track_margin_m, map_bounds(self.mission))
         driven, estimated = [], []
         self._snap_times: list[tuple[float, str, dict[str, str]]] = []
         wall0 = time.perf_counter()
         while True:
             t = raw_rover.time_s
             schedule.update(t, ctx)
+            interlock.watch()
             for hook in ctx.tick_hooks:
                 hook(ctx)
             for node in root.tick():
@@ -245,7 +265,7 @@ class DryRun:
         self._snapshot("end")
         raw_rover.stop()
         schedule.finish(raw_rover.time_s, ctx.isc_events, ctx.strategies_invoked)
-        summary = self._summary(status, time.perf_counter() - wall0, schedule, safety.violations)
+        summary = self._summary(status, time.perf_counter() - wall0, schedule, safety.violations, interlock)
         return RunResult(summary, ctx, root, np.asarray(driven, dtype=float).reshape(-1, 2),
                          np.asarray(estimated, dtype=float).reshape(-1, 2), raw_rover,
                          self._snap_times, self.events,
@@ -275,11 +295,14 @@ class DryRun:
         return [(fdef, fault) for fdef, (_, fault) in zip(resolved, faults)]
 
     def _summary(self, status: Status, wall: float, schedule: FaultSchedule,
-                 violations: list[dict[str, Any]]) -> dict[str, Any]:
-        """What summary.json holds."""
+                 violations: list[dict[str, Any]], interlock: SafetyInterlock) -> dict[str, Any]:
+        """What summary.json holds. A tree that succeeded with a safety violation in truth is
+        UNSAFE, not SUCCESS."""
         ctx, rover = self.ctx, self.ctx.rover.wrapped
         sim, st = rover.time_s, rover.status()
         outcome = status.value if status != Status.RUNNING else "TIMEOUT"
+        if outcome == Status.SUCCESS.value and violations:
+            outcome = "UNSAFE"
         return {
             "mission": self.mission.name,
             "seed": self.seed,
@@ -308,6 +331,9 @@ class DryRun:
             "isc_hypotheses": ctx.isc.summary(),
             "operator_requests": list(ctx.isc.requests),
             "safety_violations": violations,
+            # what the on-board interlock stopped (it judges the rover's own estimate, not truth)
+            "safety_stops": list(interlock.stops),
+            "fixes_distrusted": interlock.distrusted_fixes,
             "plugins": dict(self.mission.plugins),
             # parts that are test doubles (truth_noise, straight_line): no figure of this run
             # speaks for the real chain

@@ -2,6 +2,7 @@
 
 - tether overrun: more tether laid than the budget;
 - tip-over: roll or pitch beyond the rover's limit;
+- outside the map: the rover beyond the edge of the mission's terrain;
 - off-track margin breached without stopping: the rover still driving for 3 ticks while
   more than 1.2 x the off-track margin away from the segment it is tracking
   (``ctx.isc.segment``, which a segment-tracking leaf such as ``track_segment`` sets while it
@@ -23,8 +24,9 @@ OFF_TRACK_SLACK = 1.2
 class SafetyMonitor:
     """Collects violations, each at most once (off-track: once per breach)."""
 
-    def __init__(self, off_track_margin_m: float):
+    def __init__(self, off_track_margin_m: float, bounds: tuple[float, float, float, float] | None = None):
         self.limit = OFF_TRACK_SLACK * off_track_margin_m
+        self.bounds = bounds  # (x0, y0, x1, y1) of the map
         self.violations: list[dict[str, Any]] = []
         self._flagged: set[str] = set()
         self._off_track_ticks = 0
@@ -41,6 +43,11 @@ class SafetyMonitor:
             self._once("tether_overrun", t_s, f"{status.get('tether_m', 0.0):.2f} m laid")
         if status.get("tipped"):
             self._once("tip_over", t_s, "roll or pitch beyond the limit")
+        if truth is not None and self.bounds is not None:
+            x0, y0, x1, y1 = self.bounds
+            if not (x0 <= truth.x <= x1 and y0 <= truth.y <= y1):
+                self._once("outside_map", t_s, f"at ({truth.x:.2f}, {truth.y:.2f}) m, the map is "
+                                               f"[{x0:.2f}, {x1:.2f}] x [{y0:.2f}, {y1:.2f}] m")
         moving = abs(status.get("cmd_left", 0.0)) + abs(status.get("cmd_right", 0.0)) > 1e-9
         if truth is None or segment is None or not moving:
             self._off_track_ticks = 0

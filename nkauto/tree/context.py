@@ -18,6 +18,7 @@ from py_trees.common import Status
 
 from nkauto.contract.build import Build
 from nkauto.tree.blackboard import RunBlackboard
+from nkauto.tree.interlock import SafetyStopped
 from nkauto.tree.supervision import IscSupervisor
 from nkauto.types import Fix, IscEvent
 
@@ -93,6 +94,7 @@ class RunContext:
     handovers: list[dict[str, Any]] = field(default_factory=list)  # changes of localisation mode
     localisation_notes: list[str] = field(default_factory=list)  # what the localiser said of itself
     faults: Any = None  # the run's fault schedule (what was injected, what is active)
+    interlock: Any = None  # the on-board safety interlock (nkauto.tree.interlock), None: none
     _next_fix: tuple[float, str | None] = (-math.inf, None)  # (when a fix is due, motion kind since)
     _isc: Any = None
 
@@ -125,6 +127,8 @@ class RunContext:
         self._note_mode(fix)
         self._take_notes()
         fix = self.isc.correct_fix(fix)
+        if self.interlock is not None:
+            fix = self.interlock.check_fix(fix)
         fix = self.isc.observe(self, fix)
         trusted = fix.ok and not fix.unconfirmed
         wait = max(float(self.control.fix_interval_s), float(getattr(fix, "next_fix_s", 0.0) or 0.0))
@@ -224,8 +228,18 @@ class Leaf(py_trees.behaviour.Behaviour):
                 self.bb.register_key(key, access=py_trees.common.Access.WRITE)
 
     def update(self) -> Status:
+        interlock = self.ctx.interlock
+        if interlock is not None:
+            stop = interlock.take_pending(self)
+            if stop is not None:   # the interlock stopped the rover under this leaf's command
+                self.feedback_message = f"safety interlock: {stop['kind']}: {stop['detail']}"
+                return Status.FAILURE
+            interlock.current_leaf = self
         try:
             return self.step()
+        except SafetyStopped as stop:   # a command of this leaf was refused: hand over to ISC
+            self.feedback_message = str(stop)
+            return Status.FAILURE
         except Exception as exc:  # contained: logged, recorded, FAILURE
             fault = exc if isinstance(exc, PluginFault) else PluginFault(
                 getattr(self, "nk_plugin", type(self).__module__), f"{self.name}.update", exc)

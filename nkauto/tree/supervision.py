@@ -92,6 +92,12 @@ class IscSupervisor:
             self.classify(ctx)
         return fix
 
+    @property
+    def latest_pose(self) -> tuple[float, tuple[float, float, float]] | None:
+        """(time, (x, y, yaw)) of the latest pose the tree used (a fix or dead reckoning), or
+        None after a missing fix."""
+        return self._dr
+
     def dead_reckon(self, ctx: Any) -> Fix | None:
         """Between fixes: the last fix carried forward to now under the command in force since
         the previous tick, with the predictor's model (track factors, drift); None when there
