@@ -6,8 +6,8 @@ subclass of :class:`UserError`; the CLI prints ``str(err)`` and exits with statu
 from __future__ import annotations
 
 import difflib
-from collections.abc import Iterable
-from typing import NamedTuple
+from collections.abc import Callable, Iterable
+from typing import Any, NamedTuple
 
 
 class Mark(NamedTuple):
@@ -37,6 +37,59 @@ class MissionError(UserError):
     def __str__(self) -> str:
         text = self.message if self.hint is None else f"{self.message} ({self.hint})"
         return text if self.mark is None else f"{self.mark}: {text}"
+
+
+class MissionErrors(MissionError):
+    """Several independent problems found in one pass (different keys, list items, routines),
+    each located: ``str()`` is one line per problem, so one ``validate`` run lists them all.
+    ``mark``, ``message`` and ``hint`` are the first problem's."""
+
+    #: at most this many problems are listed; the rest are counted
+    LIMIT = 50
+    errors: list[MissionError]
+
+    def __init__(self, errors: Iterable[MissionError]):
+        flat: list[MissionError] = []
+        for err in errors:
+            flat.extend(err.errors if isinstance(err, MissionErrors) else [err])
+        self.errors = flat
+        first = flat[0]
+        super().__init__(first.message, first.mark, first.hint)
+
+    def __str__(self) -> str:
+        lines = [MissionError.__str__(e) for e in self.errors[:self.LIMIT]]
+        if len(self.errors) > self.LIMIT:
+            lines.append(f"... and {len(self.errors) - self.LIMIT} more problems")
+        return "\n".join(lines)
+
+
+def raise_collected(errors: list[MissionError]) -> None:
+    """Raise the problems collected in ``errors``, if any: the one itself, or all together."""
+    if len(errors) == 1:
+        raise errors[0]
+    if errors:
+        raise MissionErrors(errors)
+
+
+class Collected:
+    """Problems collected while checking independent parts: ``run(f, ...)`` calls ``f`` and
+    keeps a :class:`MissionError` it raises (once per distinct text); ``raise_any()`` raises
+    them all at the end."""
+
+    def __init__(self) -> None:
+        self.errors: list[MissionError] = []
+
+    def run(self, function: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+        try:
+            return function(*args, **kwargs)
+        except MissionError as err:
+            seen = {str(e) for e in self.errors}
+            self.errors.extend(e for e in (err.errors if isinstance(err, MissionErrors) else [err])
+                               if str(e) not in seen)
+            return None
+
+    def raise_any(self) -> None:
+        raise_collected(self.errors)
 
 
 def did_you_mean(name: str, known: Iterable[str]) -> str | None:

@@ -41,7 +41,7 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from nkauto.errors import Mark, MissionError, did_you_mean
+from nkauto.errors import Mark, MissionError, did_you_mean, raise_collected
 from nkauto.yaml_source import LList, LMap, key_mark_of, mark_of, plain
 
 __all__ = [
@@ -512,9 +512,14 @@ class ListOf(Spec):
             self.fail(f"expected {want} item{'s' if want[-1] != '1' else ''}; got {n}",
                       mark, path)
         out = LList(mark=getattr(value, "mark", None) or mark)
+        errors: list[MissionError] = []   # every item is checked: its problems are independent
         for i, item in enumerate(value):
             item_mark = mark_of(value, i) or mark
-            out.add(self.item.check(item, item_mark, _join(path, i)), item_mark)
+            try:
+                out.add(self.item.check(item, item_mark, _join(path, i)), item_mark)
+            except MissionError as err:
+                errors.append(err)
+        raise_collected(errors)
         return out
 
     def json_schema(self) -> dict:
@@ -541,11 +546,16 @@ class MapOf(Spec):
         if not isinstance(value, Mapping):
             self.fail(f"expected a mapping (key: value); got {_got(value)}", mark, path)
         out = LMap(mark=getattr(value, "mark", None) or mark)
+        errors: list[MissionError] = []   # every entry is checked: its problems are independent
         for key, item in value.items():
             kmark = key_mark_of(value, key) or mark
-            self.key.check(key, kmark, path)
             vmark = mark_of(value, key) or mark
-            out.set(key, self.value.check(item, vmark, _join(path, key)), kmark, vmark)
+            try:
+                self.key.check(key, kmark, path)
+                out.set(key, self.value.check(item, vmark, _join(path, key)), kmark, vmark)
+            except MissionError as err:
+                errors.append(err)
+        raise_collected(errors)
         return out
 
     def json_schema(self) -> dict:
@@ -582,23 +592,35 @@ class Obj(Spec):
         where = getattr(value, "mark", None) or mark
         out = LMap(mark=where)
         extras = []
+        errors: list[MissionError] = []   # every key is checked: its problems are independent
+        unknown: list[str] = []
         for key, item in value.items():
             kmark = key_mark_of(value, key) or where
             vmark = mark_of(value, key) or where
             spec = self.fields.get(key) if isinstance(key, str) else None
-            if spec is None:
-                if self.extra is None:
-                    hint = did_you_mean(str(key), self.fields)
-                    if hint is None and self.fields:
-                        hint = "known keys: " + ", ".join(self.fields)
-                    self.fail(f"unknown key '{key}'", kmark, path, hint)
-                extras.append((key, self.extra.check(item, vmark, _join(path, key)),
-                               kmark, vmark))
-                continue
-            out.set(key, spec.check(item, vmark, _join(path, key)), kmark, vmark)
+            try:
+                if spec is None:
+                    if self.extra is None:
+                        unknown.append(str(key))
+                        hint = did_you_mean(str(key), self.fields)
+                        if hint is None and self.fields:
+                            hint = "known keys: " + ", ".join(self.fields)
+                        self.fail(f"unknown key '{key}'", kmark, path, hint)
+                    extras.append((key, self.extra.check(item, vmark, _join(path, key)),
+                                   kmark, vmark))
+                    continue
+                out.set(key, spec.check(item, vmark, _join(path, key)), kmark, vmark)
+            except MissionError as err:
+                errors.append(err)
         for key in self.required:
-            if key not in out:
-                self.fail(f"missing required key '{key}'", where, path)
+            # a required key missing because it is misspelt is one problem, said once
+            misspelt = any(did_you_mean(u, [key]) for u in unknown)
+            if key not in out and key not in value and not misspelt:
+                try:
+                    self.fail(f"missing required key '{key}'", where, path)
+                except MissionError as err:
+                    errors.append(err)
+        raise_collected(errors)
         result = LMap(mark=where)
         for key, spec in self.fields.items():
             if key in out:

@@ -459,3 +459,75 @@ def test_unusable_file_names_are_located_errors_not_tracebacks_or_hangs(tmp_path
     with pytest.raises(MissionError) as info:
         load_mission(write(tmp_path, BASE.replace("{TERRAIN}", terrain) + include))
     assert fragment in str(info.value) and info.value.mark is not None and info.value.mark.line > 1
+
+
+FOUR_STRUCTURAL = """\
+nkauto: 1
+name: four_errors
+world:
+  terrain:
+    generate: {size_m: [8, 8], resolution_m: 0.1}
+  lander: {position_m: [0, 0], radius_m: -0.5, tether_anchor_m: [0.5, 0]}
+  rover: {start: {position_m: [0.9, 0], heading_deg: 0}, colour: red}
+  imaging_head: {height_m: 1.5}
+  tether: {budget_m: 20}
+control: {rate_hz: 1, tolerance_m: 5 meters}
+plugins: {rover: pymunk_world, localiser: truth_noise, planner: straight_line}
+sites:
+  A: {position_m: [2, 1, 3]}
+plan:
+  - excursion: {sites: [A]}
+"""
+
+FOUR_SEMANTIC = """\
+nkauto: 1
+name: four_errors
+include: [nkauto:standard]
+world:
+  terrain:
+    generate: {size_m: [8, 8], resolution_m: 0.1}
+  lander: {position_m: [0, 0], radius_m: 0.5, tether_anchor_m: [0.5, 0]}
+  rover: {start: {position_m: [0.9, 0], heading_deg: 0}}
+  imaging_head: {height_m: 1.5}
+  tether: {budget_m: 20}
+plugins: {rover: pymunk_world, localiser: truth_noise, planner: straight_lin}
+sites:
+  A: {position_m: [2, 1]}
+routines:
+  - {name: r1, level: task, tree: {sequence: [localise, {wiat: {seconds: 2}}]}}
+  - {name: r2, level: task, tree: {sequence: [localise, {wait: {secs: 2}}]}}
+plan:
+  - excursion: {sites: [A, Q]}
+"""
+
+
+@pytest.mark.parametrize("text, expected", [
+    (FOUR_STRUCTURAL, [(6, 42, "world.lander.radius_m: must be more than 0 m"),
+                       (7, 58, "world.rover: unknown key 'colour'"),
+                       (10, 36, "control.tolerance_m: expected a length"),
+                       (13, 19, "sites.A.position_m: expected [x, y]")]),
+    (FOUR_SEMANTIC, [(11, 65, "unknown planner 'straight_lin'"),
+                     (15, 58, "unknown leaf type or routine 'wiat' in routine 'r1'"),
+                     (16, 65, "'wait' has no parameter 'secs'"),
+                     (18, 28, "unknown site 'Q'")]),
+], ids=["structure", "plugins-trees-plan"])
+def test_validate_reports_every_independent_error_in_one_run(tmp_path, capsys, text, expected):
+    """Four independent mistakes (different keys, routines, plan steps): four located lines
+    from one validate run, in file order, exit 2, no traceback."""
+    from nkauto.cli import main
+
+    path = tmp_path / "four.yaml"
+    path.write_text(text)
+    assert main(["validate", str(path)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 4, lines
+    for line, (row, col, fragment) in zip(lines, expected):
+        assert line.startswith(f"{path}:{row}:{col}: "), line
+        assert fragment in line, line
+
+
+def test_a_misspelt_required_key_is_one_problem_not_two(tmp_path):
+    """'levle' is an unknown key with a did-you-mean; the missing 'level' is the same mistake."""
+    with pytest.raises(MissionError) as err:
+        load_mission(BROKEN / "misspelt_key.yaml")
+    assert "\n" not in str(err.value) and "missing required key" not in str(err.value)

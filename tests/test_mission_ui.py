@@ -314,7 +314,8 @@ def test_cli_bad_mission_is_one_line_exit_2(tmp_path, capsys):
     bad.write_text("nkauto: 1\nname: x\nworld: {}\n")
     assert nkauto_main(["mission-ui", str(bad), "--port", "0"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith(str(bad)) and "\n" not in err
+    # one located line per missing key (world's and the plan), no traceback
+    assert err and all(line.startswith(f"{bad}:") for line in err.splitlines()), err
     assert nkauto_main(["mission-ui", str(tmp_path / "missing.yaml")]) == 2
 
 

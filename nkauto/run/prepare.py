@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from nkauto.contract.build import Build
-from nkauto.errors import MissionError, UserError
+from nkauto.errors import Collected, MissionError, UserError
 from nkauto.host.host import PluginHost, create_host
 from nkauto.mission.loader import FAULT_TIMING_KEYS
 from nkauto.spec import check_args, missing_files
@@ -39,39 +39,59 @@ def plugin_choice(mission: Any, role: str) -> str | None:
 
 def prepare(mission: Any, host: PluginHost, extra_faults: Iterable[Any] = ()) -> Prepared:
     """Check the mission against the installed plugins: implementations, options, routines,
-    faults. Raises :class:`MissionError` (located) on the first problem."""
+    faults. Every independent problem is raised, together (:class:`~nkauto.errors.MissionErrors`,
+    one located line each): each role's choice and options, the routines, strategies and plan
+    steps, each fault."""
     options: dict[str, dict[str, Any]] = {}
-    plugin_marks = getattr(mission, "plugin_marks", {}) or {}
-    base = Path(mission.path).parent if getattr(mission, "path", None) else None   # of relative file options
-    for role, kind in ROLES.items():
+    errors = Collected()
+    chosen: set[str] = set()
+    for role in ROLES:
         name = plugin_choice(mission, role)
-        if name is None:
-            if role in REQUIRED_ROLES:
-                raise MissionError(f"plugins: no '{role}' chosen (available: "
-                                   f"{', '.join(host.registry(kind).names()) or 'none'})",
-                                   getattr(mission, "plugins_mark", None))
-            continue
-        entry = host.registry(kind).get(name, plugin_marks.get(role))
-        raw = mission.plugin_options.get(name)
-        options[name] = check_args(f"options of {kind} '{name}'", entry.params, raw,
-                                   getattr(raw, "mark", plugin_marks.get(role)),
-                                   lambda pspec, v, m: pspec.check(v, m))
-        for text, mark in missing_files(entry.params, raw, options[name], base) if base else ():
-            raise MissionError(f"options of {kind} '{name}': {text}", mark or getattr(raw, "mark", None))
-    unused = set(mission.plugin_options) - set(options)
-    for name in sorted(unused):
+        if name is not None:
+            chosen.add(name)
+        errors.run(_check_role, mission, host, role, options)
+    for name in sorted(set(mission.plugin_options) - chosen):
         raw = mission.plugin_options[name]
-        raise MissionError(f"plugins.options: '{name}' is not one of the chosen plugins "
-                           f"({', '.join(sorted(options))})", getattr(raw, "mark", None))
+        errors.run(_fail, f"plugins.options: '{name}' is not one of the chosen plugins "
+                          f"({', '.join(sorted(chosen))})", getattr(raw, "mark", None))
     builder = TreeBuilder(mission, host.registry("leaf type"), host.registry("strategy"),
                           hypotheses=host.registry("hypothesis"))
-    builder.check()
+    errors.run(builder.check)
     faults = []
     registry = host.registry("fault type")
     for fdef in list(mission.faults) + list(extra_faults):
-        params = check_fault(fdef, host)
-        faults.append((fdef, registry.make(fdef.kind, Build(fdef.kind, params, mission), fdef.mark)))
+        params = errors.run(check_fault, fdef, host)
+        if params is not None:
+            fault = errors.run(registry.make, fdef.kind, Build(fdef.kind, params, mission), fdef.mark)
+            faults.append((fdef, fault))
+    errors.raise_any()
     return Prepared(mission, host, faults, options)
+
+
+def _fail(message: str, mark: Any) -> None:
+    raise MissionError(message, mark)
+
+
+def _check_role(mission: Any, host: PluginHost, role: str, options: dict[str, dict[str, Any]]) -> None:
+    """The plugin chosen for ``role``: installed, its options valid and its files present
+    (into ``options``); raises a located :class:`MissionError`."""
+    kind = ROLES[role]
+    name = plugin_choice(mission, role)
+    plugin_marks = getattr(mission, "plugin_marks", {}) or {}
+    if name is None:
+        if role in REQUIRED_ROLES:
+            raise MissionError(f"plugins: no '{role}' chosen (available: "
+                               f"{', '.join(host.registry(kind).names()) or 'none'})",
+                               getattr(mission, "plugins_mark", None))
+        return
+    base = Path(mission.path).parent if getattr(mission, "path", None) else None   # of relative file options
+    entry = host.registry(kind).get(name, plugin_marks.get(role))
+    raw = mission.plugin_options.get(name)
+    options[name] = check_args(f"options of {kind} '{name}'", entry.params, raw,
+                               getattr(raw, "mark", plugin_marks.get(role)),
+                               lambda pspec, v, m: pspec.check(v, m))
+    for text, mark in missing_files(entry.params, raw, options[name], base) if base else ():
+        raise MissionError(f"options of {kind} '{name}': {text}", mark or getattr(raw, "mark", None))
 
 
 def check_fault(fdef: Any, host: PluginHost) -> dict[str, Any]:

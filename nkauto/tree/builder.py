@@ -24,7 +24,7 @@ import py_trees
 
 from nkauto import levels, spec
 from nkauto.contract.build import Build
-from nkauto.errors import Mark, MissionError, did_you_mean
+from nkauto.errors import Collected, Mark, MissionError, did_you_mean
 from nkauto.host.registry import Registry
 from nkauto.mission.format import PARAM_TYPES, SITE, SITES
 from nkauto.spec import check_args
@@ -83,22 +83,29 @@ class TreeBuilder:
 
     # ----------------------------------------------------------------- public API
     def check(self) -> None:
-        """Check every routine, strategy and plan step without building anything."""
+        """Check every routine, strategy and plan step without building anything. Each is
+        checked even when another failed: every problem is raised, together
+        (:class:`~nkauto.errors.MissionErrors`)."""
+        errors = Collected()
         for routine in self.mission.routines.values():
-            self._node(routine.tree, Scope(routine.level, f"routine '{routine.name}'", routine.params, None),
-                       routine.mark)
+            errors.run(self._node, routine.tree,
+                       Scope(routine.level, f"routine '{routine.name}'", routine.params, None), routine.mark)
         for strategy in self.mission.strategies:
-            self._node(strategy.tree, Scope(STRATEGY_LEVEL, f"isc strategy '{strategy.name}'", {}, None,
-                                            in_isc=True), strategy.mark)
-            if self.hypotheses is not None:
-                for kind, kmark in zip(strategy.hypotheses, strategy.hypothesis_marks or
-                                       [strategy.mark] * len(strategy.hypotheses)):
-                    if kind not in self.hypotheses:
-                        known = ", ".join(self.hypotheses.names()) or "none installed"
-                        raise MissionError(f"isc strategy '{strategy.name}': unknown fault hypothesis '{kind}' "
-                                           f"(known: {known})", kmark, did_you_mean(kind, self.hypotheses.entries))
+            errors.run(self._check_strategy, strategy)
         for step in self.mission.plan:
-            self._plan_step(step, build=False)
+            errors.run(self._plan_step, step, build=False)
+        errors.raise_any()
+
+    def _check_strategy(self, strategy: Any) -> None:
+        self._node(strategy.tree, Scope(STRATEGY_LEVEL, f"isc strategy '{strategy.name}'", {}, None,
+                                        in_isc=True), strategy.mark)
+        if self.hypotheses is not None:
+            for kind, kmark in zip(strategy.hypotheses, strategy.hypothesis_marks or
+                                   [strategy.mark] * len(strategy.hypotheses)):
+                if kind not in self.hypotheses:
+                    known = ", ".join(self.hypotheses.names()) or "none installed"
+                    raise MissionError(f"isc strategy '{strategy.name}': unknown fault hypothesis '{kind}' "
+                                       f"(known: {known})", kmark, did_you_mean(kind, self.hypotheses.entries))
 
     def build(self) -> py_trees.behaviour.Behaviour:
         """The whole mission: a sequence of the plan's compound tasks."""
