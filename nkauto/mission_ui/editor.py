@@ -20,20 +20,27 @@ new text re-parsed must hold exactly the requested sites and, apart from ``sites
 data as before, every comment outside removed sites must still be there, and the mission must
 pass ``validate`` (by default the project loader plus the plugin check of ``nkauto validate``)
 from a temporary file beside the original, which then replaces it atomically (:func:`nkauto.files.atomic_file`).
-If any check fails nothing is written and :class:`~nkauto.errors.UserError` says why.
+If any check fails nothing is written and :class:`~nkauto.errors.UserError` says why. A save holds
+an exclusive lock on the file from reading it to replacing it (:func:`locked`), so that two
+servers or processes saving at once cannot lose one another's edit.
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import hashlib
 import io
 import math
+import os
 import re
-from collections.abc import Callable, Iterable
+import time
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 from nkauto.errors import UserError
-from nkauto.files import atomic_file
+from nkauto.files import atomic_file, unwritable
 
 if TYPE_CHECKING:
     from ruamel.yaml.comments import CommentedMap
@@ -221,15 +228,22 @@ def read_sites(path: str | Path) -> list[SiteEdit]:
     return out
 
 
-def _read_text(path: Path) -> str:
+def _read_bytes(path: Path) -> bytes:
     try:
-        data = path.read_bytes()
+        return path.read_bytes()
     except OSError as exc:
         raise UserError(f"{path}: cannot read ({exc.strerror})") from None
+
+
+def _decode(data: bytes, path: Path) -> str:
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError:
         raise UserError(f"{path}: not UTF-8 text") from None
+
+
+def _read_text(path: Path) -> str:
+    return _decode(_read_bytes(path), path)
 
 
 # ---------------------------------------------------------------------------------- checking
@@ -426,25 +440,88 @@ def _verify(before: str, after: str, sites: list[SiteEdit], report: dict[str, li
         raise UserError(f"{display}: editing the sites would lose the comment {missing[0]!r}; nothing written")
 
 
+class StaleVersion(UserError):
+    """The file is no longer the version the edit was made on (nothing written)."""
+
+
+class WriteFailed(UserError):
+    """The edited file could not be written (a read-only folder, a full disk); ``errno`` says why."""
+
+    def __init__(self, message: str, errno_: int | None):
+        super().__init__(message)
+        self.errno = errno_
+
+
+def file_version(data: bytes) -> str:
+    """The version of a mission file's bytes that a save can be made against (a short SHA-256)."""
+    return hashlib.sha256(data).hexdigest()[:16]
+
+
+#: how long a save waits for another one (another server, another tab's request) to finish
+LOCK_WAIT_S = 30.0
+
+
+@contextlib.contextmanager
+def locked(path: Path, wait_s: float = LOCK_WAIT_S) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on the mission file itself (no lock file is left beside it, and
+    a read-only folder can still be locked) for a check-then-write. A save replaces the file, so
+    the lock is taken again when the path names another file than the one locked."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            fd = os.open(path, os.O_RDONLY)
+        except OSError as exc:
+            raise UserError(f"{path}: cannot read ({exc.strerror})") from None
+        try:
+            while True:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if time.monotonic() > deadline:
+                        raise UserError(f"{path}: another save has held the file for {wait_s:g} s; "
+                                        f"nothing written, try again") from None
+                    time.sleep(0.02)
+            held, now = os.fstat(fd), os.stat(path)
+            if (held.st_dev, held.st_ino) == (now.st_dev, now.st_ino):
+                yield
+                return
+        finally:
+            os.close(fd)  # (releases the lock)
+
+
 def save_sites(path: str | Path, sites: list[SiteEdit],
-               validate: Callable[[Path], None] | None = project_validate) -> SaveResult:
+               validate: Callable[[Path], None] | None = project_validate,
+               version: str | None = None) -> SaveResult:
     """Write ``sites`` into the mission file at ``path`` (see the module docstring). The file is
-    replaced only if the result validates; otherwise UserError (nothing written)."""
+    replaced only if the result validates; otherwise UserError (nothing written). With
+    ``version`` (:func:`file_version`), the file must still be that version: the check and the
+    write happen under :func:`locked`, so of two saves made on one version only the first writes
+    and the other raises :class:`StaleVersion`."""
     path = Path(path)
     display = str(path)
-    before = _read_text(path)
-    after, report = render(before, sites, display)
-    result = SaveResult(path, report["added"], report["changed"], report["removed"], report["unchanged"], False)
-    if after == before:
-        return result
-    _verify(before, after, sites, report, display)
-    with atomic_file(path, keep_mode=True) as tmp:
-        with open(tmp, "w", encoding="utf-8", newline="") as f:
-            f.write(after)
-        if validate is not None:
-            try:
-                validate(tmp)
-            except UserError as exc:
-                raise UserError(str(exc).replace(str(tmp), display) + " (after the edit; nothing written)") from None
+    with locked(path):
+        data = _read_bytes(path)
+        if version is not None and file_version(data) != version:
+            raise StaleVersion(f"{path.name} changed since this page loaded it (edited elsewhere?); "
+                               f"reload the page: nothing written")
+        before = _decode(data, path)
+        after, report = render(before, sites, display)
+        result = SaveResult(path, report["added"], report["changed"], report["removed"], report["unchanged"], False)
+        if after == before:
+            return result
+        _verify(before, after, sites, report, display)
+        try:
+            with atomic_file(path, keep_mode=True) as tmp:
+                with open(tmp, "w", encoding="utf-8", newline="") as f:
+                    f.write(after)
+                if validate is not None:
+                    try:
+                        validate(tmp)
+                    except UserError as exc:
+                        raise UserError(str(exc).replace(str(tmp), display)
+                                        + " (after the edit; nothing written)") from None
+        except OSError as exc:
+            raise WriteFailed(f"{unwritable(path, exc)}; nothing written", exc.errno) from None
     result.written = True
     return result
