@@ -14,6 +14,7 @@ import threading
 import urllib.error
 import urllib.request
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -215,21 +216,47 @@ def test_check_sites_rejects_malformed_input():
 # ------------------------------------------------------------------------------ the server
 
 
-@pytest.fixture
-def server(demo):
-    from nkauto.mission_ui.server import Session, make_server, url_of
+class Served(NamedTuple):
+    url: str
+    demo: Path
+    token: str
 
-    httpd = make_server(Session(demo), 0)
-    t = threading.Thread(target=httpd.serve_forever, daemon=True)
-    t.start()
-    yield url_of(httpd), demo
+
+def _serve(session, **kw):
+    """``session``'s server on a free port, running in a thread (stop it with :func:`_stop`)."""
+    from nkauto.mission_ui.server import make_server
+
+    httpd = make_server(session, 0, **kw)
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    return httpd
+
+
+def _stop(httpd) -> None:
     httpd.shutdown()
     httpd.server_close()
 
 
-def _request(url: str, body=None, ctype="application/json", headers=None):
+@pytest.fixture
+def served(demo):
+    from nkauto.mission_ui.server import Session
+
+    httpd = _serve(Session(demo))
+    yield httpd
+    _stop(httpd)
+
+
+@pytest.fixture
+def server(served) -> Served:
+    from nkauto.mission_ui.server import url_of
+
+    return Served(url_of(served), served.session.path, served.token)
+
+
+def _request(url: str, body=None, ctype="application/json", headers=None, token=None):
+    """(status, body) of a GET, or of a POST when ``body`` is given (with ``token`` as X-NKAuto-Token)."""
     data = None if body is None else (body if isinstance(body, bytes) else json.dumps(body).encode())
     req = urllib.request.Request(url, data=data, headers={**({"Content-Type": ctype} if data else {}),
+                                                          **({"X-NKAuto-Token": token} if token else {}),
                                                           **(headers or {})})
     try:
         with urllib.request.urlopen(req, timeout=30) as r:
@@ -241,7 +268,7 @@ def _request(url: str, body=None, ctype="application/json", headers=None):
 def test_api_mission_terrain_plan(server):
     import cv2
 
-    url, demo = server
+    url, demo, token = server
     code, body = _request(url + "api/mission")
     m = json.loads(body)
     assert code == 200 and [s["name"] for s in m["sites"]] == ["A", "B", "C"]
@@ -263,7 +290,7 @@ def test_api_mission_terrain_plan(server):
     sites = [{"name": "A", "position_m": [2.0, 0.9], "priority": 1}, {"name": "Z", "position_m": [3.5, 2.5]},
              {"name": "R", "position_m": [2.2, -0.2], "priority": 2},   # R sits on a rock: no path
              {"name": "U", "position_m": [-2.0, 2.0], "priority": 2}]   # U: behind the lander, never seen
-    code, body = _request(url + "api/plan", {"sites": sites})
+    code, body = _request(url + "api/plan", {"sites": sites}, token=token)
     p = json.loads(body)
     assert code == 200 and p["order"] == ["A", "Z"] and set(p["skipped"]) == {"R", "U"}
     assert "red" in p["reasons"]["R"] and p["zones"]["U"] == "unseen" and "outside the DEM" in p["reasons"]["U"]
@@ -275,19 +302,19 @@ def test_api_mission_terrain_plan(server):
 
 
 def test_api_rejects_malformed_save_with_400_and_writes_nothing(server):
-    url, demo = server
+    url, demo, token = server
     before = demo.read_bytes()
-    code, body = _request(url + "api/save", {"sites": [{"name": "A", "position_m": "here"}]})
+    code, body = _request(url + "api/save", {"sites": [{"name": "A", "position_m": "here"}]}, token=token)
     assert code == 400 and "site 'A': position_m must be [x, y]" in json.loads(body)["error"]
-    code, body = _request(url + "api/save", b"{not json")
+    code, body = _request(url + "api/save", b"{not json", token=token)
     assert code == 400 and "not JSON" in json.loads(body)["error"]
-    code, body = _request(url + "api/save", {"sites": []}, ctype="text/plain")
+    code, body = _request(url + "api/save", {"sites": []}, ctype="text/plain", token=token)
     assert code == 415
-    code, body = _request(url + "api/save", {"sites": []}, headers={"Origin": "http://evil.example"})
+    code, body = _request(url + "api/save", {"sites": []}, headers={"Origin": "http://evil.example"}, token=token)
     assert code == 403
     # well-formed, but the plan still names B: 422 with the loader's message
     code, body = _request(url + "api/save", {"sites": [{"name": "A", "position_m": [2.0, 0.9]},
-                                                       {"name": "C", "position_m": [1.6, -1.7]}]})
+                                                       {"name": "C", "position_m": [1.6, -1.7]}]}, token=token)
     assert code == 422 and "unknown site 'B'" in json.loads(body)["error"]
     assert demo.read_bytes() == before
     # an edit made on another version of the file (changed on disk since the page loaded it)
@@ -295,9 +322,196 @@ def test_api_rejects_malformed_save_with_400_and_writes_nothing(server):
     demo.write_bytes(before + b"# edited elsewhere\n")
     sites = [{"name": n, "position_m": p} for n, p in (("A", [2.0, 0.9]), ("B", [2.9, -0.6]), ("C", [1.6, -1.7]),
                                                        ("D", [-1.0, -1.0]))]
-    code, body = _request(url + "api/save", {"sites": sites, "version": version})
+    code, body = _request(url + "api/save", {"sites": sites, "version": version}, token=token)
     assert code == 409 and "changed since this page loaded it" in json.loads(body)["error"]
     assert demo.read_bytes() == before + b"# edited elsewhere\n"
+
+
+def _with_site(demo: Path, name: str, xy: list[float]) -> list[dict]:
+    """The file's sites as a save request lists them, and one more."""
+    return [{"name": s.name, "position_m": list(s.position_m)} for s in read_sites(demo)] + [
+        {"name": name, "position_m": xy}]
+
+
+def test_dns_rebinding_host_is_refused_on_get_and_post(server):
+    """A page on attacker.example whose name now resolves to 127.0.0.1 sends its own Host (and
+    Origin): nothing is read, nothing written, even with the right token."""
+    url, demo, token = server
+    port = url.rstrip("/").rsplit(":", 1)[1]
+    before = demo.read_bytes()
+    evil = f"attacker.example:{port}"
+    for path in ("api/mission", "", "api/terrain.png"):
+        code, body = _request(url + path, headers={"Host": evil})
+        assert code == 403 and "is refused" in json.loads(body)["error"], path
+        assert token.encode() not in body and b"sites" not in body
+    sites = _with_site(demo, "EVIL", [4.0, 2.5])
+    code, body = _request(url + "api/save", {"sites": sites}, token=token,
+                          headers={"Host": evil, "Origin": f"http://{evil}"})
+    assert code == 403 and "is refused" in json.loads(body)["error"]
+    code, body = _request(url + "api/save", {"sites": sites}, token=token,   # the right Host, a foreign Origin
+                          headers={"Host": f"localhost:{port}", "Origin": f"http://{evil}"})
+    assert code == 403 and "requests from http://attacker.example" in json.loads(body)["error"]
+    assert demo.read_bytes() == before
+    for host in (f"localhost:{port}", f"[::1]:{port}", f"127.0.0.1:{port}"):  # the server's own names
+        assert _request(url + "api/mission", headers={"Host": host})[0] == 200, host
+
+
+def test_post_without_the_token_is_refused(server):
+    url, demo, token = server
+    before = demo.read_bytes()
+    code, page = _request(url)
+    assert code == 200 and f'content="{token}"'.encode() in page   # the page carries it ...
+    assert b"X-NKAuto-Token" in page                                # ... and sends it
+    sites = _with_site(demo, "S01", [4.0, 2.5])
+    for path, body in (("api/save", {"sites": sites}), ("api/plan", {"sites": sites}),
+                       ("api/zones", {"points": [[1, 1]]})):
+        for bad in (None, "wrong", token[:-1]):
+            code, answer = _request(url + path, body, token=bad)
+            assert code == 403 and "X-NKAuto-Token" in json.loads(answer)["error"], (path, bad)
+    assert demo.read_bytes() == before
+    code, answer = _request(url + "api/save", {"sites": sites}, token=token)   # with it: saved
+    assert code == 200 and json.loads(answer)["added"] == ["S01"]
+
+
+def test_two_servers_saving_one_version_lose_no_update(demo, monkeypatch):
+    """Two servers on one file, each saving an edit made on the same version: one writes, the
+    other gets 409, and the file holds the winner's sites. The first save's validation waits
+    for the second request to end (2 s at most): without a lock across servers, the second
+    passes its version check meanwhile and both write."""
+    import nkauto.run.prepare as prepare_mod
+    from nkauto.mission_ui.editor import file_version
+    from nkauto.mission_ui.server import Session, url_of
+
+    real = prepare_mod.prepare
+    entered: list[str] = []
+    one_done = threading.Event()
+
+    def prepare_waiting(*a, **k):
+        entered.append(threading.current_thread().name)
+        if len(entered) == 1:
+            one_done.wait(2.0)
+        return real(*a, **k)
+
+    monkeypatch.setattr(prepare_mod, "prepare", prepare_waiting)
+    servers = [_serve(Session(demo)), _serve(Session(demo))]
+    try:
+        version = file_version(demo.read_bytes())
+        old = [{"name": s.name, "position_m": list(s.position_m), "priority": s.priority, "comment": s.comment,
+                "was": s.name} for s in read_sites(demo)]
+        edits = {"S01": [4.0, 2.5], "S02": [3.0, -3.0]}
+        results: dict[str, tuple[int, dict]] = {}
+
+        def save(httpd, name):
+            body = {"sites": old + [{"name": name, "position_m": edits[name]}], "version": version}
+            code, answer = _request(url_of(httpd) + "api/save", body, token=httpd.token)
+            results[name] = (code, json.loads(answer))
+            one_done.set()
+
+        threads = [threading.Thread(target=save, args=(h, n)) for h, n in zip(servers, edits)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(60)
+    finally:
+        for h in servers:
+            _stop(h)
+    codes = sorted(code for code, _ in results.values())
+    assert codes == [200, 409], results
+    winner = next(n for n, (code, _) in results.items() if code == 200)
+    loser = next(n for n in edits if n != winner)
+    assert "changed since this page loaded it" in results[loser][1]["error"]
+    assert list(load_mission(demo).sites) == ["A", "B", "C", winner]
+    assert sorted(p.name for p in demo.parent.iterdir() if p.name.startswith(".")) == []  # no lock or temp file
+
+
+def _raw(port: int, data: bytes, wait_s: float = 10.0) -> tuple[int, dict]:
+    """Send ``data`` on a fresh connection and read the answer: (status, JSON body). The socket's
+    own timeout fails the test if the server answers nothing."""
+    import socket
+
+    with socket.create_connection(("127.0.0.1", port), timeout=wait_s) as sock:
+        sock.sendall(data)
+        got = b""
+        while chunk := sock.recv(65536):
+            got += chunk
+    head, _, body = got.partition(b"\r\n\r\n")
+    return int(head.split()[1]), json.loads(body)
+
+
+def _post_bytes(port: int, token: str, body: bytes, length: int | None = None) -> bytes:
+    return (f"POST /api/save HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nContent-Type: application/json\r\n"
+            f"X-NKAuto-Token: {token}\r\nContent-Length: {len(body) if length is None else length}\r\n\r\n"
+            ).encode() + body
+
+
+def test_hostile_bodies_get_an_error_not_a_hang(demo):
+    """100 000-deep nesting, a 5 000-digit integer, a body shorter than its Content-Length, a
+    malformed request line: each gets a JSON error (the short body within the read timeout,
+    0.5 s here) instead of a crash of the thread or a connection held forever."""
+    from nkauto.mission_ui.server import Session
+
+    httpd = _serve(Session(demo), timeout_s=0.5)
+    port, token = httpd.server_address[1], httpd.token
+    before = demo.read_bytes()
+    try:
+        code, answer = _raw(port, _post_bytes(port, token, b"[" * 100_000 + b"]" * 100_000))
+        assert code == 400 and "nested deeper than 64" in answer["error"]
+        code, answer = _raw(port, _post_bytes(port, token, b'{"sites": [], "version": ' + b"7" * 5000 + b"}"))
+        assert code == 400 and "number longer than 100" in answer["error"]
+        code, answer = _raw(port, _post_bytes(port, token, b'{"sites": NaN}'))
+        assert code == 400 and "not JSON" in answer["error"]
+        code, answer = _raw(port, _post_bytes(port, token, b'{"sites": []', length=100))
+        assert code == 408 and "not received within 0.5 s" in answer["error"]
+        code, answer = _raw(port, b"BREW /pot HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+        assert code == 501 and answer["ok"] is False
+        code, answer = _raw(port, _post_bytes(port, token, b"{}", length=2 << 20))
+        assert code == 413
+        assert _request(f"http://127.0.0.1:{port}/api/mission")[0] == 200   # still serving
+    finally:
+        _stop(httpd)
+    assert demo.read_bytes() == before
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only folder")
+def test_save_into_a_read_only_folder_is_a_json_error(server):
+    url, demo, token = server
+    sites = _with_site(demo, "S01", [4.0, 2.5])
+    before = demo.read_bytes()
+    demo.parent.chmod(0o555)
+    try:
+        code, answer = _request(url + "api/save", {"sites": sites}, token=token)
+    finally:
+        demo.parent.chmod(0o755)
+    error = json.loads(answer)["error"]
+    assert code == 500 and "cannot write there (Permission denied); nothing written" in error, error
+    assert demo.read_bytes() == before
+
+
+def test_full_disk_and_unexpected_failures_are_json_errors(served, monkeypatch):
+    """A full disk is a 507 saying so; a failure nobody foresaw is a one-line JSON 500 (the
+    connection is answered, not dropped)."""
+    import errno
+
+    import nkauto.mission_ui.editor as editor
+    from nkauto.mission_ui.server import url_of
+
+    url, demo = url_of(served), served.session.path
+
+    def full(*_a, **_k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(editor, "atomic_file", full)
+    sites = _with_site(demo, "S01", [4.0, 2.5])
+    code, answer = _request(url + "api/save", {"sites": sites}, token=served.token)
+    assert code == 507 and json.loads(answer)["error"].endswith(
+        "cannot write there (No space left on device); nothing written")
+
+    def bug():
+        raise RuntimeError("a bug\nwith two lines")
+
+    monkeypatch.setattr(served.session, "mission_json", bug)
+    code, answer = _request(url + "api/mission")
+    assert code == 500 and json.loads(answer) == {"ok": False, "error": "internal error: RuntimeError: a bug"}
 
 
 def test_no_plan_turns_planning_off(demo):
@@ -350,7 +564,7 @@ def test_browser_round_trip_add_two_sites_and_save(server):
     from selenium.webdriver.common.by import By
     from selenium.webdriver.support.ui import WebDriverWait
 
-    url, demo = server
+    url, demo, token = server
     before = demo.read_text()
     driver = _chrome()
     try:

@@ -21,7 +21,8 @@ def cmd_mission_ui(args: Any) -> int:
         from nkauto.errors import UserError
 
         raise UserError(f"--port {args.port}: cannot listen on 127.0.0.1 ({exc.strerror})") from None
-    print(f"Mission Interface for {args.mission}: {url_of(httpd)}  (Ctrl-C to stop)", flush=True)
+    print(f"Mission Interface for {args.mission}: {url_of(httpd)}  (Ctrl-C to stop)")
+    print(f"POSTs from scripts need the header X-NKAuto-Token: {httpd.token}", flush=True)
     try:
         httpd.serve_forever()
     except KeyboardInterrupt:

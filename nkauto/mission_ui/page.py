@@ -8,13 +8,20 @@ site with ``.site-name``, ``.site-x``, ``.site-y``, ``.site-priority``, ``.site-
 ``.site-zone``, ``.site-remove``), ``#plan``, ``#tether``, ``#plan-result``, ``#save``, ``#status``
 (``data-state`` is ``ok``, ``error`` or ``busy``), ``#references``. A site on the map is
 ``#site-NAME`` (drag it to move it); planned legs are ``#layer-paths .leg``.
+
+The server puts its secret token in place of ``__NKAUTO_TOKEN__`` (a ``<meta>`` in the head);
+the page sends it as ``X-NKAuto-Token`` with every request, which the server requires on a POST.
 """
 from __future__ import annotations
+
+#: where the server puts its secret token
+TOKEN_PLACEHOLDER = "__NKAUTO_TOKEN__"
 
 PAGE_HTML = r"""<!doctype html>
 <html lang="en">
 <head>
 <meta charset="utf-8">
+<meta name="nkauto-token" content="__NKAUTO_TOKEN__">
 <title>nkauto Mission Interface</title>
 <style>
   body { font: 14px/1.35 system-ui, sans-serif; margin: 0; color: #222; background: #f4f2ee; }
@@ -121,8 +128,10 @@ function eventWorld(evt) {
 }
 function r3(v) { return Math.round(v * 1000) / 1000; }
 
+const TOKEN = document.querySelector('meta[name="nkauto-token"]').content;
 async function api(method, path, body) {
-  const opt = { method, headers: {} };
+  // every request carries the server's secret (it is in this page only): a POST without it is refused
+  const opt = { method, headers: { "X-NKAuto-Token": TOKEN } };
   if (body !== undefined) { opt.headers["Content-Type"] = "application/json"; opt.body = JSON.stringify(body); }
   const res = await fetch(path, opt);
   let data = null;

@@ -13,16 +13,24 @@ Endpoints (JSON unless said otherwise):
   ``/api/mission``) is not the file's any more (it changed on disk or in another tab), 422 when
   the edited mission would not validate (nothing is written in any of these cases).
 
-POSTs must be ``application/json`` and, when the browser sends an ``Origin``, come from this
-server's own origin: another web page open in the same browser cannot make the server write the
-mission file.
+Every request must name this server in its ``Host`` header (``127.0.0.1:PORT``,
+``localhost:PORT`` or ``[::1]:PORT``), else 403: a web page that rebinds its own DNS name to
+127.0.0.1 can neither read the mission nor write it. POSTs must also carry the server's secret
+``X-NKAuto-Token`` (the served page embeds it) and be ``application/json``, and an ``Origin``, when
+sent, must be this server's own. A request body is limited in size, nesting and number length,
+every read from a client has a timeout (408), and any other failure is a JSON error line (500, or
+507 when the disk is full), never a dropped connection.
 """
 from __future__ import annotations
 
-import hashlib
+import errno
+import hmac
 import json
 import math
+import re
+import secrets
 import threading
+from collections.abc import Callable
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -30,12 +38,15 @@ from urllib.parse import parse_qs, urlsplit
 
 from nkauto.errors import UserError
 from nkauto.mission_ui import editor
-from nkauto.mission_ui.page import PAGE_HTML
+from nkauto.mission_ui.page import PAGE_HTML, TOKEN_PLACEHOLDER
 
 if TYPE_CHECKING:
     from nkauto.contract.roles import LegPlanner
 
 MAX_BODY = 1 << 20
+MAX_DEPTH = 64  # nesting of a request body's arrays and objects (a save needs 4)
+MAX_NUMBER_CHARS = 100  # characters of one number in a request body
+READ_TIMEOUT_S = 10.0  # the longest wait for a client's next bytes
 REFERENCES_NOTE = ("the mission format has no 'references:' field; the points of reference shown are the "
                    "lander, the tether anchor, the Imaging Head and the rover start")
 
@@ -81,7 +92,7 @@ class Session:
         self._png: dict[tuple[bool, bool], bytes] = {}
 
     def _file_version(self) -> str:
-        return hashlib.sha256(self.path.read_bytes()).hexdigest()[:16]
+        return editor.file_version(self.path.read_bytes())
 
     def refresh(self) -> None:
         """Reload the mission if its file changed (a save, or an edit elsewhere)."""
@@ -200,17 +211,21 @@ class Session:
         return plan_ring(self.planner, self.mission, sites)
 
     def save(self, payload: Any) -> dict[str, Any]:
-        """Write the sites; raises UserError (bad request) or _Invalid (the edit does not validate)."""
+        """Write the sites; raises UserError (bad request), _Conflict (another version),
+        _Invalid (the edit does not validate) or _HTTPError (the file cannot be written)."""
         sites = editor.check_sites(payload.get("sites") if isinstance(payload, dict) else None)
         version = payload.get("version")
         if version is not None and not isinstance(version, str):
             raise UserError("version: expected the text /api/mission gave")
         with self._lock:
-            if version is not None and version != self._file_version():
-                raise _Conflict(f"{self.path.name} changed since this page loaded it (edited elsewhere?); "
-                                f"reload the page: nothing written")
             try:
-                res = editor.save_sites(self.path, sites)
+                # the version is checked under the file's lock: a second server cannot slip in between
+                res = editor.save_sites(self.path, sites, version=version)
+            except editor.StaleVersion as exc:
+                raise _Conflict(str(exc)) from None
+            except editor.WriteFailed as exc:
+                full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
+                raise _HTTPError(507 if full else 500, str(exc)) from None
             except UserError as exc:
                 raise _Invalid(str(exc)) from None
             self.refresh()
@@ -226,19 +241,86 @@ class _Conflict(Exception):
     """The file is not the version the edit was made on (HTTP 409)."""
 
 
+class _HTTPError(Exception):
+    """A request answered with ``code`` and a one-line message."""
+
+    def __init__(self, code: int, message: str):
+        super().__init__(message)
+        self.code = code
+
+
+def _json_limits(text: str) -> Any:
+    """``text`` parsed as JSON within :data:`MAX_DEPTH` and :data:`MAX_NUMBER_CHARS` (Python's
+    parser would recurse without bound, and turn a 5 000-digit integer into a ValueError that is
+    no JSONDecodeError); NaN and Infinity are refused (they are not JSON). 400 otherwise."""
+    depth = 0
+    for m in _BRACKET.finditer(_STRING.sub('""', text)):
+        depth += 1 if m.group() in "[{" else -1
+        if depth > MAX_DEPTH:
+            raise _HTTPError(400, f"request body is nested deeper than {MAX_DEPTH} levels")
+
+    def number(kind: Callable[[str], Any]) -> Callable[[str], Any]:
+        def parse(t: str) -> Any:
+            if len(t) > MAX_NUMBER_CHARS:
+                raise _HTTPError(400, f"request body has a number longer than {MAX_NUMBER_CHARS} characters")
+            return kind(t)
+        return parse
+
+    def constant(name: str) -> Any:
+        raise _HTTPError(400, f"request body is not JSON: {name} is no JSON number")
+
+    try:
+        return json.loads(text or "null", parse_int=number(int), parse_float=number(float),
+                          parse_constant=constant)
+    except json.JSONDecodeError as exc:
+        raise _HTTPError(400, f"request body is not JSON: {exc}") from None
+
+
+_STRING = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"')
+_BRACKET = re.compile(r"[\[\]{}]")
+
+
+class MissionServer(ThreadingHTTPServer):
+    """The HTTP server of one :class:`Session`, with the Host values it answers to and the
+    secret token every POST must carry (``X-NKAuto-Token``; the served page embeds it)."""
+
+    daemon_threads = True
+    session: Session
+    token: str
+    allowed_hosts: frozenset[str]
+
+
+def _allowed_hosts(host: str, port: int) -> frozenset[str]:
+    """The Host header values a request may carry: the loopback names with the server's port,
+    and the address it was bound to when that is another one (never a wildcard address)."""
+    names = {"127.0.0.1", "localhost", "[::1]"}
+    if host not in ("", "0.0.0.0", "::"):
+        names.add(f"[{host}]" if ":" in host else host.lower())
+    out = {f"{n}:{port}" for n in names}
+    if port == 80:  # a browser leaves the default port out
+        out |= names
+    return frozenset(out)
+
+
 class _Handler(BaseHTTPRequestHandler):
     server_version = "nkauto-mission-ui"
-    session: Session  # set on the subclass made by make_server
+    server: MissionServer
+    timeout = READ_TIMEOUT_S  # a read that stalls ends the request (408) instead of holding a thread
+    _answered = False
 
     def log_message(self, fmt: str, *args: Any) -> None:  # quiet: the CLI prints the URL only
         pass
 
     def _send(self, code: int, body: bytes, ctype: str) -> None:
+        self._answered = True
         self.send_response(code)
         self.send_header("Content-Type", ctype)
         self.send_header("Content-Length", str(len(body)))
         self.send_header("Cache-Control", "no-store")
         self.send_header("X-Content-Type-Options", "nosniff")
+        if code >= 400:
+            self.send_header("Connection", "close")
+            self.close_connection = True
         self.end_headers()
         self.wfile.write(body)
 
@@ -248,63 +330,105 @@ class _Handler(BaseHTTPRequestHandler):
     def _error(self, code: int, message: str) -> None:
         self._json(code, {"ok": False, "error": message})
 
-    def do_GET(self) -> None:  # noqa: N802 (http.server's naming)
-        url = urlsplit(self.path)
-        q = parse_qs(url.query)
-        try:
-            if url.path in ("/", "/index.html"):
-                self._send(200, PAGE_HTML.encode("utf-8"), "text/html; charset=utf-8")
-            elif url.path == "/api/mission":
-                self._json(200, self.session.mission_json())
-            elif url.path == "/api/terrain.png":
-                flag = lambda k: q.get(k, ["1"])[0] not in ("0", "false", "no")  # noqa: E731
-                self._send(200, self.session.terrain_png(flag("rog"), flag("texture")), "image/png")
-            else:
-                self._error(404, f"no such page: {url.path}")
-        except UserError as exc:
-            self._error(400, str(exc))
+    def send_error(self, code: int, message: str | None = None, explain: str | None = None) -> None:
+        """http.server's own errors (a malformed request line, an unsupported method, headers
+        too long) as JSON too."""
+        self._error(code, message or self.responses.get(code, ("error",))[0])
 
-    def do_POST(self) -> None:  # noqa: N802
-        url = urlsplit(self.path)
-        routes = {"/api/plan": self.session.plan, "/api/save": self.session.save, "/api/zones": self.session.zones}
-        if url.path not in routes:
-            self._error(404, f"no such endpoint: {url.path}")
-            return
-        host = self.headers.get("Host", "")
-        origin = self.headers.get("Origin")
-        if origin is not None and origin != f"http://{host}":
-            self._error(403, f"requests from {origin} are refused")
-            return
-        if self.headers.get("Content-Type", "").split(";")[0].strip() != "application/json":
-            self._error(415, "send the request body as application/json")
-            return
+    def _guarded(self, handle: Callable[[], None]) -> None:
+        """Run ``handle`` with every failure answered: the Host check first, then the known
+        errors with their codes, and anything else as one JSON 500 line (never a dropped
+        connection, never a traceback)."""
         try:
-            n = int(self.headers.get("Content-Length", "0"))
-        except ValueError:
-            n = -1
-        if not 0 <= n <= MAX_BODY:
-            self._error(400, f"request body must be 0..{MAX_BODY} bytes")
-            return
-        try:
-            payload = json.loads(self.rfile.read(n).decode("utf-8") or "null")
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            self._error(400, f"request body is not JSON: {exc}")
-            return
-        try:
-            self._json(200, routes[url.path](payload))
+            host = self.headers.get("Host", "").strip().lower()
+            if host not in self.server.allowed_hosts:
+                raise _HTTPError(403, f"Host {host or '(none)'!r} is refused: open "
+                                      f"http://127.0.0.1:{self.server.server_address[1]}/")
+            handle()
+        except _HTTPError as exc:
+            self._error(exc.code, str(exc))
         except _Invalid as exc:
             self._error(422, str(exc))
         except _Conflict as exc:
             self._error(409, str(exc))
         except UserError as exc:
             self._error(400, str(exc))
+        except (BrokenPipeError, ConnectionResetError):
+            self.close_connection = True  # the client left: nobody to answer
+        except Exception as exc:  # noqa: BLE001 (the last resort: an answer, not a dropped connection)
+            if self._answered:
+                self.close_connection = True
+                return
+            what = str(exc).splitlines()[0] if str(exc) else ""
+            code = 507 if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT) else 500
+            self._error(code, f"internal error: {type(exc).__name__}{': ' + what if what else ''}")
+
+    def do_GET(self) -> None:  # noqa: N802 (http.server's naming)
+        self._guarded(self._get)
+
+    def do_POST(self) -> None:  # noqa: N802
+        self._guarded(self._post)
+
+    def _get(self) -> None:
+        session = self.server.session
+        url = urlsplit(self.path)
+        q = parse_qs(url.query)
+        if url.path in ("/", "/index.html"):
+            page = PAGE_HTML.replace(TOKEN_PLACEHOLDER, self.server.token)
+            self._send(200, page.encode("utf-8"), "text/html; charset=utf-8")
+        elif url.path == "/api/mission":
+            self._json(200, session.mission_json())
+        elif url.path == "/api/terrain.png":
+            flag = lambda k: q.get(k, ["1"])[0] not in ("0", "false", "no")  # noqa: E731
+            self._send(200, session.terrain_png(flag("rog"), flag("texture")), "image/png")
+        else:
+            self._error(404, f"no such page: {url.path}")
+
+    def _post(self) -> None:
+        session = self.server.session
+        url = urlsplit(self.path)
+        routes = {"/api/plan": session.plan, "/api/save": session.save, "/api/zones": session.zones}
+        if url.path not in routes:
+            raise _HTTPError(404, f"no such endpoint: {url.path}")
+        origin = self.headers.get("Origin")
+        if origin is not None and origin.lower() not in {f"http://{h}" for h in self.server.allowed_hosts}:
+            raise _HTTPError(403, f"requests from {origin} are refused")
+        if not hmac.compare_digest(self.headers.get("X-NKAuto-Token", "").encode(), self.server.token.encode()):
+            raise _HTTPError(403, "missing or wrong X-NKAuto-Token (the page served at / sends it)")
+        if self.headers.get("Content-Type", "").split(";")[0].strip() != "application/json":
+            raise _HTTPError(415, "send the request body as application/json")
+        if self.headers.get("Transfer-Encoding"):
+            raise _HTTPError(411, "send the request body with a Content-Length")
+        try:
+            n = int(self.headers.get("Content-Length", "0"))
+        except ValueError:
+            n = -1
+        if n > MAX_BODY:
+            raise _HTTPError(413, f"request body must be at most {MAX_BODY} bytes")
+        if n < 0:
+            raise _HTTPError(400, "Content-Length must be a number of bytes")
+        try:
+            data = self.rfile.read(n)
+        except TimeoutError:
+            raise _HTTPError(408, f"request body not received within {self.timeout:g} s") from None
+        if len(data) < n:
+            raise _HTTPError(400, f"request body ended after {len(data)} of {n} bytes")
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise _HTTPError(400, f"request body is not JSON: {exc}") from None
+        self._json(200, routes[url.path](_json_limits(text)))
 
 
-def make_server(session: Session, port: int = 0, host: str = "127.0.0.1") -> ThreadingHTTPServer:
-    """A server for ``session`` on ``host:port`` (0 = a free port); call ``serve_forever()``."""
-    handler = type("Handler", (_Handler,), {"session": session})
-    httpd = ThreadingHTTPServer((host, port), handler)
-    httpd.daemon_threads = True
+def make_server(session: Session, port: int = 0, host: str = "127.0.0.1",
+                timeout_s: float = READ_TIMEOUT_S) -> MissionServer:
+    """A server for ``session`` on ``host:port`` (0 = a free port); call ``serve_forever()``.
+    ``timeout_s`` bounds each read from a client; its secret token is ``httpd.token``."""
+    handler = type("Handler", (_Handler,), {"timeout": timeout_s})
+    httpd = MissionServer((host, port), handler)
+    httpd.session = session
+    httpd.token = secrets.token_urlsafe(32)
+    httpd.allowed_hosts = _allowed_hosts(host, int(httpd.server_address[1]))
     return httpd
 
 
