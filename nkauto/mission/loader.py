@@ -398,7 +398,7 @@ def _terrain(t: LMap, base: Path, seed: int) -> TerrainModel:
     res = t["resolution_m"]
     ny, nx = heights.shape
     origin = t["origin_m"] or (-(nx - 1) * res / 2, -(ny - 1) * res / 2)
-    return TerrainModel(heights=heights, resolution_m=res, origin_m=tuple(origin))
+    return TerrainModel(heights=heights, resolution_m=res, origin_m=tuple(origin), source=file.resolve())
 
 
 def _generate_terrain(g: LMap, mark: Mark | None, seed: int) -> TerrainModel:

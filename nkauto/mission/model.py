@@ -22,6 +22,7 @@ class TerrainModel:
     heights: np.ndarray  # (ny, nx) metres; row j is y = origin_y + j*resolution
     resolution_m: float
     origin_m: tuple[float, float]  # world (x, y) of cell (0, 0)
+    source: Path | None = None  # the heightmap file it was read from (None: generated or derived)
 
     def height_at(self, x: float, y: float) -> float:
         """The terrain height at (x, y), bilinear between cell centres (clamped at the edges)."""
