@@ -197,3 +197,60 @@ def test_a_corrupt_or_foreign_store_is_refused_not_adopted(capsys, tmp_path):
     with sqlite3.connect(foreign / "campaign.sqlite") as conn:
         tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
     assert tables == {"notes"}
+
+
+def test_resume_is_refused_when_an_included_file_changed(capsys, tmp_path):
+    """The resume identity covers the files the mission includes, not only the mission file: an
+    edited library refuses the resume with the file named (exit 2, the store as it was); put
+    back, the same resume runs the run left."""
+    folder = tmp_path / "m"
+    (folder / "lib").mkdir(parents=True)
+    lib = folder / "lib" / "extra.yaml"
+    lib.write_text("nkauto: 1\nroutines: []\n")
+    mission = folder / "mission.yaml"
+    mission.write_text(Path(MISSION).read_text() + "include: [lib/extra.yaml]\n")
+    out = tmp_path / "c"
+    db = out / "campaign.sqlite"
+    args = ["campaign", str(mission), "--faults", FAULTS, "--runs", "1", "--seed", "5", "--out", str(out), "-q"]
+    assert main(args) == 0, capsys.readouterr().err
+    with sqlite3.connect(db) as conn:   # as if killed before its run finished
+        conn.execute("DELETE FROM runs")
+    capsys.readouterr()
+    stored = db.read_bytes()
+    original = lib.read_text()
+    lib.write_text(original + "# edited after the campaign started\n")
+    assert main(args + ["--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err == (f"{db} holds another campaign: lib/extra.yaml changed since the campaign started; "
+                   "use another --out\n")
+    assert db.read_bytes() == stored
+    lib.write_text(original)
+    assert main(args + ["--resume"]) == 0, capsys.readouterr().err
+    with sqlite3.connect(db) as conn:
+        assert conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == 1
+
+
+def test_resume_identity_names_every_input_and_what_changed():
+    """A mission's identity lists the shipped library it includes, its heightmap, the ground's
+    DEM with its layer, the calibration a plugin option names and the fault file, and the
+    installed plugins; a change to any is named in words."""
+    import copy
+
+    from nkauto.campaign.inputs import differences, identity
+    from nkauto.run.prepare import load_prepared
+
+    prepared = load_prepared(str(ROOT / "missions" / "demo.yaml"))
+    ident = identity(prepared.mission, prepared.host, FAULTS, 5, 6)
+    assert list(ident["inputs"]) == ["demo.yaml", "nkauto:standard", "terrain/demo.npy", "terrain/demo_ground.yaml",
+                                     "terrain/demo_ground_heights.npy", "calibration/demo.yaml", FAULTS]
+    assert "nkauto" in ident["software"] and "plugin planning" in ident["software"]
+    assert differences(ident, copy.deepcopy(ident)) == []
+    now = copy.deepcopy(ident)
+    now["inputs"]["nkauto:standard"] = "0" * 16
+    del now["inputs"]["calibration/demo.yaml"]
+    now["software"]["plugin planning"] = "nkauto-planning 9.9"
+    now["runs"] = 7
+    assert differences(ident, now) == [
+        "nkauto:standard changed since the campaign started", "calibration/demo.yaml is no longer read",
+        f"plugin planning was {ident['software']['plugin planning']}, is nkauto-planning 9.9 now",
+        "--runs was 6, is 7 now"]

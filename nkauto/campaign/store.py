@@ -1,11 +1,11 @@
 """Campaign results in SQLite, one row per finished run, committed as each run finishes.
 
 A killed campaign keeps every run that finished; ``--resume`` reopens the file, checks that
-it belongs to the same campaign (mission, fault file, seed, runs) and runs only the rest.
+it belongs to the same campaign (the identity of :mod:`nkauto.campaign.inputs`: every file the
+runs read, the software, the seed and the run count) and runs only the rest.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import sqlite3
 from collections.abc import Iterable
@@ -24,12 +24,17 @@ CREATE TABLE IF NOT EXISTS runs (
 """
 
 
+#: the identity keys of a store written before the resume identity (:mod:`nkauto.campaign.inputs`)
+OLD_IDENTITY = {"mission", "faults", "seed", "runs"}
 #: the columns of the runs table, in order (what a store to resume must have)
 RUN_COLUMNS = ["idx", "seed", "fault_kind", "outcome", "success", "sim_time_s", "wall_s", "recover_s", "result"]
 
 
 def file_digest(path: str | None) -> str:
-    return "none" if path is None else hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+    """A short digest of the file at ``path`` ("none" for no file)."""
+    from nkauto.campaign.inputs import digest
+
+    return "none" if path is None else digest(Path(path))
 
 
 class CampaignStore:
@@ -51,9 +56,14 @@ class CampaignStore:
             stored = dict(self.db.execute("SELECT key, value FROM meta"))
         except sqlite3.DatabaseError as exc:
             raise UserError(f"{path} is not a campaign store ({exc}); use another --out") from None
-        if stored and stored != wanted:
-            diff = sorted(k for k in wanted if stored.get(k) != wanted[k])
-            raise UserError(f"{path} holds another campaign (different {', '.join(diff)}); "
+        then = {k: json.loads(v) for k, v in stored.items()}
+        if stored and then != json.loads(json.dumps(identity)):   # (as stored: tuples read back as lists)
+            from nkauto.campaign.inputs import differences
+
+            self.db.close()
+            diff = differences(then, identity)
+            shown = "; ".join(diff[:3]) + (f"; and {len(diff) - 3} more" if len(diff) > 3 else "")
+            raise UserError(f"{path} holds another campaign: {shown or 'its identity differs'}; "
                             "use another --out")
         if not stored:
             self.db.executemany("INSERT INTO meta VALUES (?, ?)", wanted.items())
@@ -65,6 +75,9 @@ class CampaignStore:
         tables = {row[0] for row in self.db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
         columns = [row[1] for row in self.db.execute("PRAGMA table_info(runs)")] if "runs" in tables else []
         meta = {row[0] for row in self.db.execute("SELECT key FROM meta")} if "meta" in tables else set()
+        if columns == RUN_COLUMNS and meta == OLD_IDENTITY:
+            raise UserError(f"{self.path} was started by an nkauto that kept no digest of the included and "
+                            "side files, so a resume cannot be checked; use another --out")
         if columns != RUN_COLUMNS or meta != keys:
             raise UserError(f"{self.path} is not a campaign store nkauto wrote (tables: "
                             f"{', '.join(sorted(tables)) or 'none'}); use another --out")

@@ -14,8 +14,9 @@ from nkauto.errors import UserError
 
 def cmd_campaign(args: Any) -> int:
     from nkauto.campaign.execute import run_campaign, worker_count
+    from nkauto.campaign.inputs import identity as campaign_identity
     from nkauto.campaign.runs import plan_runs
-    from nkauto.campaign.store import CampaignStore, file_digest
+    from nkauto.campaign.store import CampaignStore
     from nkauto.campaign.summary import summarise, write_campaign_report
     from nkauto.run.prepare import load_prepared
 
@@ -27,8 +28,7 @@ def cmd_campaign(args: Any) -> int:
     mission = prepared.mission
     kinds = [f[0].kind for f in prepared.faults[len(mission.faults):]]
     out = Path(args.out or f"out/campaign-{mission.name}")
-    identity = {"mission": file_digest(args.mission), "faults": file_digest(args.faults),
-                "seed": args.seed, "runs": args.runs}
+    identity = campaign_identity(mission, prepared.host, args.faults, args.seed, args.runs)
     store = CampaignStore(out / "campaign.sqlite", identity, args.resume)
     try:
         specs = plan_runs(args.runs, args.seed, kinds)
