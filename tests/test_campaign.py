@@ -254,3 +254,21 @@ def test_resume_identity_names_every_input_and_what_changed():
         "nkauto:standard changed since the campaign started", "calibration/demo.yaml is no longer read",
         f"plugin planning was {ident['software']['plugin planning']}, is nkauto-planning 9.9 now",
         "--runs was 6, is 7 now"]
+
+
+def test_a_store_from_before_the_resume_identity_is_refused_for_resume(capsys, tmp_path):
+    """A store that kept only the mission file's digest cannot say whether its includes changed:
+    one line, exit 2, the file left as it was."""
+    from nkauto.campaign.store import SCHEMA
+
+    db = tmp_path / "old" / "campaign.sqlite"
+    db.parent.mkdir()
+    with sqlite3.connect(db) as conn:
+        conn.executescript(SCHEMA)
+        conn.executemany("INSERT INTO meta VALUES (?, ?)", [("mission", '"0123"'), ("faults", '"none"'),
+                                                           ("seed", "5"), ("runs", "1")])
+    before = db.read_bytes()
+    assert main(["campaign", MISSION, "--runs", "1", "--seed", "5", "--out", str(db.parent), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "kept no digest of the included and side files" in err and err.count("\n") == 1, err
+    assert db.read_bytes() == before

@@ -514,6 +514,16 @@ def test_full_disk_and_unexpected_failures_are_json_errors(served, monkeypatch):
     assert code == 500 and json.loads(answer) == {"ok": False, "error": "internal error: RuntimeError: a bug"}
 
 
+def test_a_failure_outside_a_handler_is_one_line_not_a_traceback(served, capsys):
+    for exc, printed in ((ConnectionResetError(104, "Connection reset by peer"), ""),
+                         (RuntimeError("lost"), "mission-ui: request from 127.0.0.1: RuntimeError: lost\n")):
+        try:
+            raise exc
+        except Exception:
+            served.handle_error(None, ("127.0.0.1", 5555))
+        assert capsys.readouterr().err == printed
+
+
 def test_no_plan_turns_planning_off(demo):
     from nkauto.mission_ui.server import Session
 

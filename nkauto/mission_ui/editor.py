@@ -444,6 +444,10 @@ class StaleVersion(UserError):
     """The file is no longer the version the edit was made on (nothing written)."""
 
 
+class LockTimeout(UserError):
+    """Another save held the file for longer than :data:`LOCK_WAIT_S` (nothing written)."""
+
+
 class WriteFailed(UserError):
     """The edited file could not be written (a read-only folder, a full disk); ``errno`` says why."""
 
@@ -479,7 +483,7 @@ def locked(path: Path, wait_s: float = LOCK_WAIT_S) -> Iterator[None]:
                     break
                 except BlockingIOError:
                     if time.monotonic() > deadline:
-                        raise UserError(f"{path}: another save has held the file for {wait_s:g} s; "
+                        raise LockTimeout(f"{path}: another save has held the file for {wait_s:g} s; "
                                         f"nothing written, try again") from None
                     time.sleep(0.02)
             held, now = os.fstat(fd), os.stat(path)

@@ -29,6 +29,7 @@ import json
 import math
 import re
 import secrets
+import sys
 import threading
 from collections.abc import Callable
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -223,6 +224,8 @@ class Session:
                 res = editor.save_sites(self.path, sites, version=version)
             except editor.StaleVersion as exc:
                 raise _Conflict(str(exc)) from None
+            except editor.LockTimeout as exc:
+                raise _HTTPError(503, str(exc)) from None
             except editor.WriteFailed as exc:
                 full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
                 raise _HTTPError(507 if full else 500, str(exc)) from None
@@ -288,6 +291,14 @@ class MissionServer(ThreadingHTTPServer):
     session: Session
     token: str
     allowed_hosts: frozenset[str]
+
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        """A failure outside the handler's own answer (a client that hung up while it was being
+        answered): no traceback on the terminal; one line for anything but a lost connection."""
+        exc = sys.exc_info()[1]
+        if isinstance(exc, (ConnectionError, TimeoutError)):
+            return
+        print(f"mission-ui: request from {client_address[0]}: {type(exc).__name__}: {exc}", file=sys.stderr)
 
 
 def _allowed_hosts(host: str, port: int) -> frozenset[str]:
