@@ -237,3 +237,19 @@ def test_a_command_into_a_red_zone_is_refused(nk_mission_text):
     assert stops[-1]["kind"] == "red_zone"
     interlock.on_command(-0.005, -0.005)   # away from it: allowed
     assert len(stops) == 1
+
+
+def test_following_a_plan_out_of_a_red_start_cell_is_allowed(nk_mission_text):
+    """The ground's planner lets a path leave a red start cell (escape_start_m): the rover may
+    follow that path through red, but not stray into red beside it."""
+    zone = lambda x, y: "red" if 0.002 < x < 0.1 and abs(y) < 0.25 else "green"  # noqa: E731
+    mission = _mission(nk_mission_text, budget=5)
+    rover, stops = _Rover(), []
+    segment = [((0.0, 0.0), (1.0, 0.0))]
+    interlock = SafetyInterlock(mission, rover, lambda: (0.0, (0.0, 0.0, 0.0)), stops.append, zone=zone,
+                                segment=lambda: segment[0])
+    interlock.on_command(0.005, 0.005)          # along the segment, which crosses the red cells
+    segment[0] = ((0.0, 0.5), (1.0, 0.5))       # a segment elsewhere: the rover strays into red
+    with pytest.raises(SafetyStopped):
+        interlock.on_command(0.005, 0.005)
+    assert [s["kind"] for s in stops] == ["red_zone"]

@@ -215,9 +215,26 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
 
 
 def cmd_schema(args: argparse.Namespace) -> int:
-    from nkauto.mission import mission_json_schema
+    """The JSON Schema of mission files (or, for a library FILE, of library files), its trees
+    typed from the installed plugins and the routines of FILE (default: of nkauto:standard)."""
+    from nkauto.host.host import create_host
+    from nkauto.mission import load_mission, mission_json_schema
+    from nkauto.mission.format import library_json_schema
+    from nkauto.tree.schema import typed_schema
 
-    print(json.dumps(mission_json_schema(), indent=2))
+    path = args.file or str(library.packaged_path("nkauto:standard"))
+    if not Path(path).is_file():
+        raise UserError(f"{path}: no such file")
+    kind = file_kind(path)
+    if kind == "faults":
+        raise UserError(f"{path}: a fault file has no routines to type a schema with")
+    source = load_library(path) if kind == "library" else load_mission(path)
+    base = library_json_schema() if (args.file and kind == "library") else mission_json_schema()
+    host = create_host()
+    routines = {name: dict(r.params) for name, r in source.routines.items()}
+    schema = typed_schema(base, host.registry("leaf type"), host.registry("strategy"), routines)
+    schema["title"] += f" (trees typed for the routines of {args.file or 'nkauto:standard'})"
+    print(json.dumps(schema, indent=2))
     return 0
 
 
@@ -245,4 +262,8 @@ def add_commands(commands: Commands) -> None:
     p.add_argument("--report", metavar="DIR", help="write summary, telemetry, plots and report.html here")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
 
-    commands.add("schema", "print the JSON Schema of mission files", cmd_schema)
+    p = commands.add("schema", "print the JSON Schema of mission files, trees typed from the installed plugins",
+                     cmd_schema)
+    p.add_argument("file", nargs="?", type=library.file_argument,
+                   help="a mission or routine library whose routines the trees may call (default: "
+                        "nkauto:standard's); a library gives the schema of library files")

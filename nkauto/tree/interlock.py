@@ -23,8 +23,9 @@ Rules (the pose ``p``; ``p'`` the pose one lookahead ahead under the command):
   below ``ATTITUDE_REARM``);
 - ``off_track``: while a segment is tracked, the estimate is more than ``OFF_TRACK_TRIP`` x the
   off-track margin from it and the rover still drives (the tracking leaf stops at 1 x itself);
-- ``red_zone``: ``p'`` lies in a red cell of the planner's travel cost map and ``p`` does not
-  (planners that offer ``zone(x, y)``, e.g. the ground's);
+- ``red_zone``: ``p'`` lies in a red cell of the planner's travel cost map, ``p`` does not, and
+  the segment being tracked is not red there itself (planners that offer ``zone(x, y)``, e.g.
+  the ground's; a plan may leave a red start cell);
 - ``localiser_distrusted``: a fix contradicts the start pose the rover knows (it stood there,
   surveyed, before its first fix): farther from it than ``DISTRUST_FLOOR_M`` or
   ``DISTRUST_SIGMAS`` of the fix's own error, plus the travel commanded since. Such fixes are
@@ -168,10 +169,25 @@ class SafetyInterlock:
                     into_red = self.zone(nxt[0], nxt[1]) == "red" and self.zone(pose[0], pose[1]) != "red"
                 except Exception:  # noqa: BLE001 - a planner's zone lookup must not stop the rover
                     into_red = False
+                if into_red and self._plan_crosses_red_near(nxt):
+                    into_red = False   # the plan itself goes there (a start escaping a red cell)
                 if into_red:
                     return "red_zone", (f"the command heads into a red zone of the cost map at "
                                         f"({nxt[0]:.2f}, {nxt[1]:.2f}) m")
         return None
+
+    def _plan_crosses_red_near(self, point: tuple[float, float, float]) -> bool:
+        """Whether the segment being tracked is red itself at its point nearest ``point``: the
+        planner let the path leave a red start cell (``escape_start_m``), so following it is
+        allowed; a rover that strays into red beside its path is not."""
+        segment = self.segment()
+        if segment is None or self.zone is None:
+            return False
+        (ax, ay), (bx, by) = segment
+        dx, dy = bx - ax, by - ay
+        length2 = dx * dx + dy * dy
+        t = 0.0 if length2 < 1e-12 else min(1.0, max(0.0, ((point[0] - ax) * dx + (point[1] - ay) * dy) / length2))
+        return self.zone(ax + t * dx, ay + t * dy) == "red"
 
     def state_violation(self) -> tuple[str, str] | None:
         """(rule, detail) for the rover's state under the command in force, else None."""
