@@ -270,3 +270,24 @@ def test_a_third_party_fault_type_changes_what_the_localiser_returns(nk_mission)
     assert abs(np.nanmedian(during[:, 1]) - 0.02) < 0.004
     assert abs(np.nanmedian(before[:, 1])) < 0.004
     assert [f["kind"] for f in outcome.summary["faults_injected"]] == ["shift_north"]
+
+
+def test_the_node_manifest_gives_each_parts_role_level_parameters_and_ports(tmp_path, capsys):
+    """`plugins --json` is a node palette (role, level, parameters with units and defaults,
+    blackboard reads and writes, docs); `plugins --doc` writes a reference page per role."""
+    import json
+
+    from nkauto.cli import main
+
+    assert main(["plugins", "--json"]) == 0
+    nodes = {(n["role"], n["name"]): n for n in json.loads(capsys.readouterr().out)["nodes"]}
+    track = nodes[("leaf type", "track_segment")]
+    assert track["level"] == "piloting" and track["plugin"] == "builtin" and track["doc"]
+    assert {"nav/psl", "nav/segment"} <= set(track["reads"]) and "nav/fix" in track["writes"]
+    stall = next(p for p in track["parameters"] if p["name"] == "stall_s")
+    assert (stall["unit"], stall["required"], stall["default"]) == ("s", False, 60.0)
+    assert ("planner", "hierarchical_astar") in nodes and ("fault type", "loose_soil") in nodes
+    assert main(["plugins", "--doc", str(tmp_path / "ref")]) == 0
+    leaves = (tmp_path / "ref" / "leaves.md").read_text()
+    assert "## `track_segment`" in leaves and "| `stall_s` | s | 60.0 |" in leaves
+    assert "(leaves.md)" in (tmp_path / "ref" / "README.md").read_text()
