@@ -136,6 +136,8 @@ def test_a_run_away_leaf_is_stopped_at_the_maps_edge_and_the_outcome_says_so(nk_
     assert 3.7 < x_end < 3.95, x_end
     assert not [v for v in s["safety_violations"] if v["kind"] == "outside_map"]
     assert s["sim_time_s"] < 1400  # the failing leaf ended the run, not the time limit
+    assert s["failure"]["event"]["kind"] == "safety_stop" and "outside_map" in s["failure"]["reason"]
+    assert s["failure"]["node"].endswith("/runaway") and "safety interlock" in s["failure"]["feedback"]
 
 
 def test_a_run_away_leaf_stops_at_the_tethers_reach(nk_mission_text, host):

@@ -100,6 +100,10 @@ def test_plugin_exceptions_become_failure_and_are_recorded(nk_mission):
     assert "ZeroDivisionError: boom" in errors[0]["error"]
     assert errors[0]["behaviour"].startswith("plan_path")
     assert "relocalise_and_retry" in outcome.strategies()  # the ISC pool got its chance
+    why = outcome.summary["failure"]   # what the console and the report say first
+    assert why["node"].endswith("/plan_path(site=A)") and "ZeroDivisionError: boom" in why["feedback"]
+    assert "relocalise_and_retry" in why["strategies"] and why["sites_not_reached"][0] == "A"
+    assert why["reason"].startswith("FAILURE; at ") and "plan_path(site=A)" in why["reason"]
 
 
 def test_a_plugin_that_raises_while_registering_does_not_stop_the_others():

@@ -191,6 +191,8 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
     print(f"{s['mission']}: {s['outcome']}  sites {len(s['sites_reached'])}/{len(s['sites_planned'])}  "
           f"sim {s['sim_time_s']:.0f} s in {s['wall_s']:.2f} s wall ({s['realtime_factor']}x)  "
           f"path {s['path_length_m']:.2f} m  tether {s['tether_used_m']:.2f}/{s['tether_budget_m']:g} m")
+    if s.get("failure"):
+        print(f"  why: {s['failure']['reason']}")
     for d in s["test_doubles"]:
         print(f"  TEST DOUBLE: {d['role']} {d['plugin']} ({d['what']}): this run says nothing of the real chain")
     print(f"  plans made on {s['plans_on']}")

@@ -22,10 +22,11 @@ from nkauto.contract.keys import FIX_KEY
 from nkauto.contract.roles import TerrainPlanner
 from nkauto.errors import UserError
 from nkauto.ground.planning import TRUE_WORLD_PLANS, GroundModelPlanner
+from nkauto.run.explain import explain_failure
 from nkauto.run.fault_schedule import FaultSchedule, needs_reference_run, resolve_fault_starts
 from nkauto.run.prepare import ROLES, Prepared, plugin_choice
 from nkauto.run.safety import SafetyMonitor
-from nkauto.tree.builder import TreeBuilder
+from nkauto.tree.builder import POOL_NAME, TreeBuilder
 from nkauto.tree.context import Contained, RunContext
 from nkauto.tree.interlock import InterlockedPlanner, InterlockedRover, SafetyInterlock, map_bounds
 from nkauto.types import Fix
@@ -212,6 +213,7 @@ class DryRun:
         self.nodes = node_list(root)
         self.by_path = {paths[id(n)]: n for n in self.nodes}
         self._pending_labels: list[str] = []
+        self._last_failed_leaf: tuple[str | None, str | None] = (None, None)
         # tick the root ourselves: py_trees' BehaviourTree.tick also walks the whole tree after
         # every tick (for "full" visitors), which costs O(tree size) per tick for nothing here
         transitions = TransitionLogger(paths, self._transition)
@@ -266,6 +268,7 @@ class DryRun:
         raw_rover.stop()
         schedule.finish(raw_rover.time_s, ctx.isc_events, ctx.strategies_invoked)
         summary = self._summary(status, time.perf_counter() - wall0, schedule, safety.violations, interlock)
+        summary["failure"] = explain_failure(summary, self.events, *self._last_failed_leaf)
         return RunResult(summary, ctx, root, np.asarray(driven, dtype=float).reshape(-1, 2),
                          np.asarray(estimated, dtype=float).reshape(-1, 2), raw_rover,
                          self._snap_times, self.events,
@@ -344,6 +347,10 @@ class DryRun:
 
     def _transition(self, path: str, old: str, new: str) -> None:
         self.coverage.setdefault(path, set()).add(new)
+        if new == "FAILURE":
+            node = self.by_path.get(path)
+            if getattr(node, "nk_kind", None) == "leaf" and POOL_NAME not in path:   # the mission's own leaf
+                self._last_failed_leaf = (path, getattr(node, "feedback_message", "") or None)
         t = self.ctx.rover.wrapped.time_s
         if self.telemetry is not None:
             self.telemetry.transition(self.tick_count, t, path, old, new)

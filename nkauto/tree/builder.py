@@ -40,6 +40,8 @@ from nkauto.tree.nodes import (
 from nkauto.yaml_source import key_mark_of, mark_of
 
 COMPOSITES = ("sequence", "selector", "parallel")
+#: the name of every with_recovery's strategy pool node (paths through it are ISC's, not the mission's)
+POOL_NAME = "ISC strategy pool"
 DECORATORS = ("retry", "repeat", "inverter", "timeout", "with_recovery", "for_each_segment", "for_each")
 KEYWORDS = COMPOSITES + DECORATORS
 
@@ -142,7 +144,7 @@ class TreeBuilder:
             branch = py_trees.composites.Sequence(strategy.name, memory=True, children=[guard, body])
             _tag(branch, kind="strategy", level=None)
             branches.append(branch)
-        pool = StrategyPool("ISC strategy pool", branches, [s.cost for s in self.mission.strategies], self.ctx)
+        pool = StrategyPool(POOL_NAME, branches, [s.cost for s in self.mission.strategies], self.ctx)
         _tag(pool, kind="isc_pool", level=None)
         return pool
 
