@@ -163,10 +163,79 @@ def nk_fault():
 
 
 @pytest.fixture
-def nk_run(nk_host):
-    """``nk_run(mission, faults=(), seed=None, time_limit_s=None)`` -> :class:`Outcome`."""
+def nk_run(nk_host, request, tmp_path_factory):
+    """``nk_run(mission, faults=(), seed=None, time_limit_s=None)`` -> :class:`Outcome`. When the
+    test fails, the report of every run it made is written (``--nk-keep-reports DIR``, default
+    under pytest's temporary folder) and its path shown with the failure."""
+    outcomes: list[Outcome] = request.node.stash.setdefault(_RUNS, [])
+    request.node.stash[_BASE] = tmp_path_factory.getbasetemp()
 
     def run(mission: Any, **kwargs: Any) -> Outcome:
-        return run_mission(mission, host=nk_host, **kwargs)
+        outcome = run_mission(mission, host=nk_host, **kwargs)
+        outcomes.append(outcome)
+        return outcome
 
     return run
+
+
+def catalogue_faults(path: str | Path = "nkauto:catalogue") -> list[Any]:
+    """One ``pytest.param`` per fault of a fault file (default: the shipped catalogue), with the
+    fault's kind as its id: ``@pytest.mark.parametrize("fault", catalogue_faults())``."""
+    from nkauto import library
+    from nkauto.mission import load_faults
+
+    where = library.packaged_path(str(path)) if library.is_packaged(str(path)) else Path(path)
+    if where is None:
+        raise ValueError(f"nkauto ships no fault file {path!r} (it ships {', '.join(library.names('faults'))})")
+    faults = load_faults(where)
+    return [pytest.param(f, id=f"{f.kind}-{k}" if [g.kind for g in faults].count(f.kind) > 1 else f.kind)
+            for k, f in enumerate(faults)]
+
+
+_RUNS = pytest.StashKey[list]()
+_BASE = pytest.StashKey[Path]()
+
+
+def pytest_addoption(parser: Any) -> None:
+    group = parser.getgroup("nkauto")
+    group.addoption("--nk-keep-reports", metavar="DIR", default=None,
+                    help="write the report of every nk_run of a failing test into DIR/TEST/run-N "
+                         "(default: under pytest's temporary folder)")
+
+
+def pytest_configure(config: Any) -> None:
+    config.addinivalue_line("markers", "nk_run: the test runs whole simulated missions through the nk_run "
+                                       "fixture (set on such tests by nkauto; deselect with -m 'not nk_run')")
+
+
+def pytest_collection_modifyitems(items: list[Any]) -> None:
+    for item in items:
+        if "nk_run" in getattr(item, "fixturenames", ()):
+            item.add_marker("nk_run")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: Any, call: Any) -> Any:
+    result = yield
+    report = result.get_result()
+    runs = item.stash.get(_RUNS, [])
+    if report.when != "call" or not report.failed or not runs:
+        return
+    written = [str(_keep_report(item, k, outcome)) for k, outcome in enumerate(runs)]
+    report.sections.append(("nkauto reports", "\n".join(f"{path}/report.html" for path in written)))
+
+
+def _keep_report(item: Any, k: int, outcome: Outcome) -> Path:
+    """Write one run's report (summary, tree, plot, report.html) for a failing test."""
+    from nkauto.run.outputs import ReportDir, write_run_report
+
+    base = item.config.getoption("nk_keep_reports")
+    root = Path(base) if base else item.stash[_BASE] / "nk-reports"
+    target = root / "".join(c if c.isalnum() or c in "-_." else "_" for c in item.nodeid) / f"run-{k + 1}"
+    out = ReportDir(target)
+    try:
+        write_run_report(outcome.result, outcome.ctx.mission, out)
+    except BaseException:
+        out.abort()
+        raise
+    return out.commit((".html",))
