@@ -272,3 +272,28 @@ def test_a_store_from_before_the_resume_identity_is_refused_for_resume(capsys, t
     err = capsys.readouterr().err
     assert "kept no digest of the included and side files" in err and err.count("\n") == 1, err
     assert db.read_bytes() == before
+
+
+def test_a_run_of_a_campaign_reruns_alone_exactly_with_its_report(capsys, tmp_path):
+    """campaign.html lists a rerun command per run; it repeats that run (seed, fault, start) as
+    a dry run with a report, the same outcome and simulated time as in the campaign."""
+    import json as json_
+
+    code = main(["campaign", MISSION, "--faults", FAULTS, "--runs", "2", "--seed", "5",
+                 "--out", str(tmp_path / "c")])
+    captured = capsys.readouterr()
+    assert code == 0 and "2 runs, 2 to run, on 1 local worker(s)" in captured.err
+    assert "elapsed, about" in captured.err and "left)" in captured.err   # progress with an ETA
+    html = (tmp_path / "c" / "campaign.html").read_text()
+    assert "--rerun 1 --report out/rerun-1" in html
+    with sqlite3.connect(tmp_path / "c" / "campaign.sqlite") as db:
+        kind, outcome, sim_s = db.execute("SELECT fault_kind, outcome, sim_time_s FROM runs WHERE idx = 1").fetchone()
+    report = tmp_path / "rerun"
+    code = main(["campaign", MISSION, "--faults", FAULTS, "--runs", "2", "--seed", "5", "--rerun", "1",
+                 "--report", str(report), "-q"])
+    summary = json_.loads((report / "summary.json").read_text())
+    assert (summary["outcome"], summary["sim_time_s"]) == (outcome, sim_s)
+    assert [f["kind"] for f in summary["faults_injected"]] == [kind]
+    assert code == (0 if outcome == "SUCCESS" else 1) and (report / "report.html").is_file()
+    assert main(["campaign", MISSION, "--faults", FAULTS, "--runs", "2", "--rerun", "2"]) == 2
+    assert "the campaign's runs are #0 to #1" in capsys.readouterr().err

@@ -110,6 +110,14 @@ def _dask(address: str, mission: str, faults: str | None, order: LongestFirst,
         client.close()
 
 
+def _clock(seconds: float) -> str:
+    """``1 h 02 min``, ``3 min 05 s``, ``42 s``: a duration for a person."""
+    s = int(round(seconds))
+    if s >= 3600:
+        return f"{s // 3600} h {s % 3600 // 60:02d} min"
+    return f"{s // 60} min {s % 60:02d} s" if s >= 60 else f"{s} s"
+
+
 def worker_count(requested: int, runs: int, cpus: int | None, oversubscribe: bool = False) -> int:
     """How many local worker processes a campaign starts: never more than the runs left, nor
     (unless ``oversubscribe``) than the machine's CPUs; at least one."""
@@ -135,8 +143,10 @@ def run_campaign(store: CampaignStore, mission: str, faults: str | None, specs: 
         store.add(result)
         finished += 1
         if progress:
-            print(f"  run {finished}/{total}: #{result['index']} {result['fault_kind']}: {result['outcome']}",
-                  file=sys.stderr, flush=True)
+            elapsed = time.perf_counter() - t0
+            eta = elapsed / (finished - len(done)) * (total - finished)
+            print(f"  run {finished}/{total}: #{result['index']} {result['fault_kind']}: {result['outcome']}"
+                  f"  ({_clock(elapsed)} elapsed, about {_clock(eta)} left)", file=sys.stderr, flush=True)
 
     if scheduler:
         _dask(scheduler, mission, faults, order, on_result)

@@ -57,19 +57,21 @@ def _time_to_recover(summary: dict[str, Any], events: list[tuple[float, str, str
 
 
 def coverage_key(path: str) -> str:
-    """A node's name without arguments or sibling index: what coverage is counted by."""
-    name = path.rsplit("/", 1)[-1].split("#")[0]
-    return name.split("(")[0]
+    """A node's path with every name's arguments and sibling index taken off: what coverage is
+    counted by. ``visit_site(site=A)`` and ``visit_site(site=B)`` are one node of the tree's
+    shape; a strategy's pool branch (``.../ISC strategy pool/wiggle_free``) and its guard are
+    other nodes than the strategy's own steps, so a strategy whose guard ran but never fitted
+    does not look exercised."""
+    return "/".join(part.split("#")[0].split("(")[0] for part in path.split("/"))
 
 
-def run_one(mission_path: str, faults_path: str | None, spec: RunSpec) -> dict[str, Any]:
-    """Execute one run (in whatever process) and return its result as plain data."""
+def prepare_run(mission_path: str, faults_path: str | None, spec: RunSpec) -> Any:
+    """The mission prepared with run ``spec``'s one fault, placed and jittered as the campaign
+    places it (:func:`run_one`, and ``nkauto campaign --rerun``)."""
     from nkauto.host.host import create_host
     from nkauto.mission import load_faults, load_mission
-    from nkauto.run.dry_run import DryRun
     from nkauto.run.prepare import prepare
 
-    t0 = time.perf_counter()
     mission = load_mission(Path(mission_path))
     faults = []
     if faults_path is not None and spec.fault_index is not None:
@@ -78,7 +80,15 @@ def run_one(mission_path: str, faults_path: str | None, spec: RunSpec) -> dict[s
             fault.start_s = fault.start_frac * spec.reference_s
         fault.start_s = fault.start_s * spec.start_scale
         faults.append(fault)
-    result = DryRun(prepare(mission, create_host(), faults), seed=spec.seed).run()
+    return prepare(mission, create_host(), faults)
+
+
+def run_one(mission_path: str, faults_path: str | None, spec: RunSpec) -> dict[str, Any]:
+    """Execute one run (in whatever process) and return its result as plain data."""
+    from nkauto.run.dry_run import DryRun
+
+    t0 = time.perf_counter()
+    result = DryRun(prepare_run(mission_path, faults_path, spec), seed=spec.seed).run()
     s = result.summary
     mine = [f for f in s["faults"] if f["kind"] == spec.fault_kind][-1:] if spec.fault_index is not None else []
     coverage: dict[str, set[str]] = {}

@@ -77,8 +77,10 @@ def summarise(results: list[dict[str, Any]], strategies_defined: list[str]) -> C
                            strategies_defined, dict(used))
 
 
-def write_campaign_report(summary: CampaignSummary, out_dir: Path, title: str) -> list[Path]:
-    """success.png (success rate per fault kind) and campaign.html (tables + the plot)."""
+def write_campaign_report(summary: CampaignSummary, out_dir: Path, title: str,
+                          runs: list[dict[str, Any]] | None = None) -> list[Path]:
+    """success.png (success rate per fault kind) and campaign.html (tables + the plot; ``runs``:
+    one row per run, with the command that runs it again)."""
     import base64
     from html import escape
 
@@ -110,6 +112,8 @@ def write_campaign_report(summary: CampaignSummary, out_dir: Path, title: str) -
             "strategies used (runs)": summary.strategies_used,
             "strategies never exercised": summary.strategies_never_used,
             "tree coverage": summary.coverage}
+    if runs:
+        body["runs (each one again on its own: its rerun command)"] = runs
     html = out_dir / "campaign.html"
     html.write_text("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
                     f"<title>{escape(title)}</title><style>body{{font-family:sans-serif;margin:2em}}"

@@ -28,11 +28,16 @@ def cmd_campaign(args: Any) -> int:
     mission = prepared.mission
     kinds = [f[0].kind for f in prepared.faults[len(mission.faults):]]
     out = Path(args.out or f"out/campaign-{mission.name}")
+    specs = plan_runs(args.runs, args.seed, kinds)
+    mission_path = os.path.abspath(args.mission)
+    faults_path = os.path.abspath(args.faults) if args.faults else None
+    if args.rerun is not None and not 0 <= args.rerun < len(specs):
+        raise UserError(f"--rerun {args.rerun}: the campaign's runs are #0 to #{len(specs) - 1}")
+    if args.report and args.rerun is None:
+        raise UserError("--report goes with --rerun INDEX (a campaign's own report is campaign.html in --out)")
     identity = campaign_identity(mission, prepared.host, args.faults, args.seed, args.runs)
-    store = CampaignStore(out / "campaign.sqlite", identity, args.resume)
+    store = None if args.rerun is not None else CampaignStore(out / "campaign.sqlite", identity, args.resume)
     try:
-        specs = plan_runs(args.runs, args.seed, kinds)
-        mission_path = os.path.abspath(args.mission)
         if any(f[0].start_frac is not None for f in prepared.faults[len(mission.faults):]):
             from nkauto.run.dry_run import fault_free_duration
 
@@ -40,7 +45,8 @@ def cmd_campaign(args: Any) -> int:
             print(f"start_frac faults placed against the fault-free run at seed {args.seed}: {reference:g} s",
                   file=sys.stderr)
             specs = [dataclasses.replace(s, reference_s=reference) for s in specs]
-        faults_path = os.path.abspath(args.faults) if args.faults else None
+        if store is None:
+            return _rerun(args, mission_path, faults_path, specs)
         workers = args.workers
         if not args.scheduler:
             done = store.done()
@@ -49,19 +55,45 @@ def cmd_campaign(args: Any) -> int:
             if workers < args.workers and not args.quiet:
                 why = "runs left" if workers == max(1, left) else "CPUs here (--oversubscribe for more)"
                 print(f"{workers} worker(s), not {args.workers}: as many as there are {why}", file=sys.stderr)
+        if not args.quiet:
+            left = sum(s.index not in store.done() for s in specs)
+            print(f"campaign {mission.name}: {len(specs)} runs, {left} to run, on "
+                  f"{args.scheduler or f'{workers} local worker(s)'}", file=sys.stderr, flush=True)
         wall = run_campaign(store, mission_path, faults_path, specs, workers=workers,
                             scheduler=args.scheduler, progress=not args.quiet)
         results = store.results()
     finally:
-        store.close()
+        if store is not None:
+            store.close()
     summary = summarise(results, [s.name for s in mission.strategies])
-    write_campaign_report(summary, out, mission.name)
+    rows = [{"run": r["index"], "seed": r["seed"], "fault": r["fault_kind"], "outcome": r["outcome"],
+             "rerun": rerun_command(args.mission, args.faults, args.seed, args.runs, r["index"])}
+            for r in sorted(results, key=lambda r: r["index"])]
+    write_campaign_report(summary, out, mission.name, rows)
     ran = sum(1 for r in results)
     print(f"campaign {mission.name}: {ran} runs stored in {out / 'campaign.sqlite'}; "
           f"this invocation: {wall:.1f} s wall")
     for line in summary.lines():
         print(line)
     return 0
+
+
+def _rerun(args: Any, mission_path: str, faults_path: str | None, specs: list[Any]) -> int:
+    """``--rerun INDEX``: run #INDEX of the campaign again on its own, exactly as the campaign ran
+    it (seed, fault, start), with a report when ``--report`` is given."""
+    from nkauto.campaign.runs import prepare_run
+    from nkauto.cli.mission import run_and_report
+
+    spec = specs[args.rerun]
+    print(f"run #{spec.index}: seed {spec.seed}, fault {spec.fault_kind}", file=sys.stderr)
+    return run_and_report(prepare_run(mission_path, faults_path, spec), spec.seed, args.report,
+                          quiet=args.quiet)
+
+
+def rerun_command(mission: str, faults: str | None, seed: int, runs: int, index: int) -> str:
+    """The command line that runs one run of a campaign again (the campaign's HTML lists it)."""
+    return (f"nkauto campaign {mission}" + (f" --faults {faults}" if faults else "")
+            + f" --runs {runs} --seed {seed} --rerun {index} --report out/rerun-{index}")
 
 
 def add_commands(commands: Commands) -> None:
@@ -77,6 +109,9 @@ def add_commands(commands: Commands) -> None:
     p.add_argument("--resume", action="store_true", help="continue a killed campaign in --out")
     p.add_argument("--out", metavar="DIR", help="default: out/campaign-MISSION")
     p.add_argument("-q", "--quiet", action="store_true")
+    p.add_argument("--rerun", type=int, metavar="INDEX",
+                   help="run only run #INDEX again, exactly as the campaign ran it (campaign.html lists the command)")
+    p.add_argument("--report", metavar="DIR", help="with --rerun: write that run's report here")
 
     from nkauto.bench.campaign import run as bench_campaign
 

@@ -161,16 +161,23 @@ class _Progress:
 
 
 def cmd_dry_run(args: argparse.Namespace) -> int:
+    return run_and_report(load_prepared(args.mission, args.faults), args.seed, args.report,
+                          quiet=args.quiet, live=args.live)
+
+
+def run_and_report(prepared: Any, seed: int | None, report: str | None, *, quiet: bool = False,
+                   live: bool = False) -> int:
+    """Dry-run ``prepared`` at ``seed``, write its report into ``report`` (when given) and print
+    its summary; the exit status (0 for a SUCCESS). ``nkauto campaign --rerun`` uses it too."""
     from nkauto.report import TelemetryWriter
     from nkauto.run.dry_run import DryRun
     from nkauto.run.outputs import ReportDir, write_run_report
 
-    prepared = load_prepared(args.mission, args.faults)
-    out = ReportDir(args.report) if args.report else None
+    out = ReportDir(report) if report else None
     telemetry = TelemetryWriter(out.path("telemetry.sqlite")) if out else None
-    progress = None if args.quiet else _Progress(args.live)
+    progress = None if quiet else _Progress(live)
     try:
-        run = DryRun(prepared, seed=args.seed, telemetry=telemetry, on_tick=progress)
+        run = DryRun(prepared, seed=seed, telemetry=telemetry, on_tick=progress)
         result = run.run()
         if progress:
             progress.close()
@@ -211,8 +218,8 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
         first = s["safety_stops"][0]
         print(f"  safety stops: {len(s['safety_stops'])} ({', '.join(kinds)}); first at {first['t_s']:.0f} s: "
               f"{first['kind']}: {first['detail']}")
-    if args.report:
-        print(f"  report: {Path(args.report) / 'report.html'}")
+    if report:
+        print(f"  report: {Path(report) / 'report.html'}")
     return 0 if s["success"] else 1
 
 
