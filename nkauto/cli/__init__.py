@@ -25,7 +25,7 @@ EXIT_USAGE = 2
 BUILTIN_COMMAND_MODULES: tuple[str, ...] = (
     "nkauto.cli.mission", "nkauto.cli.plugins", "nkauto.cli.calibration", "nkauto.cli.terrain",
     "nkauto.cli.vision", "nkauto.cli.campaign", "nkauto.cli.qualify", "nkauto.cli.link",
-    "nkauto.cli.mission_ui", "nkauto.cli.ops", "nkauto.cli.bench",
+    "nkauto.cli.mission_ui", "nkauto.cli.ops", "nkauto.cli.bench", "nkauto.cli.completion",
 )
 
 
