@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -158,3 +159,16 @@ def test_plan_cli_malformed_dem(tmp_path, capsys):
     assert code == 2 and "DEM.yaml:2:1: expected ',' or ']'" in err
     code, _, err = run_cli(capsys, "plan", "--dem", str(tmp_path / "nope.yaml"), "--start", "0,0,0", "--goal", "1,1,0")
     assert code == 2 and "no such DEM file" in err
+
+
+def test_plan_cli_takes_a_mission_file_and_its_site_names(capsys):
+    """--dem MISSION plans on what the mission's ground plans on (its ground.dem), from the
+    rover's start (moved to the nearest start the DEM accepts, as the dry run does) to a site."""
+    demo = str(Path(__file__).resolve().parent.parent / "missions" / "demo.yaml")
+    code, out, err = run_cli(capsys, "plan", "--dem", demo, "--goal", "A", "--no-validate", "--json")
+    assert code == 0, err
+    assert "planning on the ground's DEM demo_ground.yaml" in err
+    doc = json.loads(out)
+    assert doc["status"] == "ok" and doc["waypoints"][-1][:2] == [2.0, 0.9]   # site A of demo.yaml
+    code, out, err = run_cli(capsys, "plan", "--dem", demo, "--goal", "Q")
+    assert code == 2 and "'Q' is no site of demo (sites: A, B, C)" in err

@@ -61,12 +61,14 @@ from nkauto.control.trajectory import (
 )
 from nkauto.errors import MissionError, UserError
 from nkauto.files import load_npy, read_checked, write_text_atomic
+from nkauto.ground.planning import ground_model
 from nkauto.isc import CATEGORIES as ISC_CATEGORIES
 from nkauto.isc import Evidence, WindowFeatures
 from nkauto.isc import severity as propagated_severity
 from nkauto.isc.propagation import cross_track_growth
 from nkauto.levels import LEVELS
 from nkauto.mission.format import SITE, SITES
+from nkauto.mission.loader import is_mission_file, load_mission
 from nkauto.mission.model import (
     Mission,
     RockModel,
@@ -123,6 +125,8 @@ __all__ = [
     "MissionError", "UserError", "load_npy", "read_checked", "write_text_atomic",
     # a mission file checked against the installed plugins (plugin commands that run parts of one)
     "Prepared", "load_prepared",
+    # a mission file on its own, and the terrain model its ground plans on
+    "ground_model", "is_mission_file", "load_mission",
     # shared algorithms
     "camera", "Odometry", "PilotingCommand", "PilotingParams", "arrival_radius", "position_sigma",
     "piloting_command", "rotation_command", "segment_errors",

@@ -87,6 +87,16 @@ def file_kind(path: str | Path) -> str:
     return "faults" if "faults" in doc else "mission"
 
 
+def is_mission_file(path: str | Path) -> bool:
+    """Whether the YAML file at ``path`` is meant as a mission (a mapping with ``name`` or
+    ``world``), whatever else is wrong with it; False for anything unreadable."""
+    try:
+        doc = load_yaml(Path(path), str(path))
+    except UserError:
+        return False
+    return isinstance(doc, LMap) and ("name" in doc or "world" in doc)
+
+
 def load_library(path: str | Path) -> RoutineLibrary:
     """Load and check a routine library file on its own, with its includes (``nkauto validate
     lib.yaml``); its trees are checked against the plugins by :func:`nkauto.api.load_prepared`'s

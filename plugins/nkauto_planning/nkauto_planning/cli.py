@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from typing import Any
 
 from nkauto.api import Commands, UserError
@@ -28,22 +29,66 @@ def parse_pose(text: str, what: str, heading_optional: bool = False) -> tuple[fl
     return x, y, h
 
 
+def _dem_of(path: str) -> tuple[Any, Any]:
+    """(DEM, mission or None) from ``--dem``: a DEM.yaml, or a mission file, whose ground plans
+    on its ``ground.dem`` (completed as the dry run completes it) or else its own terrain."""
+    from nkauto.api import ground_model, is_mission_file, load_dem, load_mission
+
+    try:
+        return load_dem(path), None
+    except UserError:
+        if not is_mission_file(path):
+            raise
+    mission = load_mission(path)   # not a DEM: a mission (its own errors, located)
+    dem, source = ground_model(mission)
+    print(f"planning on {source}", file=sys.stderr)
+    return dem, mission
+
+
+def _pose_or_site(text: str | None, what: str, mission: Any,
+                  heading_optional: bool) -> tuple[float, float, float | None]:
+    """--start/--goal: X,Y[,HEADING_DEG], or with a mission a site name (its position), and for
+    --start by default the mission's rover start."""
+    if text is None:
+        if mission is None:
+            raise UserError(f"--{what} is needed (X,Y,HEADING_DEG) unless --dem is a mission file")
+        r = mission.world.rover
+        return r.start_position_m[0], r.start_position_m[1], r.start_heading_rad
+    if mission is not None and text in mission.sites:
+        x, y = mission.sites[text].position_m
+        return x, y, (None if heading_optional else 0.0)
+    if mission is not None and "," not in text:
+        raise UserError(f"--{what}: '{text}' is no site of {mission.name} (sites: {', '.join(mission.sites)}), "
+                        "nor X,Y[,HEADING_DEG]")
+    return parse_pose(text, what, heading_optional=heading_optional)
+
+
 def cmd_plan(args: Any) -> int:
-    from nkauto.api import load_dem, world_model_from_dem
+    from nkauto.api import world_model_from_dem
     from nkauto_planning.planner import GroundPlanner, PlannerOptions
     from nkauto_planning.tcm import TCMConfig, export_rog, parse_weights
 
-    x, y, heading = parse_pose(args.start, "start")
+    dem, mission = _dem_of(args.dem)
+    x, y, heading = _pose_or_site(args.start, "start", mission, heading_optional=False)
     if heading is None:  # "X,Y," leaves it empty
         raise UserError(f"--start: expected X,Y,HEADING_DEG, got {args.start!r}")
     start = (x, y, heading)
-    goal = parse_pose(args.goal, "goal", heading_optional=True)
+    if args.goal is None:
+        raise UserError("--goal is needed: X,Y[,HEADING_DEG], or a site name with a mission file")
+    goal = _pose_or_site(args.goal, "goal", mission, heading_optional=True)
     weights = parse_weights(args.weights)
-    dem = load_dem(args.dem)
     cfg = TCMConfig(weights=weights)
     opts = PlannerOptions(validate=not args.no_validate, corridor_margin=args.corridor_margin)
     world = None if args.no_validate else world_model_from_dem(dem)
     planner = GroundPlanner(dem, cfg, opts, world)
+    if mission is not None:   # as the dry run: a start the DEM does not accept moves to the nearest one that it does
+        from nkauto_planning.tour import DemLegPlanner
+
+        moved = DemLegPlanner(planner).departure_point(start[0], start[1])
+        if moved != (start[0], start[1]):
+            print(f"start ({start[0]:.2f}, {start[1]:.2f}) is not a start the DEM accepts: planning from the "
+                  f"nearest one, ({moved[0]:.2f}, {moved[1]:.2f})", file=sys.stderr)
+            start = (moved[0], moved[1], start[2])
     if args.rog:
         export_rog(planner.tcm, args.rog, args.rog.rsplit(".", 1)[0] + ".yaml")
     res = planner.plan(start, goal, mode="flat" if args.flat else "hierarchical", tether_used_m=args.tether_used)
@@ -78,9 +123,11 @@ def cmd_bench_planner(args: Any) -> int:
 
 def add_commands(commands: Commands) -> None:
     p = commands.add("plan", "plan a path segment list on a DEM (hierarchical A*)", cmd_plan)
-    p.add_argument("--dem", required=True, help="DEM.yaml (see docs/planning.md)")
-    p.add_argument("--start", required=True, metavar="X,Y,HEADING_DEG")
-    p.add_argument("--goal", required=True, metavar="X,Y[,HEADING_DEG]")
+    p.add_argument("--dem", required=True,
+                   help="DEM.yaml (see docs/planning.md), or a mission file: its ground.dem, else its terrain")
+    p.add_argument("--start", metavar="X,Y,HEADING_DEG",
+                   help="required with a DEM.yaml; with a mission: default the rover's start, or a site name")
+    p.add_argument("--goal", metavar="X,Y[,HEADING_DEG]", help="a position, or with a mission a site name")
     p.add_argument("--weights", metavar="NAME=W,...",
                    help="criteria weights: tip, entangle, tether, time, slide, stuck, uncertainty")
     p.add_argument("--json", action="store_true", help="print the PSL as JSON")
