@@ -22,6 +22,7 @@ from nkauto.mission.model import (
     OperationsModel,
     PanoramaOpsModel,
     RoverModel,
+    WatchdogModel,
     WorldModel,
 )
 from nkauto.spec import (
@@ -302,6 +303,12 @@ _CONTROL = Obj({
                               "(0: a fix every tick); see docs/mission-format.md"),
 }, default={}, doc="controller settings")
 
+_WATCHDOG = Obj({
+    f.name: Num("s", min=0, default=f.default, doc=f"time budget of one {f.name[:-2]} call (0: none)")
+    for f in dataclasses.fields(WatchdogModel)
+}, default={}, doc="wall-clock time budgets of plugin calls, per role: a call that overruns is abandoned and "
+                   "recorded as a plugin error (docs/plugins.md, 'Time budgets')")
+
 #: the plugin roles a mission chooses an implementation for (nkauto plugins lists the choices)
 PLUGIN_ROLES = {"rover": "the rover interface (required)", "localiser": "the localiser (required)",
                 "planner": "the path planner (required)", "perception": "the perception the localiser uses"}
@@ -441,6 +448,7 @@ MISSION_SPEC = Obj({
     "include": _INCLUDE,
     "world": _WORLD,
     "control": _CONTROL,
+    "watchdog": _WATCHDOG,
     "plugins": _PLUGINS,
     "sites": MapOf(_SITE, key_pattern=_NAME, key_doc=_NAME_DOC, doc="site name -> site"),
     "routines": _ROUTINES,

@@ -46,6 +46,7 @@ from nkauto.mission.model import (
     SoilPatchModel,
     StrategyDef,
     TerrainModel,
+    WatchdogModel,
     WorldModel,
 )
 from nkauto.yaml_source import LList, LMap, key_mark_of, load_yaml, mark_of
@@ -138,6 +139,7 @@ def load_mission(path: str | Path) -> Mission:
         plugin_marks={k: plugins_spec.value_marks.get(k) for k in plugins},
         plugins_mark=plugins_spec.mark,
         operations=_operations(m["operations"]),
+        watchdog=WatchdogModel(**{k: float(v) for k, v in m["watchdog"].items()}),
         ground_dem=_ground_dem(m["ground"], mission_path.parent),
     )
 

@@ -7,6 +7,7 @@ which leaf types and routines exist (they come from plugins).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -118,6 +119,26 @@ class ControlModel:
     heading_tolerance_rad: float = 0.05
     time_limit_s: float = 20000.0
     fix_interval_s: float = 0.0  # the longest the rover drives on dead reckoning between fixes
+
+
+@dataclass
+class WatchdogModel:
+    """Wall-clock time budgets of plugin calls, per role (s; 0: none): a call that overruns is
+    abandoned and recorded as a plugin error (docs/plugins.md, "Time budgets"). The defaults were
+    measured on the real chain: a fix takes up to ~0.6 s (a stacked one ~1.1 s), a capture ~1 s, a
+    ground plan on the ring mission ~3.3 s; each leaves a margin of about ten."""
+
+    localiser_s: float = 10.0  # one fix (a stacked one included)
+    rover_s: float = 10.0  # one call of the rover interface (a capture included)
+    perception_s: float = 10.0
+    planner_s: float = 60.0  # one leg's plan
+    leaf_s: float = 120.0  # one initialise, step or terminate of a leaf or strategy step (calls in it included)
+    hypothesis_s: float = 1.0  # one hypothesis test of one window
+    fault_s: float = 10.0  # one call of a fault type (wrap, start, stop, describe, effect)
+
+    def budgets(self) -> dict[str, float]:
+        """Role -> budget (s), as :class:`nkauto.host.watchdog.Watchdog` takes them."""
+        return {f.name[:-2]: float(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
 
 @dataclass
@@ -243,3 +264,4 @@ class Mission:
     operations: OperationsModel | None = None  # only scenarios of nkauto sol-ops have one
     #: the ground's terrain model (``ground.dem``, resolved): dry runs plan on it, not on ``world``
     ground_dem: Path | None = None
+    watchdog: WatchdogModel = field(default_factory=WatchdogModel)  # time budgets of plugin calls
