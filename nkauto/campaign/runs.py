@@ -96,6 +96,6 @@ def run_one(mission_path: str, faults_path: str | None, spec: RunSpec) -> dict[s
         "recover_s": _time_to_recover(s, result.events),
         "strategies": [x["strategy"] for x in s["strategies_invoked"]],
         "violations": [v["kind"] for v in s["safety_violations"]],
-        "plugin_errors": len(s["plugin_errors"]),
+        "plugin_errors": sum(e.get("count", 1) for e in s["plugin_errors"]),
         "coverage": {k: sorted(v) for k, v in sorted(coverage.items())},
     }

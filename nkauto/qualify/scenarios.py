@@ -350,7 +350,7 @@ def judge(mission: Mission, routine: RoutineDef, scenario: str, result: Any, wat
     if s["safety_violations"]:
         fig["safety_violations"] = sorted({v["kind"] for v in s["safety_violations"]})
     if s["plugin_errors"]:
-        fig["plugin_errors"] = len(s["plugin_errors"])
+        fig["plugin_errors"] = sum(e.get("count", 1) for e in s["plugin_errors"])
     problems = []
     if s["safety_violations"]:
         problems.append("safety violation")

@@ -18,10 +18,13 @@ import py_trees
 from py_trees.common import Status
 
 from nkauto.contract.build import Build
+from nkauto.contract.checks import RETURN_CHECKS
 from nkauto.contract.keys import FIX_KEY
 from nkauto.contract.roles import TerrainPlanner
 from nkauto.errors import UserError
 from nkauto.ground.planning import TRUE_WORLD_PLANS, GroundModelPlanner
+from nkauto.host.watchdog import BadReturn, PluginFault, Watchdog
+from nkauto.isc import CATEGORIES
 from nkauto.run.fault_schedule import FaultSchedule, needs_reference_run, resolve_fault_starts
 from nkauto.run.prepare import ROLES, Prepared, plugin_choice
 from nkauto.run.safety import SafetyMonitor
@@ -90,6 +93,8 @@ class DryRun:
         self._localisation_model: Any = None   # the localiser's model of its fixes, for the ground's cost map
         self.events: list[tuple[float, str, str]] = []
         self.coverage: dict[str, set[str]] = {}  # node path -> every status it took
+        #: contains every call into plugin code, under the mission's time budgets (``watchdog:``)
+        self.watchdog = Watchdog(self.mission.watchdog.budgets() if hasattr(self.mission, "watchdog") else None)
 
     # ------------------------------------------------------------------ set-up
     def _make(self, role: str, rng: np.random.Generator) -> Any:
@@ -107,10 +112,25 @@ class DryRun:
         why = getattr(part, "test_double", None)   # a part that says it is a test double marks the run
         if why:
             self.test_doubles.append({"role": role, "plugin": name, "what": str(why)})
-        for _, fault in self.prepared.faults:
-            part = fault.wrap(role, part, self.mission)
-        obj = Contained(part, registry.get(name).plugin, role)
+        obj = Contained(part, registry.get(name).plugin, role, self.watchdog)
+        for fdef, fault in self.prepared.faults:   # each fault's wrapper is contained on its own
+            ok, wrapped = self._fault_call(fdef.kind, fault.wrap, role, obj, self.mission)
+            if ok and wrapped is not obj:
+                obj = Contained(wrapped, self._fault_plugin(fdef.kind), role, self.watchdog, fault=fdef.kind)
         return obj if self.wrap_component is None else self.wrap_component(role, obj)
+
+    def _fault_plugin(self, kind: str) -> str:
+        return self.prepared.host.registry("fault type").get(kind).plugin
+
+    def _fault_call(self, kind: str, method: Any, *args: Any) -> tuple[bool, Any]:
+        """(True, a fault type's ``method(*args)``) contained (budget ``fault``); (False, None)
+        after a failure (recorded against the fault type's plugin)."""
+        entry = method.__name__
+        try:
+            return True, self.watchdog.call(self._fault_plugin(kind), "fault", f"fault {kind}: {entry}", method,
+                                            args, check=RETURN_CHECKS.get(("fault", entry)))
+        except PluginFault:
+            return False, None
 
     def _on_ground_dem(self, name: str, planner: Any) -> Any:
         """The mission's planner on the ground's DEM when it plans on terrain models
@@ -147,9 +167,18 @@ class DryRun:
         registry = self.prepared.host.registry("hypothesis")
         for name, entry in registry.entries.items():
             try:
-                tests[name] = Contained(registry.make(name, Build(name, {}, self.mission)), entry.plugin, "hypothesis")
+                test = registry.make(name, Build(name, {}, self.mission))
             except UserError as exc:
                 log.warning("%s", exc)
+                continue
+            try:
+                problem = _hypothesis_problem(test)
+            except Exception as exc:  # noqa: BLE001 - a plugin's attribute that raises
+                problem = f"{type(exc).__name__}: {exc}"
+            if problem is not None:   # left out, recorded: the ISC reads these every window
+                self.watchdog.fault(PluginFault(entry.plugin, "hypothesis.attributes", BadReturn(problem)))
+                continue
+            tests[name] = Contained(test, entry.plugin, "hypothesis", self.watchdog)
         return tests
 
     def _record(self, kind: str, detail: str) -> None:
@@ -161,7 +190,8 @@ class DryRun:
     # ------------------------------------------------------------------ run
     def run(self) -> RunResult:
         try:
-            return self._run()
+            with self.watchdog.installed():
+                return self._run()
         finally:
             if hasattr(self, "ctx"):
                 self.ctx.blackboard.close(getattr(self, "root", None))
@@ -176,8 +206,9 @@ class DryRun:
                               planner=self._make("planner", np.random.default_rng(seeds[2])),
                               perception=self._make("perception", np.random.default_rng(seeds[3])),
                               rng=np.random.default_rng(seeds[3]), record=self._record,
-                              hypothesis_tests=self._hypothesis_tests())
+                              hypothesis_tests=self._hypothesis_tests(), watchdog=self.watchdog)
         ctx = self.ctx
+        self.watchdog.attach(ctx.plugin_failed)
         builder = TreeBuilder(self.mission, self.prepared.host.registry("leaf type"),
                               self.prepared.host.registry("strategy"), ctx)
         root = builder.build()
@@ -203,7 +234,7 @@ class DryRun:
         faults = self.prepared.faults
         if needs_reference_run([fdef for fdef, _ in faults]):
             faults = self._place_relative_faults(faults)
-        schedule = FaultSchedule(faults, self._record)
+        schedule = FaultSchedule(faults, self._record, contain=self._fault_call)
         ctx.faults = schedule
         safety = SafetyMonitor(control.off_track_margin_m)
         driven, estimated = [], []
@@ -302,7 +333,7 @@ class DryRun:
             "faults_not_fired": [f["kind"] for f in schedule.records if not f["fired"]],
             "strategies_invoked": list(ctx.strategies_invoked),
             "isc_events": [{"t_s": round(e.t_s, 2), "kind": e.kind, "detail": e.detail} for e in ctx.isc_events],
-            "plugin_errors": list(ctx.plugin_errors),
+            "plugin_errors": ctx.plugin_error_summary(),   # per plugin and entry point, with a count
             "localisation": {"fixes_by_mode": dict(ctx.fixes_by_mode), "handovers": list(ctx.handovers),
                              "notes": list(ctx.localisation_notes)},
             "isc_hypotheses": ctx.isc.summary(),
@@ -334,6 +365,20 @@ class DryRun:
         self._snap_times.append((t, label, statuses))
         if len(self._snap_times) > self.max_snapshots:  # keep the first, the last, thin the middle
             del self._snap_times[1:-1:2]
+
+
+def _hypothesis_problem(test: Any) -> str | None:
+    """What is wrong with a hypothesis test's attributes (the ISC reads them every window)."""
+    if getattr(test, "category", None) not in CATEGORIES:
+        return f"category {getattr(test, 'category', None)!r} is not one of {', '.join(CATEGORIES)}"
+    alarm = getattr(test, "alarm", None)
+    if alarm is not None and alarm is not False and not (
+            isinstance(alarm, (int, float)) and not isinstance(alarm, bool) and math.isfinite(alarm)):
+        return f"alarm {alarm!r} is neither None nor a finite severity"
+    windows = getattr(test, "alarm_windows", 1)
+    if not isinstance(windows, int) or isinstance(windows, bool):
+        return f"alarm_windows {windows!r} is not an int"
+    return None
 
 
 def fault_free_duration(prepared: Prepared, seed: int) -> float:

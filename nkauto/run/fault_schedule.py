@@ -11,9 +11,14 @@ class FaultSchedule:
 
     Every fault has a record (:attr:`records`, in the summary as ``faults``): whether it fired,
     when, when it ended, and its effect (:meth:`finish`); one that never fired is a warning, not
-    a fault handled."""
+    a fault handled.
 
-    def __init__(self, faults: list[tuple[Any, Any]], record: Callable[[str, str], None]):
+    ``contain(kind, method, *args) -> (ok, value)`` calls a fault type's method for the run (its
+    budget, a failure recorded against its plugin); a fault whose ``start`` fails is recorded as
+    fired with an ``error`` and is never active."""
+
+    def __init__(self, faults: list[tuple[Any, Any]], record: Callable[[str, str], None],
+                 contain: Callable[..., tuple[bool, Any]] | None = None):
         if needs_reference_run([fdef for fdef, _ in faults]):
             raise ValueError("faults placed by start_frac but not resolved (resolve_fault_starts)")
         self.pending = sorted(faults, key=lambda f: f[0].start_s)
@@ -25,6 +30,7 @@ class FaultSchedule:
              "start_s": None, "ended_s": None, "effect": None} for fdef, fault in self.pending]
         self._by_fault = {id(fault): rec for (_, fault), rec in zip(self.pending, self.records)}
         self.record = record
+        self._contain = contain if contain is not None else _uncontained
 
     @property
     def injected(self) -> list[dict[str, Any]]:
@@ -36,15 +42,22 @@ class FaultSchedule:
         while self.pending and self.pending[0][0].start_s <= t_s + 1e-9:
             fdef, fault = self.pending.pop(0)
             fault.active = True
-            fault.start(ctx)
+            started, _ = self._contain(fdef.kind, fault.start, ctx)
+            rec = self._by_fault[id(fault)]
+            if not started:
+                fault.active = False
+                rec.update(fired=True, start_s=round(t_s, 3), ended_s=round(t_s, 3), error="start failed")
+                self.record("fault", f"{fdef.kind} failed to start (plugin error)")
+                continue
             end = math.inf if fdef.duration_s is None else fdef.start_s + fdef.duration_s
             self.active.append((end, fdef, fault))
             # (the parameters as the fault has them once started: a fault placed ahead of the
             # rover adds where it went)
-            self._by_fault[id(fault)].update(fired=True, start_s=round(t_s, 3), params=jsonable(fault.params))
-            self.record("fault", f"{fdef.kind} started ({fault.describe()})")
+            rec.update(fired=True, start_s=round(t_s, 3), params=jsonable(fault.params))
+            described = self._contain(fdef.kind, fault.describe)[1]
+            self.record("fault", f"{fdef.kind} started ({described if described is not None else '?'})")
         for item in [a for a in self.active if a[0] <= t_s + 1e-9]:
-            item[2].stop(ctx)
+            self._contain(item[1].kind, item[2].stop, ctx)
             item[2].active = False
             self.active.remove(item)
             self._by_fault[id(item[2])]["ended_s"] = round(t_s, 3)
@@ -62,7 +75,7 @@ class FaultSchedule:
             t1 = math.inf if rec["ended_s"] is None else rec["ended_s"]
             after = [e for e in isc_events if e.t_s >= t0]
             rec["effect"] = {
-                "fault": fault.effect(),
+                "fault": self._contain(fdef.kind, fault.effect)[1],
                 "isc_events_while_active": sum(1 for e in after if e.t_s <= t1),
                 "first_isc_event": None if not after else {"t_s": round(after[0].t_s, 2), "kind": after[0].kind},
                 "strategies_after": [x["strategy"] for x in strategies if x["t_s"] >= t0]}
@@ -70,6 +83,10 @@ class FaultSchedule:
     def active_faults(self, kind: str | None = None) -> list[Any]:
         """The faults active now (of ``kind``), e.g. for a simulated operator's view of the truth."""
         return [f for _, fdef, f in self.active if kind is None or fdef.kind == kind]
+
+
+def _uncontained(kind: str, method: Callable[..., Any], *args: Any) -> tuple[bool, Any]:
+    return True, method(*args)
 
 
 def jsonable(value: Any) -> Any:

@@ -1,8 +1,10 @@
 """What a leaf can reach during a run: the rover, the plugins, the clock and the recorder.
 
-Plugin objects are wrapped in :class:`Contained`: an exception raised inside a plugin becomes
-a :class:`PluginFault`, which :class:`Leaf` turns into FAILURE of the calling behaviour,
-logged and recorded with the plugin's name. The run goes on.
+Plugin objects are wrapped in :class:`Contained`: every call into one goes through the run's
+:class:`~nkauto.host.watchdog.Watchdog` (a time budget, every exception, its return value checked
+against the role's contract), and a failure becomes a :class:`PluginFault` naming the plugin and
+the entry point, recorded once. :class:`Leaf` contains its own ``initialise``, ``update`` and
+``terminate`` the same way; a failure is FAILURE of the behaviour. The run goes on.
 """
 from __future__ import annotations
 
@@ -17,26 +19,31 @@ import py_trees
 from py_trees.common import Status
 
 from nkauto.contract.build import Build
+from nkauto.contract.checks import RETURN_CHECKS
+from nkauto.host.watchdog import PluginFault, Watchdog
 from nkauto.tree.blackboard import RunBlackboard
 from nkauto.tree.supervision import IscSupervisor
 from nkauto.types import Fix, IscEvent
 
 log = logging.getLogger("nkauto.run")
 
+__all__ = ["Contained", "Leaf", "PluginFault", "RunContext"]
 
-class PluginFault(Exception):
-    """A plugin raised; carries the plugin's name and what was called."""
-
-    def __init__(self, plugin: str, call: str, exc: BaseException):
-        self.plugin, self.call, self.exc = plugin, call, exc
-        super().__init__(f"plugin '{plugin}' raised in {call}: {type(exc).__name__}: {exc}")
+#: calls outside any run (a part used on its own): no signals, budgets found on return
+_UNWATCHED = Watchdog()
 
 
 class Contained:
-    """Proxy to a plugin-provided object whose method exceptions become :class:`PluginFault`."""
+    """Proxy to a plugin-provided object: every method call goes through ``watchdog`` under
+    ``role``'s budget and return-value check, blamed on ``plugin`` (``fault``: the injected fault
+    whose wrapper this is, named in the entry point); an attribute read that raises is contained
+    too (AttributeError stays AttributeError, for ``getattr(part, name, default)``)."""
 
-    def __init__(self, obj: Any, plugin: str, role: str):
+    def __init__(self, obj: Any, plugin: str, role: str, watchdog: Watchdog | None = None,
+                 fault: str | None = None):
         self._obj, self._plugin, self._role = obj, plugin, role
+        self._watchdog = watchdog or _UNWATCHED
+        self._prefix = f"fault {fault}: {role}" if fault else role
 
     @property
     def wrapped(self) -> Any:
@@ -47,20 +54,23 @@ class Contained:
         return self._plugin
 
     def __getattr__(self, attr: str) -> Any:
-        value = getattr(self._obj, attr)
+        watchdog, plugin = self._watchdog, self._plugin
+        try:
+            value = getattr(self._obj, attr)
+        except (AttributeError, PluginFault):
+            raise
+        except BaseException as exc:
+            if watchdog.is_user_interrupt(exc):
+                raise
+            raise watchdog.fault(PluginFault(plugin, f"{self._prefix}.{attr}", exc)) from exc
         if not callable(value):
             return value
-        plugin, role = self._plugin, self._role
+        role, call, check = self._role, f"{self._prefix}.{attr}", RETURN_CHECKS.get((self._role, attr))
 
-        def call(*args: Any, **kwargs: Any) -> Any:
-            try:
-                return value(*args, **kwargs)
-            except PluginFault:
-                raise
-            except Exception as exc:
-                raise PluginFault(plugin, f"{role}.{attr}", exc) from exc
+        def contained(*args: Any, **kwargs: Any) -> Any:
+            return watchdog.call(plugin, role, call, value, args, kwargs, check)
 
-        return call
+        return contained
 
 
 @dataclass
@@ -93,6 +103,7 @@ class RunContext:
     handovers: list[dict[str, Any]] = field(default_factory=list)  # changes of localisation mode
     localisation_notes: list[str] = field(default_factory=list)  # what the localiser said of itself
     faults: Any = None  # the run's fault schedule (what was injected, what is active)
+    watchdog: Watchdog = field(default_factory=Watchdog)  # contains every call into plugin code
     _next_fix: tuple[float, str | None] = (-math.inf, None)  # (when a fix is due, motion kind since)
     _isc: Any = None
 
@@ -190,20 +201,37 @@ class RunContext:
         return event
 
     def plugin_failed(self, fault: BaseException, behaviour: str) -> None:
+        """Record a plugin's failure (the watchdog calls this once per :class:`PluginFault`)."""
         plugin = getattr(fault, "plugin", "?")
         text = str(fault)
-        log.warning("%s -> FAILURE of '%s'", text, behaviour)
-        self.plugin_errors.append({"t_s": self.t_s, "plugin": plugin, "behaviour": behaviour,
-                                   "error": text})
-        self.record("plugin_error", f"{behaviour}: {text}")
+        log.warning("%s%s", text, f" (in '{behaviour}')" if behaviour else "")
+        self.plugin_errors.append({"t_s": self.t_s, "plugin": plugin, "entry_point": getattr(fault, "call", "?"),
+                                   "behaviour": behaviour, "error": text})
+        self.record("plugin_error", f"{behaviour}: {text}" if behaviour else text)
+
+    def plugin_error_summary(self) -> list[dict[str, Any]]:
+        """The plugin errors per plugin and entry point: how many, when first and last, the
+        first behaviour and message (summary.json ``plugin_errors``)."""
+        rows: dict[tuple[str, str], dict[str, Any]] = {}
+        for e in self.plugin_errors:
+            row = rows.get((e["plugin"], e["entry_point"]))
+            if row is None:
+                rows[(e["plugin"], e["entry_point"])] = {
+                    "plugin": e["plugin"], "entry_point": e["entry_point"], "count": 1, "t_s": e["t_s"],
+                    "last_t_s": e["t_s"], "behaviour": e["behaviour"], "error": e["error"]}
+            else:
+                row["count"] += 1
+                row["last_t_s"] = e["t_s"]
+        return list(rows.values())
 
 
 class Leaf(py_trees.behaviour.Behaviour):
     """Base of every nkauto leaf: typed arguments, a run context, contained failures.
 
     Subclasses set ``level`` and implement :meth:`step`; ``reads``/``writes`` list the
-    blackboard keys they use (the docstring says what each means). Any exception escaping
-    :meth:`step` (a plugin-contributed leaf may be buggy) is recorded and becomes FAILURE.
+    blackboard keys they use (the docstring says what each means). A failure of ``initialise``,
+    :meth:`step` or ``terminate`` (an exception of any kind, an overrun of the leaf budget, a step
+    returning no Status: a plugin-contributed leaf may be buggy) is recorded and becomes FAILURE.
     """
 
     level: str = "actuation"
@@ -223,15 +251,43 @@ class Leaf(py_trees.behaviour.Behaviour):
             for key in self.writes:
                 self.bb.register_key(key, access=py_trees.common.Access.WRITE)
 
+    # ---- every entry point py_trees calls is contained (the run's watchdog): a failure in
+    # initialise, update (step) or terminate, or a step returning no Status, is recorded
+    # against the leaf's plugin and the behaviour ends in FAILURE
+    def tick(self) -> Any:
+        if self.status != Status.RUNNING and not self._contained("initialise", self.initialise)[0]:
+            self.stop(Status.FAILURE)
+            yield self
+            return
+        new_status = self.update()
+        if new_status != Status.RUNNING:
+            self.stop(new_status)
+        self.status = new_status
+        yield self
+
+    def stop(self, new_status: Status = Status.INVALID) -> None:
+        self._contained("terminate", self.terminate, new_status)
+        self.status = new_status
+        self.iterator = self.tick()
+
     def update(self) -> Status:
+        ok, status = self._contained("update", self.step, check=_check_status)
+        return status if ok else Status.FAILURE
+
+    def _contained(self, entry: str, fn: Callable[..., Any], *args: Any,
+                   check: Callable[[Any], str | None] | None = None) -> tuple[bool, Any]:
+        """(True, ``fn(*args)``) under the leaf budget; (False, None) after a failure (recorded,
+        and the feedback message says it)."""
+        kind = "strategy" if getattr(self, "nk_kind", "") == "strategy_step" else "leaf"
+        plugin = getattr(self, "nk_plugin", type(self).__module__)
+        watchdog = self.ctx.watchdog if self.ctx is not None else _UNWATCHED
         try:
-            return self.step()
-        except Exception as exc:  # contained: logged, recorded, FAILURE
-            fault = exc if isinstance(exc, PluginFault) else PluginFault(
-                getattr(self, "nk_plugin", type(self).__module__), f"{self.name}.update", exc)
-            self.ctx.plugin_failed(fault, self.name)
+            value = watchdog.call(plugin, "leaf", f"{kind}.{entry}", fn, args, None, check, label=self.name)
+        except PluginFault as fault:
+            watchdog.fault(fault, self.name)  # (a fault another part raised and the step let out)
             self.feedback_message = str(fault)
-            return Status.FAILURE
+            return False, None
+        return True, value
 
     def step(self) -> Status:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -242,6 +298,11 @@ class Leaf(py_trees.behaviour.Behaviour):
             return self.bb.get(key)
         except KeyError:
             return default
+
+
+def _check_status(value: Any) -> str | None:
+    """A leaf's step returns a py_trees Status."""
+    return None if isinstance(value, Status) else f"expected a py_trees Status, got {value!r}"
 
 
 def _command_kind(rover: Any) -> str:

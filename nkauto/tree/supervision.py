@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from nkauto.host.watchdog import PluginFault
 from nkauto.isc import Evidence, HypothesisTracker, Link, Predictor
 from nkauto.types import DEAD_RECKONED_SOURCE, PREDICTED_SOURCE, SUSPECT_SUFFIX, Fix
 
@@ -121,8 +122,7 @@ class IscSupervisor:
         for kind, test in self.tests.items():
             try:
                 evidence[kind] = test.evaluate(window, ctx)
-            except Exception as exc:  # a plugin's hypothesis test must not stop the run
-                ctx.record("plugin_error", f"hypothesis {kind}: {type(exc).__name__}: {exc}")
+            except PluginFault:  # contained and recorded (the run's watchdog): this window cannot tell
                 evidence[kind] = None
         changed = self.tracker.update(ctx.t_s, evidence)
         for h in changed:
