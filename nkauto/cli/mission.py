@@ -163,15 +163,19 @@ class _Progress:
 def cmd_dry_run(args: argparse.Namespace) -> int:
     from nkauto.report import TelemetryWriter
     from nkauto.run.dry_run import DryRun
-    from nkauto.run.outputs import ReportDir, write_run_report
+    from nkauto.run.outputs import ReportDir, write_error_report, write_run_report
 
     prepared = load_prepared(args.mission, args.faults)
     out = ReportDir(args.report) if args.report else None
     telemetry = TelemetryWriter(out.path("telemetry.sqlite")) if out else None
     progress = None if args.quiet else _Progress(args.live)
+    failed: BaseException | None = None
     try:
         run = DryRun(prepared, seed=args.seed, telemetry=telemetry, on_tick=progress)
-        result = run.run()
+        try:
+            result = run.run()
+        except BaseException as exc:  # the run broke: its report still says so (outcome ERROR)
+            failed, result = exc, run.error_result(exc)
         if progress:
             progress.close()
         if telemetry is not None:
@@ -179,7 +183,7 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
             telemetry.meta("seed", str(run.seed))
             telemetry.close()
         if out is not None:
-            write_run_report(result, prepared.mission, out)
+            (write_run_report if failed is None else write_error_report)(result, prepared.mission, out)
             out.commit()
     except BaseException:
         if telemetry is not None and not telemetry.closed:
@@ -187,6 +191,8 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
         if out is not None:
             out.abort()
         raise
+    if failed is not None:
+        return _run_failed(failed, result.summary, args.report)
     s = result.summary
     print(f"{s['mission']}: {s['outcome']}  sites {len(s['sites_reached'])}/{len(s['sites_planned'])}  "
           f"sim {s['sim_time_s']:.0f} s in {s['wall_s']:.2f} s wall ({s['realtime_factor']}x)  "
@@ -206,6 +212,24 @@ def cmd_dry_run(args: argparse.Namespace) -> int:
     if args.report:
         print(f"  report: {Path(args.report) / 'report.html'}")
     return 0 if s["success"] else 1
+
+
+#: exit status of a dry run that an error ended (its report written, outcome ERROR)
+EXIT_RUN_ERROR = 3
+
+
+def _run_failed(exc: BaseException, summary: dict[str, Any], report: str | None) -> int:
+    """After a run that ``exc`` ended: its report's place, then the error as every command shows
+    it (a UserError: one line, exit 2; Ctrl-C: exit 130); anything else with its traceback, exit 3."""
+    if report:
+        print(f"{summary['mission']}: {summary['outcome']}  report: {Path(report) / 'summary.json'}", file=sys.stderr)
+    if isinstance(exc, (UserError, KeyboardInterrupt)):
+        raise exc
+    import traceback
+
+    traceback.print_exception(exc)
+    print(f"{summary['mission']}: {summary['outcome']}: {summary['error']}", file=sys.stderr)
+    return EXIT_RUN_ERROR
 
 
 def cmd_schema(args: argparse.Namespace) -> int:

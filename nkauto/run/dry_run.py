@@ -95,6 +95,10 @@ class DryRun:
         self.coverage: dict[str, set[str]] = {}  # node path -> every status it took
         #: contains every call into plugin code, under the mission's time budgets (``watchdog:``)
         self.watchdog = Watchdog(self.mission.watchdog.budgets() if hasattr(self.mission, "watchdog") else None)
+        self.error: BaseException | None = None
+        #: (fault schedule, safety monitor, true and estimated positions so far): what an error
+        #: result can still report
+        self._partial: tuple[FaultSchedule, SafetyMonitor, list[Any], list[Any]] | None = None
 
     # ------------------------------------------------------------------ set-up
     def _make(self, role: str, rng: np.random.Generator) -> Any:
@@ -189,9 +193,13 @@ class DryRun:
 
     # ------------------------------------------------------------------ run
     def run(self) -> RunResult:
+        """The run; an error that escapes it is kept (:attr:`error`) for :meth:`error_result`."""
         try:
             with self.watchdog.installed():
                 return self._run()
+        except BaseException as exc:
+            self.error = exc
+            raise
         finally:
             if hasattr(self, "ctx"):
                 self.ctx.blackboard.close(getattr(self, "root", None))
@@ -237,9 +245,11 @@ class DryRun:
         schedule = FaultSchedule(faults, self._record, contain=self._fault_call)
         ctx.faults = schedule
         safety = SafetyMonitor(control.off_track_margin_m)
-        driven, estimated = [], []
+        driven: list[tuple[float, float]] = []
+        estimated: list[tuple[float, float]] = []
+        self._partial = (schedule, safety, driven, estimated)
         self._snap_times: list[tuple[float, str, dict[str, str]]] = []
-        wall0 = time.perf_counter()
+        wall0 = self._wall0 = time.perf_counter()
         while True:
             t = raw_rover.time_s
             schedule.update(t, ctx)
@@ -346,6 +356,34 @@ class DryRun:
             # what the plans were made on: the ground's DEM (ground.dem), or the simulated world
             "plans_on": self.plans_on,
         }
+
+    def error_result(self, exc: BaseException) -> RunResult:
+        """The result of a run that ``exc`` ended: outcome ERROR (INTERRUPTED for the user's
+        Ctrl-C) with the error, and as much of the usual summary as the run got to."""
+        outcome = "INTERRUPTED" if isinstance(exc, KeyboardInterrupt) else "ERROR"
+        error = {"outcome": outcome, "success": False, "error": f"{type(exc).__name__}: {exc}"}
+        ctx = getattr(self, "ctx", None)
+        partial = self._partial
+        summary: dict[str, Any] = {"mission": self.mission.name, "seed": self.seed}
+        if ctx is not None and partial is not None:
+            schedule, safety, driven, estimated = partial
+            try:
+                summary = self._summary(Status.INVALID, time.perf_counter() - self._wall0, schedule,
+                                        safety.violations)
+            except Exception as why:  # noqa: BLE001 - the run broke: report what can be reported
+                summary["summary_error"] = f"{type(why).__name__}: {why}"
+        else:
+            driven = estimated = []
+            summary.update(sites_planned=[], sites_reached=[], plugin_errors=[
+                {"plugin": f.plugin, "entry_point": f.call, "count": 1, "behaviour": b, "error": str(f)}
+                for f, b in self.watchdog.pending])
+        summary.update(error)
+        if ctx is None:
+            ctx = RunContext(mission=self.mission, rover=None, localiser=None, planner=None)
+        root = getattr(self, "root", None) or py_trees.behaviours.Dummy(f"mission {self.mission.name} (not built)")
+        return RunResult(summary, ctx, root, np.asarray(driven, dtype=float).reshape(-1, 2),
+                         np.asarray(estimated, dtype=float).reshape(-1, 2), getattr(ctx.rover, "wrapped", None),
+                         getattr(self, "_snap_times", []), self.events, dict(self.coverage))
 
     def _transition(self, path: str, old: str, new: str) -> None:
         self.coverage.setdefault(path, set()).add(new)

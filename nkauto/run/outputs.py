@@ -1,7 +1,9 @@
 """Writes a dry run's report directory: summary, telemetry, tree, trajectory plot, HTML page.
 
 Everything is written into a fresh temporary sibling directory and moved into place at
-the end, so an interrupted or failed run leaves nothing half-written behind.
+the end, so an interrupted writer leaves nothing half-written behind. A run that an error ended
+still gets its report (:func:`write_error_report`): summary.json with the outcome ``ERROR`` and
+the error first, then whatever else can be drawn of it.
 """
 from __future__ import annotations
 
@@ -74,6 +76,19 @@ def write_run_report(result: RunResult, mission: Any, out: OutputDir) -> None:
                              extra_sections=[("Localisation", _localisation_section(result.summary)),
                                              ("Events", [{"t_s": round(t, 2), "kind": k, "detail": d}
                                                          for t, k, d in result.events][:500])])
+
+
+def write_error_report(result: RunResult, mission: Any, out: OutputDir) -> None:
+    """The report of a run that an error ended: summary.json (outcome, error, what the run got
+    to) always; the tree, plot and page where they can still be made (``report_incomplete`` in
+    the summary says why not)."""
+    summary = out.path("summary.json")
+    summary.write_text(json.dumps(result.summary, indent=2, default=_json_default) + "\n")
+    try:
+        write_run_report(result, mission, out)
+    except Exception as exc:  # noqa: BLE001 - the summary is what must be there
+        result.summary["report_incomplete"] = f"{type(exc).__name__}: {exc}"
+        summary.write_text(json.dumps(result.summary, indent=2, default=_json_default) + "\n")
 
 
 def _localisation_section(summary: dict[str, Any]) -> list[dict[str, Any]]:
