@@ -7,10 +7,12 @@ hypothesis' ``evaluate``, a fault's ``start``, ...). Whatever goes wrong in it b
 - an exception of any kind, ``SystemExit`` and ``KeyboardInterrupt`` raised by the plugin
   included; the user's own Ctrl-C (SIGINT while the watchdog is installed) is never contained;
 - an overrun of the role's time budget (wall clock). In the main thread the call is abandoned:
-  ``signal.setitimer(ITIMER_REAL)`` and a SIGALRM handler raise :class:`PluginTimeout` inside it,
-  which interrupts ``time.sleep`` and pure-Python loops (a long call into C returns first). A
-  stack of deadlines serves nested calls (a leaf's step calling the localiser calling the rover):
-  the timer is set for the earliest, and the overrun is blamed on the call whose budget ran out.
+  ``signal.setitimer(ITIMER_REAL)`` ticks every :data:`TICK_S` while a call with a budget runs,
+  and its SIGALRM handler raises :class:`PluginTimeout` inside the call, which interrupts
+  ``time.sleep`` and pure-Python loops (a long call into C returns first). A stack of deadlines
+  serves nested calls (a leaf's step calling the localiser calling the rover): the overrun is
+  blamed on the call whose budget ran out, and only the outermost call sets the timer (two
+  system calls), so nested calls cost a few list operations.
   Outside the main thread signals cannot be used: an overrun is found when the call returns,
   recorded the same way and its result discarded;
 - a return value that its role's contract refuses (``check``, :mod:`nkauto.contract.checks`).
@@ -26,7 +28,6 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass
 from typing import Any
 
 from nkauto.mission.model import WatchdogModel
@@ -34,8 +35,9 @@ from nkauto.mission.model import WatchdogModel
 #: the roles with a time budget, and their defaults (s of wall time, 0: none): the mission
 #: format's ``watchdog:`` section (:class:`~nkauto.mission.model.WatchdogModel` says why these)
 DEFAULT_BUDGETS_S: dict[str, float] = WatchdogModel().budgets()
-#: after an overrun, how often the timeout is raised again while the plugin swallows it (s)
-_AGAIN_S = 0.05
+#: how often the timer looks at the deadlines while a call with a budget runs (s): an overrun
+#: is found within this, and a timeout the plugin swallows is raised again this often
+TICK_S = 0.05
 
 
 class PluginFault(Exception):
@@ -67,15 +69,14 @@ class BadReturn(Exception):
     """What a plugin returned breaks its role's contract."""
 
 
-@dataclass(eq=False)
 class _Frame:
-    """One plugin call in progress."""
+    """One plugin call in progress: its plugin, entry point, budget (s), the time.monotonic()
+    by which it must return (inf: none) and the behaviour (tree node) it belongs to, if a leaf's."""
 
-    plugin: str
-    call: str
-    budget: float  # s, 0: none
-    deadline: float  # time.monotonic() by which it must return (inf: none)
-    label: str | None  # the behaviour (tree node) it belongs to, when it is a leaf's
+    __slots__ = ("plugin", "call", "budget", "deadline", "label")
+
+    def __init__(self, plugin: str, call: str, budget: float, deadline: float, label: str | None):
+        self.plugin, self.call, self.budget, self.deadline, self.label = plugin, call, budget, deadline, label
 
 
 class Watchdog:
@@ -83,12 +84,12 @@ class Watchdog:
 
     def __init__(self, budgets: Mapping[str, float] | None = None,
                  on_fault: Callable[[PluginFault, str], None] | None = None):
-        self.budgets = {**DEFAULT_BUDGETS_S, **(budgets or {})}
+        self.budgets = {role: float(s or 0.0) for role, s in {**DEFAULT_BUDGETS_S, **(budgets or {})}.items()}
         self.pending: list[tuple[PluginFault, str]] = []  # recorded before on_fault was attached
         self._on_fault = on_fault
         self._stack: list[_Frame] = []
+        self._timed = 0  # frames on the stack with a deadline: the timer ticks while there are any
         self._signals = False  # SIGALRM handler installed (main thread)
-        self._armed = math.inf  # the deadline the timer is set for
         self._busy = False  # the stack is being changed: the handler waits
         self._old_int: Any = None  # the SIGINT handler before :meth:`installed`
         self.user_interrupted = False
@@ -113,7 +114,7 @@ class Watchdog:
         self._old_int = signal.getsignal(signal.SIGINT)
         if self._old_int is not signal.SIG_IGN:
             signal.signal(signal.SIGINT, self._on_sigint)
-        self._signals, self._armed = True, math.inf
+        self._signals, self._timed = True, 0
         try:
             yield self
         finally:
@@ -133,31 +134,14 @@ class Watchdog:
         raise KeyboardInterrupt
 
     def _on_alarm(self, signum: int, frame: Any) -> None:
-        if not self._stack:
-            self._armed = math.inf  # fired, nothing to watch
-            return
-        if self._busy:  # try again once the stack is settled
-            self._armed = -math.inf
-            signal.setitimer(signal.ITIMER_REAL, 0.001)
-            return
+        """Every ``TICK_S`` while a call with a budget runs: the outermost call whose budget ran
+        out is abandoned whole (and again at the next tick, should the plugin swallow it)."""
+        if self._busy or not self._stack:
+            return  # the stack is being changed: the next tick looks again
         now = time.monotonic()
-        for f in self._stack:  # the outermost call whose budget ran out is abandoned whole
+        for f in self._stack:
             if f.deadline <= now:
-                self._armed = -math.inf
-                signal.setitimer(signal.ITIMER_REAL, _AGAIN_S)  # again, should the plugin swallow it
                 raise PluginTimeout(f)
-        self._armed = -math.inf  # early (clock skew): set again
-        self._arm()
-
-    def _arm(self) -> None:
-        """Set the timer for the earliest deadline on the stack (or stop it)."""
-        if not self._signals:
-            return
-        nxt = min((f.deadline for f in self._stack), default=math.inf)
-        if nxt == self._armed:
-            return
-        self._armed = nxt
-        signal.setitimer(signal.ITIMER_REAL, 0 if nxt == math.inf else max(nxt - time.monotonic(), 1e-6))
 
     def is_user_interrupt(self, exc: BaseException) -> bool:
         """The user's Ctrl-C (never contained): a KeyboardInterrupt after SIGINT, or any
@@ -178,15 +162,28 @@ class Watchdog:
         """``fn(*args, **kwargs)``, a call into ``plugin`` at entry point ``call`` under ``role``'s
         budget, its return value checked by ``check`` (a problem, or None); a failure raises a
         recorded :class:`PluginFault`."""
-        budget = float(self.budgets.get(role, 0.0) or 0.0)
+        budget = self.budgets.get(role, 0.0)
+        if budget <= 0 and label is None:  # nothing to watch: only the exceptions (a cheap path)
+            try:
+                value = fn(*args, **kwargs) if kwargs else fn(*args)
+            except (PluginFault, PluginTimeout):
+                raise  # (a timeout here is an outer call's)
+            except BaseException as exc:
+                if self.is_user_interrupt(exc):
+                    raise
+                raise self.fault(PluginFault(plugin, call, exc), label) from exc
+            return value if check is None else self._checked(plugin, call, value, check, label)
         start = time.monotonic()
         frame = _Frame(plugin, call, budget, start + budget if budget > 0 else math.inf, label)
         self._busy = True
         self._stack.append(frame)
-        self._arm()
+        if budget > 0:
+            self._timed += 1
+            if self._timed == 1 and self._signals:  # the outermost call with a budget starts the timer
+                signal.setitimer(signal.ITIMER_REAL, min(TICK_S, budget), TICK_S)
         self._busy = False
         try:
-            value = fn(*args, **(kwargs or {}))
+            value = fn(*args, **kwargs) if kwargs else fn(*args)
             self._busy = True  # (the handler defers from here until the stack is settled)
         except PluginFault:
             raise
@@ -205,16 +202,22 @@ class Watchdog:
                 self._stack.pop()
             elif frame in self._stack:
                 self._stack.remove(frame)
-            self._arm()
+            if budget > 0:
+                self._timed -= 1
+                if self._timed == 0 and self._signals:
+                    signal.setitimer(signal.ITIMER_REAL, 0)
             self._busy = False
         if budget > 0 and not self._signals and time.monotonic() - start > budget:
             late = BadReturn(f"took {time.monotonic() - start:.3g} s, over its {budget:g} s budget "
                              "(found on return: no signals outside the main thread); result discarded")
             raise self.fault(PluginFault(plugin, call, late), label)
-        if check is not None:
-            problem = check(value)
-            if problem is not None:
-                raise self.fault(PluginFault(plugin, call, BadReturn(problem)), label)
+        return value if check is None else self._checked(plugin, call, value, check, label)
+
+    def _checked(self, plugin: str, call: str, value: Any, check: Callable[[Any], str | None],
+                 label: str | None) -> Any:
+        problem = check(value)
+        if problem is not None:
+            raise self.fault(PluginFault(plugin, call, BadReturn(problem)), label)
         return value
 
     def fault(self, fault: PluginFault, label: str | None = None) -> PluginFault:

@@ -159,11 +159,10 @@ class DryRun:
         make = getattr(localiser, "localisation_model", None)
         if not callable(make):
             return None
-        try:
-            return make()
-        except Exception as exc:  # noqa: BLE001 - a plugin's failure is contained, the range law stays
-            self._record("warning", f"{plugin}: localisation_model() failed ({type(exc).__name__}: {exc}); "
-                                    "the cost map keeps its own range law")
+        try:   # contained like every plugin call (a plugin error), and the range law stays
+            return self.watchdog.call(plugin, "localiser", "localiser.localisation_model", make)
+        except PluginFault as fault:
+            self._record("warning", f"{fault}; the cost map keeps its own range law")
             return None
 
     def _hypothesis_tests(self) -> dict[str, Any]:

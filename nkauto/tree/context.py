@@ -44,6 +44,7 @@ class Contained:
         self._obj, self._plugin, self._role = obj, plugin, role
         self._watchdog = watchdog or _UNWATCHED
         self._prefix = f"fault {fault}: {role}" if fault else role
+        self._entries: dict[str, tuple[str, Any]] = {}  # method -> (entry point, return check)
 
     @property
     def wrapped(self) -> Any:
@@ -65,7 +66,11 @@ class Contained:
             raise watchdog.fault(PluginFault(plugin, f"{self._prefix}.{attr}", exc)) from exc
         if not callable(value):
             return value
-        role, call, check = self._role, f"{self._prefix}.{attr}", RETURN_CHECKS.get((self._role, attr))
+        role = self._role
+        entry = self._entries.get(attr)
+        if entry is None:
+            entry = self._entries[attr] = (f"{self._prefix}.{attr}", RETURN_CHECKS.get((role, attr)))
+        call, check = entry
 
         def contained(*args: Any, **kwargs: Any) -> Any:
             return watchdog.call(plugin, role, call, value, args, kwargs, check)
