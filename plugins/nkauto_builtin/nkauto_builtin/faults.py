@@ -72,8 +72,9 @@ class BlindSpot(_LocaliserFault):
 
 
 class PluginRaises(_LocaliserFault):
-    """The localiser plugin raises on every call while active (a software fault); the run's
-    containment blames the localiser's plugin."""
+    """The localiser raises on every call while active (a software fault). The raise is this
+    fault's wrapper's, so the run's containment records it against this fault type's plugin,
+    entry point ``fault plugin_raises: localiser.fix`` (as any fault type's own failure)."""
 
     def fix(self, localiser: Any, rover: Any, t_s: float, mission: Mission) -> Fix:
         raise RuntimeError("injected fault: the localiser raises")
