@@ -278,7 +278,7 @@ class Case:
 
     @property
     def id(self) -> str:
-        return f"{self.role}-{self.how}"
+        return f"{self.role}-{self.how}" + "".join(f"-{k}_{v}" for k, v in self.extra.items())
 
 
 CASES = [
