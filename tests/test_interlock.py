@@ -166,8 +166,12 @@ def test_a_confidently_biased_localiser_is_distrusted_not_followed(nk_mission_te
 def test_a_malformed_plan_is_refused_before_it_is_flown(nk_mission_text, host, planner):
     outcome = run_mission(_mission(nk_mission_text, planner=planner), host=host, seed=1)
     s = outcome.summary
-    assert s["safety_stops"] and s["safety_stops"][0]["kind"] == "plan_refused"
-    assert "no_path" in outcome.isc_kinds() and s["outcome"] == "FAILURE"
+    if planner == "through_nan":   # the planner role's contract refuses it first (a bad return)
+        assert any("not finite" in e["error"] and e["plugin"] == "hostile" for e in s["plugin_errors"])
+    else:   # finite, but 1 400 km away: the interlock refuses it
+        assert s["safety_stops"] and s["safety_stops"][0]["kind"] == "plan_refused"
+        assert "no_path" in outcome.isc_kinds()
+    assert s["outcome"] == "FAILURE"
     start = np.array([-1.0, 0.0])
     assert np.nanmax(np.hypot(*(outcome.driven - start).T)) < 0.02   # nothing was flown
 

@@ -18,10 +18,13 @@ import py_trees
 from py_trees.common import Status
 
 from nkauto.contract.build import Build
+from nkauto.contract.checks import RETURN_CHECKS
 from nkauto.contract.keys import FIX_KEY
 from nkauto.contract.roles import TerrainPlanner
 from nkauto.errors import UserError
 from nkauto.ground.planning import TRUE_WORLD_PLANS, GroundModelPlanner
+from nkauto.host.watchdog import BadReturn, PluginFault, Watchdog
+from nkauto.isc import CATEGORIES
 from nkauto.run.explain import explain_failure
 from nkauto.run.fault_schedule import FaultSchedule, needs_reference_run, resolve_fault_starts
 from nkauto.run.prepare import ROLES, Prepared, plugin_choice
@@ -92,6 +95,12 @@ class DryRun:
         self._localisation_model: Any = None   # the localiser's model of its fixes, for the ground's cost map
         self.events: list[tuple[float, str, str]] = []
         self.coverage: dict[str, set[str]] = {}  # node path -> every status it took
+        #: contains every call into plugin code, under the mission's time budgets (``watchdog:``)
+        self.watchdog = Watchdog(self.mission.watchdog.budgets() if hasattr(self.mission, "watchdog") else None)
+        self.error: BaseException | None = None
+        #: (fault schedule, safety monitor, true and estimated positions so far): what an error
+        #: result can still report
+        self._partial: tuple[FaultSchedule, SafetyMonitor, list[Any], list[Any]] | None = None
 
     # ------------------------------------------------------------------ set-up
     def _make(self, role: str, rng: np.random.Generator) -> Any:
@@ -109,10 +118,25 @@ class DryRun:
         why = getattr(part, "test_double", None)   # a part that says it is a test double marks the run
         if why:
             self.test_doubles.append({"role": role, "plugin": name, "what": str(why)})
-        for _, fault in self.prepared.faults:
-            part = fault.wrap(role, part, self.mission)
-        obj = Contained(part, registry.get(name).plugin, role)
+        obj = Contained(part, registry.get(name).plugin, role, self.watchdog)
+        for fdef, fault in self.prepared.faults:   # each fault's wrapper is contained on its own
+            ok, wrapped = self._fault_call(fdef.kind, fault.wrap, role, obj, self.mission)
+            if ok and wrapped is not obj:
+                obj = Contained(wrapped, self._fault_plugin(fdef.kind), role, self.watchdog, fault=fdef.kind)
         return obj if self.wrap_component is None else self.wrap_component(role, obj)
+
+    def _fault_plugin(self, kind: str) -> str:
+        return self.prepared.host.registry("fault type").get(kind).plugin
+
+    def _fault_call(self, kind: str, method: Any, *args: Any) -> tuple[bool, Any]:
+        """(True, a fault type's ``method(*args)``) contained (budget ``fault``); (False, None)
+        after a failure (recorded against the fault type's plugin)."""
+        entry = method.__name__
+        try:
+            return True, self.watchdog.call(self._fault_plugin(kind), "fault", f"fault {kind}: {entry}", method,
+                                            args, check=RETURN_CHECKS.get(("fault", entry)))
+        except PluginFault:
+            return False, None
 
     def _on_ground_dem(self, name: str, planner: Any) -> Any:
         """The mission's planner on the ground's DEM when it plans on terrain models
@@ -137,11 +161,10 @@ class DryRun:
         make = getattr(localiser, "localisation_model", None)
         if not callable(make):
             return None
-        try:
-            return make()
-        except Exception as exc:  # noqa: BLE001 - a plugin's failure is contained, the range law stays
-            self._record("warning", f"{plugin}: localisation_model() failed ({type(exc).__name__}: {exc}); "
-                                    "the cost map keeps its own range law")
+        try:   # contained like every plugin call (a plugin error), and the range law stays
+            return self.watchdog.call(plugin, "localiser", "localiser.localisation_model", make)
+        except PluginFault as fault:
+            self._record("warning", f"{fault}; the cost map keeps its own range law")
             return None
 
     def _hypothesis_tests(self) -> dict[str, Any]:
@@ -149,9 +172,18 @@ class DryRun:
         registry = self.prepared.host.registry("hypothesis")
         for name, entry in registry.entries.items():
             try:
-                tests[name] = Contained(registry.make(name, Build(name, {}, self.mission)), entry.plugin, "hypothesis")
+                test = registry.make(name, Build(name, {}, self.mission))
             except UserError as exc:
                 log.warning("%s", exc)
+                continue
+            try:
+                problem = _hypothesis_problem(test)
+            except Exception as exc:  # noqa: BLE001 - a plugin's attribute that raises
+                problem = f"{type(exc).__name__}: {exc}"
+            if problem is not None:   # left out, recorded: the ISC reads these every window
+                self.watchdog.fault(PluginFault(entry.plugin, "hypothesis.attributes", BadReturn(problem)))
+                continue
+            tests[name] = Contained(test, entry.plugin, "hypothesis", self.watchdog)
         return tests
 
     def _interlock(self, ctx: RunContext) -> SafetyInterlock:
@@ -179,8 +211,13 @@ class DryRun:
 
     # ------------------------------------------------------------------ run
     def run(self) -> RunResult:
+        """The run; an error that escapes it is kept (:attr:`error`) for :meth:`error_result`."""
         try:
-            return self._run()
+            with self.watchdog.installed():
+                return self._run()
+        except BaseException as exc:
+            self.error = exc
+            raise
         finally:
             if hasattr(self, "ctx"):
                 self.ctx.blackboard.close(getattr(self, "root", None))
@@ -195,8 +232,9 @@ class DryRun:
                               planner=self._make("planner", np.random.default_rng(seeds[2])),
                               perception=self._make("perception", np.random.default_rng(seeds[3])),
                               rng=np.random.default_rng(seeds[3]), record=self._record,
-                              hypothesis_tests=self._hypothesis_tests())
+                              hypothesis_tests=self._hypothesis_tests(), watchdog=self.watchdog)
         ctx = self.ctx
+        self.watchdog.attach(ctx.plugin_failed)
         interlock = self._interlock(ctx)
         builder = TreeBuilder(self.mission, self.prepared.host.registry("leaf type"),
                               self.prepared.host.registry("strategy"), ctx)
@@ -224,12 +262,14 @@ class DryRun:
         faults = self.prepared.faults
         if needs_reference_run([fdef for fdef, _ in faults]):
             faults = self._place_relative_faults(faults)
-        schedule = FaultSchedule(faults, self._record)
+        schedule = FaultSchedule(faults, self._record, contain=self._fault_call)
         ctx.faults = schedule
         safety = SafetyMonitor(control.off_track_margin_m, map_bounds(self.mission))
-        driven, estimated = [], []
+        driven: list[tuple[float, float]] = []
+        estimated: list[tuple[float, float]] = []
+        self._partial = (schedule, safety, driven, estimated)
         self._snap_times: list[tuple[float, str, dict[str, str]]] = []
-        wall0 = time.perf_counter()
+        wall0 = self._wall0 = time.perf_counter()
         while True:
             t = raw_rover.time_s
             schedule.update(t, ctx)
@@ -328,7 +368,7 @@ class DryRun:
             "faults_not_fired": [f["kind"] for f in schedule.records if not f["fired"]],
             "strategies_invoked": list(ctx.strategies_invoked),
             "isc_events": [{"t_s": round(e.t_s, 2), "kind": e.kind, "detail": e.detail} for e in ctx.isc_events],
-            "plugin_errors": list(ctx.plugin_errors),
+            "plugin_errors": ctx.plugin_error_summary(),   # per plugin and entry point, with a count
             "localisation": {"fixes_by_mode": dict(ctx.fixes_by_mode), "handovers": list(ctx.handovers),
                              "notes": list(ctx.localisation_notes)},
             "isc_hypotheses": ctx.isc.summary(),
@@ -344,6 +384,34 @@ class DryRun:
             # what the plans were made on: the ground's DEM (ground.dem), or the simulated world
             "plans_on": self.plans_on,
         }
+
+    def error_result(self, exc: BaseException) -> RunResult:
+        """The result of a run that ``exc`` ended: outcome ERROR (INTERRUPTED for the user's
+        Ctrl-C) with the error, and as much of the usual summary as the run got to."""
+        outcome = "INTERRUPTED" if isinstance(exc, KeyboardInterrupt) else "ERROR"
+        error = {"outcome": outcome, "success": False, "error": f"{type(exc).__name__}: {exc}"}
+        ctx = getattr(self, "ctx", None)
+        partial = self._partial
+        summary: dict[str, Any] = {"mission": self.mission.name, "seed": self.seed}
+        if ctx is not None and partial is not None:
+            schedule, safety, driven, estimated = partial
+            try:
+                summary = self._summary(Status.INVALID, time.perf_counter() - self._wall0, schedule,
+                                        safety.violations, ctx.interlock)
+            except Exception as why:  # noqa: BLE001 - the run broke: report what can be reported
+                summary["summary_error"] = f"{type(why).__name__}: {why}"
+        else:
+            driven = estimated = []
+            summary.update(sites_planned=[], sites_reached=[], plugin_errors=[
+                {"plugin": f.plugin, "entry_point": f.call, "count": 1, "behaviour": b, "error": str(f)}
+                for f, b in self.watchdog.pending])
+        summary.update(error)
+        if ctx is None:
+            ctx = RunContext(mission=self.mission, rover=None, localiser=None, planner=None)
+        root = getattr(self, "root", None) or py_trees.behaviours.Dummy(f"mission {self.mission.name} (not built)")
+        return RunResult(summary, ctx, root, np.asarray(driven, dtype=float).reshape(-1, 2),
+                         np.asarray(estimated, dtype=float).reshape(-1, 2), getattr(ctx.rover, "wrapped", None),
+                         getattr(self, "_snap_times", []), self.events, dict(self.coverage))
 
     def _transition(self, path: str, old: str, new: str) -> None:
         self.coverage.setdefault(path, set()).add(new)
@@ -367,6 +435,20 @@ class DryRun:
         self._snap_times.append((t, label, statuses))
         if len(self._snap_times) > self.max_snapshots:  # keep the first, the last, thin the middle
             del self._snap_times[1:-1:2]
+
+
+def _hypothesis_problem(test: Any) -> str | None:
+    """What is wrong with a hypothesis test's attributes (the ISC reads them every window)."""
+    if getattr(test, "category", None) not in CATEGORIES:
+        return f"category {getattr(test, 'category', None)!r} is not one of {', '.join(CATEGORIES)}"
+    alarm = getattr(test, "alarm", None)
+    if alarm is not None and alarm is not False and not (
+            isinstance(alarm, (int, float)) and not isinstance(alarm, bool) and math.isfinite(alarm)):
+        return f"alarm {alarm!r} is neither None nor a finite severity"
+    windows = getattr(test, "alarm_windows", 1)
+    if not isinstance(windows, int) or isinstance(windows, bool):
+        return f"alarm_windows {windows!r} is not an int"
+    return None
 
 
 def fault_free_duration(prepared: Prepared, seed: int) -> float:

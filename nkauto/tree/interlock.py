@@ -43,6 +43,7 @@ from collections.abc import Callable
 from typing import Any
 
 from nkauto.control.trajectory import segment_errors
+from nkauto.host.watchdog import PassThrough
 from nkauto.isc.model import predict_pose
 from nkauto.types import Fix, PathPlan
 
@@ -60,7 +61,7 @@ DISTRUST_FLOOR_M, DISTRUST_SIGMAS = 0.10, 8.0
 MAX_PATH_BUDGETS = 3.0
 
 
-class SafetyStopped(Exception):
+class SafetyStopped(PassThrough):
     """Raised into the leaf whose command the interlock refused: the leaf fails (not a plugin
     error) and its ``with_recovery`` hands over to ISC."""
 
