@@ -95,6 +95,18 @@ def svg_boxes(svg_text):
     return out
 
 
+def svg_rows(svg_text):
+    """[(x, y, w, h, fill, group)] for every node box, in document order (a shared block's
+    first row and the references to it may carry the same path)."""
+    out = []
+    for g in ET.fromstring(svg_text).iter(f"{SVG_NS}g"):
+        if "node" in (g.get("class") or "").split():
+            rect = g.find(f"{SVG_NS}rect")
+            out.append((float(rect.get("x")), float(rect.get("y")), float(rect.get("width")),
+                        float(rect.get("height")), rect.get("fill"), g))
+    return out
+
+
 def png_size(path):
     with open(path, "rb") as fh:
         head = fh.read(24)
@@ -341,20 +353,17 @@ def test_tree_to_svg_names_colours_and_layout():
         assert g.get("data-status") == statuses[path]
     # levels are marked with a bar and as data
     assert boxes["mission/approach"][5].get("data-level") == "task"
-    # siblings side by side without overlap; parents centred over their children
+    # indented layout: the root at the top left, each child one indent right of its parent
+    # and below it, siblings top to bottom in child order
+    assert boxes["mission"][0] <= 20 and boxes["mission"][1] <= 20
     for parent in node_list(root):
-        kids = list(getattr(parent, "children", []))
+        kids = [boxes[paths[id(k)]] for k in getattr(parent, "children", [])]
         if not kids:
             continue
-        ranges = [(boxes[paths[id(k)]][0], boxes[paths[id(k)]][0] + boxes[paths[id(k)]][2])
-                  for k in kids]
-        for (_l1, r1), (l2, _r2) in zip(ranges, ranges[1:]):
-            assert r1 <= l2
-        px, _, pw, *_ = boxes[paths[id(parent)]]
-        centre = (ranges[0][0] + ranges[0][1] + ranges[-1][0] + ranges[-1][1]) / 4
-        assert px + pw / 2 == pytest.approx(centre, abs=0.2)  # coordinates have 1 decimal
-        py = boxes[paths[id(parent)]][1]
-        assert all(boxes[paths[id(k)]][1] > py for k in kids)
+        px, py = boxes[paths[id(parent)]][:2]
+        assert all(k[0] > px and k[1] > py for k in kids)
+        assert len({k[0] for k in kids}) == 1
+        assert [k[1] for k in kids] == sorted(k[1] for k in kids)
     # without statuses the fill is not a status colour for leaves with a level
     plain = svg_boxes(tree_to_svg(root))
     assert plain["mission/approach/drive#0"][4] == report.LEVEL_COLOURS["action"][0]
@@ -368,33 +377,121 @@ def test_tree_to_svg_large_tree_no_overlap():
     doc = ET.fromstring(svg)
     vb = [float(v) for v in doc.get("viewBox").split()]
     boxes = svg_boxes(svg)
-    assert len(boxes) == len(nodes)
-    rows: dict[float, list[tuple[float, float]]] = {}
+    assert len(boxes) == len(nodes)  # nothing here is a routine or a pool: nothing is shared
+    spans = sorted((y, y + h) for x, y, w, h, *_ in boxes.values())
     for x, y, w, h, *_ in boxes.values():
         assert 0 <= x and x + w <= vb[2] and y + h <= vb[3]
-        rows.setdefault(y, []).append((x, x + w))
-    for ranges in rows.values():  # no two boxes of one depth overlap anywhere in the tree
-        ranges.sort()
-        for (_l1, r1), (l2, _r2) in zip(ranges, ranges[1:]):
-            assert r1 <= l2
+    for (_t1, b1), (t2, _b2) in zip(spans, spans[1:]):  # one box a row: none overlap
+        assert b1 < t2
+    assert vb[2] < 1000  # an indented list grows down, not sideways
 
 
-def test_tree_to_svg_wide_parent_over_narrow_child():
-    # a parent wider than its children must push its band right, not overlap its neighbour
-    long_name = "a_decorator_with_a_rather_long_name"
-    root = py_trees.composites.Sequence("r", memory=True, children=[
-        py_trees.behaviours.Success("y"),
-        py_trees.decorators.Inverter(long_name, child=py_trees.behaviours.Success("x")),
-        py_trees.behaviours.Success("z"),
-    ])
-    boxes = svg_boxes(tree_to_svg(root))
-    row = sorted((boxes[p][0], boxes[p][0] + boxes[p][2])
-                 for p in ("r/y", f"r/{long_name}", "r/z"))
-    for (_l1, r1), (l2, _r2) in zip(row, row[1:]):
-        assert r1 <= l2
-    assert min(b[0] for b in boxes.values()) >= 0
-    dec, child = boxes[f"r/{long_name}"], boxes[f"r/{long_name}/x"]
-    assert dec[0] + dec[2] / 2 == pytest.approx(child[0] + child[2] / 2, abs=0.2)
+def _call(name, level, *children):
+    node = py_trees.composites.Sequence(name, memory=True, children=list(children))
+    node.nk_kind, node.nk_level = "routine", level
+    return node
+
+
+def _leaf(name, level="action"):
+    leaf = py_trees.behaviours.Success(name)
+    leaf.nk_kind, leaf.nk_level = "leaf", level
+    return leaf
+
+
+def _pool():
+    pool = py_trees.composites.Selector("ISC strategy pool", memory=False, children=[
+        py_trees.composites.Sequence("wiggle_free", memory=True, children=[_leaf("stop_rover"), _leaf("wiggle")]),
+        py_trees.composites.Sequence("ask_operator", memory=True, children=[_leaf("ask")])])
+    pool.nk_kind = "isc_pool"
+    return pool
+
+
+def shared_tree():
+    """mission -> 3 calls of visit_site(site=X), each a take_fix routine, a with_recovery
+    (drive + its own ISC pool) and measure(site=X)."""
+    def visit(site):
+        recovery = py_trees.composites.Sequence("with recovery x3", memory=True,
+                                                children=[_leaf(f"drive_to(site={site})"), _pool()])
+        recovery.nk_kind = "decorator"
+        return _call(f"visit_site(site={site})", "activity",
+                     _call("take_fix", "action", _leaf("localise")), recovery, _leaf(f"measure(site={site})"))
+    root = py_trees.composites.Sequence("mission m", memory=True, children=[visit(s) for s in "ABC"])
+    root.nk_kind = "mission"
+    return root
+
+
+def test_shared_subtrees_are_drawn_once_and_referenced():
+    root = shared_tree()
+    boxes = svg_rows(tree_to_svg(root))
+    drawn = [b[5] for b in boxes if "ref" not in b[5].get("class").split()]
+    refs = [b[5] for b in boxes if "ref" in b[5].get("class").split()]
+    titles = [" ".join(t.text for t in g.iter(f"{SVG_NS}text")) for g in drawn]
+    ref_titles = [" ".join(t.text for t in g.iter(f"{SVG_NS}text")) for g in refs]
+    # the pool once (its strategies once), every visit_site call by reference, ×3 its calls
+    assert sum("ISC strategy pool" in t for t in titles) == 1
+    assert sum("stop_rover" in t for t in titles) == 1
+    assert sum(t.startswith("→ visit_site(") for t in titles) == 1
+    assert sorted(t for t in ref_titles if "visit_site" in t) == [
+        f"→ visit_site(site={s}) ↗ activity, routine · ×3" for s in "ABC"]
+    # a routine drawn in one place only (take_fix: once per visit_site) is not a reference
+    assert sum("take_fix" in t for t in titles) == 1 and not any("take_fix" in t for t in ref_titles)
+    # inside the drawn visit_site, the pool is a reference too
+    assert sum("ISC strategy pool ↗" in t for t in ref_titles) == 1
+    # far fewer boxes than nodes, and no two overlap
+    assert len(boxes) < len(node_list(root)) / 2
+    spans = sorted((b[1], b[1] + b[3]) for b in boxes)
+    assert all(b1 < t2 for (_, b1), (t2, _) in zip(spans, spans[1:]))
+    # share=False draws every node where it is
+    assert len(svg_rows(tree_to_svg(root, share=False))) == len(node_list(root))
+
+
+def test_shared_block_shows_the_running_call():
+    root = shared_tree()
+    paths = node_paths(root)
+    statuses = {p: "SUCCESS" for p in paths.values()}
+    for p in paths.values():
+        if "visit_site(site=C)" in p:
+            statuses[p] = "INVALID"
+        if "visit_site(site=B)" in p:
+            statuses[p] = "RUNNING"
+    rows = svg_rows(tree_to_svg(root, statuses))
+    block_rows = [b for b in rows if "ref" not in b[5].get("class").split() and "visit_site" in b[5].get("data-path")]
+    assert len(block_rows) > 5 and all("visit_site(site=B)" in b[5].get("data-path") for b in block_rows)
+    texts = " ".join(t.text for t in ET.fromstring(tree_to_svg(root, statuses)).iter(f"{SVG_NS}text"))
+    assert "measure(site=B)" in texts and "measure(site=A)" not in texts  # its own names
+    for b in block_rows:
+        assert b[4] == STATUS_COLOURS["RUNNING"][0]
+    # the references keep their own call's status
+    ref_c = [b for b in rows if b[5].get("data-path") == paths[id(root.children[2])]]
+    assert [b[4] for b in ref_c] == [STATUS_COLOURS["INVALID"][0]]
+
+
+def test_depth_folds_and_says_how_much():
+    root = shared_tree()
+    boxes = svg_boxes(tree_to_svg(root, depth=1, share=False))
+    assert set(boxes) == {"mission m"} | {f"mission m/visit_site(site={s})" for s in "ABC"}
+    tags = [t.text for t in boxes["mission m/visit_site(site=A)"][5].iter(f"{SVG_NS}text")]
+    assert "+11 below" in tags[-1]
+    text = tree_to_text(root, depth=1)
+    assert text.count("\n") == 4 and "+11 below" in text
+    shared = tree_to_text(root, share=True)
+    assert "visit_site(site=B) ↗ [1]" in shared and shared.count("ISC strategy pool") == 3  # ref, heading, its row
+    assert "[2] ISC strategy pool: used by 3 with_recovery, drawn once" in shared
+
+
+def test_tree_to_png_matches_the_svg(tmp_path):
+    from nkauto.report import tree_to_png
+
+    root = shared_tree()
+    doc = ET.fromstring(tree_to_svg(root))
+    out = tree_to_png(tmp_path / "tree.png", root)
+    w, h = png_size(out)
+    assert (w, h) == (round(float(doc.get("width"))), round(float(doc.get("height"))))
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(out)[..., :3]
+    dark = (img.sum(axis=-1) < 0.6).mean()  # text and outlines, not a blank canvas
+    assert 0.005 < dark < 0.3
 
 
 def test_svg_escapes_markup_in_names():
@@ -515,7 +612,7 @@ def test_report_html_self_contained(tmp_path):
     with open(png, "rb") as fh:
         uri = "data:image/png;base64," + base64.b64encode(fh.read()).decode("ascii")
     assert uri in text
-    assert text.count("<svg") == 3 and text.count("</svg>") == 3
+    assert text.count("<svg") == 1 and text.count("</svg>") == 1  # one tree, whatever the snapshots
     assert "<script>alert" not in text  # names, titles, summary values are escaped
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in text
     assert "<title>Run &lt;1&gt; &amp; co</title>" in text

@@ -1,8 +1,9 @@
 """``report.html``: one self-contained page per dry run.
 
 Everything is inline: CSS in a ``<style>`` element, the trajectory PNG as a base64
-``data:`` URI, each tree snapshot as inline SVG from :func:`tree_to_svg`. Snapshot tabs are
-pure CSS (radio buttons), so the page needs no JavaScript and no network. All text coming
+``data:`` URI, the tree once as inline SVG (one folding ``<details>`` per block of :class:`_Layout`: the tree,
+then each shared subtree), recoloured for the chosen snapshot by CSS rules. Snapshot tabs
+are pure CSS (radio buttons), so the page needs no JavaScript and no network. All text coming
 from missions, trees and summaries is HTML-escaped.
 """
 from __future__ import annotations
@@ -136,6 +137,9 @@ img.trajectory { max-width: 100%; height: auto; border: 1px solid #cfd8dc; }
 .panel { display: none; }
 .panel h3 { font-size: 1em; margin: 8px 0; }
 .tree-scroll { overflow: auto; max-height: 80vh; border: 1px solid #cfd8dc; background: #fafafa; }
+.tree-one details > summary { cursor: pointer; font-weight: 600; margin: 6px 0; }
+.tree-one a .box { cursor: pointer; }
+.note, .picked { font-size: 0.9em; color: #455a64; }
 .counts span { display: inline-block; margin-right: 10px; padding: 1px 6px; border-radius: 3px; }
 details { margin-top: 6px; }
 @media print { .tabs > label, .tabs > input { display: none; } .panel { display: block; }
@@ -160,6 +164,69 @@ def _counts(statuses: Mapping[str, Any], paths: Sequence[str]) -> str:
         f'<span style="background:{STATUS_COLOURS[s][0]};border:1px solid '
         f'{STATUS_COLOURS[s][1]}">{s.lower()}: {tally[s]}</span>' for s in STATUSES
     ) + "</p>"
+
+
+def _status_css(layout: _Layout, snapshots: Sequence[tuple[float, str, Mapping[str, Any]]]) -> str:
+    """The one tree on the page is drawn in the last snapshot's statuses; for each other
+    snapshot, rules recolour the rows whose status differs while its tab is chosen."""
+    if len(snapshots) < 2:
+        return ""
+    last = layout.row_statuses(snapshots[-1][2])
+    rules = []
+    for i, (_, _, statuses) in enumerate(snapshots[:-1]):
+        groups: dict[str, list[str]] = {}
+        for k, (now, then) in enumerate(zip(layout.row_statuses(statuses), last)):
+            for r, (a, b) in enumerate(zip(now, then)):
+                if (a or "INVALID") != (b or "INVALID"):
+                    groups.setdefault(a or "INVALID", []).append(f".b{k}r{r}")
+        for status, rows in groups.items():
+            fill, stroke = STATUS_COLOURS[status]
+            rules.append(f"#snap-{i}:checked~.tree-one :is({','.join(rows)})>rect.box"
+                         f"{{fill:{fill};stroke:{stroke}}}")
+    return "\n".join(rules)
+
+
+def _tree_section(layout: _Layout, root: Any, snapshots: Sequence[tuple[float, str, Mapping[str, Any]]],
+                  paths: Sequence[str]) -> list[str]:
+    """Tabs for the snapshots (counts, which call each shared block shows, the active branch
+    as text), then the tree once, each block folding in its own ``<details>``."""
+    parts = ['<section id="tree"><h2>Behaviour tree</h2>',
+             f'<p class="note">{len(paths)} nodes. Each routine called from several places and '
+             "each ISC strategy pool is drawn once, in its own block below, and a dashed ↗ box "
+             "(×N: its calls) stands for it where it is called; click one to go to its block. "
+             "Choose a moment of the run: a shared block is coloured as the call that was "
+             "running then (else the latest that failed, else the latest that succeeded).</p>",
+             '<div class="tabs">']
+    shown: list[tuple[float | None, str, Mapping[str, Any] | None]] = list(snapshots) or [(None, "structure", None)]
+    for i, (t_s, label, _) in enumerate(shown):
+        checked = " checked" if i == len(shown) - 1 else ""
+        when = "" if t_s is None else f"t = {float(t_s):.2f} s · "
+        parts.append(f'<input type="radio" name="snapshot" id="snap-{i}"{checked}>'
+                     f'<label for="snap-{i}">{_e(when + str(label))}</label>')
+    for i, (t_s, label, statuses) in enumerate(shown):
+        when = "" if t_s is None else f"t = {float(t_s):.2f} s — "
+        parts.append(f'<div class="panel" id="panel-{i}"><h3>{_e(when + str(label))}</h3>')
+        if statuses is not None:
+            parts.append(_counts(statuses, paths))
+            picked = [(block, rows[0]) for block, rows in zip(layout.blocks[1:], layout.row_nodes(statuses)[1:])
+                      if len(block.instances) > 1]
+            if picked:
+                parts.append('<p class="picked">shared blocks show: ' + "; ".join(
+                    f"{_e(block.title.split(':')[0])} ← <code>{_e(node.path)}</code>"
+                    for block, node in picked) + "</p>")
+            parts.append("<details><summary>active branch as text</summary><pre>"
+                         f"{_e(tree_to_text(root, statuses, active_only=True))}</pre></details>")
+        parts.append("</div>")
+    last = shown[-1][2]
+    parts.append('<div class="tree-one">')
+    for k, block in enumerate(layout.blocks):
+        head = block.title or f"{layout.nodes[0].behaviour.name} (the tree)"
+        if len(block.instances) > 1:
+            head += " (names as in its first call; colours: the call named above for the moment)"
+        parts.append(f'<details open id="nk-blk-{k}"><summary>{_e(head)}</summary>'
+                     f'<div class="tree-scroll">{layout.block_svg(k, last, css=True)}</div></details>')
+    parts.append("</div></div></section>")
+    return parts
 
 
 def _png_data_uri(path: str | os.PathLike[str]) -> str:
@@ -189,10 +256,11 @@ def write_report_html(
     """Write the report page and return its path.
 
     ``snapshots`` are ``(t_s, label, statuses)`` with ``statuses`` keyed by
-    :func:`node_paths` paths; each becomes a tab with the tree drawn in those statuses (an
-    empty list shows the bare structure once). ``trajectory_png`` is embedded when given (a
-    missing file raises ``FileNotFoundError``). ``extra_sections`` are ``(heading, body)``:
-    a ``str`` body is shown preformatted, a mapping/list as tables, an :class:`Html` body as is.
+    :func:`node_paths` paths; each becomes a tab (counts, the active branch as text) that
+    recolours the one tree drawn on the page (an empty list shows the bare structure).
+    ``trajectory_png`` is embedded when given (a missing file raises ``FileNotFoundError``).
+    ``extra_sections`` are ``(heading, body)``: a ``str`` body is shown preformatted, a
+    mapping/list as tables, an :class:`Html` body as is.
     The file is written to a temporary name and renamed, so it is never seen half-written.
     """
     path = os.fspath(path)
@@ -203,7 +271,8 @@ def write_report_html(
         '<html lang="en"><head><meta charset="utf-8">',
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
         f"<title>{_e(title)}</title>",
-        f"<style>{_CSS}\n{_snapshot_css(max(1, len(snapshots)))}</style>",
+        f"<style>{_CSS}\n{_snapshot_css(max(1, len(snapshots)))}\n"
+        f"{_status_css(layout, snapshots)}</style>",
         "</head><body>",
         f"<header><h1>{_e(title)}</h1></header>",
         "<main>",
@@ -219,32 +288,10 @@ def write_report_html(
         parts.append('<p class="null">no trajectory plot</p>')
     parts.append("</section>")
 
-    parts.append('<section id="tree"><h2>Behaviour tree</h2><div class="tabs">')
-    shown: list[tuple[float | None, str, Mapping[str, Any] | None]] = list(snapshots) or [(None, "structure", None)]
-    for i, (t_s, label, _) in enumerate(shown):
-        checked = " checked" if i == len(shown) - 1 else ""
-        when = "" if t_s is None else f"t = {float(t_s):.2f} s · "
-        parts.append(f'<input type="radio" name="snapshot" id="snap-{i}"{checked}>'
-                     f'<label for="snap-{i}">{_e(when + str(label))}</label>')
-    for i, (t_s, label, statuses) in enumerate(shown):
-        when = "" if t_s is None else f"t = {float(t_s):.2f} s — "
-        parts.append(f'<div class="panel" id="panel-{i}"><h3>{_e(when + str(label))}</h3>')
-        if statuses is not None:
-            parts.append(_counts(statuses, paths))
-        parts.append('<div class="tree-scroll">')
-        parts.append(layout.svg(statuses))
-        parts.append("</div>")
-        parts.append("<details><summary>as text</summary><pre>"
-                     f"{_e(tree_to_text(root, statuses))}</pre></details>")
-        parts.append("</div>")
-    parts.append("</div></section>")
-
+    parts.extend(_tree_section(layout, root, snapshots, paths))
     for k, (heading, body) in enumerate(extra_sections):
         parts.append(f'<section id="extra-{k}"><h2>{_e(heading)}</h2>{_section_body(body)}'
                      "</section>")
-    # the root sits centred over a wide tree: open each tree view on it, not on its left edge
-    parts.append("<script>for (const el of document.querySelectorAll('.tree-scroll'))"
-                 " el.scrollLeft = (el.scrollWidth - el.clientWidth) / 2;</script>")
     parts.append("</main></body></html>\n")
 
     write_text_atomic(path, "\n".join(parts))

@@ -18,6 +18,7 @@ graphviz nor pydot is needed. :func:`dot_to_svg` uses the ``dot`` binary when it
 from __future__ import annotations
 
 import html
+import os
 import re
 import shutil
 import subprocess
@@ -38,6 +39,9 @@ __all__ = [
     "tree_to_text",
     "tree_to_dot",
     "tree_to_svg",
+    "tree_to_png",
+    "find_routine",
+    "routine_names",
     "dot_available",
     "dot_to_svg",
 ]
@@ -221,7 +225,7 @@ def _lookup(statuses: Mapping[str, Any] | None, path: str) -> str | None:
 # -- text ------------------------------------------------------------------------------------
 def tree_to_text(
     root: Any, statuses: Mapping[str, Any] | None = None, unicode: bool = True,
-    active_only: bool = False,
+    active_only: bool = False, *, depth: int | None = None, share: bool = False,
 ) -> str:
     """Indented tree, one node a line: ``<shape> name [status] (level, kind)``.
 
@@ -231,7 +235,13 @@ def tree_to_text(
     With ``statuses=None`` only the structure is shown; with a map, each node shows its status
     glyph (✔ success, ✘ failure, ● running, − invalid/unknown; ``+ x * -`` when
     ``unicode=False``).
+
+    ``share`` lists each shared subtree once, as :func:`tree_to_svg` draws it (a reference
+    ends ``↗ [k]``, the number of its block below); ``depth`` folds below that many levels
+    (``active_only`` is then ignored).
     """
+    if share or depth is not None:
+        return _Layout(root, depth, share).text(statuses, unicode)
     symbols = _UNICODE_SYMBOLS if unicode else _ASCII_SYMBOLS
     glyphs = _UNICODE_GLYPHS if unicode else _ASCII_GLYPHS
     lines = []
@@ -318,6 +328,70 @@ def tree_to_dot(root: Any, statuses: Mapping[str, Any] | None = None) -> str:
     return "\n".join(out) + "\n"
 
 
+# -- shared subtrees -------------------------------------------------------------------------
+#: node kinds (``nk_kind``) that are drawn once and referenced where they recur
+_SHAREABLE = ("routine", "isc_pool")
+_ARGS = re.compile(r"\(.*\)$", re.S)
+#: which call a shared block shows for a moment of the run: the running one, else the latest
+#: that failed, else the latest that succeeded (else the first)
+_PICK_RANK = {"RUNNING": 3, "FAILURE": 2, "SUCCESS": 1}
+
+
+def _base_name(name: Any) -> str:
+    """A routine call's name without its arguments: ``visit_site(site=S01)`` -> ``visit_site``."""
+    return _ARGS.sub("", str(name))
+
+
+def find_routine(root: Any, name: str) -> Any | None:
+    """The first call (pre-order) of routine ``name`` (with or without its arguments), or None."""
+    for node in node_list(root):
+        if _nk_kind(node) == "routine" and name in (str(node.name), _base_name(node.name)):
+            return node
+    return None
+
+
+def routine_names(root: Any) -> list[str]:
+    """The routines called in the tree, sorted, without their arguments."""
+    return sorted({_base_name(n.name) for n in node_list(root) if _nk_kind(n) == "routine"})
+
+
+@dataclass
+class _Row:
+    off: int  # node index minus the block's template root index (pre-order ranges align)
+    depth: int  # depth within the block
+    parent: int  # row index of the parent row, -1 for the block's root
+    ref: int | None = None  # the block this row stands for (a reference box)
+    folded: int = 0  # nodes hidden below this row by the depth limit
+    x: float = 0.0
+    y: float = 0.0
+    w: float = 0.0
+    title: str = ""
+    tag: str = ""
+
+
+@dataclass
+class _Block:
+    key: int | None  # the shape key of its calls; None for the main tree
+    template: int  # the call drawn
+    instances: list[int]  # every call of it in the tree (node indices)
+    rows: list[_Row]
+    uses: int = 0  # reference boxes pointing at it
+    title: str = ""
+    height: float = 0.0
+    width: float = 0.0
+
+
+def _pick(nodes: Sequence[_Node], block: _Block, statuses: Mapping[str, Any] | None) -> int:
+    if statuses is None or len(block.instances) == 1:
+        return block.template
+    best, best_key = block.template, (0, 0)
+    for i in block.instances:
+        rank = _PICK_RANK.get(_lookup(statuses, nodes[i].path) or "", 0)
+        if rank and (rank, i) > best_key:
+            best, best_key = i, (rank, i)
+    return best
+
+
 # -- SVG -------------------------------------------------------------------------------------
 _CTRL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
 
@@ -325,13 +399,18 @@ _FONT = 12.0
 _CHAR_W = 7.3  # monospace advance at 12 px, slightly generous
 _SMALL = 10.0
 _SMALL_CHAR_W = 6.1
-_BOX_H = 38.0
+_BOX_H = 24.0
+_ROW_H = 30.0
+_INDENT = 24.0
 _MIN_W = 56.0
-_PAD_X = 10.0
-_GAP_X = 14.0
-_GAP_Y = 34.0
-_MARGIN = 16.0
-_MAX_CHARS = 40
+_PAD_X = 8.0
+_BAR_W = 9.0  # room for the level bar
+_TAG_GAP = 6.0
+_HEAD_H = 26.0  # a shared block's heading
+_BLOCK_GAP = 14.0
+_MARGIN = 12.0
+_MAX_CHARS = 48
+_LEGEND_H = 26.0
 
 
 def _x(text: Any) -> str:
@@ -343,13 +422,14 @@ def _clip(text: str, limit: int = _MAX_CHARS) -> str:
     return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
-@dataclass
-class _Box:
-    x: float  # left
-    y: float  # top
-    w: float
-    title: str
-    tag: str
+def _box_colours(node: _Node, status: str | None, with_status: bool) -> tuple[str, str, str]:
+    """(fill, stroke, level accent) of a node's box: by status when drawn for a moment of the
+    run, else leaves and nodes with a level tinted in the level's colour."""
+    level_fill, accent = _level_colours(_level(node.behaviour))
+    if with_status:
+        return (*STATUS_COLOURS[status or "INVALID"], accent)
+    fill = level_fill if (node.kind == "leaf" or _level(node.behaviour)) else "#ffffff"
+    return fill, "#616161", accent
 
 
 def _legend_item_width(label: str) -> float:
@@ -357,139 +437,242 @@ def _legend_item_width(label: str) -> float:
 
 
 class _Layout:
-    """Node geometry, computed once per tree and reused for every status snapshot."""
+    """The tree cut into blocks and laid out, computed once per tree and reused for every
+    status snapshot.
 
-    def __init__(self, root: Any):
+    Block 0 is the tree from ``root``. A routine called from two or more drawn places, and
+    every ISC strategy pool, is drawn once as its own block; where it is called, a reference
+    box (dashed, ``↗``, ``×N`` = its calls in the tree) stands for it. Each block is an
+    indented list (a node's children below it, one indent to the right), so the root is at the
+    top left and the picture grows downwards, about one row per distinct node. ``depth`` folds
+    every block below that many levels (the box says how many nodes it hides)."""
+
+    def __init__(self, root: Any, depth: int | None = None, share: bool = True):
         self.nodes = _walk(root)
-        self.boxes: list[_Box] = []
-        for node in self.nodes:
-            symbol = _UNICODE_SYMBOLS[node.kind]
-            title = _clip(f"{symbol} {node.behaviour.name}")
-            tag = _clip(_tag(node.behaviour), 48)
-            bar = 10.0 if _level(node.behaviour) else 0.0  # room for the level bar
-            w = bar + max(_MIN_W, len(title) * _CHAR_W + 2 * _PAD_X,
-                          len(tag) * _SMALL_CHAR_W + 2 * _PAD_X)
-            y = _MARGIN + node.depth * (_BOX_H + _GAP_Y)
-            self.boxes.append(_Box(0.0, y, w, title, tag))
-        self._place()
+        n = len(self.nodes)
+        self.size = [1] * n
+        self.key = [0] * n
+        interned: dict[tuple[Any, ...], int] = {}
+        for i in range(n - 1, -1, -1):  # children come after their parent in pre-order
+            node = self.nodes[i]
+            b = node.behaviour
+            name = str(b.name)
+            label = _base_name(name) if _nk_kind(b) == "routine" or not node.children else name
+            sig = (label, node.kind, _tag(b), tuple(self.key[c] for c in node.children))
+            self.key[i] = interned.setdefault(sig, len(interned))
+            self.size[i] = 1 + sum(self.size[c] for c in node.children)
+        calls: dict[int, list[int]] = {}
+        for i, node in enumerate(self.nodes):
+            if i and node.children and _nk_kind(node.behaviour) in _SHAREABLE:
+                calls.setdefault(self.key[i], []).append(i)
+        pools = {k for k, c in calls.items() if _nk_kind(self.nodes[c[0]].behaviour) == "isc_pool"}
+        shared = {k for k, c in calls.items() if len(c) > 1 or k in pools} if share else set()
+        while True:  # a routine referenced from one drawn place only is drawn in that place
+            self.blocks = self._cut(shared, calls, depth)
+            lone = {b.key for b in self.blocks[1:] if b.uses < 2 and b.key not in pools}
+            if not lone:
+                break
+            shared -= lone
+        self._geometry()
+
+    def _cut(self, shared: set[int], calls: dict[int, list[int]], depth: int | None) -> list[_Block]:
+        blocks = [_Block(None, 0, [0], [])]
+        index: dict[int, int] = {}
+        k = 0
+        while k < len(blocks):
+            block = blocks[k]
+            t = block.template
+            stack = [(t, 0, -1)]
+            while stack:
+                i, d, parent = stack.pop()
+                row = _Row(i - t, d, parent)
+                block.rows.append(row)
+                here = len(block.rows) - 1
+                children = self.nodes[i].children
+                if i != t and self.key[i] in shared:
+                    if self.key[i] not in index:
+                        index[self.key[i]] = len(blocks)
+                        blocks.append(_Block(self.key[i], i, calls[self.key[i]], []))
+                    row.ref = index[self.key[i]]
+                    blocks[row.ref].uses += 1
+                elif depth is not None and d >= depth and children:
+                    row.folded = self.size[i] - 1
+                else:
+                    stack.extend((c, d + 1, here) for c in reversed(children))
+            k += 1
+        return blocks
+
+    def _geometry(self) -> None:
+        for k, block in enumerate(self.blocks):
+            head = self.nodes[block.template].behaviour
+            if k:
+                if _nk_kind(head) == "isc_pool":
+                    block.title = (f"{head.name}: used by {len(block.instances)} with_recovery, "
+                                   "drawn once")
+                else:
+                    block.title = (f"routine {_base_name(head.name)}: {len(block.instances)} calls, "
+                                   "drawn once")
+            top = _HEAD_H if k else 0.0
+            width = _MARGIN + len(block.title) * _CHAR_W
+            for r, row in enumerate(block.rows):
+                node = self.nodes[block.template + row.off]
+                b = node.behaviour
+                tag = _tag(b)
+                if row.ref is not None:
+                    target = self.blocks[row.ref]
+                    tag += f" · ×{len(target.instances)}" if len(target.instances) > 1 else " · below"
+                if row.folded:
+                    tag += f" · +{row.folded} below"
+                row.title, row.tag = self._title(row, node), tag.lstrip(" ·")
+                longest = max(len(self._title(row, self.nodes[i + row.off])) for i in block.instances)
+                bar = _BAR_W if _level(b) else 0.0
+                row.w = bar + max(_MIN_W, longest * _CHAR_W + 2 * _PAD_X)
+                row.x = _MARGIN + row.depth * _INDENT
+                row.y = top + r * _ROW_H
+                width = max(width, row.x + row.w + _TAG_GAP + len(row.tag) * _SMALL_CHAR_W)
+            block.height = top + len(block.rows) * _ROW_H - (_ROW_H - _BOX_H)
+            block.width = width + _MARGIN
         self.levels = sorted({lv for n in self.nodes if (lv := _level(n.behaviour))},
                              key=lambda lv: (list(LEVEL_COLOURS).index(lv)
                                              if lv in LEVEL_COLOURS else 99, lv))
-        self.width = max(max(b.x + b.w for b in self.boxes) + _MARGIN,
+        self.width = max(max(b.width for b in self.blocks),
                          self._legend_width(STATUSES) + 2 * _MARGIN)
-        self.height = max(b.y for b in self.boxes) + _BOX_H + _MARGIN
+        self.height = (_MARGIN + sum(b.height for b in self.blocks)
+                       + _BLOCK_GAP * (len(self.blocks) - 1) + _MARGIN)
 
-    def _subtree(self, i: int) -> list[int]:
-        out, stack = [], [i]
-        while stack:
-            j = stack.pop()
-            out.append(j)
-            stack.extend(self.nodes[j].children)
+    @staticmethod
+    def _title(row: _Row, node: _Node) -> str:
+        title = f"{_UNICODE_SYMBOLS[node.kind]} {node.behaviour.name}"
+        return _clip(title, _MAX_CHARS - 2) + " ↗" if row.ref is not None else _clip(title)
+
+    # -- statuses ------------------------------------------------------------------------
+    def row_nodes(self, statuses: Mapping[str, Any] | None) -> list[list[_Node]]:
+        """For each block, the node each row shows at this moment (see :data:`_PICK_RANK`)."""
+        out = []
+        for block in self.blocks:
+            s = _pick(self.nodes, block, statuses)
+            out.append([self.nodes[s + row.off] for row in block.rows])
         return out
 
-    def _place(self) -> None:
-        # Each subtree gets its own horizontal band [start, cursor): leaves are packed left to
-        # right; a parent is centred over its first and last child; when a parent is wider
-        # than its children, the children are shifted right so the parent fits in the band.
-        # Bands of siblings are disjoint, so no two boxes overlap at any depth.
-        cursor = _MARGIN
-        # iterative post-order: (index, state) where state 0 = enter, 1 = exit
-        starts: dict[int, float] = {}
-        stack: list[tuple[int, int]] = [(0, 0)]
-        while stack:
-            i, state = stack.pop()
-            node, box = self.nodes[i], self.boxes[i]
-            if state == 0:
-                starts[i] = cursor
-                if not node.children:
-                    box.x = cursor
-                    cursor += box.w + _GAP_X
-                    continue
-                stack.append((i, 1))
-                for c in reversed(node.children):
-                    stack.append((c, 0))
-                continue
-            start = starts[i]
-            first, last = self.boxes[node.children[0]], self.boxes[node.children[-1]]
-            centre = (first.x + first.w / 2 + last.x + last.w / 2) / 2
-            left = centre - box.w / 2
-            if left < start:
-                delta = start - left
-                for j in self._subtree(i):
-                    if j != i:
-                        self.boxes[j].x += delta
-                centre += delta
-                cursor += delta
-            box.x = centre - box.w / 2
-            cursor = max(cursor, box.x + box.w + _GAP_X)
+    def row_statuses(self, statuses: Mapping[str, Any] | None) -> list[list[str | None]]:
+        """For each block, each row's status at this moment (None without statuses)."""
+        return [[_lookup(statuses, n.path) for n in rows] for rows in self.row_nodes(statuses)]
+
+    def text(self, statuses: Mapping[str, Any] | None, unicode: bool = True) -> str:
+        """The blocks as indented text; a reference line ends ``↗ [k]``, k the block's number."""
+        symbols = _UNICODE_SYMBOLS if unicode else _ASCII_SYMBOLS
+        glyphs = _UNICODE_GLYPHS if unicode else _ASCII_GLYPHS
+        arrow = "↗" if unicode else "->"
+        lines: list[str] = []
+        for k, (block, shown) in enumerate(zip(self.blocks, self.row_nodes(statuses))):
+            if k:
+                lines += ["", f"[{k}] {block.title}"]
+            for row, node in zip(block.rows, shown):
+                text = f"{'    ' * row.depth}{symbols[node.kind]} {node.behaviour.name}"
+                if row.ref is not None:
+                    text += f" {arrow} [{row.ref}]"
+                if statuses is not None:
+                    text += f" [{glyphs[_lookup(statuses, node.path) or 'INVALID']}]"
+                if row.tag:
+                    text += f" ({row.tag})"
+                lines.append(text)
+        return "\n".join(lines) + "\n"
+
+    # -- drawing -------------------------------------------------------------------------
+    def _block_parts(self, k: int, oy: float, shown: list[_Node],
+                     statuses: Mapping[str, Any] | None, css: bool) -> list[str]:
+        block = self.blocks[k]
+        out = [f'<g class="block" data-block="{k}">' if css else f'<g class="block" id="nk-blk-{k}">']
+        if block.title:
+            out.append(f'<text class="block-title" x="{_MARGIN:g}" y="{oy + 16:.1f}" '
+                       f'font-weight="bold">{_x(block.title)}</text>')
+        out.append('<g class="edges" fill="none" stroke="#757575" stroke-width="1.2">')
+        for row in block.rows:
+            if row.parent >= 0:
+                p = block.rows[row.parent]
+                tx, cy = p.x + 10, oy + row.y + _BOX_H / 2
+                out.append(f'<path d="M{tx:.1f},{oy + p.y + _BOX_H:.1f} V{cy:.1f} H{row.x:.1f}"/>')
+        out.append("</g>")
+        for r, (row, node) in enumerate(zip(block.rows, shown)):
+            out.extend(self._row_parts(k, r, row, node, oy, statuses, css, own_names=not css))
+        out.append("</g>")
+        return out
+
+    def _row_parts(self, k: int, r: int, row: _Row, node: _Node, oy: float,
+                   statuses: Mapping[str, Any] | None, css: bool, own_names: bool) -> list[str]:
+        status = _lookup(statuses, node.path)
+        level = _level(node.behaviour)
+        fill, stroke, accent = _box_colours(node, status, statuses is not None)
+        stroke_w = 2.0 if statuses is not None else 1.2
+        cls = f"node kind-{node.kind}" + (" ref" if row.ref is not None else "")
+        if css:
+            cls += f" b{k}r{r}"
+        if status:
+            cls += f" status-{status.lower()}"
+        attrs = f'class="{cls}" data-path="{_x(node.path)}"'
+        if status:
+            attrs += f' data-status="{status}"'
+        if level:
+            attrs += f' data-level="{_x(level)}"'
+        out = []
+        if row.ref is not None:
+            out.append(f'<a href="#nk-blk-{row.ref}">')
+        y = oy + row.y
+        tip = node.path + (f" [{status}]" if status else "")
+        if row.ref is not None:
+            tip += f" (drawn once: {self.blocks[row.ref].title.split(':')[0]})"
+        dash = ' stroke-dasharray="5 3"' if row.ref is not None else ""
+        out += [f"<g {attrs}>", f"<title>{_x(tip)}</title>",
+                f'<rect class="box" x="{row.x:.1f}" y="{y:.1f}" width="{row.w:.1f}" '
+                f'height="{_BOX_H:g}" rx="5" ry="5" fill="{fill}" stroke="{stroke}" '
+                f'stroke-width="{stroke_w:g}"{dash}/>']
+        if level:
+            out.append(f'<rect class="level-bar" x="{row.x + 3:.1f}" y="{y + 3:.1f}" width="5" '
+                       f'height="{_BOX_H - 6:g}" rx="2" fill="{accent}"/>')
+        tx = row.x + _PAD_X + (_BAR_W if level else 0.0)
+        title = self._title(row, node) if own_names else row.title
+        out.append(f'<text x="{tx:.1f}" y="{y + 16.5:.1f}">{_x(title)}</text>')
+        if row.tag:
+            out.append(f'<text class="tag" x="{row.x + row.w + _TAG_GAP:.1f}" y="{y + 16:.1f}" '
+                       f'font-size="{_SMALL:g}" fill="#555">{_x(row.tag)}</text>')
+        out.append("</g>")
+        if row.ref is not None:
+            out.append("</a>")
+        return out
+
+    def _open(self, w: float, h: float) -> list[str]:
+        return [f'<svg xmlns="http://www.w3.org/2000/svg" class="nk-tree" viewBox="0 0 {w:.0f} '
+                f'{h:.0f}" width="{w:.0f}" height="{h:.0f}" font-family="DejaVu Sans Mono, Menlo, '
+                f'Consolas, monospace" font-size="{_FONT:g}">',
+                f'<rect class="background" x="0" y="0" width="{w:.0f}" height="{h:.0f}" '
+                'fill="#fafafa"/>']
 
     def svg(self, statuses: Mapping[str, Any] | None) -> str:
-        W, H = self.width, self.height
-        legend_h = 26.0
-        total_h = H + legend_h
-        out = [
-            f'<svg xmlns="http://www.w3.org/2000/svg" class="nk-tree" '
-            f'viewBox="0 0 {W:.0f} {total_h:.0f}" width="{W:.0f}" height="{total_h:.0f}" '
-            f'font-family="DejaVu Sans Mono, Menlo, Consolas, monospace" font-size="{_FONT:g}">',
-            f'<rect class="background" x="0" y="0" width="{W:.0f}" height="{total_h:.0f}" '
-            'fill="#fafafa"/>',
-            '<g class="edges" fill="none" stroke="#757575" stroke-width="1.2">',
-        ]
-        for i, node in enumerate(self.nodes):
-            if not node.children:
-                continue
-            p = self.boxes[i]
-            px, py = p.x + p.w / 2, p.y + _BOX_H
-            mid = py + _GAP_Y / 2
-            for c in node.children:
-                b = self.boxes[c]
-                cx = b.x + b.w / 2
-                out.append(f'<path d="M{px:.1f},{py:.1f} V{mid:.1f} H{cx:.1f} V{b.y:.1f}"/>')
-        out.append("</g>")
-        out.append('<g class="nodes">')
-        for node, box in zip(self.nodes, self.boxes):
-            status = _lookup(statuses, node.path)
-            level = _level(node.behaviour)
-            level_fill, accent = _level_colours(level)
-            if statuses is not None:
-                fill, stroke = STATUS_COLOURS[status or "INVALID"]
-                stroke_w = 2.0
-            else:
-                fill = level_fill if (node.kind == "leaf" or level) else "#ffffff"
-                stroke, stroke_w = "#616161", 1.2
-            css = f"node kind-{node.kind}"
-            if status:
-                css += f" status-{status.lower()}"
-            attrs = f'class="{css}" data-path="{_x(node.path)}"'
-            if status:
-                attrs += f' data-status="{status}"'
-            if level:
-                attrs += f' data-level="{_x(level)}"'
-            out.append(f"<g {attrs}>")
-            tip = node.path + (f" [{status}]" if status else "")
-            out.append(f"<title>{_x(tip)}</title>")
-            out.append(
-                f'<rect x="{box.x:.1f}" y="{box.y:.1f}" width="{box.w:.1f}" '
-                f'height="{_BOX_H:g}" rx="6" ry="6" fill="{fill}" stroke="{stroke}" '
-                f'stroke-width="{stroke_w:g}"/>'
-            )
-            if level:
-                out.append(
-                    f'<rect class="level-bar" x="{box.x + 3:.1f}" y="{box.y + 3:.1f}" '
-                    f'width="5" height="{_BOX_H - 6:g}" rx="2" fill="{accent}"/>'
-                )
-            cx = box.x + box.w / 2 + (5.0 if level else 0.0)
-            if box.tag:
-                out.append(f'<text x="{cx:.1f}" y="{box.y + 16:.1f}" text-anchor="middle">'
-                           f"{_x(box.title)}</text>")
-                out.append(f'<text x="{cx:.1f}" y="{box.y + 30:.1f}" text-anchor="middle" '
-                           f'font-size="{_SMALL:g}" fill="#555">{_x(box.tag)}</text>')
-            else:
-                out.append(f'<text x="{cx:.1f}" y="{box.y + 23:.1f}" text-anchor="middle">'
-                           f"{_x(box.title)}</text>")
-            out.append("</g>")
-        out.append("</g>")
-        out.append(self._legend(H, statuses is not None))
+        """Every block, one under the other, and the legend: one standalone document."""
+        total_h = self.height + _LEGEND_H
+        out = self._open(self.width, total_h)
+        shown = self.row_nodes(statuses)
+        oy = _MARGIN
+        for k, block in enumerate(self.blocks):
+            out.extend(self._block_parts(k, oy, shown[k], statuses, css=False))
+            oy += block.height + _BLOCK_GAP
+        out.append(self._legend(self.height, statuses is not None))
+        out.append("</svg>")
+        return "\n".join(out) + "\n"
+
+    def block_svg(self, k: int, statuses: Mapping[str, Any] | None, css: bool = False) -> str:
+        """Block ``k`` alone (no heading: the page shows it), for a page that folds each block;
+        ``css`` gives every row the class ``b<k>r<row>`` so a style sheet can recolour it."""
+        block = self.blocks[k]
+        top = _HEAD_H if block.title else 0.0
+        h = block.height - top + 2 * _MARGIN
+        out = self._open(block.width, h)
+        shown = self.row_nodes(statuses)[k]
+        title, block.title = block.title, ""
+        try:
+            out.extend(self._block_parts(k, _MARGIN - top, shown, statuses, css))
+        finally:
+            block.title = title
         out.append("</svg>")
         return "\n".join(out) + "\n"
 
@@ -497,15 +680,17 @@ class _Layout:
         return sum(_legend_item_width(label)
                    for label in [s.lower() for s in statuses] + list(self.levels))
 
+    def legend_items(self, with_status: bool) -> list[tuple[str, str, str]]:
+        items: list[tuple[str, str, str]] = []
+        if with_status:
+            items += [(s.lower(), *STATUS_COLOURS[s]) for s in STATUSES]
+        return items + [(lv, *_level_colours(lv)) for lv in self.levels]
+
     def _legend(self, y0: float, with_status: bool) -> str:
         parts = [f'<g class="legend" font-size="{_SMALL:g}" fill="#333">']
         x = _MARGIN
         y = y0 + 4
-        items: list[tuple[str, str, str]] = []
-        if with_status:
-            items += [(s.lower(), *STATUS_COLOURS[s]) for s in STATUSES]
-        items += [(lv, *_level_colours(lv)) for lv in self.levels]
-        for label, fill, stroke in items:
+        for label, fill, stroke in self.legend_items(with_status):
             parts.append(f'<rect x="{x:.1f}" y="{y:.1f}" width="12" height="12" rx="2" '
                          f'fill="{fill}" stroke="{stroke}" stroke-width="1.5"/>')
             parts.append(f'<text x="{x + 16:.1f}" y="{y + 10:.1f}">{_x(label)}</text>')
@@ -513,17 +698,79 @@ class _Layout:
         parts.append("</g>")
         return "\n".join(parts)
 
+    def png(self, path: str, statuses: Mapping[str, Any] | None, dpi: int = 100) -> str:
+        """The same picture as :meth:`svg`, drawn with matplotlib (Agg) into a PNG."""
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+        from matplotlib.patches import FancyBboxPatch, Rectangle
 
-def tree_to_svg(root: Any, statuses: Mapping[str, Any] | None = None) -> str:
+        total_h = self.height + _LEGEND_H
+        fig = Figure(figsize=(self.width / dpi, total_h / dpi), dpi=dpi)
+        FigureCanvasAgg(fig)
+        ax = fig.add_axes((0, 0, 1, 1))
+        ax.set_xlim(0, self.width)
+        ax.set_ylim(total_h, 0)
+        ax.set_axis_off()
+        fig.patch.set_facecolor("#fafafa")
+        pt = 72.0 / dpi  # points per pixel
+        mono = "DejaVu Sans Mono"
+        shown = self.row_nodes(statuses)
+        oy = _MARGIN
+        for k, block in enumerate(self.blocks):
+            if block.title:
+                ax.text(_MARGIN, oy + 16, block.title, fontsize=_FONT * pt, family=mono,
+                        weight="bold", va="baseline")
+            for row in block.rows:
+                if row.parent >= 0:
+                    p = block.rows[row.parent]
+                    tx, cy = p.x + 10, oy + row.y + _BOX_H / 2
+                    ax.plot([tx, tx, row.x], [oy + p.y + _BOX_H, cy, cy], color="#757575", lw=1.2 * pt)
+            for row, node in zip(block.rows, shown[k]):
+                level = _level(node.behaviour)
+                fill, stroke, accent = _box_colours(node, _lookup(statuses, node.path), statuses is not None)
+                y = oy + row.y
+                ax.add_patch(FancyBboxPatch((row.x, y), row.w, _BOX_H, boxstyle="round,pad=0,rounding_size=5",
+                                            facecolor=fill, edgecolor=stroke, lw=1.4 * pt,
+                                            linestyle="--" if row.ref is not None else "-"))
+                if level:
+                    ax.add_patch(Rectangle((row.x + 3, y + 3), 5, _BOX_H - 6, facecolor=accent, lw=0))
+                tx = row.x + _PAD_X + (_BAR_W if level else 0.0)
+                ax.text(tx, y + 16.5, self._title(row, node), fontsize=_FONT * pt, family=mono, va="baseline")
+                if row.tag:
+                    ax.text(row.x + row.w + _TAG_GAP, y + 16, row.tag, fontsize=_SMALL * pt,
+                            family=mono, color="#555555", va="baseline")
+            oy += block.height + _BLOCK_GAP
+        x = _MARGIN
+        for label, fill, stroke in self.legend_items(statuses is not None):
+            ax.add_patch(Rectangle((x, self.height + 4), 12, 12, facecolor=fill, edgecolor=stroke, lw=1.5 * pt))
+            ax.text(x + 16, self.height + 14, label, fontsize=_SMALL * pt, family=mono, va="baseline")
+            x += _legend_item_width(label)
+        fig.savefig(path, dpi=dpi, format="png", facecolor=fig.get_facecolor())
+        return path
+
+
+def tree_to_svg(root: Any, statuses: Mapping[str, Any] | None = None, *,
+                depth: int | None = None, share: bool = True) -> str:
     """A standalone SVG document (no XML declaration, so it can also be inlined in HTML).
 
-    Each node is ``<g class="node kind-… status-…" data-path="…">`` holding a rounded
-    ``<rect>`` and its label; filled by status colour when ``statuses`` is given (unknown
-    paths count as INVALID), else by level colour; a coloured bar at the left marks the
-    node's level. The size is intrinsic (one px per unit) with a matching ``viewBox``, so wide
-    trees scroll instead of shrinking into illegibility.
+    Laid out as indented blocks (see :class:`_Layout`): the tree from the root, then each
+    shared subtree (ISC pools, routines called from several places) once, referenced by
+    dashed ``↗`` boxes. Each node is ``<g class="node kind-… status-…" data-path="…">``
+    holding a rounded ``<rect>`` and its label; filled by status colour when ``statuses`` is
+    given (unknown paths count as INVALID; a shared block shows the call that is running, else
+    the latest that failed, else the latest that succeeded), else by level colour; a coloured
+    bar at the left marks the node's level. ``depth`` folds each block below that many
+    levels; ``share=False`` draws every subtree where it is called. The size is intrinsic (one
+    px per unit) with a matching ``viewBox``.
     """
-    return _Layout(root).svg(statuses)
+    return _Layout(root, depth, share).svg(statuses)
+
+
+def tree_to_png(path: str | os.PathLike[str], root: Any, statuses: Mapping[str, Any] | None = None,
+                *, depth: int | None = None, share: bool = True, dpi: int = 100) -> str:
+    """The picture :func:`tree_to_svg` draws, as a PNG (matplotlib, imported here only);
+    returns ``path`` as a string."""
+    return _Layout(root, depth, share).png(os.fspath(path), statuses, dpi)
 
 
 # -- graphviz (optional) ---------------------------------------------------------------------
