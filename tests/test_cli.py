@@ -104,9 +104,9 @@ def test_shipped_missions_validate(capsys, mission):
 
 
 def test_bad_arguments_exit_2_with_one_line(capsys, tmp_path):
-    code, _, err = run(capsys, "render", str(MISSIONS / "demo.yaml"), "-o", str(tmp_path / "tree.png"))
-    assert code == 2 and ".txt, .dot or .svg" in err
-    assert not (tmp_path / "tree.png").exists()
+    code, _, err = run(capsys, "render", str(MISSIONS / "demo.yaml"), "-o", str(tmp_path / "tree.jpg"))
+    assert code == 2 and ".txt, .dot, .svg or .png" in err
+    assert not (tmp_path / "tree.jpg").exists()
     with pytest.raises(SystemExit) as exc:
         main(["dry-run"])
     assert exc.value.code == 2
@@ -124,6 +124,26 @@ def test_render_writes_the_tree(capsys, tmp_path, suffix, needle):
     text = out_file.read_text()
     assert needle in text
     assert "visit_site" in text and "ISC strategy pool" in text
+
+
+def test_render_to_stdout_folded_one_routine_and_png(capsys, tmp_path):
+    demo = str(MISSIONS / "demo.yaml")
+    code, out, err = run(capsys, "render", demo, "--depth", "1")  # no -o: text on stdout
+    assert code == 0, err
+    lines = out.splitlines()
+    assert lines[0].startswith("→ mission ") and all(line.startswith("    →") for line in lines[1:])
+    assert "below" in out and "wrote" not in out
+    code, out, err = run(capsys, "render", demo, "--routine", "reach_site", "--format", "svg", "-o", "-")
+    assert code == 0, err
+    assert out.startswith("<svg") and "reach_site(site=" in out and "visit_site" not in out
+    assert out.count("ISC strategy pool ↗") == 1 and out.count(">? ISC strategy pool</text>") == 1
+    code, _, err = run(capsys, "render", demo, "--routine", "no_such")
+    assert code == 2 and "no routine 'no_such'" in err and "reach_site" in err
+    code, out, err = run(capsys, "render", demo, "-o", str(tmp_path / "tree.png"))
+    assert code == 0, err
+    assert (tmp_path / "tree.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    code, _, err = run(capsys, "render", demo, "-o", str(tmp_path / "t.dot"), "--depth", "2")
+    assert code == 2 and "--depth" in err
 
 
 def test_plugins_lists_builtin_plugins_and_their_hooks(capsys):

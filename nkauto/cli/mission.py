@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -77,25 +78,63 @@ def _build_tree(prepared: Any) -> Any:
     return TreeBuilder(prepared.mission, host.registry("leaf type"), host.registry("strategy")).build()
 
 
+_RENDER_FORMATS = ("txt", "dot", "svg", "png")
+
+
 def cmd_render(args: argparse.Namespace) -> int:
+    """Draw the tree (from a routine's first call with ``--routine``) to a file or stdout, in
+    the format the file's suffix or ``--format`` names; shared subtrees once unless
+    ``--no-share``."""
     from nkauto import report
 
-    out = Path(args.output)
-    suffix = out.suffix.lower()
-    if suffix not in (".txt", ".dot", ".svg"):
-        raise UserError(f"{args.output}: output must end in .txt, .dot or .svg")
+    to_stdout = args.output in (None, "-")
+    fmt = args.format or ("txt" if to_stdout else Path(args.output).suffix.lower().lstrip("."))
+    if fmt not in _RENDER_FORMATS:
+        raise UserError(f"{args.output}: output must end in .txt, .dot, .svg or .png (or give --format)")
+    if fmt == "dot" and (args.depth is not None or args.no_share):
+        raise UserError("--depth and --no-share are for txt, svg and png; a .dot file is the whole tree, for graphviz")
+    if fmt == "png" and to_stdout and sys.stdout.isatty():
+        raise UserError("a PNG is not for a terminal: give -o FILE.png, or pipe stdout to a file")
     root = _build_tree(load_prepared(args.mission))
-    if suffix == ".txt":
-        text = report.tree_to_text(root, unicode=not args.ascii)
-    elif suffix == ".dot":
-        text = report.tree_to_dot(root)
+    if args.routine:
+        call = report.find_routine(root, args.routine)
+        if call is None:
+            raise UserError(f"{args.mission}: no routine '{args.routine}' in the tree "
+                            f"(routines: {', '.join(report.routine_names(root))})")
+        root = call
+    share = not args.no_share
+    data: bytes
+    if fmt == "png":
+        with tempfile.TemporaryDirectory() as tmp:
+            data = Path(report.tree_to_png(Path(tmp) / "tree.png", root, depth=args.depth, share=share)).read_bytes()
     else:
-        svg = report.dot_to_svg(report.tree_to_dot(root)) if report.dot_available() else None
-        text = svg or report.tree_to_svg(root)
+        if fmt == "txt":
+            text = report.tree_to_text(root, unicode=not args.ascii, depth=args.depth, share=share)
+        elif fmt == "dot":
+            text = report.tree_to_dot(root)
+        else:
+            text = report.tree_to_svg(root, depth=args.depth, share=share)
+        data = (text if text.endswith("\n") else text + "\n").encode("utf-8")
+    if to_stdout:
+        sys.stdout.flush()
+        sys.stdout.buffer.write(data)
+        sys.stdout.buffer.flush()
+        return 0
+    out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text if text.endswith("\n") else text + "\n")
+    out.write_bytes(data)
     print(f"wrote {out} ({len(report.node_list(root))} nodes)")
     return 0
+
+
+def _depth(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text[:40]!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {value}")
+    return value
 
 
 class _Progress:
@@ -231,10 +270,16 @@ def add_commands(commands: Commands) -> None:
                         "the shipped ones)")
     p.add_argument("--faults", type=library.fault_file_argument, help="an extra fault file to check with it")
 
-    p = commands.add("render", "draw a mission's behaviour tree (.txt, .dot or .svg)", cmd_render)
+    p = commands.add("render", "draw a mission's behaviour tree (text, DOT, SVG or PNG)", cmd_render)
     p.add_argument("mission")
-    p.add_argument("-o", "--output", required=True)
-    p.add_argument("--ascii", action="store_true", help="plain ASCII instead of unicode in .txt")
+    p.add_argument("-o", "--output", metavar="FILE",
+                   help="FILE.txt, .dot, .svg or .png (default, or '-': stdout, as text unless --format)")
+    p.add_argument("--format", choices=_RENDER_FORMATS, help="the format, whatever the file is called")
+    p.add_argument("--depth", type=_depth, metavar="N", help="fold each block below N levels")
+    p.add_argument("--routine", metavar="NAME", help="draw only routine NAME (its first call)")
+    p.add_argument("--no-share", action="store_true",
+                   help="draw every routine and ISC pool where it is called, not once with references")
+    p.add_argument("--ascii", action="store_true", help="plain ASCII instead of unicode in text")
 
     p = commands.add("dry-run", "run a mission in the simulated world", cmd_dry_run)
     p.add_argument("mission")

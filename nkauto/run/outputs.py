@@ -28,12 +28,10 @@ class OutputDir(Protocol):
 
 
 def write_tree_files(root: Any, out: OutputDir, statuses: dict[str, str] | None = None) -> list[str]:
-    """tree.dot always; tree.svg by graphviz's ``dot`` where it is on PATH, else by nkauto's
-    own layout (so the picture never depends on a Debian package)."""
-    dot = report.tree_to_dot(root, statuses)
-    out.path("tree.dot").write_text(dot)
-    svg = report.dot_to_svg(dot) if report.dot_available() else None
-    out.path("tree.svg").write_text(svg or report.tree_to_svg(root, statuses))
+    """tree.svg by nkauto's own layout (shared subtrees once: graphviz would draw every copy, in
+    one row), tree.dot of the whole tree for those who have graphviz."""
+    out.path("tree.dot").write_text(report.tree_to_dot(root, statuses))
+    out.path("tree.svg").write_text(report.tree_to_svg(root, statuses))
     return ["tree.dot", "tree.svg"]
 
 
