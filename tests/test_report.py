@@ -37,6 +37,7 @@ from nkauto.report import (
     write_report_html,
 )
 
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SVG_NS = "{http://www.w3.org/2000/svg}"
 Status = py_trees.common.Status
 
@@ -652,3 +653,49 @@ def test_active_only_text_folds_subtrees_that_are_not_running():
     assert "done" in text and "working" in text
     assert "hidden_leaf" not in text
     assert "hidden_leaf" in tree_to_text(root, statuses)
+
+
+def test_plot_trajectory_zooms_to_the_drive_and_marks_faults_and_strategies(tmp_path):
+    import matplotlib.image as mpimg
+
+    inputs = _plot_inputs(300)  # a 15 m terrain around a drive of about 6 x 5 m
+    inputs.update(rocks=[], soils=[], sites={}, events=[], planned=[], tether=None)
+    driven = inputs["driven"]
+    zoomed = mpimg.imread(plot_trajectory(tmp_path / "z.png", **inputs))
+    whole = mpimg.imread(plot_trajectory(tmp_path / "w.png", **inputs, view="terrain"))
+
+    def n_colour(img, hex_colour):
+        rgb = np.array([int(hex_colour[i:i + 2], 16) for i in (1, 3, 5)]) / 255
+        return int((np.abs(img[..., :3] - rgb).sum(axis=-1) < 0.1).sum())
+
+    assert n_colour(zoomed, "#d84315") > 1.3 * n_colour(whole, "#d84315")  # the path drawn larger
+    marked = mpimg.imread(plot_trajectory(
+        tmp_path / "f.png", **inputs,
+        faults=[("slip 10–60 s", driven[100:600], None), ("loose_soil from 80 s", driven[800:900], (3.0, 1.0, 0.4))],
+        strategies=[(float(driven[650, 0]), float(driven[650, 1]), "wiggle_free 65 s (stuck)")]))
+    assert n_colour(marked, "#c2185b") > 300 and n_colour(zoomed, "#c2185b") < 20
+    assert n_colour(marked, "#00695c") > 40 and n_colour(zoomed, "#00695c") < 20
+    with pytest.raises(ValueError, match="view"):
+        plot_trajectory(tmp_path / "x.png", **inputs, view="sideways")
+
+
+def test_fault_marks_place_faults_where_and_while_they_acted():
+    from types import SimpleNamespace
+
+    from nkauto.run.outputs import fault_marks
+
+    driven = np.c_[np.linspace(0, 9.9, 100), np.zeros(100)]  # 1 m/s along x, 10 ticks a second
+    summary = {"faults": [
+        {"kind": "degraded_track", "fired": True, "start_s": 2.0, "ended_s": 4.0, "params": {}},
+        {"kind": "loose_soil", "fired": True, "start_s": 1.0, "ended_s": None,
+         "params": {"placed_at_m": [6.0, 0.0], "radius_m": 1.0}},
+        {"kind": "dead_led", "fired": False, "start_s": None, "ended_s": None, "params": {}}],
+        "strategies_invoked": [{"t_s": 5.0, "strategy": "back_off", "event": "stuck"}]}
+    faults, strategies = fault_marks(SimpleNamespace(driven=driven, summary=summary), rate_hz=10.0)
+    assert [f[0] for f in faults] == ["degraded_track 2–4 s", "loose_soil from 1 s, driven in 5–7 s"]
+    track, soil = faults[0][1], faults[1][1]
+    assert track[0, 0] == pytest.approx(2.0) and track[-1, 0] == pytest.approx(4.0)
+    assert faults[0][2] is None and faults[1][2] == (6.0, 0.0, 1.0)
+    assert soil[:, 0].min() >= 4.95 and soil[:, 0].max() <= 7.05  # only the driving inside the patch
+    assert strategies == [(5.0, 0.0, "back_off 5 s (stuck)")]
+

@@ -19,6 +19,8 @@ _LOW_ROCK = "#a1887f"
 _PLANNED = "#1565c0"
 _DRIVEN = "#d84315"
 _TETHER = "#fdd835"
+_FAULT = "#c2185b"
+_STRATEGY = "#00695c"
 _HATCHES = ("///", "\\\\\\", "xxx", "...", "ooo", "+++", "---", "|||")
 _SOIL_COLOURS = ("#6a1b9a", "#00695c", "#ef6c00", "#283593", "#558b2f", "#ad1457")
 
@@ -30,6 +32,31 @@ def _xy(points: Any) -> np.ndarray:
     if arr.ndim != 2 or arr.shape[1] != 2:
         raise ValueError(f"expected an (N, 2) array of points, got shape {arr.shape}")
     return arr
+
+
+def _drive_box(planned: Sequence[Any], driven: Any, lander: tuple[float, float, float] | None,
+               *marks: Sequence[Any]) -> tuple[float, float, float, float] | None:
+    """(x0, x1, y0, y1) around everything the rover did, padded by 15 % (at least 1 m) and at
+    least 4 m across, or None when there is nothing to frame."""
+    pts = [_xy(p) for p in planned] + ([_xy(driven)] if driven is not None else [])
+    if lander is not None:
+        lx, ly, lr = (float(v) for v in lander)
+        pts.append(np.array([[lx - lr, ly - lr], [lx + lr, ly + lr]]))
+    events, faults, strategies = marks
+    pts += [np.array([[x, y]], dtype=float) for x, y, *_ in list(events) + list(strategies)]
+    for _, stretch, place in faults:
+        pts.append(stretch)
+        if place is not None:
+            x, y, r = place
+            pts.append(np.array([[x - r, y - r], [x + r, y + r]]))
+    arr = np.concatenate([p for p in pts if len(p)] or [np.zeros((0, 2))])
+    arr = arr[np.isfinite(arr).all(axis=1)]
+    if not len(arr):
+        return None
+    lo, hi = arr.min(axis=0), arr.max(axis=0)
+    centre, half = (lo + hi) / 2, np.maximum((hi - lo) / 2 * 1.15, (hi - lo) / 2 + 1.0)
+    half = np.maximum(half, 2.0)
+    return (centre[0] - half[0], centre[0] + half[0], centre[1] - half[1], centre[1] + half[1])
 
 
 def plot_trajectory(
@@ -48,6 +75,9 @@ def plot_trajectory(
     driven: np.ndarray | None = None,
     tether: np.ndarray | None = None,
     events: Iterable[tuple[float, float, str]] = (),
+    faults: Iterable[tuple[str, np.ndarray, tuple[float, float, float] | None]] = (),
+    strategies: Iterable[tuple[float, float, str]] = (),
+    view: str = "drive",
     title: str = "Dry run: trajectory",
     figsize: tuple[float, float] = (9.0, 8.0),
     dpi: int = 110,
@@ -60,8 +90,16 @@ def plot_trajectory(
     (an obstacle), a lower one light. ``lander_xy_radius`` is ``(x, y, radius)``; ``sites`` maps
     a name to ``(x, y, reached)``. ``planned`` paths are dashed, the ``driven`` path solid, the
     ``tether`` (its current polyline from the lander) thin yellow; ``events`` are ``(x, y,
-    label)`` markers. The image is ``figsize * dpi`` pixels.
+    label)`` markers. ``faults`` are ``(label, stretch, place)``: the stretch of the driven
+    path where the fault acted (a wide band), and its place ``(x, y, radius)`` for a fault
+    that sits somewhere (a dashed disc) or None; a triangle marks the place, else the start;
+    ``strategies`` are ``(x, y, label)`` where an ISC strategy was invoked. ``view="drive"``
+    zooms to what the rover did (driven and planned paths, the lander, events, faults,
+    strategies; sites outside are counted in a note), ``"terrain"`` shows the whole map. The
+    image is ``figsize * dpi`` pixels.
     """
+    if view not in ("drive", "terrain"):
+        raise ValueError(f"view must be 'drive' or 'terrain', got {view!r}")
     from matplotlib import patheffects
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import PolyCollection
@@ -196,8 +234,56 @@ def plot_trajectory(
         handles.append(Line2D([], [], linestyle="none", marker="X", markersize=8,
                               color="#6a1b9a", label="event"))
 
+    # -- faults, where and while they acted; the strategies that answered ----------------
+    faults = [(str(label), _xy(stretch), place) for label, stretch, place in faults]
+    for k, (label, stretch, place) in enumerate(faults):
+        if len(stretch):
+            ax.plot(stretch[:, 0], stretch[:, 1], color=_FAULT, linewidth=7, alpha=0.35,
+                    solid_capstyle="round", zorder=7.5)
+        if place is not None:
+            ax.add_patch(Circle(place[:2], place[2], facecolor=_FAULT, alpha=0.12, edgecolor=_FAULT,
+                                linewidth=1.2, linestyle="--", zorder=7.4))
+        at = place[:2] if place is not None else (stretch[0] if len(stretch) else None)
+        if at is None:
+            continue
+        ax.plot([at[0]], [at[1]], marker="^", markersize=11, color=_FAULT,
+                markeredgecolor="white", markeredgewidth=0.8, zorder=13)
+        ax.annotate(label, (at[0], at[1]), xytext=(8, 8 + 12 * (k % 3)),
+                    textcoords="offset points", fontsize=8, color=_FAULT, fontweight="bold", zorder=13,
+                    bbox=dict(boxstyle="round,pad=0.2", fc="white", ec=_FAULT, lw=0.6, alpha=0.85))
+    if faults:
+        handles.append(Line2D([], [], color=_FAULT, linewidth=6, alpha=0.35, marker="^",
+                              markersize=9, markerfacecolor=_FAULT, label="fault: where, while it acted"))
+    strategies = [(float(x), float(y), str(label)) for x, y, label in strategies]
+    for k, (x, y, label) in enumerate(strategies):
+        ax.plot([x], [y], marker="P", markersize=10, color=_STRATEGY, markeredgecolor="white",
+                markeredgewidth=0.8, zorder=13)
+        ax.annotate(label, (x, y), xytext=(-8, -16 - 12 * (k % 3)), textcoords="offset points",
+                    fontsize=8, color=_STRATEGY, zorder=13, ha="right",
+                    bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.8))
+    if strategies:
+        handles.append(Line2D([], [], linestyle="none", marker="P", markersize=9, color=_STRATEGY,
+                              label="ISC strategy invoked"))
+
     ax.set_aspect("equal", adjustable="datalim")
-    ax.autoscale_view()
+    box = _drive_box(planned, driven, lander_xy_radius, events, faults, strategies) if view == "drive" else None
+    if box is not None:
+        pos = ax.get_position()  # widen the box to the axes' shape: equal aspect, no warning
+        shape = (pos.width * figsize[0]) / (pos.height * figsize[1])
+        cx, cy, hx, hy = (box[0] + box[1]) / 2, (box[2] + box[3]) / 2, (box[1] - box[0]) / 2, (box[3] - box[2]) / 2
+        hx, hy = max(hx, hy * shape), max(hy, hx / shape)
+        box = (cx - hx, cx + hx, cy - hy, cy + hy)
+        ax.set_aspect("equal", adjustable="box")
+        ax.set_xlim(box[0], box[1])
+        ax.set_ylim(box[2], box[3])
+        outside = [n for n, (sx, sy, _) in (sites or {}).items()
+                   if not (box[0] <= sx <= box[1] and box[2] <= sy <= box[3])]
+        if outside:
+            ax.text(0.99, 0.01, f"zoomed to the drive; {len(outside)} site(s) outside the view",
+                    transform=ax.transAxes, ha="right", va="bottom", fontsize=8, color="#37474f",
+                    bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.8), zorder=14)
+    else:
+        ax.autoscale_view()
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(title)

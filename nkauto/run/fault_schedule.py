@@ -58,6 +58,7 @@ class FaultSchedule:
                 self.record("warning", f"fault {fdef.kind} (start {fdef.start_s:g} s) never fired: the run "
                                        f"ended at {t_end_s:g} s; it is not counted as handled")
                 continue
+            rec["params"] = jsonable(fault.params)  # a fault placed after it started now says where
             t0 = rec["start_s"]
             t1 = math.inf if rec["ended_s"] is None else rec["ended_s"]
             after = [e for e in isc_events if e.t_s >= t0]

@@ -46,14 +46,56 @@ def plot_run(result: RunResult, mission: Any, png: Path) -> str:
     if world is not None and hasattr(world, "soil_patches"):
         soils = [(p.name, p.polygon_m) for p in world.soil_patches()]
     events = [(e.x, e.y, e.kind) for e in result.ctx.isc_events if np.isfinite(e.x)]
+    faults, strategies = fault_marks(result, mission.control.rate_hz)
     return report.plot_trajectory(
         png, terrain_heights=w.terrain.heights, terrain_resolution_m=w.terrain.resolution_m,
         terrain_origin_m=w.terrain.origin_m, rocks=[r.polygon_m for r in w.rocks],
         rock_heights=[r.height_m for r in w.rocks], obstacle_height_m=w.rover.obstacle_height_m,
         soils=soils, lander_xy_radius=(*w.lander.position_m, w.lander.radius_m), sites=sites,
-        planned=planned, driven=result.driven, tether=tether, events=events,
+        planned=planned, driven=result.driven, tether=tether, events=events, faults=faults,
+        strategies=strategies,
         title=f"{mission.name}: {result.summary['outcome']}, "
               f"{len(result.summary['sites_reached'])}/{len(result.summary['sites_planned'])} sites")
+
+
+def fault_marks(result: RunResult, rate_hz: float) -> tuple[list[tuple[str, np.ndarray, Any]],
+                                                          list[tuple[float, float, str]]]:
+    """For the plot: each fired fault as (label, where the rover drove while it acted on it,
+    its place ``(x, y, radius)`` or None) and each ISC strategy invoked as (x, y, label), placed
+    by the tick at its time (``driven`` has one true position per control tick). A placed fault
+    (a soil patch, a rock) acts where it is, so its stretch is the driving inside it."""
+    driven = result.driven
+    faults: list[tuple[str, np.ndarray, Any]] = []
+    strategies: list[tuple[float, float, str]] = []
+    if not len(driven):
+        return faults, strategies
+
+    def tick(t_s: float) -> int:
+        return min(max(int(round(float(t_s) * rate_hz)), 0), len(driven) - 1)
+
+    for rec in result.summary.get("faults", []):
+        if not rec.get("fired"):
+            continue
+        end = rec["ended_s"]
+        first = tick(rec["start_s"])
+        stretch = driven[first:(tick(end) if end is not None else len(driven) - 1) + 1]
+        keep = np.isfinite(stretch).all(axis=1)
+        when = f"{rec['start_s']:.0f}–{end:.0f} s" if end is not None else f"from {rec['start_s']:.0f} s"
+        params = rec.get("params") or {}
+        centre = params.get("placed_at_m") or params.get("center_m")
+        place = None
+        if centre is not None and params.get("radius_m") is not None:
+            place = (float(centre[0]), float(centre[1]), float(params["radius_m"]))
+            keep &= np.hypot(stretch[:, 0] - place[0], stretch[:, 1] - place[1]) <= place[2] + 0.05
+            inside = np.flatnonzero(keep)
+            if len(inside):  # when the rover was in it, which is what a strategy answers
+                when += f", driven in {(first + inside[0]) / rate_hz:.0f}–{(first + inside[-1]) / rate_hz:.0f} s"
+        faults.append((f"{rec['kind']} {when}", stretch[keep], place))
+    for inv in result.summary.get("strategies_invoked", []):
+        x, y = driven[tick(inv["t_s"])]
+        if np.isfinite(x) and np.isfinite(y):
+            strategies.append((float(x), float(y), f"{inv['strategy']} {inv['t_s']:.0f} s ({inv['event']})"))
+    return faults, strategies
 
 
 def write_run_report(result: RunResult, mission: Any, out: OutputDir) -> None:
