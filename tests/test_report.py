@@ -699,3 +699,63 @@ def test_fault_marks_place_faults_where_and_while_they_acted():
     assert soil[:, 0].min() >= 4.95 and soil[:, 0].max() <= 7.05  # only the driving inside the patch
     assert strategies == [(5.0, 0.0, "back_off 5 s (stuck)")]
 
+
+# -- the ring survey: the figures the tree pictures are judged by ----------------------------
+def _ring_tree():
+    """ring_survey's tree, built as `nkauto render` builds it (20 sites, 1965 nodes)."""
+    from nkauto.run.prepare import load_prepared
+    from nkauto.tree.builder import TreeBuilder
+
+    prepared = load_prepared(os.path.join(ROOT, "missions", "ring_survey.yaml"))
+    host = prepared.host
+    tree = TreeBuilder(prepared.mission, host.registry("leaf type"), host.registry("strategy")).build()
+    return prepared.mission, tree
+
+
+def _site_by_site_snapshots(root, n=12):
+    """What a dry run keeps (at most 12 snapshots): sites before the current one done, the
+    current one running down to its drive, the rest not ticked."""
+    paths = node_paths(root)
+    nodes = node_list(root)
+    visits = [paths[id(b)] for b in nodes if str(b.name).startswith("visit_site(")]
+    out = []
+    for k in range(n):
+        cur = k * len(visits) // n
+        statuses = {}
+        for b in nodes:
+            p = paths[id(b)]
+            done = any(p.startswith(v + "/") or p == v for v in visits[:cur])
+            running = (p + "/") in (visits[cur] + "/") or (p.startswith(visits[cur]) and "pool" not in p
+                                                          and "measure" not in p)
+            statuses[p] = "SUCCESS" if done else "RUNNING" if running else "INVALID"
+        out.append((300.0 * k, f"visit {cur + 1}", statuses))
+    return out
+
+
+@pytest.mark.slow
+def test_ring_survey_tree_fits_a_screen_and_its_report_stays_under_1_mb(tmp_path):
+    mission, root = _ring_tree()
+    assert len(node_list(root)) > 1500
+    svg = tree_to_svg(root)
+    doc = ET.fromstring(svg)
+    width, height = float(doc.get("width")), float(doc.get("height"))
+    assert width < 1000 and height < 5000  # was 285 304 x 744 px
+    rows = svg_rows(svg)
+    assert rows[0][5].get("data-path") == "mission ring_survey" and rows[0][0] < 50 and rows[0][1] < 50
+    pools = [r for r in rows if "ISC strategy pool" in " ".join(t.text for t in r[5].iter(f"{SVG_NS}text"))]
+    assert len([r for r in pools if "ref" not in r[5].get("class").split()]) == 1  # drawn once
+    terrain = mission.world.terrain
+    th = np.linspace(0, 2 * np.pi, 3000)
+    png = plot_trajectory(tmp_path / "trajectory.png", terrain_heights=terrain.heights,
+                          terrain_resolution_m=terrain.resolution_m, terrain_origin_m=terrain.origin_m,
+                          sites={n: (*s.position_m[:2], True) for n, s in mission.sites.items()},
+                          driven=np.c_[8 * np.cos(th), 8 * np.sin(th)])
+    snapshots = _site_by_site_snapshots(root)
+    out = write_report_html(tmp_path / "report.html", title="ring_survey", summary={"outcome": "SUCCESS"},
+                            snapshots=snapshots, root=root, trajectory_png=png)
+    size = os.path.getsize(out)
+    assert size < 1_000_000, size  # was 22.9 MB (one tree per snapshot)
+    text = open(out, encoding="utf-8").read()
+    assert text.count("<details open") == 4 and text.count(">? ISC strategy pool</text>") == 1
+    # each snapshot but the last (drawn inline) has rules recolouring what differs
+    assert all(f"#snap-{i}:checked~.tree-one" in text for i in range(len(snapshots) - 1))
