@@ -399,20 +399,23 @@ def _leaf(name, level="action"):
     return leaf
 
 
-def _pool():
-    pool = py_trees.composites.Selector("ISC strategy pool", memory=False, children=[
+def _pool(reordered=False):
+    strategies = [
         py_trees.composites.Sequence("wiggle_free", memory=True, children=[_leaf("stop_rover"), _leaf("wiggle")]),
-        py_trees.composites.Sequence("ask_operator", memory=True, children=[_leaf("ask")])])
+        py_trees.composites.Sequence("ask_operator", memory=True, children=[_leaf("ask")])]
+    pool = py_trees.composites.Selector("ISC strategy pool", memory=False,
+                                        children=strategies[::-1] if reordered else strategies)
     pool.nk_kind = "isc_pool"
     return pool
 
 
 def shared_tree():
     """mission -> 3 calls of visit_site(site=X), each a take_fix routine, a with_recovery
-    (drive + its own ISC pool) and measure(site=X)."""
+    (drive + its own ISC pool: B's strategies reordered, as a running pool reorders them by cost)
+    and measure(site=X)."""
     def visit(site):
         recovery = py_trees.composites.Sequence("with recovery x3", memory=True,
-                                                children=[_leaf(f"drive_to(site={site})"), _pool()])
+                                                children=[_leaf(f"drive_to(site={site})"), _pool(site == "B")])
         recovery.nk_kind = "decorator"
         return _call(f"visit_site(site={site})", "activity",
                      _call("take_fix", "action", _leaf("localise")), recovery, _leaf(f"measure(site={site})"))
@@ -462,6 +465,11 @@ def test_shared_block_shows_the_running_call():
     assert "measure(site=B)" in texts and "measure(site=A)" not in texts  # its own names
     for b in block_rows:
         assert b[4] == STATUS_COLOURS["RUNNING"][0]
+    # the pool block shows B's pool, each strategy mapped by what it is, not where it stands
+    wiggle = [b for b in rows if b[5].get("data-path").endswith("ISC strategy pool/wiggle_free")
+              and "ref" not in b[5].get("class").split()]
+    assert len(wiggle) == 1 and "visit_site(site=B)" in wiggle[0][5].get("data-path")
+    assert wiggle[0][1] < min(b[1] for b in rows if b[5].get("data-path").endswith("pool/ask_operator"))
     # the references keep their own call's status
     ref_c = [b for b in rows if b[5].get("data-path") == paths[id(root.children[2])]]
     assert [b[4] for b in ref_c] == [STATUS_COLOURS["INVALID"][0]]

@@ -357,7 +357,7 @@ def routine_names(root: Any) -> list[str]:
 
 @dataclass
 class _Row:
-    off: int  # node index minus the block's template root index (pre-order ranges align)
+    off: int  # position in the pre-order of the block's template (see :meth:`_Layout.align`)
     depth: int  # depth within the block
     parent: int  # row index of the parent row, -1 for the block's root
     ref: int | None = None  # the block this row stands for (a reference box)
@@ -458,13 +458,17 @@ class _Layout:
             b = node.behaviour
             name = str(b.name)
             label = _base_name(name) if _nk_kind(b) == "routine" or not node.children else name
-            sig = (label, node.kind, _tag(b), tuple(self.key[c] for c in node.children))
+            kids = [self.key[c] for c in node.children]
+            if _nk_kind(b) == "isc_pool":  # a running pool reorders its strategies by cost
+                kids.sort()
+            sig = (label, node.kind, _tag(b), tuple(kids))
             self.key[i] = interned.setdefault(sig, len(interned))
             self.size[i] = 1 + sum(self.size[c] for c in node.children)
         calls: dict[int, list[int]] = {}
         for i, node in enumerate(self.nodes):
             if i and node.children and _nk_kind(node.behaviour) in _SHAREABLE:
                 calls.setdefault(self.key[i], []).append(i)
+        self._aligned: dict[tuple[int, int], list[int]] = {}
         pools = {k for k, c in calls.items() if _nk_kind(self.nodes[c[0]].behaviour) == "isc_pool"}
         shared = {k for k, c in calls.items() if len(c) > 1 or k in pools} if share else set()
         while True:  # a routine referenced from one drawn place only is drawn in that place
@@ -524,7 +528,8 @@ class _Layout:
                 if row.folded:
                     tag += f" · +{row.folded} below"
                 row.title, row.tag = self._title(row, node), tag.lstrip(" ·")
-                longest = max(len(self._title(row, self.nodes[i + row.off])) for i in block.instances)
+                longest = max(len(self._title(row, self.nodes[self.align(block.template, i)[row.off]]))
+                              for i in block.instances)
                 bar = _BAR_W if _level(b) else 0.0
                 row.w = bar + max(_MIN_W, longest * _CHAR_W + 2 * _PAD_X)
                 row.x = _MARGIN + row.depth * _INDENT
@@ -540,6 +545,28 @@ class _Layout:
         self.height = (_MARGIN + sum(b.height for b in self.blocks)
                        + _BLOCK_GAP * (len(self.blocks) - 1) + _MARGIN)
 
+    def align(self, t: int, s: int) -> list[int]:
+        """For each node of the subtree at ``t`` in pre-order, the node of the same shape in
+        the subtree at ``s`` (children matched by shape key, so a reordered pool still maps)."""
+        cached = self._aligned.get((t, s))
+        if cached is not None:
+            return cached
+        out: list[int] = []
+        stack = [(t, s)]
+        while stack:
+            a, b = stack.pop()
+            out.append(b)
+            theirs = list(self.nodes[b].children)
+            pairs = []
+            for x in self.nodes[a].children:
+                y = next((y for y in theirs if self.key[y] == self.key[x]), theirs[0] if theirs else x)
+                if y in theirs:
+                    theirs.remove(y)
+                pairs.append((x, y))
+            stack.extend(reversed(pairs))
+        self._aligned[(t, s)] = out
+        return out
+
     @staticmethod
     def _title(row: _Row, node: _Node) -> str:
         title = f"{_UNICODE_SYMBOLS[node.kind]} {node.behaviour.name}"
@@ -551,7 +578,8 @@ class _Layout:
         out = []
         for block in self.blocks:
             s = _pick(self.nodes, block, statuses)
-            out.append([self.nodes[s + row.off] for row in block.rows])
+            aligned = self.align(block.template, s)
+            out.append([self.nodes[aligned[row.off]] for row in block.rows])
         return out
 
     def row_statuses(self, statuses: Mapping[str, Any] | None) -> list[list[str | None]]:
