@@ -236,6 +236,14 @@ def plot_trajectory(
 
     # -- faults, where and while they acted; the strategies that answered ----------------
     faults = [(str(label), _xy(stretch), place) for label, stretch, place in faults]
+    strategies = [(float(x), float(y), str(label)) for x, y, label in strategies]
+    box = _drive_box(planned, driven, lander_xy_radius, events, faults, strategies) if view == "drive" else None
+    mid_x = (box[0] + box[1]) / 2 if box is not None else None
+
+    def side(x: float) -> tuple[float, str]:
+        """Labels point away from the right edge (the colour bar is there) in the right half."""
+        return (-1.0, "right") if mid_x is not None and x > mid_x else (1.0, "left")
+
     for k, (label, stretch, place) in enumerate(faults):
         if len(stretch):
             ax.plot(stretch[:, 0], stretch[:, 1], color=_FAULT, linewidth=7, alpha=0.35,
@@ -248,25 +256,25 @@ def plot_trajectory(
             continue
         ax.plot([at[0]], [at[1]], marker="^", markersize=11, color=_FAULT,
                 markeredgecolor="white", markeredgewidth=0.8, zorder=13)
-        ax.annotate(label, (at[0], at[1]), xytext=(8, 8 + 12 * (k % 3)),
+        sign, ha = side(at[0])
+        ax.annotate(label, (at[0], at[1]), xytext=(8 * sign, 8 + 12 * (k % 3)), ha=ha,
                     textcoords="offset points", fontsize=8, color=_FAULT, fontweight="bold", zorder=13,
                     bbox=dict(boxstyle="round,pad=0.2", fc="white", ec=_FAULT, lw=0.6, alpha=0.85))
     if faults:
         handles.append(Line2D([], [], color=_FAULT, linewidth=6, alpha=0.35, marker="^",
                               markersize=9, markerfacecolor=_FAULT, label="fault: where, while it acted"))
-    strategies = [(float(x), float(y), str(label)) for x, y, label in strategies]
     for k, (x, y, label) in enumerate(strategies):
         ax.plot([x], [y], marker="P", markersize=10, color=_STRATEGY, markeredgecolor="white",
                 markeredgewidth=0.8, zorder=13)
-        ax.annotate(label, (x, y), xytext=(-8, -16 - 12 * (k % 3)), textcoords="offset points",
-                    fontsize=8, color=_STRATEGY, zorder=13, ha="right",
+        sign, ha = side(x)
+        ax.annotate(label, (x, y), xytext=(8 * sign, -16 - 12 * (k % 3)), textcoords="offset points",
+                    fontsize=8, color=_STRATEGY, zorder=13, ha=ha,
                     bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.8))
     if strategies:
         handles.append(Line2D([], [], linestyle="none", marker="P", markersize=9, color=_STRATEGY,
                               label="ISC strategy invoked"))
 
     ax.set_aspect("equal", adjustable="datalim")
-    box = _drive_box(planned, driven, lander_xy_radius, events, faults, strategies) if view == "drive" else None
     if box is not None:
         pos = ax.get_position()  # widen the box to the axes' shape: equal aspect, no warning
         shape = (pos.width * figsize[0]) / (pos.height * figsize[1])
