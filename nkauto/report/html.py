@@ -224,7 +224,7 @@ def _tree_section(layout: _Layout, root: Any, snapshots: Sequence[tuple[float, s
         if len(block.instances) > 1:
             head += " (names as in its first call; colours: the call named above for the moment)"
         parts.append(f'<details open id="nk-blk-{k}"><summary>{_e(head)}</summary>'
-                     f'<div class="tree-scroll">{layout.block_svg(k, last, css=True)}</div></details>')
+                     f'<div class="tree-scroll">{layout.block_svg(k, last)}</div></details>')
     parts.append("</div></div></section>")
     return parts
 

@@ -11,9 +11,10 @@ Nodes may carry two optional attributes set by the nkauto builder: ``nk_level`` 
 level such as ``"task"``) and ``nk_kind`` (``"routine"``, ``"leaf"``, ...). Shapes follow the
 py_trees class (sequence, selector, parallel, decorator, other composite, leaf).
 
-The SVG writer does its own tidy-tree layout (leaves left to right, each parent centred over
-its children, every subtree in its own horizontal band so boxes never overlap), so neither
-graphviz nor pydot is needed. :func:`dot_to_svg` uses the ``dot`` binary when it is on PATH.
+The SVG (and PNG) writer does its own layout, so neither graphviz nor pydot is needed: an
+indented list, root at the top left, with every ISC strategy pool and every routine called
+from several drawn places drawn once as its own block and referenced where it is called (see
+:class:`_Layout`). :func:`dot_to_svg` uses the ``dot`` binary when it is on PATH.
 """
 from __future__ import annotations
 
@@ -609,9 +610,11 @@ class _Layout:
     # -- drawing -------------------------------------------------------------------------
     def _block_parts(self, k: int, oy: float, shown: list[_Node],
                      statuses: Mapping[str, Any] | None, css: bool) -> list[str]:
+        """Block ``k`` drawn from ``oy`` down; with ``css`` (a block of a page, which shows
+        the heading itself and holds the anchor) without heading or id."""
         block = self.blocks[k]
         out = [f'<g class="block" data-block="{k}">' if css else f'<g class="block" id="nk-blk-{k}">']
-        if block.title:
+        if block.title and not css:
             out.append(f'<text class="block-title" x="{_MARGIN:g}" y="{oy + 16:.1f}" '
                        f'font-weight="bold">{_x(block.title)}</text>')
         out.append('<g class="edges" fill="none" stroke="#757575" stroke-width="1.2">')
@@ -688,19 +691,14 @@ class _Layout:
         out.append("</svg>")
         return "\n".join(out) + "\n"
 
-    def block_svg(self, k: int, statuses: Mapping[str, Any] | None, css: bool = False) -> str:
-        """Block ``k`` alone (no heading: the page shows it), for a page that folds each block;
-        ``css`` gives every row the class ``b<k>r<row>`` so a style sheet can recolour it."""
+    def block_svg(self, k: int, statuses: Mapping[str, Any] | None) -> str:
+        """Block ``k`` alone, for a page that folds each block and shows its heading: no
+        heading, and every row has the class ``b<k>r<row>`` so a style sheet can recolour it."""
         block = self.blocks[k]
         top = _HEAD_H if block.title else 0.0
         h = block.height - top + 2 * _MARGIN
         out = self._open(block.width, h)
-        shown = self.row_nodes(statuses)[k]
-        title, block.title = block.title, ""
-        try:
-            out.extend(self._block_parts(k, _MARGIN - top, shown, statuses, css))
-        finally:
-            block.title = title
+        out.extend(self._block_parts(k, _MARGIN - top, self.row_nodes(statuses)[k], statuses, css=True))
         out.append("</svg>")
         return "\n".join(out) + "\n"
 
