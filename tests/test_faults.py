@@ -185,3 +185,33 @@ def test_nk_mission_finds_a_path_beside_the_test_or_in_the_rootdir(nk_mission, m
     monkeypatch.chdir(tmp_path)                       # not the repository
     assert nk_mission("data/minimal.yaml").name == "minimal"   # beside this test file
     assert nk_mission("missions/demo.yaml").name == "demo"     # in the rootdir
+
+
+def test_a_fault_placed_after_it_started_says_where_in_its_record():
+    """The trajectory plot draws a placed fault where it went (``placed_at_m``), which a soil
+    patch learns only on a later tick, when the rover has a segment to put it on."""
+    from types import SimpleNamespace
+
+    from nkauto.run.fault_schedule import FaultSchedule
+
+    class Soil:
+        params = {"ahead_m": 0.5, "radius_m": 0.4}
+
+        def start(self, ctx):
+            pass
+
+        def describe(self):
+            return "soil"
+
+        def effect(self):
+            return None
+
+    soil = Soil()
+    fdef = SimpleNamespace(kind="loose_soil", start_s=10.0, start_frac=None, duration_s=None)
+    schedule = FaultSchedule([(fdef, soil)], lambda kind, detail: None)
+    schedule.update(10.0, ctx=None)
+    soil.params = {**soil.params, "placed_at_m": [2.0, 1.0]}  # a later tick placed it
+    schedule.finish(100.0, [], [])
+    (record,) = schedule.records
+    assert record["params"]["placed_at_m"] == [2.0, 1.0]
+    assert schedule.injected[0]["params"]["placed_at_m"] == [2.0, 1.0]
