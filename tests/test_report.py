@@ -37,6 +37,7 @@ from nkauto.report import (
     write_report_html,
 )
 
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SVG_NS = "{http://www.w3.org/2000/svg}"
 Status = py_trees.common.Status
 
@@ -92,6 +93,18 @@ def svg_boxes(svg_text):
         out[g.get("data-path")] = (float(rect.get("x")), float(rect.get("y")),
                                    float(rect.get("width")), float(rect.get("height")),
                                    rect.get("fill"), g)
+    return out
+
+
+def svg_rows(svg_text):
+    """[(x, y, w, h, fill, group)] for every node box, in document order (a shared block's
+    first row and the references to it may carry the same path)."""
+    out = []
+    for g in ET.fromstring(svg_text).iter(f"{SVG_NS}g"):
+        if "node" in (g.get("class") or "").split():
+            rect = g.find(f"{SVG_NS}rect")
+            out.append((float(rect.get("x")), float(rect.get("y")), float(rect.get("width")),
+                        float(rect.get("height")), rect.get("fill"), g))
     return out
 
 
@@ -341,20 +354,17 @@ def test_tree_to_svg_names_colours_and_layout():
         assert g.get("data-status") == statuses[path]
     # levels are marked with a bar and as data
     assert boxes["mission/approach"][5].get("data-level") == "task"
-    # siblings side by side without overlap; parents centred over their children
+    # indented layout: the root at the top left, each child one indent right of its parent
+    # and below it, siblings top to bottom in child order
+    assert boxes["mission"][0] <= 20 and boxes["mission"][1] <= 20
     for parent in node_list(root):
-        kids = list(getattr(parent, "children", []))
+        kids = [boxes[paths[id(k)]] for k in getattr(parent, "children", [])]
         if not kids:
             continue
-        ranges = [(boxes[paths[id(k)]][0], boxes[paths[id(k)]][0] + boxes[paths[id(k)]][2])
-                  for k in kids]
-        for (_l1, r1), (l2, _r2) in zip(ranges, ranges[1:]):
-            assert r1 <= l2
-        px, _, pw, *_ = boxes[paths[id(parent)]]
-        centre = (ranges[0][0] + ranges[0][1] + ranges[-1][0] + ranges[-1][1]) / 4
-        assert px + pw / 2 == pytest.approx(centre, abs=0.2)  # coordinates have 1 decimal
-        py = boxes[paths[id(parent)]][1]
-        assert all(boxes[paths[id(k)]][1] > py for k in kids)
+        px, py = boxes[paths[id(parent)]][:2]
+        assert all(k[0] > px and k[1] > py for k in kids)
+        assert len({k[0] for k in kids}) == 1
+        assert [k[1] for k in kids] == sorted(k[1] for k in kids)
     # without statuses the fill is not a status colour for leaves with a level
     plain = svg_boxes(tree_to_svg(root))
     assert plain["mission/approach/drive#0"][4] == report.LEVEL_COLOURS["action"][0]
@@ -368,33 +378,129 @@ def test_tree_to_svg_large_tree_no_overlap():
     doc = ET.fromstring(svg)
     vb = [float(v) for v in doc.get("viewBox").split()]
     boxes = svg_boxes(svg)
-    assert len(boxes) == len(nodes)
-    rows: dict[float, list[tuple[float, float]]] = {}
+    assert len(boxes) == len(nodes)  # nothing here is a routine or a pool: nothing is shared
+    spans = sorted((y, y + h) for x, y, w, h, *_ in boxes.values())
     for x, y, w, h, *_ in boxes.values():
         assert 0 <= x and x + w <= vb[2] and y + h <= vb[3]
-        rows.setdefault(y, []).append((x, x + w))
-    for ranges in rows.values():  # no two boxes of one depth overlap anywhere in the tree
-        ranges.sort()
-        for (_l1, r1), (l2, _r2) in zip(ranges, ranges[1:]):
-            assert r1 <= l2
+    for (_t1, b1), (t2, _b2) in zip(spans, spans[1:]):  # one box a row: none overlap
+        assert b1 < t2
+    assert vb[2] < 1000  # an indented list grows down, not sideways
 
 
-def test_tree_to_svg_wide_parent_over_narrow_child():
-    # a parent wider than its children must push its band right, not overlap its neighbour
-    long_name = "a_decorator_with_a_rather_long_name"
-    root = py_trees.composites.Sequence("r", memory=True, children=[
-        py_trees.behaviours.Success("y"),
-        py_trees.decorators.Inverter(long_name, child=py_trees.behaviours.Success("x")),
-        py_trees.behaviours.Success("z"),
-    ])
-    boxes = svg_boxes(tree_to_svg(root))
-    row = sorted((boxes[p][0], boxes[p][0] + boxes[p][2])
-                 for p in ("r/y", f"r/{long_name}", "r/z"))
-    for (_l1, r1), (l2, _r2) in zip(row, row[1:]):
-        assert r1 <= l2
-    assert min(b[0] for b in boxes.values()) >= 0
-    dec, child = boxes[f"r/{long_name}"], boxes[f"r/{long_name}/x"]
-    assert dec[0] + dec[2] / 2 == pytest.approx(child[0] + child[2] / 2, abs=0.2)
+def _call(name, level, *children):
+    node = py_trees.composites.Sequence(name, memory=True, children=list(children))
+    node.nk_kind, node.nk_level = "routine", level
+    return node
+
+
+def _leaf(name, level="action"):
+    leaf = py_trees.behaviours.Success(name)
+    leaf.nk_kind, leaf.nk_level = "leaf", level
+    return leaf
+
+
+def _pool(reordered=False):
+    strategies = [
+        py_trees.composites.Sequence("wiggle_free", memory=True, children=[_leaf("stop_rover"), _leaf("wiggle")]),
+        py_trees.composites.Sequence("ask_operator", memory=True, children=[_leaf("ask")])]
+    pool = py_trees.composites.Selector("ISC strategy pool", memory=False,
+                                        children=strategies[::-1] if reordered else strategies)
+    pool.nk_kind = "isc_pool"
+    return pool
+
+
+def shared_tree():
+    """mission -> 3 calls of visit_site(site=X), each a take_fix routine, a with_recovery
+    (drive + its own ISC pool: B's strategies reordered, as a running pool reorders them by cost)
+    and measure(site=X)."""
+    def visit(site):
+        recovery = py_trees.composites.Sequence("with recovery x3", memory=True,
+                                                children=[_leaf(f"drive_to(site={site})"), _pool(site == "B")])
+        recovery.nk_kind = "decorator"
+        return _call(f"visit_site(site={site})", "activity",
+                     _call("take_fix", "action", _leaf("localise")), recovery, _leaf(f"measure(site={site})"))
+    root = py_trees.composites.Sequence("mission m", memory=True, children=[visit(s) for s in "ABC"])
+    root.nk_kind = "mission"
+    return root
+
+
+def test_shared_subtrees_are_drawn_once_and_referenced():
+    root = shared_tree()
+    boxes = svg_rows(tree_to_svg(root))
+    drawn = [b[5] for b in boxes if "ref" not in b[5].get("class").split()]
+    refs = [b[5] for b in boxes if "ref" in b[5].get("class").split()]
+    titles = [" ".join(t.text for t in g.iter(f"{SVG_NS}text")) for g in drawn]
+    ref_titles = [" ".join(t.text for t in g.iter(f"{SVG_NS}text")) for g in refs]
+    # the pool once (its strategies once), every visit_site call by reference, ×3 its calls
+    assert sum("ISC strategy pool" in t for t in titles) == 1
+    assert sum("stop_rover" in t for t in titles) == 1
+    assert sum(t.startswith("→ visit_site(") for t in titles) == 1
+    assert sorted(t for t in ref_titles if "visit_site" in t) == [
+        f"→ visit_site(site={s}) ↗ activity, routine · ×3" for s in "ABC"]
+    # a routine drawn in one place only (take_fix: once per visit_site) is not a reference
+    assert sum("take_fix" in t for t in titles) == 1 and not any("take_fix" in t for t in ref_titles)
+    # inside the drawn visit_site, the pool is a reference too
+    assert sum("ISC strategy pool ↗" in t for t in ref_titles) == 1
+    # far fewer boxes than nodes, and no two overlap
+    assert len(boxes) < len(node_list(root)) / 2
+    spans = sorted((b[1], b[1] + b[3]) for b in boxes)
+    assert all(b1 < t2 for (_, b1), (t2, _) in zip(spans, spans[1:]))
+    # share=False draws every node where it is
+    assert len(svg_rows(tree_to_svg(root, share=False))) == len(node_list(root))
+
+
+def test_shared_block_shows_the_running_call():
+    root = shared_tree()
+    paths = node_paths(root)
+    statuses = {p: "SUCCESS" for p in paths.values()}
+    for p in paths.values():
+        if "visit_site(site=C)" in p:
+            statuses[p] = "INVALID"
+        if "visit_site(site=B)" in p:
+            statuses[p] = "RUNNING"
+    rows = svg_rows(tree_to_svg(root, statuses))
+    block_rows = [b for b in rows if "ref" not in b[5].get("class").split() and "visit_site" in b[5].get("data-path")]
+    assert len(block_rows) > 5 and all("visit_site(site=B)" in b[5].get("data-path") for b in block_rows)
+    texts = " ".join(t.text for t in ET.fromstring(tree_to_svg(root, statuses)).iter(f"{SVG_NS}text"))
+    assert "measure(site=B)" in texts and "measure(site=A)" not in texts  # its own names
+    for b in block_rows:
+        assert b[4] == STATUS_COLOURS["RUNNING"][0]
+    # the pool block shows B's pool, each strategy mapped by what it is, not where it stands
+    wiggle = [b for b in rows if b[5].get("data-path").endswith("ISC strategy pool/wiggle_free")
+              and "ref" not in b[5].get("class").split()]
+    assert len(wiggle) == 1 and "visit_site(site=B)" in wiggle[0][5].get("data-path")
+    assert wiggle[0][1] < min(b[1] for b in rows if b[5].get("data-path").endswith("pool/ask_operator"))
+    # the references keep their own call's status
+    ref_c = [b for b in rows if b[5].get("data-path") == paths[id(root.children[2])]]
+    assert [b[4] for b in ref_c] == [STATUS_COLOURS["INVALID"][0]]
+
+
+def test_depth_folds_and_says_how_much():
+    root = shared_tree()
+    boxes = svg_boxes(tree_to_svg(root, depth=1, share=False))
+    assert set(boxes) == {"mission m"} | {f"mission m/visit_site(site={s})" for s in "ABC"}
+    tags = [t.text for t in boxes["mission m/visit_site(site=A)"][5].iter(f"{SVG_NS}text")]
+    assert "+11 below" in tags[-1]
+    text = tree_to_text(root, depth=1)
+    assert text.count("\n") == 4 and "+11 below" in text
+    shared = tree_to_text(root, share=True)
+    assert "visit_site(site=B) ↗ [1]" in shared and shared.count("ISC strategy pool") == 3  # ref, heading, its row
+    assert "[2] ISC strategy pool: used by 3 with_recovery, drawn once" in shared
+
+
+def test_tree_to_png_matches_the_svg(tmp_path):
+    from nkauto.report import tree_to_png
+
+    root = shared_tree()
+    doc = ET.fromstring(tree_to_svg(root))
+    out = tree_to_png(tmp_path / "tree.png", root)
+    w, h = png_size(out)
+    assert (w, h) == (round(float(doc.get("width"))), round(float(doc.get("height"))))
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(out)[..., :3]
+    dark = (img.sum(axis=-1) < 0.6).mean()  # text and outlines, not a blank canvas
+    assert 0.005 < dark < 0.3
 
 
 def test_svg_escapes_markup_in_names():
@@ -515,7 +621,7 @@ def test_report_html_self_contained(tmp_path):
     with open(png, "rb") as fh:
         uri = "data:image/png;base64," + base64.b64encode(fh.read()).decode("ascii")
     assert uri in text
-    assert text.count("<svg") == 3 and text.count("</svg>") == 3
+    assert text.count("<svg") == 1 and text.count("</svg>") == 1  # one tree, whatever the snapshots
     assert "<script>alert" not in text  # names, titles, summary values are escaped
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in text
     assert "<title>Run &lt;1&gt; &amp; co</title>" in text
@@ -555,3 +661,109 @@ def test_active_only_text_folds_subtrees_that_are_not_running():
     assert "done" in text and "working" in text
     assert "hidden_leaf" not in text
     assert "hidden_leaf" in tree_to_text(root, statuses)
+
+
+def test_plot_trajectory_zooms_to_the_drive_and_marks_faults_and_strategies(tmp_path):
+    import matplotlib.image as mpimg
+
+    inputs = _plot_inputs(300)  # a 15 m terrain around a drive of about 6 x 5 m
+    inputs.update(rocks=[], soils=[], sites={}, events=[], planned=[], tether=None)
+    driven = inputs["driven"]
+    zoomed = mpimg.imread(plot_trajectory(tmp_path / "z.png", **inputs))
+    whole = mpimg.imread(plot_trajectory(tmp_path / "w.png", **inputs, view="terrain"))
+
+    def n_colour(img, hex_colour):
+        rgb = np.array([int(hex_colour[i:i + 2], 16) for i in (1, 3, 5)]) / 255
+        return int((np.abs(img[..., :3] - rgb).sum(axis=-1) < 0.1).sum())
+
+    assert n_colour(zoomed, "#d84315") > 1.3 * n_colour(whole, "#d84315")  # the path drawn larger
+    marked = mpimg.imread(plot_trajectory(
+        tmp_path / "f.png", **inputs,
+        faults=[("slip 10–60 s", driven[100:600], None), ("loose_soil from 80 s", driven[800:900], (3.0, 1.0, 0.4))],
+        strategies=[(float(driven[650, 0]), float(driven[650, 1]), "wiggle_free 65 s (stuck)")]))
+    assert n_colour(marked, "#c2185b") > 300 and n_colour(zoomed, "#c2185b") < 20
+    assert n_colour(marked, "#00695c") > 40 and n_colour(zoomed, "#00695c") < 20
+    with pytest.raises(ValueError, match="view"):
+        plot_trajectory(tmp_path / "x.png", **inputs, view="sideways")
+
+
+def test_fault_marks_place_faults_where_and_while_they_acted():
+    from types import SimpleNamespace
+
+    from nkauto.run.outputs import fault_marks
+
+    driven = np.c_[np.linspace(0, 9.9, 100), np.zeros(100)]  # 1 m/s along x, 10 ticks a second
+    summary = {"faults": [
+        {"kind": "degraded_track", "fired": True, "start_s": 2.0, "ended_s": 4.0, "params": {}},
+        {"kind": "loose_soil", "fired": True, "start_s": 1.0, "ended_s": None,
+         "params": {"placed_at_m": [6.0, 0.0], "radius_m": 1.0}},
+        {"kind": "dead_led", "fired": False, "start_s": None, "ended_s": None, "params": {}}],
+        "strategies_invoked": [{"t_s": 5.0, "strategy": "back_off", "event": "stuck"}]}
+    faults, strategies = fault_marks(SimpleNamespace(driven=driven, summary=summary), rate_hz=10.0)
+    assert [f[0] for f in faults] == ["degraded_track 2–4 s", "loose_soil from 1 s, driven in 5–7 s"]
+    track, soil = faults[0][1], faults[1][1]
+    assert track[0, 0] == pytest.approx(2.0) and track[-1, 0] == pytest.approx(4.0)
+    assert faults[0][2] is None and faults[1][2] == (6.0, 0.0, 1.0)
+    assert soil[:, 0].min() >= 4.95 and soil[:, 0].max() <= 7.05  # only the driving inside the patch
+    assert strategies == [(5.0, 0.0, "back_off 5 s (stuck)")]
+
+
+# -- the ring survey: the figures the tree pictures are judged by ----------------------------
+def _ring_tree():
+    """ring_survey's tree, built as `nkauto render` builds it (20 sites, 1965 nodes)."""
+    from nkauto.run.prepare import load_prepared
+    from nkauto.tree.builder import TreeBuilder
+
+    prepared = load_prepared(os.path.join(ROOT, "missions", "ring_survey.yaml"))
+    host = prepared.host
+    tree = TreeBuilder(prepared.mission, host.registry("leaf type"), host.registry("strategy")).build()
+    return prepared.mission, tree
+
+
+def _site_by_site_snapshots(root, n=12):
+    """What a dry run keeps (at most 12 snapshots): sites before the current one done, the
+    current one running down to its drive, the rest not ticked."""
+    paths = node_paths(root)
+    nodes = node_list(root)
+    visits = [paths[id(b)] for b in nodes if str(b.name).startswith("visit_site(")]
+    out = []
+    for k in range(n):
+        cur = k * len(visits) // n
+        statuses = {}
+        for b in nodes:
+            p = paths[id(b)]
+            done = any(p.startswith(v + "/") or p == v for v in visits[:cur])
+            running = (p + "/") in (visits[cur] + "/") or (p.startswith(visits[cur]) and "pool" not in p
+                                                          and "measure" not in p)
+            statuses[p] = "SUCCESS" if done else "RUNNING" if running else "INVALID"
+        out.append((300.0 * k, f"visit {cur + 1}", statuses))
+    return out
+
+
+@pytest.mark.slow
+def test_ring_survey_tree_fits_a_screen_and_its_report_stays_under_1_mb(tmp_path):
+    mission, root = _ring_tree()
+    assert len(node_list(root)) > 1500
+    svg = tree_to_svg(root)
+    doc = ET.fromstring(svg)
+    width, height = float(doc.get("width")), float(doc.get("height"))
+    assert width < 1000 and height < 5000  # was 285 304 x 744 px
+    rows = svg_rows(svg)
+    assert rows[0][5].get("data-path") == "mission ring_survey" and rows[0][0] < 50 and rows[0][1] < 50
+    pools = [r for r in rows if "ISC strategy pool" in " ".join(t.text for t in r[5].iter(f"{SVG_NS}text"))]
+    assert len([r for r in pools if "ref" not in r[5].get("class").split()]) == 1  # drawn once
+    terrain = mission.world.terrain
+    th = np.linspace(0, 2 * np.pi, 3000)
+    png = plot_trajectory(tmp_path / "trajectory.png", terrain_heights=terrain.heights,
+                          terrain_resolution_m=terrain.resolution_m, terrain_origin_m=terrain.origin_m,
+                          sites={n: (*s.position_m[:2], True) for n, s in mission.sites.items()},
+                          driven=np.c_[8 * np.cos(th), 8 * np.sin(th)])
+    snapshots = _site_by_site_snapshots(root)
+    out = write_report_html(tmp_path / "report.html", title="ring_survey", summary={"outcome": "SUCCESS"},
+                            snapshots=snapshots, root=root, trajectory_png=png)
+    size = os.path.getsize(out)
+    assert size < 1_000_000, size  # was 22.9 MB (one tree per snapshot)
+    text = open(out, encoding="utf-8").read()
+    assert text.count("<details open") == 4 and text.count(">? ISC strategy pool</text>") == 1
+    # each snapshot but the last (drawn inline) has rules recolouring what differs
+    assert all(f"#snap-{i}:checked~.tree-one" in text for i in range(len(snapshots) - 1))
