@@ -40,7 +40,7 @@ def explain_failure(summary: dict[str, Any], events: list[tuple[float, str, str]
         parts.append(f"in {node}" + (f" ({feedback})" if feedback else ""))
     counted = {name: strategies.count(name) for name in strategies}   # in the order first tried
     tried = ", ".join(name + (f" x{n}" if n > 1 else "") for name, n in counted.items())
-    parts.append(f"strategies tried: {tried}" if strategies else "no ISC strategy fitted")
+    parts.append(f"strategies tried: {tried}" if strategies else "no ISC strategy ran")
     if missed:
         parts.append(f"not reached: {', '.join(missed)}")
     return {"reason": "; ".join(parts), "event": event, "node": node, "feedback": feedback or None,
