@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -104,3 +105,26 @@ def test_prediction_and_gravity_entries_round_trip(seqdir, tmp_path, capsys):
     assert main(["localise", str(d), "--compact"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["status"] == "ok" and np.linalg.norm(np.array(out["position_m"]) - sc.p_true) < 0.005
+
+
+def test_capture_writes_a_seqdir_that_localise_reads_back_to_the_truth(tmp_path, capsys):
+    """`nkauto capture` renders the mission's rover at a pose; `localise` on it (the simulated
+    head as rig.yaml) finds the pose that truth.yaml gives, and a pose off the map is one line."""
+    import json as json_
+
+    import yaml
+
+    from nkauto.cli import main
+
+    demo = str(Path(__file__).resolve().parent.parent / "missions" / "demo.yaml")
+    seq = tmp_path / "seq"
+    assert main(["capture", demo, "--pose", "2.0,0.9,30", "-o", str(seq), "--rig", "true"]) == 0
+    truth = yaml.safe_load((seq / "truth.yaml").read_text())
+    assert truth["world_pose"]["x_m"] == pytest.approx(2.0, abs=0.01)
+    capsys.readouterr()
+    assert main(["localise", str(seq), "--compact"]) == 0
+    fix = json_.loads(capsys.readouterr().out)
+    assert fix["status"] == "ok"
+    assert np.linalg.norm(np.subtract(fix["position_m"], truth["ocs_origin_in_scs_m"])) < 0.005
+    assert main(["capture", demo, "--pose", "40,0,0", "-o", str(tmp_path / "far")]) == 2
+    assert "outside demo's terrain" in capsys.readouterr().err and not (tmp_path / "far").exists()

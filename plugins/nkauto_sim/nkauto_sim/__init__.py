@@ -28,6 +28,7 @@ def nkauto_register_fault_types(registry: Registrar) -> None:
 
 @hookimpl
 def nkauto_add_commands(commands: Commands) -> None:
-    from nkauto_sim import bench
+    from nkauto_sim import bench, capture
 
     bench.add_commands(commands)
+    capture.add_commands(commands)
