@@ -283,3 +283,37 @@ def test_an_output_that_cannot_be_written_is_one_line(capsys, tmp_path, argv):
     code, out, err = run(capsys, *[a.replace("{MISSION}", mission).replace("{BLOCKED}", str(blocked)) for a in argv])
     assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, err
     assert str(blocked) in err
+
+
+def test_dry_run_step_waits_for_the_user_and_q_stops_with_the_report_kept(capsys, tmp_path, monkeypatch):
+    """--step: Enter one tick, N ticks, q stops; the stopped run's report says INTERRUPTED."""
+    import io
+
+    mission = str(Path(__file__).resolve().parent / "data" / "semantic_base.yaml")
+    monkeypatch.setattr(sys, "stdin", io.StringIO("3\n\nq\n"))
+    code = main(["dry-run", mission, "--step", "-q", "--report", str(tmp_path / "r")])
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["outcome"] == "INTERRUPTED" and summary["ticks"] == 5   # 1, then 3, then 1 more
+    assert code == 130 or code != 0
+    assert capsys.readouterr().err.count("[Enter: next tick") == 3
+
+
+def test_dry_run_pace_holds_the_simulated_clock_to_the_wall_clock(capsys, monkeypatch):
+    """--pace X sleeps so that the run goes no faster than X simulated seconds per second."""
+    import types
+
+    import nkauto.cli.mission as mission_cli
+
+    clock = [0.0]   # a wall clock that only sleeping moves: the run itself takes no time
+    slept: list[float] = []
+
+    def sleep(s: float) -> None:
+        slept.append(s)
+        clock[0] += s
+
+    monkeypatch.setattr(mission_cli, "time", types.SimpleNamespace(perf_counter=lambda: clock[0], sleep=sleep))
+    mission = str(Path(__file__).resolve().parent / "data" / "semantic_base.yaml")
+    main(["dry-run", mission, "--pace", "50", "-q"])
+    sim_s = float(re.search(r"sim (\d+) s", capsys.readouterr().out).group(1))
+    assert slept and abs(sum(slept) - sim_s / 50) < 0.05 * sim_s / 50 + 0.1   # 50 simulated s a wall s
+    assert main(["dry-run", mission, "--pace", "0"]) == 2

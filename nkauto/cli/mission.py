@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import tempfile
 import time
@@ -137,6 +138,49 @@ def _depth(text: str) -> int:
     return value
 
 
+class _Pacer:
+    """``dry-run --pace X``: at most X simulated seconds per wall second; ``--step``: wait for the
+    user after each tick (Enter: one tick, a number N: N ticks, ``c``: run on, ``q``: stop, the
+    report still written)."""
+
+    def __init__(self, pace: float | None, step: bool, progress: _Progress | None, stdin: Any = None):
+        self.pace, self.step, self.progress = pace, step, progress
+        self.stdin = sys.stdin if stdin is None else stdin
+        self.wall0: float | None = None
+        self.sim0 = 0.0
+        self.ticks_left = 0
+
+    def __call__(self, run: Any) -> None:
+        if self.progress is not None:
+            if self.step:
+                self.progress.last = 0.0   # draw every tick while stepping
+            self.progress(run)
+        t = run.ctx.t_s
+        if self.wall0 is None:
+            self.wall0, self.sim0 = time.perf_counter(), t
+        if self.pace:
+            ahead = (t - self.sim0) / self.pace - (time.perf_counter() - self.wall0)
+            if ahead > 0:
+                time.sleep(ahead)
+        if self.step:
+            self._ask(run)
+
+    def _ask(self, run: Any) -> None:
+        if self.ticks_left > 0:
+            self.ticks_left -= 1
+            return
+        tip = run.root.tip()
+        print(f"\n t={run.ctx.t_s:.0f} s  tick {run.tick_count}  {run.paths.get(id(tip), '') if tip else ''}\n"
+              " [Enter: next tick, N: N ticks, c: run on, q: stop] ", end="", file=sys.stderr, flush=True)
+        answer = (self.stdin.readline() or "q").strip().lower()
+        if answer == "c":
+            self.step = False
+        elif answer == "q":
+            raise KeyboardInterrupt
+        elif answer.isdigit() and int(answer) > 0:
+            self.ticks_left = int(answer) - 1
+
+
 class _Progress:
     """A one-line progress display on a terminal; otherwise a line per reached site, per
     localisation note, change of mode, warning, ISC event and strategy, and a heartbeat every
@@ -200,12 +244,14 @@ class _Progress:
 
 
 def cmd_dry_run(args: argparse.Namespace) -> int:
+    if args.pace is not None and not (math.isfinite(args.pace) and args.pace > 0):
+        raise UserError(f"--pace must be a positive number of simulated seconds per second, not {args.pace:g}")
     return run_and_report(load_prepared(args.mission, args.faults), args.seed, args.report,
-                          quiet=args.quiet, live=args.live)
+                          quiet=args.quiet, live=args.live, pace=args.pace, step=args.step)
 
 
 def run_and_report(prepared: Any, seed: int | None, report: str | None, *, quiet: bool = False,
-                   live: bool = False) -> int:
+                   live: bool = False, pace: float | None = None, step: bool = False) -> int:
     """Dry-run ``prepared`` at ``seed``, write its report into ``report`` (when given) and print
     its summary; the exit status (0 for a SUCCESS). ``nkauto campaign --rerun`` uses it too."""
     from nkauto.report import TelemetryWriter
@@ -215,9 +261,10 @@ def run_and_report(prepared: Any, seed: int | None, report: str | None, *, quiet
     out = ReportDir(report) if report else None
     telemetry = TelemetryWriter(out.path("telemetry.sqlite")) if out else None
     progress = None if quiet else _Progress(live)
+    on_tick = _Pacer(pace, step, progress) if (pace or step) else progress
     failed: BaseException | None = None
     try:
-        run = DryRun(prepared, seed=seed, telemetry=telemetry, on_tick=progress)
+        run = DryRun(prepared, seed=seed, telemetry=telemetry, on_tick=on_tick)
         try:
             result = run.run()
         except BaseException as exc:  # the run broke: its report still says so (outcome ERROR)
@@ -337,6 +384,10 @@ def add_commands(commands: Commands) -> None:
     p.add_argument("--faults", type=library.fault_file_argument,
                    help="a fault file to inject on top of the mission's own faults (nkauto:catalogue: the shipped one)")
     p.add_argument("--live", action="store_true", help="draw the live tree in the terminal")
+    p.add_argument("--pace", type=float, metavar="X",
+                   help="at most X simulated seconds per wall second (e.g. 10 with --live, to watch)")
+    p.add_argument("--step", action="store_true",
+                   help="wait after each tick: Enter one tick, N ticks, c run on, q stop (report kept)")
     p.add_argument("--report", metavar="DIR", help="write summary, telemetry, plots and report.html here")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
 
