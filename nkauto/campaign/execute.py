@@ -93,7 +93,7 @@ def _dask(address: str, mission: str, faults: str | None, order: LongestFirst,
         raise UserError("--scheduler needs Dask: pip install 'nkauto[cluster]'") from None
     try:
         client = Client(address, timeout="10s")
-    except OSError as exc:
+    except (OSError, ValueError, TypeError) as exc:   # unreachable, or an address Dask cannot parse
         raise UserError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     try:
         # keep one run per worker thread in flight: the scheduler would otherwise pre-assign

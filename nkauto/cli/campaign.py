@@ -1,8 +1,10 @@
 """``nkauto campaign MISSION --faults FILE --runs N [--workers K] [--scheduler ADDR] [--seed S] [--resume]``."""
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -10,6 +12,19 @@ from typing import Any
 from nkauto import library
 from nkauto.contract.roles import Commands
 from nkauto.errors import UserError
+
+#: a Dask scheduler address: [PROTOCOL://]HOST:PORT, HOST a name, an IPv4 address or an [IPv6] one
+SCHEDULER_ADDRESS = re.compile(r"^(?:(tcp|tls|ucx|ws|wss)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.-]*):(\d{1,5})$")
+
+
+def scheduler_address(text: str) -> str:
+    """A ``--scheduler`` value checked before anything runs (``tcp://``, ``tcp://host:99999``
+    or a bare word were a traceback from inside Dask, after the campaign's store was made)."""
+    m = SCHEDULER_ADDRESS.match(text.strip())
+    if not m or not 1 <= int(m.group(3)) <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a Dask scheduler address tcp://HOST:PORT (PORT 1-65535), "
+                                         f"got {text[:60]!r}")
+    return text.strip()
 
 
 def cmd_campaign(args: Any) -> int:
@@ -72,7 +87,8 @@ def add_commands(commands: Commands) -> None:
     p.add_argument("--workers", type=int, default=1,
                    help="local processes (default 1; at most one per run left and per CPU)")
     p.add_argument("--oversubscribe", action="store_true", help="allow more local workers than CPUs")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask cluster instead")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", type=scheduler_address,
+                   help="run on this Dask cluster instead")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", action="store_true", help="continue a killed campaign in --out")
     p.add_argument("--out", metavar="DIR", help="default: out/campaign-MISSION")
