@@ -18,6 +18,7 @@ import os
 import secrets
 import shutil
 import tempfile
+import tokenize
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -233,8 +234,10 @@ def npy_header(path: str | os.PathLike[str]) -> tuple[tuple[int, ...], Any]:
             read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
                            else np.lib.format.read_array_header_2_0)
             shape, _, dtype = read_header(fh)
-    except (OSError, ValueError, SyntaxError, EOFError) as exc:
-        raise UserError(f"{path}: not a .npy array ({exc})") from None
+    except (OSError, ValueError, SyntaxError, EOFError, TypeError, KeyError, RecursionError, MemoryError,
+            tokenize.TokenError) as exc:   # numpy parses the header's text as a Python literal
+        why = (str(exc).strip().splitlines() or [""])[0]   # numpy's advice runs on for lines
+        raise UserError(f"{path}: not a .npy array ({type(exc).__name__}: {why})") from None
     return tuple(int(n) for n in shape), dtype
 
 
@@ -258,5 +261,5 @@ def load_npy(path: str | os.PathLike[str], what: str, *, ndim: int | None = None
         raise UserError(f"{path}: {what} holds Python objects; expected numbers")
     try:
         return np.load(p, allow_pickle=False)
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, EOFError) as exc:
         raise UserError(f"{path}: cannot read {what} ({exc})") from None

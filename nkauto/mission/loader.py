@@ -113,7 +113,9 @@ def load_mission(path: str | Path) -> Mission:
     library.files.append(resolved)
     library.add_file(m, resolved, display, [resolved])
 
-    world = _world(m["world"], m, mission_path.parent, m["seed"])
+    # every relative path (heightmap, ground DEM, includes, plugin files) against the real file's
+    # folder: a mission reached through a symlink reads what the real one reads
+    world = _world(m["world"], m, resolved.parent, m["seed"])
     control = _control(m["control"])
 
     plugins_spec = m["plugins"]
@@ -138,7 +140,7 @@ def load_mission(path: str | Path) -> Mission:
         plugin_marks={k: plugins_spec.value_marks.get(k) for k in plugins},
         plugins_mark=plugins_spec.mark,
         operations=_operations(m["operations"]),
-        ground_dem=_ground_dem(m["ground"], mission_path.parent),
+        ground_dem=_ground_dem(m["ground"], resolved.parent),
     )
 
 
@@ -362,8 +364,9 @@ def _terrain(t: LMap, base: Path, seed: int) -> TerrainModel:
         except UserError as exc:
             why = str(exc).split(": ", 1)[-1].replace("not a .npy array", "not a .npy array file")
             raise MissionError(f"cannot read heightmap '{entry}': {why}", mark) from None
-        if len(shape) == 2 and shape[0] * shape[1] > MAX_TERRAIN_CELLS:
-            raise MissionError(f"heightmap '{entry}' has {shape[0] * shape[1]} cells; at most "
+        cells = math.prod(shape)   # of any shape: a 1-D or 3-D header may claim terabytes too
+        if cells > MAX_TERRAIN_CELLS:
+            raise MissionError(f"heightmap '{entry}' has {cells} cells; at most "
                                f"{MAX_TERRAIN_CELLS} are allowed", mark)
     try:
         heights = np.load(file, allow_pickle=False)
