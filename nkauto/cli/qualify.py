@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
 from nkauto.contract.roles import Commands
 
@@ -23,7 +22,7 @@ def cmd_qualify(args) -> int:
     rows, doc = qualify_mission(mission, host, terrain_path=args.terrain, seed=args.seed, force=args.force,
                                 jobs=args.jobs, progress=progress)
     wall = time.perf_counter() - t0
-    out = save_records(Path(args.mission), doc)
+    out = save_records(mission.path, doc)   # beside the real file, where validate reads them (not a symlink's)
     print(f"{args.mission}: qualification of {len(rows)} routines, bottom up "
           f"(seed {mission.seed if args.seed is None else args.seed}, terrain {doc['terrain']['source']}, "
           f"slope {doc['worst_case']['slope_deg']} deg, loosest soil {doc['worst_case']['soil']['name']} "
