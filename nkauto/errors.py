@@ -25,6 +25,22 @@ class UserError(Exception):
     """An error caused by user input; never shown with a traceback."""
 
 
+#: the longest message the CLI prints (a value echoed from a file can be megabytes long)
+MAX_MESSAGE = 600
+
+
+def one_line(text: str, limit: int = MAX_MESSAGE) -> str:
+    """``text`` as one printable line: line breaks and other control characters escaped (a YAML
+    value with a newline or a NUL would otherwise split or garble the message), the middle of an
+    overlong message cut (its location at the start and its reason at the end are kept)."""
+    if not text.isprintable():
+        text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    if len(text) > limit:
+        half = (limit - 5) // 2
+        text = f"{text[:half]} ... {text[-half:]}"
+    return text
+
+
 class MissionError(UserError):
     """A problem in a mission file, located at ``mark`` when known."""
 

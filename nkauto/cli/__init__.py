@@ -16,7 +16,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from nkauto.errors import UserError
+from nkauto.errors import UserError, one_line
 from nkauto.host.registry import CURRENT_PLUGIN
 
 EXIT_USAGE = 2
@@ -124,13 +124,13 @@ def main(argv: Sequence[str] | None = None, host: Any = None) -> int:
         parser = build_parser(host)
         args = parser.parse_args(argv)
     except UserError as err:
-        print(str(err), file=sys.stderr)
+        print(one_line(str(err)), file=sys.stderr)
         return EXIT_USAGE
     logging.basicConfig(level=logging.INFO if args.verbose else logging.ERROR, format="%(name)s: %(message)s")
     try:
         return int(args.func(args))
     except UserError as err:
-        print(str(err), file=sys.stderr)
+        print(one_line(str(err)), file=sys.stderr)
         return EXIT_USAGE
     except BrokenPipeError:  # e.g. `nkauto plugins | head`
         sys.stderr.close()
@@ -140,7 +140,7 @@ def main(argv: Sequence[str] | None = None, host: Any = None) -> int:
             raise
         # an output where nothing can be written (a missing or read-only folder, a file in the
         # way, a full disk) or an input that cannot be read: the path and the reason, one line
-        print(f"{err.filename}: {err.strerror or err}", file=sys.stderr)
+        print(one_line(f"{err.filename}: {err.strerror or err}"), file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
