@@ -41,7 +41,7 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from nkauto.errors import Mark, MissionError, did_you_mean
+from nkauto.errors import Mark, MissionError, did_you_mean, one_line
 from nkauto.yaml_source import LList, LMap, key_mark_of, mark_of, plain
 
 __all__ = [
@@ -114,16 +114,22 @@ def parse_quantity(text: str, dimension: str | None = None
     """
     m = _QUANTITY_RE.match(text)
     if not m:
-        raise ValueError(f"got the text '{text}'")
+        raise ValueError(f"got the text '{_shown(text)}'")
     number, unit = float(m.group(1)), m.group(2)
     if not unit:
         return number, None, None
     if unit not in UNITS:
         hint = did_you_mean(unit, [u for u, (d, _) in UNITS.items() if d == dimension]) \
             or did_you_mean(unit, UNITS)
-        raise ValueError(f"unknown unit '{unit}' in '{text}'", hint)
+        raise ValueError(f"unknown unit '{_shown(unit)}' in '{_shown(text)}'", hint)
     dimension, factor = UNITS[unit]
     return number * factor, dimension, unit
+
+
+def _shown(text: str) -> str:
+    """A text from a file as a message shows it: control characters escaped, at most 60
+    characters (a 5 000-character value would bury the message)."""
+    return one_line(text, 60)
 
 
 def _got(value: Any) -> str:
@@ -132,7 +138,7 @@ def _got(value: Any) -> str:
     if isinstance(value, bool):
         return f"{str(value).lower()} (a boolean)"
     if isinstance(value, str):
-        return f"the text '{value}'"
+        return f"the text '{_shown(value)}'"
     if isinstance(value, Mapping):
         return "a mapping"
     if isinstance(value, (list, tuple)):
@@ -443,13 +449,20 @@ class Vec2(Spec):
         return self._annotate(schema)
 
 
+#: the largest magnitude a :class:`Matrix` takes by default: far beyond any pixel, metre or degree
+#: a side file holds, small enough that later arithmetic (rounding to cells, squares) cannot overflow
+MATRIX_MAX_ABS = 1e6
+
+
 class Matrix(Spec):
     """A fixed-shape array of finite numbers written as nested lists (a vector ``[a, b, c]``, a
     3 x 3 matrix ``[[..], [..], [..]]``), returned as a float numpy array."""
 
-    def __init__(self, shape: Sequence[int], *, default: Any = MISSING, doc: str = ""):
+    def __init__(self, shape: Sequence[int], *, max_abs: float = MATRIX_MAX_ABS, default: Any = MISSING,
+                 doc: str = ""):
         super().__init__(default=default, doc=doc)
         self.shape = tuple(int(n) for n in shape)
+        self.max_abs = max_abs
 
     def _expected(self) -> str:
         if len(self.shape) == 1:
@@ -469,10 +482,13 @@ class Matrix(Spec):
             self.fail(f"expected {self._expected()}; got {got}", mark, path)
         if not np.all(np.isfinite(arr)):
             self.fail("expected finite numbers; got NaN or infinity", mark, path)
+        if np.any(np.abs(arr) > self.max_abs):
+            self.fail(f"expected numbers from -{self.max_abs:g} to {self.max_abs:g}; got {np.abs(arr).max():g}",
+                      mark, path)
         return arr
 
     def json_schema(self) -> dict:
-        schema: dict[str, Any] = {"type": "number"}
+        schema: dict[str, Any] = {"type": "number", "minimum": -self.max_abs, "maximum": self.max_abs}
         for n in reversed(self.shape):
             schema = {"type": "array", "items": schema, "minItems": n, "maxItems": n}
         if self.default is None:

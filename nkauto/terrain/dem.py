@@ -109,11 +109,22 @@ DEM_SPEC = spec.Obj({
     "soil": spec.Str(default=None, doc="a .npy of integer soil classes, shaped like heights"),
     "soil_classes": spec.ListOf(SOIL_CLASS_SPEC, min_len=1, default=None, doc="the classes soil indexes"),
     "keepout": spec.Str(default=None, doc="a .npy of cells forbidden whatever the terrain (non-zero)"),
-    "imaging_head": spec.Matrix((3,), default=None, doc="x, y of the Imaging Head and its height above the ground"),
-    "tether": spec.Obj({"anchor": spec.Vec2(unit="m"), "budget_m": spec.Num(unit="m", gt=0)},
+    "imaging_head": spec.Matrix((3,), max_abs=1e5, default=None,
+                                doc="x, y of the Imaging Head and its height above the ground"),
+    "tether": spec.Obj({"anchor": spec.Vec2(unit="m", min=-1e5, max=1e5),
+                        "budget_m": spec.Num(unit="m", gt=0, max=1e5)},
                        required=("anchor", "budget_m"), default=None),
     "description": spec.Str(default=None),
 }, required=("heights", "resolution", "origin"), doc="DEM.yaml (docs/planning.md)")
+
+
+def _layer(d: Any, key: str, base: Path) -> np.ndarray:
+    """The 2-D ``.npy`` layer that ``d[key]`` names, relative to ``base``; a missing one is located
+    at its entry in DEM.yaml (a damaged one names the .npy file)."""
+    path = base / d[key]
+    if "\0" in d[key] or not path.exists():
+        raise MissionError(f"{key} {d[key][:80]}: no such {key} file (relative to the DEM file)", mark_of(d, key))
+    return load_npy(path, key, ndim=2)
 
 
 def load_dem(path: str | Path) -> DEM:
@@ -122,17 +133,17 @@ def load_dem(path: str | Path) -> DEM:
     path = Path(path)
     d = read_checked(path, DEM_SPEC, "DEM file")
     base = path.parent
-    heights = load_npy(base / d["heights"], "heights", ndim=2)
+    heights = _layer(d, "heights", base)
     dem = DEM(np.asarray(heights, dtype=np.float64) if np.issubdtype(heights.dtype, np.number) else heights,
               d["resolution"], tuple(d["origin"]))
     if d["soil"] is not None:
         if d["soil_classes"] is None:
             raise MissionError("a soil layer needs soil_classes, a list of soil property mappings", mark_of(d, "soil"))
-        dem.soil = load_npy(base / d["soil"], "soil", ndim=2)
+        dem.soil = _layer(d, "soil", base)
         dem.soil_classes = [{**DEFAULT_SOIL, **{key: v for key, v in c.items() if v is not None},
                              "name": c["name"] or f"class{k}"} for k, c in enumerate(d["soil_classes"])]
     if d["keepout"] is not None:
-        dem.keepout = load_npy(base / d["keepout"], "keepout", ndim=2).astype(bool)
+        dem.keepout = _layer(d, "keepout", base).astype(bool)
         if dem.keepout.shape != dem.heights.shape:
             raise UserError(f"{path}: keepout shape {dem.keepout.shape} differs from heights {dem.heights.shape}")
     if d["imaging_head"] is not None:

@@ -37,10 +37,13 @@ def hidden_from_head(heights: np.ndarray, res: float, origin: tuple[float, float
     corners = np.array([[ox, oy], [ox + (nx - 1) * res, oy], [ox, oy + (ny - 1) * res],
                         [ox + (nx - 1) * res, oy + (ny - 1) * res]])
     rmax = float(np.max(np.hypot(corners[:, 0] - hx, corners[:, 1] - hy))) + res
+    # the rays start where the grid does: a head far off the grid (no terrain between, nothing to
+    # occlude) sampled from itself outward made arrays of tens of GiB
+    rmin = max(0.0, float(np.hypot(max(ox - hx, 0.0, hx - corners[3, 0]), max(oy - hy, 0.0, hy - corners[3, 1]))) - res)
     dr = res
-    nr = int(math.ceil(rmax / dr))
+    nr = int(math.ceil((rmax - rmin) / dr))
     nth = int(min(8192, max(64, math.ceil(2 * math.pi * rmax / (1.5 * res)))))
-    r = ((np.arange(nr) + 0.5) * dr).astype(np.float32)
+    r = (rmin + (np.arange(nr) + 0.5) * dr).astype(np.float32)
     th = (np.arange(nth) * (2 * math.pi / nth)).astype(np.float32)
     ci = np.rint((hx - ox + np.cos(th)[:, None] * r[None, :]) / res).astype(np.int32)
     cj = np.rint((hy - oy + np.sin(th)[:, None] * r[None, :]) / res).astype(np.int32)
@@ -62,6 +65,6 @@ def hidden_from_head(heights: np.ndarray, res: float, origin: tuple[float, float
     dx = ox + ii * res - hx
     dy = oy + jj * res - hy
     rr = np.hypot(dx, dy)
-    ri = np.clip((rr / dr - 0.5).round().astype(np.int32), 0, nr - 1)
+    ri = np.clip(((rr - rmin) / dr - 0.5).round().astype(np.int32), 0, nr - 1)
     ti = (np.rint(np.arctan2(dy, dx) * (nth / (2 * math.pi))).astype(np.int32)) % nth
     return hidden_p[ti, ri]
