@@ -11,6 +11,9 @@ from typing import Any
 
 from nkauto.api import Commands, UserError
 
+#: the farthest a --start or --goal may lie from the origin (a DEM's origin is at most 1e5 m out)
+MAX_COORDINATE_M = 1e6
+
 
 def parse_pose(text: str, what: str, heading_optional: bool = False) -> tuple[float, float, float | None]:
     parts = [p.strip() for p in str(text).split(",")]
@@ -25,6 +28,8 @@ def parse_pose(text: str, what: str, heading_optional: bool = False) -> tuple[fl
         raise UserError(f"--{what}: expected X,Y,HEADING_DEG (numbers), got {text!r}") from None
     if not (math.isfinite(x) and math.isfinite(y) and (h is None or math.isfinite(h))):
         raise UserError(f"--{what}: numbers must be finite, got {text!r}")
+    if abs(x) > MAX_COORDINATE_M or abs(y) > MAX_COORDINATE_M:   # 1e308 overflowed the cell index
+        raise UserError(f"--{what}: X and Y must be within {MAX_COORDINATE_M:g} m of the origin, got {text[:60]!r}")
     return x, y, h
 
 
