@@ -124,6 +124,8 @@ def _layer(d: Any, key: str, base: Path) -> np.ndarray:
     path = base / d[key]
     if "\0" in d[key] or not path.exists():
         raise MissionError(f"{key} {d[key][:80]}: no such {key} file (relative to the DEM file)", mark_of(d, key))
+    if not path.is_file():
+        raise MissionError(f"{key} '{d[key][:80]}': not a regular file (a .npy beside the DEM file)", mark_of(d, key))
     return load_npy(path, key, ndim=2)
 
 
