@@ -392,7 +392,8 @@ def _terrain(t: LMap, base: Path, seed: int) -> TerrainModel:
     if heights.size > MAX_TERRAIN_CELLS:
         raise MissionError(f"heightmap '{entry}' has {heights.size} cells; at most "
                            f"{MAX_TERRAIN_CELLS} are allowed", mark)
-    heights = heights.astype(np.float64)
+    with np.errstate(all="ignore"):   # a value that does not convert is reported just below, not warned of
+        heights = heights.astype(np.float64)
     bad = ~np.isfinite(heights)
     if bad.any():
         j, i = (int(v) for v in np.argwhere(bad)[0])

@@ -122,7 +122,11 @@ def _layer(d: Any, key: str, base: Path) -> np.ndarray:
     """The 2-D ``.npy`` layer that ``d[key]`` names, relative to ``base``; a missing one is located
     at its entry in DEM.yaml (a damaged one names the .npy file)."""
     path = base / d[key]
-    if "\0" in d[key] or not path.exists():
+    try:
+        exists = "\0" not in d[key] and path.exists()
+    except OSError as exc:   # a name too long, a symlink loop
+        raise MissionError(f"{key} '{d[key][:80]}': cannot be opened ({exc.strerror})", mark_of(d, key)) from None
+    if not exists:
         raise MissionError(f"{key} {d[key][:80]}: no such {key} file (relative to the DEM file)", mark_of(d, key))
     if not path.is_file():
         raise MissionError(f"{key} '{d[key][:80]}': not a regular file (a .npy beside the DEM file)", mark_of(d, key))
@@ -136,8 +140,9 @@ def load_dem(path: str | Path) -> DEM:
     d = read_checked(path, DEM_SPEC, "DEM file")
     base = path.parent
     heights = _layer(d, "heights", base)
-    dem = DEM(np.asarray(heights, dtype=np.float64) if np.issubdtype(heights.dtype, np.number) else heights,
-              d["resolution"], tuple(d["origin"]))
+    with np.errstate(all="ignore"):   # non-finite heights are reported by _check_dem, not warned of
+        dem = DEM(np.asarray(heights, dtype=np.float64) if heights.dtype.kind in "fiu" else heights,
+                  d["resolution"], tuple(d["origin"]))
     if d["soil"] is not None:
         if d["soil_classes"] is None:
             raise MissionError("a soil layer needs soil_classes, a list of soil property mappings", mark_of(d, "soil"))
