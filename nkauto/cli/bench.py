@@ -1,6 +1,8 @@
-"""``nkauto bench sim`` and ``nkauto bench report``: the core's own benchmark commands (the others
+"""``nkauto bench sim``, ``report``, ``arrivals`` and ``fuzz``: the core's own benchmark commands (the others
 are added by their command groups and by plugins)."""
 from __future__ import annotations
+
+from typing import Any
 
 from nkauto.contract.roles import Commands
 
@@ -25,3 +27,14 @@ def add_commands(commands: Commands) -> None:
 
     add_arguments(commands.add_bench("arrivals", "true final error of every site arrival on the shipped missions",
                                      cmd_bench_arrivals))
+
+    from nkauto.bench import fuzz
+
+    def cmd_bench_fuzz(args: Any) -> int:
+        from nkauto.cli import main
+
+        return fuzz.cmd_bench_fuzz(args, main)
+
+    fuzz.add_arguments(commands.add_bench(
+        "fuzz", "mutated missions and side files through the real commands: exit 0 or 2, never a traceback or "
+        "a hang", cmd_bench_fuzz))

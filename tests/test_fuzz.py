@@ -1,0 +1,386 @@
+"""The fuzz harness (``nkauto bench fuzz``, :mod:`nkauto.bench.fuzz`) in the test suite: mutated
+shipped missions and side files through the real commands end in exit 0 or in exit 2 with one
+located line, never a traceback or a hang; and a regression test for each traceback it found.
+
+Hypothesis draws the inputs, derandomized (the same examples every run) with a small budget; the
+deeper run is ``nkauto bench fuzz --seed S --mutations N`` (docs/testing.md).
+"""
+from __future__ import annotations
+
+import re
+import shutil
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from nkauto.bench import fuzz
+from nkauto.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+#: a hang is an input over this (a guard, not a speed test: inputs take well under a second)
+TIME_LIMIT_S = 60.0
+SETTINGS = dict(derandomize=True, deadline=None, database=None,
+                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    """The unmutated inputs (shipped missions, library, a simulated SEQ_DIR) and a worker pool."""
+    root = tmp_path_factory.mktemp("fuzz")
+    (root / "base").mkdir()
+    fuzz.build_base(root / "base", ROOT / "missions")
+    pool = fuzz.Pool(main, 1, TIME_LIMIT_S, 4096 * 2 ** 20)
+    yield root, pool
+    pool.close()
+
+
+def run_case(base, case: fuzz.Case) -> tuple[str, dict]:
+    root, pool = base
+    folder = fuzz.case_dir(root, root / "base", case)
+    got: list = []
+    pool.run([(case, folder)], lambda c, f, r: got.append((fuzz.classify(c, f, r), r)))
+    shutil.rmtree(folder, ignore_errors=True)
+    return got[0]
+
+
+def assert_clean(case: fuzz.Case, outcome: str, result: dict) -> None:
+    detail = f"{case.kind} #{case.index} {case.mutation[:120]}: {outcome}\n{result.get('traceback') or ''}" \
+             f"{result.get('stderr', '')[:400]}"
+    assert outcome in ("exit 0", "exit 1", "exit 2"), detail
+    if outcome == "exit 1":
+        assert 1 in case.ok_codes, detail
+    if outcome == "exit 2":
+        lines = result["stderr"].strip().splitlines()
+        assert len(lines) == 1, detail
+        if case.kind in ("mission", "library", "records", "dem"):   # names a file, at line:col for YAML
+            assert re.match(r"^\S+\.(yaml|npy)(:\d+:\d+)?: \S", lines[0]) or "nkauto:" in lines[0], detail
+
+
+@settings(max_examples=30, **SETTINGS)
+@given(index=st.integers(0, 10 ** 9))
+def test_mutated_missions_exit_0_or_2_with_a_located_line(base, index):
+    case = fuzz.Inputs(base[0] / "base", 0, 1, 1).make("mission", index)
+    assert_clean(case, *run_case(base, case))
+
+
+@settings(max_examples=24, **SETTINGS)
+@given(kind=st.sampled_from([k for k in fuzz.KINDS if k != "mission"]), index=st.integers(0, 10 ** 9))
+def test_mutated_side_files_and_arguments_exit_0_1_or_2_never_a_traceback(base, kind, index):
+    case = fuzz.Inputs(base[0] / "base", 0, 1, 1).make(kind, index)
+    assert_clean(case, *run_case(base, case))
+
+
+DEMO_LINES = (ROOT / "missions" / "demo.yaml").read_text().splitlines()
+VALUE_LINES = [k for k, line in enumerate(DEMO_LINES) if re.match(r"^\s*[\w.-]+:\s+[^#\s]", line)]
+
+
+@settings(max_examples=20, **SETTINGS)
+@given(line=st.sampled_from(VALUE_LINES), value=st.sampled_from(fuzz.NASTY_TEXT))
+def test_an_odd_value_on_any_line_of_demo_is_located_on_that_file(base, line, value):
+    """Hypothesis picks the line and the value (and shrinks a failure to them)."""
+    lines = list(DEMO_LINES)
+    key = lines[line].split(":", 1)[0]
+    lines[line] = f"{key}: {value}"
+    case = fuzz.Case(line, "mission", "missions/demo.yaml", f"line {line + 1} -> {value[:40]!r}",
+                     ["validate", "missions/demo.yaml"], data="\n".join(lines).encode())
+    outcome, result = run_case(base, case)
+    assert_clean(case, outcome, result)
+    if outcome == "exit 2":
+        assert result["stderr"].startswith("missions/demo.yaml:"), result["stderr"][:300]
+
+
+@pytest.mark.slow
+@settings(max_examples=300, **SETTINGS)
+@given(kind=st.sampled_from(fuzz.KINDS), index=st.integers(0, 10 ** 9))
+def test_many_more_mutations(base, kind, index):
+    case = fuzz.Inputs(base[0] / "base", 1, 1, 1).make(kind, index)
+    assert_clean(case, *run_case(base, case))
+
+
+def test_the_mutations_are_a_function_of_the_seed_and_index(base):
+    a, b = (fuzz.Inputs(base[0] / "base", 5, 40, 5) for _ in range(2))
+    assert [(c.mutation, c.data) for c in map(a.case, range(len(a)))] == \
+        [(c.mutation, c.data) for c in map(b.case, range(len(b)))]
+    other = fuzz.Inputs(base[0] / "base", 6, 40, 5)
+    assert [c.data for c in map(a.case, range(10))] != [c.data for c in map(other.case, range(10))]
+    assert len(a) == 40 + 5 * (len(fuzz.KINDS) - 1)
+
+
+def test_a_traceback_and_a_hang_are_caught_and_told_apart(tmp_path):
+    """The harness itself: an exception escaping main is a traceback, an input over the time
+    limit a hang (the worker is killed and replaced), and the next input runs normally."""
+    import time
+
+    def fake_main(argv):
+        if argv[0] == "raise":
+            raise ZeroDivisionError("boom")
+        if argv[0] == "sleep":
+            time.sleep(30)
+        return int(argv[0])
+
+    pool = fuzz.Pool(fake_main, 1, 1.0, 0)
+    cases = [fuzz.Case(k, "args", "", "", [a]) for k, a in enumerate(["raise", "sleep", "0", "3"])]
+    got: dict[int, str] = {}
+    pool.run([(c, tmp_path) for c in cases], lambda c, f, r: got.__setitem__(c.index, fuzz.classify(c, f, r)))
+    pool.close()
+    assert got == {0: "traceback", 1: "hang", 2: "exit 0", 3: "traceback"}
+
+
+def test_bench_fuzz_counts_each_kind_and_saves_reproducers(tmp_path, capsys):
+    rc = main(["bench", "fuzz", "--seed", "3", "--mutations", "4", "--side-mutations", "1", "--out",
+               str(tmp_path / "fz"), "-q", "--kinds", "mission,npy,args"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    table = {line.split()[0]: line.split()[1:] for line in out.splitlines() if line.split()[:1]
+             and line.split()[0] in ("mission", "npy", "args", "all")}
+    assert table["mission"][0] == "4" and table["npy"][0] == "1" and table["all"][0] == "6"
+    assert table["all"][4:8] == ["0", "0", "0", "0"]   # unlocated, tracebacks, hangs, crashes
+    assert (tmp_path / "fz" / "summary.json").is_file()
+
+
+# ------------------------------------------------------------------ regressions: what the fuzzer found
+
+def run(argv, capsys) -> tuple[int, str]:
+    rc = main(argv)
+    err = capsys.readouterr().err
+    return rc, err
+
+
+@pytest.fixture
+def missions(tmp_path):
+    dst = tmp_path / "missions"
+    shutil.copytree(ROOT / "missions", dst, ignore=shutil.ignore_patterns("*.py"))
+    return dst
+
+
+@pytest.mark.parametrize("address", ["tcp://", "tcp://host:99999", "garbage://x", "1,2", "x", "tcp://[::1"])
+def test_a_bad_scheduler_address_is_one_line_before_anything_is_made(missions, tmp_path, capsys, address):
+    """It was a ValueError from inside Dask, after the campaign's store had been created."""
+    out = tmp_path / "camp"
+    with pytest.raises(SystemExit) as info:
+        main(["campaign", str(missions / "demo.yaml"), "--runs", "1", "--scheduler", address, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and len(err.strip().splitlines()) == 1
+    assert "expected a Dask scheduler address tcp://HOST:PORT" in err
+    assert not out.exists()
+
+
+def test_a_good_scheduler_address_passes_the_check():
+    from nkauto.cli.campaign import scheduler_address
+
+    assert scheduler_address("tcp://127.0.0.1:8786") == "tcp://127.0.0.1:8786"
+    assert scheduler_address("[::1]:8786") == "[::1]:8786" and scheduler_address("tls://sched.local:1")
+
+
+def forged_npy(path: Path, header: str) -> None:
+    data = np.zeros((4, 4)).tobytes()
+    path.write_bytes(fuzz.npy_bytes(header, data))
+
+
+@pytest.mark.parametrize("header, expect", [
+    ("{'descr': '<f8', 'fortran_order': False, 'shape': (200000, 200000), }", "more than the"),
+    ("{'descr': '<f8', 'fortran_order': False, 'shape': (10**12,), }", "not a .npy array"),
+    ("{" * 500 + "}" * 500, "not a .npy array"),
+    ("{'descr': '<f8', 'fortran_order': False, 'shape': (4, 4", "not a .npy array"),   # TokenError
+])
+def test_a_forged_npy_header_of_a_dem_layer_is_one_line(missions, capsys, header, expect):
+    forged_npy(missions / "terrain" / "demo_ground_heights.npy", header)
+    rc, err = run(["plan", "--dem", str(missions / "terrain" / "demo_ground.yaml"), "--start=2,0.9,0",
+                   "--goal=2.9,-0.6", "--no-validate"], capsys)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and expect in err, err
+    assert err.startswith(str(missions / "terrain" / "demo_ground_heights.npy"))
+
+
+def test_a_header_length_numpy_refuses_is_one_line(missions, capsys):
+    path = missions / "terrain" / "demo_ground_heights.npy"
+    data = bytearray(path.read_bytes())
+    data[8:10] = b"\xff\xff"   # numpy: "may not be safe to load securely", on three lines
+    path.write_bytes(bytes(data))
+    rc, err = run(["plan", "--dem", str(missions / "terrain" / "demo_ground.yaml"), "--start=2,0.9,0",
+                   "--goal=2.9,-0.6", "--no-validate"], capsys)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "not a .npy array" in err
+
+
+@pytest.mark.parametrize("shape", ["(200000, 200000)", "(10**12,)", "(2000, 2000, 2000)"])
+def test_a_heightmap_header_claiming_a_huge_array_of_any_shape_is_refused_unread(missions, capsys, shape):
+    """A 1-D or 3-D header was read (np.load allocated what it claimed): only 2-D ones were bounded."""
+    shape_text = str(eval(shape))   # noqa: S307 - the test's own literal
+    forged_npy(missions / "terrain" / "demo.npy",
+               f"{{'descr': '<f8', 'fortran_order': False, 'shape': {shape_text}, }}")
+    rc, err = run(["validate", str(missions / "demo.yaml")], capsys)
+    assert rc == 2 and re.match(rf"^{re.escape(str(missions / 'demo.yaml'))}:\d+:\d+: heightmap 'terrain/demo.npy' "
+                                r"has \d+ cells; at most", err), err
+
+
+@pytest.mark.parametrize("head, expect", [
+    ("[0.0, 1e308, 1.4]", "imaging_head: expected numbers from -100000 to 100000; got 1e+308"),
+    ("[0.0, 18446744073709551616, 1.4]", "imaging_head: expected numbers from -100000 to 100000"),
+])
+def test_a_dem_imaging_head_at_an_absurd_place_is_refused(missions, capsys, head, expect):
+    """1e308 was an OverflowError in the viewshed, 2**64 a 'Maximum allowed size exceeded'."""
+    dem = missions / "terrain" / "demo_ground.yaml"
+    dem.write_text(re.sub(r"imaging_head:\n- .*\n- .*\n- .*\n", f"imaging_head: {head}\n", dem.read_text()))
+    rc, err = run(["plan", "--dem", str(dem), "--start=2,0.9,0", "--goal=2.9,-0.6", "--no-validate"], capsys)
+    assert rc == 2 and expect in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_the_viewshed_of_a_head_far_off_the_grid_costs_no_more_than_the_grid():
+    """A head 100 km off the grid made rays sampled from the head outward: 61 GiB for the
+    ground DEM of demo. The rays now start at the grid; a far, low head sees everything, and a
+    head on the grid is unchanged by that (its rays start at the head)."""
+    from nkauto.terrain.visibility import hidden_from_head
+
+    h = np.zeros((60, 80))
+    h[30:33, 40:43] = 0.5   # a block
+    far = hidden_from_head(h, 0.05, (0.0, 0.0), (0.0, 1e5, 1.5), target_height_m=0.01)
+    assert far.shape == h.shape and not far[:20].any()   # seen from 100 km north, nothing shades the south
+    near = hidden_from_head(h, 0.05, (0.0, 0.0), (1.0, 1.5, 1.0), target_height_m=0.01)
+    beside = hidden_from_head(h, 0.05, (0.0, 0.0), (1.0, -0.5, 1.0), target_height_m=0.01)
+    assert near[30:33, 45:].any() and near.shape == h.shape   # the block's shadow, east of it
+    assert beside[34:, 40:43].any()   # from 0.5 m south of the grid: the shadow lies north
+
+
+def test_plan_refuses_a_start_or_goal_too_far_out_for_a_cell_index(missions, capsys):
+    for arg in ("--start=1e308,1e308,0", "--goal=1e308,0"):
+        argv = ["plan", "--dem", str(missions / "terrain" / "demo_ground.yaml"), "--start=2,0.9,0",
+                "--goal=2.9,-0.6", arg, "--no-validate"]
+        rc, err = run(argv, capsys)
+        assert rc == 2 and "must be within 1e+06 m of the origin" in err, err
+
+
+@pytest.mark.parametrize("dtype", ["<c16", "<f2", ">f8", "|b1"])
+def test_an_odd_heights_dtype_is_one_line_without_a_warning(missions, capsys, dtype):
+    """A complex DEM was cast to real with a ComplexWarning on stderr (two lines), and an
+    unconvertible value in a world heightmap warned before it was reported."""
+    a = np.load(ROOT / "missions" / "terrain" / "demo_ground_heights.npy").astype(dtype)
+    np.save(missions / "terrain" / "demo_ground_heights.npy", a)
+    np.save(missions / "terrain" / "demo.npy", np.load(ROOT / "missions" / "terrain" / "demo.npy").astype(dtype))
+    for argv in (["plan", "--dem", str(missions / "terrain" / "demo_ground.yaml"), "--start=2,0.9,0",
+                  "--goal=2.9,-0.6", "--no-validate"], ["validate", str(missions / "demo.yaml")]):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            rc = main(argv)
+        err = capsys.readouterr().err
+        assert rc in (0, 1, 2) and len(err.strip().splitlines()) <= 1, err
+        if dtype == "<c16":
+            assert rc == 2 and ("complex128" in err), err
+
+
+def test_a_dem_naming_a_missing_layer_is_located_at_its_entry(missions, capsys):
+    dem = missions / "terrain" / "demo_ground.yaml"
+    dem.write_text(dem.read_text().replace("heights: demo_ground_heights.npy", "heights: nan"))
+    rc, err = run(["plan", "--dem", str(dem), "--start=2,0.9,0", "--goal=2.9,-0.6"], capsys)
+    assert rc == 2 and err.startswith(f"{dem}:1:10: heights nan: no such heights file"), err
+    dem.write_text(dem.read_text().replace("heights: nan", "heights: ''"))
+    rc, err = run(["plan", "--dem", str(dem), "--start=2,0.9,0", "--goal=2.9,-0.6"], capsys)
+    assert rc == 2 and err.startswith(f"{dem}:1:10: heights '': not a regular file"), err
+    dem.write_text(dem.read_text().replace("heights: ''", "heights: " + "x" * 5000))
+    rc, err = run(["plan", "--dem", str(dem), "--start=2,0.9,0", "--goal=2.9,-0.6"], capsys)
+    assert rc == 2 and err.startswith(f"{dem}:1:10: heights '{'x' * 80}': cannot be opened (File name too long)"), err
+
+
+def test_an_overlong_or_multiline_value_is_echoed_short_on_one_line(missions, capsys):
+    demo = missions / "demo.yaml"
+    demo.write_text(demo.read_text().replace("resolution_m: 0.05", "resolution_m: " + "x" * 5000))
+    rc, err = run(["validate", str(demo)], capsys)
+    assert rc == 2 and len(err) < 400 and err.startswith(f"{demo}:") and "..." in err, err[:500]
+    dem = missions / "terrain" / "demo_ground.yaml"
+    dem.write_text("--- |\n  x\n  y\n")
+    rc, err = run(["plan", "--dem", str(dem), "--start=2,0.9,0", "--goal=2.9,-0.6"], capsys)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "x\\ny" in err, err
+
+
+def test_one_line_escapes_control_characters_and_cuts_the_middle():
+    from nkauto.errors import one_line
+
+    assert one_line("a\nb\x00c") == "a\\nb\\x00c"
+    long = one_line("f.yaml:1:2: " + "x" * 5000 + " the reason", limit=100)
+    assert len(long) <= 100 and long.startswith("f.yaml:1:2: ") and long.endswith("the reason")
+
+
+def test_a_mission_through_a_symlink_reads_its_side_files_beside_the_real_file(missions, tmp_path, capsys):
+    """Includes were resolved beside the real file, the heightmap and ground DEM beside the link."""
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "demo.yaml").symlink_to(missions / "demo.yaml")
+    rc = main(["validate", str(elsewhere / "demo.yaml")])
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    assert "all 8 routines qualified" in out.out   # the records beside the real file, too
+
+
+def test_qualify_saves_its_records_beside_the_real_file():
+    src = (ROOT / "nkauto" / "cli" / "qualify.py").read_text()
+    assert "save_records(mission.path," in src   # mission.path is resolved, as validate reads it
+
+
+@pytest.mark.parametrize("key", ["K", "t"])
+def test_absurd_numbers_in_a_rig_file_are_refused(base, tmp_path, capsys, key):
+    seq = tmp_path / "seq"
+    shutil.copytree(base[0] / "base" / "seq", seq)
+    rig = yaml.safe_load((seq / "rig.yaml").read_text())
+    rig["left"][key] = (np.array(rig["left"][key]) * 0 + 1e308).tolist()
+    (seq / "rig.yaml").write_text(yaml.safe_dump(rig))
+    rc, err = run(["localise", str(seq)], capsys)
+    assert rc == 2 and f"left.{key}: expected numbers from -1e+06 to 1e+06" in err, err
+
+
+# the issue's known bugs, fixed earlier or here: each one line, exit 2
+NON_UTF8 = b"# \xff\xfe not UTF-8\n"
+
+
+@pytest.mark.parametrize("case, expect", [
+    ("heightmap_resolution_1e-320", "demo.yaml:"),
+    ("generate_negative_seed", "world.terrain.generate.seed: must be at least 0; got -2"),
+    ("dem_non_utf8", "demo_ground.yaml:1:3: not UTF-8 text"),
+    ("dem_resolution_1e-300", "resolution: must be at least 0.001 m; got 1e-300 m"),
+    ("dem_origin_1e308", "origin[0]: must be at most 100000 m; got 1e+308 m"),
+])
+def test_known_bad_inputs_are_one_line_and_exit_2(missions, capsys, case, expect):
+    demo, dem = missions / "demo.yaml", missions / "terrain" / "demo_ground.yaml"
+    argv = ["validate", str(demo)]
+    if case == "heightmap_resolution_1e-320":
+        demo.write_text(demo.read_text().replace("resolution_m: 0.05", "resolution_m: 1e-320"))
+    elif case == "generate_negative_seed":
+        text = demo.read_text().replace(
+            "    heightmap: terrain/demo.npy     # 240 x 240 cells of 5 cm\n    resolution_m: 0.05\n"
+            "    origin_m: [-6, -6]\n", "    generate: {size_m: [12, 12], resolution_m: 0.05, seed: -2}\n")
+        demo.write_text(text)
+    else:
+        argv = ["plan", "--dem", str(dem), "--start=2,0.9,0", "--goal=2.9,-0.6", "--no-validate"]
+        if case == "dem_non_utf8":
+            dem.write_bytes(NON_UTF8 + dem.read_bytes())
+        elif case == "dem_resolution_1e-300":
+            dem.write_text(dem.read_text().replace("resolution: 0.05", "resolution: 1e-300"))
+        else:
+            dem.write_text(dem.read_text().replace("- -1.0", "- 1e308"))
+    rc, err = run(argv, capsys)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and expect in err, err
+
+
+@pytest.mark.parametrize("damage, expect", [
+    (lambda p: p.write_bytes(NON_UTF8 + p.read_bytes()), ".qualification/demo.yaml:1:3: not UTF-8 text"),
+    (lambda p: p.write_text("[unclosed\n"), ".qualification/demo.yaml:2:1: "),
+    (lambda p: p.write_text("nkauto_qualification: 1\nroutines: {excursion: 5}\n"),
+     ".qualification/demo.yaml:2:23: routines.excursion: expected a mapping"),
+])
+def test_damaged_qualification_records_are_a_one_line_warning_of_validate(missions, capsys, damage, expect):
+    """validate still passes (records are advice); the warning names the record file and place."""
+    damage(missions / ".qualification" / "demo.yaml")
+    rc = main(["validate", str(missions / "demo.yaml")])
+    out = capsys.readouterr().out.splitlines()
+    assert rc == 0 and out[1].startswith("qualification: unreadable records (") and expect in out[1], out
+
+
+@pytest.mark.parametrize("name", ["rig.yaml", "markers.yaml", "frames.yaml"])
+def test_a_non_utf8_seqdir_file_is_one_line(base, tmp_path, capsys, name):
+    seq = tmp_path / "seq"
+    shutil.copytree(base[0] / "base" / "seq", seq)
+    (seq / name).write_bytes(NON_UTF8 + (seq / name).read_bytes())
+    rc, err = run(["localise", str(seq)], capsys)
+    assert rc == 2 and err.startswith(f"{seq / name}:1:3: not UTF-8 text"), err
