@@ -384,3 +384,22 @@ def test_a_non_utf8_seqdir_file_is_one_line(base, tmp_path, capsys, name):
     (seq / name).write_bytes(NON_UTF8 + (seq / name).read_bytes())
     rc, err = run(["localise", str(seq)], capsys)
     assert rc == 2 and err.startswith(f"{seq / name}:1:3: not UTF-8 text"), err
+
+
+def test_a_damaged_png_is_one_line_on_the_real_stderr_too(base, tmp_path):
+    """libpng printed its own 'libpng error: IHDR: CRC error' on file descriptor 2, a second
+    line beside nkauto's; in-process capture never saw it, so this runs the command."""
+    import os
+    import subprocess
+    import sys
+
+    seq = tmp_path / "seq"
+    shutil.copytree(base[0] / "base" / "seq", seq)
+    png = sorted(seq.glob("left_00*.png"))[0]
+    data = bytearray(png.read_bytes())
+    data[16:24] = (100000).to_bytes(4, "big") * 2   # IHDR claims 100000 x 100000, its CRC now wrong
+    png.write_bytes(bytes(data))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT)] + [str(p) for p in (ROOT / "plugins").iterdir()]))
+    proc = subprocess.run([sys.executable, "-m", "nkauto", "localise", str(seq)], capture_output=True, text=True,
+                          env=env, timeout=120)
+    assert proc.returncode == 2 and proc.stderr == f"{png}: unreadable image\n", proc.stderr

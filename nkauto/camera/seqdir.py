@@ -13,8 +13,12 @@ frames.yaml   frames: [{file: l_ref.png, camera: left, leds_on: []}, ...]
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import os
+import sys
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -74,11 +78,32 @@ FRAMES_SPEC = spec.Obj({
 }, required=("frames",))
 
 
+@contextlib.contextmanager
+def _native_stderr_silenced() -> Iterator[None]:
+    """The process's stderr (file descriptor 2) sent to /dev/null for a moment: libpng prints its
+    own "libpng error: IHDR: CRC error" line there on a damaged PNG, a second line beside the
+    UserError that names the file."""
+    sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:   # no stderr at all: nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 def read_grey_image(path: Path, size: tuple[int, int], size_source: str) -> np.ndarray:
     """An 8- or 16-bit grey image of ``size`` (W, H); a :class:`UserError` naming the file
     otherwise (``size_source`` says where the expected size came from)."""
     regular_file(path, "image file")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    with _native_stderr_silenced():
+        img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise UserError(f"{path}: unreadable image")
     if img.ndim != 2 or img.dtype not in (np.uint8, np.uint16):
