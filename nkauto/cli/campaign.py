@@ -27,6 +27,20 @@ def scheduler_address(text: str) -> str:
     return text.strip()
 
 
+def probe_scheduler(address: str, timeout_s: float = 5.0) -> None:
+    """A TCP connection to the scheduler's port, before the campaign's store is made: a port where
+    nothing listens was a minute of Dask retries and a half-made store in --out."""
+    import socket
+
+    m = SCHEDULER_ADDRESS.match(address)
+    if m is None or m.group(1) == "ucx":   # (checked by scheduler_address; ucx is no TCP)
+        return
+    try:
+        socket.create_connection((m.group(2).strip("[]"), int(m.group(3))), timeout=timeout_s).close()
+    except OSError as exc:
+        raise UserError(f"cannot reach the Dask scheduler at {address}: {exc.strerror or exc}") from None
+
+
 def cmd_campaign(args: Any) -> int:
     from nkauto.campaign.execute import run_campaign, worker_count
     from nkauto.campaign.runs import plan_runs
@@ -38,6 +52,8 @@ def cmd_campaign(args: Any) -> int:
         raise UserError(f"--runs must be at least 1, not {args.runs}")
     if args.workers < 1:
         raise UserError(f"--workers must be at least 1, not {args.workers}")
+    if args.scheduler:
+        probe_scheduler(args.scheduler)
     prepared = load_prepared(args.mission, args.faults)  # every error before any run starts
     mission = prepared.mission
     kinds = [f[0].kind for f in prepared.faults[len(mission.faults):]]
