@@ -170,6 +170,27 @@ def test_a_bad_scheduler_address_is_one_line_before_anything_is_made(missions, t
     assert not out.exists()
 
 
+def test_a_scheduler_where_nothing_listens_is_refused_before_the_store_is_made(missions, tmp_path, capsys):
+    """A port where nothing listens was a minute of Dask retries, then a store left in --out."""
+    import socket
+
+    with socket.socket() as s:   # a port that was free a moment ago
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "camp"
+    rc, err = run(["campaign", str(missions / "demo.yaml"), "--runs", "1", "--scheduler", f"tcp://127.0.0.1:{port}",
+                   "--out", str(out), "-q"], capsys)
+    assert rc == 2 and err.startswith(f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port}: "), err
+    assert not out.exists()
+
+
+def test_plan_refuses_a_corridor_margin_beyond_its_range(missions, capsys):
+    for margin in ("9" * 400, "-1"):
+        rc, err = run(["plan", "--dem", str(missions / "terrain" / "demo_ground.yaml"), "--start=2,0.9,0",
+                       "--goal=2.9,-0.6", "--no-validate", "--corridor-margin", margin], capsys)
+        assert rc == 2 and "--corridor-margin must be from 0 to 10000 coarse cells" in err, err
+
+
 def test_a_good_scheduler_address_passes_the_check():
     from nkauto.cli.campaign import scheduler_address
 

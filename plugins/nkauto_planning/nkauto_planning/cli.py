@@ -11,6 +11,8 @@ from typing import Any
 
 from nkauto.api import Commands, UserError
 
+#: the widest restrain-grid margin --corridor-margin takes (coarse cells; the default is 3)
+MAX_CORRIDOR_MARGIN = 10_000
 #: the farthest a --start or --goal may lie from the origin (a DEM's origin is at most 1e5 m out)
 MAX_COORDINATE_M = 1e6
 
@@ -43,6 +45,9 @@ def cmd_plan(args: Any) -> int:
         raise UserError(f"--start: expected X,Y,HEADING_DEG, got {args.start!r}")
     start = (x, y, heading)
     goal = parse_pose(args.goal, "goal", heading_optional=True)
+    if not 0 <= args.corridor_margin <= MAX_CORRIDOR_MARGIN:   # a 400-digit one overflowed scipy's C long
+        raise UserError(f"--corridor-margin must be from 0 to {MAX_CORRIDOR_MARGIN} coarse cells, "
+                        f"got {str(args.corridor_margin)[:40]}")
     weights = parse_weights(args.weights)
     dem = load_dem(args.dem)
     cfg = TCMConfig(weights=weights)
