@@ -335,9 +335,20 @@ def test_a_mission_through_a_symlink_reads_its_side_files_beside_the_real_file(m
     assert "all 8 routines qualified" in out.out   # the records beside the real file, too
 
 
-def test_qualify_saves_its_records_beside_the_real_file():
-    src = (ROOT / "nkauto" / "cli" / "qualify.py").read_text()
-    assert "save_records(mission.path," in src   # mission.path is resolved, as validate reads it
+def test_qualify_saves_its_records_beside_the_real_file(missions, tmp_path, monkeypatch, capsys):
+    """Through a symlink the records went beside the link, where validate never looks. (The
+    scenarios themselves are replaced by a stub: only where the records land is tested.)"""
+    import nkauto.qualify.run as qrun
+
+    doc = {"nkauto_qualification": 1, "terrain": {"source": "stub"}, "routines": {},
+           "worst_case": {"slope_deg": 0, "soil": {"name": "stub", "traction": 1.0}, "far_range_m": 0}}
+    monkeypatch.setattr(qrun, "qualify_mission", lambda *a, **k: ([], doc))
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "demo.yaml").symlink_to(missions / "demo.yaml")
+    assert main(["qualify", str(elsewhere / "demo.yaml"), "-q"]) == 0, capsys.readouterr().err
+    assert yaml.safe_load((missions / ".qualification" / "demo.yaml").read_text())["terrain"]["source"] == "stub"
+    assert not (elsewhere / ".qualification").exists()
 
 
 @pytest.mark.parametrize("key", ["K", "t"])
