@@ -124,7 +124,9 @@ def load_mission(path: str | Path) -> Mission:
     library.files.append(resolved)
     library.add_file(m, resolved, display, [resolved])
 
-    world = _world(m["world"], m, mission_path.parent, m["seed"])
+    # every relative path (heightmap, ground DEM, includes, plugin files) against the real file's
+    # folder: a mission reached through a symlink reads what the real one reads
+    world = _world(m["world"], m, resolved.parent, m["seed"])
     control = _control(m["control"])
 
     plugins_spec = m["plugins"]
@@ -150,7 +152,7 @@ def load_mission(path: str | Path) -> Mission:
         plugins_mark=plugins_spec.mark,
         operations=_operations(m["operations"]),
         watchdog=WatchdogModel(**{k: float(v) for k, v in m["watchdog"].items()}),
-        ground_dem=_ground_dem(m["ground"], mission_path.parent),
+        ground_dem=_ground_dem(m["ground"], resolved.parent),
     )
 
 
@@ -374,8 +376,9 @@ def _terrain(t: LMap, base: Path, seed: int) -> TerrainModel:
         except UserError as exc:
             why = str(exc).split(": ", 1)[-1].replace("not a .npy array", "not a .npy array file")
             raise MissionError(f"cannot read heightmap '{entry}': {why}", mark) from None
-        if len(shape) == 2 and shape[0] * shape[1] > MAX_TERRAIN_CELLS:
-            raise MissionError(f"heightmap '{entry}' has {shape[0] * shape[1]} cells; at most "
+        cells = math.prod(shape)   # of any shape: a 1-D or 3-D header may claim terabytes too
+        if cells > MAX_TERRAIN_CELLS:
+            raise MissionError(f"heightmap '{entry}' has {cells} cells; at most "
                                f"{MAX_TERRAIN_CELLS} are allowed", mark)
     try:
         heights = np.load(file, allow_pickle=False)
@@ -401,7 +404,8 @@ def _terrain(t: LMap, base: Path, seed: int) -> TerrainModel:
     if heights.size > MAX_TERRAIN_CELLS:
         raise MissionError(f"heightmap '{entry}' has {heights.size} cells; at most "
                            f"{MAX_TERRAIN_CELLS} are allowed", mark)
-    heights = heights.astype(np.float64)
+    with np.errstate(all="ignore"):   # a value that does not convert is reported just below, not warned of
+        heights = heights.astype(np.float64)
     bad = ~np.isfinite(heights)
     if bad.any():
         j, i = (int(v) for v in np.argwhere(bad)[0])

@@ -12,6 +12,11 @@ from typing import Any
 
 from nkauto.api import Commands, UserError
 
+#: the widest restrain-grid margin --corridor-margin takes (coarse cells; the default is 3)
+MAX_CORRIDOR_MARGIN = 10_000
+#: the farthest a --start or --goal may lie from the origin (a DEM's origin is at most 1e5 m out)
+MAX_COORDINATE_M = 1e6
+
 
 def parse_pose(text: str, what: str, heading_optional: bool = False) -> tuple[float, float, float | None]:
     parts = [p.strip() for p in str(text).split(",")]
@@ -26,6 +31,8 @@ def parse_pose(text: str, what: str, heading_optional: bool = False) -> tuple[fl
         raise UserError(f"--{what}: expected X,Y,HEADING_DEG (numbers), got {text!r}") from None
     if not (math.isfinite(x) and math.isfinite(y) and (h is None or math.isfinite(h))):
         raise UserError(f"--{what}: numbers must be finite, got {text!r}")
+    if abs(x) > MAX_COORDINATE_M or abs(y) > MAX_COORDINATE_M:   # 1e308 overflowed the cell index
+        raise UserError(f"--{what}: X and Y must be within {MAX_COORDINATE_M:g} m of the origin, got {text[:60]!r}")
     return x, y, h
 
 
@@ -76,6 +83,9 @@ def cmd_plan(args: Any) -> int:
     if args.goal is None:
         raise UserError("--goal is needed: X,Y[,HEADING_DEG], or a site name with a mission file")
     goal = _pose_or_site(args.goal, "goal", mission, heading_optional=True)
+    if not 0 <= args.corridor_margin <= MAX_CORRIDOR_MARGIN:   # a 400-digit one overflowed scipy's C long
+        raise UserError(f"--corridor-margin must be from 0 to {MAX_CORRIDOR_MARGIN} coarse cells, "
+                        f"got {str(args.corridor_margin)[:40]}")
     weights = parse_weights(args.weights)
     cfg = TCMConfig(weights=weights)
     opts = PlannerOptions(validate=not args.no_validate, corridor_margin=args.corridor_margin)
