@@ -136,7 +136,7 @@ def test_telemetry_round_trip_with_nulls(tmp_path):
     assert read_events(path) == [(0.05, "fault", "wheel slip on left track"),
                                  (0.07, "plugin_error", "nkauto_sim: boom")]
     assert read_transitions(path) == [(1, 0.1, "mission/approach", "RUNNING", "SUCCESS")]
-    assert read_meta(path) == {"mission": "demo", "seed": "43"}
+    assert read_meta(path) == {"telemetry_schema": "2", "mission": "demo", "seed": "43"}
     # the schema is the documented one
     conn = sqlite3.connect(path)
     cols = [(r[1], r[2]) for r in conn.execute("PRAGMA table_info(ticks)")]

@@ -16,10 +16,15 @@ Schema (see ``docs/reports.md``)::
     events(id INTEGER PRIMARY KEY, t_s REAL, kind TEXT, detail TEXT)
     transitions(id INTEGER PRIMARY KEY, tick INTEGER, t_s REAL, node_path TEXT,
                 old_status TEXT, new_status TEXT)
+    feedback(id INTEGER PRIMARY KEY, tick INTEGER, t_s REAL, node_path TEXT, message TEXT)
+    blackboard(id INTEGER PRIMARY KEY, tick INTEGER, t_s REAL, key TEXT, value TEXT)
     meta(key TEXT PRIMARY KEY, value TEXT)
+
+``feedback`` and ``blackboard`` (schema 2, ``meta.telemetry_schema``) are absent from older files.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sqlite3
@@ -37,7 +42,20 @@ __all__ = [
     "read_events",
     "read_transitions",
     "read_meta",
+    "read_feedback",
+    "read_blackboard",
+    "telemetry_tables",
+    "value_summary",
+    "SCHEMA_VERSION",
 ]
+
+#: ``meta.telemetry_schema`` of files written now. 1 (no such key): no ``feedback`` or
+#: ``blackboard`` table, and a transition's ``tick`` is the number of ticks completed before it
+#: (one less than the ``ticks`` row of the tick it happened in). 2: both tables, and every
+#: table's ``tick`` is the ``ticks`` row of the tick the change happened in.
+SCHEMA_VERSION = 2
+#: characters kept of a blackboard value's ``repr``
+VALUE_CHARS = 160
 
 #: Columns of the ``ticks`` table, in order, with their SQLite types.
 TICK_COLUMNS: tuple[tuple[str, str], ...] = (
@@ -70,6 +88,9 @@ _SCHEMA = (
     "CREATE TABLE events (id INTEGER PRIMARY KEY, t_s REAL, kind TEXT, detail TEXT)",
     "CREATE TABLE transitions (id INTEGER PRIMARY KEY, tick INTEGER, t_s REAL, "
     "node_path TEXT, old_status TEXT, new_status TEXT)",
+    "CREATE TABLE feedback (id INTEGER PRIMARY KEY, tick INTEGER, t_s REAL, node_path TEXT, "
+    "message TEXT)",
+    "CREATE TABLE blackboard (id INTEGER PRIMARY KEY, tick INTEGER, t_s REAL, key TEXT, value TEXT)",
     "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT)",
 )
 _INSERT_TICK = f"INSERT INTO ticks ({', '.join(_NAMES)}) VALUES ({', '.join('?' * len(_NAMES))})"
@@ -78,6 +99,8 @@ _INSERT_TRANSITION = (
     "INSERT INTO transitions (tick, t_s, node_path, old_status, new_status) "
     "VALUES (?, ?, ?, ?, ?)"
 )
+_INSERT_FEEDBACK = "INSERT INTO feedback (tick, t_s, node_path, message) VALUES (?, ?, ?, ?)"
+_INSERT_BLACKBOARD = "INSERT INTO blackboard (tick, t_s, key, value) VALUES (?, ?, ?, ?)"
 _INSERT_META = "INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)"
 
 
@@ -90,6 +113,50 @@ def _status_text(value: Any) -> str | None:
 
 def _real(value: Any) -> float | None:
     return None if value is None else float(value)
+
+
+def value_summary(value: Any, limit: int = VALUE_CHARS) -> str:
+    """A blackboard value as short text, cut to ``limit`` characters: numbers to 4 significant
+    digits, dataclasses, sequences and mappings by their first few items, an array by its shape
+    and dtype (so a big one is never formatted), anything else by its ``repr``."""
+    try:
+        text = _brief(value, 3)
+    except Exception as exc:  # noqa: BLE001 - a value whose repr fails is still recorded
+        text = f"<{type(value).__name__}: repr failed: {type(exc).__name__}>"
+    return text if len(text) <= limit else text[: limit - 1] + "\u2026"
+
+
+_ITEMS = 6  # items of a sequence or mapping shown
+
+
+def _brief(value: Any, depth: int) -> str:
+    if isinstance(value, (bool, np.bool_)) or value is None:
+        return repr(bool(value)) if value is not None else "None"
+    if isinstance(value, (float, np.floating)):
+        return f"{float(value):.4g}"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, np.ndarray):
+        return f"array(shape={value.shape}, dtype={value.dtype})"
+    if depth <= 0:
+        return f"{type(value).__name__}(\u2026)"
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        fields = ", ".join(f"{f.name}={_brief(getattr(value, f.name), depth - 1)}"
+                           for f in dataclasses.fields(value)[:12])
+        return f"{type(value).__name__}({fields})"
+    if isinstance(value, (list, tuple)):
+        inner = ", ".join(_brief(v, depth - 1) for v in value[:_ITEMS])
+        more = f", \u2026 {len(value)} items" if len(value) > _ITEMS else ""
+        return f"[{inner}{more}]" if isinstance(value, list) else f"({inner}{more})"
+    if isinstance(value, Mapping):
+        items = list(value.items())
+        inner = ", ".join(f"{_brief(k, 0)}: {_brief(v, depth - 1)}" for k, v in items[:_ITEMS])
+        more = f", \u2026 {len(items)} items" if len(items) > _ITEMS else ""
+        return "{" + inner + more + "}"
+    text = repr(value)
+    return text if len(text) <= VALUE_CHARS else text[: VALUE_CHARS - 1] + "\u2026"
 
 
 class TelemetryWriter:
@@ -109,6 +176,9 @@ class TelemetryWriter:
         self._ticks: list[tuple] = []
         self._events: list[tuple] = []
         self._transitions: list[tuple] = []
+        self._feedback: list[tuple] = []
+        self._blackboard: list[tuple] = []
+        self._board: dict[str, str | None] = {}  # key -> last recorded summary
         self._pending = 0
         self.rows_written = 0
         self.flushes = 0
@@ -121,6 +191,7 @@ class TelemetryWriter:
             self._conn.execute("BEGIN")
             for statement in _SCHEMA:
                 self._conn.execute(statement)
+            self._conn.execute(_INSERT_META, ("telemetry_schema", str(SCHEMA_VERSION)))
         except BaseException:
             self._discard()
             raise
@@ -176,6 +247,23 @@ class TelemetryWriter:
         )
         self._bump()
 
+    def feedback(self, tick: int, t_s: float, node_path: str, message: str) -> None:
+        """Record a node's new ``feedback_message`` (the caller records only changes)."""
+        self._check_open()
+        self._feedback.append((int(tick), float(t_s), str(node_path), str(message)))
+        self._bump()
+
+    def blackboard(self, tick: int, t_s: float, key: str, value: Any, *, deleted: bool = False) -> None:
+        """Record a blackboard key's value (:func:`value_summary`) when its summary differs from
+        the last one recorded for ``key``; ``deleted`` records that the key went away (NULL)."""
+        self._check_open()
+        text = None if deleted else value_summary(value)
+        if key in self._board and self._board[key] == text:
+            return
+        self._board[key] = text
+        self._blackboard.append((int(tick), float(t_s), str(key), text))
+        self._bump()
+
     def meta(self, key: str, value: Any) -> None:
         """Store a metadata value (non-strings are stored as JSON); a repeated key replaces."""
         self._check_open()
@@ -201,6 +289,12 @@ class TelemetryWriter:
         if self._transitions:
             self._conn.executemany(_INSERT_TRANSITION, self._transitions)
             self._transitions = []
+        if self._feedback:
+            self._conn.executemany(_INSERT_FEEDBACK, self._feedback)
+            self._feedback = []
+        if self._blackboard:
+            self._conn.executemany(_INSERT_BLACKBOARD, self._blackboard)
+            self._blackboard = []
         if self._pending:
             self.flushes += 1
         self._pending = 0
@@ -214,6 +308,8 @@ class TelemetryWriter:
             self.flush()
             self._conn.execute("CREATE INDEX ticks_tick ON ticks (tick)")
             self._conn.execute("CREATE INDEX transitions_tick ON transitions (tick)")
+            self._conn.execute("CREATE INDEX feedback_tick ON feedback (tick)")
+            self._conn.execute("CREATE INDEX blackboard_tick ON blackboard (tick)")
             self._conn.execute("COMMIT")
             self._conn.close()
             os.replace(self._tmp_path, self.path)
@@ -331,6 +427,36 @@ def read_transitions(path: str | os.PathLike[str]) -> list[tuple[int, float, str
         return conn.execute(
             "SELECT tick, t_s, node_path, old_status, new_status FROM transitions ORDER BY id"
         ).fetchall()
+    finally:
+        conn.close()
+
+
+def telemetry_tables(path: str | os.PathLike[str]) -> set[str]:
+    """The names of the tables in a telemetry file (older files lack ``feedback``, ``blackboard``)."""
+    conn = _connect_ro(path)
+    try:
+        return {row[0] for row in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    finally:
+        conn.close()
+
+
+def read_feedback(path: str | os.PathLike[str]) -> list[tuple[int, float, str, str]]:
+    """``(tick, t_s, node_path, message)`` in the order recorded; [] for a file without the table."""
+    return _read_optional(path, "SELECT tick, t_s, node_path, message FROM feedback ORDER BY id", "feedback")
+
+
+def read_blackboard(path: str | os.PathLike[str]) -> list[tuple[int, float, str, str | None]]:
+    """``(tick, t_s, key, value)`` in the order recorded (value NULL: the key went away); [] for
+    a file without the table."""
+    return _read_optional(path, "SELECT tick, t_s, key, value FROM blackboard ORDER BY id", "blackboard")
+
+
+def _read_optional(path: str | os.PathLike[str], query: str, table: str) -> list[Any]:
+    conn = _connect_ro(path)
+    try:
+        if conn.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?", (table,)).fetchone() is None:
+            return []
+        return conn.execute(query).fetchall()
     finally:
         conn.close()
 

@@ -39,10 +39,12 @@ SNAPSHOT_LEVELS = ("task", "activity")
 class TransitionLogger(py_trees.visitors.VisitorBase):
     """Records every status change of a ticked node (like BehaviorTree.CPP's loggers)."""
 
-    def __init__(self, paths: dict[int, str], sink: Callable[[str, str, str], None]):
+    def __init__(self, paths: dict[int, str], sink: Callable[[str, str, str], None],
+                 feedback: Callable[[str, str], None] | None = None):
         super().__init__(full=False)
-        self.paths, self.sink = paths, sink
+        self.paths, self.sink, self.feedback = paths, sink, feedback
         self.last: dict[int, Status] = {}
+        self.messages: dict[int, str] = {}  # the last feedback_message seen of each node
 
     def run(self, behaviour: py_trees.behaviour.Behaviour) -> None:
         key = id(behaviour)
@@ -50,6 +52,9 @@ class TransitionLogger(py_trees.visitors.VisitorBase):
         if behaviour.status != old:
             self.last[key] = behaviour.status
             self.sink(self.paths.get(key, behaviour.name), old.value, behaviour.status.value)
+        if self.feedback is not None and behaviour.feedback_message != self.messages.get(key, ""):
+            self.messages[key] = behaviour.feedback_message
+            self.feedback(self.paths.get(key, behaviour.name), behaviour.feedback_message)
 
 
 @dataclass
@@ -214,7 +219,14 @@ class DryRun:
         self._pending_labels: list[str] = []
         # tick the root ourselves: py_trees' BehaviourTree.tick also walks the whole tree after
         # every tick (for "full" visitors), which costs O(tree size) per tick for nothing here
-        transitions = TransitionLogger(paths, self._transition)
+        transitions = TransitionLogger(paths, self._transition, None if self.telemetry is None else self._feedback)
+        if self.telemetry is not None:   # what a replay needs besides the ticks (nkauto replay)
+            from nkauto.report.replay import map_outline, tree_outline
+
+            self.telemetry.meta("mission", self.mission.name)
+            self.telemetry.meta("seed", str(self.seed))
+            self.telemetry.meta("tree", tree_outline(root))
+            self.telemetry.meta("map", map_outline(self.mission))
         board = ctx.blackboard
         raw_rover = rover.wrapped
         control = self.mission.control
@@ -250,6 +262,11 @@ class DryRun:
             safety.observe(t, truth, st, ctx.isc.segment)
             if self.telemetry is not None:
                 self.telemetry.write(self._telemetry_row(t, truth, fix, st, status))
+                changed, removed = board.changes()
+                for key, value in changed:
+                    self.telemetry.blackboard(self.tick_count, t, key, value)
+                for key in removed:
+                    self.telemetry.blackboard(self.tick_count, t, key, None, deleted=True)
             if self.on_tick is not None:
                 self.on_tick(self)
             if status != Status.RUNNING:
@@ -263,6 +280,10 @@ class DryRun:
             if rest > 1e-9:
                 raw_rover.advance(rest)
         self._snapshot("end")
+        if self.telemetry is not None:
+            from nkauto.report.replay import plans_outline
+
+            self.telemetry.meta("plans", plans_outline(ctx.plans))
         raw_rover.stop()
         schedule.finish(raw_rover.time_s, ctx.isc_events, ctx.strategies_invoked)
         summary = self._summary(status, time.perf_counter() - wall0, schedule, safety.violations, interlock)
@@ -345,14 +366,17 @@ class DryRun:
     def _transition(self, path: str, old: str, new: str) -> None:
         self.coverage.setdefault(path, set()).add(new)
         t = self.ctx.rover.wrapped.time_s
-        if self.telemetry is not None:
-            self.telemetry.transition(self.tick_count, t, path, old, new)
+        if self.telemetry is not None:   # numbered as the ticks row of the tick it happens in
+            self.telemetry.transition(self.tick_count + 1, t, path, old, new)
         if new != "RUNNING":
             return
         node = self.by_path.get(path)
         kind, level = getattr(node, "nk_kind", None), getattr(node, "nk_level", None)
         if node is not None and ((kind == "routine" and level in SNAPSHOT_LEVELS) or kind == "strategy"):
             self._pending_labels.append(f"{node.name} started")
+
+    def _feedback(self, path: str, message: str) -> None:
+        self.telemetry.feedback(self.tick_count + 1, self.ctx.rover.wrapped.time_s, path, message)
 
     def _snapshot(self, label: str) -> None:
         t = self.ctx.rover.wrapped.time_s

@@ -14,6 +14,7 @@ import py_trees
 from py_trees.blackboard import Blackboard, Client
 
 _runs = itertools.count(1)
+_UNSET = object()
 
 
 class RunBlackboard:
@@ -21,6 +22,7 @@ class RunBlackboard:
 
     def __init__(self) -> None:
         self.namespace = f"/run{next(_runs)}"
+        self._seen: dict[str, Any] = {}  # key -> the object it held at the last changes()
 
     def client(self, behaviour: py_trees.behaviour.Behaviour, name: str | None = None) -> Client:
         """A client for ``behaviour`` in this run's namespace (attached to it, as py_trees does)."""
@@ -37,6 +39,29 @@ class RunBlackboard:
         """Every key of this run (relative) with its value."""
         prefix = self.namespace + "/"
         return {k[len(prefix):]: v for k, v in Blackboard.storage.items() if k.startswith(prefix)}
+
+    def changes(self) -> tuple[list[tuple[str, Any]], list[str]]:
+        """``([(key, value) set or replaced], [keys removed])`` since the last call (relative keys).
+        A key counts as changed when it holds another object (a value changed in place is not
+        seen); cheap enough to call after every tick."""
+        prefix = self.namespace + "/"
+        cut = len(prefix)
+        seen: dict[str, Any] = self._seen
+        now: dict[str, Any] = {}
+        changed: list[tuple[str, Any]] = []
+        added = 0
+        for k, v in Blackboard.storage.items():
+            if k.startswith(prefix):
+                key = k[cut:]
+                now[key] = v
+                old = seen.get(key, _UNSET)
+                if old is not v:
+                    changed.append((key, v))
+                    added += old is _UNSET
+        # every key still there accounts for len(now) - added of the old ones: the rest went away
+        removed = [key for key in seen if key not in now] if len(now) - added < len(seen) else []
+        self._seen = now
+        return changed, removed
 
     def close(self, root: py_trees.behaviour.Behaviour | None = None) -> None:
         """Unregister the clients of ``root``'s behaviours and delete this run's keys."""
