@@ -25,7 +25,7 @@ EXIT_USAGE = 2
 BUILTIN_COMMAND_MODULES: tuple[str, ...] = (
     "nkauto.cli.mission", "nkauto.cli.plugins", "nkauto.cli.calibration", "nkauto.cli.terrain",
     "nkauto.cli.vision", "nkauto.cli.campaign", "nkauto.cli.qualify", "nkauto.cli.link",
-    "nkauto.cli.mission_ui", "nkauto.cli.ops", "nkauto.cli.bench",
+    "nkauto.cli.mission_ui", "nkauto.cli.ops", "nkauto.cli.replay", "nkauto.cli.bench",
 )
 
 
@@ -46,6 +46,35 @@ def seed_value(text: str) -> int:
     if not 0 <= value <= MAX_SEED:
         raise argparse.ArgumentTypeError(f"must be from 0 to 2**63-1, got {text[:40]}")
     return value
+
+
+def port_value(text: str) -> int:
+    """A ``--port`` on 127.0.0.1: 0 (any free port) to 65535."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a port 0..65535, got {text!r}")
+    return n
+
+
+def listen(make: Callable[[], Any], port: int) -> Any:
+    """``make()``'s server, or the one-line :class:`UserError` when 127.0.0.1:``port`` cannot be had."""
+    try:
+        return make()
+    except OSError as exc:
+        raise UserError(f"--port {port}: cannot listen on 127.0.0.1 ({exc.strerror})") from None
+
+
+def serve_until_interrupted(httpd: Any) -> None:
+    """Serve until Ctrl-C (which prints 'stopped'), then close the server."""
+    try:
+        httpd.serve_forever()
+    except KeyboardInterrupt:
+        print("stopped", file=sys.stderr)
+    finally:
+        httpd.server_close()
 
 
 class Parser(argparse.ArgumentParser):
