@@ -25,9 +25,17 @@ from test_mission_ui import _chrome, _save_screenshot  # the same headless Chrom
 from nkauto.cli import main as nkauto_main
 from nkauto.host import create_host
 from nkauto.mission import load_mission
-from nkauto.report import TelemetryWriter, read_events, read_meta, read_ticks, read_transitions
+from nkauto.report import (
+    TelemetryWriter,
+    read_blackboard,
+    read_events,
+    read_feedback,
+    read_meta,
+    read_ticks,
+    read_transitions,
+)
 from nkauto.report.replay import make_replay_server, replay_data, replay_html, write_replay
-from nkauto.report.telemetry import read_blackboard, read_feedback, value_summary
+from nkauto.report.telemetry import value_summary
 from nkauto.run.dry_run import DryRun
 from nkauto.run.prepare import prepare
 from nkauto.tree.blackboard import RunBlackboard

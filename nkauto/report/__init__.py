@@ -11,10 +11,13 @@ from nkauto.report.plots import plot_trajectory
 from nkauto.report.telemetry import (
     TICK_COLUMNS,
     TelemetryWriter,
+    read_blackboard,
     read_events,
+    read_feedback,
     read_meta,
     read_ticks,
     read_transitions,
+    telemetry_tables,
 )
 from nkauto.report.tree_render import (
     LEVEL_COLOURS,
@@ -38,6 +41,9 @@ __all__ = [
     "read_events",
     "read_transitions",
     "read_meta",
+    "read_feedback",
+    "read_blackboard",
+    "telemetry_tables",
     "STATUS_COLOURS",
     "LEVEL_COLOURS",
     "node_list",
