@@ -170,11 +170,9 @@ def test_telemetry_holds_the_live_feedback_and_blackboard_at_every_tick(tmp_path
             if t <= tick:
                 recorded_feedback[path] = message
         assert recorded_feedback == live_feedback, tick
-        recorded = _statuses_at(transitions, tick)
-        # a node a parent reset (stop -> INVALID) is not re-ticked, so telemetry keeps its last
-        # status; every node that holds a status holds the one telemetry gives
-        assert {p: s for p, s in live_status.items() if s != "INVALID"} == \
-            {p: recorded[p] for p, s in live_status.items() if s != "INVALID"}, tick
+        recorded = _statuses_at(transitions, tick)   # resets (a parent's stop() -> INVALID) included
+        assert {p: recorded.get(p, "INVALID") for p in live_status} == live_status, tick
+    assert any(new == "INVALID" for *_, new in transitions)
 
 
 # ------------------------------------------------------------------------------ the page's data

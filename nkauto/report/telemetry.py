@@ -51,8 +51,9 @@ __all__ = [
 
 #: ``meta.telemetry_schema`` of files written now. 1 (no such key): no ``feedback`` or
 #: ``blackboard`` table, and a transition's ``tick`` is the number of ticks completed before it
-#: (one less than the ``ticks`` row of the tick it happened in). 2: both tables, and every
-#: table's ``tick`` is the ``ticks`` row of the tick the change happened in.
+#: (one less than the ``ticks`` row of the tick it happened in). 2: both tables, every table's
+#: ``tick`` is the ``ticks`` row of the tick the change happened in, and a dry run also records
+#: a node that a parent reset to INVALID without ticking it.
 SCHEMA_VERSION = 2
 #: characters kept of a blackboard value's ``repr``
 VALUE_CHARS = 160

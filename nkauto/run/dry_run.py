@@ -44,6 +44,7 @@ class TransitionLogger(py_trees.visitors.VisitorBase):
         super().__init__(full=False)
         self.paths, self.sink, self.feedback = paths, sink, feedback
         self.last: dict[int, Status] = {}
+        self.held: dict[int, py_trees.behaviour.Behaviour] = {}  # nodes last seen in a status other than INVALID
         self.messages: dict[int, str] = {}  # the last feedback_message seen of each node
 
     def run(self, behaviour: py_trees.behaviour.Behaviour) -> None:
@@ -51,10 +52,24 @@ class TransitionLogger(py_trees.visitors.VisitorBase):
         old = self.last.get(key, Status.INVALID)
         if behaviour.status != old:
             self.last[key] = behaviour.status
+            if behaviour.status == Status.INVALID:
+                self.held.pop(key, None)
+            else:
+                self.held[key] = behaviour
             self.sink(self.paths.get(key, behaviour.name), old.value, behaviour.status.value)
         if self.feedback is not None and behaviour.feedback_message != self.messages.get(key, ""):
             self.messages[key] = behaviour.feedback_message
             self.feedback(self.paths.get(key, behaviour.name), behaviour.feedback_message)
+
+    def settle(self, sink: Callable[[str, str, str], None]) -> None:
+        """After a tick: give ``sink`` the nodes a parent reset without ticking them (py_trees'
+        ``stop()`` sets them INVALID), which ``run`` never sees. O(nodes holding a status)."""
+        last = self.last
+        for key, behaviour in [kb for kb in self.held.items() if kb[1].status != last[kb[0]]]:
+            old, last[key] = last[key], behaviour.status
+            if behaviour.status == Status.INVALID:
+                del self.held[key]
+            sink(self.paths.get(key, behaviour.name), old.value, behaviour.status.value)
 
 
 @dataclass
@@ -248,6 +263,8 @@ class DryRun:
                 hook(ctx)
             for node in root.tick():
                 transitions.run(node)
+            if self.telemetry is not None:   # resets, for the replay (not coverage: no node ran)
+                transitions.settle(self._reset)
             self.tick_count += 1
             status = root.status
             if self._pending_labels:  # after the tick, so every status in it is settled
@@ -374,6 +391,9 @@ class DryRun:
         kind, level = getattr(node, "nk_kind", None), getattr(node, "nk_level", None)
         if node is not None and ((kind == "routine" and level in SNAPSHOT_LEVELS) or kind == "strategy"):
             self._pending_labels.append(f"{node.name} started")
+
+    def _reset(self, path: str, old: str, new: str) -> None:
+        self.telemetry.transition(self.tick_count + 1, self.ctx.rover.wrapped.time_s, path, old, new)
 
     def _feedback(self, path: str, message: str) -> None:
         self.telemetry.feedback(self.tick_count + 1, self.ctx.rover.wrapped.time_s, path, message)
