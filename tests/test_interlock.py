@@ -259,3 +259,19 @@ def test_following_a_plan_out_of_a_red_start_cell_is_allowed(nk_mission_text):
     with pytest.raises(SafetyStopped):
         interlock.on_command(0.005, 0.005)
     assert [s["kind"] for s in stops] == ["red_zone"]
+
+
+def test_red_beside_the_segment_within_the_on_track_margin_is_tracking_noise(nk_mission_text):
+    """A far fix's scatter puts the lookahead into a red cell that borders the path: within the
+    on-track margin (5 cm) of the segment that is tracking, not a stray."""
+    zone = lambda x, y: "red" if 0.002 < x < 0.1 and y < 0.02 else "green"  # noqa: E731
+    mission = _mission(nk_mission_text, budget=5)
+    rover, stops = _Rover(), []
+    segment = [((0.0, 0.04), (1.0, 0.04))]      # green, 4 cm beside the red band
+    interlock = SafetyInterlock(mission, rover, lambda: (0.0, (0.0, 0.0, 0.0)), stops.append, zone=zone,
+                                segment=lambda: segment[0])
+    interlock.on_command(0.005, 0.005)
+    segment[0] = ((0.0, 0.1), (1.0, 0.1))       # 10 cm away: the rover has strayed
+    with pytest.raises(SafetyStopped):
+        interlock.on_command(0.005, 0.005)
+    assert [s["kind"] for s in stops] == ["red_zone"]

@@ -24,8 +24,9 @@ Rules (the pose ``p``; ``p'`` the pose one lookahead ahead under the command):
 - ``off_track``: while a segment is tracked, the estimate is more than ``OFF_TRACK_TRIP`` x the
   off-track margin from it and the rover still drives (the tracking leaf stops at 1 x itself);
 - ``red_zone``: ``p'`` lies in a red cell of the planner's travel cost map, ``p`` does not, and
-  the segment being tracked is not red there itself (planners that offer ``zone(x, y)``, e.g.
-  the ground's; a plan may leave a red start cell);
+  following the segment being tracked does not lead there (``p'`` more than the on-track margin
+  from it, where the segment itself is not red: a plan may leave a red start cell); planners that
+  offer ``zone(x, y)``, e.g. the ground's;
 - ``localiser_distrusted``: a fix contradicts the start pose the rover knows (it stood there,
   surveyed, before its first fix): farther from it than ``DISTRUST_FLOOR_M`` or
   ``DISTRUST_SIGMAS`` of the fix's own error, plus the travel commanded since. Such fixes are
@@ -100,6 +101,7 @@ class SafetyInterlock:
         self.track_b = float(rover.track_separation_m)
         self.lookahead_s = max(LOOKAHEAD_S, 1.0 / float(mission.control.rate_hz))
         self.off_track_limit = OFF_TRACK_TRIP * float(mission.control.off_track_margin_m)
+        self.on_track_m = float(mission.control.on_track_margin_m)
         self.start = (float(w.rover.start_position_m[0]), float(w.rover.start_position_m[1]))
         self._pose = (self.start[0], self.start[1], float(w.rover.start_heading_rad))
         self._pose_t = float(rover.time_s)
@@ -178,9 +180,10 @@ class SafetyInterlock:
         return None
 
     def _plan_crosses_red_near(self, point: tuple[float, float, float]) -> bool:
-        """Whether the segment being tracked is red itself at its point nearest ``point``: the
-        planner let the path leave a red start cell (``escape_start_m``), so following it is
-        allowed; a rover that strays into red beside its path is not."""
+        """Whether following the segment being tracked takes the rover to ``point``: the point
+        lies within the on-track margin of the segment (tracking noise, a far fix's scatter), or
+        the segment is red itself there (the planner let the path leave a red start cell,
+        ``escape_start_m``). A rover that strays into red beside its path is stopped."""
         segment = self.segment()
         if segment is None or self.zone is None:
             return False
@@ -188,7 +191,8 @@ class SafetyInterlock:
         dx, dy = bx - ax, by - ay
         length2 = dx * dx + dy * dy
         t = 0.0 if length2 < 1e-12 else min(1.0, max(0.0, ((point[0] - ax) * dx + (point[1] - ay) * dy) / length2))
-        return self.zone(ax + t * dx, ay + t * dy) == "red"
+        qx, qy = ax + t * dx, ay + t * dy
+        return math.hypot(point[0] - qx, point[1] - qy) <= self.on_track_m or self.zone(qx, qy) == "red"
 
     def state_violation(self) -> tuple[str, str] | None:
         """(rule, detail) for the rover's state under the command in force, else None."""
