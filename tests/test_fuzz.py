@@ -56,8 +56,8 @@ def assert_clean(case: fuzz.Case, outcome: str, result: dict) -> None:
         assert 1 in case.ok_codes, detail
     if outcome == "exit 2":
         lines = result["stderr"].strip().splitlines()
-        # one line; a mission or library: one per independent problem (validate lists them all)
-        assert len(lines) == 1 or (lines and case.kind in ("mission", "library")), detail
+        # one line, or one per independent problem of a checked file (the checks list them all)
+        assert len(lines) == 1 or (lines and case.kind != "args"), detail
         if case.kind in ("mission", "library", "records", "dem"):   # names a file, at line:col for YAML
             for line in lines:
                 assert re.match(r"^\S+\.(yaml|npy)(:\d+:\d+)?: \S", line) or "nkauto:" in line, detail

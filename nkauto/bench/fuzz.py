@@ -566,10 +566,10 @@ def case_dir(work: Path, base: Path, case: Case) -> Path:
 
 def located(case: Case, folder: Path, stderr: str) -> bool:
     """Whether an exit-2 message is located: one line, or one line per independent problem of a
-    mission (``validate`` lists them all), each naming a file where the input has one (the case's
-    own file, a file it reads, or the argument given)."""
+    checked file (a mission, a DEM, a rig: the checks list them all), each naming a file where
+    the input has one (the case's own file, a file it reads, or the argument given)."""
     lines = [line for line in stderr.splitlines() if line.strip()]
-    if not lines or (len(lines) > 1 and case.kind not in ("mission", "library")):
+    if not lines or (len(lines) > 1 and case.kind == "args"):
         return False
     if case.kind == "args":
         return True
