@@ -295,3 +295,18 @@ def test_the_node_manifest_gives_each_parts_role_level_parameters_and_ports(tmp_
     leaves = (tmp_path / "ref" / "leaves.md").read_text()
     assert "## `track_segment`" in leaves and "| `stall_s` | s | 60.0 |" in leaves
     assert "(leaves.md)" in (tmp_path / "ref" / "README.md").read_text()
+
+
+def test_a_plugin_that_failed_to_load_is_named_where_its_part_is_missing():
+    """'unknown planner two_leg' alone hid the cause (it needed -v): the error names the plugin
+    that failed to load."""
+    from nkauto.errors import MissionError
+
+    @hookimpl
+    def nkauto_register_planners(registry):
+        raise ImportError("No module named 'shapely'")
+
+    host = create_host([("two_leg_plugin", types.SimpleNamespace(nkauto_register_planners=nkauto_register_planners))])
+    with pytest.raises(MissionError) as err:
+        host.registry("planner").get("two_leg")
+    assert "plugin 'two_leg_plugin' failed in nkauto_register_planners: ImportError" in str(err.value)

@@ -33,6 +33,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
     )
 
     print(stale_summary(m, prepared.host))
+    for problem in prepared.host.problems():   # a plugin that failed to load, a name two provide
+        print(f"warning: {problem}", file=sys.stderr)
     return 0
 
 

@@ -209,5 +209,6 @@ def create_host(extra_plugins: Iterable[tuple[str, object]] = (), *, discover: b
     rank = {name: k for k, (name, _) in enumerate(pm.list_name_plugin())}
     for kind, hook_name in REGISTRY_HOOKS.items():
         registries[kind].rank = rank
+        registries[kind].load_errors = host.load_errors   # an unknown name says what failed to load
         getattr(pm.hook, hook_name)(registry=registries[kind])
     return host

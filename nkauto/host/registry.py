@@ -47,6 +47,8 @@ class Registry:
         #: plugin name -> registration order (set by the host): on a name clash the plugin
         #: registered first keeps the name, whatever order the hooks are called in
         self.rank: dict[str, int] = {}
+        #: the host's plugins that failed to load or register (set by the host)
+        self.load_errors: list[str] = []
 
     def add(self, name: str, factory: Callable[[Build], Any], *, level: str | None = None,
             params: Mapping[str, Any] | None = None, doc: str = "") -> None:
@@ -79,8 +81,12 @@ class Registry:
             return self.entries[name]
         except KeyError:
             known = ", ".join(sorted(self.entries)) or "none installed"
-            raise MissionError(f"unknown {self.kind} '{name}' (known: {known})", mark,
-                               did_you_mean(name, self.entries)) from None
+            hint = did_you_mean(name, self.entries)
+            if self.load_errors:   # the name may be a broken plugin's: say so without -v
+                more = f" and {len(self.load_errors) - 1} more" if len(self.load_errors) > 1 else ""
+                broken = f"{self.load_errors[0]}{more} (is '{name}' its?)"
+                hint = f"{hint}; {broken}" if hint else broken
+            raise MissionError(f"unknown {self.kind} '{name}' (known: {known})", mark, hint) from None
 
     def names(self) -> list[str]:
         return sorted(self.entries)
