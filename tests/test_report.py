@@ -11,6 +11,7 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 from html.parser import HTMLParser
+from pathlib import Path
 
 import numpy as np
 import py_trees
@@ -767,3 +768,25 @@ def test_ring_survey_tree_fits_a_screen_and_its_report_stays_under_1_mb(tmp_path
     assert text.count("<details open") == 4 and text.count(">? ISC strategy pool</text>") == 1
     # each snapshot but the last (drawn inline) has rules recolouring what differs
     assert all(f"#snap-{i}:checked~.tree-one" in text for i in range(len(snapshots) - 1))
+
+
+def test_the_report_says_why_first_and_keeps_real_events_above_the_noise(tmp_path):
+    """The page opens with the outcome and the failure's reason; faults, ISC events and
+    strategies are listed, the hypothesis chatter is counted and folded below them."""
+    from nkauto.report import write_report_html
+    from nkauto.run.outputs import event_sections
+
+    events = [(1.0, "hypothesis", f"h{k}") for k in range(60)] + [
+        (5.0, "fault", "loose_soil started"), (9.0, "isc_event", "no_progress: stuck"),
+        (9.0, "strategy", "back_off_and_reroute for no_progress")]
+    main, other = event_sections(events)
+    assert [r["kind"] for r in main[1]] == ["fault", "isc_event", "strategy"]
+    assert "hypothesis: 60" in other[1] and "<details>" in other[1]
+    summary = {"outcome": "FAILURE", "sites_reached": ["A"], "sites_planned": ["A", "B"],
+               "failure": {"reason": "FAILURE; at 9 s, no_progress: stuck; strategies tried: back_off_and_reroute"}}
+    page = Path(write_report_html(tmp_path / "r.html", title="t", summary=summary, snapshots=[],
+                                  root=py_trees.behaviours.Success("root"), trajectory_png=None,
+                                  extra_sections=[main, other])).read_text()
+    verdict = page.index('id="verdict"')
+    assert verdict < page.index('id="summary"') and "FAILURE: 1/2 sites" in page
+    assert "why: FAILURE; at 9 s, no_progress: stuck" in page

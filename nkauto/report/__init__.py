@@ -6,7 +6,7 @@ See ``docs/reports.md`` for the files and their contents.
 """
 from __future__ import annotations
 
-from nkauto.report.html import Html, render_value, write_report_html
+from nkauto.report.html import Html, html_escape, render_value, write_report_html
 from nkauto.report.plots import plot_trajectory
 from nkauto.report.telemetry import (
     TICK_COLUMNS,
@@ -65,5 +65,6 @@ __all__ = [
     "plot_trajectory",
     "write_report_html",
     "render_value",
+    "html_escape",
     "Html",
 ]

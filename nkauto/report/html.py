@@ -243,6 +243,24 @@ def _section_body(body: Any) -> str:
     return render_value(body)
 
 
+def html_escape(text: Any) -> str:
+    """``text`` escaped for HTML (for callers building :class:`Html` bodies)."""
+    return _e(text)
+
+
+def _verdict(summary: Mapping[str, Any]) -> str:
+    """The page's first lines: the outcome, and for a run that did not succeed, why (the
+    summary's ``failure``: decisive event, failing leaf, strategies tried)."""
+    if not summary or "outcome" not in summary:
+        return ""
+    reached, planned = summary.get("sites_reached", []), summary.get("sites_planned", [])
+    head = f"{summary['outcome']}: {len(reached)}/{len(planned)} sites"
+    failure = summary.get("failure") or {}
+    why = failure.get("reason") or summary.get("error")
+    return (f'<section id="verdict" class="verdict"><p><strong>{_e(head)}</strong></p>'
+            + (f"<p>why: {_e(why)}</p>" if why else "") + "</section>")
+
+
 def write_report_html(
     path: str | os.PathLike[str],
     *,
@@ -276,6 +294,7 @@ def write_report_html(
         "</head><body>",
         f"<header><h1>{_e(title)}</h1></header>",
         "<main>",
+        _verdict(summary),
         '<section id="summary"><h2>Summary</h2>',
         render_value(dict(summary)) if summary else '<p class="null">no summary</p>',
         "</section>",

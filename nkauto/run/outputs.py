@@ -114,8 +114,31 @@ def write_run_report(result: RunResult, mission: Any, out: OutputDir) -> None:
                              summary=result.summary, snapshots=result.snapshots, root=result.root,
                              trajectory_png=png,
                              extra_sections=[("Localisation", _localisation_section(result.summary)),
-                                             ("Events", [{"t_s": round(t, 2), "kind": k, "detail": d}
-                                                         for t, k, d in result.events][:500])])
+                                             *event_sections(result.events)])
+
+
+#: event kinds a person looks for first (the rest, hypotheses and localisation notes, go below)
+MAIN_EVENT_KINDS = ("fault", "isc_event", "strategy", "safety_stop", "site_reached", "plugin_error",
+                    "operator", "warning", "timeout", "measurement", "downlink")
+#: at most this many events in a table of the report
+MAX_EVENT_ROWS = 500
+
+
+def event_sections(events: list[tuple[float, str, str]]) -> list[tuple[str, Any]]:
+    """The report's events, grouped so that the ones that matter are not buried: faults, ISC
+    events, strategies, safety stops, sites reached, plugin errors...; then the others
+    (hypotheses, localisation notes) counted by kind, in a folded list."""
+    def rows(chosen: list[tuple[float, str, str]]) -> list[dict[str, Any]]:
+        return [{"t_s": round(t, 2), "kind": k, "detail": d} for t, k, d in chosen[:MAX_EVENT_ROWS]]
+
+    main = [e for e in events if e[1] in MAIN_EVENT_KINDS]
+    rest = [e for e in events if e[1] not in MAIN_EVENT_KINDS]
+    counts = {kind: sum(1 for e in rest if e[1] == kind) for kind in dict.fromkeys(e[1] for e in rest)}
+    folded = report.Html(
+        "<details><summary>" + report.html_escape(", ".join(f"{k}: {n}" for k, n in counts.items()) or "none")
+        + (f" (the first {MAX_EVENT_ROWS} shown)" if len(rest) > MAX_EVENT_ROWS else "")
+        + "</summary>" + report.render_value(rows(rest)) + "</details>")
+    return [("Events", rows(main) or "no faults, ISC events, strategies or sites"), ("Other events", folded)]
 
 
 def write_error_report(result: RunResult, mission: Any, out: OutputDir) -> None:
