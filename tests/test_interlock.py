@@ -245,33 +245,18 @@ def test_a_command_into_a_red_zone_is_refused(nk_mission_text):
     assert len(stops) == 1
 
 
-def test_following_a_plan_out_of_a_red_start_cell_is_allowed(nk_mission_text):
-    """The ground's planner lets a path leave a red start cell (escape_start_m): the rover may
-    follow that path through red, but not stray into red beside it."""
+def test_a_tracked_segment_is_not_stopped_by_red_cells_beside_or_on_it(nk_mission_text):
+    """A tracked segment was planned and validated to keep out of red (it may leave a red start
+    cell, and a far fix's scatter puts the lookahead in red cells that border it): the red rule
+    is for moves no plan governs; straying from the segment is the off_track rule's."""
     zone = lambda x, y: "red" if 0.002 < x < 0.1 and abs(y) < 0.25 else "green"  # noqa: E731
     mission = _mission(nk_mission_text, budget=5)
     rover, stops = _Rover(), []
     segment = [((0.0, 0.0), (1.0, 0.0))]
     interlock = SafetyInterlock(mission, rover, lambda: (0.0, (0.0, 0.0, 0.0)), stops.append, zone=zone,
                                 segment=lambda: segment[0])
-    interlock.on_command(0.005, 0.005)          # along the segment, which crosses the red cells
-    segment[0] = ((0.0, 0.5), (1.0, 0.5))       # a segment elsewhere: the rover strays into red
-    with pytest.raises(SafetyStopped):
-        interlock.on_command(0.005, 0.005)
-    assert [s["kind"] for s in stops] == ["red_zone"]
-
-
-def test_red_beside_the_segment_within_the_on_track_margin_is_tracking_noise(nk_mission_text):
-    """A far fix's scatter puts the lookahead into a red cell that borders the path: within the
-    on-track margin (5 cm) of the segment that is tracking, not a stray."""
-    zone = lambda x, y: "red" if 0.002 < x < 0.1 and y < 0.02 else "green"  # noqa: E731
-    mission = _mission(nk_mission_text, budget=5)
-    rover, stops = _Rover(), []
-    segment = [((0.0, 0.04), (1.0, 0.04))]      # green, 4 cm beside the red band
-    interlock = SafetyInterlock(mission, rover, lambda: (0.0, (0.0, 0.0, 0.0)), stops.append, zone=zone,
-                                segment=lambda: segment[0])
-    interlock.on_command(0.005, 0.005)
-    segment[0] = ((0.0, 0.1), (1.0, 0.1))       # 10 cm away: the rover has strayed
+    interlock.on_command(0.005, 0.005)          # along the segment, through the red cells
+    segment[0] = None                           # the same move by a strategy: refused
     with pytest.raises(SafetyStopped):
         interlock.on_command(0.005, 0.005)
     assert [s["kind"] for s in stops] == ["red_zone"]

@@ -23,10 +23,11 @@ Rules (the pose ``p``; ``p'`` the pose one lookahead ahead under the command):
   below ``ATTITUDE_REARM``);
 - ``off_track``: while a segment is tracked, the estimate is more than ``OFF_TRACK_TRIP`` x the
   off-track margin from it and the rover still drives (the tracking leaf stops at 1 x itself);
-- ``red_zone``: ``p'`` lies in a red cell of the planner's travel cost map, ``p`` does not, and
-  following the segment being tracked does not lead there (``p'`` more than the on-track margin
-  from it, where the segment itself is not red: a plan may leave a red start cell); planners that
-  offer ``zone(x, y)``, e.g. the ground's;
+- ``red_zone``: a move that no segment governs (a strategy's own move, an open-loop or plugin
+  leaf) would take ``p'`` into a red cell of the planner's travel cost map from ``p`` outside one
+  (planners that offer ``zone(x, y)``, e.g. the ground's). A tracked segment was planned and
+  validated by simulation to keep out of red; how far the rover may stray from it is the
+  ``off_track`` rule's;
 - ``localiser_distrusted``: a fix contradicts the start pose the rover knows (it stood there,
   surveyed, before its first fix): farther from it than ``DISTRUST_FLOOR_M`` or
   ``DISTRUST_SIGMAS`` of the fix's own error, plus the travel commanded since. Such fixes are
@@ -101,7 +102,6 @@ class SafetyInterlock:
         self.track_b = float(rover.track_separation_m)
         self.lookahead_s = max(LOOKAHEAD_S, 1.0 / float(mission.control.rate_hz))
         self.off_track_limit = OFF_TRACK_TRIP * float(mission.control.off_track_margin_m)
-        self.on_track_m = float(mission.control.on_track_margin_m)
         self.start = (float(w.rover.start_position_m[0]), float(w.rover.start_position_m[1]))
         self._pose = (self.start[0], self.start[1], float(w.rover.start_heading_rad))
         self._pose_t = float(rover.time_s)
@@ -167,32 +167,15 @@ class SafetyInterlock:
             if r_next > r_now + 1e-9 and (r_next > self.budget or laid >= self.budget - TETHER_RESERVE_M):
                 return "tether_reach", (f"{laid:.2f} m of tether laid of {self.budget:g} m, the rover "
                                         f"{r_now:.2f} m from the anchor and moving away")
-            if self.zone is not None:
+            if self.zone is not None and self.segment() is None:   # a move no validated plan governs
                 try:
                     into_red = self.zone(nxt[0], nxt[1]) == "red" and self.zone(pose[0], pose[1]) != "red"
                 except Exception:  # noqa: BLE001 - a planner's zone lookup must not stop the rover
                     into_red = False
-                if into_red and self._plan_crosses_red_near(nxt):
-                    into_red = False   # the plan itself goes there (a start escaping a red cell)
                 if into_red:
                     return "red_zone", (f"the command heads into a red zone of the cost map at "
                                         f"({nxt[0]:.2f}, {nxt[1]:.2f}) m")
         return None
-
-    def _plan_crosses_red_near(self, point: tuple[float, float, float]) -> bool:
-        """Whether following the segment being tracked takes the rover to ``point``: the point
-        lies within the on-track margin of the segment (tracking noise, a far fix's scatter), or
-        the segment is red itself there (the planner let the path leave a red start cell,
-        ``escape_start_m``). A rover that strays into red beside its path is stopped."""
-        segment = self.segment()
-        if segment is None or self.zone is None:
-            return False
-        (ax, ay), (bx, by) = segment
-        dx, dy = bx - ax, by - ay
-        length2 = dx * dx + dy * dy
-        t = 0.0 if length2 < 1e-12 else min(1.0, max(0.0, ((point[0] - ax) * dx + (point[1] - ay) * dy) / length2))
-        qx, qy = ax + t * dx, ay + t * dy
-        return math.hypot(point[0] - qx, point[1] - qy) <= self.on_track_m or self.zone(qx, qy) == "red"
 
     def state_violation(self) -> tuple[str, str] | None:
         """(rule, detail) for the rover's state under the command in force, else None."""
