@@ -243,6 +243,10 @@ def test_a_command_into_a_red_zone_is_refused(nk_mission_text):
     assert stops[-1]["kind"] == "red_zone"
     interlock.on_command(-0.005, -0.005)   # away from it: allowed
     assert len(stops) == 1
+    backwards = lambda x, y: "red" if x < -0.002 else "green"  # noqa: E731
+    interlock, rover, stops = _interlock(nk_mission_text, (0.0, 0.0, 0.0), zone=backwards)
+    interlock.on_command(-0.005, -0.005)   # backing up retraces ground just driven: allowed
+    assert stops == []
 
 
 def test_a_tracked_segment_is_not_stopped_by_red_cells_beside_or_on_it(nk_mission_text):

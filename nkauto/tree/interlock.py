@@ -23,11 +23,11 @@ Rules (the pose ``p``; ``p'`` the pose one lookahead ahead under the command):
   below ``ATTITUDE_REARM``);
 - ``off_track``: while a segment is tracked, the estimate is more than ``OFF_TRACK_TRIP`` x the
   off-track margin from it and the rover still drives (the tracking leaf stops at 1 x itself);
-- ``red_zone``: a move that no segment governs (a strategy's own move, an open-loop or plugin
-  leaf) would take ``p'`` into a red cell of the planner's travel cost map from ``p`` outside one
-  (planners that offer ``zone(x, y)``, e.g. the ground's). A tracked segment was planned and
-  validated by simulation to keep out of red; how far the rover may stray from it is the
-  ``off_track`` rule's;
+- ``red_zone``: a forward move that no segment governs (a strategy's own move, an open-loop or
+  plugin leaf) would take ``p'`` into a red cell of the planner's travel cost map from ``p``
+  outside one (planners that offer ``zone(x, y)``, e.g. the ground's). A tracked segment was
+  planned and validated by simulation to keep out of red, and how far the rover may stray from it
+  is the ``off_track`` rule's; backing up retraces ground the rover has just driven;
 - ``localiser_distrusted``: a fix contradicts the start pose the rover knows (it stood there,
   surveyed, before its first fix): farther from it than ``DISTRUST_FLOOR_M`` or
   ``DISTRUST_SIGMAS`` of the fix's own error, plus the travel commanded since. Such fixes are
@@ -167,7 +167,8 @@ class SafetyInterlock:
             if r_next > r_now + 1e-9 and (r_next > self.budget or laid >= self.budget - TETHER_RESERVE_M):
                 return "tether_reach", (f"{laid:.2f} m of tether laid of {self.budget:g} m, the rover "
                                         f"{r_now:.2f} m from the anchor and moving away")
-            if self.zone is not None and self.segment() is None:   # a move no validated plan governs
+            # a move no validated plan governs; backing up retraces ground just driven
+            if self.zone is not None and self.segment() is None and left + right > 0:
                 try:
                     into_red = self.zone(nxt[0], nxt[1]) == "red" and self.zone(pose[0], pose[1]) != "red"
                 except Exception:  # noqa: BLE001 - a planner's zone lookup must not stop the rover
