@@ -434,10 +434,15 @@ def test_the_users_ctrl_c_is_not_contained(nk_mission_text):
               "strategy": "relocalise", "options": "{truth_noise: {sigma_m: 0.002, sigma_deg: 0.2}}"}
     mission = nk_mission_text(MISSION.format(**fields))
     run = DryRun(prepare(mission, create_host(plugins)), seed=1)
-    with pytest.raises(KeyboardInterrupt):
-        run.run()
-    assert run.error_result(run.error).summary["outcome"] == "INTERRUPTED"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # put back
+    # Python's own Ctrl-C handler, whatever an earlier test in this process left installed
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run.run()
+        assert run.error_result(run.error).summary["outcome"] == "INTERRUPTED"
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # put back
+    finally:
+        signal.signal(signal.SIGINT, before)
 
 
 def test_a_run_that_breaks_still_writes_its_report_and_exits_non_zero(tmp_path, monkeypatch, capsys):
