@@ -128,3 +128,23 @@ def test_capture_writes_a_seqdir_that_localise_reads_back_to_the_truth(tmp_path,
     assert np.linalg.norm(np.subtract(fix["position_m"], truth["ocs_origin_in_scs_m"])) < 0.005
     assert main(["capture", demo, "--pose", "40,0,0", "-o", str(tmp_path / "far")]) == 2
     assert "outside demo's terrain" in capsys.readouterr().err and not (tmp_path / "far").exists()
+
+
+def test_capture_overwrites_nothing_but_an_earlier_capture(tmp_path, capsys):
+    """-o naming a file or a folder that holds other things is refused, untouched; an earlier
+    capture's folder is replaced."""
+    from nkauto.cli import main
+
+    demo = str(Path(__file__).resolve().parent.parent / "missions" / "demo.yaml")
+    mine = tmp_path / "mission.yaml"
+    mine.write_text("precious")
+    folder = tmp_path / "notes"
+    folder.mkdir()
+    (folder / "mine.txt").write_text("precious")
+    for target in (mine, folder):
+        assert main(["capture", demo, "--pose", "2,0.9,30", "-o", str(target)]) == 2
+        assert "is no SEQ_DIR" in capsys.readouterr().err
+    assert mine.read_text() == "precious" and (folder / "mine.txt").read_text() == "precious"
+    seq = tmp_path / "seq"
+    assert main(["capture", demo, "--pose", "2,0.9,30", "-o", str(seq)]) == 0
+    assert main(["capture", demo, "--pose", "2.1,0.9,30", "-o", str(seq)]) == 0   # an earlier capture: replaced

@@ -246,6 +246,8 @@ class _Progress:
 
 
 def cmd_dry_run(args: argparse.Namespace) -> int:
+    if args.report and Path(args.report).exists() and not Path(args.report).is_dir():
+        raise UserError(f"--report {args.report}: exists and is no folder (nothing was run)")
     if args.pace is not None and not (math.isfinite(args.pace) and args.pace > 0):
         raise UserError(f"--pace must be a positive number of simulated seconds per second, not {args.pace:g}")
     return run_and_report(load_prepared(args.mission, args.faults), args.seed, args.report,

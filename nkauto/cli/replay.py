@@ -6,16 +6,21 @@ no report, or a corrupt ``telemetry.sqlite`` is one line on stderr and exit stat
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from nkauto.cli import port_value
 from nkauto.contract.roles import Commands
+from nkauto.errors import UserError
 
 
 def cmd_replay(args: Any) -> int:
     from nkauto.cli import listen, serve_until_interrupted
     from nkauto.report.replay import make_replay_server, write_replay
 
+    if args.output and Path(args.output).is_dir():
+        raise UserError(f"-o {args.output}: is a folder; give the page's file name "
+                        f"(e.g. {Path(args.output) / 'replay.html'})")
     out, data = write_replay(args.report_dir, args.output, max_frames=args.max_frames)
     print(f"wrote {out} ({len(data['frames']['tick'])} frames of {data['ticks_total']} ticks, "
           f"{len(data['nodes'])} nodes)")

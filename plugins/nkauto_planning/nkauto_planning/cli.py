@@ -131,6 +131,15 @@ def cmd_bench_planner(args: Any) -> int:
     return run(args)
 
 
+def _png_path(text: str) -> str:
+    """A ``.png`` file name (argparse ``type=``: anything else is its one-line error)."""
+    import argparse
+
+    if not text.lower().endswith(".png"):
+        raise argparse.ArgumentTypeError(f"expected a FILE.png, got {text!r}")
+    return text
+
+
 def add_commands(commands: Commands) -> None:
     p = commands.add("plan", "plan a path segment list on a DEM (hierarchical A*)", cmd_plan)
     p.add_argument("--dem", required=True,
@@ -141,8 +150,10 @@ def add_commands(commands: Commands) -> None:
     p.add_argument("--weights", metavar="NAME=W,...",
                    help="criteria weights: tip, entangle, tether, time, slide, stuck, uncertainty")
     p.add_argument("--json", action="store_true", help="print the PSL as JSON")
-    p.add_argument("--plot", metavar="FILE.png", help="draw the TCM/ROG, corridor, refined path and segments")
-    p.add_argument("--rog", metavar="FILE.png", help="also export the ROG map (PNG, and YAML + .npy beside it)")
+    p.add_argument("--plot", metavar="FILE.png", type=_png_path,
+                   help="draw the TCM/ROG, corridor, refined path and segments")
+    p.add_argument("--rog", metavar="FILE.png", type=_png_path,
+                   help="also export the ROG map (PNG, and YAML + .npy beside it)")
     p.add_argument("--flat", action="store_true", help="flat full-resolution search instead of hierarchical")
     p.add_argument("--no-validate", action="store_true", help="skip the simulation of each segment")
     p.add_argument("--corridor-margin", type=int, default=3, help="restrain grid margin in coarse cells")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +53,10 @@ def cmd_capture(args: argparse.Namespace) -> int:
     from nkauto_sim.rover import SimRover
 
     x, y, heading = _pose(args.pose)
+    target = Path(args.output)
+    if target.exists() and not (target.is_dir() and ((target / "rig.yaml").is_file() or not any(target.iterdir()))):
+        raise UserError(f"-o {args.output}: exists and is no SEQ_DIR (nothing is overwritten but an earlier "
+                        "capture's folder or an empty one): choose another path")
     prepared = load_prepared(args.mission)
     mission = prepared.mission
     x0, y0 = mission.world.terrain.origin_m
@@ -84,6 +89,10 @@ def cmd_capture(args: argparse.Namespace) -> int:
         f"ocs_origin_in_scs_m: [{ocs_in_scs[0]:.6f}, {ocs_in_scs[1]:.6f}, {ocs_in_scs[2]:.6f}]\n"
         f"range_m: {float(np.linalg.norm(ocs_in_scs)):.4f}\n"
         f"ptu_deg: {{pan: {math.degrees(pan):.4f}, tilt: {math.degrees(tilt):.4f}}}\n"))
+    moved = math.hypot(truth.x - x, truth.y - y)
+    if moved > 0.01:   # the world put the rover where it could stand (e.g. out of the lander)
+        print(f"note: the rover stands at ({truth.x:.3f}, {truth.y:.3f}) m, {moved:.2f} m from --pose "
+              f"({x:g}, {y:g}): the world moved it where it could stand", file=sys.stderr)
     print(f"{out}: {len(captured.frames)} frames of {mission.name}'s rover at ({truth.x:.3f}, {truth.y:.3f}) m, "
           f"{float(np.linalg.norm(ocs_in_scs)):.2f} m from the Imaging Head; truth in {Path(out) / 'truth.yaml'}")
     return 0
