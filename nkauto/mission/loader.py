@@ -305,7 +305,7 @@ def _items(lst: Any) -> list[tuple[Mark | None, Any]]:
 
 def _world(w: LMap, mission: LMap, base: Path, seed: int) -> WorldModel:
     terrain = _terrain(w["terrain"], base, seed)
-    bounds = _bounds(terrain)
+    bounds = terrain.bounds_m
 
     lander_spec = w["lander"]
     lander = LanderModel(
@@ -452,12 +452,6 @@ def _generate_terrain(g: LMap, mark: Mark | None, seed: int) -> TerrainModel:
     heights += X * math.tan(slope_x) + Y * math.tan(slope_y)
     return TerrainModel(heights=heights, resolution_m=res,
                         origin_m=(float(xs[0]), float(ys[0])))
-
-
-def _bounds(t: TerrainModel) -> tuple[float, float, float, float]:
-    ny, nx = t.heights.shape
-    x0, y0 = t.origin_m
-    return x0, y0, x0 + (nx - 1) * t.resolution_m, y0 + (ny - 1) * t.resolution_m
 
 
 def _bounds_polygon(b: tuple[float, float, float, float]) -> np.ndarray:
@@ -668,7 +662,7 @@ def _control(c: LMap) -> ControlModel:
 
 
 def _sites(sites: LMap, world: WorldModel) -> dict[str, SiteModel]:
-    bounds = _bounds(world.terrain)
+    bounds = world.terrain.bounds_m
     lander = world.lander
     out: dict[str, SiteModel] = {}
     for name, s in sites.items():

@@ -25,6 +25,13 @@ class TerrainModel:
     origin_m: tuple[float, float]  # world (x, y) of cell (0, 0)
     source: Path | None = None  # the heightmap file it was read from (None: generated or derived)
 
+    @property
+    def bounds_m(self) -> tuple[float, float, float, float]:
+        """(x0, y0, x1, y1): the world extent of the grid's cell centres."""
+        ny, nx = self.heights.shape
+        x0, y0 = self.origin_m
+        return x0, y0, x0 + (nx - 1) * self.resolution_m, y0 + (ny - 1) * self.resolution_m
+
     def height_at(self, x: float, y: float) -> float:
         """The terrain height at (x, y), bilinear between cell centres (clamped at the edges)."""
         ny, nx = self.heights.shape

@@ -74,10 +74,7 @@ class SafetyStopped(PassThrough):
 
 def map_bounds(mission: Any) -> tuple[float, float, float, float]:
     """(x0, y0, x1, y1) of the mission's terrain, metres."""
-    t = mission.world.terrain
-    ny, nx = t.heights.shape
-    x0, y0 = t.origin_m
-    return x0, y0, x0 + (nx - 1) * t.resolution_m, y0 + (ny - 1) * t.resolution_m
+    return mission.world.terrain.bounds_m
 
 
 class SafetyInterlock:
@@ -113,7 +110,6 @@ class SafetyInterlock:
         self._start_confirmed = False
         self._travel_since_start = 0.0  # commanded travel before the first trusted fix (m)
         self._attitude_armed = True
-        self._last_cmd_t: float | None = None
 
     # ------------------------------------------------------------------ recording
     def _trip(self, kind: str, detail: str, leaf: Any) -> dict[str, Any]:
@@ -132,6 +128,8 @@ class SafetyInterlock:
         t = float(self.rover.time_s)
         if t > self._pose_t:
             left, right = getattr(self.rover, "command", (0.0, 0.0))
+            if not self._start_confirmed:
+                self._travel_since_start += 0.5 * (abs(left) + abs(right)) * (t - self._pose_t)
             self._pose = predict_pose(*self._pose, float(left), float(right), t - self._pose_t, self.track_b)
             self._pose_t = t
         return self._pose
@@ -203,7 +201,6 @@ class SafetyInterlock:
     def on_command(self, left: float, right: float) -> None:
         """A track command about to go to the rover: raises :class:`SafetyStopped` (after
         stopping the tracks) when it breaks a rule."""
-        self._count_travel(left, right)
         self.estimate()   # carried to now under the command in force so far
         why = self.command_violation(left, right)
         if why is None:
@@ -236,14 +233,6 @@ class SafetyInterlock:
         self._pending = None
         return self.stops[-1]
 
-    def _count_travel(self, left: float, right: float) -> None:
-        """Commanded travel before the start pose is confirmed (widens the start check)."""
-        t = float(self.rover.time_s)
-        if not self._start_confirmed and self._last_cmd_t is not None:
-            old = getattr(self.rover, "command", (0.0, 0.0))
-            self._travel_since_start += 0.5 * (abs(old[0]) + abs(old[1])) * max(0.0, t - self._last_cmd_t)
-        self._last_cmd_t = t
-
     def check_fix(self, fix: Fix) -> Fix:
         """Until a fix confirms the known start pose: a fix that contradicts it comes back as
         not ok (status ``distrusted``), and a safety stop is recorded (the first time)."""
@@ -256,7 +245,8 @@ class SafetyInterlock:
             except (TypeError, ValueError, IndexError):
                 sigma = 0.0
         sigma = math.hypot(sigma, float(fix.systematic_m or 0.0)) if math.isfinite(sigma) else 0.0
-        travel = self._travel_since_start + self._travel_now()
+        self.estimate()   # the travel commanded up to now
+        travel = self._travel_since_start
         allowed = max(DISTRUST_FLOOR_M, DISTRUST_SIGMAS * sigma) + 1.2 * travel
         off = math.hypot(fix.x - self.start[0], fix.y - self.start[1])
         if off <= allowed:
@@ -268,12 +258,6 @@ class SafetyInterlock:
                        f"fix {off:.3f} m from the known start pose (1-sigma {sigma * 1000:.1f} mm, "
                        f"{travel:.3f} m commanded since): not followed", leaf=self.current_leaf)
         return dataclasses.replace(fix, ok=False, status="distrusted: contradicts the known start pose")
-
-    def _travel_now(self) -> float:
-        if self._last_cmd_t is None:
-            return 0.0
-        left, right = getattr(self.rover, "command", (0.0, 0.0))
-        return 0.5 * (abs(left) + abs(right)) * max(0.0, float(self.rover.time_s) - self._last_cmd_t)
 
     def check_plan(self, plan: PathPlan) -> PathPlan:
         """``plan`` itself, or a refused one (status says why) when it is malformed."""

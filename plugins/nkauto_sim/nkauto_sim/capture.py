@@ -59,12 +59,10 @@ def cmd_capture(args: argparse.Namespace) -> int:
                         "capture's folder or an empty one): choose another path")
     prepared = load_prepared(args.mission)
     mission = prepared.mission
-    x0, y0 = mission.world.terrain.origin_m
-    ny, nx = mission.world.terrain.heights.shape
-    res = mission.world.terrain.resolution_m
-    if not (x0 <= x <= x0 + (nx - 1) * res and y0 <= y <= y0 + (ny - 1) * res):
+    x0, y0, x1, y1 = mission.world.terrain.bounds_m
+    if not (x0 <= x <= x1 and y0 <= y <= y1):
         raise UserError(f"--pose: ({x:g}, {y:g}) is outside {mission.name}'s terrain "
-                        f"[{x0:g}, {x0 + (nx - 1) * res:g}] x [{y0:g}, {y0 + (ny - 1) * res:g}] m")
+                        f"[{x0:g}, {x1:g}] x [{y0:g}, {y1:g}] m")
     mission.world.rover.start_position_m = (x, y)
     mission.world.rover.start_heading_rad = heading
     rover = prepared.host.registry("rover interface").make(
