@@ -514,3 +514,80 @@ def test_outside_the_main_thread_an_overrun_is_found_when_the_call_returns():
     thread.join()
     assert isinstance(got[0], PluginFault) and got[0].plugin == "slow" and "found on return" in str(got[0])
     assert [f.call for f, _ in watchdog.pending] == ["planner.plan"]
+
+
+# ---------------------------------------------------------------------------- the rover itself
+
+class HostileRover:
+    """The simulated rover, broken in the entry point ``how`` names (``<entry>_<what>``) from
+    its fourth call on: the calls the dry run's own tick loop makes (advance, status,
+    ground_truth) are contained like any other plugin call."""
+
+    def __init__(self, rover: Any, how: str):
+        self._rover, self._how, self._calls = rover, how, 0
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._rover, name)
+
+    def _entry(self, name: str) -> bool:
+        if not self._how.startswith(name + "_"):
+            return False
+        self._calls += 1
+        return self._calls > 3
+
+    def advance(self, dt: float) -> None:
+        if self._entry("advance"):
+            misbehave(self._how.removeprefix("advance_"), "rover's advance")
+        self._rover.advance(dt)
+
+    def status(self) -> Any:
+        if self._entry("status"):
+            if self._how == "status_wrong_type":
+                return ["stuck"]
+            misbehave(self._how.removeprefix("status_"), "rover's status")
+        return self._rover.status()
+
+    def ground_truth(self) -> Any:
+        truth = self._rover.ground_truth()
+        if self._entry("ground_truth"):
+            if self._how == "ground_truth_nan":
+                return truth._replace(x=math.nan)
+            misbehave(self._how.removeprefix("ground_truth_"), "rover's ground_truth")
+        return truth
+
+
+ROVER_CASES = ["advance_raise", "advance_hang", "advance_spin", "advance_systemexit", "status_raise",
+               "status_wrong_type", "ground_truth_raise", "ground_truth_nan"]
+
+
+@pytest.mark.parametrize("how", ROVER_CASES)
+def test_a_broken_rover_in_the_tick_loop_is_contained_blamed_and_reported(how, nk_mission_text, tmp_path,
+                                                                          quick_plot):
+    """The tick loop's own calls into the rover plugin (advance, status, ground_truth) are under
+    the watchdog: a hang is cut at the rover's budget, a bad return value is refused, the run
+    ends ERROR blaming the rover's plugin and entry point, and its report is written."""
+    from nkauto_sim import make_rover
+
+    plugins, fields, faults = _setup(Case("localiser", "fine", None))
+    fields.update(localiser="truth_noise", options="{truth_noise: {sigma_m: 0.002, sigma_deg: 0.2}}")
+    plugins = [_plugin("hostile_rover", "nkauto_register_rover_interfaces",
+                       lambda registry: registry.add("hostile_world",
+                                                     lambda build: HostileRover(make_rover(build), how)))]
+    text = MISSION.format(**fields).replace("rover: pymunk_world", "rover: hostile_world").replace(
+        "fault_s: 0.3}", "fault_s: 0.3, rover_s: 0.5}")
+    mission = nk_mission_text(text)
+    dry = DryRun(prepare(mission, create_host(plugins), faults), seed=1)
+    t0 = time.monotonic()
+    with pytest.raises(BaseException) as raised:
+        dry.run()
+    assert time.monotonic() - t0 < HANG_S / 2, "a hang of the rover was not cut short by the watchdog"
+    result = dry.error_result(raised.value)
+    out = ReportDir(tmp_path / "report")
+    write_run_report(result, mission, out)
+    out.commit()
+    summary = json.loads((tmp_path / "report" / "summary.json").read_text())
+    assert summary["outcome"] == "ERROR"
+    entry = "rover." + next(e for e in ("advance", "status", "ground_truth") if how.startswith(e))
+    blamed = {(e["plugin"], e["entry_point"]) for e in summary["plugin_errors"]}
+    assert ("hostile_rover", entry) in blamed, summary["plugin_errors"]
+    assert (tmp_path / "report" / "report.html").is_file()

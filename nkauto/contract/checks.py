@@ -112,6 +112,21 @@ def check_part(value: Any) -> str | None:
     return "returned None instead of the part (or a wrapper of it)" if value is None else None
 
 
+def check_status(value: Any) -> str | None:
+    """A rover's ``status``: a dict (its keys are read with defaults)."""
+    return None if isinstance(value, dict) else f"expected a dict, got {type(value).__name__}"
+
+
+def check_ground_truth(value: Any) -> str | None:
+    """A rover's ``ground_truth``: None (no truth) or a pose with finite x, y and yaw."""
+    if value is None:
+        return None
+    for name in ("x", "y", "yaw"):
+        if not _finite(getattr(value, name, None)):
+            return f"ground truth with {name} {getattr(value, name, None)!r}"
+    return None
+
+
 #: (role, entry point) -> its check
 RETURN_CHECKS: dict[tuple[str, str], Callable[[Any], str | None]] = {
     ("localiser", "fix"): check_fix,
@@ -120,4 +135,6 @@ RETURN_CHECKS: dict[tuple[str, str], Callable[[Any], str | None]] = {
     ("fault", "describe"): check_text,
     ("fault", "effect"): check_optional_text,
     ("fault", "wrap"): check_part,
+    ("rover", "status"): check_status,
+    ("rover", "ground_truth"): check_ground_truth,
 }

@@ -283,7 +283,8 @@ class DryRun:
             self.telemetry.meta("tree", tree_outline(root))
             self.telemetry.meta("map", map_outline(self.mission))
         board = ctx.blackboard
-        raw_rover = rover.wrapped
+        raw_rover = rover.wrapped   # its clock only: every call of the loop goes through the watchdog
+        advance, truth_of, status_of = rover.advance, rover.ground_truth, rover.status
         control = self.mission.control
         period = 1.0 / control.rate_hz
         faults = self.prepared.faults
@@ -312,10 +313,10 @@ class DryRun:
             if self._pending_labels:  # after the tick, so every status in it is settled
                 self._snapshot(", ".join(self._pending_labels))
                 self._pending_labels.clear()
-            truth = raw_rover.ground_truth()
+            truth = truth_of()
             fix = board.get(FIX_KEY)
             fix = fix if isinstance(fix, Fix) else None
-            st = raw_rover.status()
+            st = status_of()
             driven.append((truth.x, truth.y) if truth is not None else (math.nan, math.nan))
             estimated.append((fix.x, fix.y) if fix is not None else (math.nan, math.nan))
             safety.observe(t, truth, st, ctx.isc.segment)
@@ -337,13 +338,13 @@ class DryRun:
             # already used some of it; one longer than a period delays the next tick)
             rest = t + period - raw_rover.time_s
             if rest > 1e-9:
-                raw_rover.advance(rest)
+                advance(rest)
         self._snapshot("end")
         if self.telemetry is not None:
             from nkauto.report.replay import plans_outline
 
             self.telemetry.meta("plans", plans_outline(ctx.plans))
-        raw_rover.stop()
+        rover.stop()
         schedule.finish(raw_rover.time_s, ctx.isc_events, ctx.strategies_invoked)
         summary = self._summary(status, time.perf_counter() - wall0, schedule, safety.violations, interlock)
         summary["failure"] = explain_failure(summary, self.events, *self._last_failed_leaf)
@@ -380,7 +381,11 @@ class DryRun:
         """What summary.json holds. A tree that succeeded with a safety violation in truth is
         UNSAFE, not SUCCESS."""
         ctx, rover = self.ctx, self.ctx.rover.wrapped
-        sim, st = rover.time_s, rover.status()
+        try:
+            st = self.ctx.rover.status()
+        except PluginFault:   # recorded: the summary of a run a broken rover ended goes on without it
+            st = {}
+        sim = rover.time_s
         outcome = status.value if status != Status.RUNNING else "TIMEOUT"
         if outcome == Status.SUCCESS.value and violations:
             outcome = "UNSAFE"
