@@ -11,6 +11,7 @@ import json
 import os
 import shutil
 import threading
+import time
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -470,6 +471,73 @@ def test_hostile_bodies_get_an_error_not_a_hang(demo):
     finally:
         _stop(httpd)
     assert demo.read_bytes() == before
+
+
+def _read_answer(sock) -> tuple[int, dict]:
+    got = b""
+    while chunk := sock.recv(65536):
+        got += chunk
+    head, _, body = got.partition(b"\r\n\r\n")
+    return int(head.split()[1]), json.loads(body)
+
+
+def test_headers_sent_a_byte_at_a_time_are_cut_off_at_the_request_deadline(demo):
+    """Slowloris: every byte comes well within the read timeout (0.5 s), so only the whole
+    request's deadline (1 s here) can end it: 408 and the connection closed after about 1 s,
+    not after the 6 s the trickle would take; the server still serves others."""
+    import socket
+
+    from nkauto.mission_ui.server import Session
+
+    httpd = _serve(Session(demo), timeout_s=0.5, request_deadline_s=1.0)
+    port = httpd.server_address[1]
+    request = f"GET /api/mission HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nX-Slow: {'a' * 40}\r\n\r\n".encode()
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:
+            t0 = time.monotonic()
+            sent = 0
+            try:
+                for byte in request:
+                    sock.sendall(bytes([byte]))
+                    sent += 1
+                    time.sleep(0.1)
+            except OSError:   # the server shut the connection
+                pass
+            code, answer = _read_answer(sock)
+            took = time.monotonic() - t0
+        assert code == 408 and "within 1 s" in answer["error"], answer
+        assert 0.9 < took < 3.0 and sent < len(request), (took, sent)
+        assert _request(f"http://127.0.0.1:{port}/api/mission")[0] == 200
+    finally:
+        _stop(httpd)
+
+
+def test_connections_beyond_the_bound_get_503_and_idle_ones_are_reaped(demo):
+    """Four idle connections fill a server bounded at four: the fifth is answered 503 at once
+    (no thread for it); after the request deadline the idle ones are closed and the server
+    answers again."""
+    import socket
+
+    from nkauto.mission_ui.server import Session
+
+    httpd = _serve(Session(demo), timeout_s=5.0, request_deadline_s=1.0, max_connections=4)
+    port = httpd.server_address[1]
+    before = set(threading.enumerate())
+    idle = [socket.create_connection(("127.0.0.1", port), timeout=10) for _ in range(4)]
+    try:
+        time.sleep(0.2)
+        t0 = time.monotonic()
+        code, answer = _raw(port, b"")
+        assert code == 503 and "4 connections" in answer["error"] and time.monotonic() - t0 < 0.5
+        handlers = [t for t in set(threading.enumerate()) - before if "process_request" in t.name]
+        assert len(handlers) == 4, handlers   # one thread per connection served, none for the refused
+        codes = [_read_answer(sock)[0] for sock in idle]
+        assert codes == [408] * 4
+        assert _request(f"http://127.0.0.1:{port}/api/mission")[0] == 200
+    finally:
+        for sock in idle:
+            sock.close()
+        _stop(httpd)
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only folder")

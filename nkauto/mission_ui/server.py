@@ -20,6 +20,11 @@ Every request must name this server in its ``Host`` header (``127.0.0.1:PORT``,
 sent, must be this server's own. A request body is limited in size, nesting and number length,
 every read from a client has a timeout (408), and any other failure is a JSON error line (500, or
 507 when the disk is full), never a dropped connection.
+
+A whole request (its line, headers and body) must arrive within :data:`REQUEST_DEADLINE_S`, so a
+client that sends its headers a byte at a time (slowloris) is answered 408 and cut off, and an
+idle kept-alive connection is closed after as long; at most :data:`MAX_CONNECTIONS` connections
+are served at once (one thread each), the next ones get 503 at once.
 """
 from __future__ import annotations
 
@@ -29,8 +34,10 @@ import json
 import math
 import re
 import secrets
+import socket
 import sys
 import threading
+import time
 from collections.abc import Callable
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -48,6 +55,8 @@ MAX_BODY = 1 << 20
 MAX_DEPTH = 64  # nesting of a request body's arrays and objects (a save needs 4)
 MAX_NUMBER_CHARS = 100  # characters of one number in a request body
 READ_TIMEOUT_S = 10.0  # the longest wait for a client's next bytes
+REQUEST_DEADLINE_S = 30.0  # the longest a whole request may take to arrive (line, headers, body)
+MAX_CONNECTIONS = 32  # connections served at once (a thread each); more are answered 503
 REFERENCES_NOTE = ("the mission format has no 'references:' field; the points of reference shown are the "
                    "lander, the tether anchor, the Imaging Head and the rover start")
 
@@ -283,14 +292,89 @@ _STRING = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"')
 _BRACKET = re.compile(r"[\[\]{}]")
 
 
+def _refusal(code: int, reason: str, message: str) -> bytes:
+    """A whole HTTP response with a JSON error, for a connection no handler answers."""
+    body = json.dumps({"ok": False, "error": message}).encode("utf-8")
+    return (f"HTTP/1.1 {code} {reason}\r\nContent-Type: application/json; charset=utf-8\r\n"
+            f"Content-Length: {len(body)}\r\nConnection: close\r\n\r\n").encode("ascii") + body
+
+
 class MissionServer(ThreadingHTTPServer):
     """The HTTP server of one :class:`Session`, with the Host values it answers to and the
-    secret token every POST must carry (``X-NKAuto-Token``; the served page embeds it)."""
+    secret token every POST must carry (``X-NKAuto-Token``; the served page embeds it).
+
+    Each open connection has a deadline by which its current request must have arrived whole; a
+    reaper thread answers 408 to one past it and shuts it, which ends its handler's blocked read.
+    While a request is being answered (fully read) it has none."""
 
     daemon_threads = True
     session: Session
     token: str
     allowed_hosts: frozenset[str]
+    max_connections = MAX_CONNECTIONS
+    request_deadline_s = REQUEST_DEADLINE_S
+
+    def server_activate(self) -> None:
+        super().server_activate()
+        self._deadlines: dict[socket.socket, float] = {}  # open connection -> its request's deadline
+        self._guard = threading.Lock()
+        self._closed = threading.Event()
+        threading.Thread(target=self._reap, name="mission-ui reaper", daemon=True).start()
+
+    def process_request(self, request: Any, client_address: Any) -> None:
+        with self._guard:
+            full = len(self._deadlines) >= self.max_connections
+            if not full:
+                self._deadlines[request] = time.monotonic() + self.request_deadline_s
+        if full:
+            try:
+                request.sendall(_refusal(503, "Service Unavailable",
+                                         f"busy: {self.max_connections} connections are open; try again"))
+            except OSError:
+                pass
+            self.shutdown_request(request)
+            return
+        super().process_request(request, client_address)
+
+    def close_request(self, request: Any) -> None:
+        with self._guard:
+            self._deadlines.pop(request, None)
+        super().close_request(request)
+
+    def request_arrived(self, request: Any) -> None:
+        """The request on ``request`` is read whole: no deadline while it is answered."""
+        with self._guard:
+            if request in self._deadlines:
+                self._deadlines[request] = math.inf
+
+    def request_answered(self, request: Any) -> None:
+        """The next request on a kept-alive connection must arrive within the deadline."""
+        with self._guard:
+            if request in self._deadlines:
+                self._deadlines[request] = time.monotonic() + self.request_deadline_s
+
+    def _reap(self) -> None:
+        tick = min(0.25, self.request_deadline_s / 4)
+        while not self._closed.wait(tick):
+            now = time.monotonic()
+            with self._guard:
+                late = [c for c, t in self._deadlines.items() if t <= now]
+                for c in late:
+                    self._deadlines[c] = math.inf   # answered once
+            for c in late:
+                try:
+                    c.sendall(_refusal(408, "Request Timeout",
+                                       f"request not received whole within {self.request_deadline_s:g} s"))
+                except OSError:
+                    pass
+                try:
+                    c.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass
+
+    def server_close(self) -> None:
+        self._closed.set()
+        super().server_close()
 
     def handle_error(self, request: Any, client_address: Any) -> None:
         """A failure outside the handler's own answer (a client that hung up while it was being
@@ -321,6 +405,10 @@ class _Handler(BaseHTTPRequestHandler):
 
     def log_message(self, fmt: str, *args: Any) -> None:  # quiet: the CLI prints the URL only
         pass
+
+    def handle_one_request(self) -> None:
+        super().handle_one_request()
+        self.server.request_answered(self.connection)
 
     def _send(self, code: int, body: bytes, ctype: str) -> None:
         self._answered = True
@@ -381,6 +469,7 @@ class _Handler(BaseHTTPRequestHandler):
         self._guarded(self._post)
 
     def _get(self) -> None:
+        self.server.request_arrived(self.connection)
         session = self.server.session
         url = urlsplit(self.path)
         q = parse_qs(url.query)
@@ -424,6 +513,7 @@ class _Handler(BaseHTTPRequestHandler):
             raise _HTTPError(408, f"request body not received within {self.timeout:g} s") from None
         if len(data) < n:
             raise _HTTPError(400, f"request body ended after {len(data)} of {n} bytes")
+        self.server.request_arrived(self.connection)
         try:
             text = data.decode("utf-8")
         except UnicodeDecodeError as exc:
@@ -432,11 +522,16 @@ class _Handler(BaseHTTPRequestHandler):
 
 
 def make_server(session: Session, port: int = 0, host: str = "127.0.0.1",
-                timeout_s: float = READ_TIMEOUT_S) -> MissionServer:
+                timeout_s: float = READ_TIMEOUT_S, request_deadline_s: float = REQUEST_DEADLINE_S,
+                max_connections: int = MAX_CONNECTIONS) -> MissionServer:
     """A server for ``session`` on ``host:port`` (0 = a free port); call ``serve_forever()``.
-    ``timeout_s`` bounds each read from a client; its secret token is ``httpd.token``."""
+    ``timeout_s`` bounds each read from a client, ``request_deadline_s`` a whole request's
+    arrival, ``max_connections`` the connections (threads) served at once; its secret token is
+    ``httpd.token``."""
     handler = type("Handler", (_Handler,), {"timeout": timeout_s})
-    httpd = MissionServer((host, port), handler)
+    server = type("Server", (MissionServer,), {"request_deadline_s": request_deadline_s,
+                                               "max_connections": max_connections})
+    httpd = server((host, port), handler)
     httpd.session = session
     httpd.token = secrets.token_urlsafe(32)
     httpd.allowed_hosts = _allowed_hosts(host, int(httpd.server_address[1]))
