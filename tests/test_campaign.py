@@ -1,6 +1,7 @@
 """Campaigns: deterministic whatever the workers, resumable after a kill, Dask-capable."""
 from __future__ import annotations
 
+import shutil
 import signal
 import sqlite3
 import subprocess
@@ -254,6 +255,30 @@ def test_resume_identity_names_every_input_and_what_changed():
         "nkauto:standard changed since the campaign started", "calibration/demo.yaml is no longer read",
         f"plugin planning was {ident['software']['plugin planning']}, is nkauto-planning 9.9 now",
         "--runs was 6, is 7 now"]
+
+
+def test_a_plugin_option_naming_a_file_outside_the_missions_folder_is_in_the_identity(tmp_path):
+    """A calibration named by an absolute path outside the mission's folder is read by the runs,
+    so its change must refuse a resume too; a FIFO or a folder named by an option is not read."""
+    import os
+
+    from nkauto.campaign.inputs import differences, identity
+    from nkauto.run.prepare import load_prepared
+
+    outside = tmp_path / "elsewhere" / "head.yaml"
+    outside.parent.mkdir()
+    shutil.copy(ROOT / "missions" / "calibration" / "demo.yaml", outside)
+    fifo = tmp_path / "elsewhere" / "pipe"
+    os.mkfifo(fifo)
+    prepared = load_prepared(str(ROOT / "missions" / "demo.yaml"))
+    prepared.mission.plugin_options["stereo_pose"]["calibration"] = str(outside)
+    prepared.mission.plugin_options.setdefault("extra", {})["paths"] = [str(fifo), str(outside.parent)]
+    before = identity(prepared.mission, prepared.host, None, 5, 6)
+    assert before["inputs"][str(outside.resolve())] != "missing"
+    assert str(fifo) not in before["inputs"] and str(outside.parent) not in before["inputs"]
+    outside.write_text(outside.read_text() + "\n# edited\n")
+    after = identity(prepared.mission, prepared.host, None, 5, 6)
+    assert differences(before, after) == [f"{outside.resolve()} changed since the campaign started"]
 
 
 def test_a_store_from_before_the_resume_identity_is_refused_for_resume(capsys, tmp_path):

@@ -6,8 +6,8 @@ identity holds a digest of every file a run reads and the versions of everything
 - the mission file and every file it includes, recursively (the loader's ``Mission.files``,
   ``nkauto:standard`` and the other shipped libraries among them);
 - its side files: the heightmap (``TerrainModel.source``), the ground's DEM (``ground.dem``) and
-  the ``.npy`` layers that DEM names, and any plugin option that names a file in the mission's
-  folder (such as ``stereo_pose: {calibration: calibration/demo.yaml}``);
+  the ``.npy`` layers that DEM names, and any plugin option that names a regular file, relative
+  to the mission's folder or absolute (such as ``stereo_pose: {calibration: calibration/demo.yaml}``);
 - the fault file (``--faults``);
 - nkauto's version and each loaded plugin's distribution and version (the plugin host's list);
 - the options that change the runs: ``--seed`` and ``--runs``.
@@ -28,11 +28,15 @@ from nkauto import library as packaged
 
 
 def digest(path: Path) -> str:
-    """A short SHA-256 of a file's bytes ("missing" when it cannot be read)."""
+    """A short SHA-256 of a file's bytes, read in chunks ("missing" when it cannot be read)."""
+    h = hashlib.sha256()
     try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+        with path.open("rb") as f:
+            while chunk := f.read(1 << 20):
+                h.update(chunk)
     except OSError:
         return "missing"
+    return h.hexdigest()[:16]
 
 
 def _label(path: Path, base: Path) -> str:
@@ -73,12 +77,12 @@ def mission_files(mission: Any) -> list[Path]:
         files.append(Path(mission.world.terrain.source))
     if mission.ground_dem is not None:
         files += [Path(mission.ground_dem), *_dem_layers(Path(mission.ground_dem))]
-    for text in _strings(mission.plugin_options):   # a plugin option that names a file beside the mission
+    for text in _strings(mission.plugin_options):   # a plugin option that names a regular file
         if "\n" in text or "\0" in text or len(text) > 4096:
             continue
-        candidate = base / text
+        candidate = base / text   # relative to the mission's folder, or absolute: anywhere
         try:
-            if candidate.is_file() and candidate.resolve().is_relative_to(base):
+            if candidate.is_file():   # (not a FIFO or a device: reading one could hang)
                 files.append(candidate)
         except (OSError, ValueError):
             continue
