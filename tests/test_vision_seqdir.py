@@ -148,3 +148,31 @@ def test_capture_overwrites_nothing_but_an_earlier_capture(tmp_path, capsys):
     seq = tmp_path / "seq"
     assert main(["capture", demo, "--pose", "2,0.9,30", "-o", str(seq)]) == 0
     assert main(["capture", demo, "--pose", "2.1,0.9,30", "-o", str(seq)]) == 0   # an earlier capture: replaced
+
+
+def test_capture_writes_the_missions_own_calibration_by_default_and_localise_finds_a_fix(tmp_path, capsys):
+    """With no --rig, rig.yaml is the calibration the mission's localiser names (so localise on
+    a fresh capture gives a fix, where the nominal head gives none); a localiser that cannot
+    localise a sequence is one line, exit 2."""
+    import json as json_
+
+    import yaml
+
+    from nkauto.cli import main
+
+    demo = str(Path(__file__).resolve().parent.parent / "missions" / "demo.yaml")
+    seq, nominal = tmp_path / "seq", tmp_path / "nominal"
+    assert main(["capture", demo, "--pose", "2.0,0.5,10", "-o", str(seq)]) == 0
+    assert "rig.yaml is the calibration" in capsys.readouterr().out
+    calibration = yaml.safe_load((Path(demo).parent / "calibration" / "demo.yaml").read_text())
+    rig = yaml.safe_load((seq / "rig.yaml").read_text())
+    assert rig["left"]["R"][1][0] == pytest.approx(calibration["rig"]["left"]["R"][1][0]) != 0.0
+    assert main(["localise", str(seq), "--compact"]) == 0
+    assert json_.loads(capsys.readouterr().out)["status"] == "ok"
+    assert main(["capture", demo, "--pose", "2.0,0.5,10", "-o", str(nominal), "--rig", "nominal"]) == 0
+    capsys.readouterr()
+    assert main(["localise", str(nominal), "--compact"]) == 1   # the disturbed head, believed nominal
+    capsys.readouterr()
+    assert main(["localise", str(seq), "--localiser", "truth_noise"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot localise a sequence directory" in err and err.count("\n") == 1, err

@@ -7,22 +7,33 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any
 
 from nkauto.camera import load_seqdir
 from nkauto.contract.build import Build
 from nkauto.contract.roles import Commands, SequenceLocaliser
 from nkauto.errors import UserError
 from nkauto.host import create_host
+from nkauto.spec import check_args
+
+
+def _make(host: Any, kind: str, name: str) -> Any:
+    """The part ``name`` of ``kind`` with its default options (as a mission without options
+    would have it)."""
+    entry = host.registry(kind).get(name)
+    options = check_args(f"options of {kind} '{name}'", entry.params, None, None,
+                         lambda pspec, v, m: pspec.check(v, m))
+    return host.registry(kind).make(name, Build(name, options))
 
 
 def cmd_localise(args: argparse.Namespace) -> int:
     seq = load_seqdir(args.seq_dir)
     host = create_host()
-    localiser = host.registry("localiser").make(args.localiser, Build(args.localiser))
+    localiser = _make(host, "localiser", args.localiser)
     if not isinstance(localiser, SequenceLocaliser):
-        raise UserError(f"localiser '{args.localiser}' cannot localise a sequence directory "
-                        "(it is no nkauto.api.SequenceLocaliser)")
-    perception = host.registry("perception").make(args.plugin, Build(args.plugin))
+        raise UserError(f"localiser '{args.localiser}' cannot localise a sequence directory: it localises "
+                        "a running rover only (it has no localise_sequence); stereo_pose can")
+    perception = _make(host, "perception", args.plugin)
     loc = localiser.localise_sequence(seq, perception, inclinometer=not args.no_inclinometer)
     out = loc.as_json()
     out["plugin"] = args.plugin

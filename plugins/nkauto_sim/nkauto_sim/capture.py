@@ -3,9 +3,11 @@ mission's simulated rover standing at a pose, written as a SEQ_DIR for ``nkauto 
 
 The Imaging Head is pointed at the rover (as ``point_ptu_at_rover`` points it), and the
 simulated head takes one full-frame capture: per camera a reference image and one image per LED.
-The SEQ_DIR's ``rig.yaml`` is the rig the ground believes: ``--rig nominal`` (the default), a
-calibration file made by ``nkauto calibrate`` (e.g. the one the mission's ``stereo_pose`` names),
-or ``true`` (the simulated head itself, for a test of the estimator alone). ``truth.yaml``
+The SEQ_DIR's ``rig.yaml`` is the rig the ground believes: ``--rig mission`` (the default: the
+calibration file the mission's localiser names in its ``calibration`` option, the head the
+mission itself would localise with; the nominal head when it names none), ``nominal``, a
+calibration file made by ``nkauto calibrate``, or ``true`` (the simulated head itself, for a test
+of the estimator alone). ``truth.yaml``
 beside it gives the rover's true pose, in the world and in the Imaging Head frame (SCS), to
 compare ``localise``'s answer with.
 """
@@ -34,19 +36,33 @@ def _pose(text: str) -> tuple[float, float, float]:
     return x, y, math.radians(heading)
 
 
-def _rig(choice: str, rover: Any) -> Any:
-    """The rig written to rig.yaml (see the module docstring)."""
+def _mission_calibration(prepared: Any) -> Path | None:
+    """The calibration file the mission's localiser names (its ``calibration`` option), if any."""
+    name = prepared.mission.plugins.get("localiser")
+    value = (prepared.options.get(name) or {}).get("calibration") if name else None
+    if not value:
+        return None
+    return Path(prepared.mission.path).parent / str(value)
+
+
+def _rig(choice: str, rover: Any, prepared: Any) -> tuple[Any, str]:
+    """The rig written to rig.yaml and what it is (see the module docstring)."""
     nominal = cm.stereo_rig()
+    if choice == "mission":
+        own = _mission_calibration(prepared)
+        if own is None:
+            return nominal, "the nominal head (the mission's localiser names no calibration)"
+        choice = str(own)
     if choice == "nominal":
-        return nominal
+        return nominal, "the nominal head"
     if choice == "true":
-        return rover.head_truth()[0]
+        return rover.head_truth()[0], "the simulated true head"
     path = Path(choice)
     if not path.is_file():
-        raise UserError(f"--rig: {choice}: no such calibration file (or say nominal or true)")
+        raise UserError(f"--rig: {choice}: no such calibration file (or say mission, nominal or true)")
     calibrated, _ = cm.load_calibration(path)
     sized = cm.at_image_size(calibrated, nominal.image_size)
-    return cm.StereoRig(sized.left, sized.right, nominal.photometry)
+    return cm.StereoRig(sized.left, sized.right, nominal.photometry), f"the calibration {choice}"
 
 
 def cmd_capture(args: argparse.Namespace) -> int:
@@ -78,7 +94,8 @@ def cmd_capture(args: argparse.Namespace) -> int:
     _, ptu = rover.head_truth()
     R_ws = ptu.R_world_scs(*rover.ptu)
     ocs_in_scs = R_ws.T @ (np.asarray(body.ocs_origin_world) - np.asarray(head.position_m))
-    out = cm.save_seqdir(cm.SeqData(_rig(args.rig, rover), cm.default_markers(), captured.frames), args.output)
+    rig, rig_is = _rig(args.rig, rover, prepared)
+    out = cm.save_seqdir(cm.SeqData(rig, cm.default_markers(), captured.frames), args.output)
     pan, tilt = captured.ptu_rad
     write_text_atomic(Path(out) / "truth.yaml", (
         "# the simulated truth of this capture (nkauto capture); localise does not read it\n"
@@ -92,7 +109,8 @@ def cmd_capture(args: argparse.Namespace) -> int:
         print(f"note: the rover stands at ({truth.x:.3f}, {truth.y:.3f}) m, {moved:.2f} m from --pose "
               f"({x:g}, {y:g}): the world moved it where it could stand", file=sys.stderr)
     print(f"{out}: {len(captured.frames)} frames of {mission.name}'s rover at ({truth.x:.3f}, {truth.y:.3f}) m, "
-          f"{float(np.linalg.norm(ocs_in_scs)):.2f} m from the Imaging Head; truth in {Path(out) / 'truth.yaml'}")
+          f"{float(np.linalg.norm(ocs_in_scs)):.2f} m from the Imaging Head; rig.yaml is {rig_is}; "
+          f"truth in {Path(out) / 'truth.yaml'}")
     return 0
 
 
@@ -103,6 +121,7 @@ def add_commands(commands: Commands) -> None:
     p.add_argument("--pose", required=True, metavar="X,Y,HEADING_DEG", help="where the rover stands (world frame)")
     p.add_argument("-o", "--output", required=True, metavar="SEQ_DIR")
     p.add_argument("--seed", type=int, default=0, help="pixel noise seed")
-    p.add_argument("--rig", default="nominal", metavar="nominal|true|CALIBRATION.yaml",
-                   help="the rig written to rig.yaml: the nominal head (default), the simulated true head, "
+    p.add_argument("--rig", default="mission", metavar="mission|nominal|true|CALIBRATION.yaml",
+                   help="the rig written to rig.yaml: the calibration the mission's localiser names (default; "
+                        "the nominal head if none), the nominal head, the simulated true head, "
                         "or a calibration made by nkauto calibrate")
