@@ -100,3 +100,98 @@ def test_opencv_reference_matchers_share_the_conventions():
     ok = np.isfinite(d)
     assert ok[34:62, 120:150].mean() > 0.8
     assert np.median(np.abs(d[34:62, 120:150] - 10.0)[ok[34:62, 120:150]]) < 0.5
+
+
+def _dp_reference(cost: np.ndarray, p1: float, p2: float) -> np.ndarray:
+    """The scan-line DP written out with loops, one row at a time: cost (D, H, W) -> (H, W)."""
+    D, H, W = cost.shape
+    p1f, p2f = np.float32(p1), np.float32(p2)
+    out = np.zeros((H, W), np.int16)
+    for y in range(H):
+        E = np.zeros((W, D), np.float32)
+        E[0] = cost[:, y, 0]
+        for x in range(1, W):
+            for k in range(D):
+                b = E[x - 1, k]                                             # stay (free)
+                if k > 0:
+                    b = min(b, E[x - 1, k - 1] + p1f)                       # rise by one
+                if k < D - 1:
+                    b = min(b, E[x - 1, k + 1] + p1f)                       # fall by one
+                for j in range(k + 2, D):
+                    b = min(b, E[x - 1, j] + p2f)                           # fall by two or more
+                E[x, k] = cost[k, y, x] + b
+        k = int(np.argmin(E[W - 1]))
+        out[y, W - 1] = k
+        for x in range(W - 1, 0, -1):                                       # predecessor, ties: stay,
+            prev = E[x - 1]                                                 # k - 1, k + 1, then the jump
+            best, kn = prev[k], k
+            if k > 0 and prev[k - 1] + p1f < best:
+                best, kn = prev[k - 1] + p1f, k - 1
+            if k < D - 1 and prev[k + 1] + p1f < best:
+                best, kn = prev[k + 1] + p1f, k + 1
+            if k + 2 < D:
+                j = k + 2 + int(np.argmin(prev[k + 2:]))
+                if prev[j] + p2f < best:
+                    kn = j
+            k = kn
+            out[y, x - 1] = k
+    return out
+
+
+def test_vectorised_dp_equals_the_loop_reference():
+    """dp_scanlines (all rows and disparities per numpy step) against the loops above, on random
+    costs and on coarsely quantised ones (many exact ties, so the tie order is checked too)."""
+    from nkauto_terrain.stereo_match import dp_scanlines
+
+    rng = np.random.default_rng(11)
+    for D, H_, W_ in ((1, 2, 5), (2, 3, 7), (3, 2, 9), (7, 5, 23), (12, 4, 31)):
+        cost = rng.uniform(0.0, 2.0, (D, H_, W_)).astype(np.float32)
+        assert np.array_equal(dp_scanlines(cost, 0.08, 0.8), _dp_reference(cost, 0.08, 0.8))
+        q = (rng.integers(0, 4, (D, H_, W_)) * 0.25).astype(np.float32)  # sums exact in float32
+        assert np.array_equal(dp_scanlines(q, 0.25, 0.5), _dp_reference(q, 0.25, 0.5))
+
+
+def test_vectorised_helpers_equal_their_loops():
+    """The right-referenced volume, the ramp finder and the coarse band's row percentiles against
+    straightforward loops."""
+    from nkauto_terrain.stereo_match import _ramps, _right_volume, _row_percentiles
+
+    rng = np.random.default_rng(12)
+    D, H_, W_ = 5, 6, 17
+    vol = rng.uniform(-1, 1, (D, H_, W_)).astype(np.float32)
+    d0 = rng.integers(-3, 9, H_)
+    ref = np.full_like(vol, -1.0)
+    for k in range(D):
+        for y in range(H_):
+            for xr in range(W_):
+                if 0 <= xr + d0[y] + k < W_:
+                    ref[k, y, xr] = vol[k, y, xr + d0[y] + k]
+    assert np.array_equal(_right_volume(vol, d0), ref)
+
+    k = np.cumsum(rng.choice([-1, 0, 1, 1, 2], (7, 40)), axis=1)
+    rise = np.zeros(k.shape, bool)
+    rise[:, 1:] = np.diff(k, axis=1) == 1
+    want = np.zeros(k.shape, bool)
+    for y in range(k.shape[0]):
+        x = 1
+        while x < k.shape[1]:
+            if rise[y, x]:
+                e = x
+                while e + 1 < k.shape[1] and rise[y, e + 1]:
+                    e += 1
+                if e - x + 1 >= 3:
+                    want[y, x - 1:e + 1] = True
+                x = e + 1
+            else:
+                x += 1
+    assert np.array_equal(_ramps(k, 3), want)
+
+    c = rng.normal(20, 5, (9, 11)).astype(np.float32)
+    c[rng.random(c.shape) < 0.4] = np.nan
+    c[4] = np.nan
+    lo, hi = _row_percentiles(c, (0.5, 99.5), 8)
+    for y in range(c.shape[0]):
+        v = c[max(0, y - 1):y + 2]
+        v = v[np.isfinite(v)]
+        want_y = np.percentile(v, [0.5, 99.5]) if v.size >= 8 else (np.nan, np.nan)
+        assert np.array_equal([lo[y], hi[y]], want_y, equal_nan=True)

@@ -124,15 +124,21 @@ def ncc_volume(left: np.ndarray, right: np.ndarray, d_min, n_disp: int, window=(
 
 def _right_volume(vol: np.ndarray, d_min) -> np.ndarray:
     """Re-index a left-referenced volume (D, H, W) by right pixels: ``V_R[k, y, xr] = V_L[k, y, xr + d]``,
-    ``d = d_min[y] + k``; -1 where ``xr + d`` is off the image."""
+    ``d = d_min[y] + k``; -1 where ``xr + d`` is off the image.
+
+    Per row y, ``V_R[:, y, :]`` is a skewed view of ``V_L[:, y, :]`` (one more column per disparity),
+    read through strides from a copy padded with -1 wide enough for every shift."""
     D, H, W = vol.shape
     d0 = _band(d_min, D, H)
+    lo, hi = int(d0.min()), int(d0.max()) + D - 1          # the shifts d
+    padl, padr = max(0, -lo), max(0, hi)
+    P = np.full((D, H, padl + W + padr), -1.0, np.float32)
+    P[:, :, padl:padl + W] = vol
     out = np.empty_like(vol)
-    xr = np.arange(W)[None, :]
-    for k in range(D):
-        xl = xr + (d0 + k)[:, None]  # (H, W)
-        g = np.take_along_axis(vol[k], np.clip(xl, 0, W - 1), axis=1)
-        out[k] = np.where((xl >= 0) & (xl < W), g, np.float32(-1.0))
+    sk, sy, sx = P.strides
+    for y in range(H):
+        start = P[0, y, padl + int(d0[y]):]                     # V_L[0, y, d0[y]] (padded)
+        out[:, y, :] = np.lib.stride_tricks.as_strided(start, (D, W), (sk + sx, sx), writeable=False)
     return out
 
 
@@ -141,43 +147,107 @@ def dp_scanlines(cost: np.ndarray, p1: float, p2: float) -> np.ndarray:
 
     Transitions from column x-1 to x (index k = disparity - d_min): same k free; k +- 1 costs
     ``p1``; a fall of two or more costs ``p2``; a rise of two or more is forbidden (ordering)."""
+    return dp_columns(_columns_first(cost), p1, p2)
+
+
+def _columns_first(cost: np.ndarray) -> np.ndarray:
+    """(D, H, W) -> a C-contiguous (W, D, H) copy, one (H, W) slice at a time (cv2.transpose:
+    numpy's strided transpose of the whole volume is several times slower)."""
     D, H, W = cost.shape
+    out = np.empty((W, D, H), np.float32)
+    for k in range(D):
+        out[:, k, :] = cv2.transpose(np.ascontiguousarray(cost[k], dtype=np.float32))
+    return out
+
+
+def _dp_costs(volL: np.ndarray, volR: np.ndarray) -> np.ndarray:
+    """The DP's costs ``1 - NCC`` of both directions, column first (:func:`dp_columns`): the left
+    scan lines, then the right ones mirrored, (W, D, 2H)."""
+    D, H, W = volL.shape
+    out = np.empty((W, D, 2 * H), np.float32)
+    one = np.float32(1.0)
+    for k in range(D):
+        np.subtract(one, cv2.transpose(volL[k]), out=out[:, k, :H])
+        np.subtract(one, cv2.transpose(volR[k])[::-1], out=out[:, k, H:])
+    return out
+
+
+def _suffix_min(a: np.ndarray, out: np.ndarray, tmp: np.ndarray) -> np.ndarray:
+    """``out[k] = min(a[k:])`` along axis 0 of a (D, H) array, by doubling: ceil(log2 D) passes of
+    ``np.minimum`` over shifted slices (``np.minimum.accumulate`` along axis 0 is a serial loop,
+    ~25x slower per element here); exact (a minimum is). ``out`` and ``tmp``: (D, H) buffers."""
+    D = a.shape[0]
+    src, dst = a, out
+    s = 1
+    while s < D:
+        np.minimum(src[:D - s], src[s:], out=dst[:D - s])
+        dst[D - s:] = src[D - s:]
+        src, dst = dst, (tmp if dst is out else out)
+        s *= 2
+    if src is not out:
+        np.copyto(out, src)
+    return out
+
+
+def dp_columns(cost: np.ndarray, p1: float, p2: float) -> np.ndarray:
+    """:func:`dp_scanlines` on costs laid out column first, (W, D, H) C-contiguous float32, -> (H, W)
+    int16: every step of the recurrence (one column, all rows and disparities) is a few numpy
+    passes over a contiguous (D, H) slice."""
+    W, D, H = cost.shape
     p1f, p2f = np.float32(p1), np.float32(p2)
     inf = np.float32(1e9)
     # accumulated costs (no renormalisation needed: they grow by < 3 per column, float32 keeps
-    # ~1e-4 at W ~ 10^3) and, per column, the suffix minima of the previous one (for the jumps)
-    E = np.empty((W, D, H), np.float32)
-    S = np.full((W, D + 2, H), inf, np.float32)  # S[x, k] = min over k' >= k of E[x-1, k'], padded
-    E[0] = cost[:, :, 0]
-    best = np.empty((D, H), np.float32)
+    # ~1e-4 at W ~ 10^3), padded with a row of inf on either side of the disparities (index k + 1)
+    E = np.empty((W, D + 2, H), np.float32)
+    G = np.empty((W, H), np.float32)          # the least accumulated cost of each column (all k)
+    S = np.full((D + 2, H), inf, np.float32)  # min over k' >= k of the previous column (padded)
+    tmp = np.empty((D, H), np.float32)
+    spare = np.empty((D, H), np.float32)
+    E[0, 0] = inf
+    E[0, D + 1] = inf
+    E[0, 1:D + 1] = cost[0]
     for x in range(1, W):
-        Ep = E[x - 1]
-        np.copyto(best, Ep)
-        np.minimum(best[1:], Ep[:-1] + p1f, out=best[1:])       # rise by one
-        np.minimum(best[:-1], Ep[1:] + p1f, out=best[:-1])      # fall by one
+        Ep, Ex = E[x - 1], E[x]
+        Ex[0] = inf
+        Ex[D + 1] = inf
+        best = Ex[1:D + 1]
+        np.copyto(best, Ep[1:D + 1])                                # stay
+        np.minimum(Ep[:D], Ep[2:], out=tmp)                         # change by one: min(a, b) + p1
+        tmp += p1f                                                  # == min(a + p1, b + p1) exactly
+        np.minimum(best, tmp, out=best)
+        _suffix_min(Ep[1:D + 1], S[:D], spare)                     # fall by two or more
+        G[x - 1] = S[0]
         if D > 2:
-            np.minimum.accumulate(Ep[::-1], axis=0, out=S[x, D - 1::-1])  # min over k' >= k
-            np.minimum(best[:-2], S[x, 2:D] + p2f, out=best[:-2])  # fall by two or more
-        np.add(cost[:, :, x], best, out=E[x])
+            np.add(S[2:D], p2f, out=tmp[:D - 2])
+            np.minimum(best[:D - 2], tmp[:D - 2], out=best[:D - 2])
+        best += cost[x]
+    G[W - 1] = E[W - 1].min(axis=0)
+    # backtracking, all rows at once: from column x back to x - 1 the predecessor of k is the
+    # cheapest of k (stay), k - 1, k + 1 (+ p1) and the best k' >= k + 2 (+ p2), ties in that order
     out = np.empty((H, W), np.int16)
-    k = np.argmin(E[W - 1], axis=0)
+    k = np.argmin(E[W - 1, 1:D + 1], axis=0)
     out[:, W - 1] = k
     cols = np.arange(H)
+    kk = np.arange(D)[:, None]
     for x in range(W - 1, 0, -1):
         Ep = E[x - 1]
-        stay = Ep[k, cols]
-        up = np.where(k > 0, Ep[np.maximum(k - 1, 0), cols] + p1f, inf)          # came from k - 1
-        down = np.where(k < D - 1, Ep[np.minimum(k + 1, D - 1), cols] + p1f, inf)  # came from k + 1
-        jump = S[x, k + 2, cols] + p2f                                           # from some k' >= k + 2
+        flat = Ep.reshape(-1)
+        i = (k + 1) * H + cols
+        stay = flat[i]
+        up = flat[i - H] + p1f                                     # came from k - 1 (inf at k = 0)
+        down = flat[i + H] + p1f                                   # came from k + 1 (inf at k = D - 1)
         kn = np.where(up < stay, k - 1, k)
         bst = np.minimum(stay, up)
         kn = np.where(down < bst, k + 1, kn)
-        bst = np.minimum(bst, down)
-        j = np.flatnonzero(jump < bst)
-        if len(j):
-            sub = Ep[:, j]
-            sub = np.where(np.arange(D)[:, None] >= (k[j] + 2)[None, :], sub, inf)
-            kn[j] = np.argmin(sub, axis=0)
+        np.minimum(bst, down, out=bst)
+        # a jump needs the column's least cost + p2 below bst: check those columns exactly
+        c = np.flatnonzero(G[x - 1] + p2f < bst)
+        if len(c):
+            sub = np.where(kk >= (k[c] + 2)[None, :], Ep[1:D + 1, c], inf)
+            jump = sub.min(axis=0) + p2f
+            j = np.flatnonzero(jump < bst[c])
+            if len(j):
+                kn[c[j]] = np.argmin(sub[:, j], axis=0)
         k = kn
         out[:, x - 1] = k
     return out
@@ -219,13 +289,14 @@ def _ramps(k: np.ndarray, min_run: int) -> np.ndarray:
     H, W = k.shape
     rise = np.zeros((H, W), bool)
     rise[:, 1:] = np.diff(k.astype(np.int32), axis=1) == 1
-    run = np.zeros((H, W), np.int32)   # consecutive rises ending at x
-    for x in range(1, W):
-        run[:, x] = np.where(rise[:, x], run[:, x - 1] + 1, 0)
-    total = run.copy()                 # length of the whole run each rise belongs to
-    for x in range(W - 2, -1, -1):
-        cont = rise[:, x] & rise[:, x + 1]
-        total[:, x] = np.where(cont, total[:, x + 1], total[:, x])
+    # column 0 never rises, so in the flattened image a run never spans two rows: number the
+    # runs, count each one's rises, give every rise its run's length
+    r = rise.ravel()
+    start = r.copy()
+    start[1:] &= ~r[:-1]
+    run_id = np.cumsum(start)
+    length = np.bincount(run_id[r], minlength=int(run_id[-1]) + 1 if r.size else 1)
+    total = np.where(r, length[run_id], 0).reshape(H, W)
     out = rise & (total >= min_run)
     out[:, :-1] |= out[:, 1:] & ~rise[:, :-1]  # and the pixel each run rises from
     return out
@@ -248,6 +319,30 @@ def _despeckle(d: np.ndarray, size: int) -> np.ndarray:
     return np.where(d16 == nodata, np.nan, d).astype(np.float32)
 
 
+def _row_percentiles(c: np.ndarray, q: tuple[float, float], min_count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per row y, ``np.percentile`` (linear) of the finite values of rows y-1..y+1 of ``c``, at
+    the two percentiles ``q``; NaN where fewer than ``min_count`` values. All rows at once: the
+    blocks sorted (NaN last), the same interpolation as numpy's, so the same values."""
+    H2, W2 = c.shape
+    nanrow = np.full((1, W2), np.nan, c.dtype)
+    B = np.concatenate([np.concatenate([nanrow, c[:-1]]), c, np.concatenate([c[1:], nanrow])], axis=1)
+    B.sort(axis=1)
+    n = np.isfinite(B).sum(axis=1)
+    outs = []
+    rows = np.arange(H2)
+    for qq in np.true_divide(np.asarray(q, np.float64), 100):
+        vi = (n - 1) * qq                       # numpy's "linear": (n - 1) * q, then _lerp
+        prev = np.floor(vi)
+        gamma = vi - prev.astype(np.intp)
+        a = B[rows, np.clip(prev, 0, None).astype(np.intp)]
+        b = B[rows, np.clip(prev + 1, 0, W2 * 3 - 1).astype(np.intp)]
+        diff = b - a
+        val = a + diff * gamma
+        val = np.where(gamma >= 0.5, b - diff * (1 - gamma), val)
+        outs.append(np.where(n >= min_count, val, np.nan))
+    return outs[0], outs[1]
+
+
 def _coarse_band(left, right, d0, d1, o: MatchOptions, valid_left, valid_right):
     """Narrow a per-row band with a match at half resolution: per row, the span of the coarse
     disparities found in the rows around it (x2), +- ``coarse_margin``, inside the given band."""
@@ -266,13 +361,7 @@ def _coarse_band(left, right, d0, d1, o: MatchOptions, valid_left, valid_right):
     hi2 = np.ceil(np.maximum(d1[rows], d1[rows1]) / 2).astype(int) + 1
     c = match(L2, R2, lo2, hi2, o, half_mask(valid_left), half_mask(valid_right)).left
     c = np.where(np.isfinite(c), 2.0 * c, np.nan)
-    cmin = np.full(H2, np.nan)
-    cmax = np.full(H2, np.nan)
-    for y in range(H2):
-        block = c[max(0, y - 1):y + 2]
-        v = block[np.isfinite(block)]
-        if v.size >= 8:
-            cmin[y], cmax[y] = np.percentile(v, [0.5, 99.5])
+    cmin, cmax = _row_percentiles(c, (0.5, 99.5), min_count=8)
     yc = np.minimum(np.arange(H) // 2, H2 - 1)
     lo, hi = cmin[yc], cmax[yc]
     ok = np.isfinite(lo)
@@ -299,7 +388,7 @@ def match(left: np.ndarray, right: np.ndarray, d_lo, d_hi, options: MatchOptions
     t1 = time.perf_counter()
     # both directions in one pass: the right-referenced scan lines are mirrored (so that the same
     # ordering rule applies) and stacked under the left ones
-    both = dp_scanlines(np.concatenate([1.0 - volL, (1.0 - volR)[:, :, ::-1]], axis=1), o.p1, o.p2)
+    both = dp_columns(_dp_costs(volL, volR), o.p1, o.p2)
     kL, kR = both[:H], both[H:, ::-1]
     rampL, rampR = _ramps(both[:H], o.ramp_px), _ramps(both[H:], o.ramp_px)[:, ::-1]
     t2 = time.perf_counter()
