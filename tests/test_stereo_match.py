@@ -152,9 +152,9 @@ def test_vectorised_dp_equals_the_loop_reference():
 
 
 def test_vectorised_helpers_equal_their_loops():
-    """The right-referenced volume, the ramp finder and the coarse band's row percentiles against
-    straightforward loops."""
-    from nkauto_terrain.stereo_match import _ramps, _right_volume, _row_percentiles
+    """The right-referenced volume and the DP's costs, the ramp finder and the coarse band's row
+    percentiles against straightforward loops."""
+    from nkauto_terrain.stereo_match import _dp_costs, _ramps, _right_at, _row_percentiles
 
     rng = np.random.default_rng(12)
     D, H_, W_ = 5, 6, 17
@@ -166,7 +166,10 @@ def test_vectorised_helpers_equal_their_loops():
             for xr in range(W_):
                 if 0 <= xr + d0[y] + k < W_:
                     ref[k, y, xr] = vol[k, y, xr + d0[y] + k]
-    assert np.array_equal(_right_volume(vol, d0), ref)
+    assert np.array_equal(np.stack([_right_at(vol, d0, np.full((H_, W_), k)) for k in range(D)]), ref)
+    E = _dp_costs(vol, d0)  # both directions' 1 - NCC, column first, the right ones mirrored
+    assert np.array_equal(E[:, 1:D + 1, :H_], (1 - vol).transpose(2, 0, 1))
+    assert np.array_equal(E[:, 1:D + 1, H_:], (1 - ref)[:, :, ::-1].transpose(2, 0, 1))
 
     k = np.cumsum(rng.choice([-1, 0, 1, 1, 2], (7, 40)), axis=1)
     rise = np.zeros(k.shape, bool)

@@ -3,14 +3,15 @@
 1. **Normalised cross correlation** of a small window along the scan line, for every disparity of
    a band known from the geometry (per row: ``[d_lo(y), d_hi(y)]``): a volume (disparities x
    rows x columns) built with box filters, one disparity slice at a time.
-2. **Dynamic programming** per scan line (all lines at once, a loop over columns): the path of
+2. **Dynamic programming** per scan line (all lines and disparities at once, a loop over columns
+   of a few numpy passes each over a contiguous (disparities x lines) slice): the path of
    least ``sum(1 - NCC)`` through the disparity-space image under the **ordering constraint**:
    from one pixel to the next the disparity may stay (free), change by one (``p1``, slanted
    surfaces), fall by two or more (``p2``: a depth edge, right-occluded pixels skipped); it may
    never rise by more than one (that would reverse the order of the right image's pixels, so a
    left-occluded run shows as a ramp that step 4 removes).
 3. The same on the mirrored pair gives the **right-to-left** map (the right image as reference);
-   the NCC volume is re-indexed, not recomputed.
+   the NCC volume is re-indexed (gathered into the DP's costs), not recomputed.
 4. **Bidirectional uniqueness**: a left pixel keeps its match only if the right pixel it matches
    matches it back (``|d_LR(x) - d_RL(x - d_LR(x))| <= lr_tol``); the others are **occluded**
    (or mismatched) and get NaN, as do weak matches (NCC below ``min_ncc``), pixels whose window
@@ -122,24 +123,14 @@ def ncc_volume(left: np.ndarray, right: np.ndarray, d_min, n_disp: int, window=(
     return vol
 
 
-def _right_volume(vol: np.ndarray, d_min) -> np.ndarray:
-    """Re-index a left-referenced volume (D, H, W) by right pixels: ``V_R[k, y, xr] = V_L[k, y, xr + d]``,
-    ``d = d_min[y] + k``; -1 where ``xr + d`` is off the image.
-
-    Per row y, ``V_R[:, y, :]`` is a skewed view of ``V_L[:, y, :]`` (one more column per disparity),
-    read through strides from a copy padded with -1 wide enough for every shift."""
+def _right_at(vol: np.ndarray, d0: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """The right-referenced NCC ``V_R[k, y, xr] = vol[k, y, xr + d0[y] + k]`` (-1 where that is off
+    the image) at one index ``k`` (H, W) per right pixel, read from the left volume (D, H, W)."""
     D, H, W = vol.shape
-    d0 = _band(d_min, D, H)
-    lo, hi = int(d0.min()), int(d0.max()) + D - 1          # the shifts d
-    padl, padr = max(0, -lo), max(0, hi)
-    P = np.full((D, H, padl + W + padr), -1.0, np.float32)
-    P[:, :, padl:padl + W] = vol
-    out = np.empty_like(vol)
-    sk, sy, sx = P.strides
-    for y in range(H):
-        start = P[0, y, padl + int(d0[y]):]                     # V_L[0, y, d0[y]] (padded)
-        out[:, y, :] = np.lib.stride_tricks.as_strided(start, (D, W), (sk + sx, sx), writeable=False)
-    return out
+    xl = np.arange(W)[None, :] + d0[:, None] + k
+    inside = (xl >= 0) & (xl < W)
+    g = vol[k, np.arange(H)[:, None], np.clip(xl, 0, W - 1)]
+    return np.where(inside, g, np.float32(-1.0))
 
 
 def dp_scanlines(cost: np.ndarray, p1: float, p2: float) -> np.ndarray:
@@ -147,80 +138,91 @@ def dp_scanlines(cost: np.ndarray, p1: float, p2: float) -> np.ndarray:
 
     Transitions from column x-1 to x (index k = disparity - d_min): same k free; k +- 1 costs
     ``p1``; a fall of two or more costs ``p2``; a rise of two or more is forbidden (ordering)."""
-    return dp_columns(_columns_first(cost), p1, p2)
-
-
-def _columns_first(cost: np.ndarray) -> np.ndarray:
-    """(D, H, W) -> a C-contiguous (W, D, H) copy, one (H, W) slice at a time (cv2.transpose:
-    numpy's strided transpose of the whole volume is several times slower)."""
     D, H, W = cost.shape
-    out = np.empty((W, D, H), np.float32)
+    E = _dp_buffer(W, D, H)
     for k in range(D):
-        out[:, k, :] = cv2.transpose(np.ascontiguousarray(cost[k], dtype=np.float32))
-    return out
-
-
-def _dp_costs(volL: np.ndarray, volR: np.ndarray) -> np.ndarray:
-    """The DP's costs ``1 - NCC`` of both directions, column first (:func:`dp_columns`): the left
-    scan lines, then the right ones mirrored, (W, D, 2H)."""
-    D, H, W = volL.shape
-    out = np.empty((W, D, 2 * H), np.float32)
-    one = np.float32(1.0)
-    for k in range(D):
-        np.subtract(one, cv2.transpose(volL[k]), out=out[:, k, :H])
-        np.subtract(one, cv2.transpose(volR[k])[::-1], out=out[:, k, H:])
-    return out
-
-
-def _suffix_min(a: np.ndarray, out: np.ndarray, tmp: np.ndarray) -> np.ndarray:
-    """``out[k] = min(a[k:])`` along axis 0 of a (D, H) array, by doubling: ceil(log2 D) passes of
-    ``np.minimum`` over shifted slices (``np.minimum.accumulate`` along axis 0 is a serial loop,
-    ~25x slower per element here); exact (a minimum is). ``out`` and ``tmp``: (D, H) buffers."""
-    D = a.shape[0]
-    src, dst = a, out
-    s = 1
-    while s < D:
-        np.minimum(src[:D - s], src[s:], out=dst[:D - s])
-        dst[D - s:] = src[D - s:]
-        src, dst = dst, (tmp if dst is out else out)
-        s *= 2
-    if src is not out:
-        np.copyto(out, src)
-    return out
+        E[:, k + 1, :] = cv2.transpose(np.ascontiguousarray(cost[k], dtype=np.float32))
+    return _dp_inplace(E, p1, p2)
 
 
 def dp_columns(cost: np.ndarray, p1: float, p2: float) -> np.ndarray:
-    """:func:`dp_scanlines` on costs laid out column first, (W, D, H) C-contiguous float32, -> (H, W)
-    int16: every step of the recurrence (one column, all rows and disparities) is a few numpy
-    passes over a contiguous (D, H) slice."""
+    """:func:`dp_scanlines` on costs laid out column first, (W, D, H) -> (H, W) int16."""
     W, D, H = cost.shape
-    p1f, p2f = np.float32(p1), np.float32(p2)
-    inf = np.float32(1e9)
-    # accumulated costs (no renormalisation needed: they grow by < 3 per column, float32 keeps
-    # ~1e-4 at W ~ 10^3), padded with a row of inf on either side of the disparities (index k + 1)
+    E = _dp_buffer(W, D, H)
+    E[:, 1:D + 1] = cost
+    return _dp_inplace(E, p1, p2)
+
+
+def _dp_buffer(W: int, D: int, H: int) -> np.ndarray:
+    """(W, D + 2, H) float32 for :func:`_dp_inplace`: the costs go to rows 1..D, rows 0 and D + 1
+    are a padding of inf (no disparity below 0 or above D - 1)."""
     E = np.empty((W, D + 2, H), np.float32)
-    G = np.empty((W, H), np.float32)          # the least accumulated cost of each column (all k)
-    S = np.full((D + 2, H), inf, np.float32)  # min over k' >= k of the previous column (padded)
-    tmp = np.empty((D, H), np.float32)
-    spare = np.empty((D, H), np.float32)
-    E[0, 0] = inf
-    E[0, D + 1] = inf
-    E[0, 1:D + 1] = cost[0]
+    E[:, 0] = _INF
+    E[:, D + 1] = _INF
+    return E
+
+
+def _dp_costs(vol: np.ndarray, d0: np.ndarray) -> np.ndarray:
+    """The DP's costs ``1 - NCC`` of both directions in a :func:`_dp_buffer` (W, D + 2, 2H): the left
+    scan lines (``vol`` transposed), then the right-referenced ones mirrored, gathered from ``vol``
+    by cv2.remap (nearest, -1 off the image: exact copies), so no right volume is built."""
+    D, H, W = vol.shape
+    E = _dp_buffer(W, D, 2 * H)
+    one = np.float32(1.0)
+    # right scan line y, mirrored column x = right pixel W - 1 - x = left pixel W - 1 - x + d0[y] + k
+    mx0 = ((W - 1) - np.arange(W, dtype=np.float32))[:, None] + d0[None, :].astype(np.float32)
+    my = np.ascontiguousarray(np.broadcast_to(np.arange(H, dtype=np.float32)[None, :], (W, H)))
+    mx = np.empty_like(mx0)
+    for k in range(D):
+        np.subtract(one, cv2.transpose(vol[k]), out=E[:, k + 1, :H])
+        np.add(mx0, np.float32(k), out=mx)
+        g = cv2.remap(vol[k], mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
+        np.subtract(one, g, out=E[:, k + 1, H:])
+    return E
+
+
+_INF = np.float32(1e9)
+
+
+def _dp_inplace(E: np.ndarray, p1: float, p2: float) -> np.ndarray:
+    """The DP on a :func:`_dp_buffer` holding the costs column first: every step of the recurrence
+    (one column, all rows and disparities) is a few numpy passes over a contiguous (D, H) slice,
+    the accumulated costs replacing the costs in place. -> (H, W) int16."""
+    W, D, H = E.shape[0], E.shape[1] - 2, E.shape[2]
+    p1f, p2f = np.float32(p1), np.float32(p2)
+    inf = _INF
+    # accumulated costs: no renormalisation needed, they grow by < 3 per column, float32 keeps
+    # ~1e-4 at W ~ 10^3
+    G = np.empty((W, H), np.float32)  # the least accumulated cost of each column (all k)
+    # the suffix minimum min(E[x-1, k:]) by doubling: ceil(log2 D) np.minimum passes over shifted
+    # slices, between two buffers padded with inf (np.minimum.accumulate along axis 0 is a serial
+    # loop, ~25x slower per element here); the first pass reads E[x-1] (its own pad row is inf)
+    steps = []
+    s = 2
+    while s < D:
+        steps.append(s)
+        s *= 2
+    pad = steps[-1] if steps else 0
+    bufs = (np.full((D + pad, H), inf, np.float32), np.full((D + pad, H), inf, np.float32))
+    best = np.empty((D, H), np.float32)
     for x in range(1, W):
-        Ep, Ex = E[x - 1], E[x]
-        Ex[0] = inf
-        Ex[D + 1] = inf
-        best = Ex[1:D + 1]
-        np.copyto(best, Ep[1:D + 1])                                # stay
-        np.minimum(Ep[:D], Ep[2:], out=tmp)                         # change by one: min(a, b) + p1
-        tmp += p1f                                                  # == min(a + p1, b + p1) exactly
-        np.minimum(best, tmp, out=best)
-        _suffix_min(Ep[1:D + 1], S[:D], spare)                     # fall by two or more
-        G[x - 1] = S[0]
-        if D > 2:
-            np.add(S[2:D], p2f, out=tmp[:D - 2])
-            np.minimum(best[:D - 2], tmp[:D - 2], out=best[:D - 2])
-        best += cost[x]
+        Ep = E[x - 1]
+        np.minimum(Ep[:D], Ep[2:], out=best)              # change by one: min(a, b) + p1
+        best += p1f                                       # == min(a + p1, b + p1) exactly
+        np.minimum(Ep[1:D + 1], best, out=best)           # ... or stay (free)
+        src = Ep[1:]                                      # rows k = 0..D (k = D: the inf pad)
+        np.minimum(src[:D], src[1:D + 1], out=bufs[0][:D])
+        src = bufs[0]
+        for i, s in enumerate(steps):
+            dst = bufs[(i + 1) % 2]
+            np.minimum(src[:D], src[s:s + D], out=dst[:D])
+            src = dst
+        G[x - 1] = src[0]
+        if D > 2:                                         # fall by two or more: + p2
+            spare = bufs[1] if src is bufs[0] else bufs[0]
+            np.add(src[2:D], p2f, out=spare[:D - 2])
+            np.minimum(best[:D - 2], spare[:D - 2], out=best[:D - 2])
+        E[x, 1:D + 1] += best                             # cost + best
     G[W - 1] = E[W - 1].min(axis=0)
     # backtracking, all rows at once: from column x back to x - 1 the predecessor of k is the
     # cheapest of k (stay), k - 1, k + 1 (+ p1) and the best k' >= k + 2 (+ p2), ties in that order
@@ -229,17 +231,16 @@ def dp_columns(cost: np.ndarray, p1: float, p2: float) -> np.ndarray:
     out[:, W - 1] = k
     cols = np.arange(H)
     kk = np.arange(D)[:, None]
+    offs = np.array([0, -H, H])[:, None]                  # stay, from k - 1, from k + 1 (pads: inf)
+    pen = np.array([0.0, p1f, p1f], np.float32)[:, None]  # + 0 is exact
+    step = np.array([0, -1, 1])
     for x in range(W - 1, 0, -1):
         Ep = E[x - 1]
-        flat = Ep.reshape(-1)
-        i = (k + 1) * H + cols
-        stay = flat[i]
-        up = flat[i - H] + p1f                                     # came from k - 1 (inf at k = 0)
-        down = flat[i + H] + p1f                                   # came from k + 1 (inf at k = D - 1)
-        kn = np.where(up < stay, k - 1, k)
-        bst = np.minimum(stay, up)
-        kn = np.where(down < bst, k + 1, kn)
-        np.minimum(bst, down, out=bst)
+        cand = Ep.reshape(-1)[(k + 1) * H + cols + offs]   # (3, H)
+        cand += pen
+        choice = np.argmin(cand, axis=0)                  # the first of equal ones
+        bst = cand.min(axis=0)
+        kn = k + step[choice]
         # a jump needs the column's least cost + p2 below bst: check those columns exactly
         c = np.flatnonzero(G[x - 1] + p2f < bst)
         if len(c):
@@ -260,8 +261,22 @@ def _subpixel(vol: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     c0 = np.take_along_axis(vol, k, axis=0)[0]
     cm = np.take_along_axis(vol, np.maximum(k - 1, 0), axis=0)[0]
     cp = np.take_along_axis(vol, np.minimum(k + 1, D - 1), axis=0)[0]
+    return _parabola(c0, cm, cp, k[0], D)
+
+
+def _subpixel_right(vol: np.ndarray, d0: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_subpixel` of the right-referenced volume, read from the left one (:func:`_right_at`)."""
+    D = vol.shape[0]
+    k = k.astype(np.intp)
+    c0 = _right_at(vol, d0, k)
+    cm = _right_at(vol, d0, np.maximum(k - 1, 0))
+    cp = _right_at(vol, d0, np.minimum(k + 1, D - 1))
+    return _parabola(c0, cm, cp, k, D)
+
+
+def _parabola(c0, cm, cp, k, D: int) -> tuple[np.ndarray, np.ndarray]:
     den = cm - 2.0 * c0 + cp
-    inner = (k[0] > 0) & (k[0] < D - 1)
+    inner = (k > 0) & (k < D - 1)
     with np.errstate(divide="ignore", invalid="ignore"):
         off = np.where((den < -1e-6) & inner, 0.5 * (cm - cp) / den, 0.0)
     return np.clip(off, -0.5, 0.5).astype(np.float32), c0
@@ -384,16 +399,15 @@ def match(left: np.ndarray, right: np.ndarray, d_lo, d_hi, options: MatchOptions
         d0, d1 = _coarse_band(left, right, d0, d1, o, valid_left, valid_right)
     n = int(np.max(d1 - d0)) + 1
     volL = ncc_volume(left, right, d0, n, o.window, o.eps, valid_left, valid_right)
-    volR = _right_volume(volL, d0)
     t1 = time.perf_counter()
     # both directions in one pass: the right-referenced scan lines are mirrored (so that the same
     # ordering rule applies) and stacked under the left ones
-    both = dp_columns(_dp_costs(volL, volR), o.p1, o.p2)
+    both = _dp_inplace(_dp_costs(volL, d0), o.p1, o.p2)
     kL, kR = both[:H], both[H:, ::-1]
     rampL, rampR = _ramps(both[:H], o.ramp_px), _ramps(both[H:], o.ramp_px)[:, ::-1]
     t2 = time.perf_counter()
     offL, nccL = _subpixel(volL, kL)
-    offR, nccR = _subpixel(volR, kR)
+    offR, nccR = _subpixel_right(volL, d0, kR)
     dL = (d0[:, None] + kL + offL).astype(np.float32)
     dR = (d0[:, None] + kR + offR).astype(np.float32)
     consistent, consistentR = lr_check(dL, dR, o.lr_tol)
