@@ -31,6 +31,7 @@ import cv2
 import numpy as np
 
 INVALID_COST = np.float32(2.0)  # 1 - NCC of a pixel whose partner lies outside the other image
+_INF = np.float32(1e9)  # the DP's padding (an impossible accumulated cost)
 
 
 @dataclass
@@ -145,14 +146,6 @@ def dp_scanlines(cost: np.ndarray, p1: float, p2: float) -> np.ndarray:
     return _dp_inplace(E, p1, p2)
 
 
-def dp_columns(cost: np.ndarray, p1: float, p2: float) -> np.ndarray:
-    """:func:`dp_scanlines` on costs laid out column first, (W, D, H) -> (H, W) int16."""
-    W, D, H = cost.shape
-    E = _dp_buffer(W, D, H)
-    E[:, 1:D + 1] = cost
-    return _dp_inplace(E, p1, p2)
-
-
 def _dp_buffer(W: int, D: int, H: int) -> np.ndarray:
     """(W, D + 2, H) float32 for :func:`_dp_inplace`: the costs go to rows 1..D, rows 0 and D + 1
     are a padding of inf (no disparity below 0 or above D - 1)."""
@@ -179,9 +172,6 @@ def _dp_costs(vol: np.ndarray, d0: np.ndarray) -> np.ndarray:
         g = cv2.remap(vol[k], mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
         np.subtract(one, g, out=E[:, k + 1, H:])
     return E
-
-
-_INF = np.float32(1e9)
 
 
 def _dp_inplace(E: np.ndarray, p1: float, p2: float) -> np.ndarray:
