@@ -3,14 +3,15 @@
 1. **Normalised cross correlation** of a small window along the scan line, for every disparity of
    a band known from the geometry (per row: ``[d_lo(y), d_hi(y)]``): a volume (disparities x
    rows x columns) built with box filters, one disparity slice at a time.
-2. **Dynamic programming** per scan line (all lines at once, a loop over columns): the path of
+2. **Dynamic programming** per scan line (all lines and disparities at once, a loop over columns
+   of a few numpy passes each over a contiguous (disparities x lines) slice): the path of
    least ``sum(1 - NCC)`` through the disparity-space image under the **ordering constraint**:
    from one pixel to the next the disparity may stay (free), change by one (``p1``, slanted
    surfaces), fall by two or more (``p2``: a depth edge, right-occluded pixels skipped); it may
    never rise by more than one (that would reverse the order of the right image's pixels, so a
    left-occluded run shows as a ramp that step 4 removes).
 3. The same on the mirrored pair gives the **right-to-left** map (the right image as reference);
-   the NCC volume is re-indexed, not recomputed.
+   the NCC volume is re-indexed (gathered into the DP's costs), not recomputed.
 4. **Bidirectional uniqueness**: a left pixel keeps its match only if the right pixel it matches
    matches it back (``|d_LR(x) - d_RL(x - d_LR(x))| <= lr_tol``); the others are **occluded**
    (or mismatched) and get NaN, as do weak matches (NCC below ``min_ncc``), pixels whose window
@@ -30,6 +31,7 @@ import cv2
 import numpy as np
 
 INVALID_COST = np.float32(2.0)  # 1 - NCC of a pixel whose partner lies outside the other image
+_INF = np.float32(1e9)  # the DP's padding (an impossible accumulated cost)
 
 
 @dataclass
@@ -122,18 +124,14 @@ def ncc_volume(left: np.ndarray, right: np.ndarray, d_min, n_disp: int, window=(
     return vol
 
 
-def _right_volume(vol: np.ndarray, d_min) -> np.ndarray:
-    """Re-index a left-referenced volume (D, H, W) by right pixels: ``V_R[k, y, xr] = V_L[k, y, xr + d]``,
-    ``d = d_min[y] + k``; -1 where ``xr + d`` is off the image."""
+def _right_at(vol: np.ndarray, d0: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """The right-referenced NCC ``V_R[k, y, xr] = vol[k, y, xr + d0[y] + k]`` (-1 where that is off
+    the image) at one index ``k`` (H, W) per right pixel, read from the left volume (D, H, W)."""
     D, H, W = vol.shape
-    d0 = _band(d_min, D, H)
-    out = np.empty_like(vol)
-    xr = np.arange(W)[None, :]
-    for k in range(D):
-        xl = xr + (d0 + k)[:, None]  # (H, W)
-        g = np.take_along_axis(vol[k], np.clip(xl, 0, W - 1), axis=1)
-        out[k] = np.where((xl >= 0) & (xl < W), g, np.float32(-1.0))
-    return out
+    xl = np.arange(W)[None, :] + d0[:, None] + k
+    inside = (xl >= 0) & (xl < W)
+    g = vol[k, np.arange(H)[:, None], np.clip(xl, 0, W - 1)]
+    return np.where(inside, g, np.float32(-1.0))
 
 
 def dp_scanlines(cost: np.ndarray, p1: float, p2: float) -> np.ndarray:
@@ -142,42 +140,105 @@ def dp_scanlines(cost: np.ndarray, p1: float, p2: float) -> np.ndarray:
     Transitions from column x-1 to x (index k = disparity - d_min): same k free; k +- 1 costs
     ``p1``; a fall of two or more costs ``p2``; a rise of two or more is forbidden (ordering)."""
     D, H, W = cost.shape
+    E = _dp_buffer(W, D, H)
+    for k in range(D):
+        E[:, k + 1, :] = cv2.transpose(np.ascontiguousarray(cost[k], dtype=np.float32))
+    return _dp_inplace(E, p1, p2)
+
+
+def _dp_buffer(W: int, D: int, H: int) -> np.ndarray:
+    """(W, D + 2, H) float32 for :func:`_dp_inplace`: the costs go to rows 1..D, rows 0 and D + 1
+    are a padding of inf (no disparity below 0 or above D - 1)."""
+    E = np.empty((W, D + 2, H), np.float32)
+    E[:, 0] = _INF
+    E[:, D + 1] = _INF
+    return E
+
+
+def _dp_costs(vol: np.ndarray, d0: np.ndarray) -> np.ndarray:
+    """The DP's costs ``1 - NCC`` of both directions in a :func:`_dp_buffer` (W, D + 2, 2H): the left
+    scan lines (``vol`` transposed), then the right-referenced ones mirrored, gathered from ``vol``
+    by cv2.remap (nearest, -1 off the image: exact copies), so no right volume is built."""
+    D, H, W = vol.shape
+    E = _dp_buffer(W, D, 2 * H)
+    one = np.float32(1.0)
+    # right scan line y, mirrored column x = right pixel W - 1 - x = left pixel W - 1 - x + d0[y] + k
+    mx0 = ((W - 1) - np.arange(W, dtype=np.float32))[:, None] + d0[None, :].astype(np.float32)
+    my = np.ascontiguousarray(np.broadcast_to(np.arange(H, dtype=np.float32)[None, :], (W, H)))
+    mx = np.empty_like(mx0)
+    for k in range(D):
+        np.subtract(one, cv2.transpose(vol[k]), out=E[:, k + 1, :H])
+        np.add(mx0, np.float32(k), out=mx)
+        g = cv2.remap(vol[k], mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
+        np.subtract(one, g, out=E[:, k + 1, H:])
+    return E
+
+
+def _dp_inplace(E: np.ndarray, p1: float, p2: float) -> np.ndarray:
+    """The DP on a :func:`_dp_buffer` holding the costs column first: every step of the recurrence
+    (one column, all rows and disparities) is a few numpy passes over a contiguous (D, H) slice,
+    the accumulated costs replacing the costs in place. -> (H, W) int16."""
+    W, D, H = E.shape[0], E.shape[1] - 2, E.shape[2]
     p1f, p2f = np.float32(p1), np.float32(p2)
-    inf = np.float32(1e9)
-    # accumulated costs (no renormalisation needed: they grow by < 3 per column, float32 keeps
-    # ~1e-4 at W ~ 10^3) and, per column, the suffix minima of the previous one (for the jumps)
-    E = np.empty((W, D, H), np.float32)
-    S = np.full((W, D + 2, H), inf, np.float32)  # S[x, k] = min over k' >= k of E[x-1, k'], padded
-    E[0] = cost[:, :, 0]
+    inf = _INF
+    # accumulated costs: no renormalisation needed, they grow by < 3 per column, float32 keeps
+    # ~1e-4 at W ~ 10^3
+    G = np.empty((W, H), np.float32)  # the least accumulated cost of each column (all k)
+    # the suffix minimum min(E[x-1, k:]) by doubling: ceil(log2 D) np.minimum passes over shifted
+    # slices, between two buffers padded with inf (np.minimum.accumulate along axis 0 is a serial
+    # loop, ~25x slower per element here); the first pass reads E[x-1] (its own pad row is inf)
+    steps = []
+    s = 2
+    while s < D:
+        steps.append(s)
+        s *= 2
+    pad = steps[-1] if steps else 0
+    bufs = (np.full((D + pad, H), inf, np.float32), np.full((D + pad, H), inf, np.float32))
     best = np.empty((D, H), np.float32)
     for x in range(1, W):
         Ep = E[x - 1]
-        np.copyto(best, Ep)
-        np.minimum(best[1:], Ep[:-1] + p1f, out=best[1:])       # rise by one
-        np.minimum(best[:-1], Ep[1:] + p1f, out=best[:-1])      # fall by one
-        if D > 2:
-            np.minimum.accumulate(Ep[::-1], axis=0, out=S[x, D - 1::-1])  # min over k' >= k
-            np.minimum(best[:-2], S[x, 2:D] + p2f, out=best[:-2])  # fall by two or more
-        np.add(cost[:, :, x], best, out=E[x])
+        np.minimum(Ep[:D], Ep[2:], out=best)              # change by one: min(a, b) + p1
+        best += p1f                                       # == min(a + p1, b + p1) exactly
+        np.minimum(Ep[1:D + 1], best, out=best)           # ... or stay (free)
+        src = Ep[1:]                                      # rows k = 0..D (k = D: the inf pad)
+        np.minimum(src[:D], src[1:D + 1], out=bufs[0][:D])
+        src = bufs[0]
+        for i, s in enumerate(steps):
+            dst = bufs[(i + 1) % 2]
+            np.minimum(src[:D], src[s:s + D], out=dst[:D])
+            src = dst
+        G[x - 1] = src[0]
+        if D > 2:                                         # fall by two or more: + p2
+            spare = bufs[1] if src is bufs[0] else bufs[0]
+            np.add(src[2:D], p2f, out=spare[:D - 2])
+            np.minimum(best[:D - 2], spare[:D - 2], out=best[:D - 2])
+        E[x, 1:D + 1] += best                             # cost + best
+    G[W - 1] = E[W - 1].min(axis=0)
+    # backtracking, all rows at once: from column x back to x - 1 the predecessor of k is the
+    # cheapest of k (stay), k - 1, k + 1 (+ p1) and the best k' >= k + 2 (+ p2), ties in that order
     out = np.empty((H, W), np.int16)
-    k = np.argmin(E[W - 1], axis=0)
+    k = np.argmin(E[W - 1, 1:D + 1], axis=0)
     out[:, W - 1] = k
     cols = np.arange(H)
+    kk = np.arange(D)[:, None]
+    offs = np.array([0, -H, H])[:, None]                  # stay, from k - 1, from k + 1 (pads: inf)
+    pen = np.array([0.0, p1f, p1f], np.float32)[:, None]  # + 0 is exact
+    step = np.array([0, -1, 1])
     for x in range(W - 1, 0, -1):
         Ep = E[x - 1]
-        stay = Ep[k, cols]
-        up = np.where(k > 0, Ep[np.maximum(k - 1, 0), cols] + p1f, inf)          # came from k - 1
-        down = np.where(k < D - 1, Ep[np.minimum(k + 1, D - 1), cols] + p1f, inf)  # came from k + 1
-        jump = S[x, k + 2, cols] + p2f                                           # from some k' >= k + 2
-        kn = np.where(up < stay, k - 1, k)
-        bst = np.minimum(stay, up)
-        kn = np.where(down < bst, k + 1, kn)
-        bst = np.minimum(bst, down)
-        j = np.flatnonzero(jump < bst)
-        if len(j):
-            sub = Ep[:, j]
-            sub = np.where(np.arange(D)[:, None] >= (k[j] + 2)[None, :], sub, inf)
-            kn[j] = np.argmin(sub, axis=0)
+        cand = Ep.reshape(-1)[(k + 1) * H + cols + offs]   # (3, H)
+        cand += pen
+        choice = np.argmin(cand, axis=0)                  # the first of equal ones
+        bst = cand.min(axis=0)
+        kn = k + step[choice]
+        # a jump needs the column's least cost + p2 below bst: check those columns exactly
+        c = np.flatnonzero(G[x - 1] + p2f < bst)
+        if len(c):
+            sub = np.where(kk >= (k[c] + 2)[None, :], Ep[1:D + 1, c], inf)
+            jump = sub.min(axis=0) + p2f
+            j = np.flatnonzero(jump < bst[c])
+            if len(j):
+                kn[c[j]] = np.argmin(sub[:, j], axis=0)
         k = kn
         out[:, x - 1] = k
     return out
@@ -190,8 +251,22 @@ def _subpixel(vol: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     c0 = np.take_along_axis(vol, k, axis=0)[0]
     cm = np.take_along_axis(vol, np.maximum(k - 1, 0), axis=0)[0]
     cp = np.take_along_axis(vol, np.minimum(k + 1, D - 1), axis=0)[0]
+    return _parabola(c0, cm, cp, k[0], D)
+
+
+def _subpixel_right(vol: np.ndarray, d0: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_subpixel` of the right-referenced volume, read from the left one (:func:`_right_at`)."""
+    D = vol.shape[0]
+    k = k.astype(np.intp)
+    c0 = _right_at(vol, d0, k)
+    cm = _right_at(vol, d0, np.maximum(k - 1, 0))
+    cp = _right_at(vol, d0, np.minimum(k + 1, D - 1))
+    return _parabola(c0, cm, cp, k, D)
+
+
+def _parabola(c0, cm, cp, k, D: int) -> tuple[np.ndarray, np.ndarray]:
     den = cm - 2.0 * c0 + cp
-    inner = (k[0] > 0) & (k[0] < D - 1)
+    inner = (k > 0) & (k < D - 1)
     with np.errstate(divide="ignore", invalid="ignore"):
         off = np.where((den < -1e-6) & inner, 0.5 * (cm - cp) / den, 0.0)
     return np.clip(off, -0.5, 0.5).astype(np.float32), c0
@@ -219,13 +294,14 @@ def _ramps(k: np.ndarray, min_run: int) -> np.ndarray:
     H, W = k.shape
     rise = np.zeros((H, W), bool)
     rise[:, 1:] = np.diff(k.astype(np.int32), axis=1) == 1
-    run = np.zeros((H, W), np.int32)   # consecutive rises ending at x
-    for x in range(1, W):
-        run[:, x] = np.where(rise[:, x], run[:, x - 1] + 1, 0)
-    total = run.copy()                 # length of the whole run each rise belongs to
-    for x in range(W - 2, -1, -1):
-        cont = rise[:, x] & rise[:, x + 1]
-        total[:, x] = np.where(cont, total[:, x + 1], total[:, x])
+    # column 0 never rises, so in the flattened image a run never spans two rows: number the
+    # runs, count each one's rises, give every rise its run's length
+    r = rise.ravel()
+    start = r.copy()
+    start[1:] &= ~r[:-1]
+    run_id = np.cumsum(start)
+    length = np.bincount(run_id[r], minlength=int(run_id[-1]) + 1 if r.size else 1)
+    total = np.where(r, length[run_id], 0).reshape(H, W)
     out = rise & (total >= min_run)
     out[:, :-1] |= out[:, 1:] & ~rise[:, :-1]  # and the pixel each run rises from
     return out
@@ -248,6 +324,30 @@ def _despeckle(d: np.ndarray, size: int) -> np.ndarray:
     return np.where(d16 == nodata, np.nan, d).astype(np.float32)
 
 
+def _row_percentiles(c: np.ndarray, q: tuple[float, float], min_count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per row y, ``np.percentile`` (linear) of the finite values of rows y-1..y+1 of ``c``, at
+    the two percentiles ``q``; NaN where fewer than ``min_count`` values. All rows at once: the
+    blocks sorted (NaN last), the same interpolation as numpy's, so the same values."""
+    H2, W2 = c.shape
+    nanrow = np.full((1, W2), np.nan, c.dtype)
+    B = np.concatenate([np.concatenate([nanrow, c[:-1]]), c, np.concatenate([c[1:], nanrow])], axis=1)
+    B.sort(axis=1)
+    n = np.isfinite(B).sum(axis=1)
+    outs = []
+    rows = np.arange(H2)
+    for qq in np.true_divide(np.asarray(q, np.float64), 100):
+        vi = (n - 1) * qq                       # numpy's "linear": (n - 1) * q, then _lerp
+        prev = np.floor(vi)
+        gamma = vi - prev.astype(np.intp)
+        a = B[rows, np.clip(prev, 0, None).astype(np.intp)]
+        b = B[rows, np.clip(prev + 1, 0, W2 * 3 - 1).astype(np.intp)]
+        diff = b - a
+        val = a + diff * gamma
+        val = np.where(gamma >= 0.5, b - diff * (1 - gamma), val)
+        outs.append(np.where(n >= min_count, val, np.nan))
+    return outs[0], outs[1]
+
+
 def _coarse_band(left, right, d0, d1, o: MatchOptions, valid_left, valid_right):
     """Narrow a per-row band with a match at half resolution: per row, the span of the coarse
     disparities found in the rows around it (x2), +- ``coarse_margin``, inside the given band."""
@@ -266,13 +366,7 @@ def _coarse_band(left, right, d0, d1, o: MatchOptions, valid_left, valid_right):
     hi2 = np.ceil(np.maximum(d1[rows], d1[rows1]) / 2).astype(int) + 1
     c = match(L2, R2, lo2, hi2, o, half_mask(valid_left), half_mask(valid_right)).left
     c = np.where(np.isfinite(c), 2.0 * c, np.nan)
-    cmin = np.full(H2, np.nan)
-    cmax = np.full(H2, np.nan)
-    for y in range(H2):
-        block = c[max(0, y - 1):y + 2]
-        v = block[np.isfinite(block)]
-        if v.size >= 8:
-            cmin[y], cmax[y] = np.percentile(v, [0.5, 99.5])
+    cmin, cmax = _row_percentiles(c, (0.5, 99.5), min_count=8)
     yc = np.minimum(np.arange(H) // 2, H2 - 1)
     lo, hi = cmin[yc], cmax[yc]
     ok = np.isfinite(lo)
@@ -295,16 +389,15 @@ def match(left: np.ndarray, right: np.ndarray, d_lo, d_hi, options: MatchOptions
         d0, d1 = _coarse_band(left, right, d0, d1, o, valid_left, valid_right)
     n = int(np.max(d1 - d0)) + 1
     volL = ncc_volume(left, right, d0, n, o.window, o.eps, valid_left, valid_right)
-    volR = _right_volume(volL, d0)
     t1 = time.perf_counter()
     # both directions in one pass: the right-referenced scan lines are mirrored (so that the same
     # ordering rule applies) and stacked under the left ones
-    both = dp_scanlines(np.concatenate([1.0 - volL, (1.0 - volR)[:, :, ::-1]], axis=1), o.p1, o.p2)
+    both = _dp_inplace(_dp_costs(volL, d0), o.p1, o.p2)
     kL, kR = both[:H], both[H:, ::-1]
     rampL, rampR = _ramps(both[:H], o.ramp_px), _ramps(both[H:], o.ramp_px)[:, ::-1]
     t2 = time.perf_counter()
     offL, nccL = _subpixel(volL, kL)
-    offR, nccR = _subpixel(volR, kR)
+    offR, nccR = _subpixel_right(volL, d0, kR)
     dL = (d0[:, None] + kL + offL).astype(np.float32)
     dR = (d0[:, None] + kR + offR).astype(np.float32)
     consistent, consistentR = lr_check(dL, dR, o.lr_tol)
