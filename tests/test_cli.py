@@ -290,12 +290,13 @@ def test_dry_run_step_waits_for_the_user_and_q_stops_with_the_report_kept(capsys
     import io
 
     mission = str(Path(__file__).resolve().parent / "data" / "semantic_base.yaml")
-    monkeypatch.setattr(sys, "stdin", io.StringIO("3\n\nq\n"))
+    monkeypatch.setattr(sys, "stdin", io.StringIO("3\nx\n-1\n\nq\n"))   # x and -1 are asked again
     code = main(["dry-run", mission, "--step", "-q", "--report", str(tmp_path / "r")])
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert summary["outcome"] == "INTERRUPTED" and summary["ticks"] == 5   # 1, then 3, then 1 more
-    assert code == 130 or code != 0
-    assert capsys.readouterr().err.count("[Enter: next tick") == 3
+    assert code == 130
+    err = capsys.readouterr().err
+    assert err.count("[Enter: next tick") == 3 and "'x'?" in err and "'-1'?" in err
 
 
 def test_dry_run_pace_holds_the_simulated_clock_to_the_wall_clock(capsys, monkeypatch):

@@ -167,8 +167,34 @@ def test_plan_cli_takes_a_mission_file_and_its_site_names(capsys):
     demo = str(Path(__file__).resolve().parent.parent / "missions" / "demo.yaml")
     code, out, err = run_cli(capsys, "plan", "--dem", demo, "--goal", "A", "--no-validate", "--json")
     assert code == 0, err
-    assert "planning on the ground's DEM demo_ground.yaml" in err
+    assert "planned on the ground's DEM demo_ground.yaml" in err and "hierarchical_astar options from demo" in err
     doc = json.loads(out)
     assert doc["status"] == "ok" and doc["waypoints"][-1][:2] == [2.0, 0.9]   # site A of demo.yaml
     code, out, err = run_cli(capsys, "plan", "--dem", demo, "--goal", "Q")
     assert code == 2 and "'Q' is no site of demo (sites: A, B, C)" in err
+
+
+def test_plan_cli_plans_with_the_missions_own_planner_options(capsys, tmp_path):
+    """--dem MISSION plans as the mission's dry run does: with its hierarchical_astar options
+    (here a time weight of 20, which changes the cost), overridden only by what --weights names;
+    an error leaves no 'planned on' line before it."""
+    import shutil
+
+    root = Path(__file__).resolve().parent.parent / "missions"
+    shutil.copytree(root, tmp_path / "m", ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    mine = tmp_path / "m" / "demo.yaml"
+    text = mine.read_text()
+    assert "    stereo_pose: {calibration: calibration/demo.yaml}\n" in text
+    mine.write_text(text.replace("    stereo_pose: {calibration: calibration/demo.yaml}\n",
+                                 "    stereo_pose: {calibration: calibration/demo.yaml}\n"
+                                 "    hierarchical_astar: {weights: {time: 20}}\n"))
+    costs = {}
+    for name, path, extra in (("shipped", root / "demo.yaml", []), ("mine", mine, []),
+                              ("overridden", mine, ["--weights", "time=0.5"])):
+        code, out, err = run_cli(capsys, "plan", "--dem", str(path), "--goal", "B", "--no-validate", "--json", *extra)
+        assert code == 0, err
+        costs[name] = json.loads(out)["cost"]
+    assert costs["mine"] > costs["shipped"] * 1.5
+    assert costs["overridden"] == pytest.approx(costs["shipped"], rel=1e-9)
+    code, _, err = run_cli(capsys, "plan", "--dem", str(mine), "--start=2,0.9,0", "--goal=99,0")
+    assert code == 2 and err.count("\n") == 1 and "lies outside the DEM" in err, err

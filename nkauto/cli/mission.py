@@ -140,6 +140,10 @@ def _depth(text: str) -> int:
     return value
 
 
+#: the most ticks one answer to ``--step`` runs on (a larger number is asked again)
+MAX_STEP_TICKS = 1_000_000
+
+
 class _Pacer:
     """``dry-run --pace X``: at most X simulated seconds per wall second; ``--step``: wait for the
     user after each tick (Enter: one tick, a number N: N ticks, ``c``: run on, ``q``: stop, the
@@ -174,12 +178,17 @@ class _Pacer:
         tip = run.root.tip()
         print(f"\n t={run.ctx.t_s:.0f} s  tick {run.tick_count}  {run.paths.get(id(tip), '') if tip else ''}\n"
               " [Enter: next tick, N: N ticks, c: run on, q: stop] ", end="", file=sys.stderr, flush=True)
-        answer = (self.stdin.readline() or "q").strip().lower()
+        while True:
+            answer = (self.stdin.readline() or "q").strip().lower()
+            if answer in ("", "c", "q") or (answer.isdigit() and 0 < int(answer) <= MAX_STEP_TICKS):
+                break
+            print(f" '{answer[:40]}'? Enter: next tick, N (1 to {MAX_STEP_TICKS}): N ticks, c: run on, "
+                  "q: stop ", end="", file=sys.stderr, flush=True)
         if answer == "c":
             self.step = False
-        elif answer == "q":
+        elif answer == "q":   # the report is still written; the dry run exits 130 (interrupted)
             raise KeyboardInterrupt
-        elif answer.isdigit() and int(answer) > 0:
+        elif answer:
             self.ticks_left = int(answer) - 1
 
 
@@ -391,7 +400,7 @@ def add_commands(commands: Commands) -> None:
     p.add_argument("--pace", type=float, metavar="X",
                    help="at most X simulated seconds per wall second (e.g. 10 with --live, to watch)")
     p.add_argument("--step", action="store_true",
-                   help="wait after each tick: Enter one tick, N ticks, c run on, q stop (report kept)")
+                   help="wait after each tick: Enter one tick, N ticks, c run on, q stop (report kept, exit 130)")
     p.add_argument("--report", metavar="DIR", help="write summary, telemetry, plots and report.html here")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
 

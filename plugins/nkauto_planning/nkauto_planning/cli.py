@@ -36,20 +36,65 @@ def parse_pose(text: str, what: str, heading_optional: bool = False) -> tuple[fl
     return x, y, h
 
 
-def _dem_of(path: str) -> tuple[Any, Any]:
-    """(DEM, mission or None) from ``--dem``: a DEM.yaml, or a mission file, whose ground plans
-    on its ``ground.dem`` (completed as the dry run completes it) or else its own terrain."""
-    from nkauto.api import ground_model, is_mission_file, load_dem, load_mission
+def _dem_of(path: str) -> tuple[Any, Any, str]:
+    """(DEM, prepared mission or None, what is planned on) from ``--dem``: a DEM.yaml, or a
+    mission file, whose ground plans on its ``ground.dem`` (completed as the dry run completes
+    it) or else its own terrain."""
+    from nkauto.api import ground_model, is_mission_file, load_dem, load_prepared
 
     try:
-        return load_dem(path), None
+        return load_dem(path), None, path
     except UserError:
         if not is_mission_file(path):
             raise
-    mission = load_mission(path)   # not a DEM: a mission (its own errors, located)
-    dem, source = ground_model(mission)
-    print(f"planning on {source}", file=sys.stderr)
-    return dem, mission
+    prepared = load_prepared(path)   # not a DEM: a mission (its own errors, located)
+    dem, source = ground_model(prepared.mission)
+    return dem, prepared, source
+
+
+def _given_weights(text: str | None) -> dict[str, float]:
+    """Only the weights ``--weights`` names (parse_weights fills in the defaults)."""
+    if not text:
+        return {}
+    named = {part.split("=", 1)[0].strip() for part in str(text).split(",") if part.strip()}
+    from nkauto_planning.tcm import parse_weights
+
+    return {k: v for k, v in parse_weights(text).items() if k in named}
+
+
+def _missions_planner(prepared: Any, dem: Any, args: Any, source: str) -> tuple[Any, str]:
+    """(GroundPlanner or None, what it plans on) as the mission's dry run plans on the ground: its
+    ``hierarchical_astar`` options, the localisation term of its localiser's model, segments
+    validated on a world made from the DEM with the mission's rover; ``--weights`` and
+    ``--corridor-margin`` override the mission's options."""
+    import numpy as np
+
+    from nkauto.api import Build, with_localisation, world_model_from_dem
+    from nkauto_planning import NAME, HierarchicalAStarPlanner
+
+    mission = prepared.mission
+    chosen = mission.plugins.get("planner")
+    if chosen != NAME:
+        print(f"note: {mission.name} plans with planner '{chosen}'; nkauto plan plans with {NAME} "
+              "at its default options", file=sys.stderr)
+        return None, source
+    options = dict(prepared.options[NAME])
+    options["weights"] = {**dict(options["weights"]), **_given_weights(args.weights)}
+    if args.corridor_margin is not None:
+        options["corridor_margin"] = args.corridor_margin
+    name = mission.plugins.get("localiser")
+    if name:
+        entry = prepared.host.registry("localiser")
+        localiser = entry.make(name, Build(name, prepared.options[name], mission, np.random.default_rng(mission.seed)))
+        make_model = getattr(localiser, "localisation_model", None)
+        model = make_model() if callable(make_model) else None
+        if model is not None and dem.imaging_head is not None:
+            with_localisation(dem, model)
+            source += ", localisation term from the localiser's model"
+    world = world_model_from_dem(dem, mission.world.rover)
+    legs = HierarchicalAStarPlanner(options).on_terrain(dem, world, validate=not args.no_validate,
+                                                        escape_start_m=0.15)
+    return legs.gp, f"{source}, {NAME} options from {mission.name}"
 
 
 def _pose_or_site(text: str | None, what: str, mission: Any,
@@ -75,7 +120,8 @@ def cmd_plan(args: Any) -> int:
     from nkauto_planning.planner import GroundPlanner, PlannerOptions
     from nkauto_planning.tcm import TCMConfig, export_rog, parse_weights
 
-    dem, mission = _dem_of(args.dem)
+    dem, prepared, source = _dem_of(args.dem)
+    mission = prepared.mission if prepared is not None else None
     x, y, heading = _pose_or_site(args.start, "start", mission, heading_optional=False)
     if heading is None:  # "X,Y," leaves it empty
         raise UserError(f"--start: expected X,Y,HEADING_DEG, got {args.start!r}")
@@ -83,14 +129,19 @@ def cmd_plan(args: Any) -> int:
     if args.goal is None:
         raise UserError("--goal is needed: X,Y[,HEADING_DEG], or a site name with a mission file")
     goal = _pose_or_site(args.goal, "goal", mission, heading_optional=True)
-    if not 0 <= args.corridor_margin <= MAX_CORRIDOR_MARGIN:   # a 400-digit one overflowed scipy's C long
+    margin = args.corridor_margin
+    if margin is not None and not 0 <= margin <= MAX_CORRIDOR_MARGIN:   # a 400-digit one overflowed scipy's C long
         raise UserError(f"--corridor-margin must be from 0 to {MAX_CORRIDOR_MARGIN} coarse cells, "
-                        f"got {str(args.corridor_margin)[:40]}")
+                        f"got {str(margin)[:40]}")
     weights = parse_weights(args.weights)
-    cfg = TCMConfig(weights=weights)
-    opts = PlannerOptions(validate=not args.no_validate, corridor_margin=args.corridor_margin)
-    world = None if args.no_validate else world_model_from_dem(dem)
-    planner = GroundPlanner(dem, cfg, opts, world)
+    planner = None
+    if prepared is not None:
+        planner, source = _missions_planner(prepared, dem, args, source)
+    if planner is None:
+        cfg = TCMConfig(weights=weights)
+        opts = PlannerOptions(validate=not args.no_validate, corridor_margin=3 if margin is None else margin)
+        world = None if args.no_validate else world_model_from_dem(dem)
+        planner = GroundPlanner(dem, cfg, opts, world)
     if mission is not None:   # as the dry run: a start the DEM does not accept moves to the nearest one that it does
         from nkauto_planning.tour import DemLegPlanner
 
@@ -108,6 +159,7 @@ def cmd_plan(args: Any) -> int:
         plot_plan(planner.tcm, res, args.plot, planner)
     if not res.ok:
         raise UserError(f"{args.dem}: {res.status}")
+    print(f"planned on {source}", file=sys.stderr)
     out = res.to_json()
     out["tcm_build_ms"] = round(planner.tcm.build_s * 1e3, 1)
     if args.json:
@@ -156,7 +208,8 @@ def add_commands(commands: Commands) -> None:
                    help="also export the ROG map (PNG, and YAML + .npy beside it)")
     p.add_argument("--flat", action="store_true", help="flat full-resolution search instead of hierarchical")
     p.add_argument("--no-validate", action="store_true", help="skip the simulation of each segment")
-    p.add_argument("--corridor-margin", type=int, default=3, help="restrain grid margin in coarse cells")
+    p.add_argument("--corridor-margin", type=int,
+                   help="restrain grid margin in coarse cells (default: the mission's option, else 3)")
     p.add_argument("--tether-used", type=float, default=0.0, help="tether already paid out (m)")
 
     b = commands.add_bench("planner", "hierarchical vs flat A* vs skimage MCP on a 2000x2000 DEM", cmd_bench_planner)
