@@ -227,7 +227,7 @@ def pytest_runtest_makereport(item: Any, call: Any) -> Any:
 
 def _keep_report(item: Any, k: int, outcome: Outcome) -> Path:
     """Write one run's report (summary, tree, plot, report.html) for a failing test."""
-    from nkauto.run.outputs import ReportDir, write_run_report
+    from nkauto.run.outputs import ReportDir, write_run_report, write_tree_files
 
     base = item.config.getoption("nk_keep_reports")
     root = Path(base) if base else item.stash[_BASE] / "nk-reports"
@@ -235,6 +235,7 @@ def _keep_report(item: Any, k: int, outcome: Outcome) -> Path:
     out = ReportDir(target)
     try:
         write_run_report(outcome.result, outcome.ctx.mission, out)
+        write_tree_files(outcome.result.root, out)
     except BaseException:
         out.abort()
         raise

@@ -322,3 +322,19 @@ def test_a_run_of_a_campaign_reruns_alone_exactly_with_its_report(capsys, tmp_pa
     assert code == (0 if outcome == "SUCCESS" else 1) and (report / "report.html").is_file()
     assert main(["campaign", MISSION, "--faults", FAULTS, "--runs", "2", "--rerun", "2"]) == 2
     assert "the campaign's runs are #0 to #1" in capsys.readouterr().err
+
+
+def test_the_printed_summary_gives_coverage_in_one_line_and_names_only_nodes_that_never_ran():
+    """A campaign's printed summary is not a dump of every node: one coverage line, then at most
+    ten nodes that never ran; the per-node table stays in campaign.html."""
+    from nkauto.campaign.summary import COVERAGE_LISTED, summarise
+
+    nodes = {f"mission/n{k:02d}": (["SUCCESS"] if k < 5 else []) for k in range(5 + COVERAGE_LISTED + 3)}
+    row = {"index": 0, "seed": 1, "fault_kind": "none", "success": True, "recover_s": None, "strategies": [],
+           "violations": [], "coverage": nodes, "fault_fired": True}
+    lines = summarise([row], []).lines()
+    cover = [line for line in lines if "coverage" in line]
+    assert cover == [f"tree coverage: 5 of {len(nodes)} nodes ran in some run (per node, with its statuses: "
+                     f"campaign.html); never ran: {COVERAGE_LISTED + 3}"]
+    assert sum(line.startswith("  never ran: ") for line in lines) == COVERAGE_LISTED
+    assert "  ... and 3 more (campaign.html)" in lines and lines[-2] == "success: 1/1"

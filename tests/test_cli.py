@@ -318,3 +318,27 @@ def test_dry_run_pace_holds_the_simulated_clock_to_the_wall_clock(capsys, monkey
     sim_s = float(re.search(r"sim (\d+) s", capsys.readouterr().out).group(1))
     assert slept and abs(sum(slept) - sim_s / 50) < 0.05 * sim_s / 50 + 0.1   # 50 simulated s a wall s
     assert main(["dry-run", mission, "--pace", "0"]) == 2
+
+
+def test_validate_warns_of_a_stereo_pose_without_the_calibration_its_disturbed_head_needs(tmp_path, capsys):
+    """A mission on stereo_pose with no calibration but a disturbed simulated head validates (it
+    is a valid file) with a warning that says how to make one; the shipped demo, calibrated, has
+    none; a failed run's why-line carries the localiser's warning."""
+    import shutil
+
+    from nkauto.run.explain import explain_failure
+
+    root = Path(__file__).resolve().parent.parent / "missions"
+    shutil.copytree(root, tmp_path / "m", ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    mine = tmp_path / "m" / "demo.yaml"
+    mine.write_text(mine.read_text().replace("stereo_pose: {calibration: calibration/demo.yaml}", "stereo_pose: {}"))
+    assert main(["validate", str(mine)]) == 0
+    err = capsys.readouterr().err
+    assert "warning: stereo_pose has no calibration" in err and "nkauto calibrate" in err, err
+    assert main(["validate", str(root / "demo.yaml")]) == 0
+    assert "no calibration" not in capsys.readouterr().err
+    summary = {"outcome": "FAILURE", "safety_violations": [], "isc_events": [], "strategies_invoked": [],
+               "sites_planned": ["A"], "sites_reached": [],
+               "localisation": {"notes": ["warning: stereo_pose has no calibration, so ..."]}}
+    reason = explain_failure(summary, [], None, None)["reason"]
+    assert "the localiser warned: stereo_pose has no calibration" in reason

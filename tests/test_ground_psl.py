@@ -172,6 +172,8 @@ def test_plan_cli_takes_a_mission_file_and_its_site_names(capsys):
     assert doc["status"] == "ok" and doc["waypoints"][-1][:2] == [2.0, 0.9]   # site A of demo.yaml
     code, out, err = run_cli(capsys, "plan", "--dem", demo, "--goal", "Q")
     assert code == 2 and "'Q' is no site of demo (sites: A, B, C)" in err
+    code, out, err = run_cli(capsys, "plan", "--dem", demo, "--goal", "AA")
+    assert code == 2 and err.endswith("did you mean 'A'?\n"), err
 
 
 def test_plan_cli_plans_with_the_missions_own_planner_options(capsys, tmp_path):

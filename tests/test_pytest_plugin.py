@@ -50,7 +50,8 @@ def test_a_failing_tests_runs_are_kept_as_reports_and_named_in_the_failure(tmp_p
     kept = sorted(p.relative_to(keep).as_posix() for p in keep.rglob("report.html"))
     assert kept == ["test_user.py__test_reaches_a_far_too_precisely/run-1/report.html"], kept
     assert "nkauto reports" in proc.stdout and str(keep / kept[0]) in proc.stdout
-    assert (keep / kept[0]).parent.joinpath("summary.json").is_file()
+    for name in ("summary.json", "tree.svg", "trajectory.png"):   # what docs/testing.md promises
+        assert (keep / kept[0]).parent.joinpath(name).is_file(), name
 
 
 def test_catalogue_faults_parametrises_one_test_per_fault_kind():

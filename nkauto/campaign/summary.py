@@ -35,15 +35,24 @@ class CampaignSummary:
             out.append("faults that never fired (the run ended first; not counted as handled): "
                        + "; ".join(f"{kind} in run(s) {', '.join(map(str, runs))}" for kind, runs in unfired))
         out.append("")
-        out.append("tree coverage (node: runs in which it ran, statuses seen)")
-        for name, row in sorted(self.coverage.items()):
-            out.append(f"  {name}: {row['runs']} runs, {'/'.join(row['statuses']) or 'never ran'}")
+        never_ran = sorted(name for name, row in self.coverage.items() if not row["statuses"])
+        out.append(f"tree coverage: {len(self.coverage) - len(never_ran)} of {len(self.coverage)} nodes ran in "
+                   "some run (per node, with its statuses: campaign.html)"
+                   + (f"; never ran: {len(never_ran)}" if never_ran else ""))
+        for name in never_ran[:COVERAGE_LISTED]:
+            out.append(f"  never ran: {name}")
+        if len(never_ran) > COVERAGE_LISTED:
+            out.append(f"  ... and {len(never_ran) - COVERAGE_LISTED} more (campaign.html)")
         never = self.strategies_never_used
         out.append(f"strategies never exercised: {', '.join(never) if never else 'none'}")
         out.append(f"runs: {self.runs}")
         out.append(f"success: {self.successes}/{self.runs}")
         out.append(f"safety violations: {self.violations}")
         return out
+
+
+#: the nodes that never ran that the printed summary names (the rest are in campaign.html)
+COVERAGE_LISTED = 10
 
 
 def summarise(results: list[dict[str, Any]], strategies_defined: list[str]) -> CampaignSummary:

@@ -35,7 +35,29 @@ def cmd_validate(args: argparse.Namespace) -> int:
     print(stale_summary(m, prepared.host))
     for problem in prepared.host.problems():   # a plugin that failed to load, a name two provide
         print(f"warning: {problem}", file=sys.stderr)
+    for note in _localiser_warnings(prepared):
+        print(note, file=sys.stderr)
     return 0
+
+
+def _localiser_warnings(prepared: Any) -> list[str]:
+    """The notes the mission's localiser makes of itself that are warnings ("warning: ..."), such
+    as ``stereo_pose`` without the calibration its disturbed simulated head needs; a localiser
+    that cannot be made here says nothing (the dry run will say why)."""
+    import numpy as np
+
+    from nkauto.contract.build import Build
+
+    name = prepared.mission.plugins.get("localiser")
+    if not name:
+        return []
+    try:
+        part = prepared.host.registry("localiser").make(
+            name, Build(name, prepared.options[name], prepared.mission, np.random.default_rng(0)))
+        notes = getattr(part, "notes", None)
+    except Exception:  # noqa: BLE001 - a plugin's factory: validate reports only what it can
+        return []
+    return [str(n) for n in notes if str(n).startswith("warning:")] if isinstance(notes, list) else []
 
 
 def _validate_library(args: argparse.Namespace) -> int:

@@ -43,5 +43,9 @@ def explain_failure(summary: dict[str, Any], events: list[tuple[float, str, str]
     parts.append(f"strategies tried: {tried}" if strategies else "no ISC strategy ran")
     if missed:
         parts.append(f"not reached: {', '.join(missed)}")
+    # what the localiser warned of itself (a stereo_pose without its calibration) may be the cause
+    warned = [n for n in (summary.get("localisation") or {}).get("notes", []) if str(n).startswith("warning:")]
+    if warned:
+        parts.append(f"the localiser warned: {str(warned[0]).removeprefix('warning:').strip()}")
     return {"reason": "; ".join(parts), "event": event, "node": node, "feedback": feedback or None,
             "strategies": strategies, "sites_not_reached": missed}

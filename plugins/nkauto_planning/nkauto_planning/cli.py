@@ -110,8 +110,11 @@ def _pose_or_site(text: str | None, what: str, mission: Any,
         x, y = mission.sites[text].position_m
         return x, y, (None if heading_optional else 0.0)
     if mission is not None and "," not in text:
+        from nkauto.api import did_you_mean
+
+        hint = did_you_mean(text, mission.sites)
         raise UserError(f"--{what}: '{text}' is no site of {mission.name} (sites: {', '.join(mission.sites)}), "
-                        "nor X,Y[,HEADING_DEG]")
+                        "nor X,Y[,HEADING_DEG]" + (f"; {hint}" if hint else ""))
     return parse_pose(text, what, heading_optional=heading_optional)
 
 

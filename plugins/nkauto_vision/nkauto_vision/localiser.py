@@ -498,6 +498,12 @@ def believed_head(options: dict[str, Any], mission: Mission | None) -> tuple[Any
     rig = cm.stereo_rig()
     ptu = cm.PTU()
     note = "nominal Imaging Head (no calibration)"
+    if mission is not None and getattr(mission.world, "imaging_head_perturbation", None) is not None:
+        note = ("warning: stereo_pose has no calibration, so it believes the nominal Imaging Head, but this "
+                "mission's simulated head is disturbed (world.imaging_head.perturbation): fixes will be "
+                "implausible or off. Give it one: nkauto panorama --mission MISSION PANO_DIR; nkauto calibrate "
+                "PANO_DIR -o CAL.yaml; plugins: {options: {stereo_pose: {calibration: CAL.yaml}}} "
+                "(docs/vision.md)")
     name = options.get("calibration")
     if name and name != "nominal":
         from pathlib import Path
