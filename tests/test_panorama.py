@@ -167,7 +167,9 @@ def test_a_panorama_of_the_missions_own_world_has_the_layout_asked_for(tmp_path,
     out = tmp_path / "pano"
     assert main(["panorama", "--mission", str(root / "missions" / "demo.yaml"), "--world", "--size", "128x128",
                  "--rings", "1", "--tilt=-32", "--segments", "3", "--pan-start=-40", str(out)]) == 0
-    assert "the mission's own terrain" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "the mission's own terrain" in captured.out
+    assert captured.err.count("panorama: pair ") == 3 and "pair 3/3 rendered" in captured.err   # progress
     pano = load_panorama(out)
     assert len(pano.views) == 3
     assert [round(math.degrees(v.tilt_rad)) for v in pano.views] == pytest.approx([-32] * 3, abs=1)

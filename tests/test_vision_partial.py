@@ -29,8 +29,8 @@ def pos_sd_mm(res):
 
 
 @pytest.mark.parametrize("left, right, detail", [
-    ([0, 1, 3], [0, 1, 3], "3 markers: 0 1 3 in both cameras (LED 2 missing)"),           # a dead LED
-    ([0, 1, 2, 3], [0, 1, 3], "4 markers: 0 1 3 in both cameras, 2 left only"),           # occluded in one camera
+    ([0, 1, 3], [0, 1, 3], "3 markers: LEDs 0 1 3 in both cameras (LED 2 missing)"),   # a dead LED
+    ([0, 1, 2, 3], [0, 1, 3], "4 markers: LEDs 0 1 3 in both cameras, LED 2 left only"),   # occluded in one camera
 ])
 def test_three_markers_seen_by_both_cameras_give_a_fix(left, right, detail):
     rig, _, body, R, p, v, uv = noisy()
@@ -61,7 +61,7 @@ def test_two_markers_in_both_cameras_and_the_others_in_one_with_a_prediction():
     up = R_ws.T @ np.array([0.0, 0.0, 1.0])
     res = P.estimate_pose(rig, body.markers_ocs, c, v_pred=v_pred, up_world_scs=up)
     assert res.ok, res.status
-    assert res.detail == "4 markers: 0 1 in both cameras, 2 left only, 3 right only"
+    assert res.detail == "4 markers: LEDs 0 1 in both cameras, LED 2 left only, LED 3 right only"
     assert res.info["n_both"] == 2 and "linear_guess_error_deg" not in res.info
     assert np.linalg.norm(res.p - p) < 0.004 and math.degrees(cm.rotation_angle(res.R, R)) < 0.5
     # the same optimum without the prediction, and from a prediction 40 degrees off
@@ -76,7 +76,7 @@ def test_an_ill_posed_geometry_is_refused_clearly():
     # two markers only: the rotation about the line through them is free
     res = P.estimate_pose(rig, body.markers_ocs, observed(uv, [0, 1], [0, 1]))
     assert not res.ok and res.status.startswith("ill-posed: markers 0 and 1 alone leave the rotation")
-    assert res.status.endswith("[2 markers: 0 1 in both cameras (LED 2, 3 missing)]")
+    assert res.status.endswith("[2 markers: LEDs 0 1 in both cameras (LED 2, 3 missing)]")
     assert res.R is None and res.markers_used == [0, 1]
     # ... which the inclinometer fixes (the gravity direction pins that rotation)
     prior = P.gravity_prior(R_ws, body.roll, body.pitch, math.radians(0.2), 0.3)

@@ -77,7 +77,7 @@ def test_a_marker_seen_by_one_camera_only_is_used_and_named():
     assert np.allclose(res.p, p, atol=1e-8)
     assert res.markers_used == [0, 1, 2, 3]
     assert res.used == {"left": [0, 1, 3], "right": [0, 1, 2, 3]}
-    assert res.detail == "4 markers: 0 1 3 in both cameras, 2 right only"
+    assert res.detail == "4 markers: LEDs 0 1 3 in both cameras, LED 2 right only"
     assert res.info["n_residuals"] == 14
 
 
@@ -89,7 +89,7 @@ def test_too_few_markers_is_a_clear_status():
         del c["left"][i]
     res = P.estimate_pose(rig, body.markers_ocs, c)
     assert not res.ok and res.status.startswith("too few markers: 1 seen by both cameras, need 2")
-    assert "[4 markers: 0 in both cameras, 1 2 3 right only]" in res.status
+    assert "[4 markers: LED 0 in both cameras, LEDs 1 2 3 right only]" in res.status
     assert res.R is None and res.markers_used == [0, 1, 2, 3] and res.used["left"] == [0]
 
 

@@ -144,7 +144,8 @@ def cmd_panorama(args: Any) -> int:
         heights, res, origin = panorama_terrain(args.terrain, args.seed)
     pano = acquire_panorama(heights, res, origin, rings=args.rings, segments=args.segments, rig_true=rt, ptu_true=pt,
                             rig_nominal=rn, seed=args.seed, image_size=(w, h), f_px=f, head_position_m=head_m,
-                            pan_start_deg=args.pan_start, tilt_deg=tilts)
+                            pan_start_deg=args.pan_start, tilt_deg=tilts,
+                            progress=_progress(args.quiet))
     if args.no_truth:
         pano.truth = None
     out = save_panorama(pano, target)
@@ -203,6 +204,7 @@ def add_commands(commands: Commands) -> None:
                    "cameras' vergence, is several times better, which triangulation far out needs)")
     a.add_argument("--f", type=float, help="focal length in pixels (default: 23.2 deg field of view)")
     a.add_argument("--no-truth", action="store_true", help="leave out truth.yaml")
+    a.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
 
     b = commands.add_bench("calibration", "terrain-only calibration: combined segments vs one pair "
                            "(findEssentialMat), planar terrain, pan/tilt axes per iteration", cmd_bench_calibration)

@@ -9,7 +9,7 @@ read-back), which deviate from the grid by ``angle_jitter_deg`` (seed 3.4.5).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import cv2
 import numpy as np
@@ -122,11 +122,12 @@ def acquire_panorama(heights: np.ndarray, resolution_m: float, origin_m: Sequenc
                      rig_nominal: StereoRig | None = None, noise_dn: float = 2.0,
                      angle_jitter_deg: float = 0.3, image_size: tuple[int, int] = PANO_IMAGE_SIZE,
                      f_px: float = PANO_F_PX, psf_sigma_px: float = 0.7, seed: int = 0,
-                     texture_seed: int | None = None, detail_texture: bool = True) -> Panorama:
+                     texture_seed: int | None = None, detail_texture: bool = True,
+                     progress: Callable[[str], None] | None = None) -> Panorama:
     """Render a panorama: ring r at ``tilt_deg[r]``, segment s at ``pan_start + s * pan_step``
     (degrees), each pair at the angles the PTU actually reached (grid + N(0, angle_jitter_deg)),
     which are the angles recorded. Without ``rig_true``/``ptu_true`` the head is disturbed with
-    :func:`perturbed_rig_and_ptu` (``seed``)."""
+    :func:`perturbed_rig_and_ptu` (``seed``). ``progress`` gets a line per stereo pair rendered."""
     if rings < 1 or segments < 1 or len(tilt_deg) < rings:
         raise UserError(f"panorama: need rings >= 1, segments >= 1 and a tilt per ring (got {rings}, "
                         f"{segments}, {list(tilt_deg)})")
@@ -155,6 +156,8 @@ def acquire_panorama(heights: np.ndarray, resolution_m: float, origin_m: Sequenc
                     img = cv2.GaussianBlur(img, (0, 0), psf_sigma_px)
                 imgs[which] = expose(img, rng, noise_dn, rig_true.photometry.saturation_dn, bloom=False)
             views.append(View(r, s, pan, tilt, imgs["left"], imgs["right"]))
+            if progress is not None:
+                progress(f"panorama: pair {len(views)}/{rings * segments} rendered (ring {r + 1}, segment {s + 1})")
     truth = {"rig": rig_true, "ptu": ptu_true, "heights": np.asarray(heights, np.float32),
              "resolution_m": float(resolution_m), "origin_m": (float(origin_m[0]), float(origin_m[1]))}
     return Panorama(rig_nominal, PTU(), P_h, views, truth)

@@ -504,14 +504,20 @@ def axis_candidates(prob: _Problem, X_a: np.ndarray, Y_a: np.ndarray, n_steps: i
     return [cm.pose_to_vector(R[i], p[i]) for i in minima if np.isfinite(cost[i])]
 
 
+def _leds(ids: list[int]) -> str:
+    """'LED 2' / 'LEDs 0 1 3': marker ids, never to be read as a count."""
+    return f"LED{'s' if len(ids) > 1 else ''} {' '.join(map(str, ids))}"
+
+
 def _describe(used: dict[str, list[int]], n: int) -> str:
-    """'4 markers, 0 1 2 3 in both cameras' / '3 markers, 0 1 3 in both cameras (LED 2 missing)'."""
+    """'4 markers: LEDs 0 1 2 3 in both cameras' / '3 markers: LEDs 0 1 3 in both cameras (LED 2
+    missing)' / '4 markers: LED 2 in both cameras, LEDs 0 1 3 right only'."""
     L, Rr = set(used.get("left", [])), set(used.get("right", []))
     both, allm = sorted(L & Rr), sorted(L | Rr)
-    parts = [f"{' '.join(map(str, both))} in both cameras" if both else "none in both cameras"]
+    parts = [f"{_leds(both)} in both cameras" if both else "none in both cameras"]
     for name, only in (("left", sorted(L - Rr)), ("right", sorted(Rr - L))):
         if only:
-            parts.append(f"{' '.join(map(str, only))} {name} only")
+            parts.append(f"{_leds(only)} {name} only")
     missing = sorted(set(range(n)) - set(allm))
     tail = f" (LED {', '.join(map(str, missing))} missing)" if missing else ""
     return f"{len(allm)} marker{'s' if len(allm) != 1 else ''}: " + ", ".join(parts) + tail
