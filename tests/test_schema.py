@@ -95,3 +95,22 @@ def test_a_leaf_parameter_carries_its_unit_and_doc_for_an_editor(default_schema)
     seconds = wait["properties"]["seconds"]
     assert seconds["description"] == "Time: a number in s, or a quantity string like '2 min'."
     assert {"type": "string", "pattern": r"^\$[a-z_][a-z0-9_]*$"}.items() <= seconds["anyOf"][1].items()
+
+
+FAULTY = (MISSION.replace("ROUTINE\n", GOOD_ROUTINE)
+          + "faults:\n  - {kind: loose_soil, start_s: 60, duration_s: 2 min}\n")
+
+
+@pytest.mark.parametrize("bad", [
+    ("localiser: truth_noise", "localiser: truth_nose"),          # a localiser nobody installed
+    ("kind: loose_soil", "kind: loose_sol"),                      # a fault type nobody installed
+    ("duration_s: 2 min}", "duration_s: 2 min, radius_m: 3 s}"),  # a fault parameter with the wrong unit
+    ("duration_s: 2 min}", "duration_s: 2 min, radius: 3}"),      # a fault parameter the type lacks
+], ids=["unknown-localiser", "unknown-fault-kind", "fault-parameter-unit", "unknown-fault-parameter"])
+def test_plugin_choices_and_faults_are_typed_from_the_installed_plugins(default_schema, bad):
+    """Outside trees too: the plugins chosen must be installed ones, a fault's kind an installed
+    fault type, and its parameters that type's, with their units (what validate checks)."""
+    assert _errors(default_schema, FAULTY) == []
+    old, new = bad
+    assert old in FAULTY
+    assert _errors(default_schema, FAULTY.replace(old, new))

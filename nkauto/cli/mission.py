@@ -386,7 +386,11 @@ def cmd_schema(args: argparse.Namespace) -> int:
     base = library_json_schema() if (args.file and kind == "library") else mission_json_schema()
     host = create_host()
     routines = {name: dict(r.params) for name, r in source.routines.items()}
-    schema = typed_schema(base, host.registry("leaf type"), host.registry("strategy"), routines)
+    from nkauto.run.prepare import ROLES
+
+    parts = {role: host.registry(kind).names() for role, kind in ROLES.items()}
+    schema = typed_schema(base, host.registry("leaf type"), host.registry("strategy"), routines, parts,
+                          host.registry("fault type"))
     schema["title"] += f" (trees typed for the routines of {args.file or 'nkauto:standard'})"
     print(json.dumps(schema, indent=2))
     return 0

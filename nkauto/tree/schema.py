@@ -95,11 +95,27 @@ def _node_schema(ref: str, callables: dict[str, Any], bare: list[str]) -> dict[s
     ], "description": "a tree node: a composite, a decorator, a leaf type or a routine (one key)"}
 
 
+def _fault_item(base_item: dict[str, Any], fault_types: Any) -> dict[str, Any]:
+    """A fault entry typed per installed fault type: its ``kind`` one of them, its own
+    parameters (with units) beside the timing keys, nothing else."""
+    timing = {k: v for k, v in base_item["properties"].items() if k != "kind"}
+    variants = []
+    for kind, entry in sorted(fault_types.entries.items()):
+        props = {"kind": {"const": kind, "description": entry.doc or f"fault type {kind}"}, **timing,
+                 **{name: p.json_schema() for name, p in entry.params.items() if isinstance(p, Spec)}}
+        required = ["kind", *(n for n, p in entry.params.items() if isinstance(p, Spec) and not p.has_default)]
+        variants.append({"type": "object", "properties": props, "required": required,
+                         "additionalProperties": False})
+    return {"oneOf": variants, "description": base_item.get("description", "a fault to inject")}
+
+
 def typed_schema(base: dict[str, Any], leaves: Any, strategies: Any,
-                 routines: dict[str, dict[str, Any]]) -> dict[str, Any]:
+                 routines: dict[str, dict[str, Any]], parts: dict[str, list[str]] | None = None,
+                 fault_types: Any = None) -> dict[str, Any]:
     """``base`` (a mission or library schema) with every routine's and strategy's ``tree`` and
     every plan step typed: ``leaves``/``strategies`` are the registries, ``routines`` maps the
-    routine names known to their declared parameters (name -> type)."""
+    routine names known to their declared parameters (name -> type); ``parts`` (role -> the
+    installed names) types the ``plugins`` choices, ``fault_types`` (the registry) the faults."""
     schema = copy.deepcopy(base)
     callables, bare = _callables(leaves, routines)
     steps = {name: _args(e.params, f"ISC strategy step: {e.doc}") for name, e in strategies.entries.items()}
@@ -117,4 +133,10 @@ def typed_schema(base: dict[str, Any], leaves: Any, strategies: Any,
         props["plan"]["items"] = {"type": "object", "minProperties": 1, "maxProperties": 1,
                                   "additionalProperties": False, "properties": calls,
                                   "description": "one routine call: routine name -> arguments"}
+    plugins = props.get("plugins", {}).get("properties", {})
+    for role, names in (parts or {}).items():
+        if role in plugins:
+            plugins[role] = {**plugins[role], "enum": [*sorted(names), None]}
+    if fault_types is not None and "faults" in props:
+        props["faults"]["items"] = _fault_item(props["faults"]["items"], fault_types)
     return schema
