@@ -32,11 +32,11 @@ SEMANTIC_EXPECTED = {
     "semantic_unknown_hypothesis": (53, 20, "isc strategy 'relocalise_and_retry': unknown fault hypothesis 'sinkge'"),
     "semantic_unknown_leaf": (31, 15, "unknown leaf type or routine 'localize' in routine 'reach_site' "
                                       "(did you mean 'localise'?)"),
-    "semantic_unknown_leaf_param": (41, 23, "'rotate_to' has no parameter 'heading'"),
+    "semantic_unknown_leaf_param": (41, 23, "'rotate_to' (in routine 'visit_site') has no parameter 'heading'"),
     "semantic_unknown_plugin": (12, 65, "unknown planner 'straight_lin' (known: "),
     "semantic_unknown_routine_in_plan": (55, 5, "unknown routine 'excursoin' in the plan (did you mean 'excursion'?)"),
     "semantic_unknown_site": (55, 28, "unknown site 'Bb' (sites: A, B) (did you mean 'B'?)"),
-    "semantic_wrong_param_unit": (42, 27, "'wait' parameter 'seconds': expected a time"),
+    "semantic_wrong_param_unit": (42, 27, "'wait' (in routine 'visit_site') parameter 'seconds': expected a time"),
 }
 
 

@@ -501,6 +501,21 @@ plan:
 """
 
 
+def test_two_mistakes_in_one_routine_are_both_reported(tmp_path, capsys):
+    """A misspelt leaf does not hide its sibling's wrong unit: both lines, each naming the routine."""
+    from nkauto.cli import main
+
+    text = FOUR_SEMANTIC.replace("{sequence: [localise, {wait: {secs: 2}}]}",
+                                 "{sequence: [spinn, {rotate_to: {heading_deg: 2 m}}]}")
+    assert text != FOUR_SEMANTIC
+    path = tmp_path / "m.yaml"
+    path.write_text(text)
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "unknown leaf type or routine 'spinn' in routine 'r2'" in err, err
+    assert "'rotate_to' (in routine 'r2') parameter 'heading_deg': expected an angle" in err, err
+
+
 @pytest.mark.parametrize("text, expected", [
     (FOUR_STRUCTURAL, [(6, 42, "world.lander.radius_m: must be more than 0 m"),
                        (7, 58, "world.rover: unknown key 'colour'"),
@@ -508,7 +523,7 @@ plan:
                        (13, 19, "sites.A.position_m: expected [x, y]")]),
     (FOUR_SEMANTIC, [(11, 65, "unknown planner 'straight_lin'"),
                      (15, 58, "unknown leaf type or routine 'wiat' in routine 'r1'"),
-                     (16, 65, "'wait' has no parameter 'secs'"),
+                     (16, 65, "'wait' (in routine 'r2') has no parameter 'secs'"),
                      (18, 28, "unknown site 'Q'")]),
 ], ids=["structure", "plugins-trees-plan"])
 def test_validate_reports_every_independent_error_in_one_run(tmp_path, capsys, text, expected):

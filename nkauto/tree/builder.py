@@ -185,7 +185,11 @@ class TreeBuilder:
         cmark = mark_of(value, "children") if isinstance(value, dict) else vmark
         if not isinstance(children, list) or not children:
             raise MissionError(f"'{what}' needs a non-empty list of children", cmark)
-        return [self._node(child, scope, mark_of(children, i) or cmark) for i, child in enumerate(children)]
+        errors = Collected()   # siblings are independent: a misspelt one does not hide the next's mistake
+        built = [errors.run(self._node, child, scope, mark_of(children, i) or cmark)
+                 for i, child in enumerate(children)]
+        errors.raise_any()
+        return built
 
     def _options(self, value: Any, vmark: Mark | None, what: str, allowed: dict[str, Any]) -> dict[str, Any]:
         """Check the option keys of a composite/decorator mapping; returns converted values."""
@@ -319,7 +323,7 @@ class TreeBuilder:
                 f"level violation: '{name}' is {_a(entry.level)} leaf, above {scope.owner} "
                 f"({_a(scope.level)} routine may use leaves of its own level or below)", kmark)
         raw = value or {}
-        args = check_args(f"'{name}'", entry.params, raw, vmark,
+        args = check_args(f"'{name}' (in {scope.owner})", entry.params, raw, vmark,
                           lambda pspec, v, m: self._check_value(pspec, *self._resolve(v, scope, m)),
                           skip=None if scope.building else (lambda v, m: self._declared_ref(v, scope, m)))
         if not scope.building:
