@@ -501,6 +501,24 @@ plan:
 """
 
 
+def test_every_misplaced_site_is_reported_in_one_run(tmp_path, capsys):
+    """A site inside the lander and another off the terrain: two located lines, one run."""
+    from nkauto.cli import main
+
+    text = ((ROOT / "missions") / "demo.yaml").read_text()
+    assert "  A: {position_m: [2.0, 0.9]" in text and "  B: {position_m:" in text
+    import re
+
+    text = text.replace("  A: {position_m: [2.0, 0.9]", "  A: {position_m: [0.1, 0.1]")
+    text = re.sub(r"  B: \{position_m: \[[^\]]*\]", "  B: {position_m: [300, 0]", text)
+    shutil.copytree((ROOT / "missions"), tmp_path / "m", ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    (tmp_path / "m" / "demo.yaml").write_text(text)
+    assert main(["validate", str(tmp_path / "m" / "demo.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert "site 'A' at (0.1, 0.1) is inside the lander" in err and "site 'B' at (300, 0) is outside the terrain" in err
+    assert err.count("\n") == 2, err
+
+
 def test_two_mistakes_in_one_routine_are_both_reported(tmp_path, capsys):
     """A misspelt leaf does not hide its sibling's wrong unit: both lines, each naming the routine."""
     from nkauto.cli import main

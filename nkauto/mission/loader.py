@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from nkauto import library as packaged
-from nkauto.errors import Mark, MissionError, UserError
+from nkauto.errors import Collected, Mark, MissionError, UserError
 from nkauto.files import npy_header
 from nkauto.mission.format import (
     FAULTS_SPEC,
@@ -665,7 +665,9 @@ def _sites(sites: LMap, world: WorldModel) -> dict[str, SiteModel]:
     bounds = world.terrain.bounds_m
     lander = world.lander
     out: dict[str, SiteModel] = {}
-    for name, s in sites.items():
+    errors = Collected()   # each site on its own: all misplaced sites in one validate run
+
+    def one(name: str, s: LMap) -> None:
         pos = s["position_m"]
         pmark = mark_of(s, "position_m")
         _inside(bounds, pos, pmark, f"site '{name}' at")
@@ -674,6 +676,10 @@ def _sites(sites: LMap, world: WorldModel) -> dict[str, SiteModel]:
                                f"({_lander_words(lander)})", pmark)
         out[name] = SiteModel(name=name, position_m=pos, priority=s["priority"],
                               comment=s["comment"], mark=key_mark_of(sites, name))
+
+    for name, s in sites.items():
+        errors.run(one, name, s)
+    errors.raise_any()
     return out
 
 
