@@ -30,10 +30,11 @@ SETTINGS = dict(derandomize=True, deadline=None, database=None,
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
-    """The unmutated inputs (shipped missions, library, a simulated SEQ_DIR) and a worker pool."""
+    """The unmutated inputs (shipped missions, library, a simulated SEQ_DIR, a campaign store, a
+    panorama and its calibration) and a worker pool."""
     root = tmp_path_factory.mktemp("fuzz")
     (root / "base").mkdir()
-    fuzz.build_base(root / "base", ROOT / "missions")
+    fuzz.build_base(root / "base", ROOT / "missions", main)
     pool = fuzz.Pool(main, 1, TIME_LIMIT_S, 4096 * 2 ** 20)
     yield root, pool
     pool.close()

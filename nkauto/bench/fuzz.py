@@ -1,15 +1,19 @@
 """``nkauto bench fuzz``: mutate the shipped missions and every side-file format, run the real
 commands on them, and count what comes back.
 
-Every input is a copy of the shipped ``missions/`` folder (hard links, so a copy is cheap) with one
-file mutated: a mission, an included routine library or fault file, a qualification record, the
-ground's ``DEM.yaml``, a ``.npy`` heightmap, a file of a ``SEQ_DIR`` (its YAML files or an image),
-or a command line with odd arguments. The mutation is at the text level (byte flips, lines
+Every input is a copy of the base inputs (the shipped ``missions/`` folder and a few files made
+once per run; hard links, so a copy is cheap) with one file mutated: a mission, an included
+routine library or fault file, a qualification record, the ground's ``DEM.yaml``, a ``.npy``
+heightmap, a file of a ``SEQ_DIR`` (its YAML files or an image), a campaign store
+(``campaign.sqlite``), a file of a ``PANORAMA_DIR`` (its YAML files or an image), a calibration
+file, or a command line with odd arguments. The mutation is at the text level (byte flips, lines
 deleted, duplicated or swapped, odd values, NUL and non-UTF-8 bytes, deep nesting, aliases, tags)
 or at the structure level (parsed with safe YAML, one key or value changed, dumped again); a
-``.npy`` gets a forged header or damaged data. The command (``validate``, ``render``, ``plan
---dem``, ``localise``, ...) runs in-process (``nkauto.cli.main``, handed in by the CLI) in a worker
-process, under a time and memory limit.
+``.npy`` gets a forged header or damaged data; a campaign store damaged bytes (truncated, flipped,
+pages zeroed) or an SQL-level change (a table dropped, a schema changed, odd values, a wrong
+identity, a foreign database). The command (``validate``, ``render``, ``plan --dem``,
+``localise``, ``campaign --resume``, ``calibrate``, ``terrain``, ``capture``, ...) runs in-process
+(``nkauto.cli.main``, handed in by the CLI) in a worker process, under a time and memory limit.
 
 An input's outcome is one of: exit 0; exit 1 where the command has a legitimate failure (no path,
 no fix); exit 2 with one located line; *unlocated* (exit 2 but not one line naming the file);
@@ -43,13 +47,14 @@ from typing import Any
 import numpy as np
 import yaml
 
+from nkauto.campaign.store import RUN_COLUMNS, SCHEMA
 from nkauto.errors import UserError
 
 REPO = Path(__file__).resolve().parents[2]
 MISSIONS = ("demo", "far_sites", "ring_survey", "sol_ops")
 #: the input kinds, in the order the report lists them; ``mission`` gets ``--mutations`` inputs,
 #: every other kind ``--side-mutations``
-KINDS = ("mission", "library", "records", "dem", "npy", "seqdir", "args")
+KINDS = ("mission", "library", "records", "dem", "npy", "seqdir", "store", "panorama", "calibration", "args")
 OUTCOMES = ("exit 0", "exit 1", "exit 2", "unlocated", "traceback", "hang", "crash")
 BAD = ("unlocated", "traceback", "hang", "crash")
 
@@ -380,6 +385,248 @@ def image_mutation(rng: random.Random, data: bytes) -> tuple[bytes, str]:
     return enc.tobytes(), what
 
 
+#: the tables of a campaign store (:data:`nkauto.campaign.store.SCHEMA`) and their columns
+STORE_TABLES = {"meta": ["key", "value"], "runs": list(RUN_COLUMNS)}
+#: odd SQL values for a column (NULL, text where a number goes, beyond 64 bits' reach, a blob)
+NASTY_SQL: tuple[Any, ...] = (None, "", "x", "1", "-1", "nan", -1, 0, 1, 2, 99, 2 ** 63 - 1, -(2 ** 63), 1e308,
+                              float("inf"), float("-inf"), -0.0, 0.5, b"", b"\x00\xff", "x" * 100_000, "💥",
+                              "[]", "{}", "null", '{"index": 0}', "\x00")
+#: odd JSON texts for a meta value or a run's result
+NASTY_JSON = ("", "x", "null", "[]", "{}", '"x"', "1", "-1", "1e999", "NaN", "Infinity", "[1, 2]", '{"a": 1}', "{",
+              '{"inputs": 5}', '{"inputs": {"x": 1}}', '"' + "x" * 100_000 + '"', "[" * 5000 + "]" * 5000,
+              "9" * 5000, '{"index": 0}', "true")
+
+
+def _store_rows(data: bytes) -> tuple[dict[str, list[str]], dict[str, list[tuple]]] | None:
+    """The tables of a store (the columns and rows of each), or None when it is no store."""
+    import sqlite3
+
+    con = sqlite3.connect(":memory:")
+    try:
+        con.deserialize(data)
+        cols = {t: [r[1] for r in con.execute(f"PRAGMA table_info({t})")] for t in STORE_TABLES}
+        rows = {t: [tuple(r) for r in con.execute(f"SELECT * FROM {t}")] for t in STORE_TABLES}
+    except sqlite3.DatabaseError:
+        return None
+    finally:
+        con.close()
+    return cols, rows
+
+
+def _store_bytes(tables: dict[str, list[str]], rows: dict[str, list[tuple]], typed: bool = True,
+                 extra_sql: str = "") -> bytes:
+    """A store's file: ``tables`` (name -> columns) with ``rows``, in the store's own schema when
+    ``typed`` (and the columns are its own), else with untyped columns and no constraints."""
+    import sqlite3
+
+    own = typed and tables == STORE_TABLES
+    con = sqlite3.connect(":memory:")
+    try:
+        if own:
+            con.executescript(SCHEMA)
+        else:
+            for name, columns in tables.items():
+                con.execute(f"CREATE TABLE {name} ({', '.join(columns) or 'x'})")
+        for name, columns in tables.items():
+            for row in rows.get(name, []):
+                row = tuple(row)[:len(columns)] + (None,) * (len(columns) - len(row))
+                con.execute(f"INSERT INTO {name} VALUES ({', '.join('?' * len(columns))})", row)
+        if extra_sql:
+            con.executescript(extra_sql)
+        con.commit()
+        return con.serialize()
+    except sqlite3.IntegrityError:   # a value the store's own schema refuses: the same without constraints
+        return _store_bytes(tables, rows, False, extra_sql)
+    finally:
+        con.close()
+
+
+def _json_mutation(rng: random.Random, text: Any) -> tuple[str, str]:
+    """A JSON text (a meta value, a run's result) with one value replaced, deleted or wrapped, or
+    its text damaged."""
+    try:
+        doc = json.loads(text)
+    except (TypeError, ValueError):
+        doc = None
+    if doc is None or rng.random() < 0.3:
+        if rng.random() < 0.5 and isinstance(text, str) and text:
+            k = rng.randrange(len(text))
+            return text[:k] + rng.choice(("", "\x00", "}", "\"", "\\")) + text[k + 1:], f"text damaged at {k}"
+        new = rng.choice(NASTY_JSON)
+        return new, f"-> {new[:40]!r}"
+    paths = _paths(doc)
+    path = rng.choice(paths[1:] or paths)
+    where = "/".join(map(str, path)) or "(top)"
+    value: Any = rng.choice(NASTY_VALUES)
+    if not path:
+        return json.dumps(value), f"(top) -> {repr(value)[:40]}"
+    parent = _get(doc, path[:-1])
+    op = rng.choice(("replace", "replace", "delete", "wrap", "rename"))
+    if op == "delete":
+        del parent[path[-1]]
+        what = f"{where} deleted"
+    elif op == "wrap":
+        parent[path[-1]] = [parent[path[-1]]]
+        what = f"{where} wrapped in a list"
+    elif op == "rename" and isinstance(parent, dict):
+        parent[str(path[-1]) + "x"] = parent.pop(path[-1])
+        what = f"{where} renamed"
+    else:
+        parent[path[-1]] = value
+        what = f"{where} -> {repr(value)[:40]}"
+    return json.dumps(doc), what
+
+
+def store_mutation(rng: random.Random, data: bytes) -> tuple[bytes, str]:
+    """A damaged campaign store: its bytes (truncated, flipped, a page zeroed or garbled) or, two
+    times in three, an SQL-level change (a table dropped, rows deleted or added, an odd value in
+    a column or in the JSON of a meta value or a result, a wrong identity, another schema, a
+    foreign database)."""
+    page = 4096
+    pages = max(1, len(data) // page)
+    got = _store_rows(data)
+    if got is None or rng.random() < 1 / 3:
+        op = rng.choice(("truncate", "truncate", "flip", "flip", "header", "zero_page", "garbage_page",
+                         "swap_pages", "append", "empty", "text", "page_size"))
+        b = bytearray(data)
+        if op == "truncate":
+            k = rng.choice((rng.randrange(len(data)), page * rng.randrange(pages), 100, 16, 0))
+            return data[:k], f"bytes: truncated at offset {k} of {len(data)}"
+        if op in ("flip", "header"):
+            k = rng.randrange(100) if op == "header" else rng.randrange(len(b))
+            for _ in range(rng.choice((1, 1, 4, 32))):
+                b[(k + rng.randrange(16)) % len(b)] = rng.randrange(256)
+            return bytes(b), f"bytes: flipped near offset {k}" + (" (the file header)" if op == "header" else "")
+        if op in ("zero_page", "garbage_page"):
+            k = rng.randrange(pages)
+            fill = bytes(page) if op == "zero_page" else rng.randbytes(page)
+            b[k * page:(k + 1) * page] = fill
+            return bytes(b), f"bytes: page {k + 1} of {pages} {'zeroed' if op == 'zero_page' else 'garbled'}"
+        if op == "swap_pages" and pages > 1:
+            i, j = rng.sample(range(pages), 2)
+            pi, pj = bytes(b[i * page:(i + 1) * page]), bytes(b[j * page:(j + 1) * page])
+            b[i * page:(i + 1) * page], b[j * page:(j + 1) * page] = pj, pi
+            return bytes(b), f"bytes: pages {i + 1} and {j + 1} swapped"
+        if op == "append":
+            return data + rng.randbytes(rng.choice((1, 100, page))), "bytes: garbage appended"
+        if op == "empty":
+            return b"", "bytes: empty file"
+        if op == "text":
+            return b"nkauto: 1\n", "bytes: a YAML file named campaign.sqlite"
+        size = rng.choice((0, 1, 512, 3, 65535, 0x8000))   # the page size the header claims
+        b[16:18] = size.to_bytes(2, "big")
+        return bytes(b), f"bytes: header page size {size}"
+    cols, rows = got
+    tables = {t: list(c) for t, c in cols.items() if c}
+    rows = {t: list(r) for t, r in rows.items()}
+    typed = True
+    extra_sql = ""
+    op = rng.choice(("drop", "delete_rows", "delete_rows", "meta_value", "meta_value", "identity", "identity",
+                     "identity", "meta_key", "column", "column", "column", "result", "result", "result", "idx",
+                     "schema", "schema", "foreign", "pragma"))
+    if op == "drop":
+        name = rng.choice(list(tables))
+        del tables[name]
+        what = f"table {name} dropped"
+    elif op == "delete_rows":
+        name = rng.choice(list(tables))
+        if rng.random() < 0.5 or not rows[name]:
+            rows[name] = []
+            what = f"every row of {name} deleted"
+        else:
+            k = rng.randrange(len(rows[name]))
+            del rows[name][k]
+            what = f"row {k + 1} of {name} deleted"
+    elif op in ("meta_value", "identity") and rows["meta"]:
+        k = rng.randrange(len(rows["meta"]))
+        key, value = rows["meta"][k]
+        if op == "meta_value":
+            new: Any = rng.choice(NASTY_JSON + (None, b"\xff", 5))
+            what = f"meta {key!r} -> {repr(new)[:40]}"
+        else:
+            new, what = _json_mutation(rng, value)
+            what = f"meta {key!r}: {what}"
+        rows["meta"][k] = (key, new)
+        typed = new is not None
+    elif op == "meta_key" and rows["meta"]:
+        k = rng.randrange(len(rows["meta"]))
+        key, value = rows["meta"][k]
+        new_key = rng.choice((key + "x", key.upper(), "", None, "x" * 5000, "runs", "inputs"))
+        if rng.random() < 0.5:
+            rows["meta"][k] = (new_key, value)
+            what = f"meta key {key!r} renamed {repr(new_key)[:40]}"
+        else:
+            rows["meta"].append((new_key, value))
+            what = f"meta key {repr(new_key)[:40]} added"
+        typed = False
+    elif op == "column" and rows["runs"]:
+        k = rng.randrange(len(rows["runs"]))
+        c = rng.randrange(len(tables["runs"]))
+        value = rng.choice(NASTY_SQL)
+        row = list(rows["runs"][k])
+        row[c] = value
+        rows["runs"][k] = tuple(row)
+        typed = False
+        what = f"runs row {k + 1}: {tables['runs'][c]} -> {repr(value)[:40]}"
+    elif op == "result" and rows["runs"] and tables["runs"][-1:] == ["result"]:
+        k = rng.randrange(len(rows["runs"]))
+        row = list(rows["runs"][k])
+        row[-1], what = _json_mutation(rng, row[-1])
+        rows["runs"][k] = tuple(row)
+        what = f"runs row {k + 1}: result {what}"
+    elif op == "idx" and rows["runs"]:
+        k = rng.randrange(len(rows["runs"]))
+        row = list(rows["runs"][k])
+        new = rng.choice((-1, len(rows["runs"]), 5, 2 ** 40, 2 ** 63 - 1, row[0]))
+        if rng.random() < 0.5:
+            row[0] = new
+            rows["runs"][k] = tuple(row)
+            what = f"runs row {k + 1}: idx -> {new}"
+        else:
+            rows["runs"].append(tuple([new] + row[1:]))
+            what = f"runs row {k + 1} copied as idx {new}"
+    elif op == "schema":
+        change = rng.choice(("untyped", "extra_column", "missing_column", "renamed_column", "reversed", "view",
+                             "extra_table", "index", "trigger"))
+        name = rng.choice(list(tables))
+        what = f"schema: {change} ({name})"
+        if change == "untyped":
+            typed = False
+        elif change == "extra_column":
+            tables[name] = tables[name] + ["extra"]
+        elif change == "missing_column" and len(tables[name]) > 1:
+            c = rng.randrange(len(tables[name]))
+            tables[name] = tables[name][:c] + tables[name][c + 1:]
+            rows[name] = [r[:c] + r[c + 1:] for r in rows[name]]
+        elif change == "renamed_column":
+            c = rng.randrange(len(tables[name]))
+            tables[name] = tables[name][:c] + [tables[name][c] + "_x"] + tables[name][c + 1:]
+        elif change == "reversed":
+            tables[name] = tables[name][::-1]
+            rows[name] = [r[::-1] for r in rows[name]]
+        elif change == "view":
+            columns, data_rows = tables.pop(name), rows.pop(name)
+            tables[name + "_data"], rows[name + "_data"] = columns, data_rows
+            extra_sql = f"CREATE VIEW {name} AS SELECT * FROM {name}_data;"
+        elif change == "extra_table":
+            tables["extra"] = ["x"]
+            rows["extra"] = [(1,)]
+        elif change == "index":
+            extra_sql = f"CREATE INDEX extra_index ON {name} ({tables[name][-1]});"
+        else:
+            extra_sql = (f"CREATE TRIGGER extra_trigger AFTER INSERT ON {name} "
+                         f"BEGIN SELECT RAISE(ABORT, 'no'); END;")
+    elif op == "foreign":
+        tables = {rng.choice(("ticks", "events", "meta", "runs")): ["t", "kind", "text"]}
+        rows = {t: [(0.0, "start", "x"), (1.0, "end", None)] for t in tables}
+        what = f"a foreign database (one table, {next(iter(tables))})"
+    else:
+        pragma = rng.choice(("PRAGMA user_version = 7;", "PRAGMA application_id = 1;"))
+        extra_sql = pragma
+        what = f"pragma {pragma}"
+    return _store_bytes(tables, rows, typed, extra_sql), "sql: " + what
+
+
 # ------------------------------------------------------------------------------- inputs
 
 
@@ -397,15 +644,65 @@ class Case:
     extra: dict[str, bytes] = field(default_factory=dict)   # further files, for a SEQ_DIR's image
 
 
-def build_base(base: Path, missions: Path) -> None:
+#: a short mission (two runs of it take about a second) whose campaign store is fuzzed, with the
+#: fault file of its campaign; the store is in ``store/camp`` of the base inputs
+STORE_MISSION = """\
+nkauto: 1
+name: fuzz_store
+description: a short mission, for a campaign store to damage
+include: [nkauto:standard]
+world:
+  terrain: {generate: {size_m: [6, 6], resolution_m: 0.1}}
+  lander: {position_m: [0, 0], radius_m: 0.5, tether_anchor_m: [0.5, 0]}
+  imaging_head: {height_m: 1.5}
+  rover: {start: {position_m: [0.9, 0], heading_deg: 0}}
+  tether: {budget_m: 30}
+control: {time_limit_s: 600}
+plugins: {rover: pymunk_world, localiser: truth_noise, planner: straight_line}
+sites:
+  A: {position_m: [1.3, 0.0]}
+plan:
+  - excursion: {sites: [A]}
+"""
+STORE_FAULTS = """\
+nkauto: 1
+faults:
+  - {kind: degraded_track, start_s: 20, track: left, factor: 0.6}
+  - {kind: localisation_dropout, start_s: 40, duration_s: 20}
+"""
+#: the campaign that made the store (with ``--resume``: what each store input runs, which reads
+#: the store, finds every run done, prints the summary and writes the report)
+STORE_ARGV = ["campaign", "store/mission.yaml", "--faults", "store/faults.yaml", "--runs", "2", "--out",
+              "store/camp", "-q"]
+#: the panorama of the base inputs: 2 rings x 3 segments of 128 x 128 px, so that ``calibrate``
+#: or ``terrain`` on it takes about a second; ``calibrate`` writes its calibration.yaml beside it
+PANORAMA_ARGV = ["panorama", "headpano", "--seed", "0", "--rings", "2", "--segments", "3", "--size", "128x128"]
+
+
+def build_base(base: Path, missions: Path, main: Main) -> None:
     """The unmutated inputs: the shipped missions and their side files, the shipped routine
-    library and fault file, and one small simulated SEQ_DIR."""
+    library and fault file, one small simulated SEQ_DIR, a finished campaign's store and a small
+    panorama with its calibration, the last two made by the commands themselves (``main``)."""
     shutil.copytree(missions, base / "missions", ignore=shutil.ignore_patterns("*.py", "__pycache__"))
     lib = base / "library"
     lib.mkdir()
     for name in ("standard.yaml", "catalogue.yaml"):
         shutil.copy(REPO / "nkauto" / "library" / name, lib / name)
     make_seqdir(base / "seq")
+    (base / "store").mkdir()
+    (base / "store" / "mission.yaml").write_text(STORE_MISSION)
+    (base / "store" / "faults.yaml").write_text(STORE_FAULTS)
+    here = os.getcwd()
+    os.chdir(base)
+    try:
+        for argv in (STORE_ARGV, PANORAMA_ARGV, ["calibrate", "headpano", "-q"]):
+            rc, out, err, tb = run_in_process(main, argv)
+            if rc != 0:
+                raise RuntimeError(f"fuzz: the base inputs: nkauto {' '.join(argv)} failed:\n{err}{tb}")
+    finally:
+        os.chdir(here)
+    for name in ("campaign.html", "success.png"):   # written anew by each input (not into a hard link)
+        (base / "store" / "camp" / name).unlink()
 
 
 def make_seqdir(root: Path, seed: int = 1) -> Path:
@@ -534,6 +831,35 @@ class Inputs:
             rel = f"seq/{rng.choice(('rig.yaml', 'markers.yaml', 'frames.yaml'))}"
             data, what = yaml_mutation(rng, self._read(rel))
         return Case(index, "seqdir", rel, what, argv, ok_codes=(0, 1, 2), data=data)
+
+    def _store(self, rng: random.Random, index: int) -> Case:
+        rel = "store/camp/campaign.sqlite"
+        data, what = store_mutation(rng, self._read(rel))
+        return Case(index, "store", rel, what, STORE_ARGV + ["--resume"], data=data)
+
+    def _panorama(self, rng: random.Random, index: int) -> Case:
+        r = rng.random()
+        if r < 0.3:
+            rel = f"headpano/{rng.choice(sorted(p.name for p in (self.base / 'headpano').glob('*.png')))}"
+            data, what = image_mutation(rng, self._read(rel))
+        else:
+            rel = "headpano/" + ("panorama.yaml" if r < 0.75 else "rig.yaml" if r < 0.88 else
+                                 rng.choice(("truth.yaml", "truth_rig.yaml")))
+            data, what = yaml_mutation(rng, self._read(rel))
+        argv = ["calibrate", "headpano", "-o", "out/calibration.yaml", "-q"] if rng.random() < 0.6 else \
+            ["terrain", "headpano", "-o", "out/dem.yaml", "--resolution", "0.1"]
+        return Case(index, "panorama", rel, what, argv, data=data)
+
+    def _calibration(self, rng: random.Random, index: int) -> Case:
+        if rng.random() < 0.25:   # a mission's calibration, as capture --rig reads it
+            rel = "missions/calibration/demo.yaml"
+            argv = ["capture", "missions/demo.yaml", "--pose", "2,0.9,0", "--rig", rel, "-o", "out/seq"]
+        else:                     # the panorama's own, or named with --calibration
+            rel = "headpano/calibration.yaml"
+            argv = ["terrain", "headpano", "-o", "out/dem.yaml", "--resolution", "0.1"] + \
+                (["--calibration", rel] if rng.random() < 0.5 else [])
+        data, what = yaml_mutation(rng, self._read(rel))
+        return Case(index, "calibration", rel, what, argv, data=data)
 
     def _args(self, rng: random.Random, index: int) -> Case:
         template = rng.choice(ODD_ARGS)
@@ -777,7 +1103,7 @@ def fuzz(main: Main, seed: int, mutations: int, side: int, time_limit_s: float, 
         work = Path(tmp)
         base = work / "base"
         base.mkdir()
-        build_base(base, missions)
+        build_base(base, missions, main)
         inputs = Inputs(base, seed, mutations, side, kinds)
         from nkauto.host import create_host
 
