@@ -254,7 +254,10 @@ class Num(Spec):
             if dimension != self.dimension:
                 self.fail(f"{self._expected()}; '{unit}' is {_article(dimension)}", mark, path)
         else:
-            si = float(value) * self.factor
+            try:
+                si = float(value) * self.factor
+            except OverflowError:   # an int beyond any float (400 digits)
+                si = math.inf if value > 0 else -math.inf
         if not math.isfinite(si):
             self.fail(f"must be a finite number; got {value}", mark, path)
         if self.gt is not None and not si > self.gt * self.factor:

@@ -438,3 +438,13 @@ def test_a_damaged_png_is_one_line_on_the_real_stderr_too(base, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "nkauto", "localise", str(seq)], capture_output=True, text=True,
                           env=env, timeout=120)
     assert proc.returncode == 2 and proc.stderr == f"{png}: unreadable image\n", proc.stderr
+
+
+def test_a_number_beyond_any_float_is_refused_by_the_spec():
+    """A 400-digit integer where a number goes was an OverflowError (a store's result: 10**400 s)."""
+    from nkauto import spec
+    from nkauto.errors import MissionError
+
+    for value in (10 ** 400, -(10 ** 400)):
+        with pytest.raises(MissionError, match="must be a finite number"):
+            spec.Num().check(value)
