@@ -440,6 +440,77 @@ def test_a_damaged_png_is_one_line_on_the_real_stderr_too(base, tmp_path):
     assert proc.returncode == 2 and proc.stderr == f"{png}: unreadable image\n", proc.stderr
 
 
+# the side files of issue 16: campaign stores, panoramas, calibration files
+
+def _store(base, tmp_path) -> tuple[list[str], Path]:
+    """A copy of the base inputs' finished store (its mission and fault file beside it): the
+    command that resumes it, and the store's file."""
+    shutil.copytree(base[0] / "base" / "store", tmp_path / "store")
+    argv = [str(tmp_path / a) if a.startswith("store/") else a for a in fuzz.STORE_ARGV] + ["--resume"]
+    return argv, tmp_path / "store" / "camp" / "campaign.sqlite"
+
+
+def _sql(db: Path, *statements: str) -> None:
+    import sqlite3
+
+    con = sqlite3.connect(db)
+    for sql in statements:
+        con.execute(sql)
+    con.commit()
+    con.close()
+
+
+def _loose(db: Path) -> None:
+    """The store's tables again without their types and constraints (for values they refuse)."""
+    _sql(db, "ALTER TABLE meta RENAME TO m0", "CREATE TABLE meta (key, value)", "INSERT INTO meta SELECT * FROM m0",
+         "DROP TABLE m0")
+
+
+def test_a_finished_store_resumes_to_its_summary(base, tmp_path, capsys):
+    argv, db = _store(base, tmp_path)
+    assert main(argv) == 0, capsys.readouterr().err
+    assert "runs: 2" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("damage, expect", [
+    # each was a traceback of campaign --resume (JSONDecodeError, TypeError, RecursionError,
+    # DatabaseError, OperationalError), or a resume that took a damaged store for a good one
+    (lambda db: _sql(db, "UPDATE meta SET value = '{' WHERE key = 'software'"), "(meta 'software' is not JSON)"),
+    (lambda db: (_loose(db), _sql(db, "UPDATE meta SET value = NULL WHERE key = 'inputs'")),
+     "(its columns' types or constraints differ)"),
+    (lambda db: _sql(db, "UPDATE meta SET value = '" + "[" * 5000 + "' WHERE key = 'seed'"),
+     "(meta 'seed' is not JSON)"),
+    (lambda db: _sql(db, "UPDATE meta SET value = '[1, 2]' WHERE key = 'inputs'"),
+     "(meta 'inputs' is not a mapping of names to text)"),
+    (lambda db: _sql(db, "UPDATE runs SET result = '\"x\"' WHERE idx = 1"),
+     "(run #1: result: expected a mapping (key: value); got the text 'x')"),
+    (lambda db: _sql(db, "UPDATE runs SET result = json_set(result, '$.coverage.\"mission fuzz_store\"[0]', "
+                         "json('[1]')) WHERE idx = 0"),
+     "(run #0: result.coverage.mission fuzz_store[0]: expected text; got a list)"),
+    (lambda db: _sql(db, "UPDATE runs SET result = json_set(result, '$.sim_time_s', 1.5) WHERE idx = 0"),
+     "its result says 1.5)"),
+    (lambda db: _sql(db, "UPDATE runs SET result = CAST(X'7B22696E646578223A20FF7D' AS TEXT) WHERE idx = 0"),
+     "(its runs cannot be read: a run is not UTF-8 text)"),
+    (lambda db: _sql(db, "UPDATE runs SET seed = 5 WHERE idx = 1"), "(run #1: column seed is 5, its result says "),
+    (lambda db: _sql(db, "UPDATE runs SET idx = 5, result = json_set(result, '$.index', 5) WHERE idx = 1"),
+     "(run #5 is not one of the campaign's runs #0 to #1)"),
+    (lambda db: _sql(db, "UPDATE runs SET result = json_set(result, '$.seed', 7), seed = 7 WHERE idx = 1"),
+     "(run #1 was run with seed 7, fault localisation_dropout; the campaign's run #1 has seed "),
+    (lambda db: _sql(db, "DELETE FROM runs WHERE idx = 1", "CREATE TRIGGER t AFTER INSERT ON runs "
+                         "BEGIN SELECT RAISE(ABORT, 'no'); END"), "(it has trigger t)"),
+    (lambda db: db.write_bytes(db.read_bytes()[:4096 * 4] + bytes(4096) + db.read_bytes()[4096 * 5:]),
+     "(SQLite finds it damaged: "),
+])
+def test_a_damaged_store_is_refused_in_one_line_and_left_as_it_was(base, tmp_path, capsys, damage, expect):
+    argv, db = _store(base, tmp_path)
+    damage(db)
+    before = db.read_bytes()
+    rc, err = run(argv, capsys)
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert err.startswith(f"{db} is not a campaign store nkauto wrote (") and expect in err, err
+    assert db.read_bytes() == before and not (db.parent / "campaign.html").exists()
+
+
 def test_a_number_beyond_any_float_is_refused_by_the_spec():
     """A 400-digit integer where a number goes was an OverflowError (a store's result: 10**400 s)."""
     from nkauto import spec

@@ -69,6 +69,8 @@ def cmd_campaign(args: Any) -> int:
     identity = campaign_identity(mission, prepared.host, args.faults, args.seed, args.runs)
     store = None if args.rerun is not None else CampaignStore(out / "campaign.sqlite", identity, args.resume)
     try:
+        if store is not None:
+            store.check_planned(specs)   # (a stored run of another plan: a damaged store)
         if any(f[0].start_frac is not None for f in prepared.faults[len(mission.faults):]):
             from nkauto.run.dry_run import fault_free_duration
 
