@@ -519,3 +519,39 @@ def test_a_number_beyond_any_float_is_refused_by_the_spec():
     for value in (10 ** 400, -(10 ** 400)):
         with pytest.raises(MissionError, match="must be a finite number"):
             spec.Num().check(value)
+
+
+def _calibration(base, tmp_path) -> tuple[Path, dict]:
+    shutil.copytree(base[0] / "base" / "headpano", tmp_path / "headpano")
+    cal = tmp_path / "headpano" / "calibration.yaml"
+    return cal, yaml.safe_load(cal.read_text())
+
+
+@pytest.mark.parametrize("camera, key, change, expect", [
+    # the cameras one above the other: a rectified baseline of 0 m, a ZeroDivisionError in terrain
+    ("left", "t", lambda t: [t[0], 254.0, t[2]], "rig: the cameras are not side by side"),
+    ("right", "t", lambda t: [-t[0], t[1], t[2]], "rig: the cameras are not side by side"),   # swapped: a ValueError
+    # a focal length of 1e-320 px: a singular matrix in calibrate, NaN casts in terrain
+    ("right", "K", lambda K: [K[0], [0.0, 1e-320, K[1][2]], K[2]], "rig.right.K: the focal lengths"),
+])
+def test_a_calibration_that_is_no_stereo_head_is_located(base, tmp_path, capsys, camera, key, change, expect):
+    cal, doc = _calibration(base, tmp_path)
+    doc["rig"][camera][key] = change(doc["rig"][camera][key])
+    cal.write_text(yaml.safe_dump(doc))
+    rc, err = run(["terrain", str(tmp_path / "headpano"), "-o", str(tmp_path / "dem.yaml"), "--resolution", "0.1",
+                   "--calibration", str(cal), "-q"], capsys)
+    assert rc == 2 and re.match(rf"^{re.escape(str(cal))}:\d+:\d+: {re.escape(expect)}", err), err
+    assert not (tmp_path / "dem.yaml").exists()
+
+
+def test_a_head_model_under_which_nothing_matches_is_one_line_naming_the_panorama(base, tmp_path, capsys):
+    """The right camera's principal point at x = 0: no valid disparity in any view, a ValueError
+    from inside the terrain model. With -q (new) nothing else is on stderr."""
+    cal, doc = _calibration(base, tmp_path)
+    doc["rig"]["right"]["K"][0][2] = 0.0
+    cal.write_text(yaml.safe_dump(doc))
+    pano = tmp_path / "headpano"
+    rc, err = run(["terrain", str(pano), "-o", str(tmp_path / "dem.yaml"), "--resolution", "0.1", "-q"], capsys)
+    assert rc == 2 and err == f"{pano}: no terrain could be reconstructed (no valid disparities to build a DEM " \
+                              "from: does the head model fit these images?)\n", err
+    assert not (tmp_path / "dem.yaml").exists()

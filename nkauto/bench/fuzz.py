@@ -847,7 +847,7 @@ class Inputs:
                                  rng.choice(("truth.yaml", "truth_rig.yaml")))
             data, what = yaml_mutation(rng, self._read(rel))
         argv = ["calibrate", "headpano", "-o", "out/calibration.yaml", "-q"] if rng.random() < 0.6 else \
-            ["terrain", "headpano", "-o", "out/dem.yaml", "--resolution", "0.1"]
+            ["terrain", "headpano", "-o", "out/dem.yaml", "--resolution", "0.1", "-q"]
         return Case(index, "panorama", rel, what, argv, data=data)
 
     def _calibration(self, rng: random.Random, index: int) -> Case:
@@ -856,7 +856,7 @@ class Inputs:
             argv = ["capture", "missions/demo.yaml", "--pose", "2,0.9,0", "--rig", rel, "-o", "out/seq"]
         else:                     # the panorama's own, or named with --calibration
             rel = "headpano/calibration.yaml"
-            argv = ["terrain", "headpano", "-o", "out/dem.yaml", "--resolution", "0.1"] + \
+            argv = ["terrain", "headpano", "-o", "out/dem.yaml", "--resolution", "0.1", "-q"] + \
                 (["--calibration", rel] if rng.random() < 0.5 else [])
         data, what = yaml_mutation(rng, self._read(rel))
         return Case(index, "calibration", rel, what, argv, data=data)

@@ -114,6 +114,11 @@ def read_grey_image(path: Path, size: tuple[int, int], size_source: str) -> np.n
     return img
 
 
+#: the shortest stereo baseline a rig may have (m), and the shortest focal length (px)
+MIN_BASELINE_M = 0.001
+MIN_FOCAL_PX = 1.0
+
+
 def rig_from_mapping(d: Any, mark: Mark | None = None, path: str = "") -> StereoRig:
     """A rig from a mapping in the SEQ_DIR rig format (image_size, left, right, photometry),
     checked by :data:`RIG_SPEC`; every problem is a located MissionError (``path`` prefixes it,
@@ -129,10 +134,18 @@ def rig_from_mapping(d: Any, mark: Mark | None = None, path: str = "") -> Stereo
         if not is_rotation(c["R"], 1e-5):
             spec.Spec.fail("not a rotation matrix (R R^T != I or det != 1)", mark_of(c, "R"),
                            spec_path(path, f"{name}.R"))
-        if c["K"][0, 0] <= 0 or c["K"][1, 1] <= 0:
-            spec.Spec.fail("the focal lengths K[0][0] and K[1][1] must be positive", mark_of(c, "K"),
-                           spec_path(path, f"{name}.K"))
+        K = c["K"]
+        if K[0, 0] < MIN_FOCAL_PX or K[1, 1] < MIN_FOCAL_PX:   # 1e-320 px was a singular matrix in calibrate
+            spec.Spec.fail(f"the focal lengths K[0][0] and K[1][1] must be at least {MIN_FOCAL_PX:g} px",
+                           mark_of(c, "K"), spec_path(path, f"{name}.K"))
         cams[name] = Camera(c["K"], c["dist"], c["R"], c["t"], (int(size[0]), int(size[1])), name)
+    # the right camera to the right of the left one (rectified stereo and the head model assume it):
+    # a rig with the cameras one above the other, swapped or at one place was a traceback of terrain
+    b = cams["left"].R @ (cams["right"].centre_scs - cams["left"].centre_scs)
+    if not (np.linalg.norm(b) >= MIN_BASELINE_M and b[0] >= math.cos(math.radians(45)) * np.linalg.norm(b)):
+        spec.Spec.fail(f"the cameras are not side by side: the right camera's centre is at [{b[0]:.4g}, {b[1]:.4g}, "
+                       f"{b[2]:.4g}] m from the left one's, in the left camera's frame (expected it to the right, "
+                       f"along +x within 45 deg, at least {MIN_BASELINE_M * 1000:g} mm away)", mark, path)
     return StereoRig(cams["left"], cams["right"], Photometry(**dict(r["photometry"])))
 
 

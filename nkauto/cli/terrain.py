@@ -120,8 +120,10 @@ def cmd_terrain(args: Any) -> int:
     if tuple(rig.image_size) != (W, H):
         raise UserError(f"{note.split(' ', 1)[-1]}: the calibrated rig is {rig.image_size[0]}x{rig.image_size[1]} px, "
                         f"the panorama's images {W}x{H}")
-    _progress(note)
-    res = model.build(pano, rig, ptu, args.resolution, progress=_progress, extent=extent)
+    progress = None if args.quiet else _progress
+    if progress:
+        progress(note)
+    res = model.build(pano, rig, ptu, args.resolution, progress=progress, extent=extent)
     dem = res.dem
     if not np.isfinite(dem.heights).any():
         raise UserError(f"{args.panorama}: no terrain could be reconstructed (no cell seen)")
@@ -155,3 +157,4 @@ def add_commands(commands: Commands) -> None:
     p.add_argument("--rog", metavar="FILE.png", help="also write the red-orange-green map (YAML + .npy beside it)")
     p.add_argument("--option", action="append", metavar="KEY=VALUE",
                    help="terrain model option, e.g. window=15,3 or jump_px=2 (see docs/terrain.md)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")

@@ -105,12 +105,17 @@ def reprojected_points(views: Sequence[StereoView], step: int = 2) -> np.ndarray
     return np.concatenate(pts) if pts else np.zeros((0, 3))
 
 
+class NoDisparity(ValueError):
+    """The views hold too few valid disparities for a DEM (a head model that does not fit the
+    images): :meth:`_PanoramaModel.build` says so in one line naming the panorama."""
+
+
 def data_bounds(views: Sequence[StereoView], margin_m: float = 0.05
                 ) -> tuple[tuple[float, float, float, float], tuple[float, float]]:
     """((x0, y0, x1, y1), (z_lo, z_hi)) covering the views' reprojected points (robust percentiles)."""
     P = reprojected_points(views)
     if len(P) < 10:
-        raise ValueError("no valid disparities to build a DEM from")
+        raise NoDisparity("no valid disparities to build a DEM from")
     lo = np.percentile(P, 0.5, axis=0)
     hi = np.percentile(P, 99.5, axis=0)
     zlo, zhi = np.percentile(P[:, 2], [0.05, 99.95])  # heights: keep the tops of rocks, few points
@@ -409,7 +414,13 @@ class _PanoramaModel:
         t2 = time.perf_counter()
         dopt = dataclasses.replace(self.options.dem, resolution_m=float(resolution_m),
                                    extent=extent or self.options.dem.extent)
-        h, origin, info = self.heights(views, dopt, progress)
+        try:
+            h, origin, info = self.heights(views, dopt, progress)
+        except NoDisparity as exc:
+            from nkauto.api import UserError
+
+            raise UserError(f"{panorama.path or 'the panorama'}: no terrain could be reconstructed ({exc}: does "
+                            "the head model fit these images?)") from None
         t3 = time.perf_counter()
         dem = _make_dem(h, origin, resolution_m, panorama)
         tex = orthophoto(dem.heights, dem.origin, dem.resolution, views) if texture else None
