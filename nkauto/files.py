@@ -207,6 +207,27 @@ def regular_file(path: str | os.PathLike[str], what: str) -> Path:
     return p
 
 
+def named_file(d: Any, key: Any, base: Path, what: str, beside: str, kind: str, label: str = "") -> Path:
+    """The file that ``d[key]`` (a checked YAML mapping or list) names, relative to ``base``: an
+    existing regular file, else a MissionError located at that entry, saying it names no ``what``
+    (relative to ``beside``) or no regular file (``kind`` beside ``beside``); ``label`` names the
+    entry in the message (default: ``key``)."""
+    from nkauto.errors import MissionError
+    from nkauto.yaml_source import mark_of
+
+    name, mark, label = d[key], mark_of(d, key), label or str(key)
+    path = base / name
+    try:
+        exists = "\0" not in name and path.exists()
+    except OSError as exc:   # a name too long, a symlink loop
+        raise MissionError(f"{label} '{name[:80]}': cannot be opened ({exc.strerror})", mark) from None
+    if not exists:
+        raise MissionError(f"{label} {name[:80]}: no such {what} (relative to {beside})", mark)
+    if not path.is_file():
+        raise MissionError(f"{label} '{name[:80]}': not a regular file ({kind} beside {beside})", mark)
+    return path
+
+
 def read_checked(path: str | os.PathLike[str], spec: Any, what: str) -> Any:
     """A YAML side file read safely with marks and checked by ``spec``
     (:class:`nkauto.spec.Spec`); returns the checked value (SI units, defaults filled). Every

@@ -555,3 +555,19 @@ def test_a_head_model_under_which_nothing_matches_is_one_line_naming_the_panoram
     assert rc == 2 and err == f"{pano}: no terrain could be reconstructed (no valid disparities to build a DEM " \
                               "from: does the head model fit these images?)\n", err
     assert not (tmp_path / "dem.yaml").exists()
+
+
+@pytest.mark.parametrize("key, value, expect", [
+    ("right", "/dev/zero", "views[1].right '/dev/zero': not a regular file (an image beside panorama.yaml)"),
+    ("left", "nothere.png", "views[1].left nothere.png: no such image file (relative to panorama.yaml)"),
+])
+def test_a_panorama_naming_no_image_is_located_at_its_entry(base, tmp_path, capsys, key, value, expect):
+    """``/dev/zero`` as an image was 'the image file must be a regular file' naming /dev/zero only."""
+    pano = tmp_path / "headpano"
+    shutil.copytree(base[0] / "base" / "headpano", pano)
+    doc = yaml.safe_load((pano / "panorama.yaml").read_text())
+    doc["views"][1][key] = value
+    (pano / "panorama.yaml").write_text(yaml.safe_dump(doc))
+    rc, err = run(["calibrate", str(pano), "-o", str(tmp_path / "cal.yaml"), "-q"], capsys)
+    assert rc == 2 and re.match(rf"^{re.escape(str(pano / 'panorama.yaml'))}:\d+:\d+: {re.escape(expect)}$",
+                                err.strip()), err

@@ -40,7 +40,7 @@ from nkauto.camera.ptu import PTU
 from nkauto.camera.rig import StereoRig
 from nkauto.camera.seqdir import read_grey_image, read_rig, rig_from_mapping
 from nkauto.errors import MissionError, UserError
-from nkauto.files import load_npy, read_checked, replace_dir, write_text_atomic
+from nkauto.files import load_npy, named_file, read_checked, replace_dir, write_text_atomic
 from nkauto.yaml_source import mark_of
 
 FORMAT = "nkauto-panorama/1"
@@ -180,22 +180,25 @@ def load_panorama(directory: str | Path) -> Panorama:
     if not root.is_dir():
         raise UserError(f"{directory}: no such panorama directory")
     d = read_checked(root / "panorama.yaml", PANORAMA_SPEC, "panorama file")
-    rig = read_rig(root / d["rig"])
+    rig = read_rig(named_file(d, "rig", root, "rig file", "panorama.yaml", "a rig file"))
     views, seen = [], set()
     for k, row in enumerate(d["views"]):
         key = (row["ring"], row["segment"])
         if key in seen:
             raise MissionError(f"views[{k}]: ring {key[0]} segment {key[1]} appears twice", mark_of(d["views"], k))
         seen.add(key)
-        imgs = {w: read_grey_image(root / row[w], rig.image_size, "the rig").astype(np.uint16)
-                for w in ("left", "right")}
+        files = {w: named_file(row, w, root, "image file", "panorama.yaml", "an image", f"views[{k}].{w}")
+                 for w in ("left", "right")}
+        imgs = {w: read_grey_image(f, rig.image_size, "the rig").astype(np.uint16) for w, f in files.items()}
         views.append(View(row["ring"], row["segment"], row["pan_deg"], row["tilt_deg"], imgs["left"], imgs["right"]))
     truth = None
     tf = root / "truth.yaml"
     if tf.is_file():
         t = read_checked(tf, TRUTH_SPEC, "truth file")
-        truth = {"rig": read_rig(root / t["rig"]), "ptu": _ptu(t["ptu"]),
-                 "heights": load_npy(root / t["heights"], "truth heights", ndim=2),
+        truth = {"rig": read_rig(named_file(t, "rig", root, "rig file", "truth.yaml", "a rig file")),
+                 "ptu": _ptu(t["ptu"]),
+                 "heights": load_npy(named_file(t, "heights", root, "heights file", "truth.yaml", "a .npy"),
+                                     "truth heights", ndim=2),
                  "resolution_m": t["resolution_m"], "origin_m": tuple(t["origin_m"])}
     return Panorama(rig, _ptu(d["ptu"]), np.asarray(d["head_position_m"], float), views, truth, root)
 

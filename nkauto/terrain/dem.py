@@ -26,7 +26,7 @@ import numpy as np
 
 from nkauto import spec
 from nkauto.errors import MissionError, UserError
-from nkauto.files import load_npy, read_checked, write_text_atomic
+from nkauto.files import load_npy, named_file, read_checked, write_text_atomic
 from nkauto.mission.model import SoilPatchModel, TerrainModel, WorldModel
 from nkauto.yaml_source import mark_of
 
@@ -121,16 +121,7 @@ DEM_SPEC = spec.Obj({
 def _layer(d: Any, key: str, base: Path) -> np.ndarray:
     """The 2-D ``.npy`` layer that ``d[key]`` names, relative to ``base``; a missing one is located
     at its entry in DEM.yaml (a damaged one names the .npy file)."""
-    path = base / d[key]
-    try:
-        exists = "\0" not in d[key] and path.exists()
-    except OSError as exc:   # a name too long, a symlink loop
-        raise MissionError(f"{key} '{d[key][:80]}': cannot be opened ({exc.strerror})", mark_of(d, key)) from None
-    if not exists:
-        raise MissionError(f"{key} {d[key][:80]}: no such {key} file (relative to the DEM file)", mark_of(d, key))
-    if not path.is_file():
-        raise MissionError(f"{key} '{d[key][:80]}': not a regular file (a .npy beside the DEM file)", mark_of(d, key))
-    return load_npy(path, key, ndim=2)
+    return load_npy(named_file(d, key, base, f"{key} file", "the DEM file", "a .npy"), key, ndim=2)
 
 
 def load_dem(path: str | Path) -> DEM:
