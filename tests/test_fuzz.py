@@ -62,6 +62,11 @@ def assert_clean(case: fuzz.Case, outcome: str, result: dict) -> None:
         if case.kind in ("mission", "library", "records", "dem"):   # names a file, at line:col for YAML
             for line in lines:
                 assert re.match(r"^\S+\.(yaml|npy)(:\d+:\d+)?: \S", line) or "nkauto:" in line, detail
+        if case.kind == "store":
+            assert lines[0].startswith("store/camp/campaign.sqlite ") and len(lines) == 1, detail
+        if case.kind in ("panorama", "calibration"):   # the file, at line:col when it is YAML
+            for line in lines:
+                assert re.match(r"^(\S+\.yaml(:\d+:\d+)?|\S+\.(png|npy)|headpano): \S", line), detail
 
 
 @settings(max_examples=30, **SETTINGS)
@@ -74,6 +79,15 @@ def test_mutated_missions_exit_0_or_2_with_a_located_line(base, index):
 @settings(max_examples=24, **SETTINGS)
 @given(kind=st.sampled_from([k for k in fuzz.KINDS if k != "mission"]), index=st.integers(0, 10 ** 9))
 def test_mutated_side_files_and_arguments_exit_0_1_or_2_never_a_traceback(base, kind, index):
+    case = fuzz.Inputs(base[0] / "base", 0, 1, 1).make(kind, index)
+    assert_clean(case, *run_case(base, case))
+
+
+@settings(max_examples=9, **SETTINGS)
+@given(kind=st.sampled_from(["store", "panorama", "calibration"]), index=st.integers(0, 10 ** 9))
+def test_mutated_stores_panoramas_and_calibrations_are_exit_0_or_one_located_line(base, kind, index):
+    """A campaign store (bytes or SQL damaged) under ``campaign --resume``, a PANORAMA_DIR's file
+    under ``calibrate`` or ``terrain``, a calibration file under ``terrain`` or ``capture``."""
     case = fuzz.Inputs(base[0] / "base", 0, 1, 1).make(kind, index)
     assert_clean(case, *run_case(base, case))
 
