@@ -585,3 +585,19 @@ def test_a_panorama_naming_no_image_is_located_at_its_entry(base, tmp_path, caps
     rc, err = run(["calibrate", str(pano), "-o", str(tmp_path / "cal.yaml"), "-q"], capsys)
     assert rc == 2 and re.match(rf"^{re.escape(str(pano / 'panorama.yaml'))}:\d+:\d+: {re.escape(expect)}$",
                                 err.strip()), err
+
+
+def test_a_disparity_band_beyond_the_image_is_clipped_to_it(monkeypatch):
+    """A calibration with the left principal point at y = 0 made the rectified focal length
+    21 000 px and the disparity band 2 900-6 900 px for 128 px images: a minute of matching
+    (a hang of the fuzzer) to find nothing. The band is clipped to the image's width."""
+    import nkauto_terrain.stereo_match as sm
+
+    sizes: list[int] = []
+    volume = sm.ncc_volume
+    monkeypatch.setattr(sm, "ncc_volume", lambda *a, **k: (sizes.append(a[3]), volume(*a, **k))[1])
+    rng = np.random.default_rng(0)
+    img = rng.uniform(0, 4095, (64, 96)).astype(np.float32)
+    out = sm.match(img, img, 2900, 6900)
+    assert sizes and max(sizes) <= 96 and not np.isfinite(out.left).any()
+

@@ -288,9 +288,11 @@ def match(left: np.ndarray, right: np.ndarray, d_lo, d_hi, options: MatchOptions
     pair per row, see :meth:`~nkauto.ground.rectify.RectifiedPair.disparity_band`)."""
     o = options or MatchOptions()
     t0 = time.perf_counter()
-    H = np.asarray(left).shape[0]
-    d0 = _band(d_lo, 1, H)
-    d1 = _band(d_hi, 1, H)
+    H, W = np.asarray(left).shape[:2]
+    # a disparity beyond the image's width matches nothing: a head model far off (a principal point
+    # at 0) asked for bands of 4000 px in 128 px images, a minute of matching to find nothing
+    d0 = np.clip(_band(d_lo, 1, H), -(W - 1), W - 1)
+    d1 = np.clip(_band(d_hi, 1, H), d0, W - 1)
     if int(np.max(d1 - d0)) + 1 > o.coarse_band and min(np.asarray(left).shape) >= 64:
         d0, d1 = _coarse_band(left, right, d0, d1, o, valid_left, valid_right)
     n = int(np.max(d1 - d0)) + 1
