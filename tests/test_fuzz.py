@@ -601,3 +601,15 @@ def test_a_disparity_band_beyond_the_image_is_clipped_to_it(monkeypatch):
     out = sm.match(img, img, 2900, 6900)
     assert sizes and max(sizes) <= 96 and not np.isfinite(out.left).any()
 
+
+def test_too_few_stereo_correspondences_name_the_panorama(base, tmp_path, capsys):
+    """The right camera's K[2][2] at 1e-300: no correspondence, and calibrate's message named no file."""
+    pano = tmp_path / "headpano"
+    shutil.copytree(base[0] / "base" / "headpano", pano)
+    rig = yaml.safe_load((pano / "rig.yaml").read_text())
+    rig["right"]["K"][2][2] = 1e-300
+    (pano / "rig.yaml").write_text(yaml.safe_dump(rig))
+    rc, err = run(["calibrate", str(pano), "-o", str(tmp_path / "cal.yaml"), "-q"], capsys)
+    assert rc == 2 and err == f"{pano}: relative calibration: only 0 stereo correspondences in the panorama, " \
+                              "need >= 8 (too little texture or overlap?)\n", err
+    assert not (tmp_path / "cal.yaml").exists()

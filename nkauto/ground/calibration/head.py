@@ -423,7 +423,10 @@ def calibrate_head(pano: Panorama, seed: int = 0, noise_px: float = 0.0, iterati
     t0 = time.perf_counter()
     matches = with_noise(all_stereo_matches(pano, progress=progress, **match_kw), noise_px, rng)
     t1 = time.perf_counter()
-    rel = calibrate_relative(pano.rig, matches, rng)
+    try:
+        rel = calibrate_relative(pano.rig, matches, rng)
+    except UserError as err:   # too few correspondences: said of this panorama
+        raise UserError(f"{pano.path or 'panorama'}: {err}") from None
     if progress:
         progress(f"relative calibration: {rel.n_inliers}/{rel.n_matches} inliers, epipolar rms {rel.rms_px:.3f} px")
     t2 = time.perf_counter()
