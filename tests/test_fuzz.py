@@ -30,10 +30,11 @@ SETTINGS = dict(derandomize=True, deadline=None, database=None,
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
-    """The unmutated inputs (shipped missions, library, a simulated SEQ_DIR) and a worker pool."""
+    """The unmutated inputs (shipped missions, library, a simulated SEQ_DIR, a campaign store, a
+    panorama and its calibration) and a worker pool."""
     root = tmp_path_factory.mktemp("fuzz")
     (root / "base").mkdir()
-    fuzz.build_base(root / "base", ROOT / "missions")
+    fuzz.build_base(root / "base", ROOT / "missions", main)
     pool = fuzz.Pool(main, 1, TIME_LIMIT_S, 4096 * 2 ** 20)
     yield root, pool
     pool.close()
@@ -61,6 +62,11 @@ def assert_clean(case: fuzz.Case, outcome: str, result: dict) -> None:
         if case.kind in ("mission", "library", "records", "dem"):   # names a file, at line:col for YAML
             for line in lines:
                 assert re.match(r"^\S+\.(yaml|npy)(:\d+:\d+)?: \S", line) or "nkauto:" in line, detail
+        if case.kind == "store":
+            assert lines[0].startswith("store/camp/campaign.sqlite ") and len(lines) == 1, detail
+        if case.kind in ("panorama", "calibration"):   # the file, at line:col when it is YAML
+            for line in lines:
+                assert re.match(r"^(\S+\.yaml(:\d+:\d+)?|\S+\.(png|npy)|headpano): \S", line), detail
 
 
 @settings(max_examples=30, **SETTINGS)
@@ -73,6 +79,15 @@ def test_mutated_missions_exit_0_or_2_with_a_located_line(base, index):
 @settings(max_examples=24, **SETTINGS)
 @given(kind=st.sampled_from([k for k in fuzz.KINDS if k != "mission"]), index=st.integers(0, 10 ** 9))
 def test_mutated_side_files_and_arguments_exit_0_1_or_2_never_a_traceback(base, kind, index):
+    case = fuzz.Inputs(base[0] / "base", 0, 1, 1).make(kind, index)
+    assert_clean(case, *run_case(base, case))
+
+
+@settings(max_examples=9, **SETTINGS)
+@given(kind=st.sampled_from(["store", "panorama", "calibration"]), index=st.integers(0, 10 ** 9))
+def test_mutated_stores_panoramas_and_calibrations_are_exit_0_or_one_located_line(base, kind, index):
+    """A campaign store (bytes or SQL damaged) under ``campaign --resume``, a PANORAMA_DIR's file
+    under ``calibrate`` or ``terrain``, a calibration file under ``terrain`` or ``capture``."""
     case = fuzz.Inputs(base[0] / "base", 0, 1, 1).make(kind, index)
     assert_clean(case, *run_case(base, case))
 
@@ -437,3 +452,164 @@ def test_a_damaged_png_is_one_line_on_the_real_stderr_too(base, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "nkauto", "localise", str(seq)], capture_output=True, text=True,
                           env=env, timeout=120)
     assert proc.returncode == 2 and proc.stderr == f"{png}: unreadable image\n", proc.stderr
+
+
+# the side files of issue 16: campaign stores, panoramas, calibration files
+
+def _store(base, tmp_path) -> tuple[list[str], Path]:
+    """A copy of the base inputs' finished store (its mission and fault file beside it): the
+    command that resumes it, and the store's file."""
+    shutil.copytree(base[0] / "base" / "store", tmp_path / "store")
+    argv = [str(tmp_path / a) if a.startswith("store/") else a for a in fuzz.STORE_ARGV] + ["--resume"]
+    return argv, tmp_path / "store" / "camp" / "campaign.sqlite"
+
+
+def _sql(db: Path, *statements: str) -> None:
+    import sqlite3
+
+    con = sqlite3.connect(db)
+    for sql in statements:
+        con.execute(sql)
+    con.commit()
+    con.close()
+
+
+def _loose(db: Path) -> None:
+    """The store's tables again without their types and constraints (for values they refuse)."""
+    _sql(db, "ALTER TABLE meta RENAME TO m0", "CREATE TABLE meta (key, value)", "INSERT INTO meta SELECT * FROM m0",
+         "DROP TABLE m0")
+
+
+def test_a_finished_store_resumes_to_its_summary(base, tmp_path, capsys):
+    argv, db = _store(base, tmp_path)
+    assert main(argv) == 0, capsys.readouterr().err
+    assert "runs: 2" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("damage, expect", [
+    # each was a traceback of campaign --resume (JSONDecodeError, TypeError, RecursionError,
+    # DatabaseError, OperationalError), or a resume that took a damaged store for a good one
+    (lambda db: _sql(db, "UPDATE meta SET value = '{' WHERE key = 'software'"), "(meta 'software' is not JSON)"),
+    (lambda db: (_loose(db), _sql(db, "UPDATE meta SET value = NULL WHERE key = 'inputs'")),
+     "(its columns' types or constraints differ)"),
+    (lambda db: _sql(db, "UPDATE meta SET value = '" + "[" * 5000 + "' WHERE key = 'seed'"),
+     "(meta 'seed' is not JSON)"),
+    (lambda db: _sql(db, "UPDATE meta SET value = '[1, 2]' WHERE key = 'inputs'"),
+     "(meta 'inputs' is not a mapping of names to text)"),
+    (lambda db: _sql(db, "UPDATE runs SET result = '\"x\"' WHERE idx = 1"),
+     "(run #1: result: expected a mapping (key: value); got the text 'x')"),
+    (lambda db: _sql(db, "UPDATE runs SET result = json_set(result, '$.coverage.\"mission fuzz_store\"[0]', "
+                         "json('[1]')) WHERE idx = 0"),
+     "(run #0: result.coverage.mission fuzz_store[0]: expected text; got a list)"),
+    (lambda db: _sql(db, "UPDATE runs SET result = json_set(result, '$.sim_time_s', 1.5) WHERE idx = 0"),
+     "its result says 1.5)"),
+    (lambda db: _sql(db, "UPDATE runs SET result = CAST(X'7B22696E646578223A20FF7D' AS TEXT) WHERE idx = 0"),
+     "(its runs cannot be read: a run is not UTF-8 text)"),
+    (lambda db: _sql(db, "UPDATE runs SET seed = 5 WHERE idx = 1"), "(run #1: column seed is 5, its result says "),
+    (lambda db: _sql(db, "UPDATE runs SET idx = 5, result = json_set(result, '$.index', 5) WHERE idx = 1"),
+     "(run #5 is not one of the campaign's runs #0 to #1)"),
+    (lambda db: _sql(db, "UPDATE runs SET result = json_set(result, '$.seed', 7), seed = 7 WHERE idx = 1"),
+     "(run #1 was run with seed 7, fault localisation_dropout; the campaign's run #1 has seed "),
+    (lambda db: _sql(db, "DELETE FROM runs WHERE idx = 1", "CREATE TRIGGER t AFTER INSERT ON runs "
+                         "BEGIN SELECT RAISE(ABORT, 'no'); END"), "(it has trigger t)"),
+    (lambda db: db.write_bytes(db.read_bytes()[:4096 * 4] + bytes(4096) + db.read_bytes()[4096 * 5:]),
+     "(SQLite finds it damaged: "),
+])
+def test_a_damaged_store_is_refused_in_one_line_and_left_as_it_was(base, tmp_path, capsys, damage, expect):
+    argv, db = _store(base, tmp_path)
+    damage(db)
+    before = db.read_bytes()
+    rc, err = run(argv, capsys)
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert err.startswith(f"{db} is not a campaign store nkauto wrote (") and expect in err, err
+    assert db.read_bytes() == before and not (db.parent / "campaign.html").exists()
+
+
+def test_a_number_beyond_any_float_is_refused_by_the_spec():
+    """A 400-digit integer where a number goes was an OverflowError (a store's result: 10**400 s)."""
+    from nkauto import spec
+    from nkauto.errors import MissionError
+
+    for value in (10 ** 400, -(10 ** 400)):
+        with pytest.raises(MissionError, match="must be a finite number"):
+            spec.Num().check(value)
+
+
+def _calibration(base, tmp_path) -> tuple[Path, dict]:
+    shutil.copytree(base[0] / "base" / "headpano", tmp_path / "headpano")
+    cal = tmp_path / "headpano" / "calibration.yaml"
+    return cal, yaml.safe_load(cal.read_text())
+
+
+@pytest.mark.parametrize("camera, key, change, expect", [
+    # the cameras one above the other: a rectified baseline of 0 m, a ZeroDivisionError in terrain
+    ("left", "t", lambda t: [t[0], 254.0, t[2]], "rig: the cameras are not side by side"),
+    ("right", "t", lambda t: [-t[0], t[1], t[2]], "rig: the cameras are not side by side"),   # swapped: a ValueError
+    # a focal length of 1e-320 px: a singular matrix in calibrate, NaN casts in terrain
+    ("right", "K", lambda K: [K[0], [0.0, 1e-320, K[1][2]], K[2]], "rig.right.K: the focal lengths"),
+])
+def test_a_calibration_that_is_no_stereo_head_is_located(base, tmp_path, capsys, camera, key, change, expect):
+    cal, doc = _calibration(base, tmp_path)
+    doc["rig"][camera][key] = change(doc["rig"][camera][key])
+    cal.write_text(yaml.safe_dump(doc))
+    rc, err = run(["terrain", str(tmp_path / "headpano"), "-o", str(tmp_path / "dem.yaml"), "--resolution", "0.1",
+                   "--calibration", str(cal), "-q"], capsys)
+    assert rc == 2 and re.match(rf"^{re.escape(str(cal))}:\d+:\d+: {re.escape(expect)}", err), err
+    assert not (tmp_path / "dem.yaml").exists()
+
+
+def test_a_head_model_under_which_nothing_matches_is_one_line_naming_the_panorama(base, tmp_path, capsys):
+    """The right camera's principal point at x = 0: no valid disparity in any view, a ValueError
+    from inside the terrain model. With -q (new) nothing else is on stderr."""
+    cal, doc = _calibration(base, tmp_path)
+    doc["rig"]["right"]["K"][0][2] = 0.0
+    cal.write_text(yaml.safe_dump(doc))
+    pano = tmp_path / "headpano"
+    rc, err = run(["terrain", str(pano), "-o", str(tmp_path / "dem.yaml"), "--resolution", "0.1", "-q"], capsys)
+    assert rc == 2 and err == f"{pano}: no terrain could be reconstructed (no valid disparities to build a DEM " \
+                              "from: does the head model fit these images?)\n", err
+    assert not (tmp_path / "dem.yaml").exists()
+
+
+@pytest.mark.parametrize("key, value, expect", [
+    ("right", "/dev/zero", "views[1].right '/dev/zero': not a regular file (an image beside panorama.yaml)"),
+    ("left", "nothere.png", "views[1].left nothere.png: no such image file (relative to panorama.yaml)"),
+])
+def test_a_panorama_naming_no_image_is_located_at_its_entry(base, tmp_path, capsys, key, value, expect):
+    """``/dev/zero`` as an image was 'the image file must be a regular file' naming /dev/zero only."""
+    pano = tmp_path / "headpano"
+    shutil.copytree(base[0] / "base" / "headpano", pano)
+    doc = yaml.safe_load((pano / "panorama.yaml").read_text())
+    doc["views"][1][key] = value
+    (pano / "panorama.yaml").write_text(yaml.safe_dump(doc))
+    rc, err = run(["calibrate", str(pano), "-o", str(tmp_path / "cal.yaml"), "-q"], capsys)
+    assert rc == 2 and re.match(rf"^{re.escape(str(pano / 'panorama.yaml'))}:\d+:\d+: {re.escape(expect)}$",
+                                err.strip()), err
+
+
+def test_a_disparity_band_beyond_the_image_is_clipped_to_it(monkeypatch):
+    """A calibration with the left principal point at y = 0 made the rectified focal length
+    21 000 px and the disparity band 2 900-6 900 px for 128 px images: a minute of matching
+    (a hang of the fuzzer) to find nothing. The band is clipped to the image's width."""
+    import nkauto_terrain.stereo_match as sm
+
+    sizes: list[int] = []
+    volume = sm.ncc_volume
+    monkeypatch.setattr(sm, "ncc_volume", lambda *a, **k: (sizes.append(a[3]), volume(*a, **k))[1])
+    rng = np.random.default_rng(0)
+    img = rng.uniform(0, 4095, (64, 96)).astype(np.float32)
+    out = sm.match(img, img, 2900, 6900)
+    assert sizes and max(sizes) <= 96 and not np.isfinite(out.left).any()
+
+
+def test_too_few_stereo_correspondences_name_the_panorama(base, tmp_path, capsys):
+    """The right camera's K[2][2] at 1e-300: no correspondence, and calibrate's message named no file."""
+    pano = tmp_path / "headpano"
+    shutil.copytree(base[0] / "base" / "headpano", pano)
+    rig = yaml.safe_load((pano / "rig.yaml").read_text())
+    rig["right"]["K"][2][2] = 1e-300
+    (pano / "rig.yaml").write_text(yaml.safe_dump(rig))
+    rc, err = run(["calibrate", str(pano), "-o", str(tmp_path / "cal.yaml"), "-q"], capsys)
+    assert rc == 2 and err == f"{pano}: relative calibration: only 0 stereo correspondences in the panorama, " \
+                              "need >= 8 (too little texture or overlap?)\n", err
+    assert not (tmp_path / "cal.yaml").exists()
