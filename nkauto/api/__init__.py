@@ -61,7 +61,7 @@ from nkauto.control.trajectory import (
 )
 from nkauto.errors import MissionError, UserError, did_you_mean
 from nkauto.files import load_npy, read_checked, write_text_atomic
-from nkauto.ground.planning import ground_model, with_localisation
+from nkauto.ground.planning import GroundModelPlanner, ground_model
 from nkauto.isc import CATEGORIES as ISC_CATEGORIES
 from nkauto.isc import Evidence, WindowFeatures
 from nkauto.isc import severity as propagated_severity
@@ -126,7 +126,7 @@ __all__ = [
     # a mission file checked against the installed plugins (plugin commands that run parts of one)
     "Prepared", "load_prepared",
     # a mission file on its own, and the terrain model its ground plans on
-    "did_you_mean", "ground_model", "with_localisation", "is_mission_file", "load_mission",
+    "did_you_mean", "GroundModelPlanner", "ground_model", "is_mission_file", "load_mission",
     # shared algorithms
     "camera", "Odometry", "PilotingCommand", "PilotingParams", "arrival_radius", "position_sigma",
     "piloting_command", "rotation_command", "segment_errors",

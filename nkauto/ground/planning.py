@@ -126,10 +126,10 @@ class GroundModelPlanner:
 
     @classmethod
     def on_ground_dem(cls, planner: TerrainPlanner, mission: Any,
-                      localisation: LocalisationModel | None = None) -> GroundModelPlanner:
+                      localisation: LocalisationModel | None = None, validate: bool = True) -> GroundModelPlanner:
         """The mission's terrain ``planner`` on its ground DEM (``ground.dem``); with the localiser's
         ``localisation`` model the cost map's localisation term is that model's
-        (:func:`with_localisation`)."""
+        (:func:`with_localisation`); ``validate``: segments validated by simulation on the DEM."""
         from nkauto.terrain.dem import world_model_from_dem
 
         dem, source = ground_model(mission)
@@ -137,7 +137,7 @@ class GroundModelPlanner:
             with_localisation(dem, localisation)
             source += ", localisation term from the localiser's model"
         world = world_model_from_dem(dem, mission.world.rover)
-        return cls(planner.on_terrain(dem, world, escape_start_m=0.15), mission, source)
+        return cls(planner.on_terrain(dem, world, validate=validate, escape_start_m=0.15), mission, source)
 
     def unseen_sites(self, mission: Any) -> list[str]:
         """The mission's sites that lie in ground the DEM has not seen (or outside it)."""

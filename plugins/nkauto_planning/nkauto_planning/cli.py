@@ -36,20 +36,17 @@ def parse_pose(text: str, what: str, heading_optional: bool = False) -> tuple[fl
     return x, y, h
 
 
-def _dem_of(path: str) -> tuple[Any, Any, str]:
-    """(DEM, prepared mission or None, what is planned on) from ``--dem``: a DEM.yaml, or a
-    mission file, whose ground plans on its ``ground.dem`` (completed as the dry run completes
-    it) or else its own terrain."""
-    from nkauto.api import ground_model, is_mission_file, load_dem, load_prepared
+def _dem_of(path: str) -> tuple[Any, Any]:
+    """(DEM, None) from ``--dem`` naming a DEM.yaml, or (None, the prepared mission) for a
+    mission file (whose ground's DEM the mission's planning loads)."""
+    from nkauto.api import is_mission_file, load_dem, load_prepared
 
     try:
-        return load_dem(path), None, path
+        return load_dem(path), None
     except UserError:
         if not is_mission_file(path):
             raise
-    prepared = load_prepared(path)   # not a DEM: a mission (its own errors, located)
-    dem, source = ground_model(prepared.mission)
-    return dem, prepared, source
+    return None, load_prepared(path)   # not a DEM: a mission (its own errors, located)
 
 
 def _given_weights(text: str | None) -> dict[str, float]:
@@ -62,39 +59,40 @@ def _given_weights(text: str | None) -> dict[str, float]:
     return {k: v for k, v in parse_weights(text).items() if k in named}
 
 
-def _missions_planner(prepared: Any, dem: Any, args: Any, source: str) -> tuple[Any, str]:
-    """(GroundPlanner or None, what it plans on) as the mission's dry run plans on the ground: its
-    ``hierarchical_astar`` options, the localisation term of its localiser's model, segments
-    validated on a world made from the DEM with the mission's rover; ``--weights`` and
-    ``--corridor-margin`` override the mission's options."""
+def _missions_planner(prepared: Any, args: Any) -> tuple[Any, str]:
+    """(GroundPlanner or None, what it plans on) as the mission's dry run plans on the ground
+    (:meth:`~nkauto.api.GroundModelPlanner.on_ground_dem`: its ground DEM, the localisation
+    term of its localiser's model, segments validated on a world made from the DEM with the
+    mission's rover), with its ``hierarchical_astar`` options; ``--weights`` and
+    ``--corridor-margin`` override them. None for a mission that chose another planner."""
     import numpy as np
 
-    from nkauto.api import Build, with_localisation, world_model_from_dem
+    from nkauto.api import Build, GroundModelPlanner
     from nkauto_planning import NAME, HierarchicalAStarPlanner
+    from nkauto_planning.tour import DemLegPlanner
 
     mission = prepared.mission
     chosen = mission.plugins.get("planner")
     if chosen != NAME:
         print(f"note: {mission.name} plans with planner '{chosen}'; nkauto plan plans with {NAME} "
               "at its default options", file=sys.stderr)
-        return None, source
+        return None, ""
     options = dict(prepared.options[NAME])
     options["weights"] = {**dict(options["weights"]), **_given_weights(args.weights)}
     if args.corridor_margin is not None:
         options["corridor_margin"] = args.corridor_margin
+    model = None
     name = mission.plugins.get("localiser")
     if name:
         entry = prepared.host.registry("localiser")
         localiser = entry.make(name, Build(name, prepared.options[name], mission, np.random.default_rng(mission.seed)))
         make_model = getattr(localiser, "localisation_model", None)
         model = make_model() if callable(make_model) else None
-        if model is not None and dem.imaging_head is not None:
-            with_localisation(dem, model)
-            source += ", localisation term from the localiser's model"
-    world = world_model_from_dem(dem, mission.world.rover)
-    legs = HierarchicalAStarPlanner(options).on_terrain(dem, world, validate=not args.no_validate,
-                                                        escape_start_m=0.15)
-    return legs.gp, f"{source}, {NAME} options from {mission.name}"
+    part = GroundModelPlanner.on_ground_dem(HierarchicalAStarPlanner(options), mission, model,
+                                            validate=not args.no_validate)
+    legs = part.legs
+    assert isinstance(legs, DemLegPlanner)   # what HierarchicalAStarPlanner.on_terrain makes
+    return legs.gp, f"{part.source}, {NAME} options from {mission.name}"
 
 
 def _pose_or_site(text: str | None, what: str, mission: Any,
@@ -123,7 +121,7 @@ def cmd_plan(args: Any) -> int:
     from nkauto_planning.planner import GroundPlanner, PlannerOptions
     from nkauto_planning.tcm import TCMConfig, export_rog, parse_weights
 
-    dem, prepared, source = _dem_of(args.dem)
+    dem, prepared = _dem_of(args.dem)
     mission = prepared.mission if prepared is not None else None
     x, y, heading = _pose_or_site(args.start, "start", mission, heading_optional=False)
     if heading is None:  # "X,Y," leaves it empty
@@ -137,10 +135,12 @@ def cmd_plan(args: Any) -> int:
         raise UserError(f"--corridor-margin must be from 0 to {MAX_CORRIDOR_MARGIN} coarse cells, "
                         f"got {str(margin)[:40]}")
     weights = parse_weights(args.weights)
-    planner = None
-    if prepared is not None:
-        planner, source = _missions_planner(prepared, dem, args, source)
+    planner, source = (None, args.dem) if prepared is None else _missions_planner(prepared, args)
     if planner is None:
+        if prepared is not None:   # another planner's mission: its ground's DEM, this planner's defaults
+            from nkauto.api import ground_model
+
+            dem, source = ground_model(prepared.mission)
         cfg = TCMConfig(weights=weights)
         opts = PlannerOptions(validate=not args.no_validate, corridor_margin=3 if margin is None else margin)
         world = None if args.no_validate else world_model_from_dem(dem)
