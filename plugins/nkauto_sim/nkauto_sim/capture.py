@@ -40,7 +40,7 @@ def _mission_calibration(prepared: Any) -> Path | None:
     """The calibration file the mission's localiser names (its ``calibration`` option), if any."""
     name = prepared.mission.plugins.get("localiser")
     value = (prepared.options.get(name) or {}).get("calibration") if name else None
-    if not value:
+    if not value or value == "nominal":   # (as stereo_pose reads it: "nominal" names no file)
         return None
     return Path(prepared.mission.path).parent / str(value)
 
