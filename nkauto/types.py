@@ -132,6 +132,45 @@ class CapturedSequence:
     ptu_rad: tuple[float, float]
 
 
+@dataclass(frozen=True)
+class PointingReference:
+    """A stereo pair of the terrain the Imaging Head took at commanded ``pan_rad``, ``tilt_rad``
+    while its calibration held (the lander takes it with the calibration panorama, before the
+    run): what the ground compares a new image with to tell whether the PTU slipped."""
+
+    pan_rad: float
+    tilt_rad: float
+    left: np.ndarray
+    right: np.ndarray
+
+
+@dataclass(frozen=True)
+class HeadModel:
+    """The Imaging Head as a localiser believes it (the ground's calibration): the stereo rig,
+    the PTU and the SCS origin in the world (m)."""
+
+    rig: Any
+    ptu: Any
+    position_m: np.ndarray
+
+
+@dataclass(frozen=True)
+class PointingImages:
+    """What goes down with an operator request about the head's pointing: the reference pair,
+    a new left image taken at the reference's commanded pointing, the head model the fixes are
+    made with, and the ground's height near the lander (m, guides the stereo search)."""
+
+    reference: PointingReference
+    now_left: np.ndarray
+    head: HeadModel
+    ground_z_m: float
+
+    @property
+    def bytes(self) -> int:
+        """The size of the new image as downlinked (the reference pair is on the ground already)."""
+        return int(self.now_left.nbytes)
+
+
 #: traversability zones of a terrain planner's zone map (:meth:`nkauto.api.LegPlanner.zone_map`),
 #: by code: the red-orange-green map of the seed (§5) plus the cells nobody has seen
 ZONES: tuple[str, ...] = ("green", "orange", "red", "unseen")

@@ -131,7 +131,11 @@ def test_ptu_offset_goes_to_the_operator(isc_mission, nk_fault, nk_run):
     recovered(fixed, "ask_operator")
     req = fixed.summary["operator_requests"][0]
     assert req["hypothesis"] == "ptu_offset"
-    assert abs(req["estimate"]["angle_rad"] - math.radians(2.0)) < math.radians(0.5)  # estimated on board
+    # the head looks 2 deg further round: the fixes turn by -2 deg about it (estimated on board)
+    assert abs(req["estimate"]["angle_rad"] + math.radians(2.0)) < math.radians(0.5)
+    # truth_noise takes no images: the ground's answer is its test double, and the run says so
+    assert req["answer"]["action"] == "correct_pan_slip" and req["answer"]["ground"].startswith("test double")
+    assert any(d["role"] == "operator" for d in fixed.summary["test_doubles"])
     assert req["t_answer_s"] - req["t_sent_s"] >= 2 * 600  # waited a round trip of the link
     # (a)+(c) without the operator the rotated fixes lead the rover 16 cm beside the site
     without = nk_run(isc_mission(without=("ask_operator",)), seed=1, faults=[fault])

@@ -108,7 +108,7 @@ def test_the_dem_comes_from_the_panorama_and_says_so(sol):
 
 def test_the_operator_answer_comes_back_after_a_round_trip(sol):
     (ex,) = sol.summary["operator_exchanges"]
-    assert ex["hypothesis"] == "ptu_offset" and ex["answer"]["action"] == "apply_fix_rotation"
+    assert ex["hypothesis"] == "ptu_offset" and ex["answer"]["action"] == "correct_pan_slip"
     assert ex["received_on_ground_s"] >= ex["asked_mars_s"] + DELAY_S
     assert ex["answered_on_mars_s"] >= ex["asked_mars_s"] + 2 * DELAY_S
     assert ex["answered_on_mars_s"] >= ex["received_on_ground_s"] + DELAY_S
@@ -116,7 +116,8 @@ def test_the_operator_answer_comes_back_after_a_round_trip(sol):
     # ground's computation; the round trip is those parts and the link's
     assert ex["operator_s"] == 300.0 and ex["ground_computation_s"] >= 0.0
     assert ex["answered_on_mars_s"] >= ex["received_on_ground_s"] + 300.0 + DELAY_S
-    assert ex["link_s"] == pytest.approx(ex["round_trip_s"] - 300.0 - ex["ground_computation_s"], abs=1e-3)
+    assert ex["link_s"] == pytest.approx(ex["round_trip_s"] - 300.0 - ex["ground_computation_s"]
+                                         - ex["image_downlink_s"], abs=1e-3)
     assert ex["link_s"] >= 2 * DELAY_S
 
 

@@ -32,6 +32,8 @@ from nkauto.contract.roles import (
     FaultType,
     Hypothesis,
     ImagingHead,
+    KeepsPointingReference,
+    KnowsHeadModel,
     LeafBehaviour,
     LegPlanner,
     LocalisationModel,
@@ -97,8 +99,11 @@ from nkauto.types import (
     CapturedSequence,
     CaptureRequest,
     Fix,
+    HeadModel,
     IscEvent,
     PathPlan,
+    PointingImages,
+    PointingReference,
     TourLeg,
     TourPlan,
     TourSite,
@@ -109,16 +114,16 @@ hookimpl = pluggy.HookimplMarker("nkauto")
 
 __all__ = [
     # the contract
-    "API_VERSION", "Build", "Commands", "Factory", "Fault", "FaultType", "Hypothesis", "ImagingHead", "Leaf",
-    "LeafBehaviour",
+    "API_VERSION", "Build", "Commands", "Factory", "Fault", "FaultType", "Hypothesis", "ImagingHead",
+    "KeepsPointingReference", "KnowsHeadModel", "Leaf", "LeafBehaviour",
     "LegPlanner", "LocalisationModel", "Localiser", "PartWrapper", "Perception", "Planner", "PluginFault", "Registrar",
     "RoverInterface", "RunContext", "SequenceLocaliser", "SimulatesImageFaults", "Status", "TerrainModel",
     "TerrainPlanner", "hookimpl",
     # blackboard keys and parameter specs
     "FIX_KEY", "GOAL_KEY", "IMAGE_KEY", "PSL_KEY", "SEGMENT_KEY", "LEVELS", "SITE", "SITES", "spec",
     # data types
-    "CaptureRequest", "CapturedSequence", "DEM", "FLASHING_SEQUENCE", "Fix", "IscEvent", "Mission", "Panorama",
-    "PathPlan", "Pose2D", "RockModel", "RoverModel",
+    "CaptureRequest", "CapturedSequence", "DEM", "FLASHING_SEQUENCE", "Fix", "HeadModel", "IscEvent", "Mission",
+    "Panorama", "PathPlan", "PointingImages", "PointingReference", "Pose2D", "RockModel", "RoverModel",
     "SoilPatchModel", "TerrainResult", "TourLeg", "TourPlan", "TourSite", "View", "WorldModel", "XY", "ZONES",
     "dem_from_world", "fill_unseen", "load_dem", "save_dem", "with_rover_start", "world_model_from_dem",
     # errors and side files (read one way: located YAML checked by a spec)

@@ -17,7 +17,7 @@ from typing import (
     runtime_checkable,
 )
 
-from ..types import CapturedSequence, CaptureRequest, Fix, PathPlan, TourPlan, TourSite
+from ..types import CapturedSequence, CaptureRequest, Fix, HeadModel, PathPlan, PointingReference, TourPlan, TourSite
 
 if TYPE_CHECKING:
     import argparse
@@ -86,6 +86,23 @@ class SimulatesImageFaults(Protocol):
     the ``truth_noise`` test double) to honour."""
 
     image_faults: dict[str, dict[str, Any]]
+
+
+@runtime_checkable
+class KeepsPointingReference(Protocol):
+    """A rover interface whose lander keeps a reference stereo pair of the terrain, taken while
+    the head was calibrated (:class:`~nkauto.types.PointingReference`): the operator's check of
+    a suspected PTU offset re-takes its left image and the ground compares the two."""
+
+    def pointing_reference(self) -> PointingReference: ...
+
+
+@runtime_checkable
+class KnowsHeadModel(Protocol):
+    """A localiser that makes its fixes through a model of the Imaging Head (the ground's
+    calibration): ``head_model()`` returns it, for the ground's check of the pointing."""
+
+    def head_model(self) -> HeadModel: ...
 
 
 @runtime_checkable

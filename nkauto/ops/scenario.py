@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import IO, Any, cast
 
 from nkauto.errors import UserError
+from nkauto.ground.operator import answer_request
 from nkauto.ops.ground import GroundStation, check_terrain_method
 from nkauto.ops.ledger import LinkLedger
 from nkauto.ops.timeline import TimelineEntry, category_of, plot_timeline
@@ -130,30 +131,36 @@ class SolOps:
             self.note("telemetry", str(values.get("what", kind)), t_generated_s, now)
 
     def _operator_time(self, request: dict, computation_wall_s: float) -> float:
-        """Seconds from a request's arrival on the ground to its answer's uplink: the ground's
-        computation on the request (wall seconds here x ``ground.computer_factor``) plus the
-        operator's response (``ground.operator_s``); the parts go into the sol's summary."""
+        """Seconds from a request's arrival on the ground to its answer's uplink: the downlink of
+        the image that came with it (its bytes at the link's downlink rate), the ground's
+        computation on it (wall seconds here x ``ground.computer_factor``) and the operator's
+        response (``ground.operator_s``); the parts go into the sol's summary."""
         ops = self.ops
+        images = self._downlinked(request)
+        downlink = images.bytes * 8.0 / ops.link.downlink_bit_s if images is not None else 0.0
         computation = computation_wall_s * ops.ground_computer_factor
-        self._answer_parts.append({"ground_computation_s": round(computation, 3),
+        self._answer_parts.append({"image_downlink_s": round(downlink, 1),
+                                   "ground_computation_s": round(computation, 3),
                                    "operator_s": float(ops.ground_operator_s)})
-        return computation + float(ops.ground_operator_s)
+        return downlink + computation + float(ops.ground_operator_s)
+
+    def _run_context(self) -> Any:
+        return getattr(getattr(getattr(self, "execution", None), "run", None), "ctx", None)
+
+    def _downlinked(self, request: dict) -> Any:
+        """The images that went down with ``request`` (the ISC keeps them by the request's
+        ``downlink`` number; they are not in the JSON that crossed the link)."""
+        ctx = self._run_context()
+        if ctx is None or request.get("downlink") is None:
+            return None
+        return ctx.isc.downlinks.get(int(request["downlink"]))
 
     def _operator(self, request: dict) -> dict:
-        """The operator in the loop, on the ground. For a suspected PTU offset the ground
-        re-calibrates the head from terrain images (seed §3); in simulation that calibration
-        is the injected offset not yet corrected on board (as the dry run's stand-in answers)."""
+        """The operator in the loop, on the ground: the ground's computation on what came down
+        with the request (:func:`nkauto.ground.operator.answer_request`: for a suspected PTU
+        offset, the head's pan slip measured on the downlinked image)."""
         self._requests_at_ground.append((self.clock.now_s, dict(request)))
-        ctx = getattr(getattr(self, "execution", None), "run", None)
-        ctx = getattr(ctx, "ctx", None)
-        if request.get("hypothesis") == "ptu_offset" and ctx is not None:
-            injected = sum(getattr(f, "offset_rad", 0.0) for f in ctx.faults.active_faults("ptu_offset")) \
-                if ctx.faults is not None else 0.0
-            residual = injected + ctx.isc.adapt.fix_rotation_rad
-            if abs(residual) > math.radians(0.05):
-                return {"action": "apply_fix_rotation", "angle_rad": float(residual),
-                        "onboard_estimate_rad": (request.get("estimate") or {}).get("angle_rad")}
-        return {"action": "resume"}
+        return answer_request(request, self._downlinked(request), self._run_context())
 
     # -- the sol -----------------------------------------------------------------------------
     def _wait(self, until: Callable[[], bool], what: str, budget_s: float) -> bool:
@@ -575,8 +582,13 @@ def summary_lines(s: dict[str, Any]) -> list[str]:
             continue
         out.append(f"  operator: asked {ex['asked_mars_s']:.0f} s, on ground {ex['received_on_ground_s']:.0f} s, "
                    f"answer on Mars {ex['answered_on_mars_s']:.0f} s (round trip {ex['round_trip_s']:.0f} s: "
-                   f"link {ex['link_s']:.0f} s, ground computation {ex.get('ground_computation_s', 0.0):.1f} s, "
+                   f"link {ex['link_s']:.0f} s, image downlink {ex.get('image_downlink_s', 0.0):.0f} s, "
+                   f"ground computation {ex.get('ground_computation_s', 0.0):.1f} s, "
                    f"operator {ex.get('operator_s', 0.0):.0f} s)")
+        check = (ex.get("answer") or {}).get("pointing_check")
+        if check:
+            out.append(f"    pointing check: slip {check['angle_deg']:+.3f} deg from {check['inliers']} terrain points "
+                       f"(rms {check['rms_px']} px)" if check["ok"] else f"    pointing check failed: {check['why']}")
     if "legs" in s:
         lg = s["legs"]
         out.append(f"  legs flown on the uplinked ground path: {len(lg['flown_on_ground_path'])}/"

@@ -22,6 +22,7 @@ from nkauto.contract.checks import RETURN_CHECKS
 from nkauto.contract.keys import FIX_KEY
 from nkauto.contract.roles import TerrainPlanner
 from nkauto.errors import UserError
+from nkauto.ground.operator import ORACLE, answer_request
 from nkauto.ground.planning import TRUE_WORLD_PLANS, GroundModelPlanner
 from nkauto.host.watchdog import BadReturn, PluginFault, Watchdog
 from nkauto.isc import CATEGORIES
@@ -242,6 +243,15 @@ class DryRun:
             if hasattr(self, "ctx"):
                 self.ctx.blackboard.close(getattr(self, "root", None))
 
+    def _ground_operator(self, request: dict[str, Any], ctx: RunContext) -> dict[str, Any]:
+        """The ground's answer to an operator request, from what went down with it
+        (:func:`nkauto.ground.operator.answer_request`); an answer without data to compute on is
+        the ground's test double, and the run's summary says so."""
+        answer = answer_request(request, ctx.isc.downlinks.get(request.get("downlink", -1)), ctx)
+        if answer.get("ground") == ORACLE and not any(d["role"] == "operator" for d in self.test_doubles):
+            self.test_doubles.append({"role": "operator", "plugin": "nkauto.ground.operator", "what": ORACLE})
+        return answer
+
     def _run(self) -> RunResult:
         seeds = np.random.SeedSequence(self.seed).spawn(4)
         self.test_doubles: list[dict[str, str]] = []
@@ -254,6 +264,7 @@ class DryRun:
                               rng=np.random.default_rng(seeds[3]), record=self._record,
                               hypothesis_tests=self._hypothesis_tests(), watchdog=self.watchdog)
         ctx = self.ctx
+        ctx.operator = self._ground_operator
         self.watchdog.attach(ctx.plugin_failed)
         interlock = self._interlock(ctx)
         builder = TreeBuilder(self.mission, self.prepared.host.registry("leaf type"),

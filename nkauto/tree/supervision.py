@@ -49,6 +49,8 @@ class IscSupervisor:
     segment_remaining_m: float = 0.0
     goal_xy: tuple[float, float] | None = None
     requests: list[dict[str, Any]] = field(default_factory=list)  # operator requests and answers
+    #: the data that went down with a request (its ``downlink`` number): images, not JSON
+    downlinks: dict[int, Any] = field(default_factory=dict)
     remedies: set[str] | None = None  # hypothesis kinds / categories the pool has a strategy for
     _plugin_errors_seen: int = 0
     _alarming: set[str] = field(default_factory=set)

@@ -81,19 +81,32 @@ class PluginRaises(_LocaliserFault):
 
 
 class PtuOffset(_LocaliserFault):
-    """The pan-tilt unit slipped by ``offset_deg``: every fix is rotated about the Imaging Head
-    by that angle (position and yaw) - a systematic error the fixes alone cannot reveal."""
+    """The pan-tilt unit slipped by ``offset_deg``: the head looks that much further round (about
+    the pan axis) than its encoder reads - a systematic error the fixes alone cannot reveal.
+
+    On a rover whose Imaging Head takes simulated images (:class:`nkauto.api.SimulatesImageFaults`)
+    the slip acts in the images: the head renders with the slipped pan, so every fix made through
+    the calibrated head turns by about ``-offset_deg`` about the head (position and yaw), and the
+    ``truth_noise`` test double turns its fixes so. Elsewhere the fixes are turned so here."""
 
     @property
     def offset_rad(self) -> float:
         return float(self.params["offset_deg"])
 
+    def start(self, ctx: RunContext) -> None:
+        if isinstance(ctx.rover, SimulatesImageFaults):
+            ctx.rover.image_faults[self.kind] = dict(self.params, t_start_s=ctx.t_s)
+
+    def stop(self, ctx: RunContext) -> None:
+        if isinstance(ctx.rover, SimulatesImageFaults):
+            ctx.rover.image_faults.pop(self.kind, None)
+
     def fix(self, localiser: Any, rover: Any, t_s: float, mission: Mission) -> Fix:
         fix = localiser.fix(rover, t_s)
-        if not fix.ok or self.offset_rad == 0.0:
-            return fix
+        if isinstance(rover, SimulatesImageFaults) or not fix.ok or self.offset_rad == 0.0:
+            return fix   # (in the images already)
         x, y = mission.world.lander.position_m
-        return rotate_fix(fix, self.offset_rad, (x, y))
+        return rotate_fix(fix, -self.offset_rad, (x, y))
 
 
 class LinkBlackout(Fault):
@@ -135,18 +148,10 @@ class ImageFault(Fault):
         self._cameras(ctx).image_faults.pop(self.kind, None)
 
 
-def injected_ptu_offset_rad(ctx: RunContext) -> float:
-    """What the simulated ground knows of the truth: the PTU offset injected now."""
-    schedule = ctx.faults
-    if schedule is None:
-        return 0.0
-    return sum(f.offset_rad for f in schedule.active_faults("ptu_offset") if isinstance(f, PtuOffset))
-
-
 def register(registry: Registrar) -> None:
     registry.add("localisation_dropout", LocalisationDropout, params={})
     registry.add("ptu_offset", PtuOffset, params={"offset_deg": spec.Num(unit="deg", min=-10, max=10, default=2.0)},
-                 doc="the PTU slipped: fixes rotated about the Imaging Head")
+                 doc="the PTU slipped: the head looks offset_deg further round than it reads")
     registry.add("link_blackout", LinkBlackout, params={}, doc="the ground link is down (messages wait)")
     registry.add("link_delay", LinkDelay, params={"extra_s": spec.Num(unit="s", min=0, default=600.0)},
                  doc="extra one-way delay on the ground link")

@@ -14,17 +14,20 @@ import numpy as np
 from nkauto.api import (
     FIX_KEY,
     Fix,
+    KeepsPointingReference,
+    KnowsHeadModel,
     Leaf,
     PluginFault,
+    PointingImages,
     Registrar,
     Status,
+    UserError,
     rotation_command,
     spec,
     track_speeds,
     wrap_angle,
 )
 from nkauto_builtin._common import DrivingLeaf, fresh_fix, piloting_params
-from nkauto_builtin.faults import injected_ptu_offset_rad
 
 
 class StopRover(Leaf):
@@ -310,14 +313,26 @@ class AskOperator(Leaf):
 
     The rover is made safe (stopped) and a request naming the most severe active hypothesis and
     its estimate goes down the link (``ctx.isc.link``: one-way delay, extra delay, blackouts, on
-    the simulated clock). The answer arrives a round trip plus ``think_s`` later; the step waits
-    for it (RUNNING, rover stopped), then acts on it: ``apply_fix_rotation`` (a PTU offset
-    confirmed by the ground's calibration), ``resume`` or ``abort`` (FAILURE). No answer within
-    ``timeout_s``: FAILURE, the rover stays safe. The ground is ``ctx.operator`` (a callable
-    ``(request, ctx) -> answer``); the dry run's default is :func:`simulated_operator`. When the run
-    has ``ctx.space_link`` (``nkauto sol-ops``) the request really crosses the simulated space link
+    the simulated clock). For a suspected PTU offset the request carries data: when the rover
+    keeps a pointing reference (:class:`nkauto.api.KeepsPointingReference`) and the localiser
+    works through a head model (:class:`nkauto.api.KnowsHeadModel`), the head is pointed at the
+    reference pointing and one left image is taken; it goes down with the request
+    (:class:`nkauto.api.PointingImages`, in ``ctx.isc.downlinks`` under the request's
+    ``downlink`` number) and the ground measures the head's pan slip on it.
+
+    The answer arrives after the link's round trip plus the ground's time: the image's downlink
+    (its bytes at ``downlink_bit_s``), the ground's computation on it (``ground_compute_s``, a
+    fixed charge so that a dry run stays reproducible; the computation's measured wall time is in
+    the answer; nothing when no image went down) and the operator's response (``think_s``); the
+    request records the parts under ``timing``. The step waits for it (RUNNING, rover stopped), then acts on it:
+    ``correct_pan_slip`` (the ground measured the slip ``slip_rad``: every later fix is turned
+    back by it), ``apply_fix_rotation`` (a relative correction ``angle_rad``, for operators of
+    one's own), ``resume``, or ``abort`` (FAILURE). No answer within ``timeout_s``: FAILURE, the
+    rover stays safe. The ground is ``ctx.operator`` (a callable ``(request, ctx) -> answer``;
+    the dry run's is :func:`nkauto.ground.operator.answer_request`). When the run has
+    ``ctx.space_link`` (``nkauto sol-ops``) the request really crosses the simulated space link
     instead (``ctx.space_link.ask(request)``, then the exchange's ``answer`` is polled) and the
-    ground station's operator answers it there.
+    ground station answers it there.
     """
 
     level = "action"
@@ -327,24 +342,61 @@ class AskOperator(Leaf):
         ctx.stop()
         hyps = sorted(ctx.isc.tracker.active(), key=lambda h: -h.severity)
         h = hyps[0] if hyps else None
+        isc = ctx.isc
         self.request = {"t_sent_s": round(ctx.t_s, 1), "hypothesis": h.kind if h else None,
                         "estimate": dict(h.estimate) if h else {}, "question": self.args["question"],
-                        "event": ctx.isc_events[-1].kind if ctx.isc_events else None}
-        ctx.isc.requests.append(self.request)
-        ctx.record("operator", f"request sent: {self.request['hypothesis']} ({self.args['question']})")
+                        "event": ctx.isc_events[-1].kind if ctx.isc_events else None,
+                        "fix_rotation_rad": isc.adapt.fix_rotation_rad}
+        images = self._pointing_images() if self.request["hypothesis"] == "ptu_offset" else None
+        downlink_s = 0.0
+        if images is not None:
+            number = len(isc.downlinks)
+            isc.downlinks[number] = images
+            downlink_s = images.bytes * 8.0 / self.args["downlink_bit_s"]
+            self.request["downlink"] = number
+            ref = images.reference
+            self.request["images"] = (f"left image at the reference pointing (pan {math.degrees(ref.pan_rad):.2f} deg, "
+                                      f"tilt {math.degrees(ref.tilt_rad):.2f} deg), {images.bytes} bytes")
+        isc.requests.append(self.request)
+        ctx.record("operator", f"request sent: {self.request['hypothesis']} ({self.args['question']})"
+                   + (" with a pointing image" if images is not None else ""))
         self._answer = None
         # over the simulated space link when the run has one (nkauto sol-ops): the request goes down
         # as PUS 131,1 and the answer comes back as a telecommand, with the link's delay and losses
         link = getattr(ctx, "space_link", None)
         self._ex = link.ask(self.request) if link is not None else None
+        if self._ex is None:
+            compute_s = self.args["ground_compute_s"] if images is not None else 0.0   # nothing to compute on
+            self._ground_s = downlink_s + compute_s + self.args["think_s"]
+            self.request["timing"] = {"one_way_s": isc.link.one_way_s, "image_downlink_s": round(downlink_s, 1),
+                                      "ground_computation_s": compute_s, "operator_s": self.args["think_s"]}
+
+    def _pointing_images(self) -> PointingImages | None:
+        """The left image at the reference pointing, with what the ground needs beside it; None
+        when the rover keeps no reference or the localiser has no head model."""
+        ctx = self.ctx
+        rover, localiser = ctx.rover, ctx.localiser
+        if not isinstance(rover, KeepsPointingReference) or not isinstance(localiser, KnowsHeadModel):
+            return None
+        try:
+            head = localiser.head_model()
+            reference = rover.pointing_reference()
+            rover = ctx.rover  # (the whole rover interface again)
+        except (PluginFault, UserError) as exc:
+            ctx.record("operator", f"no pointing image: {exc}")
+            return None
+        rover.set_ptu(reference.pan_rad, reference.tilt_rad)
+        now = rover.capture_image("left")
+        ground_z = float(head.position_m[2]) - ctx.mission.world.imaging_head_height_m
+        return PointingImages(reference, np.asarray(now.image), head, ground_z)
 
     def step(self) -> Status:
         ctx = self.ctx
         ctx.stop()
         if self._ex is not None:
             arrived = self._ex.answer is not None
-        else:
-            arrived = ctx.t_s >= ctx.isc.link.round_trip(self.request["t_sent_s"], self.args["think_s"])
+        else:   # (asked again each tick: a blackout's end is known only once it has ended)
+            arrived = ctx.t_s >= ctx.isc.link.round_trip(self.request["t_sent_s"], self._ground_s)
         if ctx.t_s - self.request["t_sent_s"] >= self.args["timeout_s"] and not arrived:
             self.request["answer"] = "timeout"
             ctx.record("operator", "no answer in time; rover stays safe")
@@ -353,35 +405,29 @@ class AskOperator(Leaf):
             return Status.RUNNING
         if self._ex is not None:
             answer = dict(self._ex.answer)
+        elif ctx.operator is not None:
+            answer = ctx.operator(self.request, ctx)
         else:
-            operator = ctx.operator or simulated_operator
-            answer = operator(self.request, ctx)
+            answer = {"action": "resume", "ground": "none in this run (ctx.operator is None)"}
         self.request["answer"] = answer
         self.request["t_answer_s"] = round(ctx.t_s, 1)
-        ctx.record("operator", f"answer after {ctx.t_s - self.request['t_sent_s']:.0f} s: {answer}")
+        ctx.record("operator", f"answer after {ctx.t_s - self.request['t_sent_s']:.0f} s: {answer.get('action')}"
+                   + (f" (slip {math.degrees(answer['slip_rad']):.3f} deg)" if "slip_rad" in answer else ""))
         action = answer.get("action")
-        if action == "apply_fix_rotation":
-            ctx.isc.adapt.fix_rotation_rad -= answer["angle_rad"]
-            ctx.isc.tracker.confirm("ptu_offset", ctx.t_s, angle_rad=answer["angle_rad"])
-            ctx.isc.predictor.pose = None  # the next (corrected) fix starts the prediction afresh
-            ctx.isc.tracker.drop("ptu_offset", ctx.t_s)
-            ctx.isc.alarms_raised.discard("ptu_offset")
+        if action in ("correct_pan_slip", "apply_fix_rotation"):
+            isc = ctx.isc
+            if action == "correct_pan_slip":   # the fixes lag the slip: turn them forward by it
+                isc.adapt.fix_rotation_rad = float(answer["slip_rad"])
+            else:
+                isc.adapt.fix_rotation_rad -= float(answer["angle_rad"])
+            isc.tracker.confirm("ptu_offset", ctx.t_s, angle_rad=isc.adapt.fix_rotation_rad)
+            isc.predictor.pose = None  # the next (corrected) fix starts the prediction afresh
+            isc.tracker.drop("ptu_offset", ctx.t_s)
+            isc.alarms_raised.discard("ptu_offset")
             return Status.SUCCESS
         if action == "resume":
             return Status.SUCCESS
         return Status.FAILURE
-
-
-def simulated_operator(request: dict, ctx) -> dict:
-    """The dry run's stand-in for the ground: for a suspected PTU offset it answers with the
-    Imaging Head calibration the ground would get from terrain images (seed §3) - in simulation
-    the injected offset not yet corrected, to 0.05 deg; otherwise it tells the rover to resume."""
-    if request.get("hypothesis") == "ptu_offset":
-        residual = injected_ptu_offset_rad(ctx) + ctx.isc.adapt.fix_rotation_rad
-        if abs(residual) > math.radians(0.05):
-            return {"action": "apply_fix_rotation", "angle_rad": residual,
-                    "onboard_estimate_rad": request.get("estimate", {}).get("angle_rad")}
-    return {"action": "resume"}
 
 
 def register(registry: Registrar) -> None:
@@ -426,4 +472,9 @@ def register(registry: Registrar) -> None:
     registry.add("ask_operator", AskOperator, level="action",
                  params={"question": spec.Str(default="confirm the fault hypothesis"),
                          "think_s": spec.Num(unit="s", min=0, default=60),
-                         "timeout_s": spec.Num(unit="s", min=1, default=7200)})
+                         "timeout_s": spec.Num(unit="s", min=1, default=7200),
+                         "ground_compute_s": spec.Num(unit="s", min=0, default=120,
+                                                      doc="the ground's computation on the request, in simulated "
+                                                          "time (fixed: reproducible; the answer has its wall time)"),
+                         "downlink_bit_s": spec.Num(min=1, default=32000,
+                                                    doc="the rate (bit/s) a request's image goes down at")})

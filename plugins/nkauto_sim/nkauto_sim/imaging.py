@@ -16,13 +16,14 @@ It is an honest sensor, not a window on the truth:
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from nkauto.api import CapturedSequence, CaptureRequest, WorldModel
+from nkauto.api import CapturedSequence, CaptureRequest, PointingReference, WorldModel
 from nkauto.api import camera as cm
 from nkauto.api import sim as nksim
 
@@ -35,6 +36,10 @@ OCCLUDER_MARGIN_M = 0.006   # radius beyond the two cameras' lines of sight
 OCCLUDER_ABOVE_M = 0.012    # top above the line of sight at the rock's centre
 #: illumination_change: the background gain never falls below this
 MIN_GAIN = 0.05
+#: the pointing reference looks at the ground this far from the head, this far round from the
+#: rover's start (so that the rover is out of the reference at the start)
+REFERENCE_RANGE_M = 3.0
+REFERENCE_TURN_RAD = math.radians(40.0)
 
 
 @dataclass
@@ -60,6 +65,8 @@ class SimImagingHead:
         self._position: np.ndarray | None = None
         self._carry_s = 0.0  # capture time not yet stepped (the world steps in whole dt)
         self.frames_taken = 0
+        self._start_pose = world.pose3d()  # the scene of the pointing reference
+        self._reference: PointingReference | None = None
 
     # -- the head ------------------------------------------------------------------------------
     def truth(self) -> tuple[Any, Any]:
@@ -102,7 +109,7 @@ class SimImagingHead:
                 raise ValueError(f"capture: no camera {cam!r} (left, right)")
         scene, P_h = self.scene, self.position_m
         pan, tilt = rover.ptu
-        R_ws = self.ptu.R_world_scs(pan, tilt)
+        R_ws = self.pointing_ptu(rover).R_world_scs(pan, tilt)
         world = self.world
         t0 = world.time_s
         period = request.exposure_s + request.readout_s
@@ -125,6 +132,34 @@ class SimImagingHead:
                                       request.windows, cameras)
         self.frames_taken += len(frames)
         return CapturedSequence(frames, t0, world.time_s, (pan, tilt))
+
+    def pointing_ptu(self, rover: Any) -> Any:
+        """The PTU as it points now: the true one, its pan slipped by the ``ptu_offset`` image
+        fault while that is active (the head looks ``offset_deg`` further round than it reads)."""
+        slip = (getattr(rover, "image_faults", {}) or {}).get("ptu_offset")
+        if slip is None or not slip["offset_deg"]:
+            return self.ptu
+        return dataclasses.replace(self.ptu, pan_offset_rad=self.ptu.pan_offset_rad + float(slip["offset_deg"]))
+
+    def pointing_reference(self) -> PointingReference:
+        """The stereo pair of the terrain the lander took with the calibration, before the run
+        (:class:`nkauto.api.PointingReference`): the head as calibrated, no image fault, the
+        rover at its start pose, looking at the ground :data:`REFERENCE_RANGE_M` from the head and
+        :data:`REFERENCE_TURN_RAD` round from the rover's start. Rendered when first asked for,
+        from that state, with noise of its own (seeded by the mission seed), so asking for it
+        changes no other frame."""
+        if self._reference is None:
+            P_h, start = self.position_m, self._start_pose
+            bearing = math.atan2(start.y - P_h[1], start.x - P_h[0]) + REFERENCE_TURN_RAD
+            target = P_h[:2] + REFERENCE_RANGE_M * np.array([math.cos(bearing), math.sin(bearing)])
+            ground = self.scene.ground_height(float(target[0]), float(target[1]))
+            pan, tilt = self.ptu.point_at(P_h, np.array([target[0], target[1], ground]))
+            exposure = nksim.Exposure((), self.body(start), 0.0, 1.0, (0.0, 0.0))
+            frames = nksim.render_exposures(self.scene, self.rig, self.ptu.R_world_scs(pan, tilt), P_h, [exposure],
+                                            np.random.default_rng((self.seed, 0x5EF)), None, None, CAMERAS)
+            by_camera = {f.camera: f.image for f in frames}
+            self._reference = PointingReference(pan, tilt, by_camera["left"], by_camera["right"])
+        return self._reference
 
     # -- image faults --------------------------------------------------------------------------
     def faults_for(self, rover: Any, request: CaptureRequest, mids: list[float], body: Any,

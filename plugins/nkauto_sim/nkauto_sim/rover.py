@@ -5,7 +5,7 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.api import CapturedSequence, CaptureRequest, Odometry, WorldModel
+from nkauto.api import CapturedSequence, CaptureRequest, Odometry, PointingReference, WorldModel
 from nkauto.api.sim import World
 from nkauto_sim.imaging import SimImagingHead
 
@@ -72,6 +72,12 @@ class SimRover:
         seq = self._head.capture(self, request)
         self.images_taken += len(seq.frames)
         return seq
+
+    def pointing_reference(self) -> PointingReference:
+        """The lander's reference pair of the terrain, taken with the calibration
+        (:class:`nkauto.api.KeepsPointingReference`; see
+        :meth:`~nkauto_sim.imaging.SimImagingHead.pointing_reference`)."""
+        return self._head.pointing_reference()
 
     def head_truth(self) -> tuple[Any, Any]:
         """The true (perturbed) rig and PTU of the simulated Imaging Head. For benchmarks and

@@ -24,6 +24,7 @@ from nkauto.api import (
     RoverInterface,
     SimulatesImageFaults,
     hookimpl,
+    rotate_fix,
     spec,
 )
 
@@ -52,15 +53,19 @@ class TruthNoiseLocaliser:
     - ``ih_vibration``: a share ``rate`` of the fixes is blurred into a gross outlier of
       ``size_m`` in a random direction (flagged: status "blurred", still ``ok``);
     - ``illumination_change``: no fix (status "illumination") for ``dark_s`` of every
-      ``period_s``, counted from the fault's start.
+      ``period_s``, counted from the fault's start;
+    - ``ptu_offset``: the fix turned by ``-offset_deg`` about the Imaging Head's vertical (the
+      lander's centre), position and yaw, as a slipped pan turns the real chain's fixes.
 
     The simulated Imaging Head renders each of them into the pixels instead (``nkauto_sim``).
     """
 
     test_double = "ground truth plus Gaussian noise: no images, no vision"
 
-    def __init__(self, sigma_m: float, sigma_rad: float, rng: np.random.Generator):
+    def __init__(self, sigma_m: float, sigma_rad: float, rng: np.random.Generator,
+                 head_xy_m: tuple[float, float] = (0.0, 0.0)):
         self.sigma_m, self.sigma_rad, self.rng = sigma_m, sigma_rad, rng
+        self.head_xy_m = head_xy_m
 
     def fix(self, rover: RoverInterface, t_s: float) -> Fix:
         truth = rover.ground_truth()
@@ -93,8 +98,10 @@ class TruthNoiseLocaliser:
             a = self.rng.uniform(0.0, 2.0 * math.pi)
             x, y, status = x + shake["size_m"] * math.cos(a), y + shake["size_m"] * math.sin(a), "blurred"
         cov = np.diag([sigma_m ** 2, sigma_m ** 2, self.sigma_rad ** 2])
-        return Fix(t_s, x, y, truth.yaw + self.sigma_rad * n[2], status=status, covariance=cov,
-                   source="truth_noise")
+        fix = Fix(t_s, x, y, truth.yaw + self.sigma_rad * n[2], status=status, covariance=cov,
+                  source="truth_noise")
+        slip = faults.get("ptu_offset") if faults else None
+        return rotate_fix(fix, -float(slip["offset_deg"]), self.head_xy_m) if slip is not None else fix
 
 
 class StraightLinePlanner:
@@ -116,7 +123,9 @@ class StraightLinePlanner:
 
 
 def make_truth_noise(build: Build) -> TruthNoiseLocaliser:
-    return TruthNoiseLocaliser(build.options["sigma_m"], build.options["sigma_deg"], build.rng)
+    head = build.mission.world.lander.position_m if build.mission is not None else (0.0, 0.0)
+    return TruthNoiseLocaliser(build.options["sigma_m"], build.options["sigma_deg"], build.rng,
+                               (float(head[0]), float(head[1])))
 
 
 def make_straight_line(build: Build) -> StraightLinePlanner:

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.api import Build, CaptureRequest, Fix, ImagingHead, Mission, RoverInterface
+from nkauto.api import Build, CaptureRequest, Fix, HeadModel, ImagingHead, Mission, RoverInterface, UserError
 from nkauto.api import camera as cm
 from nkauto_vision.accuracy import StereoAccuracy
 from nkauto_vision.baseline import estimate_baseline_scale, with_baseline_scale
@@ -279,6 +279,13 @@ class StereoPoseLocaliser:
         self.odometry_at_pred: Any = None     # the rover's odometry when ``pred`` was made
         self.search: dict[str, float] = {}
         self.track_separation_m = r.width_m - r.track_width_m
+
+    def head_model(self) -> HeadModel:
+        """The head the fixes are made through (:class:`nkauto.api.KnowsHeadModel`): the rig (its
+        baseline as measured from the markers, once that is done), the PTU, the SCS origin."""
+        if getattr(self, "P_h", None) is None:
+            raise UserError("stereo_pose: no head model without a mission (the head's position)")
+        return HeadModel(self.rig, self.ptu, self.P_h)
 
     def localisation_model(self) -> StereoAccuracy:
         """The expected fix error by range (:mod:`.accuracy`), for the ground's cost map."""
