@@ -56,6 +56,12 @@ class WindowFeatures:
     tilt_rad: float = float("nan")  # the largest of |roll| and |pitch| during the window
 
     @property
+    def sparse(self) -> bool:
+        """Fixes were asked for on only some of the window's steps: the real chain takes one every
+        several seconds while driving and dead-reckons between (a test double, every step)."""
+        return self.fixes + self.missing < self.steps
+
+    @property
     def asymmetry(self) -> float:
         hi = max(self.fl, self.fr)
         return abs(self.fl - self.fr) / hi if hi > 1e-6 else 0.0

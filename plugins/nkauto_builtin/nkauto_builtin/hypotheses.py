@@ -16,6 +16,13 @@ from nkauto.api import Build, Evidence, Registrar, propagated_severity
 LOOKAHEAD_M = 0.3
 
 
+def _moved_enough(w) -> bool:
+    """The window saw the rover move between fixes often enough for the motion tests: 4 times in
+    a window of fixes at every step, once in a window of sparse fixes (the real chain's, one
+    every several seconds: the estimates they read accumulate over windows)."""
+    return w.moving >= (1 if w.sparse else 4)
+
+
 class _Test:
     """Base of the built-in hypothesis tests (the factory passes a Build, which they ignore)."""
 
@@ -41,7 +48,7 @@ class TrackAsymmetry(_Test):
     alarm_needs_verified = True
 
     def evaluate(self, w, ctx):
-        if w.moving < 4 or w.information < 1.0:
+        if not _moved_enough(w) or w.information < 1.0:
             return None
         fl, fr = w.fl, w.fr
         comp = ctx.isc.adapt.track_factors
@@ -61,7 +68,7 @@ class Slip(_Test):
     category = "unmodelled"
 
     def evaluate(self, w, ctx):
-        if w.moving < 4:
+        if not _moved_enough(w):
             return None
         lateral = abs(w.lateral_m_s)
         slide = lateral > 0.12 * w.speed_m_s
