@@ -91,6 +91,7 @@ class IscEvent:
     y: float
     severity: float = 1.0
     detail: str = ""
+    hypothesis: str | None = None  # the hypothesis whose alarm raised it (a discrepancy), if any
 
 
 #: the active-marker flashing sequence of the seed (§6.5.1): a reference exposure with every LED

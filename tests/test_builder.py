@@ -157,3 +157,33 @@ def test_each_run_has_its_own_blackboard():
     assert first.get(PSL_KEY) == "first run's plan"
     first.close()
     assert first.keys() == {} and second.get(PSL_KEY) == "second run's plan"
+
+
+def test_the_pool_answers_the_hypothesis_whose_alarm_stopped_the_rover_first():
+    """sol-ops on the real chain: a sinkage episode left cab_on_rock active when the fixes jumped
+    like a PTU offset; the cheaper wiggle_free (for cab_on_rock) ran, not ask_operator, and the
+    slip stayed in the fixes for the rest of the sol. A discrepancy names the hypothesis whose
+    alarm raised it, and the pool now tries the strategies for that one first; without an alarm
+    the order is the cost order as before."""
+    from nkauto.tree.nodes import StrategyGuard, StrategyPool
+    from nkauto.types import IscEvent
+
+    hyps = {"cab_on_rock": SimpleNamespace(kind="cab_on_rock", category="unpredictable"),
+            "ptu_offset": SimpleNamespace(kind="ptu_offset", category="systematic")}
+    isc = SimpleNamespace(tracker=SimpleNamespace(get=hyps.get), predictor=SimpleNamespace(pose=None), goal_xy=None)
+    ctx = SimpleNamespace(isc_events=[], control=SimpleNamespace(tolerance_m=0.04), isc=isc)
+
+    def branch(name, cost, **guard):
+        g = StrategyGuard(f"fits {name}?", name, ["discrepancy"], 1, ctx, cost=cost, **guard)
+        return py_trees.composites.Sequence(name, memory=True, children=[g, py_trees.behaviours.Success("s")]), cost
+
+    branches = [branch("ask_operator", 200, category="systematic", hypotheses=["ptu_offset"]),
+                branch("wiggle_free", 3, hypotheses=["cab_on_rock"]),
+                branch("stuck_generic", 1, category="unpredictable")]
+    pool = StrategyPool("pool", [b for b, _ in branches], [c for _, c in branches], ctx)
+    assert pool.order(ctx) == ["stuck_generic", "wiggle_free", "ask_operator"]
+    ctx.isc_events.append(IscEvent("discrepancy", 10.0, 0.0, 0.0, hypothesis="ptu_offset"))
+    assert pool.order(ctx) == ["ask_operator", "stuck_generic", "wiggle_free"]
+    ctx.isc_events.append(IscEvent("discrepancy", 20.0, 0.0, 0.0, hypothesis="cab_on_rock"))
+    # both cab_on_rock's own strategy and the category-wide one answer it, in cost order
+    assert pool.order(ctx) == ["stuck_generic", "wiggle_free", "ask_operator"]

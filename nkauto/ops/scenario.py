@@ -379,8 +379,12 @@ class SolOps:
                 if s["t_s"] >= f["start_s"] and any(t >= s["t_s"] for t in reached_t):
                     handled_by = s["strategy"]
                     break
+            # handled: a strategy answered, and the sites reached since are reached in truth
+            later = [a for a in rs.get("arrivals", []) if a["t_s"] >= f["start_s"]]
+            within = sum(a["true_error_m"] <= a["tolerance_m"] for a in later)
             faults.append({"kind": f["kind"], "start_run_s": f["start_s"], "start_mars_s": round(t0 + f["start_s"], 3),
-                           "handled": handled_by is not None, "handled_by": handled_by})
+                           "handled": handled_by is not None and within == len(later), "handled_by": handled_by,
+                           "arrivals_after": len(later), "arrivals_after_within_tolerance": within})
         summary["faults"] = faults
         summary["strategies_invoked"] = [{"strategy": s["strategy"], "event": s["event"],
                                           "hypothesis": s.get("hypothesis"), "t_mars_s": round(t0 + s["t_s"], 3)}
@@ -575,7 +579,10 @@ def summary_lines(s: dict[str, Any]) -> list[str]:
                        f"90 % {dv['p90_abs_m'] * 1000:.1f} mm over {dv['cells']} cells")
     for f in s.get("faults", []):
         out.append(f"  fault {f['kind']} at Mars {f['start_mars_s']:.0f} s: "
-                   + (f"handled by {f['handled_by']}" if f["handled"] else "NOT handled"))
+                   + (f"handled by {f['handled_by']}" if f["handled"] else
+                      f"NOT handled (first strategy after it: {f['handled_by']}; "
+                      f"{f.get('arrivals_after_within_tolerance', 0)}/{f.get('arrivals_after', 0)} later arrivals "
+                      "within tolerance in truth)"))
     for ex in s.get("operator_exchanges", []):
         if ex["answered_on_mars_s"] is None or ex["received_on_ground_s"] is None:
             out.append(f"  operator: asked {ex['asked_mars_s']:.0f} s, no answer on Mars before the end")

@@ -198,12 +198,15 @@ class RunContext:
     def stop(self) -> None:
         self.rover.stop()
 
-    def post_isc_event(self, kind: str, detail: str = "", severity: float = 1.0) -> IscEvent:
+    def post_isc_event(self, kind: str, detail: str = "", severity: float = 1.0,
+                       hypothesis: str | None = None) -> IscEvent:
+        """Post an ISC event (``hypothesis``: the one whose alarm raised it; the pool tries the
+        strategies for it first)."""
         x, y = float("nan"), float("nan")
         truth = self.rover.ground_truth()
         if truth is not None:
             x, y = truth.x, truth.y
-        event = IscEvent(kind, self.t_s, x, y, severity, detail)
+        event = IscEvent(kind, self.t_s, x, y, severity, detail, hypothesis)
         self.isc_events.append(event)
         self.record("isc_event", f"{kind}: {detail}")
         self.isc.classify(self)  # classify now: the pool's guards read the hypotheses

@@ -178,9 +178,12 @@ def effective_cost(cost: float, remaining_m: float, ctx: RunContext) -> float:
 class StrategyPool(py_trees.composites.Selector):
     """The ISC pool: tries its guard -> strategy branches, the first fitted one wins.
 
-    Each time the pool starts, the branches are ordered by affordability first (effective cost
-    below 1, :func:`effective_cost`), then by declared ``cost``, then by their order in the YAML;
-    the order is recorded. A selector with memory: a running strategy keeps running.
+    Each time the pool starts, the branches are ordered: first those for the hypothesis whose
+    alarm raised the event (a discrepancy names it: the rover stopped because of it, so it is
+    answered before a cheaper strategy for another hypothesis still active), then by
+    affordability (effective cost below 1, :func:`effective_cost`), then by declared ``cost``,
+    then by their order in the YAML; the order is recorded. A selector with memory: a running
+    strategy keeps running.
     """
 
     def __init__(self, name: str, children: list[py_trees.behaviour.Behaviour], costs: list[float],
@@ -189,17 +192,35 @@ class StrategyPool(py_trees.composites.Selector):
         self.costs = {id(c): (cost, i) for i, (c, cost) in enumerate(zip(children, costs))}
         self.ctx = ctx
 
+    def order(self, ctx: RunContext) -> list[str]:
+        """Sort the branches for a fresh start of the pool (see the class doc); their names."""
+        remaining = remaining_error(ctx)
+        alarm = ctx.isc_events[-1].hypothesis if ctx.isc_events else None
+        raised = ctx.isc.tracker.get(alarm) if alarm is not None else None
+
+        def key(child: py_trees.behaviour.Behaviour) -> tuple[bool, bool, float, int]:
+            cost, index = self.costs[id(child)]
+            return (raised is not None and not _answers(child, raised),
+                    effective_cost(cost, remaining, ctx) > 1.0, cost, index)
+
+        self.children.sort(key=key)
+        return [c.name for c in self.children]
+
     def tick(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:
-        ctx = self.ctx
-        if self.status != Status.RUNNING and ctx is not None:
-            remaining = remaining_error(ctx)
-
-            def key(child: py_trees.behaviour.Behaviour) -> tuple[bool, float, int]:
-                cost, index = self.costs[id(child)]
-                return effective_cost(cost, remaining, ctx) > 1.0, cost, index
-
-            self.children.sort(key=key)
+        if self.status != Status.RUNNING and self.ctx is not None:
+            self.order(self.ctx)
         yield from super().tick()
+
+
+def _answers(branch: py_trees.behaviour.Behaviour, hypothesis: typing.Any) -> bool:
+    """Whether a pool branch (guard, then strategy) is meant for ``hypothesis``: its guard names
+    the kind, or names none and has its category."""
+    guard = branch.children[0] if branch.children else None
+    if not isinstance(guard, StrategyGuard):
+        return False
+    if guard.hypotheses:
+        return hypothesis.kind in guard.hypotheses
+    return guard.category is not None and guard.category == hypothesis.category
 
 
 class ForEachSegment(py_trees.decorators.Decorator):

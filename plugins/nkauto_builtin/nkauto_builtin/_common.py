@@ -72,7 +72,7 @@ class DrivingLeaf(Leaf):
         if self.obeys_alarms and self.ctx.isc.alarm is not None:
             kind = self.ctx.isc.take_alarm()
             self.ctx.stop()
-            self.ctx.post_isc_event("discrepancy", f"predictor-corrector: {kind} {doing}")
+            self.ctx.post_isc_event("discrepancy", f"predictor-corrector: {kind} {doing}", hypothesis=kind)
             return None, Status.FAILURE
         if fix.ok and not (self.ctx.isc.predictor.gate and unconfirmed(fix)):
             self._missed = 0
