@@ -194,3 +194,28 @@ def test_detour_goes_round_an_avoid_zone_and_keeps_the_ends():
         assert math.hypot(x - 2.0, y - 0.05) >= 0.5  # every detour point is outside the zone
     assert all(y < 0.05 for _, y, _ in out[1:-1])  # the shorter way round
     assert detour(waypoints, [(2.0, 3.0, 0.5)]) == waypoints  # a zone off the path changes nothing
+
+
+def test_the_track_asymmetry_test_reads_sparse_windows_too():
+    """The real chain takes a fix every few seconds and dead-reckons between, so a 5-step window
+    holds one fix: the asymmetry test must still rate it (before it needed 4 moving fixes a
+    window, never got them on the real chain, and a degraded track went unrecognised)."""
+    from types import SimpleNamespace
+
+    from nkauto.isc.predictor import WindowFeatures
+    from nkauto_builtin.hypotheses import Slip, TrackAsymmetry
+
+    isc = SimpleNamespace(adapt=SimpleNamespace(track_factors=None, tendency_horizon_s=0.0),
+                          tracker=SimpleNamespace(get=lambda kind: None))
+    ctx = SimpleNamespace(isc=isc, control=SimpleNamespace(off_track_margin_m=0.05),
+                          rover=SimpleNamespace(track_separation_m=0.2))
+    sparse = WindowFeatures(100.0, steps=5, fixes=1, moving=1, fl=0.7, fr=1.0, information=5.0, speed_m_s=0.005)
+    assert sparse.sparse
+    ev = TrackAsymmetry().evaluate(sparse, ctx)
+    assert ev is not None and ev.present and ev.estimate["asymmetry"] == pytest.approx(0.3)
+    # a window of fixes at every step still needs 4 of them moving
+    dense = WindowFeatures(100.0, steps=5, fixes=5, moving=3, fl=0.7, fr=1.0, information=5.0, speed_m_s=0.005)
+    assert not dense.sparse and TrackAsymmetry().evaluate(dense, ctx) is None
+    # and a sparse window without motion between its fixes tells nothing
+    still = WindowFeatures(100.0, steps=5, fixes=1, moving=0, fl=0.7, fr=1.0, information=5.0, speed_m_s=0.005)
+    assert TrackAsymmetry().evaluate(still, ctx) is None and Slip().evaluate(still, ctx) is None
