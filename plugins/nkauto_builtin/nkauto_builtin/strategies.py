@@ -8,6 +8,7 @@ than it reels back. See docs/isc.md for which strategy uses which step.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -375,13 +376,12 @@ class AskOperator(Leaf):
         """The left image at the reference pointing, with what the ground needs beside it; None
         when the rover keeps no reference or the localiser has no head model."""
         ctx = self.ctx
-        rover, localiser = ctx.rover, ctx.localiser
-        if not isinstance(rover, KeepsPointingReference) or not isinstance(localiser, KnowsHeadModel):
+        rover: Any = ctx.rover  # the whole rover interface (the checks below narrow ctx.rover only)
+        if not isinstance(ctx.rover, KeepsPointingReference) or not isinstance(ctx.localiser, KnowsHeadModel):
             return None
         try:
-            head = localiser.head_model()
-            reference = rover.pointing_reference()
-            rover = ctx.rover  # (the whole rover interface again)
+            head = ctx.localiser.head_model()
+            reference = ctx.rover.pointing_reference()
         except (PluginFault, UserError) as exc:
             ctx.record("operator", f"no pointing image: {exc}")
             return None
