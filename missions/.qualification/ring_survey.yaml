@@ -33,12 +33,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T15:49:17Z'
+    timestamp: '2026-12-18T06:34:23Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 0.41
+    wall_s: 0.28
   raise_instrument:
     hash: a28eb1202e304aa496109863872624987ed445286d8cdc1b26166ce7b205892e
     level: actuation
@@ -55,12 +55,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T15:49:17Z'
+    timestamp: '2026-12-18T06:34:23Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 0.15
+    wall_s: 0.18
   take_fix:
     hash: 35ac9398d5c5a730a4b39a5adb47fd47ecbba33412f413ce80f2c0310c98d97c
     level: action
@@ -83,12 +83,12 @@ routines:
         passed: true
       obstacle: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T15:49:21Z'
+    timestamp: '2026-12-18T06:34:26Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 3.89
+    wall_s: 3.15
   follow_segment:
     hash: bb21d56a958c32d89a47b78dedc8bba6d42ffd1c7c9ababcde4824c1fa32e037
     level: piloting
@@ -108,7 +108,7 @@ routines:
         isc_events: [no_progress]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 164.1, moved_m: 0.587, target_error_m: 0.013, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 180.1, moved_m: 0.6, target_error_m: 0.0, verdict: ok, passed: true}
       blind:
         outcome: FAILURE
         sim_s: 42.8
@@ -126,12 +126,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T15:49:55Z'
+    timestamp: '2026-12-18T06:35:16Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 34.05
+    wall_s: 49.67
   reach_site:
     hash: 7de31afa38344568980f0be7c39cd3d59f232ce5d60d755de8d75a05833e9cee
     level: task
@@ -152,7 +152,7 @@ routines:
         strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 164.2, moved_m: 0.587, target_error_m: 0.013, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 180.2, moved_m: 0.6, target_error_m: 0.0, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
         sim_s: 997.5
@@ -172,12 +172,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T18:52:07Z'
+    timestamp: '2026-12-18T06:37:58Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 257.56
+    wall_s: 161.95
   measure_at_site:
     hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
     level: task
@@ -194,12 +194,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-17T15:51:11Z'
+    timestamp: '2026-12-18T06:37:58Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 0.19
+    wall_s: 0.28
   visit_site:
     hash: 09a8491a2eb3491d690419a9a578f9864a532ffb77c0ac93a6fe7177d7d2e086
     level: activity
@@ -220,7 +220,7 @@ routines:
         strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 315.0, moved_m: 0.587, target_error_m: 0.013, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 331.0, moved_m: 0.6, target_error_m: 0.0, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
         sim_s: 1147.8
@@ -240,12 +240,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T18:56:23Z'
+    timestamp: '2026-12-18T06:40:35Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 256.03
+    wall_s: 157.16
   excursion:
     hash: 051d11bd93b278ea33ea875b7dc54a0dc76e1ab7b03a0a8978511bc385e740b8
     level: compound_task
@@ -266,7 +266,7 @@ routines:
         strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 315.0, moved_m: 0.587, target_error_m: 0.013, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 331.0, moved_m: 0.6, target_error_m: 0.0, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
         sim_s: 1147.8
@@ -286,9 +286,9 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-17T19:00:14Z'
+    timestamp: '2026-12-18T06:43:41Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 230.88
+    wall_s: 186.08
