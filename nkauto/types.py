@@ -171,6 +171,10 @@ class PointingImages:
         """The size of the new image as downlinked (the reference pair is on the ground already)."""
         return int(self.now_left.nbytes)
 
+    def downlink_s(self, bit_s: float) -> float:
+        """Seconds the new image takes to go down at ``bit_s``."""
+        return self.bytes * 8.0 / bit_s
+
 
 #: traversability zones of a terrain planner's zone map (:meth:`nkauto.api.LegPlanner.zone_map`),
 #: by code: the red-orange-green map of the seed (§5) plus the cells nobody has seen

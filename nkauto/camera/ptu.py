@@ -9,7 +9,7 @@ OpenCV-like SCS). Calibration errors that the ground side estimates later:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -32,6 +32,11 @@ class PTU:
         mount = rot_y(self.mount_pitch_rad) @ rot_x(self.mount_roll_rad)
         return (mount @ rot_z(pan + self.pan_offset_rad) @ rot_x(self.axis_skew_rad)
                 @ rot_y(-(tilt + self.tilt_offset_rad)) @ R_H_S)
+
+    def slipped(self, delta_rad: float) -> PTU:
+        """This PTU with its pan slipped by ``delta_rad``: it looks that much further round than
+        its encoder reads (a PTU offset)."""
+        return replace(self, pan_offset_rad=self.pan_offset_rad + delta_rad)
 
     def point_at(self, head_pos: np.ndarray, target: np.ndarray) -> tuple[float, float]:
         """Commanded (pan, tilt) putting ``target`` (world) on the boresight (a few fixed-point

@@ -137,7 +137,7 @@ class SolOps:
         response (``ground.operator_s``); the parts go into the sol's summary."""
         ops = self.ops
         images = self._downlinked(request)
-        downlink = images.bytes * 8.0 / ops.link.downlink_bit_s if images is not None else 0.0
+        downlink = images.downlink_s(ops.link.downlink_bit_s) if images is not None else 0.0
         computation = computation_wall_s * ops.ground_computer_factor
         self._answer_parts.append({"image_downlink_s": round(downlink, 1),
                                    "ground_computation_s": round(computation, 3),
@@ -151,9 +151,7 @@ class SolOps:
         """The images that went down with ``request`` (the ISC keeps them by the request's
         ``downlink`` number; they are not in the JSON that crossed the link)."""
         ctx = self._run_context()
-        if ctx is None or request.get("downlink") is None:
-            return None
-        return ctx.isc.downlinks.get(int(request["downlink"]))
+        return None if ctx is None else ctx.isc.downlinked(request)
 
     def _operator(self, request: dict) -> dict:
         """The operator in the loop, on the ground: the ground's computation on what came down

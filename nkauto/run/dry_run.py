@@ -247,7 +247,7 @@ class DryRun:
         """The ground's answer to an operator request, from what went down with it
         (:func:`nkauto.ground.operator.answer_request`); an answer without data to compute on is
         the ground's test double, and the run's summary says so."""
-        answer = answer_request(request, ctx.isc.downlinks.get(request.get("downlink", -1)), ctx)
+        answer = answer_request(request, ctx.isc.downlinked(request), ctx)
         if answer.get("ground") == ORACLE and not any(d["role"] == "operator" for d in self.test_doubles):
             self.test_doubles.append({"role": "operator", "plugin": "nkauto.ground.operator", "what": ORACLE})
         return answer

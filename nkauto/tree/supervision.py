@@ -180,6 +180,11 @@ class IscSupervisor:
         self._alarming.clear()
         return kind
 
+    def downlinked(self, request: dict[str, Any]) -> Any:
+        """What went down with ``request`` (its ``downlink`` number; None when nothing did)."""
+        number = request.get("downlink")
+        return None if number is None else self.downlinks.get(int(number))
+
     # ------------------------------------------------------------------ driving
     def shape_command(self, left: float, right: float, vmax: float) -> tuple[float, float]:
         """Apply speed adaptation and track-speed compensation to a command."""

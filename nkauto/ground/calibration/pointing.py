@@ -24,7 +24,6 @@ Angles in radians; the SCS and the world frame as in :mod:`nkauto.camera.ptu`.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -70,10 +69,6 @@ class PanSlip:
                 "rms_px": None if not math.isfinite(self.rms_px) else round(self.rms_px, 3), "why": self.why}
 
 
-def _ptu_slipped(ptu: PTU, delta: float) -> PTU:
-    return dataclasses.replace(ptu, pan_offset_rad=ptu.pan_offset_rad + delta)
-
-
 def _terrain_points(rig: StereoRig, ptu: PTU, head_m: np.ndarray, ref: PointingReference, ground_z_m: float
                     ) -> tuple[np.ndarray, np.ndarray]:
     """(reference-left pixels (n, 2), world points (n, 3)) of the reference pair's terrain."""
@@ -98,7 +93,7 @@ def _terrain_points(rig: StereoRig, ptu: PTU, head_m: np.ndarray, ref: PointingR
 def _project(rig: StereoRig, ptu: PTU, head_m: np.ndarray, pan: float, tilt: float, delta: float,
              X_w: np.ndarray) -> np.ndarray:
     """Left-camera pixels of world points with the pan slipped by ``delta``."""
-    R_ws = _ptu_slipped(ptu, delta).R_world_scs(pan, tilt)
+    R_ws = ptu.slipped(delta).R_world_scs(pan, tilt)
     return rig.left.project((X_w - head_m) @ R_ws)
 
 

@@ -353,7 +353,7 @@ class AskOperator(Leaf):
         if images is not None:
             number = len(isc.downlinks)
             isc.downlinks[number] = images
-            downlink_s = images.bytes * 8.0 / self.args["downlink_bit_s"]
+            downlink_s = images.downlink_s(self.args["downlink_bit_s"])
             self.request["downlink"] = number
             ref = images.reference
             self.request["images"] = (f"left image at the reference pointing (pan {math.degrees(ref.pan_rad):.2f} deg, "

@@ -16,7 +16,6 @@ It is an honest sensor, not a window on the truth:
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -139,7 +138,7 @@ class SimImagingHead:
         slip = (getattr(rover, "image_faults", {}) or {}).get("ptu_offset")
         if slip is None or not slip["offset_deg"]:
             return self.ptu
-        return dataclasses.replace(self.ptu, pan_offset_rad=self.ptu.pan_offset_rad + float(slip["offset_deg"]))
+        return self.ptu.slipped(float(slip["offset_deg"]))
 
     def pointing_reference(self) -> PointingReference:
         """The stereo pair of the terrain the lander took with the calibration, before the run
