@@ -110,6 +110,10 @@ class SceneRenderer:
         self._rock_centres = np.array([q.mean(axis=0) for q in self._prisms], float).reshape(-1, 3)
         self._rock_radii = np.array([np.linalg.norm(q - c, axis=1).max()
                                      for q, c in zip(self._prisms, self._rock_centres, strict=True)], float)
+        #: per camera: (the head pose and level the tiles are of, {tile (col, row): terrain})
+        self._tiles: dict[bytes, tuple[bytes, dict[tuple[int, int], np.ndarray]]] = {}
+        #: False: every view ray-casts its own window (the reference ``nkauto bench render`` times)
+        self.tile_terrain = True
 
     # -- geometry --------------------------------------------------------------------------
     def ground_height(self, x: float, y: float) -> float:
@@ -141,6 +145,46 @@ class SceneRenderer:
         img *= np.float32(level)
         img[~down] = np.float32(0.05 * level)  # sky
         return img
+
+    def forget_terrain(self) -> None:
+        """Drop the terrain tiles kept (the next view ray-casts afresh, as after re-pointing)."""
+        self._tiles.clear()
+
+    def terrain(self, cam: Camera, R_ws: np.ndarray, P_h: np.ndarray, window: tuple[int, int, int, int],
+                level: float) -> np.ndarray:
+        """The terrain and sky (:meth:`_background`) in ``window`` of ``cam``, assembled from
+        tiles of :data:`TERRAIN_TILE_PX` that are ray-cast once per head pose: the head holds
+        its pointing for many fixes (the PTU's dead band) while the window follows the rover.
+        Each pixel is the same as ray-cast on its own (the cast is per pixel)."""
+        x0, y0, w, h = (int(v) for v in window)
+        if not self.tile_terrain:
+            return self._background(cam, R_ws, P_h, cam.rays(x0, y0, w, h), level)
+        out = np.empty((h, w), np.float32)
+        if not w or not h:
+            return out
+        cam_key = b"".join(np.ascontiguousarray(a, float).tobytes() for a in (cam.K, cam.dist, cam.R, cam.t))
+        pose_key = np.ascontiguousarray(R_ws, float).tobytes() + np.ascontiguousarray(P_h, float).tobytes() \
+            + np.float64(level).tobytes()
+        held = self._tiles.get(cam_key)
+        if held is None or held[0] != pose_key:
+            if len(self._tiles) >= 4 and cam_key not in self._tiles:
+                self._tiles.pop(next(iter(self._tiles)))
+            held = self._tiles[cam_key] = (pose_key, {})
+        tiles = held[1]
+        T = TERRAIN_TILE_PX
+        W, H = cam.image_size
+        for ty in range(y0 // T, (y0 + h - 1) // T + 1):
+            for tx in range(x0 // T, (x0 + w - 1) // T + 1):
+                tile = tiles.get((tx, ty))
+                a, b = tx * T, ty * T
+                if tile is None:
+                    tw, th = (min(T, W - a), min(T, H - b)) if 0 <= a < W and 0 <= b < H else (T, T)
+                    tile = tiles[(tx, ty)] = self._background(cam, R_ws, P_h, cam.rays(a, b, tw, th), level)
+                xa, xb = max(a, x0), min(a + tile.shape[1], x0 + w)
+                ya, yb = max(b, y0), min(b + tile.shape[0], y0 + h)
+                if xa < xb and ya < yb:
+                    out[ya - y0:yb - y0, xa - x0:xb - x0] = tile[ya - b:yb - b, xa - a:xb - a]
+        return out
 
     @staticmethod
     def _fill(img: np.ndarray, pts: np.ndarray, value: float, window) -> None:
@@ -269,7 +313,7 @@ class SceneView:
         self.C = R_ws @ cam.centre_scs + P_h
         x0, y0, w, h = self.window
         rays = cam.rays(x0, y0, w, h)
-        self.terrain = scene._background(cam, R_ws, P_h, rays, self.level)
+        self.terrain = scene.terrain(cam, R_ws, P_h, self.window, self.level)
         self.rocks: list[tuple[float, np.ndarray, np.ndarray]] = []  # distance, outline, top face outline
         prisms = [scene._prisms[k] for k in _rocks_near_window(scene, cam, R_ws, P_h, rays)]
         for P in prisms + [scene._prism(np.asarray(poly, float), float(height)) for poly, height in extra_rocks]:
@@ -349,22 +393,56 @@ def add_spot(img: np.ndarray, u: float, v: float, energy: float, sigma: float, o
     img[ya:yb, xa:xb] += (energy * np.outer(ey, ex)).astype(np.float32)
 
 
+#: the side (px) of the terrain tiles :meth:`SceneRenderer.terrain` ray-casts and keeps per head pose
+TERRAIN_TILE_PX = 128
+
+#: read noise comes from one bank of standard normal samples (float32), drawn once from a fixed
+#: seed: a frame takes a contiguous run of it at an offset drawn from the caller's generator.
+#: Drawing 10^5 normals per frame was a third of an image-based dry run; an offset into 2^23
+#: samples is one draw. Within a frame the samples are independent; two frames of a capture share
+#: (shifted) samples with probability ~2 n / 2^23 per pair, which leaves each pixel's noise
+#: independent from frame to frame (docs/simulation.md).
+NOISE_BANK_SIZE = 1 << 23
+_noise_bank: np.ndarray | None = None
+
+
+def noise_bank() -> np.ndarray:
+    """The shared bank of N(0, 1) samples (float32, :data:`NOISE_BANK_SIZE`), built on first use."""
+    global _noise_bank
+    if _noise_bank is None:
+        _noise_bank = np.random.default_rng(0x5EED).standard_normal(NOISE_BANK_SIZE, dtype=np.float32)
+    return _noise_bank
+
+
+def read_noise(shape: tuple[int, ...], rng: np.random.Generator, drawn: bool = False) -> np.ndarray:
+    """A view of the noise bank (N(0, 1), float32) of ``shape``, at an offset drawn from ``rng``
+    (one draw); frames larger than half the bank, or ``drawn``, draw their own samples (the
+    reference the bank is benchmarked against, ``nkauto bench render``)."""
+    n = int(np.prod(shape))
+    bank = noise_bank()
+    if drawn or n > len(bank) // 2:
+        return rng.standard_normal(shape, dtype=np.float32)
+    start = int(rng.integers(0, len(bank) - n + 1))
+    return bank[start:start + n].reshape(shape)
+
+
 def expose(img: np.ndarray, rng: np.random.Generator, noise_dn: float, saturation: float,
-           bloom: bool = True) -> np.ndarray:
-    """Blooming of overexposed pixels along columns, read noise, 12-bit quantisation (uint16)."""
+           bloom: bool = True, drawn_noise: bool = False) -> np.ndarray:
+    """Blooming of overexposed pixels along columns, read noise (:func:`read_noise`), 12-bit
+    quantisation (uint16)."""
     out = img
     if bloom and out.size and float(out.max()) > saturation:
         excess = np.maximum(out - np.float32(saturation), np.float32(0.0))
         if excess.any():
             k = np.ones((15, 1), np.float32) / 7.0
             out = np.minimum(out, np.float32(saturation)) + cv2.filter2D(excess, -1, k, borderType=cv2.BORDER_CONSTANT)
-    noise = np.empty(out.shape, np.float32)
-    cv2.setRNGSeed(int(rng.integers(1, 2**31 - 1)))
-    # +0.5: truncation below rounds to nearest
-    cv2.randn(noise, 0.5, float(noise_dn))  # type: ignore[call-overload]  # the stubs lack scalar mean/stddev
-    noise += out
-    np.clip(noise, 0.0, saturation + 0.49, out=noise)
-    return noise.astype(np.uint16)
+    if not out.size:
+        return np.zeros(out.shape, np.uint16)
+    noisy: np.ndarray = np.asarray(cv2.scaleAdd(read_noise(out.shape, rng, drawn_noise), float(noise_dn),
+                                                np.ascontiguousarray(out, np.float32)), np.float32)
+    noisy += np.float32(0.5)  # truncation below rounds to nearest
+    np.clip(noisy, 0.0, saturation + 0.49, out=noisy)
+    return noisy.astype(np.uint16)
 
 
 def render_sequence(scene: SceneRenderer, rig: StereoRig, R_ws: np.ndarray, P_h: np.ndarray,
@@ -422,7 +500,7 @@ def _same_pose(a: RoverBody | None, b: RoverBody | None, tol: float = 1e-7) -> b
 def render_exposures(scene: SceneRenderer, rig: StereoRig, R_ws: np.ndarray, P_h: np.ndarray,
                      exposures: Sequence[Exposure], rng: np.random.Generator,
                      faults: ImageFaults | None = None, windows: dict[str, Any] | None = None,
-                     cameras: Sequence[str] = ("left", "right")) -> list[Frame]:
+                     cameras: Sequence[str] = ("left", "right"), drawn_noise: bool = False) -> list[Frame]:
     """The frames of a capture in time order: for each exposure, one frame per camera (its
     window of the sensor, stamped with the exposure's ``t_s``), the rover drawn where it is at
     that exposure, the LEDs of the exposure lit.
@@ -481,6 +559,7 @@ def render_exposures(scene: SceneRenderer, rig: StereoRig, R_ws: np.ndarray, P_h
                 shift = np.array([[1, 0, dx], [0, 1, dy]], np.float32)
                 img = cv2.warpAffine(img, shift, (img.shape[1], img.shape[0]),
                                      flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            frames.append(Frame(cam, tuple(ex.leds), expose(img, rng, ph.noise_dn, ph.saturation_dn), win[:2],
+            frames.append(Frame(cam, tuple(ex.leds), expose(img, rng, ph.noise_dn, ph.saturation_dn,
+                                                            drawn_noise=drawn_noise), win[:2],
                                 t_s=ex.t_s))
     return frames

@@ -88,7 +88,13 @@ def bench_render(args: argparse.Namespace) -> int:
     rng = np.random.default_rng(args.seed)
     print(f"{args.mission}: one AM fix = 2 cameras x {len(leds)} exposures, windows the markers "
           f"+ {GATE_PX:.0f} px; median of {args.repeats} (goal: 3 ms)")
-    print(f"{'range m':>8} {'windows (px)':>22} {'driving ms':>11} {'standing ms':>12}")
+    print("  before: per-frame normal draws, each window's terrain ray-cast for every fix (the code before "
+          "the noise bank and the terrain tiles); re-pointed: the terrain tiles cast afresh (the PTU moved since the "
+          "last fix); held: the PTU's pointing held (its dead band), the tiles kept")
+    cases = (("before", True, True), ("re-pointed", False, True), ("held", False, False))
+    head_row = " ".join(f"{f'{m} {c}':>18}" for m in ("driving", "standing") for c, _, _ in cases)
+    print(f"{'range m':>8} {'windows (px)':>18} {head_row}")
+    ratios: list[float] = []
     for r in args.ranges:
         x, y = (P_h[:2] + r * away).tolist()
         body = dataclasses.replace(start, x=x, y=y, z=scene.ground_height(x, y))
@@ -102,15 +108,23 @@ def bench_render(args: argparse.Namespace) -> int:
                    for k, on in enumerate(leds)]
         standing = [nksim.Exposure(on, body, k * period_s) for k, on in enumerate(leds)]
         nksim.render_exposures(scene, rig, R_ws, P_h, standing, rng, windows=windows)  # the ray table
-        times: dict[str, list[float]] = {"driving": [], "standing": []}
+        times: dict[tuple[str, str], list[float]] = {}
         for _ in range(args.repeats):
             for name, exposures in (("driving", driving), ("standing", standing)):
-                t0 = time.perf_counter()
-                nksim.render_exposures(scene, rig, R_ws, P_h, exposures, rng, windows=windows)
-                times[name].append(time.perf_counter() - t0)
+                for case, drawn, cold in cases:
+                    scene.tile_terrain = case != "before"
+                    if cold:
+                        scene.forget_terrain()
+                    t0 = time.perf_counter()
+                    nksim.render_exposures(scene, rig, R_ws, P_h, exposures, rng, windows=windows, drawn_noise=drawn)
+                    times.setdefault((name, case), []).append(time.perf_counter() - t0)
+        scene.tile_terrain = True
+        med = {k: statistics.median(v) * 1e3 for k, v in times.items()}
+        ratios += [med[(m, "before")] / med[(m, "held")] for m in ("driving", "standing")]
         sizes = ", ".join(f"{w[2]}x{w[3]}" for w in windows.values())
-        print(f"{r:8.1f} {sizes:>22} {statistics.median(times['driving']) * 1e3:11.1f} "
-              f"{statistics.median(times['standing']) * 1e3:12.1f}")
+        cells = " ".join(f"{med[(m, c)]:18.2f}" for m in ("driving", "standing") for c, _, _ in cases)
+        print(f"{r:8.1f} {sizes:>18} {cells}")
+    print(f"  before / held: {min(ratios):.1f}-{max(ratios):.1f}x faster in this run")
     return 0
 
 

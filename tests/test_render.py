@@ -1,0 +1,71 @@
+"""The renderer's shortcuts keep its images: terrain tiles kept per head pose, read noise from a
+shared bank of normal samples (nkauto.sim.render)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nkauto import camera as cm
+from nkauto.sim import render as sim_render
+
+
+@pytest.fixture(scope="module")
+def scene():
+    rng = np.random.default_rng(2)
+    return sim_render.SceneRenderer(rng.normal(0.0, 0.05, (200, 200)), 0.1, (-10.0, -10.0), [], seed=1)
+
+
+def _pose(target=(6.0, 1.0, 0.0)):
+    ptu, P_h = cm.PTU(), np.array([0.0, 0.0, 1.5])
+    return ptu.R_world_scs(*ptu.point_at(P_h, np.array(target))), P_h
+
+
+def test_tiled_terrain_is_the_windows_own_ray_cast(scene):
+    """Tiles give each pixel its own cast: all but rounding at tile edges (OpenCV's vector and
+    scalar paths differ in the last bit, which a grazing ray turns into a few DN) are equal."""
+    cam = cm.stereo_rig().cameras["left"]
+    R_ws, P_h = _pose()
+    scene.forget_terrain()
+    for win in [(300, 400, 333, 301), (0, 0, 1024, 1024), (900, 1000, 124, 24), (127, 128, 1, 1)]:
+        tiled = scene.terrain(cam, R_ws, P_h, win, 150.0)
+        own = scene._background(cam, R_ws, P_h, cam.rays(*win), 150.0)
+        assert tiled.shape == own.shape == (win[3], win[2])
+        assert np.mean(np.abs(tiled - own) > 1e-3) < 0.01
+        assert np.median(np.abs(tiled - own)) == 0.0
+
+
+def test_tiles_do_not_depend_on_which_window_cast_them_or_on_an_old_pose(scene):
+    cam = cm.stereo_rig().cameras["right"]
+    R_ws, P_h = _pose()
+    win = (200, 300, 250, 180)
+    scene.forget_terrain()
+    fresh = scene.terrain(cam, R_ws, P_h, win, 150.0)
+    scene.forget_terrain()
+    scene.terrain(cam, R_ws, P_h, (150, 250, 90, 70), 150.0)      # a neighbour's tiles first
+    assert np.array_equal(scene.terrain(cam, R_ws, P_h, win, 150.0), fresh)
+    R2, _ = _pose((6.0, 1.5, 0.0))                                # another pointing: cast afresh
+    moved = scene.terrain(cam, R2, P_h, win, 150.0)
+    assert not np.array_equal(moved, fresh)
+    assert np.array_equal(scene.terrain(cam, R_ws, P_h, win, 150.0), fresh)
+
+
+def test_banked_read_noise_is_gaussian_of_the_set_sigma_and_seeded():
+    img = np.full((300, 320), 150.0, np.float32)
+    a = sim_render.expose(img, np.random.default_rng(5), 8.0, 4095.0).astype(float)
+    b = sim_render.expose(img, np.random.default_rng(5), 8.0, 4095.0).astype(float)
+    c = sim_render.expose(img, np.random.default_rng(6), 8.0, 4095.0).astype(float)
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    assert abs(a.mean() - 150.0) < 0.1 and abs(a.std() - 8.0) < 0.1
+    # 3.9 % of normal samples lie beyond 16.5 DN (2.06 sigma): a bank of anything but normals misses it
+    assert 0.035 < np.mean(np.abs(a - 150.0) > 16.0) < 0.044
+
+
+def test_frames_of_one_capture_have_independent_noise_at_each_pixel():
+    """The frames of a stacked capture average down as 1 / sqrt(K): no pixel's noise repeats."""
+    rng = np.random.default_rng(7)
+    img = np.full((120, 130), 400.0, np.float32)
+    frames = np.array([sim_render.expose(img, rng, 8.0, 4095.0) for _ in range(16)], float)
+    assert abs(frames.mean(axis=0).std() - 8.0 / 4.0) < 0.1
+    d = frames - 400.0
+    corr = np.corrcoef(d.reshape(16, -1))
+    assert np.abs(corr[~np.eye(16, dtype=bool)]).max() < 0.05
