@@ -125,3 +125,17 @@ def test_a_far_fix_says_how_far_the_heads_calibration_may_carry_it():
     assert shared[0] == pytest.approx(r * r * 1e-4 / baseline(loc.rig), rel=0.05)
     assert position_sigma(fix) < bias < math.inf   # the covariance alone would not
     assert arrival_radius(0.04, position_sigma(fix), fix.systematic_m) == pytest.approx(0.01)
+
+
+def test_the_ptu_follows_the_rover_only_beyond_its_dead_band():
+    """The head holds its pointing while the predicted rover stays within the dead band (2 deg
+    by default, the option ptu_deadband), so that the PTU does not move for every fix."""
+    import math as _m
+
+    loc = StereoPoseLocaliser.__new__(StereoPoseLocaliser)
+    loc.ptu_deadband_rad = _m.radians(2.0)
+    assert loc.repoint(None, (0.1, -0.2))
+    assert not loc.repoint((0.1, -0.2), (0.1 + _m.radians(1.9), -0.2 - _m.radians(1.9)))
+    assert loc.repoint((0.1, -0.2), (0.1 + _m.radians(2.1), -0.2))
+    assert loc.repoint((0.1, -0.2), (0.1, -0.2 - _m.radians(2.1)))
+    assert not loc.repoint((_m.pi - 0.01, 0.0), (-_m.pi + 0.01, 0.0))   # across the wrap of the pan

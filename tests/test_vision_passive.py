@@ -195,3 +195,44 @@ def test_the_predictions_prior_holds_the_yaw_the_images_leave_loose(setup):
     assert free.ok and held.ok, (free.status, held.status)
     assert _yaw_err_deg(sc, free) < 1.5
     assert _yaw_err_deg(sc, held) > 3.0    # pulled to the prediction, 4 deg off
+
+
+def _tracking_trial(scene, rig, d, rng, off_m, off_deg):
+    sc = V._Scenario(cm, scene, rig, d, rng, pred_offset_m=off_m, pred_offset_deg=off_deg)
+    wins = prediction_windows(rig, sc.v_pred, sc.gravity, pred_error_m=0.3, pred_error_deg=20.0)
+    return sc, sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng, windows=wins, n_leds=0)
+
+
+def test_tracking_from_a_close_prediction_is_as_accurate_as_the_search(setup):
+    """From 3 cm / 3 deg off (a fix and 25 mm of dead reckoning) the tracked refinement is kept
+    and lands within a few millimetres of where the full search does, on the same frames."""
+    from nkauto_vision.localiser import passive_prior, passive_track_bound
+
+    scene, rig, markers, pf = setup
+    search = {"gate_m": 0.0325, "heading_span_deg": 12.0}
+    prior, track = passive_prior(search), passive_track_bound(search)
+    rng = np.random.default_rng(21)
+    kept = 0
+    for _ in range(4):
+        sc, frames = _tracking_trial(scene, rig, 10.0, rng, 0.03, 3.0)
+        full = _localise(pf, sc, frames, rig, markers, prior=prior)
+        trk = _localise(pf, sc, frames, rig, markers, prior=prior, track=track)
+        assert full.ok and trk.ok, (full.status, trk.status)
+        kept += bool(trk.pose.info.get("tracked"))
+        assert sc.errors(trk.pose.R, trk.pose.p)[0] < 0.03
+        assert np.linalg.norm(np.asarray(trk.pose.p) - np.asarray(full.pose.p)) < 0.015
+    assert kept >= 3
+
+
+def test_a_tracked_fit_that_strays_falls_back_to_the_full_search(setup):
+    """A prediction 15 cm / 10 deg off, worse than the bound says: the tracked fit is not kept
+    (it would have to move further than the bound), and the outcome is the full search's own."""
+    scene, rig, markers, pf = setup
+    rng = np.random.default_rng(22)
+    for _ in range(2):
+        sc, frames = _tracking_trial(scene, rig, 10.0, rng, 0.15, 10.0)
+        full = _localise(pf, sc, frames, rig, markers, prior=(0.02, 6.0))
+        trk = _localise(pf, sc, frames, rig, markers, prior=(0.02, 6.0), track=(0.05, 6.0))
+        assert not trk.pose.info.get("tracked") and trk.pose.info.get("track_failed")
+        assert trk.status == full.status
+        assert np.allclose(trk.pose.p, full.pose.p, atol=1e-9)

@@ -270,6 +270,8 @@ def bench_localisation(args: argparse.Namespace) -> int:
           f"(same optimum: max position difference {goals.get('jac_diff_m', 0.0) * 1e9:.1f} nm)")
     if args.passive and args.passive_distances:
         _bench_passive_search(args, cm, base_rig, markers)
+        if args.track_error:
+            _bench_passive_tracking(args, cm, base_rig, markers)
     if args.faults:
         _bench_faults(args, cm, scene, base_rig, markers, est_incl, rng, est_pf if args.passive else None)
     if args.stacked:
@@ -340,6 +342,18 @@ def passive_trial(cm, scene, rig, d: float, rng, pred_error: tuple[float, float]
     return sc, frames
 
 
+def _accuracy_cells(results: list) -> tuple[str, ...]:
+    """Table cells of a method's trials (position, yaw errors of each fix; None: no fix): trials,
+    fix %, position median and 95th percentile (mm), yaw median (deg), share over 5 deg."""
+    good = [r for r in results if r is not None]
+    pos = np.array([g[0] for g in good]) * 1e3
+    yaw = np.array([g[1] for g in good])
+    nan = float("nan")
+    return (str(len(results)), f"{100 * len(good) / max(1, len(results)):.0f}",
+            f"{np.median(pos) if len(pos) else nan:.1f}", f"{_pct(pos, 95):.1f}",
+            f"{np.median(yaw) if len(yaw) else nan:.2f}", f"{100 * np.mean(yaw > 5) if len(yaw) else nan:.1f}")
+
+
 def _bench_passive_search(args, cm, base_rig, markers) -> None:
     """(e) The passive-feature search from a prediction ``--prediction-error`` off, at
     ``--passive-distances``, nominal noise, inclinometer; (e0) the chamfer refinement it replaces,
@@ -391,15 +405,10 @@ def _bench_passive_search(args, cm, base_rig, markers) -> None:
             if not res[k]:
                 continue
             good = [r for r in res[k] if r is not None]
-            pos = np.array([g[0] for g in good]) * 1e3
-            yaw = np.array([g[1] for g in good])
             nees_a = np.array([g[2] for g in good])
             yn_a = np.array([g[3] for g in good])
             nan = float("nan")
-            rows.append((f"{d:g}", lab, str(len(res[k])), f"{100 * len(good) / len(res[k]):.0f}",
-                         f"{np.median(pos) if len(pos) else nan:.1f}", f"{_pct(pos, 95):.1f}",
-                         f"{np.median(yaw) if len(yaw) else nan:.2f}",
-                         f"{100 * np.mean(yaw > 5) if len(yaw) else nan:.1f}",
+            rows.append((f"{d:g}", lab, *_accuracy_cells(res[k]),
                          f"{np.nanmedian(nees_a) if k == 'e' and len(nees_a) else nan:.2f}",
                          f"{np.nanmedian(yn_a) if k == 'e' and len(yn_a) else nan:.2f}",
                          f"{statistics.median(ms[k]):.0f}"))
@@ -527,6 +536,56 @@ def make_fault(cm, name: str, sc, rng):
     raise ValueError(name)
 
 
+def _bench_passive_tracking(args, cm, base_rig, markers) -> None:
+    """(f) Passive tracking: from a close prediction (``--track-error``, what stereo_pose has after a
+    good fix and a few centimetres of dead reckoning) the full search and the tracked refinement
+    (``SearchOptions.track``) on the same frames, rendered in the window stereo_pose reads out."""
+    from nkauto_vision.localiser import PASSIVE_MIN_ERROR, passive_prior, passive_track_bound
+    from nkauto_vision.passive import PassiveFeaturePerception, prediction_windows
+
+    err_m, err_deg = (float(x) for x in args.track_error.split(","))
+    rig = cm.with_noise(base_rig, 8.0)
+    scene = passive_scene(args.seed)
+    rng = np.random.default_rng(args.seed + 11)
+    per = PassiveFeaturePerception(pred_error_m=PASSIVE_MIN_ERROR[0], pred_error_deg=PASSIVE_MIN_ERROR[1])
+    # stereo_pose's search window after a fix and 25 mm of straight driving (a fix every 5 s at 5 mm/s)
+    search = {"gate_m": 0.0325, "heading_span_deg": 12.0}
+    prior, track = passive_prior(search), passive_track_bound(search)
+    assert prior is not None and prior[0] is not None and prior[1] is not None and track is not None
+    trials = args.passive_trials or args.trials
+    rows = [("dist m", "method", "trials", "fix %", "pos med mm", "pos p95 mm", "yaw med deg", ">5deg %",
+             "tracked %", "ms/fix")]
+    print(f"passive tracking: {trials} trials per distance, prediction {err_m:g} m / {err_deg:g} deg off",
+          file=sys.stderr)
+    for d in (float(x) for x in args.passive_distances.split(",")):
+        res: dict[str, list] = {"full": [], "track": []}
+        ms: dict[str, list[float]] = {"full": [], "track": []}
+        kept = 0
+        for _ in range(trials):
+            sc = _Scenario(cm, scene, rig, d, rng, pred_offset_m=err_m, pred_offset_deg=err_deg)
+            wins = prediction_windows(rig, sc.v_pred, sc.gravity, pred_error_m=PASSIVE_MIN_ERROR[0],
+                                      pred_error_deg=PASSIVE_MIN_ERROR[1])
+            frames = sim_render.render_sequence(scene, rig, sc.R_ws, sc.P_h, sc.body, rng, windows=wins, n_leds=0)
+            for k in ("full", "track"):
+                t0 = time.perf_counter()
+                loc = per.localise(frames, rig, markers, v_pred=sc.v_pred, gravity=sc.gravity, R_ws=sc.R_ws,
+                                   P_h=sc.P_h, prior=prior, track=track if k == "track" else None)
+                ms[k].append((time.perf_counter() - t0) * 1e3)
+                res[k].append(_fix_errors(sc, loc))
+                if k == "track" and loc.pose is not None and loc.pose.info.get("tracked"):
+                    kept += 1
+            print(".", end="", file=sys.stderr, flush=True)
+        for k, lab in (("full", "(f) full search"), ("track", "(f) tracked")):
+            rows.append((f"{d:g}", lab, *_accuracy_cells(res[k]),
+                         f"{100 * kept / trials:.0f}" if k == "track" else "-", f"{statistics.median(ms[k]):.1f}"))
+        print(f" {d:g} m done", file=sys.stderr)
+    print()
+    print(f"passive tracking: prediction {err_m:g} m / {err_deg:g} deg off (random directions), 8 DN, inclinometer, "
+          f"prior {prior[0] * 100:.2f} cm / {prior[1]:g} deg; tracked: refined from the prediction, kept within "
+          f"{track[0]:g} m / {track[1]:g} deg when plausible, else the full search; same frames for both")
+    print(_table(rows))
+
+
 def add_commands(commands: Commands) -> None:
     b = commands.add_bench("localisation", "pose accuracy and speed of the vision pipeline vs baselines",
                            bench_localisation)
@@ -544,6 +603,9 @@ def add_commands(commands: Commands) -> None:
                    help="how far the prediction of table (e) is off: metres (random horizontal direction), degrees "
                         "of yaw (random side)")
     b.add_argument("--passive-trials", type=int, default=0, help="trials per distance of table (e) (default --trials)")
+    b.add_argument("--track-error", default="0.03,3", metavar="M,DEG",
+                   help="table (f), passive tracking against the full search: how far the close prediction is off "
+                        "(empty: no table)")
     b.add_argument("--no-passive-baseline", dest="passive_baseline", action="store_false",
                    help="table (e) without the chamfer refinement (e0) it is timed against")
     b.add_argument("--no-faults", dest="faults", action="store_false", help="skip the injected-fault table")

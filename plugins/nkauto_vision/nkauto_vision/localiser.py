@@ -195,10 +195,13 @@ class StereoPoseEstimator:
 
     def localise(self, frames, rig, markers, *, v_pred=None, gravity=None, R_ws=None, P_h=None,
                  search: dict[str, float] | None = None,
-                 occluders: dict[str, list[np.ndarray]] | None = None) -> Localisation:
+                 occluders: dict[str, list[np.ndarray]] | None = None,
+                 track: tuple[float, float] | None = None) -> Localisation:
         """``gravity``: dict(up_scs, roll, pitch) from the inclinometer and the PTU, or None;
         ``search``: a wider search round the prediction (``gate_m``, ``heading_span_deg``);
-        ``occluders``: image polygons of known rocks in front of the rover (passive features)."""
+        ``occluders``: image polygons of known rocks in front of the rover (passive features);
+        ``track``: (m, deg), the passive search may refine from a close prediction first
+        (:class:`.passive_search.SearchOptions`)."""
         markers = np.asarray(markers, float)
         t0 = time.perf_counter()
         if getattr(self.perception, "kind", "markers") == "pose":
@@ -206,7 +209,7 @@ class StereoPoseEstimator:
             return self.perception.localise(frames, rig, markers, v_pred=v_pred, gravity=gravity,
                                             R_ws=R_ws, P_h=P_h, sigma_px=self.sigma_px,
                                             pred_error_m=err[0], pred_error_deg=err[1], occluders=occluders,
-                                            prior=passive_prior(search))
+                                            prior=passive_prior(search), track=track)
         widen = search if search and isinstance(self.perception, ActiveMarkerPerception) else {}
         det = self.perception.measure(frames, rig, markers, v_pred,
                                       None if gravity is None else gravity["up_scs"], **widen)
@@ -258,6 +261,8 @@ class StereoPoseLocaliser:
                                   max_sequences=options.get("max_sequences") or 16,
                                   passive_only=self.estimator.perception.name == "passive_feature")
         self.follow = options.get("follow_ptu", True)
+        deadband = options.get("ptu_deadband")   # (the option's spec gives it in SI: radians)
+        self.ptu_deadband_rad = PTU_DEADBAND_RAD if deadband is None else float(deadband)
         self.exposure_s = options.get("exposure_s") or CaptureRequest.exposure_s
         self.readout_s = options.get("readout_s") or CaptureRequest.readout_s
         self.stacked_interval_s = float(options.get("stacked_interval_s", STACKED_INTERVAL_S))
@@ -267,6 +272,11 @@ class StereoPoseLocaliser:
         self.fixes = 0
         self.ms: list[float] = []
         self.modes: list[str] = []
+        # passive tracking: refine from the last fix when it is close (``passive_tracking``)
+        self.tracking = bool(options.get("passive_tracking", True))
+        self.last_fix_ok = False
+        self.tracked_in_row = 0
+        self.tracked = 0          # passive fixes that came from the tracking refinement
         if mission is None:
             return
         w = mission.world
@@ -339,7 +349,9 @@ class StereoPoseLocaliser:
         dist = float(np.linalg.norm(pred_body.ocs_origin_world - self.P_h))
         mode = self.policy.choose(dist)
         if self.follow:  # PTU follow-up with the head model: the predicted rover mid stereo range
-            rover.set_ptu(*self.ptu.point_at(self.P_h, pred_body.ocs_origin_world))
+            want = self.ptu.point_at(self.P_h, pred_body.ocs_origin_world)
+            if self.repoint(getattr(rover, "ptu", None), want):
+                rover.set_ptu(*want)
         R_ws = self.ptu.R_world_scs(*rover.ptu)
         v_pred = cm.pose_to_vector(R_ws.T @ pred_body.R_world, R_ws.T @ (pred_body.ocs_origin_world - self.P_h))
         passive = mode.name == "passive"
@@ -368,8 +380,10 @@ class StereoPoseLocaliser:
         R_ws = self.ptu.R_world_scs(*seq.ptu_rad)
         gravity = {"up_scs": R_ws.T @ np.array([0.0, 0.0, 1.0]), "roll": roll, "pitch": pitch}
         occluders = self._occluders(R_ws, pred_body) if passive else None
+        track = self._track_bound()
         loc = estimator.localise(seq.frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
-                                 R_ws=R_ws, P_h=self.P_h, search=self.search, occluders=occluders)
+                                 R_ws=R_ws, P_h=self.P_h, search=self.search, occluders=occluders,
+                                 track=track if passive else None)
         if not passive and self.baseline_pending and dist <= BASELINE_MAX_RANGE_M and self._measure_baseline(loc):
             loc = estimator.localise(seq.frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
                                      R_ws=R_ws, P_h=self.P_h, search=self.search)
@@ -380,12 +394,16 @@ class StereoPoseLocaliser:
             # reference frames, at no extra capture time
             alt = self.passive.localise([f for f in seq.frames if not f.leds_on], self.rig, self.markers,
                                         v_pred=v_pred, gravity=gravity, R_ws=R_ws, P_h=self.P_h, search=self.search,
-                                        occluders=self._occluders(R_ws, pred_body))
+                                        occluders=self._occluders(R_ws, pred_body), track=track)
             if alt.ok and alt.world is not None:
                 status = f"ok (passive features on the stacked capture; markers: {loc.status})"
                 used, estimator, loc = "passive", self.passive, alt
         self.fixes += 1
         self.modes.append(used)
+        was_tracked = bool(loc.pose is not None and loc.pose.info.get("tracked"))
+        self.tracked_in_row = self.tracked_in_row + 1 if was_tracked else 0
+        self.tracked += was_tracked
+        self.last_fix_ok = bool(loc.ok and loc.world is not None)
         self.ms.append((time.perf_counter() - t0) * 1e3)
         t_fix = 0.5 * (seq.t_start_s + seq.t_end_s)  # the images' mid time: a driving rover's average pose
         src = f"stereo_pose/{estimator.perception.name}"
@@ -399,6 +417,21 @@ class StereoPoseLocaliser:
         return Fix(t_fix, loc.world[0], loc.world[1], loc.world[2], covariance=loc.world_cov, source=src,
                    z=z, roll=fix_roll, pitch=fix_pitch, mode=used, next_fix_s=wait, status=status,
                    systematic_m=self.calibration_error_m(dist))
+
+    def repoint(self, now: tuple[float, float] | None, want: tuple[float, float]) -> bool:
+        """Whether the PTU moves from its pointing ``now`` (pan, tilt; None: unknown) to ``want``:
+        only when one axis is off by more than the dead band (``ptu_deadband``)."""
+        if now is None:
+            return True
+        return max(abs(math.remainder(want[0] - now[0], 2 * math.pi)), abs(want[1] - now[1])) > self.ptu_deadband_rad
+
+    def _track_bound(self) -> tuple[float, float] | None:
+        """:func:`passive_track_bound` of the present search window, after a good fix and with a
+        full search at least every :data:`TRACK_FULL_EVERY` passive fixes (a fit that locked onto
+        a wrong basin does not stay there); None: the full search."""
+        if not (self.tracking and self.last_fix_ok) or self.tracked_in_row >= TRACK_FULL_EVERY:
+            return None
+        return passive_track_bound(self.search)
 
     def calibration_error_m(self, range_m: float) -> float:
         """1 sigma of the error along the line of sight that every fix at ``range_m`` shares:
@@ -467,6 +500,21 @@ class StereoPoseLocaliser:
         return max(40.0, 1.5 * err_m * self.rig.f_px / max(dist, 0.5))
 
 
+#: the PTU follows the predicted rover only when it is further than this off the pointing (pan or
+#: tilt): a held pointing keeps the head's pose, and the simulator's terrain tiles, for many fixes
+PTU_DEADBAND_RAD = math.radians(2.0)
+
+#: passive tracking (:func:`passive_track_bound`): the largest dead-reckoned search gate (m) it
+#: refines from (20 cm of straight driving since the last fix), the least horizontal offset (m)
+#: and the yaw (deg) from the prediction it keeps a fit within, and the most tracked passive fixes
+#: in a row before a full search. Measured by ``nkauto bench localisation`` table (f): from 2-4 cm
+#: off the tracked fits are as accurate as the full search; from 8 cm / 6 deg a tracked fit can
+#: lock onto a wrong basin that far away, which the bound refuses (docs/vision.md)
+TRACK_MAX_GATE_M = 0.05
+TRACK_MIN_M = 0.05
+TRACK_MAX_DEG = 6.0
+TRACK_FULL_EVERY = 10
+
 #: the smallest prediction error the passive search assumes (m, deg): what it is qualified for on
 #: the bench (table (e)); a wider dead-reckoned gate widens it
 PASSIVE_MIN_ERROR = (0.3, 20.0)
@@ -478,6 +526,17 @@ def passive_prediction_error(search: dict[str, float] | None) -> tuple[float, fl
     search = search or {}
     return (max(PASSIVE_MIN_ERROR[0], float(search.get("gate_m", 0.0))),
             max(PASSIVE_MIN_ERROR[1], float(search.get("heading_span_deg", 0.0))))
+
+
+def passive_track_bound(search: dict[str, float] | None) -> tuple[float, float] | None:
+    """(m, deg) within which a passive fit refined straight from the prediction is kept, the full
+    search skipped (``SearchOptions.track``): only from a dead-reckoned gate of at most
+    :data:`TRACK_MAX_GATE_M`; 1.5 gates (at least :data:`TRACK_MIN_M`) and :data:`TRACK_MAX_DEG`.
+    None: the full search."""
+    gate = float((search or {}).get("gate_m", math.inf))
+    if gate > TRACK_MAX_GATE_M:
+        return None
+    return (max(TRACK_MIN_M, 1.5 * gate), TRACK_MAX_DEG)
 
 
 def passive_prior(search: dict[str, float] | None) -> tuple[float | None, float | None] | None:

@@ -50,7 +50,8 @@ class PassiveFeaturePerception:
     def localise(self, frames, rig, markers, *, v_pred=None, gravity=None, R_ws=None, P_h=None, sigma_px=0.3,
                  search: bool | None = None, pred_error_m: float | None = None,
                  pred_error_deg: float | None = None, occluders: dict[str, list[np.ndarray]] | None = None,
-                 prior: tuple[float | None, float | None] | None = None):
+                 prior: tuple[float | None, float | None] | None = None,
+                 track: tuple[float, float] | None = None):
         """The rover's pose from the LED-off reference frames of both cameras (``localiser.Localisation``).
 
         ``v_pred``: the predicted SCS pose (z-x-z vector), required; ``gravity``: the inclinometer
@@ -59,7 +60,9 @@ class PassiveFeaturePerception:
         may be off (defaults from the constructor); ``occluders``: per camera, image polygons of
         known rocks in front of the rover (left out of the fits); ``prior``: (m, deg), 1 sigma of
         the prediction's horizontal position and yaw, a Gaussian prior when hypotheses are
-        compared (:class:`SearchOptions`); ``search=False``: the chamfer refinement."""
+        compared (:class:`SearchOptions`); ``track``: (m, deg), refine from a close prediction
+        first and keep that fit when plausible and within this of it (``SearchOptions.track``);
+        ``search=False``: the chamfer refinement."""
         if not (self.search if search is None else search):
             return self.localise_refine(frames, rig, markers, v_pred=v_pred, gravity=gravity, R_ws=R_ws, P_h=P_h,
                                         sigma_px=sigma_px)
@@ -75,6 +78,8 @@ class PassiveFeaturePerception:
                                        else pred_error_deg)
         if prior is not None:
             opts = dataclasses.replace(opts, prior_m=prior[0], prior_deg=prior[1])
+        if track is not None:
+            opts = dataclasses.replace(opts, track=track)
         out = search_pose(frames, rig, np.asarray(v_pred, float), gravity, R_ws, opts, occluders)
         pose = None
         if out.theta is not None and out.att is not None:

@@ -63,6 +63,8 @@ class SearchOptions:
     broad_m: float = 0.2               # ... and distance: one broad minimum, the covariance spans both
     prior_m: float | None = None       # the prediction as a Gaussian prior when hypotheses are compared:
     prior_deg: float | None = None     # 1 sigma of its horizontal position and yaw (None: no prior)
+    track: tuple[float, float] | None = None   # (m, deg) a close prediction (the last fix dead-reckoned):
+    #                                    refine from it first; kept when plausible and within this of it
 
 
 @dataclass
@@ -280,58 +282,7 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
     if Lt is None or level(lc) is None:
         return SearchOutcome("the search region is not in the images (prediction outside the field of view?)")
     info: dict = {"levels": (lt, lc, lf)}
-    # templates may hang over the image border (near the head the rover is often partly out of
-    # view): the template level padded with the terrain's median grey
-    pad = int(math.ceil(0.6 * L_px / 2 ** lt)) + 4
-    Lc = {c: sil.Level(cv2.copyMakeBorder(L.img, pad, pad, pad, pad, cv2.BORDER_CONSTANT,
-                                          value=float(np.median(L.img))),
-                       L.x0 - pad * L.s, L.y0 - pad * L.s, L.s) for c, L in Lt.items()}
-    # -- coarse search: templates over yaw (and depth, near the head) -----------------------------
-    n_yaw = int(round(yaw_win / math.radians(o.yaw_step_deg)))
-    yaws = th_pred[0] + math.radians(o.yaw_step_deg) * np.arange(-n_yaw, n_yaw + 1)
-    rel = 2 * radius / rho0
-    n_sl = 1 if rel < 0.6 else int(math.ceil(rel / 0.3))
-    scales = np.linspace(1 - radius / rho0, 1 + radius / rho0, n_sl + 2)[1:-1] if n_sl > 1 else np.array([1.0])
-    integ = {c: cv2.integral2(L.img, sdepth=cv2.CV_64F, sqdepth=cv2.CV_64F) for c, L in Lc.items()}
-    ring = 2.0 + 0.05 * o.coarse_px
-    delta_c = o.edge_offset_px / 2 ** lt
-    hyps: list[_Hyp] = []
-    c_box = P[8]
     cams = rig.cameras
-    for sc in scales:
-        for yaw in yaws:
-            th = np.array([yaw, 0.0, 0.0, *(p0 * sc)])
-            maps = {}
-            X3 = sil.pose_points(att, th[None], P)
-            for c in ("left", "right"):
-                geo = sil.face_geometry(att, cams[c], Lc[c], th, P, jac=False, X3=X3)
-                m = sil.region_score_maps(Lc[c], integ[c], geo, delta_c, ring)
-                if m is not None:
-                    maps[c] = m
-            if len(maps) < 2:
-                continue
-            R = att.R(th)
-            for a, b in (("left", "right"), ("right", "left")):
-                for val, x, y in _peaks(maps[a].score, 2, rel=0.9):
-                    uvA = np.array([x + maps[a].ref[0], y + maps[a].ref[1]])
-                    rc = float(np.linalg.norm(R @ c_box + th[3:6] - cams[a].centre_scs))
-                    rng = (max(0.2, rc - 1.2 * radius), rc + 1.2 * radius)
-                    vb, X = _epipolar(cams[a], cams[b], Lc[a], Lc[b], maps[b], uvA, rng)
-                    if vb <= 0:
-                        continue
-                    hyps.append(_Hyp(val + vb, np.array([yaw, 0.0, 0.0, *(X - R @ c_box)])))
-    info["ms_templates"] = round((time.perf_counter() - t_start) * 1e3, 1)
-    if not hyps:
-        return SearchOutcome("rover not found: no silhouette of the expected contrast in both images", info=info)
-    hyps.sort(key=lambda h: -h.score)
-    chosen: list[_Hyp] = []
-    for h in hyps:
-        if all(np.linalg.norm(h.theta[3:6] - g.theta[3:6]) > 0.06 or abs(h.theta[0] - g.theta[0]) > math.radians(15)
-               for g in chosen):
-            chosen.append(h)
-        if len(chosen) >= o.candidates:
-            break
-    info["coarse_scores"] = [round(h.score, 3) for h in chosen]
     # -- photometric refinement of each hypothesis on the coarse level -------------------------------
 
     def views_at(k: int, th, omega: float, margin: float) -> list[sil.View] | None:
@@ -503,6 +454,92 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
         out.status = _plausibility(final, att, th_pred, radius, yaw_win, o)
         return out
 
+    def template_hypotheses() -> list[_Hyp]:
+        """The coarse search (module doc, 2): the distinct best template hypotheses, best first."""
+        # templates may hang over the image border (near the head the rover is often partly out of
+        # view): the template level padded with the terrain's median grey
+        pad = int(math.ceil(0.6 * L_px / 2 ** lt)) + 4
+        Lc = {c: sil.Level(cv2.copyMakeBorder(L.img, pad, pad, pad, pad, cv2.BORDER_CONSTANT,
+                                              value=float(np.median(L.img))),
+                           L.x0 - pad * L.s, L.y0 - pad * L.s, L.s) for c, L in Lt.items()}
+        # -- coarse search: templates over yaw (and depth, near the head) -----------------------------
+        n_yaw = int(round(yaw_win / math.radians(o.yaw_step_deg)))
+        yaws = th_pred[0] + math.radians(o.yaw_step_deg) * np.arange(-n_yaw, n_yaw + 1)
+        rel = 2 * radius / rho0
+        n_sl = 1 if rel < 0.6 else int(math.ceil(rel / 0.3))
+        scales = np.linspace(1 - radius / rho0, 1 + radius / rho0, n_sl + 2)[1:-1] if n_sl > 1 else np.array([1.0])
+        integ = {c: cv2.integral2(L.img, sdepth=cv2.CV_64F, sqdepth=cv2.CV_64F) for c, L in Lc.items()}
+        ring = 2.0 + 0.05 * o.coarse_px
+        delta_c = o.edge_offset_px / 2 ** lt
+        hyps: list[_Hyp] = []
+        c_box = P[8]
+        for sc in scales:
+            for yaw in yaws:
+                th = np.array([yaw, 0.0, 0.0, *(p0 * sc)])
+                maps = {}
+                X3 = sil.pose_points(att, th[None], P)
+                for c in ("left", "right"):
+                    geo = sil.face_geometry(att, cams[c], Lc[c], th, P, jac=False, X3=X3)
+                    m = sil.region_score_maps(Lc[c], integ[c], geo, delta_c, ring)
+                    if m is not None:
+                        maps[c] = m
+                if len(maps) < 2:
+                    continue
+                R = att.R(th)
+                for a, b in (("left", "right"), ("right", "left")):
+                    for val, x, y in _peaks(maps[a].score, 2, rel=0.9):
+                        uvA = np.array([x + maps[a].ref[0], y + maps[a].ref[1]])
+                        rc = float(np.linalg.norm(R @ c_box + th[3:6] - cams[a].centre_scs))
+                        rng = (max(0.2, rc - 1.2 * radius), rc + 1.2 * radius)
+                        vb, X = _epipolar(cams[a], cams[b], Lc[a], Lc[b], maps[b], uvA, rng)
+                        if vb <= 0:
+                            continue
+                        hyps.append(_Hyp(val + vb, np.array([yaw, 0.0, 0.0, *(X - R @ c_box)])))
+        info["ms_templates"] = round((time.perf_counter() - t_start) * 1e3, 1)
+        hyps.sort(key=lambda h: -h.score)
+        chosen: list[_Hyp] = []
+        for h in hyps:
+            if all(np.linalg.norm(h.theta[3:6] - g.theta[3:6]) > 0.06 or abs(h.theta[0] - g.theta[0]) > math.radians(15)
+                   for g in chosen):
+                chosen.append(h)
+            if len(chosen) >= o.candidates:
+                break
+        info["coarse_scores"] = [round(h.score, 3) for h in chosen]
+        return chosen
+
+    def tracked(track: tuple[float, float]) -> SearchOutcome | None:
+        """The fine refinement straight from the prediction (the last fix, dead-reckoned a few
+        centimetres): the outcome when plausible and within ``track`` (m, deg) of the
+        prediction, else None (then the full search runs)."""
+        coarse = refine(np.array(th_pred, float), lc, [(2.0, four, 5)])   # as a hypothesis is (attempt)
+        if coarse is None:
+            return None
+        stages = [(1.0, six, 4)] if lf == lc else [(1.5, four, 3), (1.0, six, 4)]
+        final = refine(coarse.theta, lf, stages, want_cov=True)
+        if final is None:
+            return None
+        out = SearchOutcome("ok", final.theta, att, None, final, dict(info, tracked=True))
+        out.cov_theta = covariance(final, lf)
+        out.info.update(iterations=final.iterations, chi2_per_px=final.chi2 / max(1, final.n),
+                        per_view=final.per_view)
+        dp = np.asarray(final.theta[3:6]) - np.asarray(th_pred[3:6])
+        dh = float(np.linalg.norm(dp - float(dp @ att.up) * att.up))
+        if dh > track[0] or abs(_wrap(final.theta[0] - th_pred[0])) > math.radians(track[1]):
+            return None
+        if _plausibility(final, att, th_pred, radius, yaw_win, o) != "ok":
+            return None
+        return out
+
+    if o.track is not None:
+        got = tracked(o.track)
+        if got is not None:
+            got.info["ms"] = round((time.perf_counter() - t_start) * 1e3, 1)
+            return got
+        info["track_failed"] = True
+        textures.clear()   # estimated round a fit that is not kept: the search starts afresh
+    chosen = template_hypotheses()
+    if not chosen:
+        return SearchOutcome("rover not found: no silhouette of the expected contrast in both images", info=info)
     # the best template hypothesis first; when its pose is implausible (a wrong yaw basin, a dark
     # stone), the next ones of another yaw or place
     tried: list[_Hyp] = []
