@@ -15,6 +15,11 @@ from nkauto.api import (
 )
 from nkauto_builtin._common import DrivingLeaf, piloting_params, unconfirmed
 
+#: a dead-reckoned arrival the next fix refutes: the share of the arrival radius the next one
+#: must reach is multiplied by this, down to the floor (TrackSegment)
+DR_SHARE_STEP = 0.6
+DR_SHARE_FLOOR = 0.3
+
 
 class TrackSegment(DrivingLeaf):
     """Drive the current segment of ``nav/psl`` (index ``nav/segment``) to its tolerance zone.
@@ -35,6 +40,11 @@ class TrackSegment(DrivingLeaf):
         self._best = float("inf")
         self._best_t = self.ctx.t_s
         self.last_mode = ""
+        # the share of the arrival radius a dead-reckoned pose must reach before the rover stops to
+        # check with a fix: each check that finds the rover still outside shrinks it, so that the
+        # next stop lies deeper inside (a rover 1 mm outside the radius cannot creep 1 mm)
+        self._dr_share = 1.0
+        self._checking = False
 
     def step(self) -> Status:
         fix, status = self.fix_or_status("on a segment")
@@ -46,6 +56,8 @@ class TrackSegment(DrivingLeaf):
         params = piloting_params(self.ctx)
         if index == plan.n_segments - 1:   # the site: inside the tolerance in truth, not only in the estimate
             radius = arrival_radius(params.tolerance_m, position_sigma(fix), fix.systematic_m)
+            if fix.dead_reckoned:
+                radius *= self._dr_share
             params = dataclasses.replace(params, tolerance_m=radius)
         cmd = piloting_command(fix.x, fix.y, fix.yaw, a, b, params)
         x, y, yaw = self.ctx.isc.control_pose(fix)  # with tendency supervision: where the drift leads
@@ -55,7 +67,12 @@ class TrackSegment(DrivingLeaf):
                 cmd = ahead
         self.ctx.isc.segment_remaining_m = cmd.remaining_m
         self.last_mode = cmd.mode
+        if self._checking and not fix.dead_reckoned:
+            self._checking = False
+            if cmd.mode != "done":   # the dead reckoning said arrived, the fix does not
+                self._dr_share = max(DR_SHARE_FLOOR, self._dr_share * DR_SHARE_STEP)
         if cmd.mode in ("done", "off_track") and not self.settled(fix):
+            self._checking = cmd.mode == "done"
             return Status.RUNNING
         if cmd.mode == "done":
             self.ctx.stop()
