@@ -274,7 +274,7 @@ class StereoPoseLocaliser:
         self.modes: list[str] = []
         # passive tracking: refine from the last fix when it is close (``passive_tracking``)
         self.tracking = bool(options.get("passive_tracking", True))
-        self.last_fix_ok = False
+        self.last_fix_confirmed = False   # the last fix was good and agreed with its own prediction
         self.tracked_in_row = 0
         self.tracked = 0          # passive fixes that came from the tracking refinement
         if mission is None:
@@ -403,7 +403,7 @@ class StereoPoseLocaliser:
         was_tracked = bool(loc.pose is not None and loc.pose.info.get("tracked"))
         self.tracked_in_row = self.tracked_in_row + 1 if was_tracked else 0
         self.tracked += was_tracked
-        self.last_fix_ok = bool(loc.ok and loc.world is not None)
+        self.last_fix_confirmed = bool(loc.ok and loc.world is not None) and self._agrees(loc.world, (x, y, yaw))
         self.ms.append((time.perf_counter() - t0) * 1e3)
         t_fix = 0.5 * (seq.t_start_s + seq.t_end_s)  # the images' mid time: a driving rover's average pose
         src = f"stereo_pose/{estimator.perception.name}"
@@ -425,11 +425,22 @@ class StereoPoseLocaliser:
             return True
         return max(abs(math.remainder(want[0] - now[0], 2 * math.pi)), abs(want[1] - now[1])) > self.ptu_deadband_rad
 
+    def _agrees(self, fix: tuple[float, float, float], pred: tuple[float, float, float]) -> bool:
+        """Whether a fix lies where its prediction said, within what tracking would keep (half
+        its yaw): a fix that moved the estimate further (a jump, a turn the odometry did not see,
+        a half-hidden rover) is no prediction to track from."""
+        bound = passive_track_bound(self.search)
+        if bound is None:
+            return False
+        dyaw = abs(math.remainder(fix[2] - pred[2], 2 * math.pi))
+        return math.hypot(fix[0] - pred[0], fix[1] - pred[1]) <= bound[0] and dyaw <= math.radians(bound[1]) / 2
+
     def _track_bound(self) -> tuple[float, float] | None:
-        """:func:`passive_track_bound` of the present search window, after a good fix and with a
-        full search at least every :data:`TRACK_FULL_EVERY` passive fixes (a fit that locked onto
-        a wrong basin does not stay there); None: the full search."""
-        if not (self.tracking and self.last_fix_ok) or self.tracked_in_row >= TRACK_FULL_EVERY:
+        """:func:`passive_track_bound` of the present search window, after a good fix that agreed
+        with its prediction (:meth:`_agrees`) and with a full search at least every
+        :data:`TRACK_FULL_EVERY` passive fixes (a fit that locked onto a wrong basin does not stay
+        there); None: the full search."""
+        if not (self.tracking and self.last_fix_confirmed) or self.tracked_in_row >= TRACK_FULL_EVERY:
             return None
         return passive_track_bound(self.search)
 
