@@ -367,8 +367,8 @@ def _bench_passive_search(args, cm, base_rig, markers) -> None:
     new = PassiveFeaturePerception(pred_error_m=err_m, pred_error_deg=err_deg)
     old = PassiveFeaturePerception(search=False)
     trials = args.passive_trials or args.trials
-    rows = [("dist m", "method", "trials", "fix %", "pos med mm", "pos p95 mm", "yaw med deg", ">5deg %",
-             "NEES pos med", "|yaw|/sig med", "ms/fix")]
+    rows: list[tuple[str, ...]] = [("dist m", "method", "trials", "fix %", "pos med mm", "pos p95 mm",
+                                    "yaw med deg", ">5deg %", "NEES pos med", "|yaw|/sig med", "ms/fix")]
     ratios: list[tuple[float, float, float]] = []
     refusals: dict[float, list[str]] = {}
     print(f"passive search: {trials} trials per distance, prediction {err_m:g} m / {err_deg:g} deg off, 8 DN, "
@@ -553,8 +553,8 @@ def _bench_passive_tracking(args, cm, base_rig, markers) -> None:
     prior, track = passive_prior(search), passive_track_bound(search)
     assert prior is not None and prior[0] is not None and prior[1] is not None and track is not None
     trials = args.passive_trials or args.trials
-    rows = [("dist m", "method", "trials", "fix %", "pos med mm", "pos p95 mm", "yaw med deg", ">5deg %",
-             "tracked %", "ms/fix")]
+    rows: list[tuple[str, ...]] = [("dist m", "method", "trials", "fix %", "pos med mm", "pos p95 mm",
+                                    "yaw med deg", ">5deg %", "tracked %", "ms/fix")]
     print(f"passive tracking: {trials} trials per distance, prediction {err_m:g} m / {err_deg:g} deg off",
           file=sys.stderr)
     for d in (float(x) for x in args.passive_distances.split(",")):

@@ -289,6 +289,8 @@ class StereoPoseLocaliser:
         self.odometry_at_pred: Any = None     # the rover's odometry when ``pred`` was made
         self.search: dict[str, float] = {}
         self.track_separation_m = r.width_m - r.track_width_m
+        self.yaw_var = YAW_START_SIGMA_RAD ** 2   # of the prediction's yaw (the fused yaw, below)
+        self.yaw_outliers = 0                     # fixes in a row whose yaw the gate refused
 
     def head_model(self) -> HeadModel:
         """The head the fixes are made through (:class:`nkauto.api.KnowsHeadModel`): the rig (its
@@ -318,8 +320,7 @@ class StereoPoseLocaliser:
             before = self.odometry_at_pred or type(odometry)()
             dx, dy, dyaw = odometry.moved_since(before, yaw)
             x, y, yaw = x + dx, y + dy, yaw + dyaw
-            self.travel_m += odometry.distance_m - before.distance_m
-            self.turn_rad += odometry.turn_rad - before.turn_rad
+            d_travel, d_turn = odometry.distance_m - before.distance_m, odometry.turn_rad - before.turn_rad
         else:
             dt = max(0.0, t_s - self.t_pred)
             left, right = getattr(rover, "command", (0.0, 0.0))
@@ -327,8 +328,10 @@ class StereoPoseLocaliser:
             if dt > 0 and abs(v) + abs(w) > 0:
                 yaw_mid = yaw + 0.5 * w * dt
                 x, y, yaw = x + v * dt * math.cos(yaw_mid), y + v * dt * math.sin(yaw_mid), yaw + w * dt
-            self.travel_m += abs(v) * dt
-            self.turn_rad += abs(w) * dt
+            d_travel, d_turn = abs(v) * dt, abs(w) * dt
+        self.travel_m += d_travel
+        self.turn_rad += d_turn
+        self.yaw_var += YAW_DR_VAR_PER_M * abs(d_travel) + (YAW_DR_PER_RAD * d_turn) ** 2
         self.odometry_at_pred = odometry
         self.t_pred, self.pred = t_s, [x, y, yaw]
         self.search = {"gate_m": SEARCH_BASE_M + SEARCH_PER_M * self.travel_m + SEARCH_LEVER_M * self.turn_rad,
@@ -403,13 +406,13 @@ class StereoPoseLocaliser:
         was_tracked = bool(loc.pose is not None and loc.pose.info.get("tracked"))
         self.tracked_in_row = self.tracked_in_row + 1 if was_tracked else 0
         self.tracked += was_tracked
-        self.last_fix_confirmed = bool(loc.ok and loc.world is not None) and self._agrees(loc.world, (x, y, yaw))
+        self.last_fix_confirmed = loc.ok and loc.world is not None and self._agrees(loc.world, (x, y, yaw))
         self.ms.append((time.perf_counter() - t0) * 1e3)
         t_fix = 0.5 * (seq.t_start_s + seq.t_end_s)  # the images' mid time: a driving rover's average pose
         src = f"stereo_pose/{estimator.perception.name}"
         if not loc.ok or loc.world is None or loc.pose is None or loc.pose.v is None:
             return Fix(t_fix, ok=False, status=f"{mode.name}: {loc.status}", source=src, mode=mode.name)
-        self.pred, self.t_pred = list(loc.world), t_fix
+        self.pred, self.t_pred = [loc.world[0], loc.world[1], self._fused_yaw(loc, yaw)], t_fix
         self.travel_m = self.turn_rad = 0.0
         z, fix_roll, fix_pitch = attitude_in_world(R_ws, self.P_h, loc.pose.v)
         # a stacked fix stops the rover: it then drives a while on dead reckoning (the run's)
@@ -417,6 +420,29 @@ class StereoPoseLocaliser:
         return Fix(t_fix, loc.world[0], loc.world[1], loc.world[2], covariance=loc.world_cov, source=src,
                    z=z, roll=fix_roll, pitch=fix_pitch, mode=used, next_fix_s=wait, status=status,
                    systematic_m=self.calibration_error_m(dist))
+
+    def _fused_yaw(self, loc: Localisation, yaw_dr: float) -> float:
+        """The yaw the next prediction starts from: the fix's yaw weighed against the dead-reckoned
+        one by their variances (the fix's inflated by :data:`YAW_FIX_VAR_INFLATION`), a fix whose yaw
+        is more than 3 sigma off refused (a half-hidden rover, a silhouette's near-mirror yaw),
+        until :data:`YAW_OUTLIERS_TO_RESET` in a row say otherwise (a turn the odometry missed).
+        The passive silhouette's yaw is weak at range: without this, each fix's yaw became the next
+        search's centre, and the yaw walked tens of degrees while the rover reversed straight. The
+        fix itself reports its own yaw; only the search and the PTU start from this."""
+        assert loc.world is not None
+        var_f = (float(loc.world_cov[2, 2]) if loc.world_cov is not None else math.radians(5.0) ** 2) \
+            * YAW_FIX_VAR_INFLATION
+        innovation = math.remainder(loc.world[2] - yaw_dr, 2 * math.pi)
+        if innovation ** 2 > 9.0 * (self.yaw_var + var_f) and self.yaw_outliers + 1 < YAW_OUTLIERS_TO_RESET:
+            self.yaw_outliers += 1
+            return yaw_dr
+        if self.yaw_outliers + 1 >= YAW_OUTLIERS_TO_RESET and innovation ** 2 > 9.0 * (self.yaw_var + var_f):
+            self.yaw_outliers, self.yaw_var = 0, var_f
+            return float(loc.world[2])
+        self.yaw_outliers = 0
+        gain = self.yaw_var / (self.yaw_var + var_f)
+        self.yaw_var *= 1.0 - gain
+        return yaw_dr + gain * innovation
 
     def repoint(self, now: tuple[float, float] | None, want: tuple[float, float]) -> bool:
         """Whether the PTU moves from its pointing ``now`` (pan, tilt; None: unknown) to ``want``:
@@ -510,6 +536,16 @@ class StereoPoseLocaliser:
         err_m = passive_prediction_error(self.search)[0]
         return max(40.0, 1.5 * err_m * self.rig.f_px / max(dist, 0.5))
 
+
+#: the prediction's yaw (:meth:`StereoPoseLocaliser._fused_yaw`): 1 sigma at the start (the mission's
+#: start heading), its growth by dead reckoning (variance per metre driven, sigma per radian
+#: turned: track slip and skid), the factor on a fix's own yaw variance (the passive fit's is
+#: over-confident, bench localisation's |yaw|/sigma), and the refused fixes in a row that reset it
+YAW_START_SIGMA_RAD = math.radians(2.0)
+YAW_DR_VAR_PER_M = math.radians(1.0) ** 2
+YAW_DR_PER_RAD = 0.1
+YAW_FIX_VAR_INFLATION = 2.5
+YAW_OUTLIERS_TO_RESET = 3
 
 #: the PTU follows the predicted rover only when it is further than this off the pointing (pan or
 #: tilt): a held pointing keeps the head's pose, and the simulator's terrain tiles, for many fixes
