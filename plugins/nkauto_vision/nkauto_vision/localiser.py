@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import cv2
 import numpy as np
 
 from nkauto.api import Build, CaptureRequest, Fix, HeadModel, ImagingHead, Mission, RoverInterface, UserError
@@ -382,11 +383,12 @@ class StereoPoseLocaliser:
         seq = rover.capture_sequence(request)
         R_ws = self.ptu.R_world_scs(*seq.ptu_rad)
         gravity = {"up_scs": R_ws.T @ np.array([0.0, 0.0, 1.0]), "roll": roll, "pitch": pitch}
-        occluders = self._occluders(R_ws, pred_body) if passive else None
         track = self._track_bound()
-        loc = estimator.localise(seq.frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
-                                 R_ws=R_ws, P_h=self.P_h, search=self.search, occluders=occluders,
-                                 track=track if passive else None)
+        if passive:
+            loc = self._passive_fix(seq.frames, v_pred, gravity, R_ws, pred_body, track)
+        else:
+            loc = estimator.localise(seq.frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
+                                     R_ws=R_ws, P_h=self.P_h, search=self.search)
         if not passive and self.baseline_pending and dist <= BASELINE_MAX_RANGE_M and self._measure_baseline(loc):
             loc = estimator.localise(seq.frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity,
                                      R_ws=R_ws, P_h=self.P_h, search=self.search)
@@ -395,9 +397,7 @@ class StereoPoseLocaliser:
         if mode.name == "am_stacked" and not (loc.ok and loc.world is not None):
             # the markers failed on a standing rover: passive features on the same capture's
             # reference frames, at no extra capture time
-            alt = self.passive.localise([f for f in seq.frames if not f.leds_on], self.rig, self.markers,
-                                        v_pred=v_pred, gravity=gravity, R_ws=R_ws, P_h=self.P_h, search=self.search,
-                                        occluders=self._occluders(R_ws, pred_body), track=track)
+            alt = self._passive_fix([f for f in seq.frames if not f.leds_on], v_pred, gravity, R_ws, pred_body, track)
             if alt.ok and alt.world is not None:
                 status = f"ok (passive features on the stacked capture; markers: {loc.status})"
                 used, estimator, loc = "passive", self.passive, alt
@@ -498,29 +498,37 @@ class StereoPoseLocaliser:
                           f"now {b * 1e3:.2f} mm, from {res.markers} markers in both cameras")
         return True
 
+    def _passive_fix(self, frames: list[Any], v_pred: np.ndarray, gravity: dict, R_ws: np.ndarray, pred_body: Any,
+                     track: tuple[float, float] | None) -> Localisation:
+        """Passive features on ``frames``, the known rocks in front of the rover left out of the
+        fit; refused without a fit when they hide more than :data:`MAX_HIDDEN_SHARE` of the
+        predicted rover in both cameras (what is left of it does not fix a pose: at 13 m a rock
+        hiding four fifths of the rover gave a fit 12 cm and 27 deg off that passed every check)."""
+        occluders = self._occluders(R_ws, pred_body)
+        hidden = hidden_share(self.rig, v_pred, occluders)
+        if hidden and min(hidden.values()) > MAX_HIDDEN_SHARE:
+            return Localisation("hidden: " + ", ".join(f"{100 * v:.0f} % of the rover behind known rocks in the {c}"
+                                                       f" image" for c, v in hidden.items()))
+        return self.passive.localise(frames, self.rig, self.markers, v_pred=v_pred, gravity=gravity, R_ws=R_ws,
+                                     P_h=self.P_h, search=self.search, occluders=occluders, track=track)
+
     def _occluders(self, R_ws: np.ndarray, body: Any) -> dict[str, list[np.ndarray]]:
         """Per camera, the image outlines of the mission's rocks that stand between the Imaging
         Head and the predicted rover (within the search's reach of the line of sight): the
         passive fit leaves their pixels out. The rocks are the terrain model's, not the images'."""
+        out: dict[str, list[np.ndarray]] = {"left": [], "right": []}
+        rocks = self._rock_table()
+        if rocks is None:
+            return out
+        centres, radii, prisms = rocks
         los = (body.ocs_origin_world - self.P_h)[:2]
         reach = passive_prediction_error(self.search)[0] + 0.5
-        out: dict[str, list[np.ndarray]] = {"left": [], "right": []}
-        if self.mission is None:
-            return out
-        world = self.mission.world
-        for rock in world.rocks:
-            footprint = np.asarray(rock.polygon_m, float)
-            c = footprint.mean(axis=0)
-            along = float(np.dot(c - self.P_h[:2], los) / max(float(np.dot(los, los)), 1e-9))
-            if not 0.0 < along < 1.0:
-                continue   # behind the head or beyond the rover
-            off = np.linalg.norm(c - (self.P_h[:2] + along * los))
-            if off > reach + float(np.max(np.linalg.norm(footprint - c, axis=1))):
-                continue
-            base = world.terrain.height_at(float(c[0]), float(c[1]))
-            pts = np.vstack([np.column_stack([footprint, np.full(len(footprint), z)])
-                             for z in (base - 0.02, base + float(rock.height_m))])
-            scs = (pts - self.P_h) @ R_ws   # world -> SCS (R_ws maps SCS to world)
+        rel = centres - self.P_h[:2]
+        along = rel @ los / max(float(los @ los), 1e-9)
+        off = np.linalg.norm(rel - along[:, None] * los[None, :], axis=1)
+        # in front of the rover (not behind the head, not beyond it) and near the line of sight
+        for k in np.flatnonzero((along > 0.0) & (along < 1.0) & (off <= reach + radii)):
+            scs = (prisms[k] - self.P_h) @ R_ws   # world -> SCS (R_ws maps SCS to world)
             for name, cam in (("left", self.rig.left), ("right", self.rig.right)):
                 Xc = cam.to_camera(scs)
                 if np.any(Xc[:, 2] <= 0.05):
@@ -529,6 +537,23 @@ class StereoPoseLocaliser:
                 if image_outline is not None:
                     out[name].append(image_outline)
         return out
+
+    def _rock_table(self) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]] | None:
+        """The mission's rocks once: footprint centres (n, 2), radii round them (n,) and prisms
+        (world points of the footprint at the ground - 2 cm and at the top); None without a mission."""
+        if getattr(self, "_rocks", None) is None and self.mission is not None:
+            world = self.mission.world
+            centres, radii, prisms = [], [], []
+            for rock in world.rocks:
+                footprint = np.asarray(rock.polygon_m, float)
+                c = footprint.mean(axis=0)
+                base = world.terrain.height_at(float(c[0]), float(c[1]))
+                centres.append(c)
+                radii.append(float(np.max(np.linalg.norm(footprint - c, axis=1))))
+                prisms.append(np.vstack([np.column_stack([footprint, np.full(len(footprint), z)])
+                                         for z in (base - 0.02, base + float(rock.height_m))]))
+            self._rocks = (np.array(centres, float).reshape(-1, 2), np.array(radii, float), prisms)
+        return getattr(self, "_rocks", None)
 
     def _search_margin_px(self, dist: float) -> float:
         """How far round the predicted silhouette the passive search looks: the prediction's
@@ -550,6 +575,10 @@ YAW_OUTLIERS_TO_RESET = 3
 #: the PTU follows the predicted rover only when it is further than this off the pointing (pan or
 #: tilt): a held pointing keeps the head's pose, and the simulator's terrain tiles, for many fixes
 PTU_DEADBAND_RAD = math.radians(2.0)
+
+#: a passive fix is refused without a fit when known rocks hide more than this share of the
+#: predicted rover in both cameras (:meth:`StereoPoseLocaliser._passive_fix`)
+MAX_HIDDEN_SHARE = 0.5
 
 #: passive tracking (:func:`passive_track_bound`): the largest dead-reckoned search gate (m) it
 #: refines from (20 cm of straight driving since the last fix), the least horizontal offset (m)
@@ -573,6 +602,31 @@ def passive_prediction_error(search: dict[str, float] | None) -> tuple[float, fl
     search = search or {}
     return (max(PASSIVE_MIN_ERROR[0], float(search.get("gate_m", 0.0))),
             max(PASSIVE_MIN_ERROR[1], float(search.get("heading_span_deg", 0.0))))
+
+
+def hidden_share(rig: Any, v_scs: np.ndarray, occluders: dict[str, list[np.ndarray]]) -> dict[str, float]:
+    """Per camera, the share of the rover's predicted silhouette (the box at the SCS pose
+    ``v_scs``) that the ``occluders`` (convex image polygons, full-resolution pixels) cover;
+    rasterised at 1/4 px."""
+    box = project_poses(rig, v_scs, box_corners_ocs())[0]
+    out: dict[str, float] = {}
+    for ci, cam in enumerate(("left", "right")):
+        hull = cv2.convexHull(box[ci].astype(np.float32)).reshape(-1, 2)
+        lo = np.floor(hull.min(axis=0)) - 1
+        w, h = (np.ceil(hull.max(axis=0)) - lo + 2).astype(int)
+        if w <= 0 or h <= 0 or w * h > 4_000_000:
+            continue
+        rover = np.zeros((h, w), np.uint8)
+        cv2.fillConvexPoly(rover, np.round((hull - lo) * 4).astype(np.int32), 255, cv2.LINE_8, 2)
+        area = int(np.count_nonzero(rover))
+        if not area:
+            continue
+        covered = np.zeros_like(rover)
+        for poly in occluders.get(cam, []):
+            q = cv2.convexHull(np.asarray(poly, np.float32)).reshape(-1, 2)
+            cv2.fillConvexPoly(covered, np.round((q - lo) * 4).astype(np.int32), 255, cv2.LINE_8, 2)
+        out[cam] = int(np.count_nonzero(rover & covered)) / area
+    return out
 
 
 def passive_track_bound(search: dict[str, float] | None) -> tuple[float, float] | None:
