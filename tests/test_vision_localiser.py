@@ -139,3 +139,49 @@ def test_the_ptu_follows_the_rover_only_beyond_its_dead_band():
     assert loc.repoint((0.1, -0.2), (0.1 + _m.radians(2.1), -0.2))
     assert loc.repoint((0.1, -0.2), (0.1, -0.2 - _m.radians(2.1)))
     assert not loc.repoint((_m.pi - 0.01, 0.0), (-_m.pi + 0.01, 0.0))   # across the wrap of the pan
+
+
+def test_hidden_share_is_the_silhouettes_area_under_the_occluders():
+    """The share of the predicted rover's outline that known rocks' image outlines cover: none,
+    all, and left of a vertical line through the silhouette's centroid (about half)."""
+    import cv2
+
+    from nkauto_vision.localiser import box_corners_ocs, hidden_share
+    from nkauto_vision.pose import project_poses
+
+    rig = cm.stereo_rig()
+    v = np.array([0.2, 1.3, 0.1, 0.05, 0.9, 10.0])   # a rover 10 m out, seen from above
+    assert hidden_share(rig, v, {}) == {"left": 0.0, "right": 0.0}
+    box = project_poses(rig, v, box_corners_ocs())[0]
+    whole, half = {}, {}
+    for ci, cam in enumerate(("left", "right")):
+        lo, hi = box[ci].min(axis=0) - 5, box[ci].max(axis=0) + 5
+        m = cv2.moments(cv2.convexHull(box[ci].astype(np.float32)))
+        cx = m["m10"] / m["m00"]
+        whole[cam] = [np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])]
+        half[cam] = [np.array([[lo[0], lo[1]], [cx, lo[1]], [cx, hi[1]], [lo[0], hi[1]]])]
+    assert all(s > 0.99 for s in hidden_share(rig, v, whole).values())
+    assert all(0.4 < s < 0.6 for s in hidden_share(rig, v, half).values())
+
+
+def test_the_next_searchs_yaw_weighs_the_fix_against_the_dead_reckoning():
+    """A fix's yaw close to the dead reckoning moves the prediction by the variances' share; one
+    far off (a half-hidden rover) is refused, until three in a row say so (a turn the odometry
+    did not see)."""
+    import math as _m
+
+    from nkauto_vision.localiser import Localisation
+
+    loc = StereoPoseLocaliser.__new__(StereoPoseLocaliser)
+    loc.yaw_var, loc.yaw_outliers = _m.radians(1.0) ** 2, 0
+    fix_var = _m.radians(1.0) ** 2 / 2.5           # x2.5 inside: then as certain as the dead reckoning
+
+    def fix(yaw):
+        return Localisation("ok", world=(0.0, 0.0, yaw), world_cov=np.diag([1e-4, 1e-4, fix_var]))
+
+    assert abs(loc._fused_yaw(fix(_m.radians(2.0)), 0.0) - _m.radians(1.0)) < 1e-9
+    assert abs(loc.yaw_var - _m.radians(1.0) ** 2 / 2) < 1e-12
+    far = _m.radians(30.0)
+    assert loc._fused_yaw(fix(far), 0.0) == 0.0 and loc._fused_yaw(fix(far), 0.0) == 0.0
+    assert loc._fused_yaw(fix(far), 0.0) == far      # the third in a row: the fix is believed
+    assert loc.yaw_outliers == 0
