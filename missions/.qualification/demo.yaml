@@ -33,12 +33,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:38:49Z'
+    timestamp: '2026-12-18T08:51:31Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 0.27
+    wall_s: 0.08
   raise_instrument:
     hash: a28eb1202e304aa496109863872624987ed445286d8cdc1b26166ce7b205892e
     level: actuation
@@ -55,12 +55,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:38:50Z'
+    timestamp: '2026-12-18T08:51:31Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 0.15
+    wall_s: 0.05
   take_fix:
     hash: 35ac9398d5c5a730a4b39a5adb47fd47ecbba33412f413ce80f2c0310c98d97c
     level: action
@@ -83,12 +83,12 @@ routines:
         passed: true
       obstacle: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:38:52Z'
+    timestamp: '2026-12-18T08:51:31Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 2.2
+    wall_s: 0.77
   follow_segment:
     hash: bb21d56a958c32d89a47b78dedc8bba6d42ffd1c7c9ababcde4824c1fa32e037
     level: piloting
@@ -98,8 +98,8 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 169.1, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 199.1, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 168.1, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 199.1, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
       soil:
         outcome: FAILURE
         sim_s: 128.8
@@ -108,7 +108,7 @@ routines:
         isc_events: [no_progress]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 178.1, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 180.1, moved_m: 0.574, target_error_m: 0.026, verdict: ok, passed: true}
       blind:
         outcome: FAILURE
         sim_s: 42.8
@@ -126,12 +126,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:39:27Z'
+    timestamp: '2026-12-18T08:51:36Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 34.9
+    wall_s: 4.87
   reach_site:
     hash: 7de31afa38344568980f0be7c39cd3d59f232ce5d60d755de8d75a05833e9cee
     level: task
@@ -141,22 +141,22 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 169.4, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 199.4, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 168.4, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 199.4, moved_m: 0.571, target_error_m: 0.03, verdict: ok, passed: true}
       soil:
         outcome: FAILURE
-        sim_s: 1707.8
-        moved_m: 0.218
+        sim_s: 1587.8
+        moved_m: 0.211
         target_error_m: 0.473
-        isc_events: [no_progress]
-        strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
+        isc_events: [lost, no_progress]
+        strategies: [back_into_view, back_off_and_reroute, relocalise_and_retry, wiggle_free]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 178.4, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 177.4, moved_m: 0.573, target_error_m: 0.027, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
-        sim_s: 1001.5
-        moved_m: 0.629
+        sim_s: 998.5
+        moved_m: 0.628
         target_error_m: 0.029
         isc_events: [lost]
         strategies: [back_into_view, relocalise_and_retry]
@@ -164,7 +164,7 @@ routines:
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1520.8
+        sim_s: 1519.8
         moved_m: 0.176
         target_error_m: 0.776
         isc_events: [no_progress]
@@ -172,12 +172,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:42:38Z'
+    timestamp: '2026-12-18T08:52:37Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 191.88
+    wall_s: 61.2
   measure_at_site:
     hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
     level: task
@@ -194,12 +194,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:42:39Z'
+    timestamp: '2026-12-18T08:52:37Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 0.43
+    wall_s: 0.06
   visit_site:
     hash: 09a8491a2eb3491d690419a9a578f9864a532ffb77c0ac93a6fe7177d7d2e086
     level: activity
@@ -209,22 +209,22 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 349.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 318.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 349.8, moved_m: 0.571, target_error_m: 0.03, verdict: ok, passed: true}
       soil:
         outcome: FAILURE
-        sim_s: 1707.8
-        moved_m: 0.218
+        sim_s: 1587.8
+        moved_m: 0.211
         target_error_m: 0.473
-        isc_events: [no_progress]
-        strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
+        isc_events: [lost, no_progress]
+        strategies: [back_into_view, back_off_and_reroute, relocalise_and_retry, wiggle_free]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 328.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 327.8, moved_m: 0.573, target_error_m: 0.027, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
-        sim_s: 1151.8
-        moved_m: 0.629
+        sim_s: 1148.8
+        moved_m: 0.628
         target_error_m: 0.029
         isc_events: [lost]
         strategies: [back_into_view, relocalise_and_retry]
@@ -232,7 +232,7 @@ routines:
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1520.8
+        sim_s: 1519.8
         moved_m: 0.176
         target_error_m: 0.776
         isc_events: [no_progress]
@@ -240,12 +240,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:45:52Z'
+    timestamp: '2026-12-18T08:53:35Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 192.74
+    wall_s: 57.09
   excursion:
     hash: 051d11bd93b278ea33ea875b7dc54a0dc76e1ab7b03a0a8978511bc385e740b8
     level: compound_task
@@ -255,22 +255,22 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 349.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 318.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 349.8, moved_m: 0.571, target_error_m: 0.03, verdict: ok, passed: true}
       soil:
         outcome: FAILURE
-        sim_s: 1707.8
-        moved_m: 0.218
+        sim_s: 1587.8
+        moved_m: 0.211
         target_error_m: 0.473
-        isc_events: [no_progress]
-        strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
+        isc_events: [lost, no_progress]
+        strategies: [back_into_view, back_off_and_reroute, relocalise_and_retry, wiggle_free]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 328.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 327.8, moved_m: 0.573, target_error_m: 0.027, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
-        sim_s: 1151.8
-        moved_m: 0.629
+        sim_s: 1148.8
+        moved_m: 0.628
         target_error_m: 0.029
         isc_events: [lost]
         strategies: [back_into_view, relocalise_and_retry]
@@ -278,7 +278,7 @@ routines:
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1520.8
+        sim_s: 1519.8
         moved_m: 0.176
         target_error_m: 0.776
         isc_events: [no_progress]
@@ -286,9 +286,9 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:49:19Z'
+    timestamp: '2026-12-18T08:54:33Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 207.28
+    wall_s: 58.81

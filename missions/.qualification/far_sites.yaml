@@ -33,12 +33,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:43:48Z'
+    timestamp: '2026-12-18T08:51:31Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 75d91824397db049
     seed: 11
-    wall_s: 0.52
+    wall_s: 0.09
   raise_instrument:
     hash: a28eb1202e304aa496109863872624987ed445286d8cdc1b26166ce7b205892e
     level: actuation
@@ -55,12 +55,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:43:48Z'
+    timestamp: '2026-12-18T08:51:31Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 75d91824397db049
     seed: 11
-    wall_s: 0.39
+    wall_s: 0.06
   take_fix:
     hash: 35ac9398d5c5a730a4b39a5adb47fd47ecbba33412f413ce80f2c0310c98d97c
     level: action
@@ -83,12 +83,12 @@ routines:
         passed: true
       obstacle: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:43:53Z'
+    timestamp: '2026-12-18T08:51:32Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 75d91824397db049
     seed: 11
-    wall_s: 4.43
+    wall_s: 1.61
   follow_segment:
     hash: bb21d56a958c32d89a47b78dedc8bba6d42ffd1c7c9ababcde4824c1fa32e037
     level: piloting
@@ -98,10 +98,10 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 169.1, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 170.1, moved_m: 0.574, target_error_m: 0.026, verdict: ok, passed: true}
       slope: {outcome: SUCCESS, sim_s: 203.1, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
-      soil: {outcome: SUCCESS, sim_s: 169.1, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
-      localisation: {outcome: SUCCESS, sim_s: 200.1, moved_m: 0.595, target_error_m: 0.006, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 170.1, moved_m: 0.574, target_error_m: 0.026, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 199.1, moved_m: 0.6, target_error_m: 0.003, verdict: ok, passed: true}
       blind:
         outcome: FAILURE
         sim_s: 42.8
@@ -119,12 +119,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:45:11Z'
+    timestamp: '2026-12-18T08:51:45Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 75d91824397db049
     seed: 11
-    wall_s: 78.27
+    wall_s: 13.22
   reach_site:
     hash: 7de31afa38344568980f0be7c39cd3d59f232ce5d60d755de8d75a05833e9cee
     level: task
@@ -135,21 +135,21 @@ routines:
     failed: []
     scenarios:
       nominal: {outcome: SUCCESS, sim_s: 169.4, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 203.4, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 206.4, moved_m: 0.575, target_error_m: 0.025, verdict: ok, passed: true}
       soil: {outcome: SUCCESS, sim_s: 169.4, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
-      localisation: {outcome: SUCCESS, sim_s: 200.1, moved_m: 0.595, target_error_m: 0.006, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 140.2, moved_m: 0.526, target_error_m: 0.074, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
-        sim_s: 2522.4
-        moved_m: 0.597
-        target_error_m: 0.03
+        sim_s: 1768.5
+        moved_m: 0.631
+        target_error_m: 0.031
         isc_events: [discrepancy, lost]
         strategies: [back_into_view, back_off_and_reroute, relocalise_and_retry, wiggle_free]
         verdict: ok
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1398.8
+        sim_s: 1400.8
         moved_m: 0.176
         target_error_m: 0.776
         isc_events: [discrepancy]
@@ -157,12 +157,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:48:19Z'
+    timestamp: '2026-12-18T08:52:13Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 75d91824397db049
     seed: 11
-    wall_s: 188.55
+    wall_s: 27.21
   measure_at_site:
     hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
     level: task
@@ -179,12 +179,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:48:20Z'
+    timestamp: '2026-12-18T08:52:13Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 75d91824397db049
     seed: 11
-    wall_s: 0.46
+    wall_s: 0.07
   visit_site:
     hash: 09a8491a2eb3491d690419a9a578f9864a532ffb77c0ac93a6fe7177d7d2e086
     level: activity
@@ -195,21 +195,21 @@ routines:
     failed: []
     scenarios:
       nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 353.8, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 356.8, moved_m: 0.575, target_error_m: 0.025, verdict: ok, passed: true}
       soil: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
-      localisation: {outcome: SUCCESS, sim_s: 351.0, moved_m: 0.595, target_error_m: 0.006, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 291.0, moved_m: 0.526, target_error_m: 0.074, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
-        sim_s: 2672.8
-        moved_m: 0.597
-        target_error_m: 0.03
+        sim_s: 1918.8
+        moved_m: 0.631
+        target_error_m: 0.031
         isc_events: [discrepancy, lost]
         strategies: [back_into_view, back_off_and_reroute, relocalise_and_retry, wiggle_free]
         verdict: ok
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1398.8
+        sim_s: 1400.8
         moved_m: 0.176
         target_error_m: 0.776
         isc_events: [discrepancy]
@@ -217,12 +217,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:51:01Z'
+    timestamp: '2026-12-18T08:52:40Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 75d91824397db049
     seed: 11
-    wall_s: 161.24
+    wall_s: 27.62
   excursion:
     hash: 051d11bd93b278ea33ea875b7dc54a0dc76e1ab7b03a0a8978511bc385e740b8
     level: compound_task
@@ -233,21 +233,21 @@ routines:
     failed: []
     scenarios:
       nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 353.8, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 356.8, moved_m: 0.575, target_error_m: 0.025, verdict: ok, passed: true}
       soil: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
-      localisation: {outcome: SUCCESS, sim_s: 351.0, moved_m: 0.595, target_error_m: 0.006, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 291.0, moved_m: 0.526, target_error_m: 0.074, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
-        sim_s: 2672.8
-        moved_m: 0.597
-        target_error_m: 0.03
+        sim_s: 1918.8
+        moved_m: 0.631
+        target_error_m: 0.031
         isc_events: [discrepancy, lost]
         strategies: [back_into_view, back_off_and_reroute, relocalise_and_retry, wiggle_free]
         verdict: ok
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1398.8
+        sim_s: 1400.8
         moved_m: 0.176
         target_error_m: 0.776
         isc_events: [discrepancy]
@@ -255,9 +255,9 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:53:26Z'
+    timestamp: '2026-12-18T08:53:08Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 75d91824397db049
     seed: 11
-    wall_s: 144.82
+    wall_s: 27.55

@@ -33,12 +33,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:34:23Z'
+    timestamp: '2026-12-18T08:53:55Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 0.28
+    wall_s: 0.08
   raise_instrument:
     hash: a28eb1202e304aa496109863872624987ed445286d8cdc1b26166ce7b205892e
     level: actuation
@@ -55,12 +55,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:34:23Z'
+    timestamp: '2026-12-18T08:53:55Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 0.18
+    wall_s: 0.05
   take_fix:
     hash: 35ac9398d5c5a730a4b39a5adb47fd47ecbba33412f413ce80f2c0310c98d97c
     level: action
@@ -83,12 +83,12 @@ routines:
         passed: true
       obstacle: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:34:26Z'
+    timestamp: '2026-12-18T08:53:57Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 3.15
+    wall_s: 1.49
   follow_segment:
     hash: bb21d56a958c32d89a47b78dedc8bba6d42ffd1c7c9ababcde4824c1fa32e037
     level: piloting
@@ -98,17 +98,17 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 169.1, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 169.1, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
       slope: {outcome: SUCCESS, sim_s: 206.1, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
       soil:
         outcome: FAILURE
-        sim_s: 127.8
+        sim_s: 138.8
         moved_m: 0.148
         target_error_m: 0.454
         isc_events: [no_progress]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 180.1, moved_m: 0.6, target_error_m: 0.0, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 193.1, moved_m: 0.621, target_error_m: 0.021, verdict: ok, passed: true}
       blind:
         outcome: FAILURE
         sim_s: 42.8
@@ -126,12 +126,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:35:16Z'
+    timestamp: '2026-12-18T08:54:06Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 49.67
+    wall_s: 9.03
   reach_site:
     hash: 7de31afa38344568980f0be7c39cd3d59f232ce5d60d755de8d75a05833e9cee
     level: task
@@ -141,30 +141,30 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 169.4, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 169.4, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
       slope: {outcome: SUCCESS, sim_s: 206.4, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
       soil:
         outcome: FAILURE
-        sim_s: 1703.8
-        moved_m: 0.3
-        target_error_m: 0.523
+        sim_s: 229.1
+        moved_m: 0.152
+        target_error_m: 0.455
         isc_events: [no_progress]
-        strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
+        strategies: [back_off_and_retry]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 180.2, moved_m: 0.6, target_error_m: 0.0, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 174.2, moved_m: 0.597, target_error_m: 0.003, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
         sim_s: 997.5
-        moved_m: 0.629
-        target_error_m: 0.029
+        moved_m: 0.628
+        target_error_m: 0.028
         isc_events: [lost]
         strategies: [back_into_view, relocalise_and_retry]
         verdict: ok
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1521.8
+        sim_s: 1520.8
         moved_m: 0.176
         target_error_m: 0.776
         isc_events: [no_progress]
@@ -172,12 +172,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:37:58Z'
+    timestamp: '2026-12-18T08:54:25Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 161.95
+    wall_s: 19.05
   measure_at_site:
     hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
     level: task
@@ -194,12 +194,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:37:58Z'
+    timestamp: '2026-12-18T08:54:25Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 0.28
+    wall_s: 0.05
   visit_site:
     hash: 09a8491a2eb3491d690419a9a578f9864a532ffb77c0ac93a6fe7177d7d2e086
     level: activity
@@ -209,30 +209,30 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
       slope: {outcome: SUCCESS, sim_s: 356.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
       soil:
         outcome: FAILURE
-        sim_s: 1703.8
-        moved_m: 0.3
-        target_error_m: 0.523
+        sim_s: 229.1
+        moved_m: 0.152
+        target_error_m: 0.455
         isc_events: [no_progress]
-        strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
+        strategies: [back_off_and_retry]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 331.0, moved_m: 0.6, target_error_m: 0.0, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 325.0, moved_m: 0.597, target_error_m: 0.003, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
         sim_s: 1147.8
-        moved_m: 0.629
-        target_error_m: 0.029
+        moved_m: 0.628
+        target_error_m: 0.028
         isc_events: [lost]
         strategies: [back_into_view, relocalise_and_retry]
         verdict: ok
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1521.8
+        sim_s: 1520.8
         moved_m: 0.176
         target_error_m: 0.776
         isc_events: [no_progress]
@@ -240,12 +240,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:40:35Z'
+    timestamp: '2026-12-18T08:54:42Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 157.16
+    wall_s: 17.31
   excursion:
     hash: 051d11bd93b278ea33ea875b7dc54a0dc76e1ab7b03a0a8978511bc385e740b8
     level: compound_task
@@ -255,30 +255,30 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
       slope: {outcome: SUCCESS, sim_s: 356.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
       soil:
         outcome: FAILURE
-        sim_s: 1703.8
-        moved_m: 0.3
-        target_error_m: 0.523
+        sim_s: 229.1
+        moved_m: 0.152
+        target_error_m: 0.455
         isc_events: [no_progress]
-        strategies: [back_off_and_reroute, back_off_and_retry, wiggle_free]
+        strategies: [back_off_and_retry]
         verdict: safe
         passed: true
-      localisation: {outcome: SUCCESS, sim_s: 331.0, moved_m: 0.6, target_error_m: 0.0, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 325.0, moved_m: 0.597, target_error_m: 0.003, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
         sim_s: 1147.8
-        moved_m: 0.629
-        target_error_m: 0.029
+        moved_m: 0.628
+        target_error_m: 0.028
         isc_events: [lost]
         strategies: [back_into_view, relocalise_and_retry]
         verdict: ok
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1521.8
+        sim_s: 1520.8
         moved_m: 0.176
         target_error_m: 0.776
         isc_events: [no_progress]
@@ -286,9 +286,9 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:43:41Z'
+    timestamp: '2026-12-18T08:55:00Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 186.08
+    wall_s: 17.32

@@ -33,12 +33,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:34:23Z'
+    timestamp: '2026-12-18T08:55:06Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 0.39
+    wall_s: 0.07
   raise_instrument:
     hash: a28eb1202e304aa496109863872624987ed445286d8cdc1b26166ce7b205892e
     level: actuation
@@ -55,12 +55,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:34:23Z'
+    timestamp: '2026-12-18T08:55:06Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 0.29
+    wall_s: 0.04
   take_fix:
     hash: 35ac9398d5c5a730a4b39a5adb47fd47ecbba33412f413ce80f2c0310c98d97c
     level: action
@@ -83,12 +83,12 @@ routines:
         passed: true
       obstacle: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:34:25Z'
+    timestamp: '2026-12-18T08:55:06Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 1.94
+    wall_s: 0.69
   follow_segment:
     hash: bb21d56a958c32d89a47b78dedc8bba6d42ffd1c7c9ababcde4824c1fa32e037
     level: piloting
@@ -98,10 +98,10 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 169.1, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
-      slope: {outcome: SUCCESS, sim_s: 207.1, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
-      soil: {outcome: SUCCESS, sim_s: 169.1, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
-      localisation: {outcome: SUCCESS, sim_s: 174.3, moved_m: 0.588, target_error_m: 0.012, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 170.1, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      slope: {outcome: SUCCESS, sim_s: 207.1, moved_m: 0.571, target_error_m: 0.03, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 170.1, moved_m: 0.572, target_error_m: 0.028, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 181.3, moved_m: 0.593, target_error_m: 0.007, verdict: ok, passed: true}
       blind:
         outcome: FAILURE
         sim_s: 42.8
@@ -119,12 +119,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:34:44Z'
+    timestamp: '2026-12-18T08:55:10Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 19.39
+    wall_s: 3.69
   reach_site:
     hash: 7de31afa38344568980f0be7c39cd3d59f232ce5d60d755de8d75a05833e9cee
     level: task
@@ -134,13 +134,13 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 169.4, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 169.4, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
       slope: {outcome: SUCCESS, sim_s: 207.4, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
-      soil: {outcome: SUCCESS, sim_s: 169.4, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
-      localisation: {outcome: SUCCESS, sim_s: 174.7, moved_m: 0.588, target_error_m: 0.012, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 169.4, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 187.4, moved_m: 0.589, target_error_m: 0.011, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
-        sim_s: 988.5
+        sim_s: 992.5
         moved_m: 0.629
         target_error_m: 0.029
         isc_events: [lost]
@@ -149,7 +149,7 @@ routines:
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1521.8
+        sim_s: 1519.8
         moved_m: 0.376
         target_error_m: 0.976
         isc_events: [no_progress]
@@ -157,12 +157,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:36:05Z'
+    timestamp: '2026-12-18T08:55:21Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 81.28
+    wall_s: 11.31
   measure_at_site:
     hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
     level: task
@@ -179,12 +179,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T06:36:06Z'
+    timestamp: '2026-12-18T08:55:21Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 0.3
+    wall_s: 0.05
   visit_site:
     hash: 09a8491a2eb3491d690419a9a578f9864a532ffb77c0ac93a6fe7177d7d2e086
     level: activity
@@ -194,13 +194,13 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
       slope: {outcome: SUCCESS, sim_s: 357.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
-      soil: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
-      localisation: {outcome: SUCCESS, sim_s: 325.0, moved_m: 0.588, target_error_m: 0.012, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 337.4, moved_m: 0.589, target_error_m: 0.011, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
-        sim_s: 1138.8
+        sim_s: 1142.8
         moved_m: 0.629
         target_error_m: 0.029
         isc_events: [lost]
@@ -209,7 +209,7 @@ routines:
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1521.8
+        sim_s: 1519.8
         moved_m: 0.376
         target_error_m: 0.976
         isc_events: [no_progress]
@@ -217,12 +217,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:37:27Z'
+    timestamp: '2026-12-18T08:55:33Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 80.85
+    wall_s: 11.78
   excursion:
     hash: 051d11bd93b278ea33ea875b7dc54a0dc76e1ab7b03a0a8978511bc385e740b8
     level: compound_task
@@ -232,13 +232,13 @@ routines:
     passed: [nominal, slope, soil, localisation, blind, obstacle]
     failed: []
     scenarios:
-      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
+      nominal: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
       slope: {outcome: SUCCESS, sim_s: 357.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
-      soil: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.57, target_error_m: 0.03, verdict: ok, passed: true}
-      localisation: {outcome: SUCCESS, sim_s: 325.0, moved_m: 0.588, target_error_m: 0.012, verdict: ok, passed: true}
+      soil: {outcome: SUCCESS, sim_s: 319.8, moved_m: 0.571, target_error_m: 0.029, verdict: ok, passed: true}
+      localisation: {outcome: SUCCESS, sim_s: 337.4, moved_m: 0.589, target_error_m: 0.011, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
-        sim_s: 1138.8
+        sim_s: 1142.8
         moved_m: 0.629
         target_error_m: 0.029
         isc_events: [lost]
@@ -247,7 +247,7 @@ routines:
         passed: true
       obstacle:
         outcome: FAILURE
-        sim_s: 1521.8
+        sim_s: 1519.8
         moved_m: 0.376
         target_error_m: 0.976
         isc_events: [no_progress]
@@ -255,9 +255,9 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T06:38:43Z'
+    timestamp: '2026-12-18T08:55:45Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 76.56
+    wall_s: 11.29
