@@ -21,8 +21,9 @@ def _pose(target=(6.0, 1.0, 0.0)):
 
 
 def test_tiled_terrain_is_the_windows_own_ray_cast(scene):
-    """Tiles give each pixel its own cast: all but rounding at tile edges (OpenCV's vector and
-    scalar paths differ in the last bit, which a grazing ray turns into a few DN) are equal."""
+    """Tiles give each pixel its own cast: all pixels but some at tile edges are equal, and those
+    differ by rounding (OpenCV's vector and scalar paths differ in the last bit, which a grazing
+    ray can turn into a few DN; 99.9 % of the pixels are within 0.1 DN)."""
     cam = cm.stereo_rig().cameras["left"]
     R_ws, P_h = _pose()
     scene.forget_terrain()
@@ -30,8 +31,9 @@ def test_tiled_terrain_is_the_windows_own_ray_cast(scene):
         tiled = scene.terrain(cam, R_ws, P_h, win, 150.0)
         own = scene._background(cam, R_ws, P_h, cam.rays(*win), 150.0)
         assert tiled.shape == own.shape == (win[3], win[2])
-        assert np.mean(np.abs(tiled - own) > 1e-3) < 0.01
-        assert np.median(np.abs(tiled - own)) == 0.0
+        diff = np.abs(tiled - own)
+        assert np.mean(diff > 1e-3) < 0.03 and np.median(diff) == 0.0
+        assert np.percentile(diff, 99.9) < 0.1          # DN, against 8 DN of read noise
 
 
 def test_tiles_do_not_depend_on_which_window_cast_them_or_on_an_old_pose(scene):

@@ -394,7 +394,7 @@ def add_spot(img: np.ndarray, u: float, v: float, energy: float, sigma: float, o
 
 
 #: the side (px) of the terrain tiles :meth:`SceneRenderer.terrain` ray-casts and keeps per head pose
-TERRAIN_TILE_PX = 128
+TERRAIN_TILE_PX = 64
 
 #: read noise comes from one bank of standard normal samples (float32), drawn once from a fixed
 #: seed: a frame takes a contiguous run of it at an offset drawn from the caller's generator.
