@@ -424,3 +424,25 @@ def test_a_plugin_adds_a_hypothesis_and_a_strategy_used_by_name(isc_mission, nk_
     outcome.assert_strategy_ran("lens_cap_off")
     assert outcome.ctx.strategies_invoked[0]["hypothesis"] == "lens_cap"
     outcome.assert_reached("GOAL")
+
+
+def test_back_into_view_drives_back_the_way_the_rover_came():
+    """Backwards after driving forwards; forwards when the rover got lost while reversing (a
+    back-off into a rock's shadow: reversing further went deeper in)."""
+    import types
+
+    from nkauto.tree.context import RunContext
+    from nkauto_builtin.strategies import BackIntoView
+
+    sent = []
+    rover = types.SimpleNamespace(max_speed_m_s=0.005, set_track_speeds=lambda left, right: sent.append((left, right)))
+    ctx = types.SimpleNamespace(travel_sign=1.0, t_s=0.0, rover=rover,
+                                isc=types.SimpleNamespace(shape_command=lambda left, right, vmax: (left, right)))
+    for command, sign in (((0.005, 0.005), 1.0), ((0.0, 0.0), 1.0), ((-0.005, -0.004), -1.0), ((0.002, -0.002), -1.0)):
+        RunContext.drive(ctx, *command)       # a turn on the spot leaves the direction of travel as it was
+        assert ctx.travel_sign == sign
+        leaf = BackIntoView.__new__(BackIntoView)
+        leaf.ctx = ctx
+        leaf.initialise()
+        assert leaf._direction == -sign
+    assert len(sent) == 4

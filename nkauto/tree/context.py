@@ -106,6 +106,7 @@ class RunContext:
     space_link: Any = None  # the simulated space link (nkauto sol-ops): .ask(request) -> exchange with .answer
     blackboard: RunBlackboard = field(default_factory=RunBlackboard)  # this run's own namespace
     fixes_by_mode: dict[str, int] = field(default_factory=dict)  # localisation mode -> fixes taken in it
+    travel_sign: float = 1.0   # +1 when the last translating command drove forwards, -1 backwards
     handovers: list[dict[str, Any]] = field(default_factory=list)  # changes of localisation mode
     localisation_notes: list[str] = field(default_factory=list)  # what the localiser said of itself
     faults: Any = None  # the run's fault schedule (what was injected, what is active)
@@ -193,6 +194,8 @@ class RunContext:
         """Command the tracks through the ISC adaptations (lower speed, track-speed
         compensation). Every driving leaf uses this instead of ``rover.set_track_speeds``."""
         left, right = self.isc.shape_command(left_m_s, right_m_s, self.rover.max_speed_m_s)
+        if left + right:
+            self.travel_sign = 1.0 if left + right > 0 else -1.0
         self.rover.set_track_speeds(left, right)
 
     def stop(self) -> None:

@@ -123,11 +123,13 @@ class BackOff(DrivingLeaf):
 
 
 class BackIntoView(DrivingLeaf):
-    """Reverse straight, blind, until the localiser sees the rover again: out of a place where a
-    rock or a ridge hides it from the Imaging Head (the fixes stopped, ISC event ``lost``). The
-    tracks run backwards at full speed for at most ``distance_m`` worth of time; SUCCESS on the
-    first fix from the images (not dead-reckoned) after ``min_distance_m`` worth, FAILURE if none
-    came by then and ``wait_ticks`` more standing ticks."""
+    """Drive straight back the way it came, blind, until the localiser sees the rover again: out
+    of a place where a rock or a ridge hides it from the Imaging Head (the fixes stopped, ISC
+    event ``lost``). Back the way it came is backwards after driving forwards, and forwards
+    when the rover was reversing as it got lost (a back-off into a rock's shadow: reversing
+    further went deeper in). The tracks run at full speed for at most ``distance_m`` worth of
+    time; SUCCESS on the first fix from the images (not dead-reckoned) after ``min_distance_m``
+    worth, FAILURE if none came by then and ``wait_ticks`` more standing ticks."""
 
     level = "piloting"
     obeys_alarms = False
@@ -136,6 +138,7 @@ class BackIntoView(DrivingLeaf):
         super().initialise()
         self._t0 = self.ctx.t_s
         self._stopped_ticks = 0
+        self._direction = -getattr(self.ctx, "travel_sign", 1.0)
 
     def step(self) -> Status:
         rover = self.ctx.rover
@@ -147,7 +150,7 @@ class BackIntoView(DrivingLeaf):
             return Status.SUCCESS
         if elapsed < self.args["distance_m"] / rover.max_speed_m_s:
             v = rover.max_speed_m_s
-            self.ctx.drive(*track_speeds(-v, 0.0, rover.track_separation_m, v))
+            self.ctx.drive(*track_speeds(self._direction * v, 0.0, rover.track_separation_m, v))
             return Status.RUNNING
         self.ctx.stop()
         self.ctx.want_fix()
