@@ -33,12 +33,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T08:51:31Z'
+    timestamp: '2026-12-18T09:18:29Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 0.08
+    wall_s: 0.07
   raise_instrument:
     hash: a28eb1202e304aa496109863872624987ed445286d8cdc1b26166ce7b205892e
     level: actuation
@@ -55,7 +55,7 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T08:51:31Z'
+    timestamp: '2026-12-18T09:18:29Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
@@ -83,12 +83,12 @@ routines:
         passed: true
       obstacle: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T08:51:31Z'
+    timestamp: '2026-12-18T09:18:29Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 0.77
+    wall_s: 0.71
   follow_segment:
     hash: bb21d56a958c32d89a47b78dedc8bba6d42ffd1c7c9ababcde4824c1fa32e037
     level: piloting
@@ -126,12 +126,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T08:51:36Z'
+    timestamp: '2026-12-18T09:18:34Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 4.87
+    wall_s: 4.55
   reach_site:
     hash: 7de31afa38344568980f0be7c39cd3d59f232ce5d60d755de8d75a05833e9cee
     level: task
@@ -146,7 +146,7 @@ routines:
       soil:
         outcome: FAILURE
         sim_s: 1587.8
-        moved_m: 0.211
+        moved_m: 0.212
         target_error_m: 0.473
         isc_events: [lost, no_progress]
         strategies: [back_into_view, back_off_and_reroute, relocalise_and_retry, wiggle_free]
@@ -155,8 +155,8 @@ routines:
       localisation: {outcome: SUCCESS, sim_s: 177.4, moved_m: 0.573, target_error_m: 0.027, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
-        sim_s: 998.5
-        moved_m: 0.628
+        sim_s: 995.5
+        moved_m: 0.629
         target_error_m: 0.029
         isc_events: [lost]
         strategies: [back_into_view, relocalise_and_retry]
@@ -172,12 +172,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T08:52:37Z'
+    timestamp: '2026-12-18T09:19:30Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 61.2
+    wall_s: 55.95
   measure_at_site:
     hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
     level: task
@@ -194,7 +194,7 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T08:52:37Z'
+    timestamp: '2026-12-18T09:19:30Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
@@ -214,7 +214,7 @@ routines:
       soil:
         outcome: FAILURE
         sim_s: 1587.8
-        moved_m: 0.211
+        moved_m: 0.212
         target_error_m: 0.473
         isc_events: [lost, no_progress]
         strategies: [back_into_view, back_off_and_reroute, relocalise_and_retry, wiggle_free]
@@ -223,8 +223,8 @@ routines:
       localisation: {outcome: SUCCESS, sim_s: 327.8, moved_m: 0.573, target_error_m: 0.027, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
-        sim_s: 1148.8
-        moved_m: 0.628
+        sim_s: 1145.8
+        moved_m: 0.629
         target_error_m: 0.029
         isc_events: [lost]
         strategies: [back_into_view, relocalise_and_retry]
@@ -240,12 +240,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T08:53:35Z'
+    timestamp: '2026-12-18T09:20:28Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 57.09
+    wall_s: 58.02
   excursion:
     hash: 051d11bd93b278ea33ea875b7dc54a0dc76e1ab7b03a0a8978511bc385e740b8
     level: compound_task
@@ -260,7 +260,7 @@ routines:
       soil:
         outcome: FAILURE
         sim_s: 1587.8
-        moved_m: 0.211
+        moved_m: 0.212
         target_error_m: 0.473
         isc_events: [lost, no_progress]
         strategies: [back_into_view, back_off_and_reroute, relocalise_and_retry, wiggle_free]
@@ -269,8 +269,8 @@ routines:
       localisation: {outcome: SUCCESS, sim_s: 327.8, moved_m: 0.573, target_error_m: 0.027, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
-        sim_s: 1148.8
-        moved_m: 0.628
+        sim_s: 1145.8
+        moved_m: 0.629
         target_error_m: 0.029
         isc_events: [lost]
         strategies: [back_into_view, relocalise_and_retry]
@@ -286,9 +286,9 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T08:54:33Z'
+    timestamp: '2026-12-18T09:21:26Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: b7560a8f6fd8d4be
     seed: 7
-    wall_s: 58.81
+    wall_s: 58.34

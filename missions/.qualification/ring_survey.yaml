@@ -33,7 +33,7 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T08:53:55Z'
+    timestamp: '2026-12-18T09:20:23Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
@@ -55,7 +55,7 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T08:53:55Z'
+    timestamp: '2026-12-18T09:20:23Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
@@ -83,12 +83,12 @@ routines:
         passed: true
       obstacle: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T08:53:57Z'
+    timestamp: '2026-12-18T09:20:25Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 1.49
+    wall_s: 1.48
   follow_segment:
     hash: bb21d56a958c32d89a47b78dedc8bba6d42ffd1c7c9ababcde4824c1fa32e037
     level: piloting
@@ -126,12 +126,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T08:54:06Z'
+    timestamp: '2026-12-18T09:20:34Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 9.03
+    wall_s: 9.16
   reach_site:
     hash: 7de31afa38344568980f0be7c39cd3d59f232ce5d60d755de8d75a05833e9cee
     level: task
@@ -155,7 +155,7 @@ routines:
       localisation: {outcome: SUCCESS, sim_s: 174.2, moved_m: 0.597, target_error_m: 0.003, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
-        sim_s: 997.5
+        sim_s: 1000.5
         moved_m: 0.628
         target_error_m: 0.028
         isc_events: [lost]
@@ -172,12 +172,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T08:54:25Z'
+    timestamp: '2026-12-18T09:20:52Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 19.05
+    wall_s: 18.73
   measure_at_site:
     hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
     level: task
@@ -194,12 +194,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T08:54:25Z'
+    timestamp: '2026-12-18T09:20:53Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 0.05
+    wall_s: 0.06
   visit_site:
     hash: 09a8491a2eb3491d690419a9a578f9864a532ffb77c0ac93a6fe7177d7d2e086
     level: activity
@@ -223,7 +223,7 @@ routines:
       localisation: {outcome: SUCCESS, sim_s: 325.0, moved_m: 0.597, target_error_m: 0.003, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
-        sim_s: 1147.8
+        sim_s: 1150.8
         moved_m: 0.628
         target_error_m: 0.028
         isc_events: [lost]
@@ -240,12 +240,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T08:54:42Z'
+    timestamp: '2026-12-18T09:21:14Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 17.31
+    wall_s: 21.38
   excursion:
     hash: 051d11bd93b278ea33ea875b7dc54a0dc76e1ab7b03a0a8978511bc385e740b8
     level: compound_task
@@ -269,7 +269,7 @@ routines:
       localisation: {outcome: SUCCESS, sim_s: 325.0, moved_m: 0.597, target_error_m: 0.003, verdict: ok, passed: true}
       blind:
         outcome: SUCCESS
-        sim_s: 1147.8
+        sim_s: 1150.8
         moved_m: 0.628
         target_error_m: 0.028
         isc_events: [lost]
@@ -286,9 +286,9 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T08:55:00Z'
+    timestamp: '2026-12-18T09:21:32Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: f42e9952b23dafcb
     seed: 3
-    wall_s: 17.32
+    wall_s: 17.97

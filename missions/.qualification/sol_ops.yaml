@@ -33,7 +33,7 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T08:55:06Z'
+    timestamp: '2026-12-18T09:21:33Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
@@ -55,7 +55,7 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T08:55:06Z'
+    timestamp: '2026-12-18T09:21:33Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
@@ -83,12 +83,12 @@ routines:
         passed: true
       obstacle: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T08:55:06Z'
+    timestamp: '2026-12-18T09:21:33Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 0.69
+    wall_s: 0.52
   follow_segment:
     hash: bb21d56a958c32d89a47b78dedc8bba6d42ffd1c7c9ababcde4824c1fa32e037
     level: piloting
@@ -119,12 +119,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T08:55:10Z'
+    timestamp: '2026-12-18T09:21:37Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 3.69
+    wall_s: 3.57
   reach_site:
     hash: 7de31afa38344568980f0be7c39cd3d59f232ce5d60d755de8d75a05833e9cee
     level: task
@@ -157,12 +157,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T08:55:21Z'
+    timestamp: '2026-12-18T09:21:49Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 11.31
+    wall_s: 11.67
   measure_at_site:
     hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
     level: task
@@ -179,7 +179,7 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T08:55:21Z'
+    timestamp: '2026-12-18T09:21:49Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
@@ -217,12 +217,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T08:55:33Z'
+    timestamp: '2026-12-18T09:22:00Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 11.78
+    wall_s: 11.4
   excursion:
     hash: 051d11bd93b278ea33ea875b7dc54a0dc76e1ab7b03a0a8978511bc385e740b8
     level: compound_task
@@ -255,9 +255,9 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T08:55:45Z'
+    timestamp: '2026-12-18T09:22:12Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 11.29
+    wall_s: 11.53
