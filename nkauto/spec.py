@@ -374,10 +374,16 @@ class Str(Spec):
 
 class File(Str):
     """A path to an existing file, relative to the mission file (``prepare`` checks that it
-    exists, so ``nkauto validate`` names a missing one with its line and column)."""
+    exists, so ``nkauto validate`` names a missing one with its line and column); ``keywords``:
+    words that stand for no file (e.g. ``nominal``), accepted as they are."""
+
+    def __init__(self, pattern: str | None = None, *, keywords: tuple[str, ...] = (), **kwargs: Any):
+        super().__init__(pattern, **kwargs)
+        self.keywords = tuple(keywords)
 
     def json_schema(self) -> dict:
-        return {**super().json_schema(), "format": "path relative to the mission file"}
+        fmt = "path relative to the mission file" + (f", or one of {', '.join(self.keywords)}" if self.keywords else "")
+        return {**super().json_schema(), "format": fmt}
 
 
 def missing_files(params: dict[str, Any], raw: Any, values: dict[str, Any], base: Any) -> list[tuple[str, Any]]:
@@ -387,7 +393,8 @@ def missing_files(params: dict[str, Any], raw: Any, values: dict[str, Any], base
     out = []
     for name, pspec in params.items():
         value = values.get(name)
-        if isinstance(pspec, File) and isinstance(value, str) and not (Path(base) / value).is_file():
+        if isinstance(pspec, File) and isinstance(value, str) and value not in pspec.keywords \
+                and not (Path(base) / value).is_file():
             out.append((f"'{value}': no such file (relative to the mission file)", mark_of(raw, name)))
     return out
 

@@ -202,3 +202,16 @@ def test_json_schema():
         "pattern": "^(?:[a-z]+)$"}
     assert Raw(doc="tree").json_schema() == {"description": "tree"}
     assert "oneOf" in OneOf({"a": Obj({"a": Int()}, required=("a",))}).json_schema()
+
+
+def test_a_file_spec_accepts_its_keywords_and_names_a_missing_file(tmp_path):
+    """``File(keywords=...)``: a keyword stands for no file (stereo_pose's ``calibration:
+    nominal``); any other text must name a file beside the mission."""
+    from nkauto import spec as nkspec
+
+    (tmp_path / "cal.yaml").write_text("x: 1\n")
+    params = {"calibration": nkspec.File(default=None, keywords=("nominal",))}
+    assert nkspec.missing_files(params, {}, {"calibration": "nominal"}, tmp_path) == []
+    assert nkspec.missing_files(params, {}, {"calibration": "cal.yaml"}, tmp_path) == []
+    (text, _mark), = nkspec.missing_files(params, {}, {"calibration": "nope.yaml"}, tmp_path)
+    assert text == "'nope.yaml': no such file (relative to the mission file)"

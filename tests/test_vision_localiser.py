@@ -129,7 +129,7 @@ def test_a_far_fix_says_how_far_the_heads_calibration_may_carry_it():
 
 def test_the_ptu_follows_the_rover_only_beyond_its_dead_band():
     """The head holds its pointing while the predicted rover stays within the dead band (2 deg
-    by default, the option ptu_deadband), so that the PTU does not move for every fix."""
+    by default, the option ptu_deadband_deg), so that the PTU does not move for every fix."""
     import math as _m
 
     loc = StereoPoseLocaliser.__new__(StereoPoseLocaliser)

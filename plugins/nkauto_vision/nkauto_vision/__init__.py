@@ -35,12 +35,13 @@ _LOC_PARAMS = {
                                 "passive_feature: never the markers)"),
     "inclinometer": spec.Bool(default=True, doc="fuse the rover's inclinometer roll and pitch"),
     "follow_ptu": spec.Bool(default=True, doc="point the PTU at the predicted rover before each fix"),
-    "ptu_deadband": spec.Num(unit="deg", min=0, default=2.0, doc="the PTU follows the predicted rover only when "
+    "ptu_deadband_deg": spec.Num(unit="deg", min=0, default=2.0, doc="the PTU follows the predicted rover only when "
                              "it is further than this off the pointing (0: every fix; docs/vision.md)"),
     "passive_tracking": spec.Bool(default=True, doc="a passive fix refines from a close prediction first and "
                                   "searches only when that fit is implausible (docs/vision.md)"),
-    "calibration": spec.File(default=None, doc="the head calibration to use (a file nkauto calibrate wrote, "
-                                              "relative to the mission file); default: the nominal head"),
+    "calibration": spec.File(default=None, keywords=("nominal",),
+                             doc="the head calibration to use (a file nkauto calibrate wrote, relative to the "
+                                 "mission file); default or 'nominal': the nominal head"),
     "noise_dn": spec.Num(min=0, default=None, doc="the cameras' pixel noise the detector assumes (grey levels; "
                                                   "default: the head model's, 8)"),
     "gate_m": spec.Num(unit="m", min=0.001, default=0.03, doc="search gate around the predicted marker constellation"),

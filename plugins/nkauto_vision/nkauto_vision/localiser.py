@@ -262,7 +262,7 @@ class StereoPoseLocaliser:
                                   max_sequences=options.get("max_sequences") or 16,
                                   passive_only=self.estimator.perception.name == "passive_feature")
         self.follow = options.get("follow_ptu", True)
-        deadband = options.get("ptu_deadband")   # (the option's spec gives it in SI: radians)
+        deadband = options.get("ptu_deadband_deg")   # (the option's spec gives it in SI: radians)
         self.ptu_deadband_rad = PTU_DEADBAND_RAD if deadband is None else float(deadband)
         self.exposure_s = options.get("exposure_s") or CaptureRequest.exposure_s
         self.readout_s = options.get("readout_s") or CaptureRequest.readout_s
@@ -446,7 +446,7 @@ class StereoPoseLocaliser:
 
     def repoint(self, now: tuple[float, float] | None, want: tuple[float, float]) -> bool:
         """Whether the PTU moves from its pointing ``now`` (pan, tilt; None: unknown) to ``want``:
-        only when one axis is off by more than the dead band (``ptu_deadband``)."""
+        only when one axis is off by more than the dead band (``ptu_deadband_deg``)."""
         if now is None:
             return True
         return max(abs(math.remainder(want[0] - now[0], 2 * math.pi)), abs(want[1] - now[1])) > self.ptu_deadband_rad
