@@ -761,27 +761,33 @@ def check_args(what: str, params: dict[str, Any], raw: Any, mark: Mark | None,
     did-you-mean), missing required ones, each value by ``check_value(spec, value, mark)``.
     Values for which ``skip(value, mark)`` is true are left unchecked. ``also``: names the
     caller has taken out of ``raw`` already (listed in the unknown-name message). Returns
-    converted values with defaults filled in."""
+    converted values with defaults filled in. Every problem is reported, each at its key (an
+    unknown name and a bad value of another key: two lines)."""
     if raw is None:
         raw = {}
     if not isinstance(raw, dict):
         raise MissionError(f"arguments of {what} must be a mapping of parameter: value", mark)
+    errors: list[MissionError] = []
+    names = list(params) + list(also)
     for key in raw:
         if key not in params:
-            names = list(params) + list(also)
-            raise MissionError(f"{what} has no parameter '{key}' (parameters: {', '.join(names) or 'none'})",
-                               key_mark_of(raw, key), did_you_mean(key, names))
+            errors.append(MissionError(f"{what} has no parameter '{key}' (parameters: {', '.join(names) or 'none'})",
+                                       key_mark_of(raw, key), did_you_mean(key, names)))
+    unknown = bool(errors)   # a misspelt required name is one problem, not also a missing one
     args: dict[str, Any] = {}
     for pname, pspec in params.items():
         if pname not in raw:
             if isinstance(pspec, str) or not pspec.has_default:
-                raise MissionError(f"{what} needs parameter '{pname}'", mark)
-            args[pname] = pspec.default_value(mark)
+                if not unknown:
+                    errors.append(MissionError(f"{what} needs parameter '{pname}'", mark))
+            else:
+                args[pname] = pspec.default_value(mark)
         elif skip is None or not skip(raw[pname], mark_of(raw, pname) or mark):
             try:
                 args[pname] = check_value(pspec, raw[pname], mark_of(raw, pname) or mark)
             except MissionError as err:
                 if not err.message.startswith(what):
                     err.message = f"{what} parameter '{pname}': {err.message}"
-                raise
+                errors.append(err)
+    raise_collected(errors)
     return args

@@ -534,6 +534,22 @@ def test_two_mistakes_in_one_routine_are_both_reported(tmp_path, capsys):
     assert "'rotate_to' (in routine 'r2') parameter 'heading_deg': expected an angle" in err, err
 
 
+def test_two_unknown_names_in_one_mapping_are_both_reported(tmp_path, capsys):
+    """Two misspelt parameters of one leaf: a line each, at each key, and no extra line for the
+    required parameter that one of them misspells."""
+    from nkauto.cli import main
+
+    text = FOUR_SEMANTIC.replace("{sequence: [localise, {wait: {secs: 2}}]}",
+                                 "{sequence: [localise, {wait: {secs: 2, sekonds: 3}}]}")
+    assert text != FOUR_SEMANTIC
+    path = tmp_path / "m.yaml"
+    path.write_text(text)
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "has no parameter 'secs'" in err and "has no parameter 'sekonds'" in err, err
+    assert "needs parameter" not in err, err
+
+
 @pytest.mark.parametrize("text, expected", [
     (FOUR_STRUCTURAL, [(6, 42, "world.lander.radius_m: must be more than 0 m"),
                        (7, 58, "world.rover: unknown key 'colour'"),
