@@ -519,17 +519,22 @@ def test_every_misplaced_site_is_reported_in_one_run(tmp_path, capsys):
     assert err.count("\n") == 2, err
 
 
-def test_two_mistakes_in_one_routine_are_both_reported(tmp_path, capsys):
-    """A misspelt leaf does not hide its sibling's wrong unit: both lines, each naming the routine."""
+def _validate_r2(tmp_path, capsys, tree: str) -> str:
+    """``nkauto validate`` on FOUR_SEMANTIC with routine r2's tree replaced by ``tree``: its
+    stderr (the exit status must be 2)."""
     from nkauto.cli import main
 
-    text = FOUR_SEMANTIC.replace("{sequence: [localise, {wait: {secs: 2}}]}",
-                                 "{sequence: [spinn, {rotate_to: {heading_deg: 2 m}}]}")
+    text = FOUR_SEMANTIC.replace("{sequence: [localise, {wait: {secs: 2}}]}", tree)
     assert text != FOUR_SEMANTIC
     path = tmp_path / "m.yaml"
     path.write_text(text)
     assert main(["validate", str(path)]) == 2
-    err = capsys.readouterr().err
+    return capsys.readouterr().err
+
+
+def test_two_mistakes_in_one_routine_are_both_reported(tmp_path, capsys):
+    """A misspelt leaf does not hide its sibling's wrong unit: both lines, each naming the routine."""
+    err = _validate_r2(tmp_path, capsys, "{sequence: [spinn, {rotate_to: {heading_deg: 2 m}}]}")
     assert "unknown leaf type or routine 'spinn' in routine 'r2'" in err, err
     assert "'rotate_to' (in routine 'r2') parameter 'heading_deg': expected an angle" in err, err
 
@@ -537,15 +542,7 @@ def test_two_mistakes_in_one_routine_are_both_reported(tmp_path, capsys):
 def test_two_unknown_names_in_one_mapping_are_both_reported(tmp_path, capsys):
     """Two misspelt parameters of one leaf: a line each, at each key, and no extra line for the
     required parameter that one of them misspells."""
-    from nkauto.cli import main
-
-    text = FOUR_SEMANTIC.replace("{sequence: [localise, {wait: {secs: 2}}]}",
-                                 "{sequence: [localise, {wait: {secs: 2, sekonds: 3}}]}")
-    assert text != FOUR_SEMANTIC
-    path = tmp_path / "m.yaml"
-    path.write_text(text)
-    assert main(["validate", str(path)]) == 2
-    err = capsys.readouterr().err
+    err = _validate_r2(tmp_path, capsys, "{sequence: [localise, {wait: {secs: 2, sekonds: 3}}]}")
     assert "has no parameter 'secs'" in err and "has no parameter 'sekonds'" in err, err
     assert "needs parameter" not in err, err
 
