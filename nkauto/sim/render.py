@@ -401,7 +401,7 @@ TERRAIN_TILE_PX = 64
 #: Drawing 10^5 normals per frame was a third of an image-based dry run; an offset into 2^23
 #: samples is one draw. Within a frame the samples are independent; two frames of a capture share
 #: (shifted) samples with probability ~2 n / 2^23 per pair, which leaves each pixel's noise
-#: independent from frame to frame (docs/simulation.md).
+#: independent from frame to frame (docs/vision.md, "Image synthesis").
 NOISE_BANK_SIZE = 1 << 23
 _noise_bank: np.ndarray | None = None
 

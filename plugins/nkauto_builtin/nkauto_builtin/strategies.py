@@ -138,7 +138,7 @@ class BackIntoView(DrivingLeaf):
         super().initialise()
         self._t0 = self.ctx.t_s
         self._stopped_ticks = 0
-        self._direction = -getattr(self.ctx, "travel_sign", 1.0)
+        self._direction = -self.ctx.travel_sign
 
     def step(self) -> Status:
         rover = self.ctx.rover

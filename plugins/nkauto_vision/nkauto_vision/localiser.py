@@ -276,8 +276,7 @@ class StereoPoseLocaliser:
         # passive tracking: refine from the last fix when it is close (``passive_tracking``)
         self.tracking = bool(options.get("passive_tracking", True))
         self.last_fix_confirmed = False   # the last fix was good and agreed with its own prediction
-        self.tracked_in_row = 0
-        self.tracked = 0          # passive fixes that came from the tracking refinement
+        self.tracked_in_row = 0   # passive fixes in a row that came from the tracking refinement
         if mission is None:
             return
         w = mission.world
@@ -290,6 +289,7 @@ class StereoPoseLocaliser:
         self.odometry_at_pred: Any = None     # the rover's odometry when ``pred`` was made
         self.search: dict[str, float] = {}
         self.track_separation_m = r.width_m - r.track_width_m
+        self.rocks = rock_prisms(w)   # the mission's rocks, for the passive fit's occluders
         self.yaw_var = YAW_START_SIGMA_RAD ** 2   # of the prediction's yaw (the fused yaw, below)
         self.yaw_outliers = 0                     # fixes in a row whose yaw the gate refused
 
@@ -405,7 +405,6 @@ class StereoPoseLocaliser:
         self.modes.append(used)
         was_tracked = bool(loc.pose is not None and loc.pose.info.get("tracked"))
         self.tracked_in_row = self.tracked_in_row + 1 if was_tracked else 0
-        self.tracked += was_tracked
         self.last_fix_confirmed = loc.ok and loc.world is not None and self._agrees(loc.world, (x, y, yaw))
         self.ms.append((time.perf_counter() - t0) * 1e3)
         t_fix = 0.5 * (seq.t_start_s + seq.t_end_s)  # the images' mid time: a driving rover's average pose
@@ -433,10 +432,10 @@ class StereoPoseLocaliser:
         var_f = (float(loc.world_cov[2, 2]) if loc.world_cov is not None else math.radians(5.0) ** 2) \
             * YAW_FIX_VAR_INFLATION
         innovation = math.remainder(loc.world[2] - yaw_dr, 2 * math.pi)
-        if innovation ** 2 > 9.0 * (self.yaw_var + var_f) and self.yaw_outliers + 1 < YAW_OUTLIERS_TO_RESET:
+        if innovation ** 2 > 9.0 * (self.yaw_var + var_f):
             self.yaw_outliers += 1
-            return yaw_dr
-        if self.yaw_outliers + 1 >= YAW_OUTLIERS_TO_RESET and innovation ** 2 > 9.0 * (self.yaw_var + var_f):
+            if self.yaw_outliers < YAW_OUTLIERS_TO_RESET:
+                return yaw_dr
             self.yaw_outliers, self.yaw_var = 0, var_f
             return float(loc.world[2])
         self.yaw_outliers = 0
@@ -517,10 +516,7 @@ class StereoPoseLocaliser:
         Head and the predicted rover (within the search's reach of the line of sight): the
         passive fit leaves their pixels out. The rocks are the terrain model's, not the images'."""
         out: dict[str, list[np.ndarray]] = {"left": [], "right": []}
-        rocks = self._rock_table()
-        if rocks is None:
-            return out
-        centres, radii, prisms = rocks
+        centres, radii, prisms = self.rocks
         los = (body.ocs_origin_world - self.P_h)[:2]
         reach = passive_prediction_error(self.search)[0] + 0.5
         rel = centres - self.P_h[:2]
@@ -537,23 +533,6 @@ class StereoPoseLocaliser:
                 if image_outline is not None:
                     out[name].append(image_outline)
         return out
-
-    def _rock_table(self) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]] | None:
-        """The mission's rocks once: footprint centres (n, 2), radii round them (n,) and prisms
-        (world points of the footprint at the ground - 2 cm and at the top); None without a mission."""
-        if getattr(self, "_rocks", None) is None and self.mission is not None:
-            world = self.mission.world
-            centres, radii, prisms = [], [], []
-            for rock in world.rocks:
-                footprint = np.asarray(rock.polygon_m, float)
-                c = footprint.mean(axis=0)
-                base = world.terrain.height_at(float(c[0]), float(c[1]))
-                centres.append(c)
-                radii.append(float(np.max(np.linalg.norm(footprint - c, axis=1))))
-                prisms.append(np.vstack([np.column_stack([footprint, np.full(len(footprint), z)])
-                                         for z in (base - 0.02, base + float(rock.height_m))]))
-            self._rocks = (np.array(centres, float).reshape(-1, 2), np.array(radii, float), prisms)
-        return getattr(self, "_rocks", None)
 
     def _search_margin_px(self, dist: float) -> float:
         """How far round the predicted silhouette the passive search looks: the prediction's
@@ -602,6 +581,21 @@ def passive_prediction_error(search: dict[str, float] | None) -> tuple[float, fl
     search = search or {}
     return (max(PASSIVE_MIN_ERROR[0], float(search.get("gate_m", 0.0))),
             max(PASSIVE_MIN_ERROR[1], float(search.get("heading_span_deg", 0.0))))
+
+
+def rock_prisms(world: Any) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """The world's rocks: footprint centres (n, 2), radii round them (n,) and prisms (world points
+    of the footprint 2 cm below the ground and at the top)."""
+    centres, radii, prisms = [], [], []
+    for rock in world.rocks:
+        footprint = np.asarray(rock.polygon_m, float)
+        c = footprint.mean(axis=0)
+        base = world.terrain.height_at(float(c[0]), float(c[1]))
+        centres.append(c)
+        radii.append(float(np.max(np.linalg.norm(footprint - c, axis=1))))
+        prisms.append(np.vstack([np.column_stack([footprint, np.full(len(footprint), z)])
+                                 for z in (base - 0.02, base + float(rock.height_m))]))
+    return np.array(centres, float).reshape(-1, 2), np.array(radii, float), prisms
 
 
 def hidden_share(rig: Any, v_scs: np.ndarray, occluders: dict[str, list[np.ndarray]]) -> dict[str, float]:

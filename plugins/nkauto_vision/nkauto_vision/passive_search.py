@@ -368,12 +368,28 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
         cov[3:6, 3:6] += s_lat ** 2 * (np.eye(3) - np.outer(u, u)) + s_dep ** 2 * np.outer(u, u)
         return cov
 
+    coarse_stage = [(2.0, four, 5)]   # a hypothesis's first fit, on the coarse level
+    fine_stages = [(1.0, six, 4)] if lf == lc else [(1.5, four, 3), (1.0, six, 4)]
+
+    def outcome_of(final: sil.FitResult, info: dict) -> SearchOutcome:
+        """A fine-level fit as an outcome: status "ok", its covariance, its diagnostics in ``info``."""
+        out = SearchOutcome("ok", final.theta, att, None, final, info)
+        out.cov_theta = covariance(final, lf)
+        info.update(iterations=final.iterations, chi2_per_px=final.chi2 / max(1, final.n), per_view=final.per_view)
+        return out
+
+    def fine_outcome(theta, info: dict) -> SearchOutcome | None:
+        """The fit from ``theta`` refined on the fine level (:func:`outcome_of`); None when the
+        refinement left the images."""
+        final = refine(theta, lf, fine_stages, want_cov=True)
+        return None if final is None else outcome_of(final, info)
+
     def attempt(best: _Hyp, info: dict) -> SearchOutcome:
         """Fit ``best``; probe other yaws at its place with a few steps each (its mirror image about
         the line of sight: a box seen from low elevation looks nearly the same at yaw psi and
         2 psi_view - psi; +-8 deg, as far out yaw trades against depth); keep the best on the same
         pixels, refine it on the fine level, check a distinct runner-up and plausibility."""
-        best.fit = refine(best.theta, lc, [(2.0, four, 5)])
+        best.fit = refine(best.theta, lc, coarse_stage)
         rivals: list[_Hyp] = []
         if best.fit is not None:
             tb = best.fit.theta
@@ -404,14 +420,11 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
             done.sort(key=lambda h: h.cost)
         winner = done[0]
         assert winner.fit is not None
-        stages = [(1.0, six, 4)] if lf == lc else [(1.5, four, 3), (1.0, six, 4)]
-        final = refine(winner.fit.theta, lf, stages, want_cov=True)
-        if final is None:
+        found = fine_outcome(winner.fit.theta, info)
+        if found is None or found.fit is None:
             return SearchOutcome("rover not found: the refinement left the images", info=info)
         info["ms_fine"] = round((time.perf_counter() - t_start) * 1e3, 1)
-        out = SearchOutcome("ok", final.theta, att, None, final, info)
-        out.cov_theta = covariance(final, lf)
-        info.update(iterations=final.iterations, chi2_per_px=final.chi2 / max(1, final.n), per_view=final.per_view)
+        out, final = found, found.fit
         # a distinct runner-up that fits nearly as well on the coarse level is refined on the fine
         # one and compared with the winner on the same pixels
         for h in done[1:]:
@@ -429,10 +442,8 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
                 f3 = refine(f2.theta, lf, [(1.0, six, 5)], want_cov=True)
                 if f3 is not None:
                     final, f2 = f3, final
-                    out = SearchOutcome("ok", final.theta, att, None, final, info)
-                    out.cov_theta = covariance(final, lf)
-                    info.update(iterations=final.iterations, chi2_per_px=final.chi2 / max(1, final.n),
-                                per_view=final.per_view, swapped=True)
+                    out = outcome_of(final, info)
+                    info["swapped"] = True
                     c1, c2 = costs_with_prior([final.theta, f2.theta], lambda th: views_at(lf, th, 1.0, 4.0))
             d2 = _dchi2(c2, c1, o)
             info["second"] = {"theta": f2.theta.tolist(), "dchi2": d2}
@@ -511,17 +522,13 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
         """The fine refinement straight from the prediction (the last fix, dead-reckoned a few
         centimetres): the outcome when plausible and within ``track`` (m, deg) of the
         prediction, else None (then the full search runs)."""
-        coarse = refine(np.array(th_pred, float), lc, [(2.0, four, 5)])   # as a hypothesis is (attempt)
+        coarse = refine(np.array(th_pred, float), lc, coarse_stage)   # as a hypothesis is (attempt)
         if coarse is None:
             return None
-        stages = [(1.0, six, 4)] if lf == lc else [(1.5, four, 3), (1.0, six, 4)]
-        final = refine(coarse.theta, lf, stages, want_cov=True)
-        if final is None:
+        out = fine_outcome(coarse.theta, dict(info, tracked=True))
+        if out is None or out.fit is None:
             return None
-        out = SearchOutcome("ok", final.theta, att, None, final, dict(info, tracked=True))
-        out.cov_theta = covariance(final, lf)
-        out.info.update(iterations=final.iterations, chi2_per_px=final.chi2 / max(1, final.n),
-                        per_view=final.per_view)
+        final = out.fit
         dp = np.asarray(final.theta[3:6]) - np.asarray(th_pred[3:6])
         dh = float(np.linalg.norm(dp - float(dp @ att.up) * att.up))
         if dh > track[0] or abs(_wrap(final.theta[0] - th_pred[0])) > math.radians(track[1]):
