@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import pytest
 
+from nkauto import jit
 from nkauto_terrain.stereo_match import lr_check, match, opencv_sgbm
 
 H, W = 96, 160
@@ -149,6 +151,25 @@ def test_vectorised_dp_equals_the_loop_reference():
         assert np.array_equal(dp_scanlines(cost, 0.08, 0.8), _dp_reference(cost, 0.08, 0.8))
         q = (rng.integers(0, 4, (D, H_, W_)) * 0.25).astype(np.float32)  # sums exact in float32
         assert np.array_equal(dp_scanlines(q, 0.25, 0.5), _dp_reference(q, 0.25, 0.5))
+
+
+@pytest.mark.skipif(not jit.AVAILABLE, reason="numba is not installed (or NKAUTO_NUMBA=0)")
+def test_the_compiled_dp_gives_the_numpy_dps_indices():
+    """dp_kernel (costs read from the volume, both directions) against _dp_inplace on _dp_costs:
+    the same indices on random volumes (ties included: quantised NCC) and on a real pair's."""
+    from nkauto_terrain.stereo_match import _dp_costs, _dp_inplace, dp_both
+
+    rng = np.random.default_rng(5)
+    cases = [(rng.uniform(-1, 1, (9, 7, 31)).astype(np.float32), rng.integers(-4, 12, 7)),
+             ((rng.integers(-4, 5, (6, 5, 23)) * 0.25).astype(np.float32), rng.integers(-2, 6, 5)),
+             (rng.uniform(-1, 1, (2, 4, 12)).astype(np.float32), rng.integers(0, 3, 4))]
+    for vol, d0 in cases:
+        want = _dp_inplace(_dp_costs(vol, d0), 0.1, 0.9)
+        got = dp_both(vol, d0, 0.1, 0.9)
+        with jit.use_compiled(False):
+            assert np.array_equal(dp_both(vol, d0, 0.1, 0.9), want)
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+        assert len(np.unique(want)) > 1  # a path that moves: the transitions are exercised
 
 
 def test_vectorised_helpers_equal_their_loops():

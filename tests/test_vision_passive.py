@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from nkauto import camera as cm
+from nkauto import jit
 from nkauto.camera.frame import Frame
 from nkauto.sim import render as sim_render
 from nkauto_vision import bench as V
@@ -30,14 +31,13 @@ def _yaw_err_deg(sc, loc) -> float:
     return sc.errors(loc.pose.R, loc.pose.p)[1]
 
 
-def test_silhouette_model_jacobian_matches_finite_differences(setup):
-    """The analytic derivatives of the photometric model (coverage ramps, painter's composite,
-    variable projection, log-likelihood weights) are those of its cost."""
-    scene, rig, markers, _ = setup
-    rng = np.random.default_rng(1)
-    sc, frames = V.passive_trial(cm, scene, rig, 10.0, rng)
+def _model_views(setup, range_m: float, seed: int, offset):
+    """A passive trial at ``range_m``: the attitude, a pose ``offset`` from the truth, the model
+    points and both cameras' full-resolution views around the rover."""
+    scene, rig, _, _ = setup
+    sc, frames = V.passive_trial(cm, scene, rig, range_m, np.random.default_rng(seed))
     att = sil.Attitude(sc.gravity["up_scs"], sc.gravity["roll"], sc.gravity["pitch"])
-    th = att.theta_of(sc.R_true, sc.p_true) + np.array([0.02, 0.001, -0.002, 0.003, 0.002, 0.02])
+    th = att.theta_of(sc.R_true, sc.p_true) + np.array(offset)
     P = sil.box_points()
     views = []
     for f in frames:
@@ -45,6 +45,13 @@ def test_silhouette_model_jacobian_matches_finite_differences(setup):
         uv = L.to_level(sil.project_corners(att, rig.cameras[f.camera], th, P)[0])
         views.append(sil.window_view(f.camera, rig.cameras[f.camera], L, (*(uv.min(axis=0) - 5), *(uv.max(axis=0) + 5)),
                                      8.0))
+    return att, th, P, views
+
+
+def test_silhouette_model_jacobian_matches_finite_differences(setup):
+    """The analytic derivatives of the photometric model (coverage ramps, painter's composite,
+    variable projection, log-likelihood weights) are those of its cost."""
+    att, th, P, views = _model_views(setup, 10.0, 1, [0.02, 0.001, -0.002, 0.003, 0.002, 0.02])
     for omega in (1.0, 2.0):
         model = sil.StereoModel(att, views, P, th, 0.7, omega, inner=0.5)
         g = model.evaluate(th)["g"]
@@ -55,6 +62,37 @@ def test_silhouette_model_jacobian_matches_finite_differences(setup):
             b[k] -= 1e-4
             num[k] = (model.evaluate(a, False)["cost"] - model.evaluate(b, False)["cost"]) / 2e-4
         assert np.allclose(g, num, rtol=3e-2, atol=2e-2 * np.abs(num).max()), (g, num)
+
+
+@pytest.mark.skipif(not jit.AVAILABLE, reason="numba is not installed (or NKAUTO_NUMBA=0)")
+@pytest.mark.parametrize("free, inner, one_face_less", [((0, 1, 2, 3, 4, 5), 0.5, False),
+                                                        ((0, 3, 4, 5), 1.0, True)])
+def test_the_compiled_model_is_the_numpy_model(setup, free, inner, one_face_less):
+    """The numba kernels of StereoModel.evaluate give the numpy code's cost, residuals and
+    intensities exactly and its derivatives to rounding: all parameters or some held, weighted or
+    not, and views with different face counts (padding faces)."""
+    att, th, P, views = _model_views(setup, 8.0, 2, [0.03, 0.002, -0.001, 0.004, -0.003, 0.01])
+    faces = None
+    if one_face_less:
+        R0 = att.R(th)
+        faces = [sil.visible_faces(att, v.cam, th, P, v.cam.project(sil.pose_points(att, th[None], P))[0], R=R0)
+                 for v in views]
+        faces[1] = faces[1][1:]
+    model = sil.StereoModel(att, views, P, th, 0.7, 1.5, inner=inner, free=free, faces=faces)
+    assert not model.fmask.all() if one_face_less else model.fmask.all()
+    for t in (th, th + 0.002):
+        for want_jac in (True, False):
+            fast = model.evaluate(t, want_jac)
+            with jit.use_compiled(False):
+                assert not jit.enabled()
+                ref = model.evaluate(t, want_jac)
+            assert fast["cost"] == ref["cost"]
+            assert np.array_equal(fast["res"], ref["res"]) and np.array_equal(fast["coef"], ref["coef"])
+            if want_jac:
+                scale = np.abs(ref["H"]).max()
+                assert np.allclose(fast["H"], ref["H"], rtol=1e-9, atol=1e-11 * scale)
+                assert np.allclose(fast["g"], ref["g"], rtol=1e-7, atol=1e-9 * np.abs(ref["g"]).max())
+                assert np.abs(ref["H"]).max() > 0 and np.abs(ref["g"]).max() > 0
 
 
 @pytest.mark.parametrize("seed", [3, 4, 5])

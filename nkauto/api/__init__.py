@@ -19,7 +19,7 @@ from __future__ import annotations
 import pluggy
 from py_trees.common import Status
 
-from nkauto import spec
+from nkauto import jit, spec  # jit: optional compiled kernels (numba), with their numpy twins
 from nkauto.api import camera  # the Imaging Head camera model
 from nkauto.camera.panorama import Panorama, View
 from nkauto.contract.build import Build
@@ -133,7 +133,7 @@ __all__ = [
     # a mission file on its own, and the terrain model its ground plans on
     "did_you_mean", "GroundModelPlanner", "ground_model", "is_mission_file", "load_mission",
     # shared algorithms
-    "camera", "Odometry", "PilotingCommand", "PilotingParams", "arrival_radius", "position_sigma",
+    "camera", "jit", "Odometry", "PilotingCommand", "PilotingParams", "arrival_radius", "position_sigma",
     "piloting_command", "rotation_command", "segment_errors",
     "track_speeds", "wrap_angle", "detour", "remaining_error", "rotate_fix", "DEFAULT_MAX_MISSED",
     "ISC_CATEGORIES", "Evidence", "WindowFeatures", "propagated_severity", "cross_track_growth",

@@ -30,6 +30,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from nkauto.api import jit
+from nkauto_terrain import dp_kernel
+
 INVALID_COST = np.float32(2.0)  # 1 - NCC of a pixel whose partner lies outside the other image
 _INF = np.float32(1e9)  # the DP's padding (an impossible accumulated cost)
 
@@ -172,6 +175,18 @@ def _dp_costs(vol: np.ndarray, d0: np.ndarray) -> np.ndarray:
         g = cv2.remap(vol[k], mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
         np.subtract(one, g, out=E[:, k + 1, H:])
     return E
+
+
+def dp_both(vol: np.ndarray, d0: np.ndarray, p1: float, p2: float) -> np.ndarray:
+    """The DP of both directions on the NCC volume: (2H, W) int16 indices, the left scan lines then
+    the right-referenced ones mirrored. Compiled (:mod:`.dp_kernel`) where numba is on, else
+    :func:`_dp_inplace` on :func:`_dp_costs`; both give the same indices."""
+    if dp_kernel.DP_BOTH is not None and jit.enabled():
+        volT = np.empty((vol.shape[0], vol.shape[2], vol.shape[1]), np.float32)
+        for k in range(vol.shape[0]):
+            volT[k] = cv2.transpose(np.ascontiguousarray(vol[k], np.float32))
+        return dp_kernel.DP_BOTH(volT, np.ascontiguousarray(d0, np.int64), float(p1), float(p2))
+    return _dp_inplace(_dp_costs(vol, d0), p1, p2)
 
 
 def _dp_inplace(E: np.ndarray, p1: float, p2: float) -> np.ndarray:
@@ -394,7 +409,7 @@ def match(left: np.ndarray, right: np.ndarray, d_lo, d_hi, options: MatchOptions
     t1 = time.perf_counter()
     # both directions in one pass: the right-referenced scan lines are mirrored (so that the same
     # ordering rule applies) and stacked under the left ones
-    both = _dp_inplace(_dp_costs(volL, d0), o.p1, o.p2)
+    both = dp_both(volL, d0, o.p1, o.p2)
     kL, kR = both[:H], both[H:, ::-1]
     rampL, rampR = _ramps(both[:H], o.ramp_px), _ramps(both[H:], o.ramp_px)[:, ::-1]
     t2 = time.perf_counter()

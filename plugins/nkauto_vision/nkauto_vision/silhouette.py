@@ -30,6 +30,8 @@ import cv2
 import numpy as np
 
 from nkauto.api import camera as cm
+from nkauto.api import jit
+from nkauto_vision import silhouette_kernels as kern
 
 # corners k = 4 ix + 2 iy + iz of localiser.box_corners_ocs; faces in painting order (the
 # renderer draws the end faces, then the long sides, then the cab top over them)
@@ -476,8 +478,50 @@ class StereoModel:
 
     def evaluate(self, th, jac: bool = True) -> dict:
         th = np.asarray(th, float)
-        X3 = pose_points(self.att, th[None] + self.steps if jac else th[None], self.P)
-        uv = self._project(X3)                                           # (nv, m, 9, 2)
+        TH = th[None] + self.steps if jac else th[None]
+        k_geo, k_pix, k_bnd = kern.GEOMETRY, kern.PIXELS, kern.BOUNDARY
+        if k_geo is not None and k_pix is not None and k_bnd is not None and jit.enabled():
+            L32, dl = k_geo(TH, self.att.A, self.att.T, self.P, self.Rc, self.tc, self.K, self.dist, self.off,
+                            self.scale, self.corner_ids[0], self.corner_ids[1], self.fmask, STEPS[self.free],
+                            self.omega, self.delta)
+            S, r, cov, after, D, sig2, w, Bw = k_pix(L32, self.X32, self.start, self.xc, self.s_in2, self.t2, self.k)
+        else:
+            k_bnd = None
+            L32, dl = self._geometry(TH)
+            S, r, cov, after, D, sig2, w, Bw = self._pixels(L32)
+        G = Bw @ Bw.T + self.TT
+        G.flat[::len(G) + 1] += 1e-9 * np.trace(G) + 1e-12
+        coef = np.linalg.solve(G, Bw @ (self.I * w))
+        res = self.I * w - coef @ Bw
+        logs = 0.5 * float(np.sum(np.log(sig2 / self.t2)))          # the likelihood's normalisation
+        tie = float(coef @ self.TT @ coef)
+        out = {"res": res, "cost": 0.5 * float(res @ res) + 0.5 * tie + logs, "coef": coef, "D": D, "w": w}
+        if jac:
+            cf = coef.reshape(len(self.views), self.k)
+            if k_bnd is not None:
+                rows, Jb, dls = k_bnd(dl, self.X, cov, S, r, after, 1.0 / self.omega, self.start, cf, self.xc, w, D[0],
+                                      self.s_in2, self.t2, sig2, self.weighted)
+            else:
+                rows, Jb, dls = self._boundary(dl, cov, S, r, after, cf, w, D[0], sig2)
+            C = Bw[:, rows] @ Jb.T
+            rr = res[rows]
+            H = Jb @ Jb.T - C.T @ np.linalg.solve(G, C)
+            g = Jb @ rr
+            if self.weighted:
+                # d log sigma / d theta, its gradient term (1 - r^2) and its Fisher information 2 dl dl^T
+                g = g + dls @ (1.0 - rr * rr)
+                H = H + 2.0 * dls @ dls.T
+            if len(self.free) < 6:   # zero rows and columns for the parameters held
+                out["H"], out["g"] = np.zeros((6, 6)), np.zeros(6)
+                out["H"][np.ix_(self.free, self.free)], out["g"][self.free] = H, g
+            else:
+                out["H"], out["g"] = H, g
+        return out
+
+    def _geometry(self, TH: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """numpy twin of :func:`.silhouette_kernels.geometry`: the faces' edge lines at ``TH[0]``
+        scaled for the ramps, (nv, 4 nf, 3) float32, and their derivatives (nv, 4 nf, 3, npar)."""
+        uv = self._project(pose_points(self.att, TH, self.P))            # (nv, m, 9, 2)
         nv, nf = len(self.views), self.nf
         # per view its own faces: the corners and the next corners (2, nv, m, nf, 4, 2)
         ab = np.moveaxis(uv[self.vix, :, self.corner_ids], -2, 2)
@@ -485,16 +529,21 @@ class StereoModel:
         if not self.fmask.all():                                         # padding faces: never covered
             pad = np.broadcast_to(~self.fmask[:, None, :], lines.shape[:3])
             lines[pad] = np.array([0.0, 0.0, -1e6])
-        ln0 = lines[:, 0]                                                # (nv, nf, 4, 3)
         # the ramp arguments in float32 (the pixel-sized arrays dominate the time; 1e-5 px is plenty)
-        N = len(self.I)
-        S = np.empty((4 * nf, N), np.float32)
-        L = ln0.reshape(nv, 4 * nf, 3) * (1.0 / self.omega)
+        L = lines[:, 0].reshape(nv, 4 * nf, 3) * (1.0 / self.omega)
         L[:, :, 2] += self.delta[:, None] / self.omega + 0.5
-        L32 = L.astype(np.float32)[..., None]                            # (nv, 4 nf, 3, 1)
+        npar = len(TH) - 1
+        dl = np.moveaxis((lines[:, 1:] - lines[:, :1]) / STEPS[self.free[:npar]][None, :, None, None, None], 1, -1)
+        return np.ascontiguousarray(L, dtype=np.float32), np.ascontiguousarray(dl.reshape(nv, nf * 4, 3, npar))
+
+    def _pixels(self, L32: np.ndarray) -> tuple[np.ndarray, ...]:
+        """numpy twin of :func:`.silhouette_kernels.pixels`: ramps, coverage, composite, weights
+        and the weighted design of every pixel."""
+        nv, nf, N = len(self.views), self.nf, len(self.I)
+        S = np.empty((4 * nf, N), np.float32)
         for v in range(nv):
             sl = slice(self.start[v], self.start[v + 1])
-            S[:, sl] = self.X32[0, sl] * L32[v, :, 0] + self.X32[1, sl] * L32[v, :, 1] + L32[v, :, 2]
+            S[:, sl] = self.X32[0, sl] * L32[v, :, 0, None] + self.X32[1, sl] * L32[v, :, 1, None] + L32[v, :, 2, None]
         r = np.clip(S, 0.0, 1.0)
         cov = r[0::4] * r[1::4] * r[2::4] * r[3::4]                     # (nf, N)
         D, after = composite(cov)
@@ -509,40 +558,23 @@ class StereoModel:
             B[c + 2, sl] = d0[sl] * self.xc[1, sl]
             B[c + 3:c + 3 + nf, sl] = D[1:, sl]
         # per-pixel sigma: read noise (floored at inner * texture) on the rover, texture on the terrain
-        s_in2 = self.s_in2
-        sig2 = s_in2 + d0 * d0 * (self.t2 - s_in2)
+        sig2 = self.s_in2 + d0 * d0 * (self.t2 - self.s_in2)
         w = 1.0 / np.sqrt(sig2)
-        Bw = B * w
-        G = Bw @ Bw.T + self.TT
-        G.flat[::len(G) + 1] += 1e-9 * np.trace(G) + 1e-12
-        coef = np.linalg.solve(G, Bw @ (self.I * w))
-        res = self.I * w - coef @ Bw
-        logs = 0.5 * float(np.sum(np.log(sig2 / self.t2)))          # the likelihood's normalisation
-        tie = float(coef @ self.TT @ coef)
-        out = {"res": res, "cost": 0.5 * float(res @ res) + 0.5 * tie + logs, "coef": coef, "D": D, "w": w}
-        if jac:
-            dl = np.moveaxis((lines[:, 1:] - lines[:, :1]) / STEPS[self.free][None, :, None, None, None], 1, -1)
-            dl = dl.reshape(nv, nf * 4, 3, len(self.free))
-            rows, dD = design_jacobian(dl, self.X, cov, S, r, after, self.omega, self.start)
-            cf = coef.reshape(nv, self.k)[self.vid[rows]].T                # each row's own view's intensities
-            xr = self.xc[:, rows]
-            dM = dD[0] * (cf[0] + cf[1] * xr[0] + cf[2] * xr[1]) + np.einsum("fkn,fn->kn", dD[1:], cf[3:])
-            Jb = -w[rows] * dM                                               # (np, nb)
-            C = Bw[:, rows] @ Jb.T
-            rr = res[rows]
-            H = Jb @ Jb.T - C.T @ np.linalg.solve(G, C)
-            g = Jb @ rr
-            if self.weighted:
-                # d log sigma / d theta, its gradient term (1 - r^2) and its Fisher information 2 dl dl^T
-                dls = (d0[rows] * (self.t2[rows] - s_in2[rows]) / sig2[rows]) * dD[0]
-                g = g + dls @ (1.0 - rr * rr)
-                H = H + 2.0 * dls @ dls.T
-            if len(self.free) < 6:   # zero rows and columns for the parameters held
-                out["H"], out["g"] = np.zeros((6, 6)), np.zeros(6)
-                out["H"][np.ix_(self.free, self.free)], out["g"][self.free] = H, g
-            else:
-                out["H"], out["g"] = H, g
-        return out
+        return S, r, cov, after, D, sig2, w, B * w
+
+    def _boundary(self, dl: np.ndarray, cov: np.ndarray, S: np.ndarray, r: np.ndarray, after: np.ndarray,
+                  cf: np.ndarray, w: np.ndarray, d0: np.ndarray, sig2: np.ndarray) -> tuple[np.ndarray, ...]:
+        """numpy twin of :func:`.silhouette_kernels.boundary`: the pixels that move with theta, and
+        there the derivatives of the weighted model and of log sigma."""
+        rows, dD = design_jacobian(dl, self.X, cov, S, r, after, self.omega, self.start)
+        cfr = cf[self.vid[rows]].T                                         # each row's own view's intensities
+        xr = self.xc[:, rows]
+        dM = dD[0] * (cfr[0] + cfr[1] * xr[0] + cfr[2] * xr[1]) + np.einsum("fkn,fn->kn", dD[1:], cfr[3:])
+        Jb = -w[rows] * dM                                               # (np, nb)
+        dls = np.zeros_like(Jb)
+        if self.weighted:
+            dls = (d0[rows] * (self.t2[rows] - self.s_in2[rows]) / sig2[rows]) * dD[0]
+        return rows, Jb, dls
 
     def diagnostics(self, ev: dict) -> dict[str, dict]:
         per = {}
