@@ -486,6 +486,37 @@ def test_step_errors_are_raised_not_swallowed():
         w.step(1)
 
 
+@pytest.mark.parametrize("broken", [False, True])
+def test_the_c_callback_and_pymunks_velocity_func_step_alike(monkeypatch, broken):
+    """The velocity update installed through pymunk.cp moves the rover through rocks exactly as
+    the one through Body.velocity_func (the fallback), and raises the same errors."""
+    from nkauto.sim.world import world as world_module
+
+    def run(world: World) -> list[tuple[float, float, float]]:
+        world.set_track_speeds(0.9 * V, V)
+        out = []
+        for _ in range(60):
+            world.step(25)
+            out.append(world.pose())
+        return out
+
+    fast = World(make_test_world_model(rocks=120, seed=4))
+    assert fast._callback is not None
+    with monkeypatch.context() as m:
+        m.setattr(world_module, "_c_velocity_func", lambda world: None)  # as without pymunk.cp
+        slow = World(make_test_world_model(rocks=120, seed=4))
+    assert slow._callback is None
+    if broken:
+        for w in (fast, slow):
+            w._soil_now = None
+            with pytest.raises(AttributeError):
+                w.step(1)
+        return
+    a, b = run(fast), run(slow)
+    assert a == b and math.dist(a[0][:2], a[-1][:2]) > 0.25
+    assert fast.path_length_m == slow.path_length_m and fast.cab_load_fraction == slow.cab_load_fraction
+
+
 def test_bench_reports_world_and_bare_rates():
     r = physics_steps_per_s(make_test_world_model(rocks=20), 200)
     assert r["world_steps_per_s"] > 0 and r["bare_steps_per_s"] > r["world_steps_per_s"]

@@ -113,7 +113,9 @@ class World:
         x, y = self.body.position
         self._px, self._py, self._pth = x, y, self.body.angle
         self._refresh(x, y, self.body.angle)
-        self.body.velocity_func = self._velocity_update
+        self._callback = _c_velocity_func(self)
+        if self._callback is None:
+            self.body.velocity_func = self._velocity_update
 
     # -- commands -------------------------------------------------------------------------------
     def set_track_speeds(self, left_m_s: float, right_m_s: float) -> None:
@@ -327,17 +329,18 @@ class World:
         self._cx, self._cy, self._cth = x, y, th
 
     def _velocity_update(self, body: pymunk.Body, gravity, damping, dt: float) -> None:
+        """The velocity function through pymunk's Python API (where ``pymunk.cp`` is not there)."""
         try:
-            self._update(body, dt)
+            x, y = body.position
+            vx, vy = body.velocity
+            body.velocity, body.angular_velocity = self._update(x, y, body.angle, vx, vy, body.angular_velocity, dt)
         except BaseException as exc:  # pymunk swallows callback errors; World.step re-raises it
             self._error = exc
 
-    def _update(self, body: pymunk.Body, dt: float) -> None:
+    def _update(self, x: float, y: float, th: float, vx: float, vy: float, om: float,
+                dt: float) -> tuple[tuple[float, float], float]:
+        """One step's velocity update from the body's state: the new (vx, vy) and angular velocity."""
         p = self.params
-        x, y = body.position
-        th = body.angle
-        vx, vy = body.velocity
-        om = body.angular_velocity
         c = math.cos(th)
         s = math.sin(th)
         ht = self._ht
@@ -458,8 +461,6 @@ class World:
         else:
             self.tether_tension_n = 0.0
 
-        body.velocity = (u * c - w * s, u * s + w * c)
-        body.angular_velocity = om
         # parked: nothing commanded, nothing moved, nothing will (World.step may skip ahead)
         self._rest_candidate = (
             self._cmd_l == 0.0 and self._cmd_r == 0.0 and self._solver.unchanged
@@ -471,3 +472,37 @@ class World:
         self.odometry_m += 0.5 * (abs(self._cmd_l) + abs(self._cmd_r)) * dt
         if (self._steps + 1) % self._stuck_every == 0:
             self._stuck.sample(self.odometry_m, self._achieved_m)
+        return (u * c - w * s, u * s + w * c), om
+
+
+def _c_velocity_func(world: World):
+    """Install ``world``'s velocity update as a C callback through pymunk's CFFI layer
+    (``pymunk.cp``, ``pymunk.ffi``) and return the callback (it must be kept alive), or None where
+    pymunk does not expose that layer (then ``Body.velocity_func`` is used).
+
+    Why: pymunk's own ``velocity_func`` finds the Python body from its C handle and builds
+    ``Vec2d`` objects on every call, and each ``body.position``/``velocity`` read builds another;
+    reading and writing the C body directly costs less than half of that per step (``nkauto bench
+    sim``). The physics is the same: the same function at the same point of ``cpSpaceStep``."""
+    cp, ffi = getattr(pymunk, "cp", None), getattr(pymunk, "ffi", None)
+    c_body = getattr(world.body, "_body", None)  # the body's cpBody pointer
+    if cp is None or ffi is None or c_body is None:
+        return None
+    get_p, get_a = cp.cpBodyGetPosition, cp.cpBodyGetAngle
+    get_v, get_w = cp.cpBodyGetVelocity, cp.cpBodyGetAngularVelocity
+    set_v, set_w = cp.cpBodySetVelocity, cp.cpBodySetAngularVelocity
+    update = world._update
+
+    @ffi.callback("void(cpBody *, cpVect, cpFloat, cpFloat)")
+    def velocity_func(body, gravity, damping, dt):
+        try:
+            p = get_p(body)
+            v = get_v(body)
+            vel, om = update(p.x, p.y, get_a(body), v.x, v.y, get_w(body), dt)
+            set_v(body, vel)
+            set_w(body, om)
+        except BaseException as exc:  # an exception must not cross the C frame; World.step re-raises it
+            world._error = exc
+
+    cp.cpBodySetVelocityUpdateFunc(c_body, velocity_func)
+    return velocity_func
