@@ -1,4 +1,4 @@
-"""Optional compiled hot loops: numba when it is there and not switched off, else nothing.
+"""Optional compiled hot loops: numba when it is installed and not switched off, else nothing.
 
 Why numba: a few of nkauto's inner loops (the passive fit's per-pixel model, the stereo
 matcher's dynamic programme) are many small array passes, where numpy's per-call overhead and
@@ -7,35 +7,45 @@ numba is a dependency that the README's commands install, but every compiled ker
 numpy twin: without numba (not installed, or ``NKAUTO_NUMBA=0`` in the environment) the numpy
 code runs, and the tests check that the two agree.
 
-:func:`kernel` compiles a function (nopython, cached on disk next to its module, so a new
-process does not compile again) or returns None; :func:`enabled` says whether the compiled
-kernels are to be used now, :func:`use_compiled` switches them for a block (benchmarks measure
-both in one run).
+:func:`kernel` wraps a function to be compiled (nopython, cached on disk next to its module, so
+a new process loads it instead of compiling) or returns None; numba itself is imported at the
+first call of a kernel, so commands that never run one do not pay its import (~0.4 s).
+:func:`enabled` says whether the compiled kernels are to be used now, :func:`use_compiled`
+switches them for a block (benchmarks measure both in one run).
 """
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import os
 from collections.abc import Callable, Iterator
 from typing import Any
 
-_numba: Any
-try:
-    if os.environ.get("NKAUTO_NUMBA", "1").strip() in ("0", "off", "false", "no"):
-        raise ImportError("NKAUTO_NUMBA=0")
-    import numba as _numba
-except ImportError:  # numba absent or switched off: the numpy code runs
-    _numba = None
-
-AVAILABLE = _numba is not None
+_OFF = os.environ.get("NKAUTO_NUMBA", "1").strip().lower() in ("0", "off", "false", "no")
+AVAILABLE = not _OFF and importlib.util.find_spec("numba") is not None
 _state = {"on": AVAILABLE}
 
 
+class _Kernel:
+    """A function compiled by numba at its first call."""
+
+    def __init__(self, fn: Callable[..., Any]):
+        self.fn = fn
+        self._compiled: Callable[..., Any] | None = None
+        self.__doc__ = fn.__doc__
+
+    def __call__(self, *args: Any) -> Any:
+        if self._compiled is None:
+            import numba
+
+            self._compiled = numba.njit(cache=True, nogil=True)(self.fn)
+        return self._compiled(*args)
+
+
 def kernel(fn: Callable[..., Any]) -> Callable[..., Any] | None:
-    """``fn`` compiled by numba (nopython, cached), or None when numba is absent or off."""
-    if _numba is None:
-        return None
-    return _numba.njit(cache=True, nogil=True)(fn)
+    """``fn`` to be compiled by numba (nopython, cached) at its first call, or None when numba
+    is absent or off. ``fn`` may call only numba-compilable code (no other kernel)."""
+    return _Kernel(fn) if AVAILABLE else None
 
 
 def enabled() -> bool:

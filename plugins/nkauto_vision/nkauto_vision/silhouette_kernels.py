@@ -21,15 +21,6 @@ _F0 = np.float32(0.0)
 _F1 = np.float32(1.0)
 
 
-def _matmul3(A, B):
-    """(3, 3) @ (3, 3), the terms summed in order."""
-    C = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            C[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
-    return C
-
-
 def geometry(TH, A, T, P, Rc, tc, K, dist, off, scale, ci, cn, fmask, steps, omega, delta):
     """The edge lines of every view's faces at ``TH[0]`` scaled for the ramps (``L32`` (nv, 4 nf,
     3) float32, as ``StereoModel.evaluate``), and their forward-difference derivatives by the free
@@ -56,7 +47,13 @@ def geometry(TH, A, T, P, Rc, tc, K, dist, off, scale, ci, cn, fmask, steps, ome
         Rz[0, 0], Rz[0, 1], Rz[1, 0], Rz[1, 1], Rz[2, 2] = cz, -sz, sz, cz, 1.0
         Rx[0, 0], Rx[1, 1], Rx[1, 2], Rx[2, 1], Rx[2, 2] = 1.0, cx, -sx, sx, cx
         Ry[0, 0], Ry[0, 2], Ry[1, 1], Ry[2, 0], Ry[2, 2] = cy, sy, 1.0, -sy, cy
-        R = _matmul3(_matmul3(_matmul3(_matmul3(A, Rz), Ry), Rx), T)
+        R = A.copy()  # A Rz Ry Rx T, multiplied left to right (as numpy's chain of @)
+        for B in (Rz, Ry, Rx, T):
+            C = np.empty((3, 3))
+            for r0 in range(3):
+                for c0 in range(3):
+                    C[r0, c0] = R[r0, 0] * B[0, c0] + R[r0, 1] * B[1, c0] + R[r0, 2] * B[2, c0]
+            R = C
         for v in range(nv):
             k1, k2, p1, p2, k3 = dist[v, 0], dist[v, 1], dist[v, 2], dist[v, 3], dist[v, 4]
             for n in range(npt):
@@ -263,7 +260,6 @@ def boundary(dl, X, cov, S, r, after, inv_omega, start, coef, xc, w, d0, s_in2, 
     return rows, Jb, dls
 
 
-_matmul3 = jit.kernel(_matmul3) or _matmul3  # compiled for geometry's use (a numba global)
 GEOMETRY = jit.kernel(geometry)
 PIXELS = jit.kernel(pixels)
 BOUNDARY = jit.kernel(boundary)
