@@ -418,7 +418,7 @@ def read_noise(shape: tuple[int, ...], rng: np.random.Generator, drawn: bool = F
     """A view of the noise bank (N(0, 1), float32) of ``shape``, at an offset drawn from ``rng``
     (one draw); frames larger than half the bank, or ``drawn``, draw their own samples (the
     reference the bank is benchmarked against, ``nkauto bench render``)."""
-    n = int(np.prod(shape))
+    n = math.prod(shape)
     bank = noise_bank()
     if drawn or n > len(bank) // 2:
         return rng.standard_normal(shape, dtype=np.float32)
