@@ -1,0 +1,38 @@
+"""nkauto.jit: the compiled kernels are optional; NKAUTO_NUMBA=0 (or no numba) runs the numpy code."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+from nkauto import jit
+
+
+def test_numba_off_leaves_no_kernel_and_the_numpy_code_runs():
+    """With NKAUTO_NUMBA=0 no kernel exists, numba is never imported, and the passive model and the
+    matcher's DP still work (their numpy twins)."""
+    code = (
+        "import sys, numpy as np\n"
+        "from nkauto import jit\n"
+        "from nkauto_vision import silhouette_kernels as sk\n"
+        "from nkauto_terrain import dp_kernel, stereo_match as sm\n"
+        "assert not jit.AVAILABLE and not jit.enabled()\n"
+        "assert sk.PIXELS is None and sk.GEOMETRY is None and sk.BOUNDARY is None and dp_kernel.DP_BOTH is None\n"
+        "vol = np.random.default_rng(1).uniform(-1, 1, (4, 3, 9)).astype(np.float32)\n"
+        "k = sm.dp_both(vol, np.zeros(3, np.int64), 0.1, 0.9)\n"
+        "assert k.shape == (6, 9)\n"
+        "assert 'numba' not in sys.modules\n"
+    )
+    env = dict(os.environ, NKAUTO_NUMBA="0")
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+
+
+def test_use_compiled_switches_and_restores():
+    before = jit.enabled()
+    with jit.use_compiled(False):
+        assert not jit.enabled()
+        with jit.use_compiled(True):
+            assert jit.enabled() == jit.AVAILABLE
+        assert not jit.enabled()
+    assert jit.enabled() == before
