@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import importlib.util
 import os
+import warnings
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -26,12 +27,17 @@ AVAILABLE = not _OFF and importlib.util.find_spec("numba") is not None
 _state = {"on": AVAILABLE}
 
 
+class KernelError(RuntimeError):
+    """numba could not compile a kernel: the kernels are off from now on (a warning says why), and
+    the caller runs the numpy twin."""
+
+
 class _Kernel:
-    """A function compiled by numba at its first call."""
+    """A function compiled by numba at its first call (for each new combination of argument types)."""
 
     def __init__(self, fn: Callable[..., Any]):
         self.fn = fn
-        self._compiled: Callable[..., Any] | None = None
+        self._compiled: Any = None
         self.__doc__ = fn.__doc__
 
     def __call__(self, *args: Any) -> Any:
@@ -39,7 +45,17 @@ class _Kernel:
             import numba
 
             self._compiled = numba.njit(cache=True, nogil=True)(self.fn)
-        return self._compiled(*args)
+        try:
+            return self._compiled(*args)
+        except Exception as exc:
+            import numba
+
+            if not isinstance(exc, numba.core.errors.NumbaError):
+                raise  # the kernel's own error (an index out of range...): as the numpy code would
+            _state["on"] = False
+            warnings.warn(f"nkauto: numba could not compile {self.fn.__name__} ({type(exc).__name__}); "
+                          "the numpy code runs from now on", RuntimeWarning, stacklevel=2)
+            raise KernelError(str(exc)) from exc
 
 
 def kernel(fn: Callable[..., Any]) -> Callable[..., Any] | None:

@@ -36,3 +36,30 @@ def test_use_compiled_switches_and_restores():
             assert jit.enabled() == jit.AVAILABLE
         assert not jit.enabled()
     assert jit.enabled() == before
+
+
+def test_a_kernel_numba_cannot_compile_turns_the_kernels_off(monkeypatch):
+    """numba failing on a kernel is a KernelError with a warning, and every kernel is off afterwards
+    (callers then run their numpy twins); the kernel's own errors are not swallowed."""
+    import pytest
+
+    if not jit.AVAILABLE:
+        pytest.skip("numba is not installed (or NKAUTO_NUMBA=0)")
+    monkeypatch.setitem(jit._state, "on", True)
+
+    def not_compilable(x):
+        return {x: object()}  # numba cannot type object()
+
+    def raises(x):
+        raise ValueError("the kernel's own error")
+
+    k = jit.kernel(raises)
+    assert k is not None
+    with pytest.raises(ValueError):
+        k(1.0)
+    assert jit.enabled()
+    bad = jit.kernel(not_compilable)
+    assert bad is not None
+    with pytest.warns(RuntimeWarning, match="not_compilable"), pytest.raises(jit.KernelError):
+        bad(1.0)
+    assert not jit.enabled()

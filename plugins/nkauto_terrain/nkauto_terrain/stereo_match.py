@@ -185,7 +185,10 @@ def dp_both(vol: np.ndarray, d0: np.ndarray, p1: float, p2: float) -> np.ndarray
         volT = np.empty((vol.shape[0], vol.shape[2], vol.shape[1]), np.float32)
         for k in range(vol.shape[0]):
             volT[k] = cv2.transpose(np.ascontiguousarray(vol[k], np.float32))
-        return dp_kernel.DP_BOTH(volT, np.ascontiguousarray(d0, np.int64), float(p1), float(p2))
+        try:
+            return dp_kernel.DP_BOTH(volT, np.ascontiguousarray(d0, np.int64), float(p1), float(p2))
+        except jit.KernelError:  # numba failed: the numpy code from now on
+            pass
     return _dp_inplace(_dp_costs(vol, d0), p1, p2)
 
 

@@ -480,12 +480,18 @@ class StereoModel:
         th = np.asarray(th, float)
         TH = th[None] + self.steps if jac else th[None]
         k_geo, k_pix, k_bnd = kern.GEOMETRY, kern.PIXELS, kern.BOUNDARY
+        done = False
         if k_geo is not None and k_pix is not None and k_bnd is not None and jit.enabled():
-            L32, dl = k_geo(TH, self.att.A, self.att.T, self.P, self.Rc, self.tc, self.K, self.dist, self.off,
-                            self.scale, self.corner_ids[0], self.corner_ids[1], self.fmask, STEPS[self.free],
-                            self.omega, self.delta)
-            S, r, cov, after, D, sig2, w, Bw = k_pix(L32, self.X32, self.start, self.xc, self.s_in2, self.t2, self.k)
-        else:
+            try:
+                L32, dl = k_geo(TH, self.att.A, self.att.T, self.P, self.Rc, self.tc, self.K, self.dist, self.off,
+                                self.scale, self.corner_ids[0], self.corner_ids[1], self.fmask, STEPS[self.free],
+                                self.omega, self.delta)
+                S, r, cov, after, D, sig2, w, Bw = k_pix(L32, self.X32, self.start, self.xc, self.s_in2, self.t2,
+                                                         self.k)
+                done = True
+            except jit.KernelError:  # numba failed: the numpy code from now on
+                pass
+        if not done:
             k_bnd = None
             L32, dl = self._geometry(TH)
             S, r, cov, after, D, sig2, w, Bw = self._pixels(L32)
@@ -498,11 +504,14 @@ class StereoModel:
         out = {"res": res, "cost": 0.5 * float(res @ res) + 0.5 * tie + logs, "coef": coef, "D": D, "w": w}
         if jac:
             cf = coef.reshape(len(self.views), self.k)
+            got = None
             if k_bnd is not None:
-                rows, Jb, dls = k_bnd(dl, self.X, cov, S, r, after, 1.0 / self.omega, self.start, cf, self.xc, w, D[0],
-                                      self.s_in2, self.t2, sig2, self.weighted)
-            else:
-                rows, Jb, dls = self._boundary(dl, cov, S, r, after, cf, w, D[0], sig2)
+                try:
+                    got = k_bnd(dl, self.X, cov, S, r, after, 1.0 / self.omega, self.start, cf, self.xc, w, D[0],
+                                self.s_in2, self.t2, sig2, self.weighted)
+                except jit.KernelError:  # numba failed: the numpy code from now on
+                    pass
+            rows, Jb, dls = got if got is not None else self._boundary(dl, cov, S, r, after, cf, w, D[0], sig2)
             C = Bw[:, rows] @ Jb.T
             rr = res[rows]
             H = Jb @ Jb.T - C.T @ np.linalg.solve(G, C)
