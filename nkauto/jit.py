@@ -44,7 +44,10 @@ class _Kernel:
         if self._compiled is None:
             import numba
 
-            self._compiled = numba.njit(cache=True, nogil=True)(self.fn)
+            try:
+                self._compiled = numba.njit(cache=True, nogil=True)(self.fn)
+            except RuntimeError:  # no file to cache next to (a notebook, exec'd code): compile every process
+                self._compiled = numba.njit(cache=False, nogil=True)(self.fn)
         try:
             return self._compiled(*args)
         except Exception as exc:

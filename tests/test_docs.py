@@ -80,3 +80,24 @@ def test_the_plugin_guides_example_plugin_works_as_written(tmp_path, capsys):
     shift = (outcome.estimated - outcome.driven)[120:280, 1]
     assert abs(np.nanmedian(shift) - 0.02) < 0.004
     assert main(["hello", "doc"], host=host) == 0 and capsys.readouterr().out == "hello doc\n"
+
+
+def test_the_plugin_guides_kernel_example_agrees_with_its_numpy_twin():
+    """docs/plugins.md's compiled-kernel example, executed as written (no source file to cache
+    next to): the kernel's row sums equal the numpy twin's."""
+    import types
+
+    import numpy as np
+
+    from nkauto import jit
+
+    guide = (ROOT / "docs" / "plugins.md").read_text()
+    code = re.findall(r"```python\n(import numpy as np\nfrom nkauto.api import jit\n.*?)```", guide, flags=re.S)[0]
+    module = types.ModuleType("kernel_example")
+    exec(compile(code, "<docs/plugins.md>", "exec"), module.__dict__)  # noqa: S102 - the doc's own example
+    a = np.random.default_rng(3).normal(size=(5, 7))
+    fast = module.row_sums(a)
+    with jit.use_compiled(False):
+        ref = module.row_sums(a)
+    assert np.allclose(fast, ref, rtol=1e-12) and np.allclose(ref, a.sum(axis=1))
+    assert (module.ROW_SUMS is None) == (not jit.AVAILABLE)
