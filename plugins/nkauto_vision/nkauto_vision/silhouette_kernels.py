@@ -8,8 +8,9 @@ weights and derivatives), compiled by numba (:mod:`nkauto.api.jit`). The numpy c
 reference: it runs where numba is absent or off, and the tests hold the two to agree to rounding
 (sums of the derivatives are added in another order than numpy's matrix products).
 
-Both functions are plain Python that numba compiles; :data:`PIXELS` and :data:`BOUNDARY` are the
-compiled kernels, or None without numba.
+The three functions are plain Python that numba compiles; :data:`GEOMETRY`, :data:`PIXELS` and
+:data:`BOUNDARY` are the compiled kernels, or None without numba. The cost, residuals and
+intensities come out bit-identical to the numpy code's; the derivatives to ~1e-12 relative.
 """
 from __future__ import annotations
 
