@@ -15,7 +15,9 @@ and pymunk's contact solver then resolves collisions with obstacles on top.
 """
 from __future__ import annotations
 
+import atexit
 import math
+import weakref
 
 import numpy as np
 import pymunk
@@ -116,6 +118,7 @@ class World:
         self._callback = _c_velocity_func(self)
         if self._callback is None:
             self.body.velocity_func = self._velocity_update
+        _LIVE.add(self)
 
     # -- commands -------------------------------------------------------------------------------
     def set_track_speeds(self, left_m_s: float, right_m_s: float) -> None:
@@ -475,6 +478,30 @@ class World:
         return (u * c - w * s, u * s + w * c), om
 
 
+#: the worlds alive, emptied at the interpreter's exit (:func:`_release_spaces`)
+_LIVE: weakref.WeakSet[World] = weakref.WeakSet()
+
+
+@atexit.register
+def _release_spaces() -> None:
+    """Take the bodies and shapes out of every live world's space while pymunk still works.
+
+    Why: a world still referenced at exit (a test's kept outcome) is freed in the interpreter's last
+    collection, where pymunk's own iterator callbacks no longer run; if its space is freed before its
+    body, the body's finaliser removes it from the freed space and the process crashes (SIGSEGV on
+    exit). Emptied here, neither finaliser touches the other."""
+    cp, ffi = getattr(pymunk, "cp", None), getattr(pymunk, "ffi", None)
+    for world in list(_LIVE):
+        space = world.space
+        try:
+            space.remove(*space.shapes, *[b for b in space.bodies if b is not space.static_body])
+            static = space.static_body._body  # the space's own static body is in it too
+            if cp is not None and ffi is not None and cp.cpBodyGetSpace(static) != ffi.NULL:
+                cp.cpSpaceRemoveBody(space._space, static)
+        except Exception:  # at exit: nothing to report to, and nothing worse than before
+            pass
+
+
 def _c_velocity_func(world: World):
     """Install ``world``'s velocity update as a C callback through pymunk's CFFI layer
     (``pymunk.cp``, ``pymunk.ffi``) and return the callback (it must be kept alive), or None where
@@ -491,18 +518,24 @@ def _c_velocity_func(world: World):
     get_p, get_a = cp.cpBodyGetPosition, cp.cpBodyGetAngle
     get_v, get_w = cp.cpBodyGetVelocity, cp.cpBodyGetAngularVelocity
     set_v, set_w = cp.cpBodySetVelocity, cp.cpBodySetAngularVelocity
-    update = world._update
+    # only a weak reference: a CFFI callback is not tracked by the cycle collector, so a strong one
+    # would keep the world (and its pymunk space) alive until the interpreter's shutdown, where
+    # pymunk's own callbacks no longer run and freeing the space crashes
+    ref = weakref.ref(world)
 
     @ffi.callback("void(cpBody *, cpVect, cpFloat, cpFloat)")
     def velocity_func(body, gravity, damping, dt):
+        w = ref()
+        if w is None:
+            return
         try:
             p = get_p(body)
             v = get_v(body)
-            vel, om = update(p.x, p.y, get_a(body), v.x, v.y, get_w(body), dt)
+            vel, om = w._update(p.x, p.y, get_a(body), v.x, v.y, get_w(body), dt)
             set_v(body, vel)
             set_w(body, om)
         except BaseException as exc:  # an exception must not cross the C frame; World.step re-raises it
-            world._error = exc
+            w._error = exc
 
     cp.cpBodySetVelocityUpdateFunc(c_body, velocity_func)
     return velocity_func
