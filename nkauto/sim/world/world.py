@@ -518,9 +518,7 @@ def _c_velocity_func(world: World):
     get_p, get_a = cp.cpBodyGetPosition, cp.cpBodyGetAngle
     get_v, get_w = cp.cpBodyGetVelocity, cp.cpBodyGetAngularVelocity
     set_v, set_w = cp.cpBodySetVelocity, cp.cpBodySetAngularVelocity
-    # only a weak reference: a CFFI callback is not tracked by the cycle collector, so a strong one
-    # would keep the world (and its pymunk space) alive until the interpreter's shutdown, where
-    # pymunk's own callbacks no longer run and freeing the space crashes
+    # a weak reference: the callback (which the world holds) does not keep its world alive
     ref = weakref.ref(world)
 
     @ffi.callback("void(cpBody *, cpVect, cpFloat, cpFloat)")
