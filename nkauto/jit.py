@@ -28,8 +28,8 @@ _state = {"on": AVAILABLE}
 
 
 class KernelError(RuntimeError):
-    """numba could not compile a kernel: the kernels are off from now on (a warning says why), and
-    the caller runs the numpy twin."""
+    """numba could not compile this kernel: it raises this from then on (one warning says why), and
+    its caller runs the numpy twin. Other kernels are not affected."""
 
 
 class _Kernel:
@@ -38,9 +38,12 @@ class _Kernel:
     def __init__(self, fn: Callable[..., Any]):
         self.fn = fn
         self._compiled: Any = None
+        self.broken = False  # numba failed on it once: it raises KernelError from then on
         self.__doc__ = fn.__doc__
 
     def __call__(self, *args: Any) -> Any:
+        if self.broken:
+            raise KernelError(f"{self.fn.__name__} did not compile")
         if self._compiled is None:
             import numba
 
@@ -55,15 +58,17 @@ class _Kernel:
 
             if not isinstance(exc, numba.core.errors.NumbaError):
                 raise  # the kernel's own error (an index out of range...): as the numpy code would
-            _state["on"] = False
+            self.broken = True
             warnings.warn(f"nkauto: numba could not compile {self.fn.__name__} ({type(exc).__name__}); "
-                          "the numpy code runs from now on", RuntimeWarning, stacklevel=2)
+                          "its numpy twin runs from now on", RuntimeWarning, stacklevel=2)
             raise KernelError(str(exc)) from exc
 
 
 def kernel(fn: Callable[..., Any]) -> Callable[..., Any] | None:
     """``fn`` to be compiled by numba (nopython, cached) at its first call, or None when numba
-    is absent or off. ``fn`` may call only numba-compilable code (no other kernel)."""
+    is absent or off. ``fn`` may use loops, arithmetic and the numpy functions numba supports; it
+    cannot call other Python functions (kernels included: write helpers inline). The kernel runs
+    compiled whenever it is called: :func:`enabled` is the caller's switch, not the kernel's."""
     return _Kernel(fn) if AVAILABLE else None
 
 

@@ -38,9 +38,10 @@ def test_use_compiled_switches_and_restores():
     assert jit.enabled() == before
 
 
-def test_a_kernel_numba_cannot_compile_turns_the_kernels_off(monkeypatch):
-    """numba failing on a kernel is a KernelError with a warning, and every kernel is off afterwards
-    (callers then run their numpy twins); the kernel's own errors are not swallowed."""
+def test_a_kernel_numba_cannot_compile_raises_kernel_error_and_leaves_the_others(monkeypatch):
+    """numba failing on a kernel is a KernelError with one warning, and the same error (no warning)
+    on every later call, so its caller runs the numpy twin; other kernels and the switch are not
+    affected, and a kernel's own errors are not swallowed."""
     import pytest
 
     if not jit.AVAILABLE:
@@ -62,4 +63,16 @@ def test_a_kernel_numba_cannot_compile_turns_the_kernels_off(monkeypatch):
     assert bad is not None
     with pytest.warns(RuntimeWarning, match="not_compilable"), pytest.raises(jit.KernelError):
         bad(1.0)
-    assert not jit.enabled()
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no second warning
+        with pytest.raises(jit.KernelError):
+            bad(2.0)
+    assert jit.enabled()
+
+    def double(x):
+        return 2.0 * x
+
+    good = jit.kernel(double)
+    assert good is not None and good(1.5) == 3.0

@@ -78,6 +78,9 @@ def main(argv: list[str] | None = None) -> None:
     from nkauto.sim.world.testworld import make_test_world_model
 
     argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] in ("-h", "--help"):
+        print(__doc__)
+        return
     n = int(argv[0]) if argv else 20000
     rocks = int(argv[1]) if len(argv) > 1 else 200
     out = physics_steps_per_s(make_test_world_model(rocks=rocks), n, repeats=3)

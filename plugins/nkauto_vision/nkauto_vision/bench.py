@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from nkauto.api import Commands
+from nkauto.api import Commands, jit
 from nkauto.api import camera as cm
 from nkauto.api import sim as sim_render
 from nkauto_vision import bench_policy, make_perception, pose
@@ -114,6 +114,9 @@ def bench_localisation(args: argparse.Namespace) -> int:
     from nkauto.api import load_prepared
 
     head_mission = load_prepared(args.head_mission) if args.heads else None   # bad input fails before any table
+    print("compiled kernels (numba): " + ("on" if jit.enabled() else
+          "off (NKAUTO_NUMBA=0 or numba not installed): the numpy code runs") +
+          "; the first passive fit of the process pays their load or compilation", flush=True)
     am, pf = make_perception("active_marker"), make_perception("passive_feature")
     est = StereoPoseEstimator(am, use_inclinometer=False)
     est_incl = StereoPoseEstimator(am, use_inclinometer=True)
