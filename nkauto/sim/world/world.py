@@ -478,6 +478,9 @@ class World:
         return (u * c - w * s, u * s + w * c), om
 
 
+#: pymunk's CFFI layer (its C library and ffi), where this pymunk exposes it
+_CP, _FFI = getattr(pymunk, "cp", None), getattr(pymunk, "ffi", None)
+
 #: the worlds alive, emptied at the interpreter's exit (:func:`_release_spaces`)
 _LIVE: weakref.WeakSet[World] = weakref.WeakSet()
 
@@ -490,14 +493,13 @@ def _release_spaces() -> None:
     collection, where pymunk's own iterator callbacks no longer run; if its space is freed before its
     body, the body's finaliser removes it from the freed space and the process crashes (SIGSEGV on
     exit). Emptied here, neither finaliser touches the other."""
-    cp, ffi = getattr(pymunk, "cp", None), getattr(pymunk, "ffi", None)
     for world in list(_LIVE):
         space = world.space
         try:
             space.remove(*space.shapes, *[b for b in space.bodies if b is not space.static_body])
             static = space.static_body._body  # the space's own static body is in it too
-            if cp is not None and ffi is not None and cp.cpBodyGetSpace(static) != ffi.NULL:
-                cp.cpSpaceRemoveBody(space._space, static)
+            if _CP is not None and _FFI is not None and _CP.cpBodyGetSpace(static) != _FFI.NULL:
+                _CP.cpSpaceRemoveBody(space._space, static)
         except Exception:  # at exit: nothing to report to, and nothing worse than before
             pass
 
@@ -511,7 +513,7 @@ def _c_velocity_func(world: World):
     ``Vec2d`` objects on every call, and each ``body.position``/``velocity`` read builds another;
     reading and writing the C body directly costs less than half of that per step (``nkauto bench
     sim``). The physics is the same: the same function at the same point of ``cpSpaceStep``."""
-    cp, ffi = getattr(pymunk, "cp", None), getattr(pymunk, "ffi", None)
+    cp, ffi = _CP, _FFI
     c_body = getattr(world.body, "_body", None)  # the body's cpBody pointer
     if cp is None or ffi is None or c_body is None:
         return None

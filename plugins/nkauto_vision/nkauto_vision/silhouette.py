@@ -479,22 +479,7 @@ class StereoModel:
     def evaluate(self, th, jac: bool = True) -> dict:
         th = np.asarray(th, float)
         TH = th[None] + self.steps if jac else th[None]
-        k_geo, k_pix, k_bnd = kern.GEOMETRY, kern.PIXELS, kern.BOUNDARY
-        done = False
-        if k_geo is not None and k_pix is not None and k_bnd is not None and jit.enabled():
-            try:
-                L32, dl = k_geo(TH, self.att.A, self.att.T, self.P, self.Rc, self.tc, self.K, self.dist, self.off,
-                                self.scale, self.corner_ids[0], self.corner_ids[1], self.fmask, STEPS[self.free],
-                                self.omega, self.delta)
-                S, r, cov, after, D, sig2, w, Bw = k_pix(L32, self.X32, self.start, self.xc, self.s_in2, self.t2,
-                                                         self.k)
-                done = True
-            except jit.KernelError:  # numba failed: the numpy code from now on
-                pass
-        if not done:
-            k_bnd = None
-            L32, dl = self._geometry(TH)
-            S, r, cov, after, D, sig2, w, Bw = self._pixels(L32)
+        compiled, (dl, S, r, cov, after, D, sig2, w, Bw) = self._front(TH)
         G = Bw @ Bw.T + self.TT
         G.flat[::len(G) + 1] += 1e-9 * np.trace(G) + 1e-12
         coef = np.linalg.solve(G, Bw @ (self.I * w))
@@ -504,14 +489,7 @@ class StereoModel:
         out = {"res": res, "cost": 0.5 * float(res @ res) + 0.5 * tie + logs, "coef": coef, "D": D, "w": w}
         if jac:
             cf = coef.reshape(len(self.views), self.k)
-            got = None
-            if k_bnd is not None:
-                try:
-                    got = k_bnd(dl, self.X, cov, S, r, after, 1.0 / self.omega, self.start, cf, self.xc, w, D[0],
-                                self.s_in2, self.t2, sig2, self.weighted)
-                except jit.KernelError:  # numba failed: the numpy code from now on
-                    pass
-            rows, Jb, dls = got if got is not None else self._boundary(dl, cov, S, r, after, cf, w, D[0], sig2)
+            rows, Jb, dls = self._derivatives(compiled, dl, cov, S, r, after, cf, w, D[0], sig2)
             C = Bw[:, rows] @ Jb.T
             rr = res[rows]
             H = Jb @ Jb.T - C.T @ np.linalg.solve(G, C)
@@ -526,6 +504,32 @@ class StereoModel:
             else:
                 out["H"], out["g"] = H, g
         return out
+
+    def _front(self, TH: np.ndarray) -> tuple[bool, tuple[np.ndarray, ...]]:
+        """The edge lines' derivatives and the pixel pass (:meth:`_pixels`) at ``TH``, compiled
+        where the kernels run (then True), else by the numpy twins."""
+        if kern.GEOMETRY is not None and kern.PIXELS is not None and jit.enabled():
+            try:
+                L32, dl = kern.GEOMETRY(TH, self.att.A, self.att.T, self.P, self.Rc, self.tc, self.K, self.dist,
+                                        self.off, self.scale, self.corner_ids[0], self.corner_ids[1], self.fmask,
+                                        STEPS[self.free], self.omega, self.delta)
+                return True, (dl, *kern.PIXELS(L32, self.X32, self.start, self.xc, self.s_in2, self.t2, self.k))
+            except jit.KernelError:  # numba could not compile it: the numpy twins
+                pass
+        L32, dl = self._geometry(TH)
+        return False, (dl, *self._pixels(L32))
+
+    def _derivatives(self, compiled: bool, dl: np.ndarray, cov: np.ndarray, S: np.ndarray, r: np.ndarray,
+                     after: np.ndarray, cf: np.ndarray, w: np.ndarray, d0: np.ndarray,
+                     sig2: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The boundary pass (:meth:`_boundary`), compiled when the front pass was."""
+        if compiled and kern.BOUNDARY is not None:
+            try:
+                return kern.BOUNDARY(dl, self.X, cov, S, r, after, 1.0 / self.omega, self.start, cf, self.xc, w, d0,
+                                     self.s_in2, self.t2, sig2, self.weighted)
+            except jit.KernelError:  # numba could not compile it: the numpy twin
+                pass
+        return self._boundary(dl, cov, S, r, after, cf, w, d0, sig2)
 
     def _geometry(self, TH: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """numpy twin of :func:`.silhouette_kernels.geometry`: the faces' edge lines at ``TH[0]``
