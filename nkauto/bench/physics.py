@@ -81,8 +81,13 @@ def main(argv: list[str] | None = None) -> None:
     if argv and argv[0] in ("-h", "--help"):
         print(__doc__)
         return
-    n = int(argv[0]) if argv else 20000
-    rocks = int(argv[1]) if len(argv) > 1 else 200
+    try:
+        n = int(argv[0]) if argv else 20000
+        rocks = int(argv[1]) if len(argv) > 1 else 200
+    except ValueError:
+        print(f"usage: python -m nkauto.bench.physics [n_steps] [rocks] (integers), not {' '.join(argv)}",
+              file=sys.stderr)
+        sys.exit(2)
     out = physics_steps_per_s(make_test_world_model(rocks=rocks), n, repeats=3)
     print(json.dumps(out, indent=2))
 
