@@ -10,14 +10,18 @@ from nkauto import jit
 
 def test_numba_off_leaves_no_kernel_and_the_numpy_code_runs():
     """With NKAUTO_NUMBA=0 no kernel exists, numba is never imported, and the passive model and the
-    matcher's DP still work (their numpy twins)."""
+    matcher's DP and the exposure still work (their numpy twins)."""
     code = (
         "import sys, numpy as np\n"
         "from nkauto import jit\n"
         "from nkauto_vision import silhouette_kernels as sk\n"
         "from nkauto_terrain import dp_kernel, stereo_match as sm\n"
+        "from nkauto.sim import expose_kernel, render\n"
         "assert not jit.AVAILABLE and not jit.enabled()\n"
         "assert sk.PIXELS is None and sk.GEOMETRY is None and sk.BOUNDARY is None and dp_kernel.DP_BOTH is None\n"
+        "assert expose_kernel.QUANTISE is None\n"
+        "f = render.expose(np.full((4, 5), 100.0, np.float32), np.random.default_rng(0), 8.0, 4095.0)\n"
+        "assert f.dtype == np.uint16 and f.shape == (4, 5)\n"
         "vol = np.random.default_rng(1).uniform(-1, 1, (4, 3, 9)).astype(np.float32)\n"
         "k = sm.dp_both(vol, np.zeros(3, np.int64), 0.1, 0.9)\n"
         "assert k.shape == (6, 9)\n"

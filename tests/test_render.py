@@ -71,3 +71,44 @@ def test_frames_of_one_capture_have_independent_noise_at_each_pixel():
     d = frames - 400.0
     corr = np.corrcoef(d.reshape(16, -1))
     assert np.abs(corr[~np.eye(16, dtype=bool)]).max() < 0.05
+
+
+@pytest.mark.skipif(sim_render.QUANTISE is None, reason="numba not installed or NKAUTO_NUMBA=0")
+def test_compiled_exposure_is_the_numpy_frame():
+    """The one-pass kernel gives OpenCV's frame: saturation, rounding at .5, noise of any sigma."""
+    from nkauto import jit
+
+    rng = np.random.default_rng(3)
+    img = (rng.random((300, 410)) * 4300.0 - 100.0).astype(np.float32)  # below 0 and above full well
+    img[0, :8] = [0.5, 1.5, 4094.5, 4095.4, 4095.5, 4096.0, -0.6, 2047.5]
+    for sigma in (8.0, 7.3, 0.0):
+        compiled = sim_render.expose(img, np.random.default_rng(11), sigma, 4095.0, bloom=False)
+        with jit.use_compiled(False):
+            plain = sim_render.expose(img, np.random.default_rng(11), sigma, 4095.0, bloom=False)
+        assert compiled.dtype == plain.dtype == np.uint16
+        diff = np.abs(compiled.astype(int) - plain.astype(int))
+        assert diff.max() <= 1 and np.mean(diff == 0) > 0.999, sigma  # 1 DN where OpenCV rounds twice
+        assert compiled.max() == 4095 and compiled.min() == 0
+
+
+def test_rock_outlines_kept_per_head_pose_are_the_fresh_ones():
+    """A view's rocks come from outlines kept per head pose: the rocks drawn are those projected
+    afresh, for another pointing too, and a rock that leaves the window is not drawn."""
+    rng = np.random.default_rng(4)
+    rocks = [(np.array([[5.8, 0.6], [6.2, 0.6], [6.2, 1.0], [5.8, 1.0]]) + [dx, dy], 0.1)
+             for dx, dy in ((0.0, 0.0), (0.4, 0.6), (-0.8, 0.2))]
+    scene = sim_render.SceneRenderer(rng.normal(0.0, 0.02, (200, 200)), 0.1, (-10.0, -10.0), rocks, seed=1)
+    rig = cm.stereo_rig()
+    for target in ((6.0, 1.0, 0.0), (6.3, 1.6, 0.0)):
+        R_ws, P_h = _pose(target)
+        for win in [(300, 300, 400, 400), (0, 0, 1024, 1024), (0, 0, 40, 40)]:
+            scene.tile_terrain = True
+            kept = [scene.view(rig, "left", R_ws, P_h, win) for _ in range(2)][1]
+            scene.tile_terrain = False
+            fresh = scene.view(rig, "left", R_ws, P_h, win)
+            assert len(kept.rocks) == len(fresh.rocks)
+            for (d1, o1, t1), (d2, o2, t2) in zip(kept.rocks, fresh.rocks, strict=True):
+                assert d1 == d2 and np.array_equal(o1, o2) and np.array_equal(t1, t2)
+    scene.tile_terrain = True
+    assert len(scene.view(rig, "left", *_pose(), (300, 300, 400, 400)).rocks) == 3
+    assert scene.view(rig, "left", *_pose(), (0, 0, 40, 40)).rocks == []

@@ -56,3 +56,15 @@ def test_hysteresis_keeps_a_mode_near_its_boundary(policy):
 def test_passive_only_never_uses_the_markers():
     p = RangePolicy(cm.stereo_rig(), passive_only=True)
     assert {p.choose(r).name for r in (1.0, 5.0, 20.0)} == {"passive"}
+
+
+def test_limits_follow_a_change_of_settings_or_head(policy):
+    import dataclasses
+    single, stacked = policy.limits_m()
+    policy.min_snr = 6.0   # a stricter SNR: both limits come in
+    s2, k2 = policy.limits_m()
+    assert s2 < single and k2 < stacked
+    policy.rig.photometry = dataclasses.replace(policy.rig.photometry, noise_dn=16.0)  # a noisier head
+    s3, _ = policy.limits_m()
+    assert s3 < s2
+    assert s3 == pytest.approx(RangePolicy(policy.rig, min_snr=6.0).limits_m()[0])

@@ -15,10 +15,12 @@ import cv2
 import numpy as np
 from scipy.special import erf
 
+from nkauto import jit
 from nkauto.camera.body import RoverBody
 from nkauto.camera.frame import Frame
 from nkauto.camera.pinhole import Camera
 from nkauto.camera.rig import StereoRig
+from nkauto.sim.expose_kernel import QUANTISE
 
 SUN = np.array([0.45, -0.35, 0.82]) / np.linalg.norm([0.45, -0.35, 0.82])
 
@@ -112,7 +114,10 @@ class SceneRenderer:
                                      for q, c in zip(self._prisms, self._rock_centres, strict=True)], float)
         #: per camera: (the head pose and level the tiles are of, {tile (col, row): terrain})
         self._tiles: dict[bytes, tuple[bytes, dict[tuple[int, int], np.ndarray]]] = {}
-        #: False: every view ray-casts its own window (the reference ``nkauto bench render`` times)
+        #: per camera: (the head pose the outlines are of, {rock: (distance, outline, top face) or None})
+        self._outlines: dict[bytes, tuple[bytes, dict[int, tuple[float, np.ndarray, np.ndarray] | None]]] = {}
+        #: False: every view ray-casts its own window and projects its rocks (the reference
+        #: ``nkauto bench render`` times)
         self.tile_terrain = True
 
     # -- geometry --------------------------------------------------------------------------
@@ -147,8 +152,10 @@ class SceneRenderer:
         return img
 
     def forget_terrain(self) -> None:
-        """Drop the terrain tiles kept (the next view ray-casts afresh, as after re-pointing)."""
+        """Drop the terrain tiles and rock outlines kept (the next view ray-casts and projects
+        afresh, as after re-pointing)."""
         self._tiles.clear()
+        self._outlines.clear()
 
     def terrain(self, cam: Camera, R_ws: np.ndarray, P_h: np.ndarray, window: tuple[int, int, int, int],
                 level: float) -> np.ndarray:
@@ -162,15 +169,7 @@ class SceneRenderer:
         out = np.empty((h, w), np.float32)
         if not w or not h:
             return out
-        cam_key = b"".join(np.ascontiguousarray(a, float).tobytes() for a in (cam.K, cam.dist, cam.R, cam.t))
-        pose_key = np.ascontiguousarray(R_ws, float).tobytes() + np.ascontiguousarray(P_h, float).tobytes() \
-            + np.float64(level).tobytes()
-        held = self._tiles.get(cam_key)
-        if held is None or held[0] != pose_key:
-            if len(self._tiles) >= 4 and cam_key not in self._tiles:
-                self._tiles.pop(next(iter(self._tiles)))
-            held = self._tiles[cam_key] = (pose_key, {})
-        tiles = held[1]
+        tiles = _held(self._tiles, cam, _pose_key(R_ws, P_h) + np.float64(level).tobytes())
         T = TERRAIN_TILE_PX
         W, H = cam.image_size
         for ty in range(y0 // T, (y0 + h - 1) // T + 1):
@@ -184,6 +183,23 @@ class SceneRenderer:
                 ya, yb = max(b, y0), min(b + tile.shape[0], y0 + h)
                 if xa < xb and ya < yb:
                     out[ya - y0:yb - y0, xa - x0:xb - x0] = tile[ya - b:yb - b, xa - a:xb - a]
+        return out
+
+    def rock_outlines(self, cam: Camera, R_ws: np.ndarray, P_h: np.ndarray,
+                      rocks: Sequence[int]) -> list[tuple[float, np.ndarray, np.ndarray]]:
+        """(distance from the camera, outline, top face outline) in ``cam``'s pixels of each of the
+        scene's ``rocks`` (indices) that is wholly in front of it and not clipped away, in their
+        order; kept per head pose as the terrain tiles are (the PTU holds its pointing over many
+        captures), each the same as projected afresh."""
+        kept = _held(self._outlines, cam, _pose_key(R_ws, P_h)) if self.tile_terrain else {}
+        C = R_ws @ cam.centre_scs + P_h
+        out = []
+        for k in rocks:
+            if k not in kept:
+                kept[k] = _outline(cam, R_ws, P_h, C, self._prisms[k])
+            seen = kept[k]
+            if seen is not None:
+                out.append(seen)
         return out
 
     @staticmethod
@@ -315,19 +331,16 @@ class SceneView:
         rays = cam.rays(x0, y0, w, h)
         self.terrain = scene.terrain(cam, R_ws, P_h, self.window, self.level)
         self.rocks: list[tuple[float, np.ndarray, np.ndarray]] = []  # distance, outline, top face outline
-        prisms = [scene._prisms[k] for k in _rocks_near_window(scene, cam, R_ws, P_h, rays)]
-        for P in prisms + [scene._prism(np.asarray(poly, float), float(height)) for poly, height in extra_rocks]:
-            Xc = cam.to_camera((P - self.P_h) @ self.R_ws)
-            if not np.all(Xc[:, 2] > 0.05):
-                continue
-            outline = cam.project_outline(Xc)   # clipped to the field of view before the lens
-            top = cam.project_outline(Xc[len(Xc) // 2:])
-            if outline is None or top is None:
-                continue
+        seen = scene.rock_outlines(cam, R_ws, P_h, _rocks_near_window(scene, cam, R_ws, P_h, rays))
+        for poly, height in extra_rocks:
+            extra = _outline(cam, R_ws, P_h, self.C, scene._prism(np.asarray(poly, float), float(height)))
+            if extra is not None:
+                seen.append(extra)
+        for dist, outline, top in seen:
             if outline[:, 0].max() < x0 or outline[:, 0].min() > x0 + w or outline[:, 1].max() < y0 \
                     or outline[:, 1].min() > y0 + h:
                 continue
-            self.rocks.append((float(np.linalg.norm(P.mean(axis=0) - self.C)), outline, top))
+            self.rocks.append((dist, outline, top))
 
     def project(self, Xw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World points -> pixels and depth along the camera axis."""
@@ -347,6 +360,37 @@ class SceneView:
             elif rover is not None:  # the one "rover" object
                 self.scene._draw_rover(img, rover, self.project, self.C, self.level, self.window)
         return img
+
+
+def _outline(cam: Camera, R_ws: np.ndarray, P_h: np.ndarray, C: np.ndarray,
+             prism: np.ndarray) -> tuple[float, np.ndarray, np.ndarray] | None:
+    """A rock prism (world vertices, base then top) as ``cam`` sees it from the optical centre
+    ``C``: (distance, outline, top face outline), None when not wholly in front or clipped away."""
+    Xc = cam.to_camera((prism - P_h) @ R_ws)
+    if not np.all(Xc[:, 2] > 0.05):
+        return None
+    outline = cam.project_outline(Xc)   # clipped to the field of view before the lens
+    top = cam.project_outline(Xc[len(Xc) // 2:])
+    if outline is None or top is None:
+        return None
+    return float(np.linalg.norm(prism.mean(axis=0) - C)), outline, top
+
+
+def _pose_key(R_ws: np.ndarray, P_h: np.ndarray) -> bytes:
+    """A head pose (its rotation and position, exactly) as a key."""
+    return np.ascontiguousarray(R_ws, float).tobytes() + np.ascontiguousarray(P_h, float).tobytes()
+
+
+def _held(store: dict[bytes, tuple[bytes, dict[Any, Any]]], cam: Camera, pose_key: bytes) -> dict[Any, Any]:
+    """What ``store`` keeps for ``cam`` (its intrinsics and mount, exactly) at ``pose_key``: a
+    fresh dict after the head moved; at most four cameras kept, the oldest dropped."""
+    cam_key = b"".join(np.ascontiguousarray(a, float).tobytes() for a in (cam.K, cam.dist, cam.R, cam.t))
+    held = store.get(cam_key)
+    if held is None or held[0] != pose_key:
+        if len(store) >= 4 and cam_key not in store:
+            store.pop(next(iter(store)))
+        held = store[cam_key] = (pose_key, {})
+    return held[1]
 
 
 def _rocks_near_window(scene: SceneRenderer, cam: Any, R_ws: np.ndarray, P_h: np.ndarray,
@@ -438,8 +482,17 @@ def expose(img: np.ndarray, rng: np.random.Generator, noise_dn: float, saturatio
             out = np.minimum(out, np.float32(saturation)) + cv2.filter2D(excess, -1, k, borderType=cv2.BORDER_CONSTANT)
     if not out.size:
         return np.zeros(out.shape, np.uint16)
-    noisy: np.ndarray = np.asarray(cv2.scaleAdd(read_noise(out.shape, rng, drawn_noise), float(noise_dn),
-                                                np.ascontiguousarray(out, np.float32)), np.float32)
+    noise = read_noise(out.shape, rng, drawn_noise)
+    image = np.ascontiguousarray(out, np.float32)
+    if QUANTISE is not None and jit.enabled():
+        try:   # the same frame in one pass (nkauto.sim.expose_kernel)
+            frame = np.empty(out.shape, np.uint16)
+            QUANTISE(image.reshape(-1), np.ascontiguousarray(noise).reshape(-1), np.float32(noise_dn),
+                     np.float32(saturation + 0.49), frame.reshape(-1))
+            return frame
+        except jit.KernelError:  # numba failed: the numpy code from now on
+            pass
+    noisy: np.ndarray = np.asarray(cv2.scaleAdd(noise, float(noise_dn), image), np.float32)
     noisy += np.float32(0.5)  # truncation below rounds to nearest
     np.clip(noisy, 0.0, saturation + 0.49, out=noisy)
     return noisy.astype(np.uint16)

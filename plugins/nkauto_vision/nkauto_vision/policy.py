@@ -46,6 +46,7 @@ class RangePolicy:
     _failures: dict[str, int] = field(default_factory=dict)
     _successes: dict[str, int] = field(default_factory=dict)  # good fixes in a row, per mode
     _last: Mode | None = None
+    _limits: tuple[Any, tuple[float, float]] | None = None  # (what they depend on, limits_m())
 
     def sequences_needed(self, range_m: float) -> int:
         """How many sequences averaged give ``min_snr`` at ``range_m`` (1 near, more farther)."""
@@ -53,10 +54,15 @@ class RangePolicy:
         return max(1, math.ceil((self.min_snr / snr) ** 2))
 
     def limits_m(self) -> tuple[float, float]:
-        """(farthest single-sequence range, farthest stacked range) of this rig."""
-        single = self.rig.marker_range_m(self.min_snr)
-        stacked = self.rig.marker_range_m(self.min_snr / math.sqrt(self.max_sequences))
-        return single, stacked
+        """(farthest single-sequence range, farthest stacked range) of this rig; kept while the rig,
+        its photometry and focal length and the SNR settings stay the same (two bisections of 60
+        steps were 2 % of an image-based dry run, asked for on every fix)."""
+        key = (id(self.rig), self.rig.photometry, self.rig.f_px, self.min_snr, self.max_sequences)
+        if self._limits is None or self._limits[0] != key:
+            single = self.rig.marker_range_m(self.min_snr)
+            stacked = self.rig.marker_range_m(self.min_snr / math.sqrt(self.max_sequences))
+            self._limits = (key, (single, stacked))
+        return self._limits[1]
 
     def choose(self, range_m: float) -> Mode:
         """The mode for a fix of a rover predicted ``range_m`` from the Imaging Head."""
