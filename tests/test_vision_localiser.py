@@ -54,6 +54,15 @@ def test_a_known_rock_in_front_of_the_rover_is_masked_and_the_rest_are_not():
             assert p[:, 0].max() > -W and p[:, 0].min() < 2 * W and p[:, 1].max() > -H and p[:, 1].min() < 2 * H
     none, R2, b2, _ = _localiser_and_view(rocks=[])
     assert none._occluders(R2, b2) == {"left": [], "right": []}
+    # the outlines kept for this pointing are the fresh ones; another pointing or head projects afresh
+    again = loc._occluders(R_ws, body)
+    loc._rock_outlines = (b"", {})
+    assert all(np.array_equal(a, b) for c in again for a, b in zip(again[c], occluders[c], strict=True))
+    turned = loc.ptu.R_world_scs(*(np.array(loc.ptu.point_at(loc.P_h, body.ocs_origin_world)) + [0.01, 0.0]))
+    moved = loc._occluders(turned, body)["left"]
+    assert len(moved) == len(occluders["left"]) and not np.array_equal(moved[0], occluders["left"][0])
+    loc.rig.left.t = loc.rig.left.t + [0.001, 0.0, 0.0]   # a new calibration of the head
+    assert not np.array_equal(loc._occluders(turned, body)["left"][0], moved[0])
 
 
 def test_a_spin_no_fix_saw_is_dead_reckoned_from_the_track_odometry():

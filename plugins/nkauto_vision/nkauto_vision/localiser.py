@@ -290,6 +290,8 @@ class StereoPoseLocaliser:
         self.search: dict[str, float] = {}
         self.track_separation_m = r.width_m - r.track_width_m
         self.rocks = rock_prisms(w)   # the mission's rocks, for the passive fit's occluders
+        #: their outlines, kept for one pointing and head (:meth:`_occluders`)
+        self._rock_outlines: tuple[bytes, dict[int, list[tuple[str, np.ndarray]]]] = (b"", {})
         self.yaw_var = YAW_START_SIGMA_RAD ** 2   # of the prediction's yaw (the fused yaw, below)
         self.yaw_outliers = 0                     # fixes in a row whose yaw the gate refused
 
@@ -522,16 +524,31 @@ class StereoPoseLocaliser:
         rel = centres - self.P_h[:2]
         along = rel @ los / max(float(los @ los), 1e-9)
         off = np.linalg.norm(rel - along[:, None] * los[None, :], axis=1)
+        # the outlines depend on the pointing and the head only: kept while both hold (the PTU's dead band)
+        key = b"".join(np.ascontiguousarray(a, float).tobytes() for a in (
+            R_ws, self.P_h, *(getattr(c, f) for c in (self.rig.left, self.rig.right) for f in ("K", "dist", "R", "t"))))
+        if self._rock_outlines[0] != key:
+            self._rock_outlines = (key, {})
+        kept = self._rock_outlines[1]
         # in front of the rover (not behind the head, not beyond it) and near the line of sight
-        for k in np.flatnonzero((along > 0.0) & (along < 1.0) & (off <= reach + radii)):
-            scs = (prisms[k] - self.P_h) @ R_ws   # world -> SCS (R_ws maps SCS to world)
-            for name, cam in (("left", self.rig.left), ("right", self.rig.right)):
-                Xc = cam.to_camera(scs)
-                if np.any(Xc[:, 2] <= 0.05):
-                    continue   # (partly) behind the camera: not in front of the rover
-                image_outline = cam.project_outline(Xc)
-                if image_outline is not None:
-                    out[name].append(image_outline)
+        for k in np.flatnonzero((along > 0.0) & (along < 1.0) & (off <= reach + radii)).tolist():
+            if k not in kept:
+                kept[k] = self._rock_outline(R_ws, prisms[k])
+            for name, image_outline in kept[k]:
+                out[name].append(image_outline)
+        return out
+
+    def _rock_outline(self, R_ws: np.ndarray, prism: np.ndarray) -> list[tuple[str, np.ndarray]]:
+        """(camera, image outline) of a rock prism in each camera it stands wholly in front of."""
+        scs = (prism - self.P_h) @ R_ws   # world -> SCS (R_ws maps SCS to world)
+        out = []
+        for name, cam in (("left", self.rig.left), ("right", self.rig.right)):
+            Xc = cam.to_camera(scs)
+            if np.any(Xc[:, 2] <= 0.05):
+                continue   # (partly) behind the camera: not in front of the rover
+            image_outline = cam.project_outline(Xc)
+            if image_outline is not None:
+                out.append((name, image_outline))
         return out
 
     def _search_margin_px(self, dist: float) -> float:
