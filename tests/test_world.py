@@ -479,42 +479,83 @@ def test_driving_across_a_side_slope_creeps_downhill_a_little():
     assert -0.1 * (x - 5.0) < y - 5.0 < -0.005 * (x - 5.0)
 
 
-def test_step_errors_are_raised_not_swallowed():
-    w = make_world()
-    w._soil_now = None  # corrupt the state the step reads
-    with pytest.raises(AttributeError):
-        w.step(1)
-
-
-@pytest.mark.parametrize("broken", [False, True])
-def test_the_c_callback_and_pymunks_velocity_func_step_alike(monkeypatch, broken):
-    """The velocity update installed through pymunk.cp moves the rover through rocks exactly as
-    the one through Body.velocity_func (the fallback), and raises the same errors."""
+def _worlds(monkeypatch, model) -> dict[str, World]:
+    """The same world stepped by each way of running the velocity update (nkauto.sim.world.traction):
+    numba's C function (where numba is on), the interpreted update through pymunk.cp, and through
+    Body.velocity_func (as without pymunk.cp)."""
+    from nkauto import jit
     from nkauto.sim.world import world as world_module
 
-    def run(world: World) -> list[tuple[float, float, float]]:
-        world.set_track_speeds(0.9 * V, V)
+    out = {}
+    if jit.AVAILABLE:
+        out["compiled"] = World(model())
+        assert out["compiled"].compiled
+    with jit.use_compiled(False):
+        out["cp"] = World(model())
+        with monkeypatch.context() as m:
+            m.setattr(world_module, "_c_velocity_func", lambda world: None)
+            out["velocity_func"] = World(model())
+    assert not out["cp"].compiled and out["cp"]._callback is not None
+    assert out["velocity_func"]._callback is None
+    return out
+
+
+def test_step_errors_are_raised_not_swallowed(monkeypatch):
+    """An error in what the velocity update asks of the world (here the soil lookup) comes out of
+    World.step, whichever way the update runs; the world steps on afterwards."""
+    def boom(x, y):
+        raise ZeroDivisionError("soil lookup")
+
+    for how, w in _worlds(monkeypatch, lambda: make_test_world_model(rocks=0)).items():
+        w.set_track_speeds(V, V)
+        w.step(5)
+        w.add_soil_patch(soil("sand", box(0.0, -1.0, 3.0, 1.0), traction=0.3))  # the next step re-samples
+        monkeypatch.setattr(w._soil, "at", boom)
+        with pytest.raises(ZeroDivisionError):
+            w.step(1)
+        monkeypatch.undo()
+        w.step(5)
+        assert w.pose()[0] > 1.0, how
+
+
+@pytest.mark.parametrize("cab_rock", [False, True])
+def test_every_way_of_running_the_velocity_update_steps_alike(monkeypatch, cab_rock):
+    """The compiled and the interpreted velocity updates move the rover exactly alike, bit for bit,
+    through sinking sand and rocks, turning and reversing along its tether (reel-in) out to the end
+    of a short budget (tension); or onto a step rock that the cab comes to rest on."""
+    def model():
+        m = make_test_world_model(rocks=120, seed=4, tether_budget_m=1.0,
+                                  soils=[soil("sand", box(1.05, -0.3, 1.25, 0.3), traction=0.35, slip=0.2,
+                                              sinkage_rate=0.05, max_sinkage_m=0.03)])
+        if cab_rock:   # between the clearance and the obstacle height: the tracks pass, the cab sits on it
+            m.rocks = list(m.rocks) + [RockModel(box(1.36, -0.012, 1.41, 0.012), 0.045)]
+        return m
+
+    def run(w: World) -> list[tuple[float, ...]]:
         out = []
-        for _ in range(60):
-            world.step(25)
-            out.append(world.pose())
+        for left, right, n in ((0.9 * V, V, 1400), (V, -V, 60), (-V, -V, 400), (V, 0.95 * V, 3000)):
+            w.set_track_speeds(left, right)
+            for _ in range(n // 25):
+                w.step(25)
+                out.append((*w.pose(), w.sinkage_m, w.cab_load_fraction, w.tether_laid_m, w.tether_tension_n,
+                            *w.track_slip, w.odometry_m, w.path_length_m, float(w.stuck), float(w.tipped)))
         return out
 
-    fast = World(make_test_world_model(rocks=120, seed=4))
-    assert fast._callback is not None
-    with monkeypatch.context() as m:
-        m.setattr(world_module, "_c_velocity_func", lambda world: None)  # as without pymunk.cp
-        slow = World(make_test_world_model(rocks=120, seed=4))
-    assert slow._callback is None
-    if broken:
-        for w in (fast, slow):
-            w._soil_now = None
-            with pytest.raises(AttributeError):
-                w.step(1)
-        return
-    a, b = run(fast), run(slow)
-    assert a == b and math.dist(a[0][:2], a[-1][:2]) > 0.25
-    assert fast.path_length_m == slow.path_length_m and fast.cab_load_fraction == slow.cab_load_fraction
+    worlds = _worlds(monkeypatch, model)
+    runs = {how: run(w) for how, w in worlds.items()}
+    ref = runs["cp"]
+    assert max(r[3] for r in ref) > 0.002, "the rover must sink"
+    if cab_rock:
+        assert max(r[4] for r in ref) > 0.3, "the cab must rest on the rock"
+    else:
+        laid = [r[5] for r in ref]
+        assert any(b < a - 0.01 for a, b in zip(laid, laid[1:])), "the tether must reel in"
+        assert max(r[6] for r in ref) > 0.1, "the tether must pull at the end of its budget"
+    for how, r in runs.items():
+        assert r == ref, how
+    polylines = [w.tether_polyline() for w in worlds.values()]
+    assert all(np.array_equal(p, polylines[0]) for p in polylines)
+    assert len({w.tether_crossings for w in worlds.values()}) == 1
 
 
 def test_bench_reports_world_and_bare_rates():

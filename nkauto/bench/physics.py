@@ -71,6 +71,7 @@ def physics_steps_per_s(
         "real_time_factor": world_rate * dt,
         "distance_m": w.path_length_m,
         "cab_contact_at_end": w.cab_contact,
+        "compiled": w.compiled,
     }
 
 

@@ -1,4 +1,5 @@
-"""The tracked rover: its pymunk body and shapes, and the velocity-level track-traction solver.
+"""The tracked rover: its pymunk body and shapes, and the constants of the track-traction solver
+(:func:`.traction.solve_tracks`).
 
 Body frame: x forward, y left, origin at the footprint centre (also the centre of mass). The body
 carries three shapes: the left and right track strips and the payload cab between them (the cab
@@ -76,86 +77,14 @@ def build_rover(space: pymunk.Space, r: RoverModel, p: WorldParams):
     return body, tracks, cab
 
 
-class TrackSolver:
-    """Bounded-impulse solve of the track, resistance, skid and scrub constraints (see module doc)."""
-
-    def __init__(self, mass: float, moment: float, half_track: float, p: WorldParams):
-        self.m = mass
-        self.inertia = moment
-        self.ht = half_track
-        self._m_inv = 1.0 / mass
-        self._i_inv = 1.0 / moment
-        # effective mass of a track constraint (J = (1, 0, -/+ b/2))
-        self._kt = 1.0 / (self._m_inv + half_track * half_track * self._i_inv)
-        self.iterations = int(p.solver_iterations)
-        # impulse change below which every velocity changes by less than solver_tol_m_s
-        self._tol = p.solver_tol_m_s / max(self._m_inv, half_track * self._i_inv)
-        self._tol_scrub = p.solver_tol_m_s * moment / half_track
-        self._lam = (0.0, 0.0, 0.0, 0.0)  # warm start: resistance, scrub, left, right
-        self.unchanged = False
-
-    def solve(self, u, w, om, tl, tr, bl, br, bu, bw, bom, gw=0.0, gom=0.0):
-        """New (u, w, om) and the traction ratios (rho_left, rho_right) used.
-
-        ``tl``/``tr``: target track speeds (m/s); ``bl``/``br``: track impulse bounds; ``bu``,
-        ``bw``, ``bom``: bounds of the resistance, lateral and scrub impulses (all N*s for one step).
-        ``gw``/``gom``: compliance of the lateral and scrub rows (velocity per unit impulse; 0 =
-        rigid Coulomb). A sliding track has kinetic friction whose direction follows its sliding
-        velocity, so below saturation its sideways resistance grows with the sideways velocity
-        like a damper instead of sticking; the world sets the compliance from the slip velocity.
-        """
-        m = self.m
-        mi = self._m_inv
-        ii = self._i_inv
-        ht = self.ht
-        kt = self._kt
-        # lateral skid is decoupled from the rest (contacts at x = 0): solve it exactly
-        lw = -m * w / (1.0 + m * gw)
-        if lw > bw:
-            lw = bw
-        elif lw < -bw:
-            lw = -bw
-        w += lw * mi
-        # warm start with last step's impulses, clamped to this step's bounds
-        l0, l2, l3, l4 = self._lam
-        l0 = bu if l0 > bu else (-bu if l0 < -bu else l0)
-        l2 = bom if l2 > bom else (-bom if l2 < -bom else l2)
-        l3 = bl if l3 > bl else (-bl if l3 < -bl else l3)
-        l4 = br if l4 > br else (-br if l4 < -br else l4)
-        u += (l0 + l3 + l4) * mi
-        om += (l2 + ht * (l4 - l3)) * ii
-        tol = self._tol
-        tol2 = self._tol_scrub
-        k2 = 1.0 / (ii + gom)
-        for _ in range(self.iterations):
-            # resistance: u -> 0
-            n = l0 - m * u
-            n = bu if n > bu else (-bu if n < -bu else n)
-            d0 = n - l0
-            l0 = n
-            u += d0 * mi
-            # scrub: om -> 0
-            n = l2 - k2 * (om + gom * l2)
-            n = bom if n > bom else (-bom if n < -bom else n)
-            d2 = n - l2
-            l2 = n
-            om += d2 * ii
-            # both tracks from the same state (Jacobi pair: mirror-symmetric, no left/right bias)
-            n = l3 - kt * (u - ht * om - tl)
-            n = bl if n > bl else (-bl if n < -bl else n)
-            d3 = n - l3
-            l3 = n
-            n = l4 - kt * (u + ht * om - tr)
-            n = br if n > br else (-br if n < -br else n)
-            d4 = n - l4
-            l4 = n
-            u += (d3 + d4) * mi
-            om += (d4 - d3) * ht * ii
-            if abs(d0) < tol and abs(d2) < tol2 and abs(d3) < tol and abs(d4) < tol:
-                break
-        lam = (l0, l2, l3, l4)
-        self.unchanged = lam == self._lam  # same impulses as last step: a fixed point
-        self._lam = lam
-        rl = abs(l3) / bl if bl > 0.0 else 1.0
-        rr = abs(l4) / br if br > 0.0 else 1.0
-        return u, w, om, rl, rr
+def solver_constants(mass: float, moment: float, half_track: float,
+                     p: WorldParams) -> tuple[float, float, float, float, float, float, float]:
+    """The track solver's constants (:func:`.traction.solve_tracks`): mass, inverse mass, inverse
+    moment, the effective mass of a track row (J = (1, 0, -/+ b/2)), the iterations, and the
+    impulse changes below which every velocity changes by less than ``solver_tol_m_s`` (track and
+    resistance rows, scrub row)."""
+    m_inv, i_inv = 1.0 / mass, 1.0 / moment
+    kt = 1.0 / (m_inv + half_track * half_track * i_inv)
+    tol = p.solver_tol_m_s / max(m_inv, half_track * i_inv)
+    tol_scrub = p.solver_tol_m_s * moment / half_track
+    return mass, m_inv, i_inv, kt, float(int(p.solver_iterations)), tol, tol_scrub

@@ -13,6 +13,8 @@ import math
 
 import numpy as np
 
+from nkauto.sim.world.traction import outward, reel_in_due
+
 
 class Tether:
     """Laid-tether polyline with pay-out, reel-in and crossing count."""
@@ -103,18 +105,11 @@ class Tether:
         self._rx, self._ry = x, y
         while self._n >= 2:
             # Is the rover back on the last fixed segment P[-2] -> P[-1], behind its end?
-            ex = self._lx - self._px
-            ey = self._ly - self._py
             seg = self._seg[-1]
-            if seg <= 0.0:
+            if seg <= 0.0 or not reel_in_due(self._lx, self._ly, self._px, self._py, seg, self._reel_back,
+                                             self._reel_lat, x, y):
                 break
-            ux, uy = ex / seg, ey / seg
-            rx, ry = x - self._px, y - self._py
-            along = rx * ux + ry * uy
-            if along <= seg - self._reel_back and abs(rx * uy - ry * ux) <= self._reel_lat and along >= -self._reel_lat:
-                self._pop()
-            else:
-                break
+            self._pop()
         dx = x - self._lx
         dy = y - self._ly
         if dx * dx + dy * dy >= self._dec2:
@@ -128,14 +123,16 @@ class Tether:
 
     def outward(self) -> tuple[float, float]:
         """Unit vector from the tether's last fixed point towards the rover (the pay-out direction)."""
-        dx = self._rx - self._lx
-        dy = self._ry - self._ly
-        d = math.hypot(dx, dy)
-        if d > 1e-9:
-            return dx / d, dy / d
-        if self._n >= 2 and self._seg[-1] > 0.0:
-            return (self._lx - self._px) / self._seg[-1], (self._ly - self._py) / self._seg[-1]
-        return 0.0, 0.0
+        lx, ly, px, py, seg, n, _, _, rx, ry = self.mirror()
+        return outward(rx, ry, lx, ly, px, py, n, seg)
+
+    def mirror(self) -> tuple[float, float, float, float, float, float, float, float, float, float]:
+        """What the world's velocity update keeps of the tether (:mod:`.traction`): P[-1], P[-2]
+        (P[-1] again while there is only the anchor), the last fixed segment's length (0 without
+        one), the number of points, the fixed length, the laid length, the rover's position."""
+        px, py = (self._px, self._py) if self._n >= 2 else (self._lx, self._ly)
+        seg = self._seg[-1] if self._seg else 0.0
+        return (self._lx, self._ly, px, py, seg, float(self._n), self._fixed, self.laid_m, self._rx, self._ry)
 
     def polyline(self) -> np.ndarray:
         """(N, 2) copy: anchor, fixed points, and the rover's current position."""

@@ -4,11 +4,12 @@
 
 Step order (pymunk integrates positions first, then velocities): each ``space.step`` moves the
 body with last step's velocity, detects contacts (the cab-on-rock callback records how much load a
-rock under the cab takes), then calls this module's velocity function, which
+rock under the cab takes), then calls the velocity function (:mod:`.traction`: compiled by numba
+where it can be, else interpreted, the same physics either way), which
 
 1. books the motion just made: path length, achieved track travel, slip -> sinkage, tether;
 2. re-samples soil and terrain attitude when the rover moved > 1 cm or turned > 0.02 rad;
-3. adds the slope impulse and solves the track traction (:class:`.rover.TrackSolver`);
+3. adds the slope impulse and solves the track traction (:func:`.traction.solve_tracks`);
 4. applies the tether tension when the budget is used up;
 
 and pymunk's contact solver then resolves collisions with obstacles on top.
@@ -18,24 +19,25 @@ from __future__ import annotations
 import atexit
 import math
 import weakref
+from typing import Any
 
 import numpy as np
 import pymunk
 
+from nkauto import jit
 from nkauto.mission.model import RockModel, SoilPatchModel, WorldModel
+from nkauto.sim.world import traction as tr
 from nkauto.sim.world.attitude import Pose3D, footprint_attitude
 from nkauto.sim.world.heightmap import Heightmap
 from nkauto.sim.world.params import WorldParams
 from nkauto.sim.world.rocks import add_lander, add_rocks
-from nkauto.sim.world.rover import COLL_CAB, TrackSolver, build_rover
-from nkauto.sim.world.sinkage import next_sinkage
+from nkauto.sim.world.rover import COLL_CAB, build_rover, solver_constants
 from nkauto.sim.world.soil import SoilMap
 from nkauto.sim.world.stuck import StuckMonitor
 from nkauto.sim.world.tether import Tether
 
 _TWO_PI = 2.0 * math.pi
-_REST_V = 1e-12  # m/s, rad/s: below this a parked rover counts as at rest (1e-7 m a day)
-_REST_D = 1e-13  # m, rad per step
+_REST_V = tr.REST_V
 
 
 def _wrap(a: float) -> float:
@@ -73,12 +75,9 @@ class World:
         self._ht = (r.width_m - r.track_width_m) / 2  # half the distance between track centre lines
         self._contact_len = r.length_m * p.contact_length_ratio
         self._hl = self._contact_len / 2
-        self._cab_lever = r.length_m * p.cab_length_ratio / 4  # mean lever of cab friction in yaw
-        self._solver = TrackSolver(r.mass_kg, self.body.moment, self._ht, p)
         self._mass = r.mass_kg
         self._g = float(model.gravity_m_s2)
         self._alpha = min(1.0, self.dt / p.load_filter_tau_s) if p.load_filter_tau_s > 0 else 1.0
-        self._tu2 = p.terrain_update_m**2
         self._stuck_every = max(1, round(1.0 / self.dt))  # sample once per simulated second
         self._stuck = StuckMonitor(round(p.stuck_window_s), p.stuck_min_command_m, p.stuck_progress_ratio)
 
@@ -91,34 +90,67 @@ class World:
             p.tether_reel_lateral_m,
         )
 
-        # state
+        # the velocity update's state (nkauto.sim.world.traction): constants, then state
+        S = [0.0] * tr.SIZE
+        S[tr.HT], S[tr.CONTACT_LEN] = self._ht, self._contact_len
+        S[tr.CAB_LEVER] = r.length_m * p.cab_length_ratio / 4  # mean lever of cab friction in yaw
+        S[tr.ALPHA], S[tr.TU2], S[tr.TURN_UPDATE] = self._alpha, p.terrain_update_m ** 2, p.terrain_update_rad
+        S[tr.STUCK_EVERY], S[tr.SINK_DECAY] = float(self._stuck_every), p.sinkage_decay_per_m
+        S[tr.CAB_FRICTION], S[tr.CAB_LOAD_MAX], S[tr.CAB_HEIGHT_RAMP] = (p.cab_friction, p.cab_load_max,
+                                                                           p.cab_height_ramp_m)
+        S[tr.ROLLING], S[tr.LATERAL], S[tr.BULLDOZE] = (p.rolling_resistance, p.lateral_friction_ratio,
+                                                         p.bulldoze_per_m)
+        S[tr.SHEAR_K], S[tr.SLIP_FLOOR], S[tr.TETHER_STIFFNESS] = (p.shear_slip_k, p.slip_velocity_floor_m_s,
+                                                                    p.tether_stiffness)
+        S[tr.CLEARANCE], S[tr.MASS] = r.clearance_m, r.mass_kg
+        (S[tr.SV_M], S[tr.SV_MI], S[tr.SV_II], S[tr.SV_KT], S[tr.SV_ITER], S[tr.SV_TOL],
+         S[tr.SV_TOL2]) = solver_constants(r.mass_kg, self.body.moment, self._ht, p)
+        S[tr.T_BUDGET] = float(model.tether_budget_m)
+        S[tr.T_DEC2] = float(p.tether_decimation_m) ** 2
+        S[tr.T_REEL_BACK], S[tr.T_REEL_LAT] = float(p.tether_reel_back_m), float(p.tether_reel_lateral_m)
+        S[tr.FACTOR_L] = S[tr.FACTOR_R] = 1.0
+        x, y = self.body.position
+        S[tr.PX], S[tr.PY], S[tr.PTH] = x, y, self.body.angle
+        self._S: list[float] | np.ndarray = S
         self._steps = 0
-        self._cmd_l = self._cmd_r = 0.0  # commanded, clamped (m/s)
-        self._factor_l = self._factor_r = 1.0
-        self._surf_l = self._surf_r = 0.0  # track surface speeds used in the last solve
-        self._rho_l = self._rho_r = 0.0  # filtered traction ratios
-        self.track_slip = (0.0, 0.0)  # slip fractions of the last solve (telemetry)
-        self.sinkage_m = 0.0
-        self.cab_load_fraction = 0.0  # share of the weight on the cab (rock or belly)
-        self.tether_tension_n = 0.0
-        self.tipped = False
-        self.odometry_m = 0.0
-        self.path_length_m = 0.0
-        self._achieved_m = 0.0  # achieved track travel (mean |left|, |right|)
-        self._cab_rock_f = 0.0
-        self._cab_lift_m = 0.0  # payload cab raised on its levers (adds to the clearance)
-        self._last_rl = self._last_rr = 0.0  # traction ratios of the last solve
-        self._rest_candidate = False
         self._at_rest = False
         self._fast_rest = bool(p.rest_fast_path)
         self._error: BaseException | None = None
-        x, y = self.body.position
-        self._px, self._py, self._pth = x, y, self.body.angle
+        self._mirror_tether()
         self._refresh(x, y, self.body.angle)
-        self._callback = _c_velocity_func(self)
-        if self._callback is None:
-            self.body.velocity_func = self._velocity_update
+        self._row: int | None = None
+        self._H: Any = None   # the update's hooks (traction.hook): [callable], or a C pointer when compiled
+        self._callback = self._install()
         _LIVE.add(self)
+
+    def _install(self) -> Any:
+        """Install the velocity update (:mod:`.traction`): numba's C function where the compiled
+        kernels run (the state as float64 arrays, the world registered), else the interpreted
+        update through pymunk's CFFI layer, else through ``Body.velocity_func``. Returns what must
+        be kept alive."""
+        hook = _hook_for(self)
+        cp, ffi, c_body = _CP, _FFI, getattr(self.body, "_body", None)
+        func = tr.compiled_velocity_func() if jit.enabled() and cp is not None and c_body is not None else None
+        if func is not None and cp is not None and ffi is not None:
+            c_hook = ffi.callback("void(int64_t, double, double, double)", hook)
+            S = np.array(self._S, np.float64)
+            H = np.array([int(ffi.cast("intptr_t", c_hook))], np.int64)
+            row = tr.register(int(ffi.cast("uintptr_t", c_body)), S, H)
+            if row is not None:
+                self._S, self._H, self._row = S, H, row
+                weakref.finalize(self, tr.release, row)
+                cp.cpBodySetVelocityUpdateFunc(c_body, ffi.cast("cpBodyVelocityFunc", func.address))
+                return (func, c_hook)
+        self._H = [hook]
+        callback = _c_velocity_func(self)
+        if callback is None:
+            self.body.velocity_func = self._velocity_update
+        return callback
+
+    @property
+    def compiled(self) -> bool:
+        """Whether numba's C velocity function steps this world (else the interpreted update)."""
+        return self._row is not None
 
     # -- commands -------------------------------------------------------------------------------
     def set_track_speeds(self, left_m_s: float, right_m_s: float) -> None:
@@ -130,20 +162,20 @@ class World:
             if not math.isfinite(v):
                 raise ValueError(f"track speed must be finite, got {v}")
             out.append(max(-vmax, min(vmax, v)))
-        self._cmd_l, self._cmd_r = out
+        self._S[tr.CMD_L], self._S[tr.CMD_R] = out
         if out[0] or out[1]:
             self._at_rest = False
 
     def set_cab_levers(self, angle_rad: float) -> None:
         """Raise (angle > 0) or lower the payload-cab levers: the cab rises by
         ``cab_lever_m * sin(angle)`` above its clearance, which can free it from a rock."""
-        self._cab_lift_m = max(0.0, self.params.cab_lever_m * math.sin(angle_rad))
+        self._S[tr.CAB_LIFT] = max(0.0, self.params.cab_lever_m * math.sin(angle_rad))
         self._at_rest = False
 
     @property
     def cab_clearance_m(self) -> float:
         """The cab's height above the ground now (clearance plus the lever lift)."""
-        return self._rover.clearance_m + self._cab_lift_m
+        return self._rover.clearance_m + float(self._S[tr.CAB_LIFT])
 
     def set_track_factor(self, side: str, factor: float) -> None:
         """Degrade one track: ``factor`` (0..1) multiplies its effective speed (fault injection)."""
@@ -152,20 +184,22 @@ class World:
             raise ValueError(f"track factor must be in [0, 1], got {factor}")
         self._at_rest = False
         if side == "left":
-            self._factor_l = factor
+            self._S[tr.FACTOR_L] = factor
         elif side == "right":
-            self._factor_r = factor
+            self._S[tr.FACTOR_R] = factor
         else:
             raise ValueError(f"side must be 'left' or 'right', got {side!r}")
 
     def add_soil_patch(self, soil: SoilPatchModel) -> int:
         """Lay a soil patch over the others (fault injection); returns a handle for removal."""
         self._at_rest = False
+        self._S[tr.SOIL_DIRTY] = 1.0  # the next step re-samples the soil
         return self._soil.add(soil)
 
     def remove_soil_patch(self, handle: int) -> None:
         self._at_rest = False
         self._soil.remove(handle)
+        self._S[tr.SOIL_DIRTY] = 1.0
 
     def add_rock(self, rock: RockModel) -> str:
         """Add a rock at run time (fault injection, e.g. a rock under the payload cab); returns
@@ -224,21 +258,23 @@ class World:
             if self._error is not None:
                 err, self._error = self._error, None
                 raise err
-            if self._rest_candidate and self._fast_rest:  # ... and pymunk's contacts left it at rest too
+            if self._S[tr.REST_CAND] and self._fast_rest:  # ... and pymunk's contacts left it at rest too
                 vx, vy = body.velocity
                 self._at_rest = abs(vx) < _REST_V and abs(vy) < _REST_V and abs(body.angular_velocity) < _REST_V
 
     def _rest(self, n: int) -> None:
         """Advance ``n`` steps of a rover at rest: the clock, the stuck window, the load filter."""
+        S = self._S
         first = self._steps + 1
         self._steps += n
+        S[tr.STEPS] += n
         every = self._stuck_every
         samples = self._steps // every - (first - 1) // every
         for _ in range(min(samples, self._stuck.window_len)):
-            self._stuck.sample(self.odometry_m, self._achieved_m)
+            self._stuck.sample(self.odometry_m, float(S[tr.ACHIEVED]))
         decay = (1.0 - self._alpha) ** n
-        self._rho_l = self._last_rl + (self._rho_l - self._last_rl) * decay
-        self._rho_r = self._last_rr + (self._rho_r - self._last_rr) * decay
+        S[tr.RHO_L] = S[tr.LAST_RL] + (S[tr.RHO_L] - S[tr.LAST_RL]) * decay
+        S[tr.RHO_R] = S[tr.LAST_RR] + (S[tr.RHO_R] - S[tr.LAST_RR]) * decay
 
     @property
     def time_s(self) -> float:
@@ -269,7 +305,41 @@ class World:
     @property
     def track_speeds(self) -> tuple[float, float]:
         """The commanded (clamped) track speeds."""
-        return self._cmd_l, self._cmd_r
+        return float(self._S[tr.CMD_L]), float(self._S[tr.CMD_R])
+
+    # -- the velocity update's state, as telemetry ---------------------------------------------
+    @property
+    def track_slip(self) -> tuple[float, float]:
+        """Slip fractions of the last solve."""
+        return float(self._S[tr.SLIP_L]), float(self._S[tr.SLIP_R])
+
+    @property
+    def sinkage_m(self) -> float:
+        return float(self._S[tr.SINK])
+
+    @property
+    def cab_load_fraction(self) -> float:
+        """Share of the weight on the cab (rock or belly)."""
+        return float(self._S[tr.CAB_LOAD])
+
+    @property
+    def tether_tension_n(self) -> float:
+        return float(self._S[tr.TENSION])
+
+    @property
+    def tipped(self) -> bool:
+        """The rover lies on its side (latched)."""
+        return bool(self._S[tr.TIPPED])
+
+    @property
+    def odometry_m(self) -> float:
+        """Commanded track travel (mean |left|, |right|), reversing included."""
+        return float(self._S[tr.ODO])
+
+    @property
+    def path_length_m(self) -> float:
+        """Ground path of the footprint centre."""
+        return float(self._S[tr.PATH])
 
     @property
     def stuck(self) -> bool:
@@ -283,10 +353,12 @@ class World:
 
     @property
     def tether_laid_m(self) -> float:
-        return self._tether.laid_m
+        return float(self._S[tr.T_LAID])
 
     def tether_polyline(self) -> np.ndarray:
-        return self._tether.polyline()
+        line = self._tether.polyline()
+        line[-1] = (self._S[tr.T_RX], self._S[tr.T_RY])  # the rover (the update keeps it between hooks)
+        return line
 
     @property
     def tether_crossings(self) -> int:
@@ -294,7 +366,7 @@ class World:
 
     @property
     def tether_budget_exceeded(self) -> bool:
-        return self._tether.budget_exceeded
+        return self.tether_laid_m >= self._tether.budget_m
 
     # -- physics --------------------------------------------------------------------------------
     def _on_cab_rock(self, arb: pymunk.Arbiter, space: pymunk.Space, rec: list) -> None:
@@ -302,7 +374,8 @@ class World:
         arb.process_collision = False
         x, y = self.body.position
         th = self.body.angle
-        lift = self._cab_lift_m
+        S = self._S
+        lift = float(S[tr.CAB_LIFT])
         if x == rec[1] and y == rec[2] and th == rec[3] and lift == rec[5]:
             f = rec[4]  # the rover has not moved: same overlap as last step
         else:
@@ -312,170 +385,71 @@ class World:
             fd = depth / p.cab_depth_ramp_m
             f = p.cab_load_max * max(0.0, min(1.0, fh)) * max(0.0, min(1.0, fd))
             rec[1:] = x, y, th, f, lift
-        if f > self._cab_rock_f:
-            self._cab_rock_f = f
+        if f > S[tr.CAB_ROCK_F]:
+            S[tr.CAB_ROCK_F] = f
 
     def _refresh(self, x: float, y: float, th: float) -> None:
-        """Re-sample terrain attitude (slope force, normal load, tip-over) and soil."""
+        """Re-sample terrain attitude (slope force, normal load, tip-over) and soil (the velocity
+        update's ``HOOK_REFRESH``)."""
+        S = self._S
         a = footprint_attitude(self.heightmap, x, y, th, self._hl, self._ht)
         gx, gy = a.grad_x, a.grad_y
         inv = 1.0 / math.sqrt(1.0 + gx * gx + gy * gy)  # cos of the slope angle
         g = self._g
-        self._ax = -g * gx * inv  # slope acceleration g*sin(angle) downhill
-        self._ay = -g * gy * inv
-        self._normal = self._mass * g * inv
+        S[tr.AX] = -g * gx * inv  # slope acceleration g*sin(angle) downhill
+        S[tr.AY] = -g * gy * inv
+        S[tr.NORMAL] = self._mass * g * inv
         lim = self._rover.tip_limit_rad
         if abs(a.roll) > lim or abs(a.pitch) > lim:
-            self.tipped = True  # latched: a tipped rover stays on its side
-        self._soil_now = self._soil.at(x, y)
-        self._soil_version = self._soil.version
-        self._cx, self._cy, self._cth = x, y, th
+            S[tr.TIPPED] = 1.0  # latched: a tipped rover stays on its side
+        soil = self._soil.at(x, y)
+        S[tr.TRACTION], S[tr.SLIP] = soil.traction, soil.slip
+        S[tr.SINK_RATE], S[tr.SINK_MAX] = soil.sinkage_rate, soil.max_sinkage_m
+        S[tr.SOIL_DIRTY] = 0.0
+        S[tr.CX], S[tr.CY], S[tr.CTH] = x, y, th
+
+    def _mirror_tether(self) -> None:
+        """Copy what the velocity update keeps of the tether into its state."""
+        S = self._S
+        (S[tr.T_LX], S[tr.T_LY], S[tr.T_PX], S[tr.T_PY], S[tr.T_SEG], S[tr.T_N], S[tr.T_FIXED], S[tr.T_LAID],
+         S[tr.T_RX], S[tr.T_RY]) = self._tether.mirror()
+
+    def _on_hook(self, event: int, a: float, b: float, c: float) -> None:
+        """What the velocity update asks of the world (:mod:`.traction`'s ``HOOK_*``)."""
+        if event == tr.HOOK_REFRESH:
+            self._refresh(a, b, c)
+        elif event == tr.HOOK_TETHER:
+            self._tether.update(a, b)
+            self._mirror_tether()
+        elif event == tr.HOOK_STUCK:
+            self._stuck.sample(self.odometry_m, float(self._S[tr.ACHIEVED]))
 
     def _velocity_update(self, body: pymunk.Body, gravity, damping, dt: float) -> None:
         """The velocity function through pymunk's Python API (where ``pymunk.cp`` is not there)."""
         try:
             x, y = body.position
             vx, vy = body.velocity
-            body.velocity, body.angular_velocity = self._update(x, y, body.angle, vx, vy, body.angular_velocity, dt)
+            vx, vy, om = tr.velocity_update(self._S, self._H, x, y, body.angle, vx, vy, body.angular_velocity, dt)
+            body.velocity, body.angular_velocity = (vx, vy), om
         except BaseException as exc:  # pymunk swallows callback errors; World.step re-raises it
             self._error = exc
 
-    def _update(self, x: float, y: float, th: float, vx: float, vy: float, om: float,
-                dt: float) -> tuple[tuple[float, float], float]:
-        """One step's velocity update from the body's state: the new (vx, vy) and angular velocity."""
-        p = self.params
-        c = math.cos(th)
-        s = math.sin(th)
-        ht = self._ht
 
-        # 1. book the motion pymunk just integrated
-        dx = x - self._px
-        dy = y - self._py
-        dth = th - self._pth
-        self._px, self._py, self._pth = x, y, th
-        if dx or dy or dth:
-            fwd = dx * c + dy * s
-            trav_l = fwd - ht * dth
-            trav_r = fwd + ht * dth
-            self.path_length_m += math.sqrt(dx * dx + dy * dy)
-            self._tether.update(x, y)
-        else:
-            trav_l = trav_r = 0.0
-        slipped = 0.5 * (abs(self._surf_l * dt - trav_l) + abs(self._surf_r * dt - trav_r))
-        achieved = 0.5 * (abs(trav_l) + abs(trav_r))
-        self._achieved_m += achieved
-        soil = self._soil_now
-        z = self.sinkage_m
-        if z or soil.sinkage_rate:
-            z = self.sinkage_m = next_sinkage(z, soil, slipped, achieved, p.sinkage_decay_per_m)
+def _hook_for(world: World):
+    """The velocity update's hook for ``world``: a weak reference (the world holds the hook), and
+    no exception out (it may be called from C); World.step re-raises what it caught."""
+    ref = weakref.ref(world)
 
-        # 2. terrain and soil under the rover
-        ddx = x - self._cx
-        ddy = y - self._cy
-        if (
-            ddx * ddx + ddy * ddy > self._tu2
-            or abs(th - self._cth) > p.terrain_update_rad
-            or self._soil_version != self._soil.version
-        ):
-            self._refresh(x, y, th)
-            soil = self._soil_now
+    def hook(event: int, a: float, b: float, c: float) -> None:
+        w = ref()
+        if w is None:
+            return
+        try:
+            w._on_hook(event, a, b, c)
+        except BaseException as exc:
+            w._error = exc
 
-        # 3. loads, bounds, targets; solve
-        normal = self._normal
-        f_cab = self._cab_rock_f
-        self._cab_rock_f = 0.0
-        mu_cab = p.cab_friction
-        clearance = self.cab_clearance_m
-        if z > clearance:  # sunk past the clearance: the belly rests on the soil
-            fb = p.cab_load_max * min(1.0, (z - clearance) / p.cab_height_ramp_m)
-            if fb > f_cab:
-                f_cab = fb
-                mu_cab = soil.traction
-        self.cab_load_fraction = f_cab
-        n_cab = f_cab * normal
-        n_tr = normal - n_cab
-        mu = soil.traction
-        mu_lat = mu * p.lateral_friction_ratio
-        k_sink = p.bulldoze_per_m * z
-        if self.tipped:  # on its side: no drive, the body just rubs on the ground
-            bl = br = 0.0
-            bu = bw = mu * normal * dt
-            bom = bu * self._contact_len * 0.25
-        else:
-            bl = br = 0.5 * mu * n_tr * dt
-            cab = mu_cab * n_cab
-            bu = ((p.rolling_resistance + k_sink) * n_tr + cab) * dt
-            bw = ((mu_lat + k_sink) * n_tr + cab) * dt
-            bom = ((mu_lat + k_sink) * n_tr * self._contact_len * 0.25 + cab * self._cab_lever) * dt
-
-        surf_l = self._cmd_l * self._factor_l
-        surf_r = self._cmd_r * self._factor_r
-        s0 = soil.slip
-        k = p.shear_slip_k
-        rho = self._rho_l
-        sl = k * rho / max(1.0 - rho, k)
-        slip_l = 1.0 - (1.0 - s0) * (1.0 - (sl if sl < 1.0 else 1.0))
-        rho = self._rho_r
-        sl = k * rho / max(1.0 - rho, k)
-        slip_r = 1.0 - (1.0 - s0) * (1.0 - (sl if sl < 1.0 else 1.0))
-        self.track_slip = (slip_l, slip_r)
-
-        # Kinetic friction of sliding tracks: sideways and scrub resistance act like dampers up to
-        # their Coulomb bounds, with the slope of g(k) ~ 2k/3 (k = sideways / sliding velocity).
-        v_s = 0.5 * (abs(surf_l) * slip_l + abs(surf_r) * slip_r)
-        if v_s > 0.0:
-            v_s = max(v_s, p.slip_velocity_floor_m_s)
-            gw = v_s / bw if bw > 0.0 else 0.0
-            gom = 3.0 * v_s / (bom * self._contact_len) if bom > 0.0 else 0.0
-        else:
-            gw = gom = 0.0
-
-        ax = self._ax * dt
-        ay = self._ay * dt
-        u = vx * c + vy * s + ax * c + ay * s
-        w = -vx * s + vy * c - ax * s + ay * c
-        u, w, om, rl, rr = self._solver.solve(
-            u, w, om, surf_l * (1.0 - slip_l), surf_r * (1.0 - slip_r), bl, br, bu, bw, bom, gw, gom
-        )
-        a = self._alpha
-        self._rho_l += a * (rl - self._rho_l)
-        self._rho_r += a * (rr - self._rho_r)
-        self._last_rl = rl
-        self._last_rr = rr
-        self._surf_l = surf_l
-        self._surf_r = surf_r
-
-        # 4. tether tension once the budget is used up: no velocity away from the last laid point
-        tether = self._tether
-        excess = tether.laid_m - tether.budget_m
-        if excess >= 0.0:
-            ex, ey = tether.outward()
-            eu = ex * c + ey * s
-            ew = -ex * s + ey * c
-            allowed = -p.tether_stiffness * excess / dt
-            v_out = u * eu + w * ew
-            if v_out > allowed:
-                d = v_out - allowed
-                u -= d * eu
-                w -= d * ew
-                self.tether_tension_n = self._mass * d / dt
-            else:
-                self.tether_tension_n = 0.0
-        else:
-            self.tether_tension_n = 0.0
-
-        # parked: nothing commanded, nothing moved, nothing will (World.step may skip ahead)
-        self._rest_candidate = (
-            self._cmd_l == 0.0 and self._cmd_r == 0.0 and self._solver.unchanged
-            and abs(u) < _REST_V and abs(w) < _REST_V and abs(om) < _REST_V
-            and abs(dx) < _REST_D and abs(dy) < _REST_D and abs(dth) < _REST_D
-        )
-
-        # bookkeeping of the command
-        self.odometry_m += 0.5 * (abs(self._cmd_l) + abs(self._cmd_r)) * dt
-        if (self._steps + 1) % self._stuck_every == 0:
-            self._stuck.sample(self.odometry_m, self._achieved_m)
-        return (u * c - w * s, u * s + w * c), om
+    return hook
 
 
 #: pymunk's CFFI layer (its C library and ffi), where this pymunk exposes it
@@ -520,6 +494,7 @@ def _c_velocity_func(world: World):
     get_p, get_a = cp.cpBodyGetPosition, cp.cpBodyGetAngle
     get_v, get_w = cp.cpBodyGetVelocity, cp.cpBodyGetAngularVelocity
     set_v, set_w = cp.cpBodySetVelocity, cp.cpBodySetAngularVelocity
+    update = tr.velocity_update
     # a weak reference: the callback (which the world holds) does not keep its world alive
     ref = weakref.ref(world)
 
@@ -531,8 +506,8 @@ def _c_velocity_func(world: World):
         try:
             p = get_p(body)
             v = get_v(body)
-            vel, om = w._update(p.x, p.y, get_a(body), v.x, v.y, get_w(body), dt)
-            set_v(body, vel)
+            vx, vy, om = update(w._S, w._H, p.x, p.y, get_a(body), v.x, v.y, get_w(body), dt)
+            set_v(body, (vx, vy))
             set_w(body, om)
         except BaseException as exc:  # an exception must not cross the C frame; World.step re-raises it
             w._error = exc
