@@ -10,7 +10,8 @@ from nkauto import jit
 
 def test_numba_off_leaves_no_kernel_and_the_numpy_code_runs():
     """With NKAUTO_NUMBA=0 no kernel exists, numba is never imported, and the passive model and the
-    matcher's DP and the exposure still work (their numpy twins)."""
+    matcher's DP, the exposure, the passive search's pixel selection and the world's step still work
+    (their numpy twins, the interpreted velocity update)."""
     code = (
         "import sys, numpy as np\n"
         "from nkauto import jit\n"
@@ -20,6 +21,14 @@ def test_numba_off_leaves_no_kernel_and_the_numpy_code_runs():
         "assert not jit.AVAILABLE and not jit.enabled()\n"
         "assert sk.PIXELS is None and sk.GEOMETRY is None and sk.BOUNDARY is None and dp_kernel.DP_BOTH is None\n"
         "assert expose_kernel.QUANTISE is None\n"
+        "from nkauto_vision import band_kernels as bk\n"
+        "assert bk.NEAR_EDGES is None and bk.INSIDE is None\n"
+        "from nkauto.sim.world import World, traction\n"
+        "from nkauto.sim.world.testworld import make_test_world_model\n"
+        "w = World(make_test_world_model(rocks=5))\n"
+        "w.set_track_speeds(0.005, 0.005)\n"
+        "w.step(40)\n"
+        "assert not w.compiled and w.path_length_m > 0.009 and traction.compiled_velocity_func() is None\n"
         "f = render.expose(np.full((4, 5), 100.0, np.float32), np.random.default_rng(0), 8.0, 4095.0)\n"
         "assert f.dtype == np.uint16 and f.shape == (4, 5)\n"
         "vol = np.random.default_rng(1).uniform(-1, 1, (4, 3, 9)).astype(np.float32)\n"

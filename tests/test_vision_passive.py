@@ -95,6 +95,42 @@ def test_the_compiled_model_is_the_numpy_model(setup, free, inner, one_face_less
                 assert np.abs(ref["H"]).max() > 0 and np.abs(ref["g"]).max() > 0
 
 
+@pytest.mark.skipif(not jit.AVAILABLE, reason="numba is not installed (or NKAUTO_NUMBA=0)")
+def test_the_compiled_pixel_selection_is_the_numpy_one():
+    """The passive search's pixel selection (near a model edge; inside a rock's outline) picks the
+    same pixels compiled and in numpy: on edges and corners exactly, and with NaN lines."""
+    from nkauto_vision import passive_search as ps
+
+    rng = np.random.default_rng(5)
+    xs, ys = np.meshgrid(np.arange(0.0, 60.0), np.arange(0.0, 50.0))
+    X = np.column_stack([xs.ravel(), ys.ravel()])
+    for trial in range(20):
+        nf = int(rng.integers(1, 4))
+        ang = np.sort(rng.uniform(0, 2 * np.pi, (nf, 4)), axis=1)
+        radius = rng.uniform(5, 12, (nf, 1, 1))
+        corners = rng.uniform(15, 40, (nf, 1, 2)) + radius * np.stack([np.cos(ang), np.sin(ang)], -1)
+        nxt = np.roll(corners, -1, axis=1)
+        normal = np.stack([-(nxt - corners)[..., 1], (nxt - corners)[..., 0]], -1)   # inward (counter-clockwise)
+        normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+        lines = np.concatenate([normal, -(normal * corners).sum(-1, keepdims=True)], axis=-1)   # (nf, 4, 3)
+        if trial % 5 == 4:
+            lines[0, 2] = np.nan   # a degenerate face
+        if trial % 5 == 3:
+            lines = np.round(lines * 4) / 4   # distances landing exactly on the margin
+        margin = float(rng.choice([1.5, 2.0, 3.0]))
+        fast = ps._near_edges(X, lines, margin)
+        with jit.use_compiled(False):
+            ref = ps._near_edges(X, lines, margin)
+        assert fast.dtype == ref.dtype == bool and np.array_equal(fast, ref), trial
+        assert 0 < ref.sum() < len(X) or trial % 5 == 4
+        c = rng.uniform(10, 50, 2)
+        poly = np.round(c + rng.uniform(3, 15) * np.column_stack([np.cos(np.sort(ang[0])), np.sin(np.sort(ang[0]))]))
+        fast_in = ps._inside_any(X, [poly])
+        with jit.use_compiled(False):
+            ref_in = ps._inside_any(X, [poly])
+        assert np.array_equal(fast_in, ref_in), trial
+
+
 @pytest.mark.parametrize("seed", [3, 4, 5])
 def test_search_from_a_prediction_03m_20deg_off_converges_at_10m(setup, seed):
     scene, rig, markers, pf = setup

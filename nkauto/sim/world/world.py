@@ -113,6 +113,7 @@ class World:
         S[tr.PX], S[tr.PY], S[tr.PTH] = x, y, self.body.angle
         self._S: list[float] | np.ndarray = S
         self._steps = 0
+        self._pose3d = (-1, Pose3D(0.0, 0.0, 0.0, 0.0, 0.0, 0.0))  # (at step, pose3d()): none yet
         self._at_rest = False
         self._fast_rest = bool(p.rest_fast_path)
         self._error: BaseException | None = None
@@ -291,11 +292,16 @@ class World:
         return x, y, _wrap(self.body.angle)
 
     def pose3d(self) -> Pose3D:
-        """3-D pose: x, y, yaw from pymunk; z (ground under the tracks minus sinkage), roll, pitch."""
+        """3-D pose: x, y, yaw from pymunk; z (ground under the tracks minus sinkage), roll, pitch.
+        Worked out once per step (the inclinometer, the interlock and the ground truth all ask)."""
+        if self._pose3d[0] == self._steps:
+            return self._pose3d[1]
         x, y = self.body.position
         th = self.body.angle
         a = footprint_attitude(self.heightmap, x, y, th, self._hl, self._ht)
-        return Pose3D(x, y, a.z - self.sinkage_m, a.roll, a.pitch, _wrap(th))
+        pose = Pose3D(x, y, a.z - self.sinkage_m, a.roll, a.pitch, _wrap(th))
+        self._pose3d = (self._steps, pose)
+        return pose
 
     def velocity(self) -> tuple[float, float, float]:
         """(vx, vy, omega) in the world frame."""

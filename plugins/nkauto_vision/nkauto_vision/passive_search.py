@@ -30,6 +30,8 @@ import cv2
 import numpy as np
 
 from nkauto.api import camera as cm
+from nkauto.api import jit
+from nkauto_vision import band_kernels as bk
 from nkauto_vision import silhouette as sil
 
 
@@ -296,12 +298,11 @@ def search_pose(frames, rig, v_pred, gravity=None, R_ws=None, opts: SearchOption
         out = []
         X3 = sil.pose_points(att, np.asarray(th, float)[None], P)   # the model, for both cameras
         for c, L in Ls.items():
-            v = band_view(c, cams[c], L, att, th, P, margin, noise, blurred[key][c], o.max_plain_px, X3)
+            # pixels where a known rock hides the rover (or its terrain) are left out
+            v = band_view(c, cams[c], L, att, th, P, margin, noise, blurred[key][c], o.max_plain_px, X3,
+                          hidden=occluders.get(c))
             if v is None:
                 return None
-            if occluders.get(c):   # pixels where a known rock hides the rover (or its terrain): left out
-                keep = ~_inside_any(L.to_full(v.X), occluders[c])
-                v = sil.View(v.name, v.cam, v.level, v.X[keep], v.I[keep], v.noise, img=v.img)
             out.append(v)
         return out
 
@@ -634,17 +635,30 @@ def _inside_any(uv: np.ndarray, polygons: list[np.ndarray]) -> np.ndarray:
             continue
         q = uv[near]
         b = np.roll(a, -1, axis=0)
-        cross = ((b[:, 0] - a[:, 0])[None] * (q[:, 1:2] - a[:, 1][None])
-                 - (b[:, 1] - a[:, 1])[None] * (q[:, :1] - a[:, 0][None]))
-        inside[near] |= np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
+        inside[near] |= _in_polygon(np.ascontiguousarray(q), a, b)
     return inside
 
 
+def _in_polygon(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Which points ``q`` lie inside (or on) the convex polygon ``a`` (its next vertices ``b``):
+    compiled where the kernels run (:mod:`.band_kernels`), the same answer either way."""
+    if bk.INSIDE is not None and jit.enabled():
+        try:
+            return np.asarray(bk.INSIDE(q, np.ascontiguousarray(a), np.ascontiguousarray(b)))
+        except jit.KernelError:  # numba failed: the numpy code from now on
+            pass
+    cross = ((b[:, 0] - a[:, 0])[None] * (q[:, 1:2] - a[:, 1][None])
+             - (b[:, 1] - a[:, 1])[None] * (q[:, :1] - a[:, 0][None]))
+    return np.asarray(np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1))
+
+
 def band_view(name: str, cam, L: sil.Level, att: sil.Attitude, th, P: np.ndarray, margin: float, noise: float,
-              img: np.ndarray, max_plain: int, X3: np.ndarray | None = None) -> sil.View | None:
+              img: np.ndarray, max_plain: int, X3: np.ndarray | None = None,
+              hidden: list[np.ndarray] | None = None) -> sil.View | None:
     """The pixels of the window around the model at ``th`` that lie within ``margin`` of an edge of
-    a visible face, plus a regular subsample of the others (at most ``max_plain``); ``X3``: the
-    model points at ``th``, when known."""
+    a visible face, plus a regular subsample of the others (at most ``max_plain``), less those
+    inside any of the outlines ``hidden`` (full-image pixels); ``X3``: the model points at ``th``,
+    when known."""
     geo = sil.face_geometry(att, cam, L, th, P, jac=False, X3=X3)
     uv = geo.uv
     box = (uv[:, 0].min() - margin, uv[:, 1].min() - margin, uv[:, 0].max() + margin, uv[:, 1].max() + margin)
@@ -653,15 +667,31 @@ def band_view(name: str, cam, L: sil.Level, att: sil.Attitude, th, P: np.ndarray
         return None
     X, I = px
     if len(I) > max_plain and geo.faces:
-        nf = len(geo.faces)
-        ln = geo.lines.reshape(nf * 4, 3)
-        d = (X[:, 0] * ln[:, :1] + X[:, 1] * ln[:, 1:2] + ln[:, 2:]).reshape(nf, 4, len(X)).min(axis=1)
-        near = np.any(np.abs(d) < margin, axis=0)
+        near = _near_edges(X, geo.lines.reshape(len(geo.faces), 4, 3), margin)
         rest = np.flatnonzero(~near)
         k = max(1, math.ceil(len(rest) / max_plain))
         keep = np.sort(np.concatenate([np.flatnonzero(near), rest[::k]]))
         X, I = X[keep], I[keep]
+    if hidden:
+        shown = ~_inside_any(L.to_full(X), hidden)
+        X, I = X[shown], I[shown]
     return sil.View(name, cam, L, X, I, noise / L.s, img=img)
+
+
+def _near_edges(X: np.ndarray, lines: np.ndarray, margin: float) -> np.ndarray:
+    """Which pixels ``X`` (N, 2) lie within ``margin`` of a face (its nearest of four edge lines,
+    ``lines`` (nf, 4, 3)): compiled where the kernels run (:mod:`.band_kernels`), the same pixels
+    either way."""
+    if bk.NEAR_EDGES is not None and jit.enabled():
+        try:
+            return np.asarray(bk.NEAR_EDGES(np.ascontiguousarray(X, float), np.ascontiguousarray(lines, float),
+                                            float(margin)))
+        except jit.KernelError:  # numba failed: the numpy code from now on
+            pass
+    nf = len(lines)
+    ln = lines.reshape(nf * 4, 3)
+    d = (X[:, 0] * ln[:, :1] + X[:, 1] * ln[:, 1:2] + ln[:, 2:]).reshape(nf, 4, len(X)).min(axis=1)
+    return np.asarray(np.any(np.abs(d) < margin, axis=0))
 
 
 def _plausibility(res: sil.FitResult, att: sil.Attitude, th_pred, radius: float, yaw_win: float,
