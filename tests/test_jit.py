@@ -20,7 +20,7 @@ def test_numba_off_leaves_no_kernel_and_the_numpy_code_runs():
         "from nkauto.sim import expose_kernel, render\n"
         "assert not jit.AVAILABLE and not jit.enabled()\n"
         "assert sk.PIXELS is None and sk.GEOMETRY is None and sk.BOUNDARY is None and dp_kernel.DP_BOTH is None\n"
-        "assert expose_kernel.QUANTISE is None\n"
+        "assert expose_kernel.QUANTISE is None and expose_kernel.SPOT is None\n"
         "from nkauto_vision import band_kernels as bk\n"
         "assert bk.NEAR_EDGES is None and bk.INSIDE is None\n"
         "from nkauto.sim.world import World, traction\n"

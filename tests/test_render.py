@@ -112,3 +112,22 @@ def test_rock_outlines_kept_per_head_pose_are_the_fresh_ones():
     scene.tile_terrain = True
     assert len(scene.view(rig, "left", *_pose(), (300, 300, 400, 400)).rocks) == 3
     assert scene.view(rig, "left", *_pose(), (0, 0, 40, 40)).rocks == []
+
+
+@pytest.mark.skipif(sim_render.SPOT is None, reason="numba not installed or NKAUTO_NUMBA=0")
+def test_a_spot_exposed_on_the_image_as_drawn_is_the_frame_of_the_image_with_the_spot():
+    """expose(image, spot=...) (the spot's pixels worked out again, no copy) gives the frame of
+    the image with the spot added: a spot inside, one cut by the window's edge, a saturating one
+    (blooming), and one outside the window; the image as drawn is not written."""
+    rng = np.random.default_rng(8)
+    img = (rng.random((120, 150)) * 2000.0 + 800.0).astype(np.float32)
+    drawn = img.copy()
+    for u, v, energy in ((40.3, 60.7, 5e4), (1.2, 118.4, 8e4), (75.0, 50.0, 4e6), (400.0, 20.0, 5e4)):
+        spot = sim_render.spot_patch(u, v, energy, 1.3, (0, 0), img.shape)
+        whole = img.copy()
+        sim_render.add_spot(whole, u, v, energy, 1.3)
+        got = sim_render.expose(img, np.random.default_rng(3), 8.0, 4095.0, spot=spot)
+        want = sim_render.expose(whole, np.random.default_rng(3), 8.0, 4095.0)
+        assert np.array_equal(got, want), (u, v, energy)
+        assert np.array_equal(img, drawn)
+    assert spot is None   # the last one is outside

@@ -34,3 +34,28 @@ def quantise(image, noise, noise_dn, high, out):
 
 
 QUANTISE = jit.kernel(quantise)
+
+
+def quantise_spot(image, patch, ya, xa, noise, noise_dn, high, frame):
+    """The pixels of ``frame`` (2-D uint16) under a spot ``patch`` (float32, its corner at row
+    ``ya``, column ``xa``) again, from ``image + patch`` as :func:`quantise` forms a pixel (the
+    image plus the spot in float32, as numpy adds them); ``noise`` the frame's flat noise."""
+    a = np.float64(noise_dn)
+    half = np.float32(0.5)
+    zero = np.float32(0.0)
+    w = image.shape[1]
+    for r in range(patch.shape[0]):
+        for c in range(patch.shape[1]):
+            y = ya + r
+            x = xa + c
+            px = image[y, x] + patch[r, c]
+            v = np.float32(np.float64(noise[y * w + x]) * a + np.float64(px)) + half
+            if v < zero:
+                v = zero
+            elif v > high:
+                v = high
+            frame[y, x] = np.uint16(v)
+    return frame
+
+
+SPOT = jit.kernel(quantise_spot)

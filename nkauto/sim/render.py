@@ -20,7 +20,7 @@ from nkauto.camera.body import RoverBody
 from nkauto.camera.frame import Frame
 from nkauto.camera.pinhole import Camera
 from nkauto.camera.rig import StereoRig
-from nkauto.sim.expose_kernel import QUANTISE
+from nkauto.sim.expose_kernel import QUANTISE, SPOT
 
 SUN = np.array([0.45, -0.35, 0.82]) / np.linalg.norm([0.45, -0.35, 0.82])
 
@@ -418,23 +418,34 @@ def _rocks_near_window(scene: SceneRenderer, cam: Any, R_ws: np.ndarray, P_h: np
     return [int(k) for k in np.flatnonzero(inside | (off_axis - spread <= half_angle))]
 
 
-def add_spot(img: np.ndarray, u: float, v: float, energy: float, sigma: float, origin=(0, 0)) -> None:
-    """Add a pixel-integrated Gaussian spot (total ``energy`` DN) centred on (u, v)."""
+def spot_patch(u: float, v: float, energy: float, sigma: float, origin=(0, 0),
+               shape: tuple[int, int] = (0, 0)) -> tuple[int, int, np.ndarray] | None:
+    """A pixel-integrated Gaussian spot (total ``energy`` DN) centred on (u, v) in an image of
+    ``shape`` whose pixel (0, 0) is ``origin``: (row, column, float32 patch) of its part inside,
+    or None when none is."""
     u -= origin[0]
     v -= origin[1]
     r = int(math.ceil(4 * sigma)) + 1
     iu, iv = int(round(u)), int(round(v))
-    h, w = img.shape
+    h, w = shape
     xa, xb = max(0, iu - r), min(w, iu + r + 1)
     ya, yb = max(0, iv - r), min(h, iv + r + 1)
     if xa >= xb or ya >= yb:
-        return
+        return None
     s = math.sqrt(2.0) * sigma
     xs = np.arange(xa, xb + 1) - 0.5
     ys = np.arange(ya, yb + 1) - 0.5
     ex = np.diff(erf((xs - u) / s)) / 2.0
     ey = np.diff(erf((ys - v) / s)) / 2.0
-    img[ya:yb, xa:xb] += (energy * np.outer(ey, ex)).astype(np.float32)
+    return ya, xa, (energy * np.outer(ey, ex)).astype(np.float32)
+
+
+def add_spot(img: np.ndarray, u: float, v: float, energy: float, sigma: float, origin=(0, 0)) -> None:
+    """Add a pixel-integrated Gaussian spot (total ``energy`` DN) centred on (u, v)."""
+    patch = spot_patch(u, v, energy, sigma, origin, img.shape)
+    if patch is not None:
+        ya, xa, p = patch
+        img[ya:ya + p.shape[0], xa:xa + p.shape[1]] += p
 
 
 #: the side (px) of the terrain tiles :meth:`SceneRenderer.terrain` ray-casts and keeps per head pose
@@ -471,9 +482,20 @@ def read_noise(shape: tuple[int, ...], rng: np.random.Generator, drawn: bool = F
 
 
 def expose(img: np.ndarray, rng: np.random.Generator, noise_dn: float, saturation: float,
-           bloom: bool = True, drawn_noise: bool = False) -> np.ndarray:
+           bloom: bool = True, drawn_noise: bool = False,
+           spot: tuple[int, int, np.ndarray] | None = None) -> np.ndarray:
     """Blooming of overexposed pixels along columns, read noise (:func:`read_noise`), 12-bit
-    quantisation (uint16)."""
+    quantisation (uint16). ``spot``: a :func:`spot_patch` added to ``img`` first (``img`` itself
+    is not written): where the kernels run and nothing blooms, only the spot's pixels are worked
+    out from ``img`` plus the spot, with no copy of the whole image; the same frame either way."""
+    if spot is not None:
+        ya, xa, p = spot
+        sub = img[ya:ya + p.shape[0], xa:xa + p.shape[1]]
+        if QUANTISE is None or SPOT is None or not jit.enabled() or not img.size \
+                or (bloom and max(float(img.max()), float((sub + p).max())) > saturation):
+            img = img.copy()   # the spot can only raise a pixel: the image's maximum is one of these
+            img[ya:ya + p.shape[0], xa:xa + p.shape[1]] += p
+            spot = None
     out = img
     if bloom and out.size and float(out.max()) > saturation:
         excess = np.maximum(out - np.float32(saturation), np.float32(0.0))
@@ -487,11 +509,19 @@ def expose(img: np.ndarray, rng: np.random.Generator, noise_dn: float, saturatio
     if QUANTISE is not None and jit.enabled():
         try:   # the same frame in one pass (nkauto.sim.expose_kernel)
             frame = np.empty(out.shape, np.uint16)
-            QUANTISE(image.reshape(-1), np.ascontiguousarray(noise).reshape(-1), np.float32(noise_dn),
-                     np.float32(saturation + 0.49), frame.reshape(-1))
+            flat_noise = np.ascontiguousarray(noise).reshape(-1)
+            QUANTISE(image.reshape(-1), flat_noise, np.float32(noise_dn), np.float32(saturation + 0.49),
+                     frame.reshape(-1))
+            if spot is not None and SPOT is not None:   # its pixels again, from the image plus the spot
+                SPOT(image, spot[2], spot[0], spot[1], flat_noise, np.float32(noise_dn),
+                     np.float32(saturation + 0.49), frame)
             return frame
         except jit.KernelError:  # numba failed: the numpy code from now on
             pass
+    if spot is not None:   # (the kernels failed) the spot into a copy, for the numpy code
+        ya, xa, p = spot
+        image = image.copy()
+        image[ya:ya + p.shape[0], xa:xa + p.shape[1]] += p
     noisy: np.ndarray = np.asarray(cv2.scaleAdd(noise, float(noise_dn), image), np.float32)
     noisy += np.float32(0.5)  # truncation below rounds to nearest
     np.clip(noisy, 0.0, saturation + 0.49, out=noisy)
@@ -597,17 +627,25 @@ def render_exposures(scene: SceneRenderer, rig: StereoRig, R_ws: np.ndarray, P_h
                 for i, u, v, e, sg in scene.led_spots(rig, cam, R_ws, P_h, body, need, faults.occluders):
                     spots[i] = (u, v, e, sg)
             img: np.ndarray
+            lit_here = [i for i in ex.leds if i in spots]
+            dx, dy = ex.shift_px
+            if ex.gain == 1.0 and len(lit_here) == 1 and not (dx or dy):
+                # one spot on the image as drawn: expose adds it (its pixels only, no copy of the image)
+                u, v, e, sigma = spots[lit_here[0]]
+                spot = spot_patch(u, v, e * faults.led_factor(lit_here[0]), sigma, win[:2], base.shape)
+                frames.append(Frame(cam, tuple(ex.leds), expose(base, rng, ph.noise_dn, ph.saturation_dn,
+                                                                drawn_noise=drawn_noise, spot=spot), win[:2],
+                                    t_s=ex.t_s))
+                continue
             if ex.gain != 1.0:
                 img = base * np.float32(ex.gain)
-            elif any(i in spots for i in ex.leds):
+            elif lit_here:
                 img = base.copy()
             else:
                 img = base  # nothing is added to it (expose does not write its input)
-            for i in ex.leds:
-                if i in spots:
-                    u, v, e, sigma = spots[i]
-                    add_spot(img, u, v, e * faults.led_factor(i), sigma, win[:2])
-            dx, dy = ex.shift_px
+            for i in lit_here:
+                u, v, e, sigma = spots[i]
+                add_spot(img, u, v, e * faults.led_factor(i), sigma, win[:2])
             if dx or dy:
                 shift = np.array([[1, 0, dx], [0, 1, dy]], np.float32)
                 img = cv2.warpAffine(img, shift, (img.shape[1], img.shape[0]),
