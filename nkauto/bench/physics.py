@@ -1,9 +1,11 @@
 """Physics-step throughput of :class:`World` against bare ``pymunk.Space.step`` on the same space.
 
-``python -m nkauto.bench.physics [n_steps] [rocks]`` prints the figures. The drive is a constant
-command with some turning (left track at 95% of the right), so the rover sweeps a ~2 m radius arc
-into the rocks. The baseline takes a fresh world, removes this package's per-step code (the velocity
-function) and steps the very same space with the rover coasting at the same speed and turn rate.
+``python -m nkauto.bench.physics [n_steps] [rocks]`` prints the figures (the test world of seed 0).
+The drive is a constant command with some turning (left track at 95% of the right), so the rover
+sweeps a ~3 m radius arc into the rocks (with seed 0 it ends pressed against one after 1.3 m; with
+seed 1 it drives its 4.5 m clear of them). The baseline takes a fresh world, removes this
+package's per-step code (the velocity function) and steps the very same space with the rover
+coasting at the same speed and turn rate.
 """
 from __future__ import annotations
 
@@ -47,7 +49,7 @@ def physics_steps_per_s(
 ) -> dict:
     """Median steps/s of ``World.step`` and of the bare space over ``repeats`` fresh worlds.
 
-    ``turn``: left track command as a fraction of the right one (0.95: a ~2 m radius arc).
+    ``turn``: left track command as a fraction of the right one (0.95: a ~3 m radius arc).
     """
     world_rates, bare_rates = [], []
     for _ in range(max(1, repeats)):  # at least once: w is set

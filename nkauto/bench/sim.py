@@ -88,7 +88,7 @@ def cmd_bench_sim(args: Any) -> int:
         how = "on the truth_noise TEST DOUBLE" if d["test_double"] else f"on {d['localiser']}"
         rows.append((f"dry run {d['mission']} {how} ({d['outcome']}, sites {d['sites']})",
                      f"{d['realtime_factor']:,.0f}x real time",
-                     f"goal >= {d['goal']:,.0f}x; {d['sim_time_s']:,.0f} s simulated in {d['wall_s']:.1f} s wall, "
+                     f"ring goal >= {d['goal']:,.0f}x; {d['sim_time_s']:,.0f} s simulated in {d['wall_s']:.1f} s wall, "
                      f"{d['ticks']} ticks"))
     print(_table(rows))
     return 0

@@ -11,10 +11,12 @@ def add_commands(commands: Commands) -> None:
     from nkauto.bench.sim import cmd_bench_sim
 
     b = commands.add_bench("sim", "physics steps/s and the real-time factor of a ring_survey dry run", cmd_bench_sim)
-    b.add_argument("--seed", type=int, default=0)
-    b.add_argument("--mission", default=None, help="mission for the dry-run part (default: ring_survey)")
-    b.add_argument("--steps", type=int, default=20000, help="physics steps per measurement")
-    b.add_argument("--repeats", type=int, default=3)
+    b.add_argument("--seed", type=int, default=0,
+                   help="the test world's rocks and the dry runs' seed (default 0)")
+    b.add_argument("--mission", default=None, help="mission for the dry-run part (default: ring_survey; the "
+                   "goals printed are the ring's)")
+    b.add_argument("--steps", type=int, default=20000, help="physics steps per measurement (default 20000)")
+    b.add_argument("--repeats", type=int, default=3, help="measurements, the median reported (default 3)")
 
     from nkauto.bench.report import cmd_bench_report
 
