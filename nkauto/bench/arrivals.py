@@ -22,8 +22,8 @@ import numpy as np
 SHIPPED = ("missions/demo.yaml", "missions/far_sites.yaml", "missions/ring_survey.yaml")
 
 
-def _one(mission_path: str, seed: int, on_double: bool = False) -> dict[str, Any]:
-    from nkauto.run.dry_run import DryRun
+def load_mission(mission_path: str, on_double: bool = False) -> Any:
+    """The prepared mission, as written or on the ``truth_noise`` test double."""
     from nkauto.run.prepare import load_prepared, prepare
 
     prepared = load_prepared(mission_path)
@@ -31,7 +31,13 @@ def _one(mission_path: str, seed: int, on_double: bool = False) -> dict[str, Any
         from nkauto.testing import on_test_double
 
         prepared = prepare(on_test_double(prepared.mission), prepared.host)
-    s = DryRun(prepared, seed=seed).run().summary
+    return prepared
+
+
+def _one(mission_path: str, seed: int, on_double: bool = False) -> dict[str, Any]:
+    from nkauto.run.dry_run import DryRun
+
+    s = DryRun(load_mission(mission_path, on_double), seed=seed).run().summary
     return {"mission": s["mission"], "seed": seed, "outcome": s["outcome"], "arrivals": s["arrivals"],
             "reached": len(s["sites_reached"]), "planned": len(s["sites_planned"]),
             "sites": f"{len(s['sites_reached'])}/{len(s['sites_planned'])}", "localiser": s["plugins"].get("localiser"),

@@ -23,14 +23,10 @@ def _table(rows: list[tuple[str, ...]]) -> str:
 
 def _dry_run(mission_path: Path, seed: int, on_double: bool) -> dict[str, Any]:
     """One dry run of ``mission_path`` (as written, or on the ``truth_noise`` test double)."""
+    from nkauto.bench.arrivals import load_mission
     from nkauto.run.dry_run import DryRun
-    from nkauto.run.prepare import load_prepared, prepare
 
-    prepared = load_prepared(str(mission_path))
-    if on_double:
-        from nkauto.testing import on_test_double
-
-        prepared = prepare(on_test_double(prepared.mission), prepared.host)
+    prepared = load_mission(str(mission_path), on_double)
     t0 = time.perf_counter()
     s = DryRun(prepared, seed=seed).run().summary
     wall = time.perf_counter() - t0

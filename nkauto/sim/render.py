@@ -444,8 +444,13 @@ def add_spot(img: np.ndarray, u: float, v: float, energy: float, sigma: float, o
     """Add a pixel-integrated Gaussian spot (total ``energy`` DN) centred on (u, v)."""
     patch = spot_patch(u, v, energy, sigma, origin, img.shape)
     if patch is not None:
-        ya, xa, p = patch
-        img[ya:ya + p.shape[0], xa:xa + p.shape[1]] += p
+        _add_patch(img, patch)
+
+
+def _add_patch(img: np.ndarray, patch: tuple[int, int, np.ndarray]) -> None:
+    """Add a :func:`spot_patch` to ``img`` in place."""
+    ya, xa, p = patch
+    img[ya:ya + p.shape[0], xa:xa + p.shape[1]] += p
 
 
 #: the side (px) of the terrain tiles :meth:`SceneRenderer.terrain` ray-casts and keeps per head pose
@@ -494,7 +499,7 @@ def expose(img: np.ndarray, rng: np.random.Generator, noise_dn: float, saturatio
         if QUANTISE is None or SPOT is None or not jit.enabled() or not img.size \
                 or (bloom and max(float(img.max()), float((sub + p).max())) > saturation):
             img = img.copy()   # the spot can only raise a pixel: the image's maximum is one of these
-            img[ya:ya + p.shape[0], xa:xa + p.shape[1]] += p
+            _add_patch(img, spot)
             spot = None
     out = img
     if bloom and out.size and float(out.max()) > saturation:
@@ -519,9 +524,8 @@ def expose(img: np.ndarray, rng: np.random.Generator, noise_dn: float, saturatio
         except jit.KernelError:  # numba failed: the numpy code from now on
             pass
     if spot is not None:   # (the kernels failed) the spot into a copy, for the numpy code
-        ya, xa, p = spot
         image = image.copy()
-        image[ya:ya + p.shape[0], xa:xa + p.shape[1]] += p
+        _add_patch(image, spot)
     noisy: np.ndarray = np.asarray(cv2.scaleAdd(noise, float(noise_dn), image), np.float32)
     noisy += np.float32(0.5)  # truncation below rounds to nearest
     np.clip(noisy, 0.0, saturation + 0.49, out=noisy)

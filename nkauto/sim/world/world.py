@@ -37,7 +37,6 @@ from nkauto.sim.world.stuck import StuckMonitor
 from nkauto.sim.world.tether import Tether
 
 _TWO_PI = 2.0 * math.pi
-_REST_V = tr.REST_V
 
 
 def _wrap(a: float) -> float:
@@ -261,7 +260,8 @@ class World:
                 raise err
             if self._S[tr.REST_CAND] and self._fast_rest:  # ... and pymunk's contacts left it at rest too
                 vx, vy = body.velocity
-                self._at_rest = abs(vx) < _REST_V and abs(vy) < _REST_V and abs(body.angular_velocity) < _REST_V
+                rest = tr.REST_V
+                self._at_rest = abs(vx) < rest and abs(vy) < rest and abs(body.angular_velocity) < rest
 
     def _rest(self, n: int) -> None:
         """Advance ``n`` steps of a rover at rest: the clock, the stuck window, the load filter."""
