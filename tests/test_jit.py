@@ -9,17 +9,18 @@ from nkauto import jit
 
 
 def test_numba_off_leaves_no_kernel_and_the_numpy_code_runs():
-    """With NKAUTO_NUMBA=0 no kernel exists, numba is never imported, and the passive model and the
-    matcher's DP, the exposure, the passive search's pixel selection and the world's step still work
-    (their numpy twins, the interpreted velocity update)."""
+    """With NKAUTO_NUMBA=0 no kernel exists, numba is never imported, and the passive model, the
+    matcher's DP and the DEM's line sampling, the exposure, the passive search's pixel selection and
+    the world's step still work (their numpy twins, the interpreted velocity update)."""
     code = (
         "import sys, numpy as np\n"
         "from nkauto import jit\n"
         "from nkauto_vision import silhouette_kernels as sk\n"
-        "from nkauto_terrain import dp_kernel, stereo_match as sm\n"
+        "from nkauto_terrain import dem_kernel, dp_kernel, stereo_match as sm\n"
         "from nkauto.sim import expose_kernel, render\n"
         "assert not jit.AVAILABLE and not jit.enabled()\n"
         "assert sk.PIXELS is None and sk.GEOMETRY is None and sk.BOUNDARY is None and dp_kernel.DP_BOTH is None\n"
+        "assert dem_kernel.LINE_HEIGHTS is None\n"
         "assert expose_kernel.QUANTISE is None and expose_kernel.SPOT is None\n"
         "from nkauto_vision import band_kernels as bk\n"
         "assert bk.NEAR_EDGES is None and bk.INSIDE is None\n"

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from nkauto import jit
 from nkauto.api import Build
 from nkauto.camera import PTU, stereo_rig
 from nkauto.sim.panorama import acquire_panorama, panorama_terrain
@@ -77,6 +78,29 @@ def test_any_resolution_gives_the_same_surface(scene):
     seen = np.isfinite(dem.heights)
     assert dem.resolution == 0.05 and seen.mean() > 0.3
     assert np.median(np.abs(dem.heights[seen] - T[seen])) < 0.008
+
+
+@pytest.mark.skipif(not jit.AVAILABLE, reason="numba is not installed (or NKAUTO_NUMBA=0)")
+def test_the_compiled_line_sampler_gives_the_numpy_heights(scene):
+    """dem_kernel (each line walked from the top, stopping at the first crossing) against the numpy
+    sampler (every sample of every near view, then the first crossing): the same heights, bit for
+    bit, and the same unseen cells, on the scene's view and on two views, one of them with a
+    disparity map cut short and holes (samples taken from the other view)."""
+    from nkauto_terrain.models import DEMOptions, StereoView, vertical_line_dem
+
+    _, res = scene
+    v = res.views[0]
+    holed = v.disp_left.copy()
+    holed[:, 150:] = np.nan
+    holed[40:60, 30:90] = np.nan
+    cut = StereoView(v.pair, holed[:200], v.disp_right[:200], "cut")  # another size: padded
+    opts = DEMOptions(resolution_m=0.03, extent=(1.8, -0.7, 3.95, 0.7))
+    for views in ([v], [cut, v]):
+        got, _, _ = vertical_line_dem(views, opts)
+        with jit.use_compiled(False):
+            want, _, _ = vertical_line_dem(views, opts)
+        assert np.isfinite(want).mean() > 0.2
+        assert np.array_equal(got, want, equal_nan=True)
 
 
 def test_fill_gaps_bridges_short_holes_but_not_depth_edges():

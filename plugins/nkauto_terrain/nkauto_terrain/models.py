@@ -32,7 +32,8 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from nkauto.api import TerrainResult
+from nkauto.api import TerrainResult, jit
+from nkauto_terrain import dem_kernel
 from nkauto_terrain.rectify import RectifiedPair
 from nkauto_terrain.stereo_match import MatchOptions
 
@@ -152,6 +153,14 @@ def _first_crossing(f: np.ndarray, z: np.ndarray, jump_px: float | None) -> tupl
     return np.where(has, zz, np.nan), np.where(has, k, -1)
 
 
+def _rect_base(pair: RectifiedPair, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """(n, 3) float32: the points (X, Y, 0) relative to the left camera, in the rectified frame
+    (written out term by term, so that the compiled sampler computes the same bits)."""
+    R, C = pair.R_world_rect, pair.C_left
+    dx, dy, dz = X - C[0], Y - C[1], -C[2]
+    return np.stack([dx * R[0, j] + dy * R[1, j] + dz * R[2, j] for j in range(3)], axis=1).astype(np.float32)
+
+
 class _LineSampler:
     """Evaluates the shadow-minus-line functions f_L, f_R of vertical lines, view by view, taking
     each sample from the best view that has it (see the module docstring)."""
@@ -159,6 +168,7 @@ class _LineSampler:
     def __init__(self, views: Sequence[StereoView], z_ref: float):
         self.views = views
         self.z_ref = z_ref
+        self._packed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # the compiled sampler's inputs
 
     def scores(self, X: np.ndarray, Y: np.ndarray) -> list[np.ndarray]:
         """Per view: how far from the image centre each cell at the reference height falls."""
@@ -185,7 +195,7 @@ class _LineSampler:
             idx = slice(None) if allc else np.flatnonzero(near)
             p = v.pair
             R = p.R_world_rect
-            base = ((np.stack([X[idx], Y[idx], np.zeros(len(X[idx]))], axis=1) - p.C_left) @ R).astype(np.float32)
+            base = _rect_base(p, X[idx], Y[idx])
             Zi = Z[idx]
             xr = base[:, 0:1] + Zi * np.float32(R[2, 0])
             yr = base[:, 1:2] + Zi * np.float32(R[2, 1])
@@ -222,6 +232,60 @@ class _LineSampler:
                     np.copyto(sub_s, np.broadcast_to(sc, sub_s.shape), where=take)
                     bf[idx], bs[idx] = sub_f, sub_s
         return fs["L"], fs["R"]
+
+    def heights(self, X: np.ndarray, Y: np.ndarray, scores: list[np.ndarray], zs: np.ndarray, dzc: float,
+                nf: int, jump_px: float) -> tuple[np.ndarray, np.ndarray]:
+        """Each cell's height by the left and the right function, (zL, zR), NaN where none: the
+        first crossing on the coarse samples ``zs`` (top first) brackets it (the left map's, else
+        the right map's; ``dzc`` their step), then ``nf`` fine samples from one coarse step above the bracket to one
+        below find it, rejecting leaps of more than ``jump_px`` (silhouettes). Compiled
+        (:mod:`.dem_kernel`) where numba is on; the same heights either way."""
+        if dem_kernel.LINE_HEIGHTS is not None and jit.enabled():
+            try:
+                return self._compiled_heights(X, Y, scores, zs, dzc, nf, jump_px)
+            except jit.KernelError:  # numba failed: the numpy code from now on
+                pass
+        nz = len(zs)
+        fL, fR = self.f(X, Y, np.broadcast_to(zs, (len(X), nz)), scores)
+        _, kL = _first_crossing(fL, zs, None)
+        _, kR = _first_crossing(fR, zs, None)
+        k = np.where(kL >= 0, kL, kR)  # bracket: the left map's, else the right map's
+        hit = k >= 0
+        zL = np.full(len(X), np.nan)
+        zR = np.full(len(X), np.nan)
+        if hit.any():
+            top = zs[k[hit]] + dzc  # from one coarse step above the bracket to one below
+            Zf = top[:, None] - np.arange(nf)[None, :] * (dzc * 3.0 / (nf - 1))
+            ffL, ffR = self.f(X[hit], Y[hit], Zf, [s_[hit] for s_ in scores])
+            zL[hit] = _first_crossing(ffL, Zf, jump_px)[0]
+            zR[hit] = _first_crossing(ffR, Zf, jump_px)[0]
+        return zL, zR
+
+    def _compiled_heights(self, X, Y, scores, zs, dzc, nf, jump_px):
+        """:meth:`heights` by :data:`.dem_kernel.LINE_HEIGHTS`: each cell's near views sorted by
+        score (float32, as the numpy sampler compares them; ties in view order), the disparity
+        maps packed once per sampler."""
+        kernel = dem_kernel.LINE_HEIGHTS
+        assert kernel is not None  # heights() calls this only then
+        V = len(self.views)
+        S = np.stack([np.asarray(s_, np.float32) for s_ in scores], axis=1)  # (n, V)
+        near = np.stack([np.asarray(s_) < NEAR_VIEW for s_ in scores], axis=1)
+        order = np.argsort(np.where(near, S, np.inf), axis=1, kind="stable")  # best first, ties: view order
+        if self._packed is None:
+            Hp = max(v.pair.shape[0] for v in self.views)
+            Wp = max(v.pair.shape[1] for v in self.views)
+            disp = np.full((2 * V, Hp, Wp), np.nan, np.float32)  # NaN padding: off the image, as remap's
+            for i, v in enumerate(self.views):
+                for j, d in enumerate((v.disp_left, v.disp_right)):
+                    disp[2 * i + j, :d.shape[0], :d.shape[1]] = d
+            R2 = np.array([v.pair.R_world_rect[2] for v in self.views], np.float32)
+            cam = np.array([[p.f, p.cx, p.cy, np.float32(p.f * p.baseline_m), p.doffs]
+                            for p in (v.pair for v in self.views)], np.float32)
+            self._packed = (disp, R2, cam)
+        disp, R2, cam = self._packed
+        base = np.stack([_rect_base(v.pair, X, Y) for v in self.views])
+        return kernel(base, order.astype(np.int64), near.sum(axis=1).astype(np.int64), R2, cam, disp,
+                      np.asarray(zs, np.float64), float(dzc), int(nf), np.float32(jump_px))
 
 
 def vertical_line_dem(views: Sequence[StereoView], options: DEMOptions | None = None,
@@ -269,19 +333,7 @@ def vertical_line_dem(views: Sequence[StereoView], options: DEMOptions | None = 
         if seen.any():
             X, Y = X[seen], Y[seen]
             scores = [s_[seen] for s_ in scores]
-            fL, fR = sampler.f(X, Y, np.broadcast_to(zs, (len(X), nz)), scores)
-            _, kL = _first_crossing(fL, zs, None)
-            _, kR = _first_crossing(fR, zs, None)
-            k = np.where(kL >= 0, kL, kR)  # bracket: the left map's, else the right map's
-            hit = k >= 0
-            zL = np.full(len(X), np.nan)
-            zR = np.full(len(X), np.nan)
-            if hit.any():
-                top = zs[k[hit]] + dzc  # from one coarse step above the bracket to one below
-                Zf = top[:, None] - np.arange(nf)[None, :] * (dzc * 3.0 / (nf - 1))
-                ffL, ffR = sampler.f(X[hit], Y[hit], Zf, [s_[hit] for s_ in scores])
-                zL[hit] = _first_crossing(ffL, Zf, o.jump_px)[0]
-                zR[hit] = _first_crossing(ffR, Zf, o.jump_px)[0]
+            zL, zR = sampler.heights(X, Y, scores, zs, dzc, nf, o.jump_px)
             both = np.isfinite(zL) & np.isfinite(zR)
             hh = np.where(both, 0.5 * (zL + zR), np.where(np.isfinite(zL), zL, zR))
             hh[both & (np.abs(zL - zR) > o.agree_m)] = np.nan
