@@ -482,7 +482,8 @@ def test_driving_across_a_side_slope_creeps_downhill_a_little():
 def _worlds(monkeypatch, model) -> dict[str, World]:
     """The same world stepped by each way of running the velocity update (nkauto.sim.world.traction):
     numba's C function (where numba is on), the interpreted update through pymunk.cp, and through
-    Body.velocity_func (as without pymunk.cp)."""
+    Body.velocity_func (as without pymunk.cp); and each step through pymunk's Space.step instead of
+    straight to Chipmunk's cpSpaceStep."""
     from nkauto import jit
     from nkauto.sim.world import world as world_module
 
@@ -497,6 +498,8 @@ def _worlds(monkeypatch, model) -> dict[str, World]:
             out["velocity_func"] = World(model())
     assert not out["cp"].compiled and out["cp"]._callback is not None
     assert out["velocity_func"]._callback is None
+    out["space_step"] = World(model())
+    out["space_step"].direct_step = False
     return out
 
 
@@ -541,8 +544,11 @@ def test_every_way_of_running_the_velocity_update_steps_alike(monkeypatch, cab_r
                             *w.track_slip, w.odometry_m, w.path_length_m, float(w.stuck), float(w.tipped)))
         return out
 
+    from nkauto.sim.world import world as world_module
+
     worlds = _worlds(monkeypatch, model)
     runs = {how: run(w) for how, w in worlds.items()}
+    assert world_module._direct_step(worlds["cp"].space) is not None   # the others stepped straight in C
     ref = runs["cp"]
     assert max(r[3] for r in ref) > 0.002, "the rover must sink"
     if cab_rock:

@@ -60,6 +60,9 @@ class World:
         self._soil = SoilMap(model.default_soil, model.soils)
 
         space = pymunk.Space()
+        #: steps go straight to Chipmunk's cpSpaceStep where pymunk's Space.step has no bookkeeping
+        #: to do (:func:`_direct_step`); False: every step through Space.step (the same physics)
+        self.direct_step = True
         space.gravity = (0.0, 0.0)  # gravity is vertical here: it enters as normal load and slope force
         space.collision_slop = 0.002
         self.space = space
@@ -244,7 +247,22 @@ class World:
         A parked rover (zero command, and the last step left it exactly at rest) is a fixed
         point of the physics: those steps only advance the clock (see ``_rest``).
         """
-        space_step = self.space.step
+        space = self.space
+        direct = _direct_step(space) if self.direct_step else None
+        if direct is None:
+            self._step(type(space).step, space, n)
+            return
+        space._locked = True   # as in pymunk's Space.step: an add or remove now is deferred (and refused below)
+        try:
+            self._step(direct[0], direct[1], n)
+        finally:
+            space._locked = False
+        if _pending(space):
+            raise RuntimeError("World.step: the pymunk space was changed during a step (add or remove it between "
+                               "steps)")
+
+    def _step(self, step: Any, space: Any, n: int) -> None:
+        """:meth:`step`'s loop, a step being ``step(space, dt)`` (pymunk's or Chipmunk's)."""
         body = self.body
         dt = self.dt
         k = 0
@@ -252,7 +270,7 @@ class World:
             if self._at_rest:
                 self._rest(n - k)
                 return
-            space_step(dt)
+            step(space, dt)
             self._steps += 1
             k += 1
             if self._error is not None:
@@ -439,6 +457,24 @@ class World:
             body.velocity, body.angular_velocity = (vx, vy), om
         except BaseException as exc:  # pymunk swallows callback errors; World.step re-raises it
             self._error = exc
+
+
+def _pending(space: pymunk.Space) -> bool:
+    """Whether pymunk's Space.step has bookkeeping to do around the C step: bodies added since the
+    last step (their mass is checked), objects added or removed during a step, post-step callbacks."""
+    return bool(getattr(space, "_bodies_to_check", True) or getattr(space, "_add_later", True)
+                or getattr(space, "_remove_later", True) or getattr(space, "_post_step_callbacks", True))
+
+
+def _direct_step(space: pymunk.Space) -> tuple[Any, Any] | None:
+    """(Chipmunk's cpSpaceStep, the space's C pointer) when a step can go straight to C: pymunk's
+    Space.step only wraps it in bookkeeping (:func:`_pending`), which costs more than the physics
+    of our small space (2.6x the C call alone); the same physics either way. None where there is
+    bookkeeping to do, the space is threaded, or this pymunk has no ``pymunk.cp`` (Space.step then)."""
+    cp, raw = getattr(pymunk, "cp", None), getattr(space, "_space", None)
+    if cp is None or raw is None or space.threaded or _pending(space):
+        return None
+    return cp.cpSpaceStep, raw
 
 
 def _hook_for(world: World):
