@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from nkauto import jit
 from nkauto.terrain.dem import DEM
 from nkauto_planning import astar
 from nkauto_planning.planner import GroundPlanner, PlannerOptions
@@ -78,6 +79,38 @@ def test_cost_to_go_matches_euclid_on_uniform_grid():
     jj, ii = np.mgrid[0:40, 0:40]
     exact = 2.0 * 0.1 * np.hypot(jj, ii)
     assert (h >= exact - 1e-9).all() and (h <= 1.028 * exact + 1e-9).all()
+
+
+@pytest.mark.skipif(not jit.AVAILABLE, reason="numba is not installed (or NKAUTO_NUMBA=0)")
+def test_the_compiled_graph_is_the_numpy_graph_entry_for_entry():
+    """graph_kernel writes cost_to_go's CSR matrix itself: the same rows, columns and weights as
+    scipy's conversion of the numpy code's COO matrix (knight's moves beside blocked and NaN cells,
+    masks, every corner of the grid), so the same distances, bit for bit."""
+    rng = np.random.default_rng(3)
+    for trial in range(6):
+        ny, nx = (int(v) for v in rng.integers(3, 50, 2))
+        lb = rng.uniform(0.5, 5.0, (ny, nx))
+        lb[rng.random((ny, nx)) < 0.15] = np.inf
+        lb[rng.random((ny, nx)) < 0.03] = np.nan
+        mask = rng.random((ny, nx)) < 0.9 if trial % 2 else None
+        W = nx + 4
+        ok = np.zeros((ny + 4, W), bool)
+        ok[2:-2, 2:-2] = np.isfinite(lb) & (True if mask is None else mask)
+        lbp = np.full((ny + 4, W), np.inf)
+        lbp[2:-2, 2:-2] = lb
+        flat_ok, flat_lb = ok.ravel(), lbp.ravel()
+        nodes = np.flatnonzero(flat_ok)
+        ids = np.full(flat_ok.size, -1, np.int64)
+        ids[nodes] = np.arange(nodes.size)
+        want = astar._graph(flat_ok, flat_lb, nodes, ids, W, 0.1)
+        got = astar._compiled_graph(flat_ok, flat_lb, nodes, ids, W, 0.1)
+        assert got is not None and want.nnz > 0
+        for a, b in ((got.indptr, want.indptr), (got.indices, want.indices), (got.data, want.data)):
+            assert a.dtype == b.dtype and np.array_equal(a, b)
+        goal = tuple(int(v) for v in np.argwhere(np.isfinite(lb) & (True if mask is None else mask))[0])
+        with jit.use_compiled(False):
+            ref = astar.cost_to_go(lb, goal, 0.1, mask)
+        assert np.array_equal(astar.cost_to_go(lb, goal, 0.1, mask), ref) and np.isfinite(ref).sum() > 1
 
 
 def _field_dem(n=200, res=0.05, blocks=()):

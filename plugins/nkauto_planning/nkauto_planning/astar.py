@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from typing import Any
 
 import numpy as np
 
@@ -172,7 +173,6 @@ def cost_to_go(lb: np.ndarray, goal: tuple[int, int], cell_m: float, mask: np.nd
     """16-connected Dijkstra from ``goal`` over the per-metre cost grid ``lb`` (an edge costs its
     length times the mean cost of the cells it crosses), restricted to ``mask``; inf where
     unreached."""
-    from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import dijkstra
 
     ny, nx = lb.shape
@@ -192,6 +192,21 @@ def cost_to_go(lb: np.ndarray, goal: tuple[int, int], cell_m: float, mask: np.nd
     nodes = np.flatnonzero(flat_ok)
     ids = np.full(flat_ok.size, -1, dtype=np.int64)
     ids[nodes] = np.arange(nodes.size)
+    graph = _compiled_graph(flat_ok, flat_lb, nodes, ids, W, cell_m)
+    if graph is None:
+        graph = _graph(flat_ok, flat_lb, nodes, ids, W, cell_m)
+    src = ids[(goal[0] + 2) * W + goal[1] + 2]
+    d = dijkstra(graph, directed=False, indices=int(src))
+    full = np.full(flat_ok.size, np.inf)
+    full[nodes] = d
+    return full.reshape(ny + 4, W)[2:-2, 2:-2]
+
+
+def _graph(flat_ok: np.ndarray, flat_lb: np.ndarray, nodes: np.ndarray, ids: np.ndarray, W: int,
+           cell_m: float) -> Any:
+    """:func:`cost_to_go`'s graph (CSR) over the passable cells ``nodes`` of the padded grid."""
+    from scipy.sparse import csr_matrix
+
     rows, cols, wts = [], [], []
     for dj, di in _HALF16:  # half the neighbours; the graph is undirected
         o = dj * W + di
@@ -199,8 +214,8 @@ def cost_to_go(lb: np.ndarray, goal: tuple[int, int], cell_m: float, mask: np.nd
         valid = flat_ok[nb]
         a, b = nodes[valid], nb[valid]
         if abs(dj) + abs(di) == 3:  # a knight's move crosses the two cells beside its line too
-            m1 = a + (dj if abs(dj) == 1 else dj // 2) * W + (di if abs(di) == 1 else di // 2)
-            m2 = a + (0 if abs(dj) == 1 else dj // 2) * W + (0 if abs(di) == 1 else di // 2)
+            o1, o2 = _beside(dj, di, W)
+            m1, m2 = a + o1, a + o2
             mid = np.maximum(flat_lb[m1], flat_lb[m2])
             keep = np.isfinite(mid)
             a, b, mid = a[keep], b[keep], mid[keep]
@@ -214,9 +229,36 @@ def cost_to_go(lb: np.ndarray, goal: tuple[int, int], cell_m: float, mask: np.nd
     cc = np.concatenate(cols)
     wt = np.concatenate(wts)
     wt = np.maximum(wt, 1e-12)
-    graph = csr_matrix((wt, (r, cc)), shape=(nodes.size, nodes.size))
-    src = ids[(goal[0] + 2) * W + goal[1] + 2]
-    d = dijkstra(graph, directed=False, indices=int(src))
-    full = np.full(flat_ok.size, np.inf)
-    full[nodes] = d
-    return full.reshape(ny + 4, W)[2:-2, 2:-2]
+    return csr_matrix((wt, (r, cc)), shape=(nodes.size, nodes.size))
+
+
+def _beside(dj: int, di: int, W: int) -> tuple[int, int]:
+    """The flat offsets of the two cells a knight's move (dj, di) crosses beside its line."""
+    return ((dj if abs(dj) == 1 else dj // 2) * W + (di if abs(di) == 1 else di // 2),
+            (0 if abs(dj) == 1 else dj // 2) * W + (0 if abs(di) == 1 else di // 2))
+
+
+def _compiled_graph(flat_ok: np.ndarray, flat_lb: np.ndarray, nodes: np.ndarray, ids: np.ndarray, W: int,
+                    cell_m: float) -> Any:
+    """:func:`_graph` by :mod:`.graph_kernel` (the same matrix), or None where it does not run."""
+    from scipy.sparse import csr_matrix
+
+    from nkauto.api import jit
+    from nkauto_planning import graph_kernel
+
+    if graph_kernel.HALF16_CSR is None or not jit.enabled():
+        return None
+    # the moves by increasing flat offset, so each row's columns come out sorted (as scipy's
+    # conversion from COO sorts them)
+    order = sorted(_HALF16, key=lambda m: m[0] * W + m[1])
+    offsets = np.array([dj * W + di for dj, di in order], np.int64)
+    mids = np.array([_beside(dj, di, W) if abs(dj) + abs(di) == 3 else (-1, -1) for dj, di in order], np.int64)
+    knight = np.array([abs(dj) + abs(di) == 3 for dj, di in order])
+    scales = np.array([cell_m * math.hypot(dj, di) for dj, di in order], np.float64)
+    try:
+        indptr, indices, data = graph_kernel.HALF16_CSR(flat_ok, flat_lb, nodes, ids, offsets, mids, knight, scales)
+    except jit.KernelError:
+        return None
+    n = nodes.size
+    idx = np.int32 if n < 2 ** 31 - 1 and len(data) < 2 ** 31 - 1 else np.int64
+    return csr_matrix((data, indices.astype(idx), indptr.astype(idx)), shape=(n, n))
