@@ -27,7 +27,7 @@ def test_numba_off_leaves_no_kernel_and_the_numpy_code_runs():
         "assert abs(h[0, 6] - 1.2) < 1e-9\n"
         "assert expose_kernel.QUANTISE is None and expose_kernel.SPOT is None\n"
         "from nkauto_vision import band_kernels as bk\n"
-        "assert bk.NEAR_EDGES is None and bk.INSIDE is None\n"
+        "assert bk.NEAR_EDGES is None and bk.INSIDE is None and bk.INSIDE_ANY is None\n"
         "from nkauto.sim.world import World, traction\n"
         "from nkauto.sim.world.testworld import make_test_world_model\n"
         "w = World(make_test_world_model(rocks=5))\n"

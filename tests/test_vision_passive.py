@@ -98,7 +98,8 @@ def test_the_compiled_model_is_the_numpy_model(setup, free, inner, one_face_less
 @pytest.mark.skipif(not jit.AVAILABLE, reason="numba is not installed (or NKAUTO_NUMBA=0)")
 def test_the_compiled_pixel_selection_is_the_numpy_one():
     """The passive search's pixel selection (near a model edge; inside a rock's outline) picks the
-    same pixels compiled and in numpy: on edges and corners exactly, and with NaN lines."""
+    same pixels compiled and in numpy: on edges and corners exactly, with NaN lines, several
+    (overlapping, far, degenerate) outlines and pixels at NaN."""
     from nkauto_vision import passive_search as ps
 
     rng = np.random.default_rng(5)
@@ -125,10 +126,16 @@ def test_the_compiled_pixel_selection_is_the_numpy_one():
         assert 0 < ref.sum() < len(X) or trial % 5 == 4
         c = rng.uniform(10, 50, 2)
         poly = np.round(c + rng.uniform(3, 15) * np.column_stack([np.cos(np.sort(ang[0])), np.sin(np.sort(ang[0]))]))
-        fast_in = ps._inside_any(X, [poly])
-        with jit.use_compiled(False):
-            ref_in = ps._inside_any(X, [poly])
-        assert np.array_equal(fast_in, ref_in), trial
+        tri = np.round(rng.uniform(0, 60, (3, 2)))
+        polys = [poly, tri, poly + 200.0] + ([np.array([[5.0, 5.0], [np.nan, 9.0], [9.0, 5.0]])] if trial % 2 else [])
+        pts = X.copy()
+        pts[::97] = np.nan   # points without a position are inside nothing
+        for shapes in ([poly], polys):
+            fast_in = ps._inside_any(pts, shapes)
+            with jit.use_compiled(False):
+                ref_in = ps._inside_any(pts, shapes)
+            assert fast_in.dtype == ref_in.dtype == bool and np.array_equal(fast_in, ref_in), trial
+            assert ref_in.any() or trial % 5 == 4
 
 
 @pytest.mark.parametrize("seed", [3, 4, 5])

@@ -493,6 +493,7 @@ def expose(img: np.ndarray, rng: np.random.Generator, noise_dn: float, saturatio
     quantisation (uint16). ``spot``: a :func:`spot_patch` added to ``img`` first (``img`` itself
     is not written): where the kernels run and nothing blooms, only the spot's pixels are worked
     out from ``img`` plus the spot, with no copy of the whole image; the same frame either way."""
+    unbloomed = False   # known not to bloom
     if spot is not None:
         ya, xa, p = spot
         sub = img[ya:ya + p.shape[0], xa:xa + p.shape[1]]
@@ -501,8 +502,10 @@ def expose(img: np.ndarray, rng: np.random.Generator, noise_dn: float, saturatio
             img = img.copy()   # the spot can only raise a pixel: the image's maximum is one of these
             _add_patch(img, spot)
             spot = None
+        else:
+            unbloomed = True
     out = img
-    if bloom and out.size and float(out.max()) > saturation:
+    if bloom and not unbloomed and out.size and float(out.max()) > saturation:
         excess = np.maximum(out - np.float32(saturation), np.float32(0.0))
         if excess.any():
             k = np.ones((15, 1), np.float32) / 7.0

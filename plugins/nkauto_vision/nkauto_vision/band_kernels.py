@@ -7,7 +7,7 @@ numpy a (lines x pixels) array per pass, built for every stage of every fit. Her
 does the same float64 operations in the same order (numba does not fuse a multiply and an add), so
 the selection is the numpy code's exactly (the tests check it). numba compiles them
 (:mod:`nkauto.api.jit`); without numba :data:`NEAR_EDGES` and :data:`INSIDE` are None and the
-numpy code runs.
+numpy code runs (:data:`INSIDE_ANY` likewise: every polygon's box test and inside test in one loop).
 """
 from __future__ import annotations
 
@@ -57,5 +57,53 @@ def inside(q, a, b):
     return out
 
 
+def inside_any(uv, verts, starts):
+    """``out[j]``: point ``uv[j]`` (N, 2) lies inside (or on) any of the convex polygons whose
+    vertices are ``verts[starts[p]:starts[p + 1]]``, tested (as :func:`inside`) only against those
+    whose bounding box holds it; a polygon with a NaN vertex holds none."""
+    n = uv.shape[0]
+    out = np.zeros(n, np.bool_)
+    for p in range(starts.shape[0] - 1):
+        s0 = starts[p]
+        s1 = starts[p + 1]
+        if s1 <= s0:
+            continue
+        lox = hix = verts[s0, 0]
+        loy = hiy = verts[s0, 1]
+        bad = False
+        for v in range(s0, s1):
+            x = verts[v, 0]
+            y = verts[v, 1]
+            if x != x or y != y:
+                bad = True
+                break
+            lox = min(lox, x)
+            hix = max(hix, x)
+            loy = min(loy, y)
+            hiy = max(hiy, y)
+        if bad:
+            continue
+        for j in range(n):
+            if out[j]:
+                continue
+            qx = uv[j, 0]
+            qy = uv[j, 1]
+            if not (qx >= lox and qx <= hix and qy >= loy and qy <= hiy):
+                continue
+            pos = True
+            neg = True
+            for v in range(s0, s1):
+                w = v + 1 if v + 1 < s1 else s0   # the next vertex
+                c = ((verts[w, 0] - verts[v, 0]) * (qy - verts[v, 1])
+                     - (verts[w, 1] - verts[v, 1]) * (qx - verts[v, 0]))
+                if not c >= 0.0:
+                    pos = False
+                if not c <= 0.0:
+                    neg = False
+            out[j] = pos or neg
+    return out
+
+
 NEAR_EDGES = jit.kernel(near_edges)
 INSIDE = jit.kernel(inside)
+INSIDE_ANY = jit.kernel(inside_any)

@@ -620,10 +620,18 @@ def _costs(att, thetas: list[np.ndarray], views_for, P, o: SearchOptions, margin
 
 
 def _inside_any(uv: np.ndarray, polygons: list[np.ndarray]) -> np.ndarray:
-    """Which of the points ``uv`` (N, 2) lie inside any of the convex ``polygons`` (K, 2)."""
+    """Which of the points ``uv`` (N, 2) lie inside any of the convex ``polygons`` (K, 2):
+    compiled where the kernels run (:mod:`.band_kernels`), the same answer either way."""
     inside = np.zeros(len(uv), bool)
     if not len(uv):
         return inside
+    if bk.INSIDE_ANY is not None and jit.enabled() and polygons:
+        try:
+            verts = np.ascontiguousarray(np.concatenate([np.asarray(p, float).reshape(-1, 2) for p in polygons]))
+            starts = np.concatenate([[0], np.cumsum([len(p) for p in polygons])]).astype(np.int64)
+            return np.asarray(bk.INSIDE_ANY(np.ascontiguousarray(uv, float), verts, starts))
+        except jit.KernelError:  # numba failed: the numpy code from now on
+            pass
     lo_uv, hi_uv = uv.min(axis=0), uv.max(axis=0)
     for poly in polygons:
         a = np.asarray(poly, float)
