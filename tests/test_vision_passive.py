@@ -95,6 +95,54 @@ def test_the_compiled_model_is_the_numpy_model(setup, free, inner, one_face_less
                 assert np.abs(ref["H"]).max() > 0 and np.abs(ref["g"]).max() > 0
 
 
+def test_a_model_on_band_views_reuses_their_geometry_and_builds_the_same(setup):
+    """band_view's pixels carry the model's geometry at the pose they were cut around; a model
+    built there takes its faces' projection and its terrain mask from it instead of working them
+    out again: the same faces, textures and cost as a model on the same pixels without it, and
+    the compiled terrain mask is numpy's (and a geometry of another pose is not used)."""
+    import dataclasses
+
+    from nkauto_vision import passive_search as ps
+
+    att, th, P, views = _model_views(setup, 8.0, 2, [0.03, 0.002, -0.001, 0.004, -0.003, 0.01])
+    X3 = sil.pose_points(att, th[None], P)
+    band = [ps.band_view(v.name, v.cam, v.level, att, th, P, 3.0, 8.0, v.level.img, 400, X3) for v in views]
+    assert all(b is not None and b.geo is not None and b.geo_at == th.tobytes() for b in band)
+    bare = [dataclasses.replace(b, geo=None, geo_at=b"") for b in band]
+    moved = [dataclasses.replace(b, geo_at=(th + 1e-9).tobytes()) for b in band]
+    ref = sil.StereoModel(att, bare, P, th, 0.7, 1.5, inner=0.5)
+    for vs in (band, moved):
+        for on in (True, False):
+            with jit.use_compiled(on):
+                m = sil.StereoModel(att, vs, P, th, 0.7, 1.5, inner=0.5)
+                assert m.faces == ref.faces and m.textures == ref.textures
+                assert m.evaluate(th, False)["cost"] == ref.evaluate(th, False)["cost"]
+    assert any(len(f) > 1 for f in ref.faces) and all(t > 0 for t in ref.textures)
+
+
+@pytest.mark.skipif(not jit.AVAILABLE, reason="numba is not installed (or NKAUTO_NUMBA=0)")
+def test_the_compiled_terrain_mask_is_numpys():
+    """silhouette_kernels.outside against coverage(): the same pixels, on random quads, on pixels
+    exactly at a ramp's ends, with a NaN line."""
+    from nkauto_vision import silhouette_kernels as kern
+
+    rng = np.random.default_rng(8)
+    xs, ys = np.meshgrid(np.arange(0.0, 40.0, 0.5), np.arange(0.0, 30.0, 0.5))
+    X = np.column_stack([xs.ravel(), ys.ravel()])
+    for trial in range(12):
+        nf = int(rng.integers(1, 4))
+        lines = rng.normal(0.0, 1.0, (nf, 4, 3))
+        lines[..., 2] = rng.uniform(-30, 30, (nf, 4))
+        if trial % 3 == 1:
+            lines = np.round(lines * 2) / 2   # ramps ending exactly on pixels
+        if trial % 3 == 2:
+            lines[0, 1, 0] = np.nan
+        geo = sil.FaceGeometry(list(range(nf)), lines)
+        want = sil.coverage(geo, X, 0.0)[0].sum(axis=0) < 0.01
+        got = kern.OUTSIDE(X, lines)
+        assert got.dtype == bool and np.array_equal(got, want), trial
+
+
 @pytest.mark.skipif(not jit.AVAILABLE, reason="numba is not installed (or NKAUTO_NUMBA=0)")
 def test_the_compiled_pixel_selection_is_the_numpy_one():
     """The passive search's pixel selection (near a model edge; inside a rock's outline) picks the

@@ -683,7 +683,7 @@ def band_view(name: str, cam, L: sil.Level, att: sil.Attitude, th, P: np.ndarray
     if hidden:
         shown = ~_inside_any(L.to_full(X), hidden)
         X, I = X[shown], I[shown]
-    return sil.View(name, cam, L, X, I, noise / L.s, img=img)
+    return sil.View(name, cam, L, X, I, noise / L.s, img=img, geo=geo, geo_at=np.asarray(th, float).tobytes())
 
 
 def _near_edges(X: np.ndarray, lines: np.ndarray, margin: float) -> np.ndarray:

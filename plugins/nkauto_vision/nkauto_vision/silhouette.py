@@ -188,6 +188,7 @@ class FaceGeometry:
     lines: np.ndarray                  # (nf, 4, 3)
     dlines: np.ndarray | None = None   # (nf, 4, 3, 6)
     uv: np.ndarray = field(default_factory=lambda: np.zeros((9, 2)))  # model points, level pixels
+    uv_full: np.ndarray | None = None  # the same, full-resolution pixels
 
 
 _STEP_POSES = np.vstack([np.zeros(6), np.diag(STEPS)])    # the pose, then one forward step per parameter
@@ -213,12 +214,12 @@ def face_geometry(att: Attitude, cam, level: Level, th, corners: np.ndarray, jac
         faces = visible_faces(att, cam, th, corners, uv_full[0], R=R)
     uv = level.to_level(uv_full)
     if not faces:
-        return FaceGeometry([], np.zeros((0, 4, 3)), np.zeros((0, 4, 3, 6)) if jac else None, uv[0])
+        return FaceGeometry([], np.zeros((0, 4, 3)), np.zeros((0, 4, 3, 6)) if jac else None, uv[0], uv_full[0])
     lines = _lines(uv[:, _FACE_IDX[faces]], uv[:, _FACE_NEXT[faces]])   # (m, nf, 4, 3)
     dl = None
     if jac:
         dl = np.moveaxis((lines[1:] - lines[:1]) / STEPS[:, None, None, None], 0, -1)
-    return FaceGeometry(list(faces), lines[0], dl, uv[0])
+    return FaceGeometry(list(faces), lines[0], dl, uv[0], uv_full[0])
 
 
 def coverage(geo: FaceGeometry, X: np.ndarray, delta: float, omega: float = 1.0):
@@ -310,6 +311,10 @@ class View:
     noise: float           # read noise at this level (DN)
     img: np.ndarray | None = None   # the (filtered) level image the grey values come from
     xc: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # centred coordinates (terrain plane)
+    #: the model's geometry (no derivatives) at the pose ``geo_at`` (its bytes) the pixels were chosen
+    #: around, when known: a model built at that pose reuses it instead of working it out again
+    geo: FaceGeometry | None = None
+    geo_at: bytes = b""
 
     def __post_init__(self):
         self.xc = (self.X - self.X.mean(axis=0)) / max(1.0, float(np.ptp(self.X[:, 0])))
@@ -371,6 +376,21 @@ def texture_sigma(I: np.ndarray, xc: np.ndarray, noise: float, mask: np.ndarray 
     return max(1.4826 * float(np.median(np.abs(res - np.median(res)))), 2.0 * noise)
 
 
+def _known(v: View, at: bytes) -> FaceGeometry | None:
+    """The geometry ``v`` carries, if it is of the pose whose bytes are ``at`` (full-resolution
+    points included)."""
+    return v.geo if v.geo is not None and v.geo_at == at and v.geo.uv_full is not None else None
+
+
+def _model_uv(v: View, at: bytes, X3: np.ndarray) -> np.ndarray:
+    """The model points at the pose ``at`` in ``v``'s full-resolution pixels (``X3``: the points):
+    those of the geometry it carries, else projected."""
+    known = _known(v, at)
+    if known is not None and known.uv_full is not None:
+        return known.uv_full
+    return np.asarray(v.cam.project(X3)[0])
+
+
 class StereoModel:
     """The photometric model of both cameras' pixels at once (one set of array operations per
     pose, whatever the number of views): per view a terrain plane and one intensity per visible
@@ -392,9 +412,10 @@ class StereoModel:
         self.steps = _STEP_POSES[np.concatenate([[0], self.free + 1])]
         th0 = np.asarray(th0, float)
         X3 = pose_points(att, th0[None], points)     # the model at th0, for every view
+        at = th0.tobytes()
         if faces is None:
             R0 = att.R_batch(th0[None])[0]
-            faces = [visible_faces(att, v.cam, th0, points, v.cam.project(X3)[0], R=R0) for v in views]
+            faces = [visible_faces(att, v.cam, th0, points, _model_uv(v, at, X3), R=R0) for v in views]
         self.faces = faces
         self.nf = nf = max(1, max(len(f) for f in faces))
         nv = len(views)
@@ -422,7 +443,7 @@ class StereoModel:
         if textures is None:
             textures = []
             for v, f in zip(views, faces):
-                m = self._outside(v, f, th0, X3)
+                m = self._outside(v, f, th0, X3, _known(v, at))
                 textures.append(texture_sigma(v.I, v.xc, v.noise, m))
         self.textures = list(textures)
         self.t2 = np.repeat(np.array(self.textures) ** 2, self.n)
@@ -453,10 +474,22 @@ class StereoModel:
         T = np.array(rows) if rows else np.zeros((0, nv * self.k))
         self.TT = T.T @ T
 
-    def _outside(self, v: View, faces: list[int], th, X3: np.ndarray) -> np.ndarray:
+    def _outside(self, v: View, faces: list[int], th, X3: np.ndarray, known: FaceGeometry | None = None
+                 ) -> np.ndarray:
+        """The pixels of ``v`` the model at ``th`` leaves to the terrain (``known``: its geometry
+        at ``th``, used when it has the same faces)."""
         if not faces:
             return np.ones(len(v.I), bool)
-        geo = face_geometry(self.att, v.cam, v.level, th, self.P, jac=False, faces=faces, X3=X3)
+        if known is not None and known.faces == list(faces):
+            geo = known
+        else:
+            geo = face_geometry(self.att, v.cam, v.level, th, self.P, jac=False, faces=faces, X3=X3)
+        if kern.OUTSIDE is not None and jit.enabled():
+            try:   # the same pixels in one pass
+                lines = np.ascontiguousarray(geo.lines, float)
+                return np.asarray(kern.OUTSIDE(np.ascontiguousarray(v.X, float), lines))
+            except jit.KernelError:  # numba could not compile it: the numpy code
+                pass
         cov, _, _ = coverage(geo, v.X, 0.0)
         return cov.sum(axis=0) < 0.01
 

@@ -261,6 +261,33 @@ def boundary(dl, X, cov, S, r, after, inv_omega, start, coef, xc, w, d0, s_in2, 
     return rows, Jb, dls
 
 
+def outside(X, lines):
+    """``out[i]``: pixel ``X[i]`` (N, 2) is left to the terrain by the faces whose edge lines are
+    ``lines`` (nf, 4, 3): their coverage (sharp ramps, no offset) sums below 0.01, in float64 as
+    ``silhouette.coverage`` forms it (``x a + y b + (c + 0.5)`` clipped to [0, 1], the product over a
+    face's four edges, the sum over the faces in their order; NaN covers nothing)."""
+    n = X.shape[0]
+    nf = lines.shape[0]
+    out = np.empty(n, np.bool_)
+    for i in range(n):
+        x = X[i, 0]
+        y = X[i, 1]
+        total = 0.0
+        for f in range(nf):
+            c = 1.0
+            for k in range(4):
+                s = x * lines[f, k, 0] + y * lines[f, k, 1] + (lines[f, k, 2] + 0.5)
+                if s < 0.0:
+                    s = 0.0
+                elif s > 1.0:
+                    s = 1.0
+                c = s if k == 0 else c * s
+            total = c if f == 0 else total + c
+        out[i] = total < 0.01
+    return out
+
+
 GEOMETRY = jit.kernel(geometry)
 PIXELS = jit.kernel(pixels)
 BOUNDARY = jit.kernel(boundary)
+OUTSIDE = jit.kernel(outside)
