@@ -365,3 +365,18 @@ def test_a_tracked_fit_that_strays_falls_back_to_the_full_search(setup):
         assert not trk.pose.info.get("tracked") and trk.pose.info.get("track_failed")
         assert trk.status == full.status
         assert np.allclose(trk.pose.p, full.pose.p, atol=1e-9)
+
+
+def test_the_texture_median_is_numpys():
+    """silhouette._median (np.partition on the middle order statistics) gives np.median's value,
+    ties, both parities and NaN included."""
+    rng = np.random.default_rng(4)
+    for n in [*range(1, 30), 999, 1000]:
+        for trial in range(8):
+            a = rng.normal(0.0, 5.0, n)
+            if trial % 3 == 0:
+                a = np.round(a)
+            if trial % 4 == 3 and n > 2:
+                a[rng.integers(n)] = np.nan
+            want, got = float(np.median(a)), sil._median(a)
+            assert got == want or (np.isnan(got) and np.isnan(want)), (n, trial)

@@ -373,7 +373,22 @@ def texture_sigma(I: np.ndarray, xc: np.ndarray, noise: float, mask: np.ndarray 
     P = np.column_stack([np.ones(len(I)), xc])
     cf = np.linalg.solve(P.T @ P + 1e-9 * np.eye(3), P.T @ I)
     res = I - P @ cf
-    return max(1.4826 * float(np.median(np.abs(res - np.median(res)))), 2.0 * noise)
+    return max(1.4826 * _median(np.abs(res - _median(res))), 2.0 * noise)
+
+
+def _median(a: np.ndarray) -> float:
+    """``np.median`` of a 1-D float array, the same value (the middle order statistic, or the
+    mean of the two, NaN when one is NaN) without its generic machinery (a passive fix takes
+    some 300 of them)."""
+    n = len(a)
+    if n == 0:
+        return float(np.median(a))
+    h = n // 2
+    kth = [h - 1, h, n - 1] if n % 2 == 0 else [h, n - 1]
+    part = np.partition(a, kth)
+    if np.isnan(part[-1]):
+        return math.nan
+    return float((part[h - 1] + part[h]) / 2.0) if n % 2 == 0 else float(part[h])
 
 
 def _known(v: View, at: bytes) -> FaceGeometry | None:
