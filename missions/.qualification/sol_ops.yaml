@@ -33,12 +33,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 20.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T14:42:06Z'
+    timestamp: '2026-12-18T17:24:17Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 1.75
+    wall_s: 1.62
   raise_instrument:
     hash: a28eb1202e304aa496109863872624987ed445286d8cdc1b26166ce7b205892e
     level: actuation
@@ -55,12 +55,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 10.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T14:42:06Z'
+    timestamp: '2026-12-18T17:24:17Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 0.04
+    wall_s: 0.05
   take_fix:
     hash: 35ac9398d5c5a730a4b39a5adb47fd47ecbba33412f413ce80f2c0310c98d97c
     level: action
@@ -83,12 +83,12 @@ routines:
         passed: true
       obstacle: {outcome: SUCCESS, sim_s: 1.4, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T14:42:06Z'
+    timestamp: '2026-12-18T17:24:18Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 0.54
+    wall_s: 0.53
   follow_segment:
     hash: bb21d56a958c32d89a47b78dedc8bba6d42ffd1c7c9ababcde4824c1fa32e037
     level: piloting
@@ -119,12 +119,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T14:42:09Z'
+    timestamp: '2026-12-18T17:24:20Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 2.23
+    wall_s: 2.39
   reach_site:
     hash: 7de31afa38344568980f0be7c39cd3d59f232ce5d60d755de8d75a05833e9cee
     level: task
@@ -157,12 +157,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T14:42:15Z'
+    timestamp: '2026-12-18T17:24:27Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 6.57
+    wall_s: 7.3
   measure_at_site:
     hash: 2a168a08096703b3d92ce2bcc3d2becb3242b94a5c5b7fd47ec4863788bda605
     level: task
@@ -179,12 +179,12 @@ routines:
       blind: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
       obstacle: {outcome: SUCCESS, sim_s: 40.0, moved_m: 0.0, verdict: ok, passed: true}
     note: null
-    timestamp: '2026-12-18T14:42:15Z'
+    timestamp: '2026-12-18T17:24:27Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 0.04
+    wall_s: 0.05
   visit_site:
     hash: 09a8491a2eb3491d690419a9a578f9864a532ffb77c0ac93a6fe7177d7d2e086
     level: activity
@@ -217,12 +217,12 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T14:42:21Z'
+    timestamp: '2026-12-18T17:24:34Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 6.03
+    wall_s: 6.79
   excursion:
     hash: 051d11bd93b278ea33ea875b7dc54a0dc76e1ab7b03a0a8978511bc385e740b8
     level: compound_task
@@ -255,9 +255,9 @@ routines:
         verdict: safe
         passed: true
     note: null
-    timestamp: '2026-12-18T14:42:27Z'
+    timestamp: '2026-12-18T17:24:40Z'
     nkauto_version: 0.2.0
     suite: 1
     terrain: 0223a95d1eedda85
     seed: 3
-    wall_s: 5.24
+    wall_s: 6.17
