@@ -471,10 +471,10 @@ def _direct_step(space: pymunk.Space) -> tuple[Any, Any] | None:
     Space.step only wraps it in bookkeeping (:func:`_pending`), which costs more than the physics
     of our small space (2.6x the C call alone); the same physics either way. None where there is
     bookkeeping to do, the space is threaded, or this pymunk has no ``pymunk.cp`` (Space.step then)."""
-    cp, raw = getattr(pymunk, "cp", None), getattr(space, "_space", None)
-    if cp is None or raw is None or space.threaded or _pending(space):
+    raw = getattr(space, "_space", None)
+    if _CP is None or raw is None or space.threaded or _pending(space):
         return None
-    return cp.cpSpaceStep, raw
+    return _CP.cpSpaceStep, raw
 
 
 def _hook_for(world: World):

@@ -392,18 +392,8 @@ def _median(a: np.ndarray) -> float:
 
 
 def _known(v: View, at: bytes) -> FaceGeometry | None:
-    """The geometry ``v`` carries, if it is of the pose whose bytes are ``at`` (full-resolution
-    points included)."""
-    return v.geo if v.geo is not None and v.geo_at == at and v.geo.uv_full is not None else None
-
-
-def _model_uv(v: View, at: bytes, X3: np.ndarray) -> np.ndarray:
-    """The model points at the pose ``at`` in ``v``'s full-resolution pixels (``X3``: the points):
-    those of the geometry it carries, else projected."""
-    known = _known(v, at)
-    if known is not None and known.uv_full is not None:
-        return known.uv_full
-    return np.asarray(v.cam.project(X3)[0])
+    """The geometry ``v`` carries, if it is of the pose whose bytes are ``at``."""
+    return v.geo if v.geo is not None and v.geo_at == at else None
 
 
 class StereoModel:
@@ -427,10 +417,11 @@ class StereoModel:
         self.steps = _STEP_POSES[np.concatenate([[0], self.free + 1])]
         th0 = np.asarray(th0, float)
         X3 = pose_points(att, th0[None], points)     # the model at th0, for every view
-        at = th0.tobytes()
+        known = [_known(v, th0.tobytes()) for v in views]   # the geometry band_view worked out at th0
         if faces is None:
             R0 = att.R_batch(th0[None])[0]
-            faces = [visible_faces(att, v.cam, th0, points, _model_uv(v, at, X3), R=R0) for v in views]
+            faces = [visible_faces(att, v.cam, th0, points, g.uv_full if g is not None and g.uv_full is not None
+                                   else v.cam.project(X3)[0], R=R0) for v, g in zip(views, known)]
         self.faces = faces
         self.nf = nf = max(1, max(len(f) for f in faces))
         nv = len(views)
@@ -457,8 +448,8 @@ class StereoModel:
         self.vid = np.repeat(np.arange(nv), self.n)
         if textures is None:
             textures = []
-            for v, f in zip(views, faces):
-                m = self._outside(v, f, th0, X3, _known(v, at))
+            for v, f, g in zip(views, faces, known):
+                m = self._outside(v, f, th0, X3, g)
                 textures.append(texture_sigma(v.I, v.xc, v.noise, m))
         self.textures = list(textures)
         self.t2 = np.repeat(np.array(self.textures) ** 2, self.n)
