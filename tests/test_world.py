@@ -565,8 +565,14 @@ def test_every_way_of_running_the_velocity_update_steps_alike(monkeypatch, cab_r
 
 
 def test_bench_reports_world_and_bare_rates():
+    """The physics bench times a world that drives and the bare space, and its ratios are of
+    those rates. (Which is faster is not asserted: the world steps straight to Chipmunk, which
+    can outrun pymunk's Space.step on a small space; timings belong to the benchmark.)"""
     r = physics_steps_per_s(make_test_world_model(rocks=20), 200)
-    assert r["world_steps_per_s"] > 0 and r["bare_steps_per_s"] > r["world_steps_per_s"]
+    assert r["world_steps_per_s"] > 0 and r["bare_steps_per_s"] > 0
+    assert r["bare_over_world"] == pytest.approx(r["bare_steps_per_s"] / r["world_steps_per_s"])
+    assert r["world_us_per_step"] == pytest.approx(1e6 / r["world_steps_per_s"])
+    assert r["distance_m"] > 0.01 and r["n_steps"] == 200
     assert r["rocks"]["obstacle"] + r["rocks"]["step"] + r["rocks"]["low"] == 20
 
 
