@@ -53,6 +53,35 @@ def test_projection_matches_opencv():
     assert np.allclose(xy, Xc[:, :2] / Xc[:, 2:], atol=1e-9)
 
 
+
+def test_compiled_projection_and_one_point_projection_are_the_numpy_pixels():
+    """project_camera's compiled loop and project_point (one point on Python floats) give the
+    numpy code's pixels bit for bit, for any shape of input; a point at depth 0 is the numpy
+    code's inf/nan (the kernel hands it back)."""
+    from nkauto import jit
+
+    cam = cm.Camera(cm.intrinsics(2500, (1024, 1024)), [-0.05, 0.01, 0.001, -0.0005, 0.002],
+                    cm.rot_y(0.1) @ cm.rot_x(-0.05), [0.1, -0.02, 0.03], (1024, 1024))
+    cam.K[0, 1] = 0.37   # a skew term, so that every term of the model is exercised
+    Xc = np.random.default_rng(1).uniform([-3.0, -3.0, 0.1], [3.0, 3.0, 9.0], (400, 3))
+    with jit.use_compiled(False):
+        plain = cam.project_camera(Xc)
+        plain_grid = cam.project_camera(Xc.reshape(20, 20, 3))
+        plain_one = cam.project_camera(Xc[7])
+    assert np.array_equal(cam.project_camera(Xc), plain)
+    assert np.array_equal(cam.project_camera(Xc.reshape(20, 20, 3)), plain_grid)
+    assert np.array_equal(cam.project_camera(Xc[7]), plain_one) and plain_one.shape == (2,)
+    assert np.array_equal(cam.project_camera(Xc[::3, :]), plain[::3])     # not contiguous
+    assert all(cam.project_point(X) == tuple(p) for X, p in zip(Xc, plain.tolist(), strict=True))
+    flat = Xc[:3].copy()
+    flat[1, 2] = 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        got = cam.project_camera(flat)
+        with jit.use_compiled(False):
+            want = cam.project_camera(flat)
+    assert np.array_equal(got, want, equal_nan=True) and not np.isfinite(got[1]).all()
+
+
 def test_euler_zxz_round_trip():
     rng = np.random.default_rng(1)
     for _ in range(50):

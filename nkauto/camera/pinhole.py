@@ -7,14 +7,22 @@ Pixel centres are at integer coordinates (OpenCV's convention).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import cv2
 import numpy as np
 
+from nkauto import jit
+from nkauto.camera.project_kernel import PROJECT
 
-def distort(xn: np.ndarray, yn: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """OpenCV's radial + tangential model on normalised coordinates (any shapes)."""
+#: normalised coordinates: arrays of any shape, or one point's Python floats
+_Coord = TypeVar("_Coord", np.ndarray, float)
+
+
+def distort(xn: _Coord, yn: _Coord, dist: np.ndarray | Sequence[float]) -> tuple[_Coord, _Coord]:
+    """OpenCV's radial + tangential model on normalised coordinates (any shapes, or floats)."""
     k1, k2, p1, p2, k3 = dist
     r2 = xn * xn + yn * yn
     radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
@@ -62,11 +70,30 @@ class Camera:
         return np.asarray(X_scs, dtype=float) @ self.R.T + self.t
 
     def project_camera(self, Xc: np.ndarray) -> np.ndarray:
-        """Camera-frame points (..., 3) -> pixels (..., 2), with distortion."""
+        """Camera-frame points (..., 3) -> pixels (..., 2), with distortion (compiled where
+        numba runs: :mod:`nkauto.camera.project_kernel`, the same pixels)."""
+        if PROJECT is not None and jit.enabled() and Xc.ndim >= 1 and Xc.shape[-1] == 3 \
+                and Xc.dtype == np.float64:
+            pts = np.ascontiguousarray(Xc).reshape(-1, 3)
+            out = np.empty((len(pts), 2))
+            try:
+                if PROJECT(pts, self.dist, self.K, out):
+                    return out.reshape(Xc.shape[:-1] + (2,))
+            except jit.KernelError:  # numba failed: the numpy code from now on
+                pass
         z = Xc[..., 2]
         xd, yd = distort(Xc[..., 0] / z, Xc[..., 1] / z, self.dist)
         K = self.K
         return np.stack([K[0, 0] * xd + K[0, 1] * yd + K[0, 2], K[1, 1] * yd + K[1, 2]], axis=-1)
+
+    def project_point(self, Xc: np.ndarray) -> tuple[float, float]:
+        """One camera-frame point (3,) -> its pixel (u, v): :meth:`project_camera`'s arithmetic,
+        in the same order, on Python floats (the same pixel, bit for bit; numpy's per-call cost
+        on a single point was ~30 us, a tenth of a driving AM fix's synthesis)."""
+        x, y, z = (float(c) for c in Xc)
+        xd, yd = distort(x / z, y / z, self.dist.tolist())
+        (fx, s, cx), (_, fy, cy) = self.K[:2].tolist()
+        return fx * xd + s * yd + cx, fy * yd + cy
 
     def project_outline(self, Xc: np.ndarray, margin: float = 1.5) -> np.ndarray | None:
         """Image outline (pixels) of the convex hull of camera-frame points ``Xc`` (all in
