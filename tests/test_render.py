@@ -131,3 +131,57 @@ def test_a_spot_exposed_on_the_image_as_drawn_is_the_frame_of_the_image_with_the
         assert np.array_equal(got, want), (u, v, energy)
         assert np.array_equal(img, drawn)
     assert spot is None   # the last one is outside
+
+
+@pytest.mark.skipif(sim_render.BLEND is None, reason="numba not installed or NKAUTO_NUMBA=0")
+def test_compiled_polygon_blend_is_the_numpy_blend():
+    """The one-pass blend of an anti-aliased polygon gives the numpy code's pixels, bit for bit:
+    a Python-float value (float32 arithmetic), a numpy float64 one (float64 product) and a
+    float32 one, polygons inside, cut by the window and outside it, painted over each other."""
+    from nkauto import jit
+
+    rng = np.random.default_rng(12)
+    base = (rng.random((90, 120)) * 3000.0).astype(np.float32)
+    polys = np.array([[[10.3, 5.2], [70.9, 12.4], [64.1, 80.6], [3.7, 60.2]],
+                      [[-20.5, -8.1], [40.2, 3.3], [35.0, 44.4], [-15.1, 30.9]],
+                      [[100.2, 60.7], [150.4, 70.1], [140.9, 120.3], [98.8, 99.9]],
+                      [[300.0, 300.0], [310.0, 300.0], [310.0, 310.0], [300.0, 310.0]]])
+    for values in ([1234.567, 77.7, 3001.2, 5.0],
+                   [np.float64(1234.567), np.float64(0.1), np.float64(2999.9), np.float64(8.0)],
+                   [np.float32(1234.567), np.float32(0.1), np.float32(2999.9), np.float32(8.0)]):
+        compiled = base.copy()
+        sim_render.SceneRenderer._fill_all(compiled, polys + (4.0, 2.0), values, (4, 2, 120, 90))
+        with jit.use_compiled(False):
+            plain = base.copy()
+            for poly, value in zip(polys, values, strict=True):
+                sim_render.SceneRenderer._fill(plain, poly + (4.0, 2.0), value, (4, 2, 120, 90))
+        assert np.array_equal(compiled, plain), type(values[0])
+        assert np.mean(compiled != base) > 0.3       # the polygons were painted
+
+
+def test_a_driving_capture_is_drawn_as_each_exposure_alone():
+    """render_exposures shares the rover's shape between the cameras of an exposure: each frame
+    is the one its exposure gives when rendered on its own (the same rover, LEDs and noise
+    draw), for a rover that moves and turns between exposures, with kernels on and off."""
+    from nkauto import jit
+    from nkauto.camera.body import RoverBody
+
+    rig = cm.stereo_rig()
+    rng = np.random.default_rng(9)
+    scene = sim_render.SceneRenderer(rng.normal(0.0, 0.02, (200, 200)), 0.1, (-10.0, -10.0), [], seed=1)
+    R_ws, P_h = _pose((2.5, 0.4, 0.0))
+    bodies = [RoverBody(2.5 + 0.01 * k, 0.4, 0.0, 0.02, -0.03, 0.3 + 0.05 * k) for k in range(4)]
+    leds = [(), (0,), (1,), (2, 3)]
+    exposures = [sim_render.Exposure(on, b, 0.07 * k) for k, (on, b) in enumerate(zip(leds, bodies, strict=True))]
+    windows = {"left": (350, 350, 320, 300), "right": (250, 350, 320, 300)}
+    for on in (True, False):
+        with jit.use_compiled(on):
+            together = sim_render.render_exposures(scene, rig, R_ws, P_h, exposures, np.random.default_rng(4),
+                                                   windows=windows)
+            noise = np.random.default_rng(4)
+            alone = [f for ex in exposures
+                     for f in sim_render.render_exposures(scene, rig, R_ws, P_h, [ex], noise, windows=windows)]
+        assert [(f.camera, f.leds_on) for f in together] == [(f.camera, f.leds_on) for f in alone]
+        assert all(np.array_equal(a.image, b.image) for a, b in zip(together, alone, strict=True))
+        for cam in (0, 1):   # LED 0 lit in the second exposure, in both cameras' windows
+            assert (together[2 + cam].image.astype(float) - together[cam].image.astype(float)).max() > 200.0

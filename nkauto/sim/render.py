@@ -21,6 +21,7 @@ from nkauto.camera.frame import Frame
 from nkauto.camera.pinhole import Camera
 from nkauto.camera.rig import StereoRig
 from nkauto.sim.expose_kernel import QUANTISE, SPOT
+from nkauto.sim.paint_kernel import BLEND
 
 SUN = np.array([0.45, -0.35, 0.82]) / np.linalg.norm([0.45, -0.35, 0.82])
 
@@ -31,6 +32,30 @@ _BOX_UNIT = np.array([(x, y, z) for z in (0.0, 1.0) for x, y in ((1, -1), (1, 1)
 _BOX_FACES = np.array([(0, 1, 5, 4), (3, 2, 6, 7), (2, 1, 5, 6), (3, 0, 4, 7), (7, 4, 5, 6)])
 _BOX_NORMALS = np.array([(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1)], float)
 _BOX_ALBEDO = (0.35, 0.35, 0.45, 0.45, 1.25)
+
+
+@dataclass(frozen=True)
+class RoverShape:
+    """What of the rover's drawing does not depend on the camera (world frame): its box's
+    corners, face normals and face centres, each face's sunlight, its markers and its up axis.
+    Worked out once per pose and shared by both cameras' drawings and LED spots of it."""
+
+    corners: np.ndarray   # (8, 3)
+    normals: np.ndarray   # (5, 3), the faces of _BOX_FACES
+    centres: np.ndarray   # (5, 3)
+    sun: np.ndarray       # (5,), max(0, normal . SUN)
+    markers: np.ndarray   # (n, 3), RoverBody.markers_world()
+    up: np.ndarray        # (3,), the OCS z axis
+
+    @classmethod
+    def of(cls, rover: RoverBody) -> RoverShape:
+        R = rover.R_world
+        o = np.array([rover.x, rover.y, rover.z])
+        corners = o + (_BOX_UNIT * [rover.length_m / 2, rover.width_m / 2, rover.height_m]) @ R.T
+        normals = _BOX_NORMALS @ R.T
+        markers = rover._ocs_origin(R) + np.asarray(rover.markers_ocs) @ R.T   # as markers_world()
+        return cls(corners, normals, corners[_BOX_FACES].mean(axis=1), np.maximum(0.0, normals @ SUN),
+                   markers, R[:, 2])
 
 
 @dataclass
@@ -205,23 +230,38 @@ class SceneRenderer:
     @staticmethod
     def _fill(img: np.ndarray, pts: np.ndarray, value: float, window) -> None:
         """Anti-aliased convex polygon (pixel coords of the full image) blended into ``img``."""
+        SceneRenderer._fill_all(img, pts[None], (value,), window)
+
+    @staticmethod
+    def _fill_all(img: np.ndarray, polys: np.ndarray, values: Sequence[float], window) -> None:
+        """Anti-aliased convex polygons (``(k, n, 2)``, pixel coords of the full image) blended
+        into ``img`` one after the other, polygon ``i`` with ``values[i]``: as :meth:`_fill` of
+        each in turn, their boxes worked out in one pass."""
         x0, y0, w, h = window
-        p = pts - (x0, y0)
-        lo_x = max(math.floor(float(p[:, 0].min())) - 1, 0)
-        lo_y = max(math.floor(float(p[:, 1].min())) - 1, 0)
-        hi_x = min(math.ceil(float(p[:, 0].max())) + 2, w)
-        hi_y = min(math.ceil(float(p[:, 1].max())) + 2, h)
-        if hi_x <= lo_x or hi_y <= lo_y:
-            return
-        sub = img[lo_y:hi_y, lo_x:hi_x]
-        mask = np.zeros(sub.shape, np.uint8)
-        q = np.round((p - (lo_x, lo_y)) * 16).astype(np.int32)
-        cv2.fillConvexPoly(mask, cv2.convexHull(q), 255, cv2.LINE_AA, 4)
-        m = mask.astype(np.float32)
-        m /= 255.0
-        sub *= 1.0 - m
-        m *= value
-        sub += m
+        p = polys - (x0, y0)
+        lo = np.maximum(np.floor(p.min(axis=1)) - 1, 0)
+        hi = np.ceil(p.max(axis=1)) + 2
+        q_all = np.round((p - lo[:, None, :]) * 16).astype(np.int32)
+        for (lo_x, lo_y), (hi_x, hi_y), q, value in zip(lo.astype(int).tolist(), hi.astype(int).tolist(), q_all,
+                                                       values, strict=True):
+            hi_x, hi_y = min(hi_x, w), min(hi_y, h)
+            if hi_x <= lo_x or hi_y <= lo_y:
+                continue
+            sub = img[lo_y:hi_y, lo_x:hi_x]
+            mask = np.zeros(sub.shape, np.uint8)
+            cv2.fillConvexPoly(mask, cv2.convexHull(q), 255, cv2.LINE_AA, 4)
+            if BLEND is not None and jit.enabled():
+                try:   # the same blend in one pass (nkauto.sim.paint_kernel)
+                    wide = isinstance(value, np.generic) and np.result_type(np.float32, value) != np.float32
+                    BLEND(sub, mask, float(value), wide)
+                    continue
+                except jit.KernelError:  # numba failed: the numpy code from now on
+                    pass
+            m = mask.astype(np.float32)
+            m /= 255.0
+            sub *= 1.0 - m
+            m *= value
+            sub += m
 
     def _prism(self, poly: np.ndarray, height: float) -> np.ndarray:
         base = np.array([self.ground_height(*poly.mean(axis=0))] * len(poly))
@@ -273,28 +313,26 @@ class SceneRenderer:
         rover into it with :meth:`SceneView.image`, as often as it moves."""
         return SceneView(self, rig, camera, R_ws, P_h, window, extra_rocks, level)
 
-    def _draw_rover(self, img, rover: RoverBody, proj, C, level, window) -> None:
+    def _draw_rover(self, img, shape: RoverShape, proj, C, level, window) -> None:
         """The rover's box (four sides and the cab top, no bottom), each face that looks towards
         the camera filled with its albedo under the sun."""
-        R = rover.R_world
-        o = np.array([rover.x, rover.y, rover.z])
-        corners = o + (_BOX_UNIT * [rover.length_m / 2, rover.width_m / 2, rover.height_m]) @ R.T  # world (8, 3)
-        normals = _BOX_NORMALS @ R.T
-        uv, z = proj(corners)
-        centres = corners[_BOX_FACES].mean(axis=1)
-        facing = np.einsum("ij,ij->i", normals, C - centres) > 0
+        uv, z = proj(shape.corners)
+        facing = np.einsum("ij,ij->i", shape.normals, C - shape.centres) > 0
         in_front = (z[_BOX_FACES] > 0.05).all(axis=1)
-        sun = np.maximum(0.0, normals @ SUN)
-        for k in np.flatnonzero(facing & in_front):
-            self._fill(img, uv[_BOX_FACES[k]], level * _BOX_ALBEDO[k] * (0.3 + 0.7 * float(sun[k])), window)
+        sun = shape.sun.tolist()
+        seen = np.flatnonzero(facing & in_front)
+        if len(seen):
+            self._fill_all(img, uv[_BOX_FACES[seen]], [level * _BOX_ALBEDO[k] * (0.3 + 0.7 * sun[k])
+                                                       for k in seen.tolist()], window)
 
     def led_spots(self, rig: StereoRig, camera: str, R_ws, P_h, rover: RoverBody, leds: Sequence[int],
-                  extra_rocks=()) -> list[tuple[int, float, float, float, float]]:
-        """(led, u, v, energy DN, sigma px) of each lit, visible marker in ``camera``."""
+                  extra_rocks=(), shape: RoverShape | None = None) -> list[tuple[int, float, float, float, float]]:
+        """(led, u, v, energy DN, sigma px) of each lit, visible marker in ``camera``;
+        ``shape``: the rover's :class:`RoverShape` when the caller has it."""
         cam = rig.cameras[camera]
         C = R_ws @ cam.centre_scs + P_h
-        Mw = rover.markers_world()
-        nrm = rover.R_world[:, 2]
+        shape = shape or RoverShape.of(rover)
+        Mw, nrm = shape.markers, shape.up
         out = []
         for i in leds:
             if i < 0 or i >= len(Mw):
@@ -308,8 +346,8 @@ class SceneRenderer:
             Xc = cam.to_camera((Mw[i] - P_h) @ R_ws)
             if Xc[2] <= 0:
                 continue
-            u, vv = cam.project_camera(Xc[None])[0]
-            out.append((i, float(u), float(vv), rig.led_energy_dn(dist, e), rig.spot_sigma_px(dist, e)))
+            u, vv = cam.project_point(Xc)
+            out.append((i, u, vv, rig.led_energy_dn(dist, e), rig.spot_sigma_px(dist, e)))
         return out
 
 
@@ -347,8 +385,9 @@ class SceneView:
         Xc = self.cam.to_camera((Xw - self.P_h) @ self.R_ws)
         return self.cam.project_camera(Xc), Xc[:, 2]
 
-    def image(self, rover: RoverBody | None) -> np.ndarray:
-        """Noise-free image (float32 DN) of the terrain, the rocks and ``rover``, LEDs off."""
+    def image(self, rover: RoverBody | None, shape: RoverShape | None = None) -> np.ndarray:
+        """Noise-free image (float32 DN) of the terrain, the rocks and ``rover``, LEDs off
+        (``shape``: its :class:`RoverShape` when the caller has it)."""
         img = self.terrain.copy()
         objects: list[tuple[float, np.ndarray | None, np.ndarray | None]] = list(self.rocks)
         if rover is not None:
@@ -358,7 +397,8 @@ class SceneView:
                 self.scene._fill(img, outline, 0.55 * self.level, self.window)
                 self.scene._fill(img, top, 0.95 * self.level, self.window)
             elif rover is not None:  # the one "rover" object
-                self.scene._draw_rover(img, rover, self.project, self.C, self.level, self.window)
+                self.scene._draw_rover(img, shape or RoverShape.of(rover), self.project, self.C, self.level,
+                                       self.window)
         return img
 
 
@@ -435,8 +475,10 @@ def spot_patch(u: float, v: float, energy: float, sigma: float, origin=(0, 0),
     s = math.sqrt(2.0) * sigma
     xs = np.arange(xa, xb + 1) - 0.5
     ys = np.arange(ya, yb + 1) - 0.5
-    ex = np.diff(erf((xs - u) / s)) / 2.0
-    ey = np.diff(erf((ys - v) / s)) / 2.0
+    cx = erf((xs - u) / s)
+    cy = erf((ys - v) / s)
+    ex = (cx[1:] - cx[:-1]) / 2.0   # np.diff's own arithmetic, without its per-call cost
+    ey = (cy[1:] - cy[:-1]) / 2.0
     return ya, xa, (energy * np.outer(ey, ex)).astype(np.float32)
 
 
@@ -615,6 +657,13 @@ def render_exposures(scene: SceneRenderer, rig: StereoRig, R_ws: np.ndarray, P_h
     drawn: dict[str, tuple[RoverBody | None, np.ndarray, dict[int, tuple[float, float, float, float]], set[int]]] = {}
     lit = sorted({i for ex in exposures for i in ex.leds if faults.led_factor(i) > 0.0})
     frames: list[Frame] = []
+    shapes: dict[int, RoverShape] = {}   # by id() of the exposures' rovers: shared by the cameras
+
+    def shape_of(rover: RoverBody) -> RoverShape:
+        if id(rover) not in shapes:
+            shapes[id(rover)] = RoverShape.of(rover)
+        return shapes[id(rover)]
+
     for ex in exposures:
         for cam in cameras:
             win = wins[cam]
@@ -623,7 +672,8 @@ def render_exposures(scene: SceneRenderer, rig: StereoRig, R_ws: np.ndarray, P_h
                 continue
             last = drawn.get(cam)
             if last is None or not _same_pose(last[0], ex.rover):
-                last = drawn[cam] = (ex.rover, views[cam].image(ex.rover), {}, set())
+                shape = None if ex.rover is None else shape_of(ex.rover)
+                last = drawn[cam] = (ex.rover, views[cam].image(ex.rover, shape), {}, set())
                 need = [i for i in ex.leds if faults.led_factor(i) > 0.0]  # a moving rover: this exposure's
             else:
                 need = lit  # it stands: every LED of the capture at once
@@ -631,7 +681,8 @@ def render_exposures(scene: SceneRenderer, rig: StereoRig, R_ws: np.ndarray, P_h
             need = [i for i in need if i not in asked]
             if need and body is not None:
                 asked.update(need)
-                for i, u, v, e, sg in scene.led_spots(rig, cam, R_ws, P_h, body, need, faults.occluders):
+                for i, u, v, e, sg in scene.led_spots(rig, cam, R_ws, P_h, body, need, faults.occluders,
+                                                      shape_of(body)):
                     spots[i] = (u, v, e, sg)
             img: np.ndarray
             lit_here = [i for i in ex.leds if i in spots]
