@@ -10,8 +10,9 @@ from nkauto import jit
 
 def test_numba_off_leaves_no_kernel_and_the_numpy_code_runs():
     """With NKAUTO_NUMBA=0 no kernel exists, numba is never imported, and the passive model, the
-    matcher's DP and the DEM's line sampling, the exposure, the passive search's pixel selection and
-    the world's step still work (their numpy twins, the interpreted velocity update)."""
+    matcher's DP and the DEM's line sampling, the exposure, a polygon's blend, the camera's
+    projection, the passive search's pixel selection and the world's step still work (their numpy
+    twins, the interpreted velocity update)."""
     code = (
         "import sys, numpy as np\n"
         "from nkauto import jit\n"
@@ -27,6 +28,15 @@ def test_numba_off_leaves_no_kernel_and_the_numpy_code_runs():
         "h = astar.cost_to_go(np.full((6, 7), 2.0), (0, 0), 0.1)\n"
         "assert abs(h[0, 6] - 1.2) < 1e-9\n"
         "assert expose_kernel.QUANTISE is None and expose_kernel.SPOT is None\n"
+        "from nkauto.sim import paint_kernel\n"
+        "from nkauto.camera import project_kernel, stereo_rig\n"
+        "assert paint_kernel.BLEND is None and project_kernel.PROJECT is None\n"
+        "uv = stereo_rig().cameras['left'].project_camera(np.array([[0.1, -0.2, 3.0], [0.0, 0.0, 2.0]]))\n"
+        "assert uv.shape == (2, 2) and abs(uv[1, 0] - stereo_rig().cameras['left'].K[0, 2]) < 1e-9\n"
+        "img = np.full((30, 30), 100.0, np.float32)\n"
+        "square = np.array([[5.0, 5.0], [20.0, 5.0], [20.0, 20.0], [5.0, 20.0]])\n"
+        "render.SceneRenderer._fill(img, square, 900.0, (0, 0, 30, 30))\n"
+        "assert img[12, 12] == np.float32(900.0) and img[0, 0] == np.float32(100.0)\n"
         "from nkauto_vision import band_kernels as bk\n"
         "assert bk.NEAR_EDGES is None and bk.INSIDE is None and bk.INSIDE_ANY is None\n"
         "from nkauto.sim.world import World, traction\n"
