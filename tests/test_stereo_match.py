@@ -172,6 +172,27 @@ def test_the_compiled_dp_gives_the_numpy_dps_indices():
         assert len(np.unique(want)) > 1  # a path that moves: the transitions are exercised
 
 
+def test_matches_in_a_workspace_are_the_fresh_ones():
+    """Matches inside stereo_match.workspace() reuse scratch volumes left dirty by a larger match
+    (its NCC and DP costs): the disparities are those of matches without one, compiled or not;
+    the buffers are let go at the block's end."""
+    from nkauto_terrain import stereo_match as sm
+
+    L, R, _ = square_scene(3)
+    L2, R2, _ = square_scene(4)
+    for compiled in (True, False):
+        with jit.use_compiled(compiled):
+            fresh = [sm.match(L, R, 4, 28), sm.match(L2[:60], R2[:60], 0, 24)]
+            with sm.workspace():
+                sm.match(L2, R2, -2, 40)   # a wider band first: bigger buffers, other contents
+                with sm.workspace():
+                    again = [sm.match(L, R, 4, 28), sm.match(L2[:60], R2[:60], 0, 24)]
+                assert sm._workspace.buffers   # the inner block used the outer one's buffers
+            assert sm._workspace.buffers is None
+        for a, b in zip(fresh, again, strict=True):
+            for field in ("left", "right", "raw_left", "ncc_left"):
+                assert np.array_equal(getattr(a, field), getattr(b, field), equal_nan=True), (compiled, field)
+
 def test_vectorised_helpers_equal_their_loops():
     """The right-referenced volume and the DP's costs, the ramp finder and the coarse band's row
     percentiles against straightforward loops."""

@@ -8,6 +8,16 @@ Nothing imports this package: the commands' work is done by the modules they cal
 """
 from __future__ import annotations
 
+import os
+
+# numpy asks the kernel for transparent huge pages for every array of 4 MiB or more. Where the
+# kernel then compacts memory on the fault to find them (THP "madvise" with defrag on madvise, the
+# default of many distributions), a terrain build's scratch volumes took 0.5-2 s of system time on
+# some runs and none on others: nkauto's large arrays are short-lived scratch, which huge pages do
+# not pay back. So its commands (and the processes they start) turn that off, unless
+# NUMPY_MADVISE_HUGEPAGE is set already (docs/terrain.md, "Where the seed build's time goes").
+os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
+
 import argparse
 import importlib
 import logging

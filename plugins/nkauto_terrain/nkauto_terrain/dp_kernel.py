@@ -18,18 +18,18 @@ _PAD = np.float32(1e9)  # an impossible accumulated cost (stereo_match._INF)
 _ONE = np.float32(1.0)
 
 
-def dp_both(volT, d0, p1, p2):
+def dp_both(volT, d0, p1, p2, acc):
     """The NCC volume transposed, ``volT[k, x, y] = vol[k, y, x]`` (D, W, H), per-row first
     disparity ``d0`` (H,) -> (2H, W) int16 disparity indices: the left scan lines, then the
     right-referenced ones mirrored (column ``x`` of right row ``y`` is right pixel ``W - 1 - x``),
     as ``_dp_inplace(_dp_costs(vol, d0), p1, p2)``. Every loop runs over the scan lines innermost
-    (contiguous memory)."""
+    (contiguous memory). ``acc``: a (W, D + 2, 2H) float32 buffer for the accumulated costs (its
+    contents do not matter: every cell is written before it is read)."""
     D, W, H = volT.shape
     H2 = 2 * H
     p1f = np.float32(p1)
     p2f = np.float32(p2)
-    # accumulated costs, column first; rows 0 and D + 1 a padding (disparity index k is row k + 1)
-    acc = np.empty((W, D + 2, H2), np.float32)
+    # accumulated costs (acc), column first; rows 0 and D + 1 a padding (disparity index k is row k + 1)
     gmin = np.empty((W, H2), np.float32)     # the least accumulated cost of each column
     suf = np.empty((D + 1, H2), np.float32)  # suffix minima of the previous column
     for x in range(W):

@@ -35,7 +35,7 @@ import numpy as np
 from nkauto.api import TerrainResult, jit
 from nkauto_terrain import dem_kernel
 from nkauto_terrain.rectify import RectifiedPair
-from nkauto_terrain.stereo_match import MatchOptions
+from nkauto_terrain.stereo_match import MatchOptions, workspace
 
 if TYPE_CHECKING:
     pass
@@ -458,11 +458,12 @@ class _PanoramaModel:
         pairs = rectified_pairs(panorama, rig, ptu, self.options, progress)
         t1 = time.perf_counter()
         views = []
-        for k, (v, pair, band) in enumerate(pairs):
-            dl, dr = self.disparities(pair, band)
-            views.append(StereoView(pair, dl, dr, f"r{v.ring}_s{v.segment:02d}"))
-            if progress:
-                progress(f"{self.name}: disparities of view {k + 1}/{len(pairs)}")
+        with workspace():   # the views' matches share their scratch volumes
+            for k, (v, pair, band) in enumerate(pairs):
+                dl, dr = self.disparities(pair, band)
+                views.append(StereoView(pair, dl, dr, f"r{v.ring}_s{v.segment:02d}"))
+                if progress:
+                    progress(f"{self.name}: disparities of view {k + 1}/{len(pairs)}")
         t2 = time.perf_counter()
         dopt = dataclasses.replace(self.options.dem, resolution_m=float(resolution_m),
                                    extent=extent or self.options.dem.extent)

@@ -24,7 +24,11 @@ Disparities are ``d = u_left - u_right`` in pixels (float32, NaN = no match).
 """
 from __future__ import annotations
 
+import contextlib
+import math
+import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import cv2
@@ -70,6 +74,40 @@ class DisparityResult:
         return float(np.isfinite(self.left).mean())
 
 
+_workspace = threading.local()
+
+
+@contextlib.contextmanager
+def workspace() -> Iterator[None]:
+    """Matches inside the block reuse one set of scratch volumes (the NCC volume, its transpose, the
+    DP's accumulated costs: ~160 MB for a 256 x 256 view at 155 disparities) instead of mapping fresh
+    memory for each: the page faults of those fresh pages cost 0.1-0.6 s of a terrain build's CPU time
+    on this machine, as much as the matching itself, and varied from run to run. The results are the
+    same (every scratch cell is written before it is read); the memory is let go at the block's end.
+    Per thread; blocks nest (the outer one's buffers are used)."""
+    outer = getattr(_workspace, "buffers", None)
+    if outer is None:
+        _workspace.buffers = {}
+    try:
+        yield
+    finally:
+        if outer is None:
+            _workspace.buffers = None
+
+
+def _scratch(name: str, shape: tuple[int, ...]) -> np.ndarray:
+    """An uninitialised float32 array of ``shape``: a view of the :func:`workspace` buffer ``name``
+    (grown as needed) inside one, else a fresh array."""
+    buffers = getattr(_workspace, "buffers", None)
+    if buffers is None:
+        return np.empty(shape, np.float32)
+    n = math.prod(shape)
+    buf = buffers.get(name)
+    if buf is None or buf.size < n:
+        buf = buffers[name] = np.empty(n, np.float32)
+    return buf[:n].reshape(shape)
+
+
 def _box(img: np.ndarray, win) -> np.ndarray:
     return cv2.boxFilter(img, cv2.CV_32F, tuple(win), normalize=True, borderType=cv2.BORDER_REFLECT)
 
@@ -102,7 +140,8 @@ def ncc_volume(left: np.ndarray, right: np.ndarray, d_min, n_disp: int, window=(
         valid_left.astype(np.uint8), np.ones(window[::-1], np.uint8)).astype(bool)
     okR = np.ones((H, W), bool) if valid_right is None else cv2.erode(
         valid_right.astype(np.uint8), np.ones(window[::-1], np.uint8)).astype(bool)
-    vol = np.full((n_disp, H, W), -1.0, np.float32)
+    vol = _scratch("ncc", (n_disp, H, W))
+    vol.fill(-1.0)
     r, ry = window[0] // 2, window[1] // 2
     rows_all = np.arange(H)
     for d in range(int(d0.min()), int(d0.max()) + n_disp):
@@ -182,11 +221,13 @@ def dp_both(vol: np.ndarray, d0: np.ndarray, p1: float, p2: float) -> np.ndarray
     the right-referenced ones mirrored. Compiled (:mod:`.dp_kernel`) where numba is on, else
     :func:`_dp_inplace` on :func:`_dp_costs`; both give the same indices."""
     if dp_kernel.DP_BOTH is not None and jit.enabled():
-        volT = np.empty((vol.shape[0], vol.shape[2], vol.shape[1]), np.float32)
-        for k in range(vol.shape[0]):
-            volT[k] = cv2.transpose(np.ascontiguousarray(vol[k], np.float32))
+        D, H, W = vol.shape
+        volT = _scratch("ncc_t", (D, W, H))
+        for k in range(D):
+            cv2.transpose(np.ascontiguousarray(vol[k], np.float32), dst=volT[k])
+        acc = _scratch("dp_acc", (W, D + 2, 2 * H))
         try:
-            return dp_kernel.DP_BOTH(volT, np.ascontiguousarray(d0, np.int64), float(p1), float(p2))
+            return dp_kernel.DP_BOTH(volT, np.ascontiguousarray(d0, np.int64), float(p1), float(p2), acc)
         except jit.KernelError:  # numba failed: the numpy code from now on
             pass
     return _dp_inplace(_dp_costs(vol, d0), p1, p2)
