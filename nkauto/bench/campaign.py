@@ -98,6 +98,11 @@ def run(args: Any) -> int:
             except ImportError:
                 print("  (Dask not installed: pip install 'nkauto[cluster]' for the LocalCluster row)")
             else:
+                # distributed sets its own loggers to INFO (a dozen lines of scheduler chatter) and logs
+                # the workers' connections closing at shutdown as errors with tracebacks: only its
+                # critical messages are shown, unless --verbose
+                if not logging.getLogger().isEnabledFor(logging.INFO):
+                    logging.getLogger("distributed").setLevel(logging.CRITICAL)
                 cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                        dashboard_address=None, silence_logs=logging.ERROR)
                 settings.append(("Dask LocalCluster, 2 workers", {"scheduler": cluster.scheduler_address}))
