@@ -1,7 +1,7 @@
 """Compiled twin of the blend in :meth:`nkauto.sim.render.SceneRenderer._fill`: an anti-aliased
 coverage mask (uint8, 0-255) laid over a float32 image with a flat value, in one pass.
 
-The numpy code makes five passes over the polygon's box (the mask to float32, ``/ 255``,
+The numpy code makes six passes over the polygon's box (the mask to float32, ``/ 255``,
 ``1 - m``, ``sub *= ...``, ``m *= value``, ``sub += m``), each a new array; a driving rover is
 redrawn for every exposure of every camera, three or four faces each, so at 2 m those passes
 were a sixth of one AM fix's synthesis. Here one loop does the same float32 arithmetic in the

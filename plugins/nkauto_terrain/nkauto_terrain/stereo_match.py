@@ -81,7 +81,7 @@ _workspace = threading.local()
 def workspace() -> Iterator[None]:
     """Matches inside the block reuse one set of scratch volumes (the NCC volume, its transpose, the
     DP's accumulated costs: ~160 MB for a 256 x 256 view at 155 disparities) instead of mapping fresh
-    memory for each: the page faults of those fresh pages cost 0.1-0.6 s of a terrain build's CPU time
+    memory for each: the page faults of those fresh pages cost 0.1 s to over 1 s of a terrain build's CPU time
     on this machine, as much as the matching itself, and varied from run to run. The results are the
     same (every scratch cell is written before it is read); the memory is let go at the block's end.
     Per thread; blocks nest (the outer one's buffers are used)."""
