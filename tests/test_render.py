@@ -157,6 +157,13 @@ def test_compiled_polygon_blend_is_the_numpy_blend():
                 sim_render.SceneRenderer._fill(plain, poly + (4.0, 2.0), value, (4, 2, 120, 90))
         assert np.array_equal(compiled, plain), type(values[0])
         assert np.mean(compiled != base) > 0.3       # the polygons were painted
+    undefined = polys[:2].copy()
+    undefined[0, 1, 0] = np.nan                      # a vertex that is not a number: that polygon is skipped
+    painted = base.copy()
+    sim_render.SceneRenderer._fill_all(painted, undefined, [500.0, 600.0], (0, 0, 120, 90))
+    alone = base.copy()
+    sim_render.SceneRenderer._fill(alone, polys[1], 600.0, (0, 0, 120, 90))
+    assert np.array_equal(painted, alone)
 
 
 def test_a_driving_capture_is_drawn_as_each_exposure_alone():

@@ -239,6 +239,9 @@ class SceneRenderer:
         each in turn, their boxes worked out in one pass."""
         x0, y0, w, h = window
         p = polys - (x0, y0)
+        if not np.isfinite(p).all():   # a polygon with an undefined vertex has nothing to draw
+            keep = np.isfinite(p).all(axis=(1, 2))
+            p, values = p[keep], [v for v, k in zip(values, keep.tolist(), strict=True) if k]
         lo = np.maximum(np.floor(p.min(axis=1)) - 1, 0)
         hi = np.ceil(p.max(axis=1)) + 2
         q_all = np.round((p - lo[:, None, :]) * 16).astype(np.int32)

@@ -81,10 +81,11 @@ _workspace = threading.local()
 def workspace() -> Iterator[None]:
     """Matches inside the block reuse one set of scratch volumes (the NCC volume, its transpose, the
     DP's accumulated costs: ~160 MB for a 256 x 256 view at 155 disparities) instead of mapping fresh
-    memory for each: the page faults of those fresh pages cost 0.1 s to over 1 s of a terrain build's CPU time
-    on this machine, as much as the matching itself, and varied from run to run. The results are the
-    same (every scratch cell is written before it is read); the memory is let go at the block's end.
-    Per thread; blocks nest (the outer one's buffers are used)."""
+    memory for each: the page faults of those fresh pages cost from 0.1 s to over 1 s of a terrain
+    build's CPU time on this machine, as much as the matching itself, varying from run to run. The
+    results are the same (every scratch cell is written before it is read); the memory is let go at
+    the block's end. Per thread; blocks nest (the outer one's buffers are used). An
+    :func:`ncc_volume` called inside one returns the workspace's buffer, which the next match reuses."""
     outer = getattr(_workspace, "buffers", None)
     if outer is None:
         _workspace.buffers = {}
@@ -124,7 +125,7 @@ def ncc_volume(left: np.ndarray, right: np.ndarray, d_min, n_disp: int, window=(
     """NCC of the ``window`` around left (y, x) and right (y, x - d), ``d = d_min[y] + k``
     (``d_min`` a scalar or one value per row: the band follows the ground's disparity down the
     image), as an array (n_disp, H, W); -1 where the partner is off the image or either window
-    touches an invalid pixel."""
+    touches an invalid pixel. (Inside a :func:`workspace` the array is its scratch buffer.)"""
     L = np.asarray(left, np.float32)
     R = np.asarray(right, np.float32)
     mu, sd = float(L.mean()), float(L.std()) + 1e-6
