@@ -33,8 +33,9 @@ class RoverBody:
     def ocs_origin_world(self) -> np.ndarray:
         return self._ocs_origin(self.R_world)
 
-    def markers_world(self) -> np.ndarray:
-        R = self.R_world   # built once for both terms
+    def markers_world(self, R: np.ndarray | None = None) -> np.ndarray:
+        """The markers in the world frame; ``R``: :attr:`R_world` when the caller has it already."""
+        R = self.R_world if R is None else R   # built once for both terms
         return self._ocs_origin(R) + np.asarray(self.markers_ocs) @ R.T
 
     def _ocs_origin(self, R: np.ndarray) -> np.ndarray:

@@ -53,9 +53,8 @@ class RoverShape:
         o = np.array([rover.x, rover.y, rover.z])
         corners = o + (_BOX_UNIT * [rover.length_m / 2, rover.width_m / 2, rover.height_m]) @ R.T
         normals = _BOX_NORMALS @ R.T
-        markers = rover._ocs_origin(R) + np.asarray(rover.markers_ocs) @ R.T   # as markers_world()
         return cls(corners, normals, corners[_BOX_FACES].mean(axis=1), np.maximum(0.0, normals @ SUN),
-                   markers, R[:, 2])
+                   rover.markers_world(R), R[:, 2])
 
 
 @dataclass
